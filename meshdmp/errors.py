@@ -9,7 +9,8 @@ user's mistake with one ``except MeshDMPError``::
     │   ├── NonOrientableError        no consistent normal field (Moebius strip)
     │   ├── DegenerateMeshError       empty, non-finite, too few faces after cleaning
     │   ├── DisconnectedMeshError     more than one connected component
-    │   └── MeshTooLargeError         over the configured size limit
+    │   ├── MeshTooLargeError         over the configured size limit
+    │   └── MeshFileError             missing, unknown format, unreadable, no triangles
     ├── OffSurfaceError (ValueError)  a point too far from the surface to be projected
     ├── SkillError (ValueError)       a bad demonstration, skill file or rollout request
     └── ProtocolError (ValueError)    a malformed or unsupported wire message
@@ -49,6 +50,10 @@ class MeshTooLargeError(InvalidMeshError):
     """The mesh exceeds the configured vertex/face limit."""
 
 
+class MeshFileError(InvalidMeshError):
+    """A mesh file that is missing, of an unsupported format, unreadable, or holds no triangles."""
+
+
 class OffSurfaceError(MeshDMPError, ValueError):
     """A query point lies farther from the surface than the allowed tolerance."""
 
@@ -66,6 +71,7 @@ __all__ = [
     "DisconnectedMeshError",
     "InvalidMeshError",
     "MeshDMPError",
+    "MeshFileError",
     "MeshTooLargeError",
     "NonManifoldError",
     "NonOrientableError",
