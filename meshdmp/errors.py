@@ -13,7 +13,15 @@ user's mistake with one ``except MeshDMPError``::
     │   └── MeshFileError             missing, unknown format, unreadable, no triangles
     ├── OffSurfaceError (ValueError)  a point too far from the surface to be projected
     ├── SkillError (ValueError)       a bad demonstration, skill file or rollout request
-    └── ProtocolError (ValueError)    a malformed or unsupported wire message
+    ├── ProtocolError (ValueError)    a malformed or unsupported wire message
+    │   ├── UnsupportedVersionError   a message of a protocol version this side does not speak
+    │   └── MessageTooLargeError      over a documented size limit
+    ├── NotFoundError (LookupError)   unknown skill, mesh or stream named in a request
+    └── ServiceError                  talking to the planning service failed (client side)
+        ├── NoServerError             no reply at all: no server, or access control refused
+        ├── RequestRefusedError       the server answered with a structured error
+        │   └── BadRequestError       ... because the request itself is malformed
+        └── ServiceTimeoutError       a server started answering but did not finish in time
 
 Each message says what is wrong, how many, where (first offending indices) and
 what to do about it.
@@ -66,16 +74,64 @@ class ProtocolError(MeshDMPError, ValueError):
     """A wire message that is malformed, too large, or of an unknown version."""
 
 
+class UnsupportedVersionError(ProtocolError):
+    """A message whose ``"version"`` this side does not speak."""
+
+
+class MessageTooLargeError(ProtocolError):
+    """A message (or an array in it) over a documented size limit."""
+
+
+class NotFoundError(MeshDMPError, LookupError):
+    """A request names a skill, mesh or stream that does not exist."""
+
+
+class ServiceError(MeshDMPError):
+    """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
+
+
+class NoServerError(ServiceError):
+    """No reply at all: no server serves the key, or access control refused the query.
+
+    Zenoh gives the same empty answer in both cases, so the message names both."""
+
+
+class RequestRefusedError(ServiceError):
+    """The server answered with a structured error (``code``, ``message``)."""
+
+    def __init__(self, message: str, code: str = "refused", server_message: str = ""):
+        super().__init__(message)
+        self.code = code
+        self.server_message = server_message
+
+
+class BadRequestError(RequestRefusedError):
+    """The server refused the request as malformed (``bad_request``, ``unsupported_version``,
+    ``too_large``): fix the request, retrying will not help."""
+
+
+class ServiceTimeoutError(ServiceError):
+    """A query timed out before its reply was complete."""
+
+
 __all__ = [
+    "BadRequestError",
     "DegenerateMeshError",
     "DisconnectedMeshError",
     "InvalidMeshError",
     "MeshDMPError",
     "MeshFileError",
     "MeshTooLargeError",
+    "MessageTooLargeError",
+    "NoServerError",
     "NonManifoldError",
     "NonOrientableError",
+    "NotFoundError",
     "OffSurfaceError",
     "ProtocolError",
+    "RequestRefusedError",
+    "ServiceError",
+    "ServiceTimeoutError",
     "SkillError",
+    "UnsupportedVersionError",
 ]
