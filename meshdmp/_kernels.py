@@ -1,0 +1,319 @@
+"""Compiled kernels behind the mesh operators (numba, ``cache=True``).
+
+Conventions shared by every kernel:
+
+* ``V`` (n, 3) float64 vertices, ``F`` (m, 3) int64 faces, consistently oriented.
+* ``FN`` (m, 3) unit face normals.
+* ``ADJ`` (m, 3) int64: ``ADJ[f, j]`` is the face across the edge *opposite* local
+  vertex ``j`` of face ``f`` (the edge ``F[f, j+1] -> F[f, j+2]``), or -1 on the
+  mesh boundary.
+* a surface point is ``(face, bary)`` with ``bary`` (3,) barycentric coordinates.
+
+The exponential map is the *straightest geodesic* walk (Polthier & Schmies): the
+paper's Algorithm 1 with the leftover vector *rotated about the crossed edge*
+(hinge unfolding) instead of projected and renormalised, which would change its
+angle with the edge (see DESIGN-NOTES §2).  The product of the hinge rotations met
+on the way is the discrete Levi-Civita parallel transport along the walk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: barycentric tolerance under which an exit point counts as "at a vertex"
+VERTEX_EPS = 1e-10
+#: hard bound on the faces one walk may cross (a walk never runs away)
+MAX_CROSSINGS = 1_000_000
+
+
+@njit(cache=True, inline="always")
+def _cross(a, b):
+    return np.array(
+        (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    )
+
+
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def bary_direction(V, F, f, r):
+    """Rate of change of the barycentric coordinates of face ``f`` along ``r`` (3,)."""
+    A = V[F[f, 0]]
+    e1 = V[F[f, 1]] - A
+    e2 = V[F[f, 2]] - A
+    g11 = _dot(e1, e1)
+    g12 = _dot(e1, e2)
+    g22 = _dot(e2, e2)
+    det = g11 * g22 - g12 * g12
+    b1 = _dot(r, e1)
+    b2 = _dot(r, e2)
+    d1 = (g22 * b1 - g12 * b2) / det
+    d2 = (g11 * b2 - g12 * b1) / det
+    out = np.empty(3)
+    out[0] = -d1 - d2
+    out[1] = d1
+    out[2] = d2
+    return out
+
+
+@njit(cache=True)
+def bary_position(V, F, f, bary):
+    """Cartesian position of the surface point ``(f, bary)``."""
+    return bary[0] * V[F[f, 0]] + bary[1] * V[F[f, 1]] + bary[2] * V[F[f, 2]]
+
+
+@njit(cache=True)
+def project_to_face_plane(FN, f, v):
+    """Norm-preserving projection of ``v`` onto the plane of face ``f``."""
+    n = FN[f]
+    w = v - _dot(v, n) * n
+    nw = np.sqrt(_dot(w, w))
+    nv = np.sqrt(_dot(v, v))
+    if nw < 1e-300:
+        return w * 0.0
+    return w * (nv / nw)
+
+
+@njit(cache=True)
+def hinge_rotation(V, F, FN, f, j, g):
+    """Rotation (3, 3) about the edge opposite vertex ``j`` of ``f`` taking face
+    ``f``'s plane onto face ``g``'s (it maps ``FN[f]`` to ``FN[g]`` and fixes the edge)."""
+    a = V[F[f, (j + 1) % 3]]
+    b = V[F[f, (j + 2) % 3]]
+    e = b - a
+    e = e / np.sqrt(_dot(e, e))
+    nf = FN[f]
+    ng = FN[g]
+    mf = _cross(nf, e)
+    mg = _cross(ng, e)
+    R = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = e[r] * e[c] + mg[r] * mf[c] + ng[r] * nf[c]
+    return R
+
+
+@njit(cache=True)
+def walk(V, F, FN, ADJ, face, bary, vec, path, record):
+    """Straightest-geodesic walk from ``(face, bary)`` along ``vec`` (in the face plane).
+
+    Parameters
+    ----------
+    path : array, shape (k, 3)
+        Scratch space for the polyline (start, edge crossings, end) when ``record``.
+
+    Returns
+    -------
+    face, bary (3,), position (3,), hit_boundary, travelled, R (3, 3), direction (3,), n_path
+        ``R`` is the parallel transport from the start face's plane to the end
+        face's plane along the walk (product of hinge rotations); ``direction`` is
+        the unit direction of travel at the end (in the end face); ``n_path`` the
+        number of rows of ``path`` written.  On the boundary the walk stops at the
+        crossing point (inside the mesh, on the boundary edge) and the leftover
+        length is not travelled: ``hit_boundary`` is True.
+    """
+    lam = bary.copy()
+    r = vec.copy()
+    R = np.eye(3)
+    travelled = 0.0
+    n_path = 0
+    length = np.sqrt(_dot(r, r))
+    direction = np.zeros(3)
+    if length > 0.0:
+        direction = r / length
+    if record:
+        path[0] = bary_position(V, F, face, lam)
+        n_path = 1
+    if length == 0.0:
+        return face, lam, bary_position(V, F, face, lam), False, 0.0, R, direction, n_path
+    entered = -1
+    for _ in range(MAX_CROSSINGS):
+        dl = bary_direction(V, F, face, r)
+        tmin = np.inf
+        jmin = -1
+        for j in range(3):
+            if dl[j] < 0.0:
+                if j == entered and lam[j] <= VERTEX_EPS:
+                    continue  # grazing the edge just crossed: do not bounce back
+                t = lam[j] / (-dl[j])
+                if t < tmin:
+                    tmin = t
+                    jmin = j
+        rl = np.sqrt(_dot(r, r))
+        if jmin < 0 or tmin >= 1.0:
+            for k in range(3):
+                lam[k] = lam[k] + dl[k]
+            # clamp round-off, keep on the face
+            s = 0.0
+            for k in range(3):
+                if lam[k] < 0.0:
+                    lam[k] = 0.0
+                s += lam[k]
+            for k in range(3):
+                lam[k] /= s
+            travelled += rl
+            pos = bary_position(V, F, face, lam)
+            if record:
+                path[n_path] = pos
+                n_path += 1
+            if rl > 0.0:
+                direction = r / rl
+            return face, lam, pos, False, travelled, R, direction, n_path
+        # move to the exit edge (opposite vertex jmin)
+        for k in range(3):
+            lam[k] = lam[k] + tmin * dl[k]
+        lam[jmin] = 0.0
+        ja = (jmin + 1) % 3
+        jb = (jmin + 2) % 3
+        la = lam[ja]
+        lb = lam[jb]
+        if la < 0.0:
+            la = 0.0
+        if lb < 0.0:
+            lb = 0.0
+        s = la + lb
+        la /= s
+        lb /= s
+        travelled += tmin * rl
+        r = r * (1.0 - tmin)
+        nxt = ADJ[face, jmin]
+        if nxt < 0:
+            lam[ja] = la
+            lam[jb] = lb
+            pos = bary_position(V, F, face, lam)
+            if record:
+                path[n_path] = pos
+                n_path += 1
+            if rl > 0.0:
+                direction = r / np.sqrt(max(_dot(r, r), 1e-300))
+            return face, lam, pos, True, travelled, R, direction, n_path
+        # a walk through a vertex: step off it along the edge (documented rule)
+        if la < VERTEX_EPS:
+            la = VERTEX_EPS
+            lb = 1.0 - VERTEX_EPS
+        elif lb < VERTEX_EPS:
+            lb = VERTEX_EPS
+            la = 1.0 - VERTEX_EPS
+        Rs = hinge_rotation(V, F, FN, face, jmin, nxt)
+        r = Rs @ r
+        R = Rs @ R
+        va = F[face, ja]
+        vb = F[face, jb]
+        newlam = np.zeros(3)
+        ent = -1
+        for k in range(3):
+            if F[nxt, k] == va:
+                newlam[k] = la
+            elif F[nxt, k] == vb:
+                newlam[k] = lb
+            else:
+                ent = k
+        lam = newlam
+        face = nxt
+        entered = ent
+        if record and n_path < path.shape[0] - 1:
+            path[n_path] = bary_position(V, F, face, lam)
+            n_path += 1
+    pos = bary_position(V, F, face, lam)
+    return face, lam, pos, True, travelled, R, direction, n_path
+
+
+@njit(cache=True)
+def log_from_image(S, C, f, y):
+    """``Log_y(g)`` for ``y`` on face ``f`` from the face's unfolded source image.
+
+    ``S[f]`` is the centre ``g`` unfolded into the plane of face ``f`` and ``C[f]``
+    the trilateration residual (0 where the three vertex distances come from one
+    straight unfolding, the exact polyhedral case): length
+    ``sqrt(|S - y|^2 - C)``, direction ``S - y``.
+    """
+    w = S[f] - y
+    nw = np.sqrt(_dot(w, w))
+    if nw < 1e-300:
+        return w * 0.0
+    l2 = nw * nw - C[f]
+    if l2 < 0.0:
+        l2 = 0.0
+    return w * (np.sqrt(l2) / nw)
+
+
+@njit(cache=True)
+def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
+    """Aim the straightest walk from ``(yface, ybary)`` at ``gpos`` starting from ``v``."""
+    path = np.empty((2, 3))
+    best_v = v.copy()
+    best_R = np.eye(3)
+    best_dir = np.zeros(3)
+    best_miss = np.inf
+    n = FN[yface]
+    for _ in range(iters + 1):
+        ef, eb, epos, hit, trav, R, d, _ = walk(V, F, FN, ADJ, yface, ybary, v, path, False)
+        miss_v = gpos - epos
+        miss = np.sqrt(_dot(miss_v, miss_v))
+        if hit:
+            miss = np.inf
+        if miss < best_miss:
+            best_miss = miss
+            best_v = v.copy()
+            best_R = R
+            best_dir = d
+        else:
+            break
+        if miss <= 1e-12 * (1.0 + np.sqrt(_dot(v, v))):
+            break
+        dv = R.T @ miss_v
+        dv = dv - _dot(dv, n) * n
+        v = v + dv
+    return best_v, best_R, best_dir, best_miss
+
+
+@njit(cache=True)
+def log_refined(V, F, FN, ADJ, S, C, yface, ybary, ypos, gface, gpos, iters):
+    """``Log_y(g)`` refined by shooting, with the transport ``T_y -> T_g``.
+
+    The face image gives the first direction; then the straightest walk from
+    ``y`` is aimed at ``g``: the miss at the end, carried back by the walk's
+    transport, corrects the vector.  Inside one strip of faces the map from the
+    initial vector to the end point is an isometry of the unfolding, so one
+    correction is exact once the walk crosses the right faces; a correction that
+    does not reduce the miss is rejected.  A face that straddles the cut locus has
+    an image mixing two geodesics: when the walk from it does not converge, the
+    images of the three neighbouring faces (unfolded across the shared edge) are
+    tried too and the shortest converged vector wins.  A geodesic through a saddle
+    vertex, which no straight walk reaches, keeps the image's answer.
+
+    Returns
+    -------
+    v (3,), R (3, 3), arrival direction (3,), miss (float)
+    """
+    v0 = log_from_image(S, C, yface, ypos)
+    scale = 1.0 + np.sqrt(_dot(v0, v0))
+    bv, bR, bd, bm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, v0, iters)
+    tol = 1e-9 * scale
+    if bm <= tol:
+        return bv, bR, bd, bm
+    best_len = np.inf
+    for j in range(3):
+        nb = ADJ[yface, j]
+        if nb < 0 or np.isnan(S[nb, 0]):
+            continue
+        Rh = hinge_rotation(V, F, FN, yface, j, nb)
+        a = V[F[yface, (j + 1) % 3]]
+        img = a + Rh.T @ (S[nb] - a)  # neighbour's image unfolded into this face's plane
+        w = img - ypos
+        nw = np.sqrt(_dot(w, w))
+        if nw < 1e-300:
+            continue
+        l2 = nw * nw - C[nb]
+        w = w * (np.sqrt(max(l2, 0.0)) / nw)
+        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, iters)
+        clen = np.sqrt(_dot(cv, cv))
+        if cm <= tol and (bm > tol or clen < best_len):
+            bv, bR, bd, bm, best_len = cv, cR, cd, cm, clen
+        elif bm > tol and cm < bm:
+            bv, bR, bd, bm = cv, cR, cd, cm
+    return bv, bR, bd, bm

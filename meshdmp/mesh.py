@@ -1,0 +1,332 @@
+"""Triangle meshes as discrete manifolds (paper §II–III-B).
+
+:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._validate`),
+then answers the operators MeshDMP needs:
+
+=====================  ==========================================================
+``project(x)``         closest surface point (R-tree BVH over the faces)
+``normal(p)``          unit normal of the face holding ``p`` (outward)
+``log(p, q)``          ``Log_p(q)``: initial tangent of the shortest geodesic, of
+                       length the geodesic distance (eq. 6); exact polyhedral
+                       distances, served from a :class:`GeodesicCache` keyed by ``q``
+``exp(p, v)``          ``Exp_p(v)``: straightest-geodesic walk (Algorithm 1 with
+                       hinge rotation); stops *on* the boundary with
+                       ``hit_boundary=True`` instead of leaving the mesh
+``transport(p, q, v)`` discrete Levi-Civita transport along the geodesic p -> q
+``geodesic(p, q)``     the geodesic polyline (eq. 2)
+=====================  ==========================================================
+
+Points are :class:`SurfacePoint` (face + barycentric coordinates) or 3-D points,
+which are projected onto the mesh first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from . import _kernels as K
+from .errors import OffSurfaceError
+
+
+@dataclass(frozen=True)
+class SurfacePoint:
+    """A point on the mesh: ``face`` index and barycentric coordinates ``bary`` (3,).
+
+    Attributes
+    ----------
+    position : array, shape (3,)
+        Cartesian position.
+    distance : float
+        For a projected point, the distance from the query point to the surface.
+    hit_boundary : bool
+        For the result of :meth:`Mesh.exp`, whether the walk was stopped by the
+        mesh boundary (the point then lies on the boundary edge).
+    """
+
+    face: int
+    bary: np.ndarray
+    position: np.ndarray
+    distance: float = 0.0
+    hit_boundary: bool = False
+    travelled: float = field(default=np.nan, compare=False)
+
+    def __repr__(self) -> str:
+        p = np.array2string(np.asarray(self.position), precision=5)
+        return f"SurfacePoint(face={self.face}, position={p}{', hit_boundary' if self.hit_boundary else ''})"
+
+
+class Mesh:
+    """A validated, consistently oriented triangle mesh.
+
+    Parameters
+    ----------
+    vertices : array_like, shape (n, 3)
+    faces : array_like, shape (m, 3)
+    repair : bool
+        Also apply the documented repairs (split pinched vertices, drop slivers
+        and faces on non-manifold edges, keep the largest component); see
+        :func:`meshdmp._validate.clean_mesh`.
+    name : str
+    offset_tolerance : float, optional
+        Largest distance from the surface at which :meth:`project` accepts a point
+        (default 5 % of the bounding-box diagonal); farther raises
+        :class:`~meshdmp.errors.OffSurfaceError`.
+    validate : bool
+        Skip cleaning for arrays already produced by ``clean_mesh`` (internal).
+    """
+
+    def __init__(
+        self,
+        vertices,
+        faces,
+        *,
+        repair: bool = False,
+        name: str = "mesh",
+        offset_tolerance: float | None = None,
+        validate: bool = True,
+        **limits,
+    ) -> None:
+        self.report = None
+        if validate:
+            from ._validate import clean_mesh
+
+            V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
+        else:
+            V = np.asarray(vertices, dtype=np.float64)
+            F = np.asarray(faces, dtype=np.int64)
+        V = np.ascontiguousarray(V, dtype=np.float64)
+        F = np.ascontiguousarray(F, dtype=np.int64)
+        V.flags.writeable = False
+        F.flags.writeable = False
+        self.vertices = V
+        self.faces = F
+        self.name = name
+        self.offset_tolerance = 0.05 * self.diagonal if offset_tolerance is None else float(offset_tolerance)
+        from .geodesic import GeodesicCache
+
+        self.cache = GeodesicCache(self)
+
+    # ------------------------------------------------------------------ derived
+    def _ro(self, a: np.ndarray) -> np.ndarray:
+        a = np.ascontiguousarray(a)
+        a.flags.writeable = False
+        return a
+
+    @cached_property
+    def face_normals(self) -> np.ndarray:
+        V, F = self.vertices, self.faces
+        n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        return self._ro(n / np.linalg.norm(n, axis=1, keepdims=True))
+
+    @cached_property
+    def face_areas(self) -> np.ndarray:
+        V, F = self.vertices, self.faces
+        return self._ro(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1))
+
+    @cached_property
+    def face_centroids(self) -> np.ndarray:
+        return self._ro(self.vertices[self.faces].mean(axis=1))
+
+    @cached_property
+    def face_circumradii(self) -> np.ndarray:
+        """Largest distance from each face's centroid to its vertices (bounding sphere)."""
+        return self._ro(np.linalg.norm(self.vertices[self.faces] - self.face_centroids[:, None, :], axis=2).max(axis=1))
+
+    @cached_property
+    def diagonal(self) -> float:
+        return float(np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)))
+
+    @cached_property
+    def mean_edge_length(self) -> float:
+        V, F = self.vertices, self.faces
+        e = np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2)
+        return float(e.mean())
+
+    @cached_property
+    def adjacency(self) -> np.ndarray:
+        """(m, 3): face across the edge opposite each local vertex, -1 on the boundary."""
+        F = self.faces
+        m = len(F)
+        a = F[:, [1, 2, 0]].reshape(-1)  # edge opposite local vertex j: (j+1, j+2)
+        b = F[:, [2, 0, 1]].reshape(-1)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        key = lo * (int(F.max()) + 1) + hi
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        adj = np.full(3 * m, -1, dtype=np.int64)
+        same = np.flatnonzero(ks[1:] == ks[:-1])
+        i, j = order[same], order[same + 1]
+        adj[i] = j // 3
+        adj[j] = i // 3
+        return self._ro(adj.reshape(m, 3))
+
+    @cached_property
+    def boundary_edges(self) -> np.ndarray:
+        """(k, 2) vertex pairs of the edges on the mesh boundary."""
+        f, j = np.nonzero(self.adjacency < 0)
+        F = self.faces
+        return self._ro(np.column_stack([F[f, (j + 1) % 3], F[f, (j + 2) % 3]]))
+
+    @cached_property
+    def _trimesh(self):
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
+
+    def info(self) -> dict:
+        """JSON-able summary (sizes, extent, boundary, cleaning report)."""
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        out = {
+            "name": self.name,
+            "n_vertices": int(len(self.vertices)),
+            "n_faces": int(len(self.faces)),
+            "bbox_min": lo.tolist(),
+            "bbox_max": hi.tolist(),
+            "diagonal": self.diagonal,
+            "mean_edge_length": self.mean_edge_length,
+            "area": float(self.face_areas.sum()),
+            "n_boundary_edges": int(len(self.boundary_edges)),
+        }
+        if self.report is not None and hasattr(self.report, "to_dict"):
+            out["report"] = self.report.to_dict()
+        return out
+
+    def __repr__(self) -> str:
+        return f"Mesh({self.name!r}, {len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+    # ---------------------------------------------------------------- points
+    def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Closest surface points of ``points`` (k, 3).
+
+        Returns
+        -------
+        faces (k,), bary (k, 3), positions (k, 3), distances (k,)
+        """
+        import trimesh
+
+        X = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not np.isfinite(X).all():
+            bad = np.flatnonzero(~np.isfinite(X).all(axis=1))[:5].tolist()
+            raise OffSurfaceError(f"{len(bad)}+ query points are not finite (first rows {bad})")
+        P, dist, tri = trimesh.proximity.closest_point(self._trimesh, X)
+        tri = np.asarray(tri, dtype=np.int64)
+        bary = trimesh.triangles.points_to_barycentric(self.vertices[self.faces[tri]], P)
+        bary = np.clip(bary, 0.0, None)
+        bary /= bary.sum(axis=1, keepdims=True)
+        P = np.einsum("ki,kij->kj", bary, self.vertices[self.faces[tri]])
+        return tri, bary, P, np.asarray(dist, dtype=float)
+
+    def project(self, x) -> SurfacePoint:
+        """Closest point on the surface to ``x`` (3,).
+
+        Raises
+        ------
+        OffSurfaceError
+            ``x`` is farther than ``offset_tolerance`` from the surface, or not finite.
+        """
+        x = np.asarray(x, dtype=float).reshape(3)
+        f, b, P, d = self.project_many(x[None])
+        if d[0] > self.offset_tolerance:
+            raise OffSurfaceError(
+                f"point {np.array2string(x, precision=4)} is {d[0]:.4g} from the surface of "
+                f"{self.name!r}, more than the tolerance {self.offset_tolerance:.4g}: pass a point on "
+                "the part (or raise offset_tolerance)"
+            )
+        return SurfacePoint(int(f[0]), b[0], P[0], float(d[0]))
+
+    def surface_point(self, p) -> SurfacePoint:
+        """``p`` as a :class:`SurfacePoint` (projecting a 3-D point)."""
+        if isinstance(p, SurfacePoint):
+            return p
+        return self.project(p)
+
+    def point(self, face: int, bary) -> SurfacePoint:
+        """The surface point on ``face`` at barycentric coordinates ``bary``."""
+        b = np.asarray(bary, dtype=float)
+        return SurfacePoint(int(face), b, b @ self.vertices[self.faces[face]])
+
+    def normal(self, p) -> np.ndarray:
+        """Unit normal at ``p`` (the face normal; consistent with the orientation)."""
+        return np.array(self.face_normals[self.surface_point(p).face])
+
+    def to_tangent(self, p, v) -> np.ndarray:
+        """Norm-preserving projection of ``v`` onto the tangent plane at ``p``."""
+        p = self.surface_point(p)
+        return K.project_to_face_plane(self.face_normals, p.face, np.asarray(v, dtype=float))
+
+    # -------------------------------------------------------------- operators
+    def _walk(self, p: SurfacePoint, v: np.ndarray, record: bool = False, max_points: int = 0):
+        path = np.empty((max(max_points, 2), 3))
+        out = K.walk(self.vertices, self.faces, self.face_normals, self.adjacency, p.face, p.bary, v, path, record)
+        return out, path
+
+    def exp(self, p, v) -> SurfacePoint:
+        """``Exp_p(v)``: walk the straightest geodesic from ``p`` along ``v``.
+
+        ``v`` is first projected onto the tangent plane at ``p`` (norm-preserving).
+        On an open surface the walk stops on the boundary edge it reaches; the
+        result then has ``hit_boundary=True`` and ``travelled < |v|``.
+        """
+        p = self.surface_point(p)
+        v = self.to_tangent(p, v)
+        (f, b, pos, hit, travelled, _, _, _), _ = self._walk(p, v)
+        return SurfacePoint(int(f), b, pos, 0.0, bool(hit), float(travelled))
+
+    def log(self, p, q) -> np.ndarray:
+        """``Log_p(q)`` (paper eq. 6): a vector in the tangent plane at ``p`` whose
+        direction is the shortest geodesic's initial tangent and whose length is the
+        geodesic distance.  Served from ``self.cache`` keyed by ``q``."""
+        p = self.surface_point(p)
+        q = self.surface_point(q)
+        if p.face == q.face:
+            return q.position - p.position
+        return self._log_refined(p, q)[0]
+
+    #: shooting corrections applied to the face image (see kernels.log_refined)
+    refine_iterations = 3
+
+    def _log_refined(self, p: SurfacePoint, q: SurfacePoint):
+        s = self.cache.for_point(p, q)
+        return K.log_refined(
+            self.vertices, self.faces, self.face_normals, self.adjacency, s.image, s.residual,
+            p.face, p.bary, p.position, q.face, q.position, self.refine_iterations,
+        )
+
+    def distance(self, p, q) -> float:
+        """Geodesic distance between ``p`` and ``q``."""
+        return float(np.linalg.norm(self.log(p, q)))
+
+    def _trace_to_centre(self, p: SurfacePoint, q: SurfacePoint, record: bool = False):
+        v = self.log(p, q)
+        n = int(8 + 4 * np.linalg.norm(v) / max(self.mean_edge_length * 0.2, 1e-300)) if record else 0
+        return self._walk(p, v, record=record, max_points=n)
+
+    def transport(self, p, q, v) -> np.ndarray:
+        """Parallel transport of ``v`` (tangent at ``p``) along the geodesic to ``q``.
+
+        The composition of the hinge rotations about the edges the geodesic crosses
+        (discrete Levi-Civita transport); it preserves length exactly.
+        """
+        p = self.surface_point(p)
+        q = self.surface_point(q)
+        v = self.to_tangent(p, v)
+        if p.face == q.face:
+            return v
+        _, R, _, _ = self._log_refined(p, q)
+        w = R @ v
+        # the walk may end a hair short of q's face (round-off): land in q's plane
+        return K.project_to_face_plane(self.face_normals, q.face, w)
+
+    def geodesic(self, p, q) -> np.ndarray:
+        """The geodesic from ``p`` to ``q`` as a polyline (k, 3) (paper eq. 2)."""
+        p = self.surface_point(p)
+        q = self.surface_point(q)
+        if p.face == q.face:
+            return np.vstack([p.position, q.position])
+        (_, _, _, _, _, _, _, n), path = self._trace_to_centre(p, q, record=True)
+        path = path[:n].copy()
+        path[-1] = q.position
+        return path
