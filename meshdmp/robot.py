@@ -1,0 +1,379 @@
+"""Robot backends: the interface the bridge commands, and a simulated impedance end effector.
+
+The bridge (:mod:`meshdmp.client.bridge`) runs its own 1 kHz loop and calls, once
+per tick, ``backend.command(t, pose)`` with the Cartesian set-point for that tick;
+it reads ``backend.state()`` for the pose the robot actually holds.  Everything
+robot-specific sits behind :class:`RobotBackend`.
+
+Where a real driver plugs in
+----------------------------
+A real arm has its own real-time loop (1 kHz) that must never wait for Python.
+The pattern is a single-slot mailbox: :meth:`RobotBackend.command` stores the
+latest ``(t, pose)`` (lock-free or under a short lock) and the driver's real-time
+callback reads it each cycle, interpolating if it runs faster than the bridge.
+
+* **libfranka** (Franka Emika): in ``robot.control(callback)`` with a
+  ``franka::CartesianPose`` callback (or a torque callback running the Cartesian
+  impedance law with ``K`` below), return the mailbox pose as ``O_T_EE_c``; fill
+  :meth:`state` from ``RobotState.O_T_EE`` (followed) and ``O_T_EE_c`` (commanded).
+  Python bindings such as ``pylibfranka``/``panda-py`` expose the same loop.
+* **KUKA FRI** (iiwa, the paper's robot): an ``LBRClient`` subclass with the
+  controller in *Cartesian impedance* mode (``K`` set on the Sunrise side); in
+  ``command()`` send the mailbox pose via ``robotCommand().setCartesianPose`` (FRI
+  ≥ 2.x) or joint positions from an IK of it; :meth:`state` from
+  ``robotState().getMeasuredJointPosition`` through forward kinematics.
+* **ros2_control**: run a Cartesian impedance controller (e.g.
+  ``cartesian_impedance_controller`` or a ``franka_ros2`` example) and publish the
+  mailbox pose as ``geometry_msgs/PoseStamped`` on its target topic from a node
+  thread; :meth:`state` from ``/tf`` (``base`` → ``tool``).
+
+Whatever the driver, keep the contract: ``command`` returns within tens of
+microseconds, never blocks on I/O, and ``state`` returns the latest sample.
+
+The simulated backend
+---------------------
+:class:`SimulatedImpedanceRobot` integrates a free-floating end effector under a
+Cartesian impedance law (paper §IV-B), in the frame of the commanded pose
+(tool z axis into the surface, like the iiwa's Cartesian impedance mode)::
+
+    M  a = K_t R_d^T (x_d - x) - D_t R_d^T v        (force, tool frame)
+    I  w' = K_r R_d^T log(R_d R^T) - D_r R_d^T w     (torque, tool frame)
+
+with ``K = blkdiag(2500, 2500, 1200, 180, 180, 180)`` (N/m, Nm/rad; the paper's
+values), apparent mass ``M = 5 kg`` and rotational inertia ``I = 0.05 kg m^2``
+(isotropic; typical apparent values of a light arm's end effector) and critical
+damping ``D = 2 sqrt(K M)`` per axis.  Natural frequencies: 22.4 rad/s (x, y),
+15.5 rad/s (z), 60 rad/s (rotation), so a 1 kHz semi-implicit Euler step is well
+inside its stability limit.  There is no contact model: the tracking error is the
+lag of the impedance dynamics, the quantity the paper plots in Fig. 3(b)/5(b).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .orientation import _jit, quaternion_angle, quaternion_to_matrix
+
+__all__ = [
+    "PAPER_STIFFNESS",
+    "Pose",
+    "RobotBackend",
+    "RobotState",
+    "SimulatedImpedanceRobot",
+    "TrackingError",
+]
+
+#: the paper's Cartesian stiffness (N/m, N/m, N/m, Nm/rad, Nm/rad, Nm/rad), §IV-B
+PAPER_STIFFNESS = (2500.0, 2500.0, 1200.0, 180.0, 180.0, 180.0)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A Cartesian pose in the world frame.
+
+    Attributes
+    ----------
+    position : array, shape (3,)
+        Metres.
+    orientation : array, shape (4,)
+        Unit quaternion ``(x, y, z, w)``.
+    """
+
+    position: np.ndarray
+    orientation: np.ndarray
+
+    @classmethod
+    def of(cls, position, orientation=(0.0, 0.0, 0.0, 1.0)) -> "Pose":
+        """Build a pose from array-likes (copied, float64, quaternion normalised)."""
+        p = np.array(position, dtype=np.float64).reshape(3)
+        q = np.array(orientation, dtype=np.float64).reshape(4)
+        n = np.linalg.norm(q)
+        if not (np.isfinite(p).all() and np.isfinite(q).all() and n > 1e-9):
+            raise ValueError(f"pose must be finite with a non-zero quaternion, got {p}, {q}")
+        return cls(p, q / n)
+
+    def matrix(self) -> np.ndarray:
+        """Homogeneous transform, shape (4, 4)."""
+        T = np.eye(4)
+        T[:3, :3] = quaternion_to_matrix(self.orientation)
+        T[:3, 3] = self.position
+        return T
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """What a backend reports.
+
+    Attributes
+    ----------
+    t : float
+        Backend time of the sample (s), the ``t`` of the last :meth:`RobotBackend.command`.
+    pose : Pose or None
+        Followed (measured) end-effector pose; None if not known yet.
+    commanded : Pose or None
+        Last commanded pose.
+    velocity : array, shape (6,)
+        Linear (m/s) and angular (rad/s) velocity, world frame.
+    wrench : array, shape (6,)
+        Impedance force (N) and torque (Nm), world frame.
+    """
+
+    t: float
+    pose: Pose | None
+    commanded: Pose | None
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """Commanded vs followed pose over a run (paper Fig. 3(b)/5(b)).
+
+    Attributes
+    ----------
+    n : int
+        Number of samples.
+    position_rms, position_max : float
+        Position error norm (m).
+    orientation_rms, orientation_max : float
+        Rotation angle between commanded and followed orientation (rad).
+    """
+
+    n: int
+    position_rms: float
+    position_max: float
+    orientation_rms: float
+    orientation_max: float
+
+    def to_dict(self) -> dict:
+        """JSON-able dict."""
+        return {k: getattr(self, k) for k in
+                ("n", "position_rms", "position_max", "orientation_rms", "orientation_max")}
+
+
+class RobotBackend(abc.ABC):
+    """What the bridge drives.  See the module docstring for real drivers.
+
+    Subclasses implement :meth:`command` and :meth:`state`; :meth:`close`
+    releases the driver.  ``command`` is called from the bridge's 1 kHz loop and
+    must return quickly.
+    """
+
+    @abc.abstractmethod
+    def command(self, t: float, pose: Pose) -> None:
+        """Command the Cartesian set-point ``pose`` for time ``t`` (s, non-decreasing)."""
+
+    @abc.abstractmethod
+    def state(self) -> RobotState:
+        """The latest state of the robot."""
+
+    def tracking_error(self) -> TrackingError | None:
+        """Commanded vs followed error over the run, if the backend keeps it."""
+        return None
+
+    def close(self) -> None:
+        """Release the driver (default: nothing)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@_jit
+def _qmul(a, b):
+    """Hamilton product of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out = np.empty(4)
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+    return out
+
+
+@_jit
+def _qrot(q, v):
+    """Rotate vector v by unit quaternion q."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    cx = y * v[2] - z * v[1]
+    cy = z * v[0] - x * v[2]
+    cz = x * v[1] - y * v[0]
+    out = np.empty(3)
+    out[0] = v[0] + 2.0 * (w * cx + y * cz - z * cy)
+    out[1] = v[1] + 2.0 * (w * cy + z * cx - x * cz)
+    out[2] = v[2] + 2.0 * (w * cz + x * cy - y * cx)
+    return out
+
+
+@_jit
+def _impedance_steps(x, v, q, w, pd, qd, K, D, M, h, n):
+    """``n`` semi-implicit Euler steps of length ``h`` of the impedance law (module docstring).
+
+    State: position x (3,), velocity v (3,), orientation q (4,) xyzw, angular velocity w (3,),
+    all world frame; command pd (3,), qd (4,).  Returns the new state and the last wrench (6,).
+    """
+    qd_conj = np.array([-qd[0], -qd[1], -qd[2], qd[3]])
+    wrench = np.zeros(6)
+    for _ in range(n):
+        # errors in the tool frame of the command
+        e_p = _qrot(qd_conj, pd - x)
+        v_t = _qrot(qd_conj, v)
+        qe = _qmul(qd, np.array([-q[0], -q[1], -q[2], q[3]]))  # R_d R^T
+        if qe[3] < 0.0:
+            qe = -qe
+        s = math.sqrt(qe[0] ** 2 + qe[1] ** 2 + qe[2] ** 2)
+        rv = np.zeros(3)
+        if s > 1e-15:
+            ang = 2.0 * math.atan2(s, qe[3])
+            rv = qe[:3] * (ang / s)
+        e_r = _qrot(qd_conj, rv)
+        w_t = _qrot(qd_conj, w)
+        f_t = K[:3] * e_p - D[:3] * v_t
+        t_t = K[3:] * e_r - D[3:] * w_t
+        f = _qrot(qd, f_t)
+        tau = _qrot(qd, t_t)
+        v = v + h * f / M[0]
+        w = w + h * tau / M[3]
+        x = x + h * v
+        # q <- exp(h w) q  (world-frame angular velocity)
+        th = h * math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
+        if th > 0.0:
+            ax = w * (h / th)
+            dq = np.empty(4)
+            dq[:3] = ax * math.sin(0.5 * th)
+            dq[3] = math.cos(0.5 * th)
+            q = _qmul(dq, q)
+            q = q / math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+        wrench[:3] = f
+        wrench[3:] = tau
+    return x, v, q, w, wrench
+
+
+class SimulatedImpedanceRobot(RobotBackend):
+    """A free-floating end effector under Cartesian impedance control (simulated).
+
+    Parameters
+    ----------
+    stiffness : sequence of 6 floats, default :data:`PAPER_STIFFNESS`
+        ``K`` diagonal, tool frame: N/m (x, y, z) then Nm/rad (rx, ry, rz).
+    mass : float, default 5.0
+        Apparent translational mass (kg), isotropic.
+    inertia : float, default 0.05
+        Apparent rotational inertia (kg m^2), isotropic.
+    damping : sequence of 6 floats, optional
+        ``D`` diagonal; default critical damping ``2 sqrt(K M)``.
+    dt : float, default 0.001
+        Integration step (s); ``command`` integrates from the previous command's
+        time to ``t`` in steps of at most ``dt`` (zero-order hold).
+    initial_pose : Pose, optional
+        Where the end effector starts.  None: it appears at the first commanded
+        pose (a simulation convenience; :meth:`state` reports ``pose=None`` until then).
+    keep_history : bool, default True
+        Keep every ``(t, commanded, followed)`` sample for :meth:`history` and
+        :meth:`tracking_error`.
+    """
+
+    def __init__(self, stiffness=PAPER_STIFFNESS, mass: float = 5.0, inertia: float = 0.05,
+                 damping=None, dt: float = 0.001, initial_pose: Pose | None = None,
+                 keep_history: bool = True):
+        K = np.asarray(stiffness, dtype=np.float64)
+        if K.shape != (6,) or not (K > 0).all():
+            raise ValueError(f"stiffness must be 6 positive numbers, got {stiffness!r}")
+        if not (mass > 0 and inertia > 0 and dt > 0):
+            raise ValueError("mass, inertia and dt must be positive")
+        M = np.array([mass] * 3 + [inertia] * 3)
+        D = 2.0 * np.sqrt(K * M) if damping is None else np.asarray(damping, dtype=np.float64)
+        if D.shape != (6,) or not (D >= 0).all():
+            raise ValueError(f"damping must be 6 non-negative numbers, got {damping!r}")
+        self.K, self.M, self.D, self.dt = K, M, D, float(dt)
+        self._lock = threading.Lock()
+        self._t = 0.0
+        self._x: np.ndarray | None = None
+        self._q: np.ndarray | None = None
+        self._v = np.zeros(3)
+        self._w = np.zeros(3)
+        self._cmd: Pose | None = None
+        self._wrench = np.zeros(6)
+        self.keep_history = keep_history
+        self._hist: list[tuple] = []
+        if initial_pose is not None:
+            self._x = np.array(initial_pose.position, dtype=np.float64)
+            self._q = np.array(initial_pose.orientation, dtype=np.float64)
+
+    def command(self, t: float, pose: Pose) -> None:
+        """Advance the simulation to ``t`` under the previous command, then take ``pose``.
+
+        Raises
+        ------
+        ValueError
+            ``t`` earlier than the previous command, or a non-finite pose.
+        """
+        p = np.array(pose.position, dtype=np.float64)
+        q = np.array(pose.orientation, dtype=np.float64)
+        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+            raise ValueError(f"refusing a non-finite pose {p}, {q}")
+        q /= math.sqrt(float(q @ q))
+        with self._lock:
+            if self._x is None:  # spawn at the first command
+                self._x, self._q, self._t = p.copy(), q.copy(), float(t)
+            if t < self._t - 1e-12:
+                raise ValueError(f"command time went backwards: {t} < {self._t}")
+            if self._cmd is not None and t > self._t:
+                remaining = float(t) - self._t
+                n = max(1, int(math.ceil(remaining / self.dt - 1e-9)))
+                c = self._cmd
+                self._x, self._v, self._q, self._w, self._wrench = _impedance_steps(
+                    self._x, self._v, self._q, self._w, c.position, c.orientation,
+                    self.K, self.D, self.M, remaining / n, n)
+            self._t = float(t)
+            self._cmd = Pose(p, q)
+            if self.keep_history:
+                self._hist.append((self._t, p, q, self._x.copy(), self._q.copy()))
+
+    def state(self) -> RobotState:
+        """Followed pose, last command, velocity and impedance wrench at the last command time."""
+        with self._lock:
+            pose = None if self._x is None else Pose(self._x.copy(), self._q.copy())
+            return RobotState(self._t, pose, self._cmd, np.concatenate([self._v, self._w]),
+                              self._wrench.copy())
+
+    # -- reporting ----------------------------------------------------------------------
+    def history(self) -> dict[str, np.ndarray]:
+        """Samples kept at each command.
+
+        Returns
+        -------
+        dict
+            ``t`` (n,), ``commanded_position`` (n, 3), ``commanded_orientation`` (n, 4),
+            ``followed_position`` (n, 3), ``followed_orientation`` (n, 4).  The
+            followed pose is the one reached at ``t`` under the previous command.
+        """
+        with self._lock:
+            h = list(self._hist)
+        if not h:
+            z3, z4 = np.empty((0, 3)), np.empty((0, 4))
+            return {"t": np.empty(0), "commanded_position": z3, "commanded_orientation": z4,
+                    "followed_position": z3.copy(), "followed_orientation": z4.copy()}
+        t, cp, cq, fp, fq = zip(*h)
+        return {"t": np.array(t), "commanded_position": np.array(cp),
+                "commanded_orientation": np.array(cq), "followed_position": np.array(fp),
+                "followed_orientation": np.array(fq)}
+
+    def tracking_error(self) -> TrackingError | None:
+        """RMS and max of position / orientation error over the history."""
+        h = self.history()
+        if len(h["t"]) == 0:
+            return None
+        ep = np.linalg.norm(h["commanded_position"] - h["followed_position"], axis=1)
+        eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
+        return TrackingError(len(ep), float(np.sqrt(np.mean(ep ** 2))), float(ep.max()),
+                             float(np.sqrt(np.mean(eq ** 2))), float(eq.max()))
