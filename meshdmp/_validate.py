@@ -1,0 +1,792 @@
+"""Cleaning and validation of triangle meshes (paper §II).
+
+MeshDMP's operators (closest point, log/exp maps, parallel transport) need a
+*connected, oriented, edge- and vertex-manifold* triangle mesh with finite
+coordinates.  :func:`clean_mesh` turns the arrays a file loader returns into
+such a mesh or raises an :class:`~meshdmp.errors.InvalidMeshError` subclass
+whose message says what is wrong, how many, where (first offending indices, in
+the *input* numbering) and what to do.
+
+Always done (``repair=False``), in this order:
+
+1. shape/dtype checks; face indices in ``[0, n_vertices)`` (checked element by
+   element, not with a min/max shortcut); raw size limits;
+2. drop unreferenced vertices, then refuse non-finite (or absurdly large,
+   ``|x| > 1e100``) coordinates;
+3. weld vertices closer than ``weld_tolerance`` x the bounding-box diagonal
+   (exact duplicates, STL soups, OBJ UV seams);
+4. drop degenerate faces (a repeated index, or zero area: height below 1e-12 of
+   the longest edge) and duplicate faces (same vertex set, any winding);
+5. check edge-manifoldness (no edge in more than two faces) and
+   vertex-manifoldness (the faces around every vertex form one fan);
+6. orient consistently: a breadth-first search over the face adjacency graph
+   (here: connected components of its orientation double cover, which is the
+   same search done in C) flips faces to agree with their neighbours; a
+   non-orientable mesh (Moebius strip) is refused;
+7. refuse more than one connected component;
+8. orient the whole mesh so that, for a closed mesh, the signed volume is
+   positive (normals point outward); an open mesh keeps the winding that most
+   of its area (in the file) already had.
+
+``repair=True`` adds, each reported in :attr:`MeshReport.repairs`:
+
+* remove slivers: faces with area below ``sliver_ratio`` x the median face area
+  (before step 5);
+* resolve non-manifold edges: on each edge with more than two faces keep the
+  two faces that continue the surface most smoothly (their half-planes about
+  the edge closest to opposite), drop the others;
+* split pinched vertices: one copy of the vertex per fan of faces;
+* keep the largest connected component (by area), dropping the others, when it
+  holds at least ``MIN_KEPT_AREA`` (a quarter) of the area; a mesh of many
+  similar pieces (a triangle soup) is refused even then.
+
+Creases, adjacent faces whose normals have ``dot <= 0`` (a dihedral turn of 90
+degrees or more), violate the paper's eq. (1).  They are *reported*
+(:attr:`MeshReport.creases`), not refused: the operators still work across them
+(exp map and transport unfold about the shared edge), but the surface normal,
+and so the tool's z axis and the tangent plane a skill's forcing lives in,
+jumps by 90 degrees or more there, and a closest-point projection near such an
+edge may switch between the two faces.
+
+Outcome on the public test meshes (``../shared/meshes``):
+
+=================================  ===========================  ==========================================
+file                               ``repair=False``             ``repair=True``
+=================================  ===========================  ==========================================
+broken/gc_moebius.obj              NonOrientableError           NonOrientableError (no repair exists)
+broken/gc_triple_vierbein.obj      NonManifoldError (edges)     resolves 20 non-manifold edges (drops
+                                                                faces), splits pinched vertices, keeps the
+                                                                largest component, re-orients
+broken/gc_hourglass_ico.obj        NonManifoldError (pinched)   splits 1 pinched vertex, keeps the larger
+                                                                of the 2 resulting components
+broken/trimesh_soup.stl            DisconnectedMeshError        keeps the largest of 100 triangles
+broken/trimesh_wallhole.obj        loads: drops 11 zero-area    same
+                                   faces, welds, re-orients
+broken/trimesh_bunny.ply           NonManifoldError (edges)     drops 87 duplicate faces, resolves the
+                                                                non-manifold edges, splits pinched
+                                                                vertices, keeps the largest component
+bench/noether_raw_mesh.ply         NonManifoldError (pinched)   removes slivers, splits pinched vertices,
+                                                                keeps the largest component
+small/*, bench/* (the others)      load (welding where needed)  same
+=================================  ===========================  ==========================================
+
+(``tests/unit/test_validate.py`` checks this table against the files.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from .errors import (
+    DegenerateMeshError,
+    DisconnectedMeshError,
+    MeshTooLargeError,
+    NonManifoldError,
+    NonOrientableError,
+)
+
+__all__ = ["CREASE_NOTE", "MeshReport", "clean_mesh"]
+
+#: welding distance, as a fraction of the bounding-box diagonal
+WELD_TOLERANCE = 1e-9
+#: welding bins vertices into cubes of the welding distance; fuller cubes are collapsed
+WELD_CELL_CAP = 64
+#: a face whose height is below this fraction of its longest edge has zero area
+DEGENERATE_HEIGHT = 1e-12
+#: with ``repair=True``, faces with area below this fraction of the median are slivers
+SLIVER_RATIO = 1e-5
+#: with ``repair=True``, the largest component must hold at least this fraction of
+#: the area: keeping it is meant to remove debris, not to pick one of many pieces
+MIN_KEPT_AREA = 0.25
+#: coordinates beyond this magnitude are refused (their products would overflow)
+MAX_COORDINATE = 1e100
+#: how many offending indices an error message lists
+N_LISTED = 5
+
+REPAIR_HINT = "pass repair=True (CLI: --repair)"
+
+CREASE_NOTE = (
+    "adjacent faces whose normals have dot <= 0 violate eq. (1) of the paper; they are "
+    "kept: log/exp maps and transport unfold across them, but the normal (tool z axis, "
+    "tangent plane of the forcing) turns by 90 degrees or more there"
+)
+
+
+# --------------------------------------------------------------------------------------
+# the report
+
+
+@dataclass(frozen=True, eq=False)
+class MeshReport:
+    """What :func:`clean_mesh` did to a mesh and what it saw.
+
+    Attributes
+    ----------
+    repairs : tuple of str
+        One human-readable line per change made, in order
+        (``"welded 26100 -> 4350 vertices ..."``). Empty for a clean mesh.
+    n_boundary_loops : int
+        Number of closed boundary curves (holes and outer rims) of the result.
+    n_components : int
+        Connected components seen before ``repair=True`` kept the largest one
+        (the result always has one).
+    creases : array of int64, shape (k, 2)
+        Pairs of adjacent faces (indices into the *returned* faces) whose unit
+        normals have ``dot <= 0``: violations of the paper's eq. (1). Read-only.
+    source : str
+        Where the arrays came from (a file name or ``"<arrays>"``).
+    n_vertices_in, n_faces_in : int
+        Sizes as given.
+    n_vertices, n_faces : int
+        Sizes of the result.
+    n_boundary_edges : int
+        Edges of the result with one face.
+    n_flipped : int
+        Faces whose winding differs from the input.
+    euler_characteristic : int
+        ``V - E + F`` of the result (2 for a sphere, 0 for a torus, 1 for a disc).
+    bbox_diagonal : float
+        Length of the bounding-box diagonal (mesh units).
+    weld_tolerance : float
+        Absolute welding distance used (mesh units).
+    """
+
+    repairs: tuple[str, ...]
+    n_boundary_loops: int
+    n_components: int
+    creases: np.ndarray
+    source: str
+    n_vertices_in: int
+    n_faces_in: int
+    n_vertices: int
+    n_faces: int
+    n_boundary_edges: int
+    n_flipped: int
+    euler_characteristic: int
+    bbox_diagonal: float
+    weld_tolerance: float
+
+    @property
+    def closed(self) -> bool:
+        """True when every edge has two faces (no boundary)."""
+        return self.n_boundary_edges == 0
+
+    @property
+    def n_creases(self) -> int:
+        """Number of adjacent face pairs violating eq. (1)."""
+        return int(len(self.creases))
+
+    def to_dict(self) -> dict:
+        """JSON-able summary; creases as a count and the first pairs."""
+        return {
+            "source": self.source,
+            "n_vertices_in": int(self.n_vertices_in),
+            "n_faces_in": int(self.n_faces_in),
+            "n_vertices": int(self.n_vertices),
+            "n_faces": int(self.n_faces),
+            "repairs": list(self.repairs),
+            "n_components": int(self.n_components),
+            "n_boundary_loops": int(self.n_boundary_loops),
+            "n_boundary_edges": int(self.n_boundary_edges),
+            "closed": bool(self.closed),
+            "euler_characteristic": int(self.euler_characteristic),
+            "n_flipped": int(self.n_flipped),
+            "n_creases": self.n_creases,
+            "creases_first": self.creases[:N_LISTED].tolist(),
+            "bbox_diagonal": float(self.bbox_diagonal),
+            "weld_tolerance": float(self.weld_tolerance),
+        }
+
+    def summary(self) -> str:
+        """A few lines for a person: sizes, topology, repairs, creases."""
+        shape = "closed" if self.closed else f"open, {self.n_boundary_loops} boundary loop(s)"
+        lines = [
+            f"{self.source}: {self.n_vertices_in} -> {self.n_vertices} vertices, "
+            f"{self.n_faces_in} -> {self.n_faces} faces; {shape}, "
+            f"Euler characteristic {self.euler_characteristic}"
+        ]
+        if self.repairs:
+            lines.append("repairs:")
+            lines.extend(f"  - {r}" for r in self.repairs)
+        else:
+            lines.append("repairs: none needed")
+        if self.n_creases:
+            first = ", ".join(f"({a}, {b})" for a, b in self.creases[:N_LISTED].tolist())
+            more = ", ..." if self.n_creases > N_LISTED else ""
+            lines.append(
+                f"creases: {self.n_creases} face pair(s) with normals 90 degrees or more "
+                f"apart (faces {first}{more}); {CREASE_NOTE}"
+            )
+        else:
+            lines.append("creases: none (eq. (1) of the paper holds)")
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------
+# helpers
+
+
+def _listed(idx, k: int = N_LISTED) -> str:
+    """``[3, 7, 9, ...]``: the first ``k`` entries of ``idx``."""
+    idx = np.asarray(idx).tolist()
+    more = ", ..." if len(idx) > k else ""
+    return "[" + ", ".join(str(i) for i in idx[:k]) + more + "]"
+
+
+def _count(k: int, one: str, many: str) -> str:
+    return f"{k} {one if k == 1 else many}"
+
+
+def _face_geometry(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Face normals scaled by twice the area, shape (m, 3), and longest squared edge (m,)."""
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    cross = np.cross(p1 - p0, p2 - p0)
+    e2 = np.stack(
+        [((p1 - p0) ** 2).sum(1), ((p2 - p1) ** 2).sum(1), ((p0 - p2) ** 2).sum(1)], axis=1
+    )
+    return cross, e2.max(axis=1)
+
+
+def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(_face_geometry(V, F)[0], axis=1)
+
+
+def _group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group equal rows, numbering groups in order of first occurrence.
+
+    Parameters
+    ----------
+    rows : array, shape (n, k)
+
+    Returns
+    -------
+    group : array of int64, shape (n,)
+        Group of each row, ``0..g-1`` in order of first occurrence.
+    first : array of int64, shape (g,)
+        Index of the first row of each group (increasing).
+    """
+    order = np.lexsort(rows.T[::-1])
+    srt = rows[order]
+    new = np.r_[True, (srt[1:] != srt[:-1]).any(axis=1)]
+    first = order[new]  # lexsort is stable: the lowest index of each group
+    rank = np.empty(len(first), dtype=np.int64)
+    by_first = np.argsort(first)
+    rank[by_first] = np.arange(len(first))
+    group = np.empty(len(rows), dtype=np.int64)
+    group[order] = rank[np.cumsum(new) - 1]
+    return group, first[by_first]
+
+
+class _Edges(NamedTuple):
+    """Undirected edges of a face array and how its half-edges map onto them.
+
+    Half-edge ``h = 3 f + k`` runs from ``F[f, k]`` to ``F[f, (k + 1) % 3]``.
+    """
+
+    edges: np.ndarray  # (E, 2) vertex pairs, lo < hi
+    counts: np.ndarray  # (E,) faces per edge
+    order: np.ndarray  # (3m,) half-edges sorted by edge
+    starts: np.ndarray  # (E,) first position of each edge in ``order``
+    h1: np.ndarray  # (I,) first half-edge of each edge with exactly two faces
+    h2: np.ndarray  # (I,) second half-edge of it
+
+
+def _edge_topology(F: np.ndarray, n: int) -> _Edges:
+    he = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    lo = np.minimum(he[:, 0], he[:, 1])
+    hi = np.maximum(he[:, 0], he[:, 1])
+    key = lo * np.int64(n) + hi
+    order = np.argsort(key)
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, len(ks)])
+    first = order[starts]
+    edges = np.stack([lo[first], hi[first]], axis=1)
+    two = starts[counts == 2]
+    return _Edges(edges, counts, order, starts, order[two], order[two + 1])
+
+
+def _half_edge_ends(F: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corner ids (``3 f + k``) at the start and the end of half-edges ``h``."""
+    return h, 3 * (h // 3) + (h % 3 + 1) % 3
+
+
+def _compact(V: np.ndarray, F: np.ndarray, vsrc: np.ndarray):
+    """Drop unreferenced vertices; returns V, F, vsrc and how many were dropped."""
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    if used.all():
+        return V, F, vsrc, 0
+    new = np.cumsum(used) - 1
+    return V[used], new[F], vsrc[used], int(len(V) - used.sum())
+
+
+def _components(m: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
+    graph = sparse.coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(m, m)).tocsr()
+    return csgraph.connected_components(graph, directed=False)
+
+
+# --------------------------------------------------------------------------------------
+# the steps
+
+
+def _as_arrays(vertices, faces, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validated float64 (n, 3) vertices and int64 (m, 3) faces with indices in range."""
+    try:
+        V = np.array(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DegenerateMeshError(
+            f"{source}: vertices are not an array of numbers ({exc}); pass an (n, 3) float array"
+        ) from None
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise DegenerateMeshError(
+            f"{source}: vertices must have shape (n, 3), got {V.shape}; pass one xyz row per vertex"
+        )
+    F = np.asarray(faces)
+    if F.size == 0:
+        F = F.reshape(0, 3)
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise DegenerateMeshError(
+            f"{source}: faces must have shape (m, 3) (triangles), got {F.shape}; "
+            "triangulate polygons first"
+        )
+    if F.dtype.kind == "f":
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(F).all(axis=1) | (F != np.round(F)).any(axis=1)
+        if bad.any():
+            rows = np.flatnonzero(bad)
+            raise DegenerateMeshError(
+                f"{source}: {len(rows)} face(s) have non-integer vertex indices, first faces "
+                f"{_listed(rows)}; faces must hold integer vertex indices"
+            )
+    elif F.dtype.kind not in "iu":
+        raise DegenerateMeshError(
+            f"{source}: faces must hold integer vertex indices, got dtype {F.dtype}"
+        )
+    n = len(V)
+    out = (F < 0) | (F >= n)
+    if out.any():
+        rows = np.flatnonzero(out.any(axis=1))
+        values = F[out][:N_LISTED].tolist()
+        raise DegenerateMeshError(
+            f"{source}: {len(rows)} face(s) refer to vertices outside 0..{n - 1}, first faces "
+            f"{_listed(rows)} (indices {values}); the face array does not belong to this "
+            "vertex array, or it is 1-based (subtract 1)"
+        )
+    return V, F.astype(np.int64)
+
+
+def _check_finite(V: np.ndarray, vsrc: np.ndarray, source: str) -> None:
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.abs(V) <= MAX_COORDINATE).all(axis=1)
+    if bad.any():
+        rows = vsrc[bad]
+        raise DegenerateMeshError(
+            f"{source}: {_count(len(rows), 'vertex', 'vertices')} used by faces have non-finite or huge "
+            f"(> {MAX_COORDINATE:g}) coordinates, first vertices {_listed(rows)}; "
+            "fix or remove them (and their faces) before loading"
+        )
+
+
+def _weld(V: np.ndarray, F: np.ndarray, vsrc: np.ndarray, tol: float):
+    """Merge vertices closer than ``tol`` (transitively); the first of each group survives.
+
+    Pairs within ``tol`` are found with a k-d tree.  To keep that linear, the
+    vertices are binned into cubes of side ``tol`` first: a cube holding more
+    than ``WELD_CELL_CAP`` vertices (a fan centre of a large STL soup, or a
+    pathological cluster) is collapsed onto its first vertex before the search,
+    so each vertex has a bounded number of neighbours within ``tol``.
+    """
+    n = len(V)
+    if tol <= 0:  # all vertices coincide: exact duplicates only
+        labels, first = _group_rows(V)
+    else:
+        cells = np.floor((V - V.min(axis=0)) / tol).astype(np.int64)
+        cell, first_in_cell = _group_rows(cells)
+        crowded = np.bincount(cell)[cell] > WELD_CELL_CAP
+        node = np.where(crowded, first_in_cell[cell], np.arange(n))
+        active = np.flatnonzero(node == np.arange(n))
+        pairs = cKDTree(V[active]).query_pairs(r=tol, output_type="ndarray")
+        _, joined = _components(len(active), pairs[:, 0], pairs[:, 1])
+        position = np.empty(n, dtype=np.int64)
+        position[active] = np.arange(len(active))
+        labels, first = _group_rows(joined[position[node]][:, None])
+    if len(first) == n:
+        return V, F, vsrc
+    return V[first], labels[F], vsrc[first]
+
+
+def _degenerate(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of faces with a repeated vertex index, and of faces with zero area."""
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
+    cross, longest2 = _face_geometry(V, F)
+    flat = np.linalg.norm(cross, axis=1) <= DEGENERATE_HEIGHT * longest2
+    return repeated, flat & ~repeated
+
+
+def _duplicates(F: np.ndarray) -> np.ndarray:
+    """Mask of faces whose vertex set already appeared in an earlier face."""
+    _, first = _group_rows(np.sort(F, axis=1))
+    dup = np.ones(len(F), dtype=bool)
+    dup[first] = False
+    return dup
+
+
+def _nonmanifold_drop(V: np.ndarray, F: np.ndarray, E: _Edges) -> tuple[np.ndarray, int]:
+    """Faces to drop so no edge has more than two faces, and how many edges that fixes.
+
+    On each edge with ``c > 2`` faces, keep the pair that agrees best: among the
+    pairs that run the edge in opposite directions (consistent winding, if any),
+    the one whose half-planes about the edge are closest to opposite (the
+    smoothest continuation); drop the rest.
+    """
+    bad = np.flatnonzero(E.counts > 2)
+    drop = []
+    Fr = F.ravel()
+    for c in np.unique(E.counts[bad]):
+        sel = bad[E.counts[bad] == c]
+        H = E.order[E.starts[sel][:, None] + np.arange(c)]  # (g, c) half-edges
+        faces = H // 3
+        opposite = Fr[3 * faces + (H % 3 + 2) % 3]
+        lo, hi = E.edges[sel, 0], E.edges[sel, 1]
+        d = V[hi] - V[lo]
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        w = V[opposite] - V[lo][:, None, :]
+        u = w - np.einsum("gcd,gd->gc", w, d)[:, :, None] * d[:, None, :]
+        u /= np.maximum(np.linalg.norm(u, axis=2, keepdims=True), 1e-300)
+        dots = np.einsum("gid,gjd->gij", u, u)
+        start = Fr[H]  # a pair agrees in winding when it runs the edge both ways
+        dots += 2.0 * (start[:, :, None] == start[:, None, :])
+        dots[:, np.arange(c), np.arange(c)] = np.inf
+        best = np.argmin(dots.reshape(len(sel), -1), axis=1)
+        keep = np.zeros((len(sel), c), dtype=bool)
+        keep[np.arange(len(sel)), best // c] = True
+        keep[np.arange(len(sel)), best % c] = True
+        drop.append(faces[~keep])
+    return np.unique(np.concatenate(drop)), len(bad)
+
+
+def _fans(F: np.ndarray, E: _Edges, n: int):
+    """Fans of faces around each vertex (needs every edge in at most two faces).
+
+    Corners ``3 f + k`` of one vertex are joined when their faces share an edge
+    at that vertex; each connected group of corners is a fan.
+
+    Returns ``(n_fans (n,), fan_key (n_fan_total,) sorted, corner_fan (3m,))``
+    where ``fan_key = vertex * n_groups + group`` and ``corner_fan`` indexes it.
+    """
+    Fr = F.ravel()
+    s1, e1 = _half_edge_ends(F, E.h1)
+    s2, e2 = _half_edge_ends(F, E.h2)
+    opposite = Fr[s1] == Fr[e2]  # consistently wound pair
+    a = np.concatenate([s1, e1])
+    b = np.concatenate([np.where(opposite, e2, s2), np.where(opposite, s2, e2)])
+    n_groups, group = _components(len(Fr), a, b)
+    key = Fr * np.int64(n_groups) + group
+    fan_key, corner_fan = np.unique(key, return_inverse=True)
+    n_fans = np.bincount(fan_key // n_groups, minlength=n)
+    return n_fans, fan_key // n_groups, corner_fan.ravel()
+
+
+def _split_pinched(V, F, vsrc, fan_vertex, corner_fan):
+    """One vertex per fan: the first fan keeps the index, the others get new ones."""
+    first_of_vertex = np.r_[True, fan_vertex[1:] != fan_vertex[:-1]]
+    extra = ~first_of_vertex
+    new_id = fan_vertex.copy()
+    new_id[extra] = len(V) + np.arange(extra.sum())
+    F = new_id[corner_fan].reshape(-1, 3)
+    V = np.vstack([V, V[fan_vertex[extra]]])
+    vsrc = np.r_[vsrc, vsrc[fan_vertex[extra]]]
+    return V, F, vsrc, int(extra.sum())
+
+
+def _orientation_flips(F: np.ndarray, E: _Edges, labels: np.ndarray):
+    """Which faces to flip so neighbours agree; None-safe for non-orientable parts.
+
+    Builds the orientation double cover (face ``f`` kept = node ``f``, flipped =
+    node ``f + m``; a consistently wound neighbour pair joins ``f-g`` and
+    ``f+m - g+m``, an inconsistent one ``f - g+m`` and ``f+m - g``) and finds its
+    connected components, i.e. a breadth-first search that propagates the
+    orientation of a seed face.  The surface is orientable iff no face lies in
+    the same component as its own flip.
+
+    Returns ``(flip (m,) bool, bad (m,) bool)`` where ``bad`` marks faces of
+    non-orientable components; ``flip`` is relative to the lowest face of each
+    component.
+    """
+    m = len(F)
+    Fr = F.ravel()
+    s1, _ = _half_edge_ends(F, E.h1)
+    _, e2 = _half_edge_ends(F, E.h2)
+    f1, f2 = E.h1 // 3, E.h2 // 3
+    same = Fr[s1] == Fr[e2]
+    a = np.concatenate([f1, f1 + m])
+    b = np.concatenate([np.where(same, f2, f2 + m), np.where(same, f2 + m, f2)])
+    _, cover = _components(2 * m, a, b)
+    bad = cover[:m] == cover[m:]
+    _, root = np.unique(labels, return_index=True)  # lowest face of each component
+    flip = cover[:m] != cover[root[labels]]
+    return flip, bad
+
+
+def _signed_volume(V: np.ndarray, F: np.ndarray) -> float:
+    c = V.mean(axis=0)
+    p0, p1, p2 = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
+    return float(np.einsum("ij,ij->i", p0, np.cross(p1, p2)).sum() / 6.0)
+
+
+# --------------------------------------------------------------------------------------
+# the pipeline
+
+
+def clean_mesh(
+    vertices,
+    faces,
+    *,
+    repair: bool = False,
+    max_vertices: int = 2_000_000,
+    max_faces: int = 4_000_000,
+    source: str = "<arrays>",
+    weld_tolerance: float = WELD_TOLERANCE,
+    sliver_ratio: float = SLIVER_RATIO,
+) -> tuple[np.ndarray, np.ndarray, MeshReport]:
+    """Clean, check and orient a triangle mesh (see the module docstring).
+
+    Parameters
+    ----------
+    vertices : array_like, shape (n, 3)
+        Vertex positions (mesh units, usually metres).
+    faces : array_like of int, shape (m, 3)
+        Vertex indices of each triangle (0-based).
+    repair : bool
+        Also remove slivers, resolve non-manifold edges, split pinched vertices
+        and keep the largest connected component.
+    max_vertices, max_faces : int
+        Size limits of the result. The raw input may hold up to
+        ``max(max_vertices, 3 * max_faces)`` vertices (an STL soup has three
+        per face) and ``max_faces`` faces.
+    source : str
+        Name used in messages (a file name).
+    weld_tolerance : float
+        Welding distance as a fraction of the bounding-box diagonal.
+    sliver_ratio : float
+        With ``repair=True``: faces with area below ``sliver_ratio`` times the
+        median face area are removed.
+
+    Returns
+    -------
+    vertices : array of float64, shape (n', 3)
+    faces : array of int64, shape (m', 3)
+        Consistently oriented; outward for a closed mesh (signed volume > 0).
+    report : MeshReport
+
+    Raises
+    ------
+    DegenerateMeshError
+        Bad shapes, indices out of range, non-finite coordinates, nothing left.
+    NonManifoldError
+        An edge in more than two faces, or a pinched vertex (``repair=False``).
+    NonOrientableError
+        No consistent orientation exists (Moebius strip), with or without repair.
+    DisconnectedMeshError
+        More than one connected component (``repair=False``).
+    MeshTooLargeError
+        Over ``max_vertices`` / ``max_faces``.
+    """
+    V, F = _as_arrays(vertices, faces, source)
+    n_in, m_in = len(V), len(F)
+    if m_in > max_faces or n_in > max(max_vertices, 3 * max_faces):
+        raise MeshTooLargeError(
+            f"{source}: {n_in} vertices and {m_in} faces exceed the limit of {max_faces} faces "
+            f"({max(max_vertices, 3 * max_faces)} raw vertices); decimate the mesh (e.g. quadric "
+            "edge collapse in MeshLab or Open3D) or raise max_faces/max_vertices"
+        )
+    if m_in == 0:
+        raise DegenerateMeshError(f"{source}: the mesh has no faces; a triangle mesh is needed")
+    repairs: list[str] = []
+    V, F, vsrc, k = _compact(V, F, np.arange(n_in))
+    if k:
+        repairs.append(f"dropped {k} unreferenced vertices")
+    _check_finite(V, vsrc, source)
+
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    tol = weld_tolerance * diag
+    n0 = len(V)
+    V, F, vsrc = _weld(V, F, vsrc, tol)
+    if len(V) < n0:
+        repairs.append(f"welded {n0} -> {len(V)} vertices (closer than {tol:.3g})")
+
+    fsrc = np.arange(m_in)
+
+    def drop_faces(mask: np.ndarray, what: str) -> None:
+        nonlocal F, fsrc
+        if mask.any():
+            repairs.append(f"{what}: dropped {int(mask.sum())} faces, first {_listed(fsrc[mask])}")
+            F, fsrc = F[~mask], fsrc[~mask]
+        if len(F) == 0:
+            raise DegenerateMeshError(
+                f"{source}: nothing is left after cleaning ({'; '.join(repairs)}); "
+                "the file holds no usable surface"
+            )
+
+    repeated, flat = _degenerate(V, F)
+    drop_faces(repeated, "degenerate faces (a repeated vertex)")
+    drop_faces(flat[~repeated], "degenerate faces (zero area)")
+    drop_faces(_duplicates(F), "duplicate faces (same three vertices)")
+    if repair:
+        area = _areas(V, F)
+        drop_faces(area < sliver_ratio * np.median(area), f"slivers (area < {sliver_ratio:g} x median)")
+    V, F, vsrc, unused = _compact(V, F, vsrc)
+    if len(V) > max_vertices:
+        raise MeshTooLargeError(
+            f"{source}: {len(V)} vertices after welding exceed max_vertices={max_vertices}; "
+            "decimate the mesh or raise the limit"
+        )
+    if len(F) > max_faces:  # pragma: no cover - guarded above already
+        raise MeshTooLargeError(f"{source}: {len(F)} faces exceed max_faces={max_faces}")
+
+    # -- edge-manifold ----------------------------------------------------------------
+    E = _edge_topology(F, len(V))
+    if (E.counts > 2).any():
+        bad = np.flatnonzero(E.counts > 2)
+        if not repair:
+            pairs = vsrc[E.edges[bad[:N_LISTED]]].tolist()
+            faces_on = np.unique(fsrc[E.order[E.starts[bad[0]] + np.arange(E.counts[bad[0]])] // 3])
+            raise NonManifoldError(
+                f"{source}: {len(bad)} edge(s) are shared by more than two faces (up to "
+                f"{int(E.counts.max())}), first edges (vertex pairs) {pairs}, the first one in faces "
+                f"{_listed(faces_on)}; a surface has at most two faces per edge (paper §II). "
+                f"Fix the model, or {REPAIR_HINT} to keep the two faces that continue the "
+                "surface best on each such edge and drop the others"
+            )
+        dropped, n_edges = _nonmanifold_drop(V, F, E)
+        mask = np.zeros(len(F), dtype=bool)
+        mask[dropped] = True
+        drop_faces(mask, f"resolved {n_edges} non-manifold edges (kept the two smoothest faces on each)")
+        V, F, vsrc, k = _compact(V, F, vsrc)
+        unused += k
+        E = _edge_topology(F, len(V))
+
+    # -- vertex-manifold ------------------------------------------------------------
+    n_fans, fan_vertex, corner_fan = _fans(F, E, len(V))
+    pinched = np.flatnonzero(n_fans > 1)
+    if len(pinched):
+        if not repair:
+            raise NonManifoldError(
+                f"{source}: {_count(len(pinched), 'pinched vertex', 'pinched vertices')} (the faces around each form "
+                f"{int(n_fans[pinched].sum())} separate fans instead of one), first vertices "
+                f"{_listed(vsrc[pinched])} at {np.round(V[pinched[0]], 6).tolist()}; the surface "
+                f"must be a manifold at every vertex (paper §II). {REPAIR_HINT} to split each "
+                "pinched vertex into one copy per fan"
+            )
+        V, F, vsrc, extra = _split_pinched(V, F, vsrc, fan_vertex, corner_fan)
+        repairs.append(
+            f"split {len(pinched)} pinched vertices into {len(pinched) + extra} (one per fan), "
+            f"first {_listed(vsrc[pinched])}"
+        )
+        E = _edge_topology(F, len(V))
+
+    # -- connected components ---------------------------------------------------------
+    n_components, labels = _components(len(F), E.h1 // 3, E.h2 // 3)
+    if repair and n_components > 1:
+        area = np.bincount(labels, weights=_areas(V, F), minlength=n_components)
+        keep = int(np.argmax(area))
+        share = area[keep] / area.sum()
+        if share < MIN_KEPT_AREA:
+            sizes = np.sort(np.bincount(labels))[::-1]
+            raise DisconnectedMeshError(
+                f"{source}: {n_components} connected components and the largest holds only "
+                f"{100 * share:.1f} % of the area (faces per component, largest first: "
+                f"{_listed(sizes)}); this is a collection of pieces, not one surface with debris, "
+                f"so repair=True does not pick one. Split the file into its parts"
+            )
+        mask = labels != keep
+        repairs.append(
+            f"kept the largest of {n_components} connected components "
+            f"({100 * share:.1f} % of the area)"
+        )
+        drop_faces(mask, "other components")
+        V, F, vsrc, k = _compact(V, F, vsrc)
+        unused += k
+        E = _edge_topology(F, len(V))
+        labels = np.zeros(len(F), dtype=np.int64)
+
+    # -- orientation ----------------------------------------------------------------
+    flip, bad = _orientation_flips(F, E, labels)
+    if bad.any():
+        where = np.flatnonzero(bad)
+        also = (
+            f" (the mesh has {n_components} components; {REPAIR_HINT} keeps only the largest)"
+            if n_components > 1 and not repair
+            else ""
+        )
+        raise NonOrientableError(
+            f"{source}: the surface is not orientable (like a Moebius strip): no choice of "
+            f"face windings makes all {len(where)} faces of the affected part agree, first "
+            f"faces {_listed(fsrc[where])}{also}; MeshDMP needs a consistent normal field "
+            "(paper §II). Use an orientable surface (cut the strip open)"
+        )
+    if n_components > 1 and not repair:
+        sizes = np.sort(np.bincount(labels))[::-1]
+        raise DisconnectedMeshError(
+            f"{source}: {n_components} connected components (faces per component, largest "
+            f"first: {_listed(sizes)}); geodesics need one connected surface. Split the file, "
+            f"or {REPAIR_HINT} to keep the largest component"
+        )
+    area = _areas(V, F)
+    if area[flip].sum() > area[~flip].sum():  # keep the winding most of the area had
+        flip = ~flip
+    if flip.any():
+        F[flip] = F[flip][:, ::-1]
+        repairs.append(
+            f"flipped {int(flip.sum())} faces to agree with their neighbours, first "
+            f"{_listed(fsrc[flip])}"
+        )
+        E = _edge_topology(F, len(V))
+    n_flipped = int(flip.sum())
+    n_boundary_edges = int((E.counts == 1).sum())
+    if n_boundary_edges == 0 and _signed_volume(V, F) < 0:
+        F = F[:, ::-1].copy()
+        n_flipped = len(F) - n_flipped
+        repairs.append("reversed all faces so that normals point outward (signed volume > 0)")
+        E = _edge_topology(F, len(V))
+    if unused:
+        repairs.append(f"dropped {unused} vertices no longer used by any face")
+
+    # -- diagnostics -----------------------------------------------------------------
+    rim = E.edges[E.counts == 1]
+    n_loops = 0
+    if len(rim):
+        on_rim = np.unique(rim)
+        idx = np.searchsorted(on_rim, rim)
+        n_loops, _ = _components(len(on_rim), idx[:, 0], idx[:, 1])
+    normals = _face_geometry(V, F)[0]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    f1, f2 = E.h1 // 3, E.h2 // 3
+    crease = np.einsum("ij,ij->i", normals[f1], normals[f2]) <= 0
+    creases = np.stack([f1[crease], f2[crease]], axis=1).astype(np.int64)
+    creases.setflags(write=False)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    report = MeshReport(
+        repairs=tuple(repairs),
+        n_boundary_loops=int(n_loops),
+        n_components=int(n_components),
+        creases=creases,
+        source=source,
+        n_vertices_in=n_in,
+        n_faces_in=m_in,
+        n_vertices=len(V),
+        n_faces=len(F),
+        n_boundary_edges=n_boundary_edges,
+        n_flipped=n_flipped,
+        euler_characteristic=int(len(V) - len(E.edges) + len(F)),
+        bbox_diagonal=diag,
+        weld_tolerance=tol,
+    )
+    return np.ascontiguousarray(V, dtype=np.float64), F, report

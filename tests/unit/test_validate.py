@@ -1,0 +1,463 @@
+"""Mesh cleaning and validation (paper §II): hand-built cases with known answers, real meshes."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _weld, clean_mesh
+from meshdmp.errors import (
+    DegenerateMeshError,
+    DisconnectedMeshError,
+    MeshTooLargeError,
+    NonManifoldError,
+    NonOrientableError,
+)
+
+# --------------------------------------------------------------------------------------
+# builders and checks
+
+
+def tetrahedron(scale: float = 1.0, offset=(0.0, 0.0, 0.0)):
+    V = scale * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) + offset
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
+    return V, F
+
+
+def icosphere(subdivisions: int = 2):
+    s = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return np.array(s.vertices), np.array(s.faces)
+
+
+def band(n: int = 24, twist: bool = False, R: float = 2.0, w: float = 0.4):
+    """A band of ``2n`` triangles around a circle: a Moebius strip if ``twist``, else a cylinder."""
+    theta = 2 * np.pi * np.arange(n) / n
+    half = theta / 2 if twist else np.zeros(n)
+
+    def point(s):
+        r = R + s * np.cos(half)
+        return np.stack([r * np.cos(theta), r * np.sin(theta), s * np.sin(half)], axis=1)
+
+    V = np.vstack([point(+w), point(-w)])  # a_k = k, b_k = n + k
+    a, b = np.arange(n), n + np.arange(n)
+    a1, b1 = np.roll(a, -1), np.roll(b, -1)
+    if twist:  # after a half turn, a_n is b_0 and b_n is a_0
+        a1[-1], b1[-1] = b[0], a[0]
+    F = np.vstack([np.stack([a, b, a1], 1), np.stack([b, b1, a1], 1)])
+    return V, F
+
+
+def assert_consistent(F: np.ndarray) -> None:
+    """Every edge with two faces is traversed once in each direction."""
+    he = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    directed = {tuple(e) for e in he.tolist()}
+    assert len(directed) == len(he), "a directed edge appears twice: inconsistent winding"
+
+
+def signed_volume(V, F) -> float:
+    return float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6)
+
+
+# --------------------------------------------------------------------------------------
+# always-on cleaning
+
+
+def test_clean_tetrahedron_is_returned_unchanged_with_an_empty_report():
+    V, F = tetrahedron()
+    V2, F2, rep = clean_mesh(V, F)
+    assert V2.dtype == np.float64 and F2.dtype == np.int64
+    np.testing.assert_array_equal(V2, V)
+    np.testing.assert_array_equal(F2, F)
+    assert rep.repairs == ()
+    assert rep.closed and rep.n_boundary_loops == 0 and rep.n_components == 1
+    assert rep.euler_characteristic == 2
+    # the corner tetrahedron's faces meet at 90 degrees (three edges) or sharper:
+    # every one of its six edges is a crease in the sense of eq. (1) (normal dot <= 0)
+    assert rep.n_creases == 6 and rep.creases.shape == (6, 2)
+    assert clean_mesh(*icosphere(1))[2].n_creases == 0
+
+
+def test_two_triangles_with_flipped_winding_are_oriented():
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    F = np.array([[0, 1, 2], [0, 3, 2]])  # second face runs edge 0-2 the same way
+    V2, F2, rep = clean_mesh(V, F)
+    assert_consistent(F2)
+    assert rep.n_flipped == 1
+    assert any("flipped 1 faces" in r for r in rep.repairs)
+    # the first face keeps its winding (ties keep the seed face's orientation)
+    n = np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]])
+    assert np.all(n[:, 2] > 0)
+    assert rep.n_boundary_loops == 1 and rep.n_boundary_edges == 4
+
+
+def test_open_mesh_keeps_the_winding_most_of_its_area_had():
+    V, F = band(12)
+    F = F.copy()
+    F[:3] = F[:3, ::-1]  # a minority of faces wound the other way
+    _, F2, rep = clean_mesh(V, F)
+    assert_consistent(F2)
+    assert rep.n_flipped == 3
+    np.testing.assert_array_equal(F2[3:], F[3:])
+    assert rep.n_boundary_loops == 2 and rep.euler_characteristic == 0
+
+
+def test_closed_mesh_with_random_flips_is_oriented_outward():
+    rng = np.random.default_rng(2235)
+    V, F = icosphere(2)
+    flip = rng.random(len(F)) < 0.6  # most faces inward: the majority must not win
+    F_in = F.copy()
+    F_in[flip] = F_in[flip][:, ::-1]
+    V2, F2, rep = clean_mesh(V, F_in)
+    assert_consistent(F2)
+    assert signed_volume(V2, F2) > 0
+    centroid_dir = V2[F2].mean(axis=1)
+    normals = np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]])
+    assert np.all(np.einsum("ij,ij->i", normals, centroid_dir) > 0)
+    assert rep.n_flipped == flip.sum()
+
+
+def test_fully_inverted_closed_mesh_is_reversed():
+    V, F = tetrahedron()
+    _, F2, rep = clean_mesh(V, F[:, ::-1])
+    np.testing.assert_array_equal(F2, F[:, ::-1][:, ::-1])
+    assert rep.n_flipped == 4
+    assert any("outward" in r for r in rep.repairs)
+
+
+def test_soup_is_welded_back_to_the_shared_vertices():
+    rng = np.random.default_rng(7)
+    V, F = icosphere(2)
+    soup = V[F].reshape(-1, 3) + rng.normal(scale=1e-12, size=(3 * len(F), 3))
+    V2, F2, rep = clean_mesh(soup, np.arange(3 * len(F)).reshape(-1, 3))
+    assert len(V2) == len(V) and len(F2) == len(F)
+    assert rep.closed and rep.euler_characteristic == 2
+    assert f"welded {3 * len(F)} -> {len(V)} vertices" in rep.repairs[0]
+
+
+def test_weld_joins_chains_across_grid_cells_and_keeps_far_vertices():
+    V = np.array([[0, 0, 0], [0.99, 0, 0], [1.01, 0, 0], [5, 0, 0.0]])
+    V2, F2, src = _weld(V, np.array([[0, 1, 2], [1, 2, 3]]), np.arange(4), tol=1.0)
+    np.testing.assert_array_equal(V2, [[0, 0, 0], [5, 0, 0]])
+    np.testing.assert_array_equal(F2, [[0, 0, 0], [0, 0, 1]])
+    np.testing.assert_array_equal(src, [0, 3])
+
+
+def test_weld_tolerance_is_relative_to_the_bounding_box():
+    V, F = tetrahedron(scale=1000.0)
+    diag = np.linalg.norm(np.ptp(V, axis=0))
+    near = np.vstack([V, V[3] + [0.5e-9 * diag, 0, 0]])  # within 1e-9 of the diagonal
+    far = np.vstack([V, V[3] + [1e-6 * diag, 0, 0]])
+    Fx = np.vstack([F[:3], [1, 2, 4]])  # the last face uses the copy of vertex 3
+    V2, _, rep = clean_mesh(near, Fx)
+    assert len(V2) == 4 and rep.closed
+    V3, _, rep = clean_mesh(far, Fx)  # not welded: the surface stays open
+    assert len(V3) == 5 and rep.n_boundary_edges == 4 and rep.n_boundary_loops == 1
+
+
+def test_degenerate_faces_are_dropped():
+    V, F = tetrahedron()
+    V = np.vstack([V, [0.5, 0, 0]])  # midpoint of edge 0-1: collinear with 0 and 1
+    Fx = np.vstack([F, [0, 0, 1], [0, 4, 1]])
+    V2, F2, rep = clean_mesh(V, Fx)
+    np.testing.assert_array_equal(F2, F)
+    assert len(V2) == 4
+    text = " | ".join(rep.repairs)
+    assert "repeated vertex): dropped 1 faces, first [4]" in text
+    assert "zero area): dropped 1 faces, first [5]" in text
+    assert "1 vertices no longer used" in text
+
+
+def test_duplicate_faces_are_dropped_whatever_their_winding():
+    V, F = tetrahedron()
+    Fx = np.vstack([F, F[0, ::-1], np.roll(F[2], 1)])
+    _, F2, rep = clean_mesh(V, Fx)
+    np.testing.assert_array_equal(F2, F)
+    assert any("duplicate faces (same three vertices): dropped 2 faces, first [4, 5]" in r for r in rep.repairs)
+
+
+def test_unreferenced_vertices_are_dropped_and_numbering_compacted():
+    V, F = tetrahedron()
+    V = np.vstack([[9, 9, 9], V, [np.nan, 0, 0]])  # an unused NaN vertex is harmless
+    V2, F2, rep = clean_mesh(V, F + 1)
+    np.testing.assert_array_equal(F2, F)
+    assert rep.repairs[0] == "dropped 2 unreferenced vertices"
+
+
+# --------------------------------------------------------------------------------------
+# refusals
+
+
+def test_nan_vertex_is_refused_with_its_index():
+    V, F = tetrahedron()
+    V[2, 1] = np.nan
+    with pytest.raises(DegenerateMeshError, match=r"1 vertex used by faces have non-finite .* \[2\]"):
+        clean_mesh(V, F)
+    V[2, 1] = 1e300
+    with pytest.raises(DegenerateMeshError, match="huge"):
+        clean_mesh(V, F)
+
+
+@pytest.mark.parametrize(
+    "bad, where",
+    [
+        ([[0, 1, 4]], "outside 0..3, first faces [4] (indices [4])"),
+        ([[0, -1, 2]], "first faces [4] (indices [-1])"),
+        # max in range, min negative, and the reverse: a min/max shortcut would miss one
+        ([[3, 1, 2], [0, -2, 3]], "first faces [5]"),
+    ],
+)
+def test_face_index_out_of_range_is_refused(bad, where):
+    V, F = tetrahedron()
+    with pytest.raises(DegenerateMeshError) as info:
+        clean_mesh(V, np.vstack([F, bad]))
+    assert where in str(info.value)
+
+
+def test_bad_shapes_and_types_are_refused():
+    V, F = tetrahedron()
+    with pytest.raises(DegenerateMeshError, match=r"shape \(n, 3\)"):
+        clean_mesh(V[:, :2], F)
+    with pytest.raises(DegenerateMeshError, match="triangulate"):
+        clean_mesh(V, np.array([[0, 1, 2, 3]]))
+    with pytest.raises(DegenerateMeshError, match="non-integer"):
+        clean_mesh(V, F + 0.5)
+    np.testing.assert_array_equal(clean_mesh(V, F.astype(float))[1], F)  # integral floats are fine
+    with pytest.raises(DegenerateMeshError, match="no faces"):
+        clean_mesh(V, np.empty((0, 3), int))
+    with pytest.raises(DegenerateMeshError, match="not an array of numbers"):
+        clean_mesh([["a", "b", "c"]], F)
+
+
+def test_nothing_left_is_refused():
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float)
+    with pytest.raises(DegenerateMeshError, match="nothing is left"):
+        clean_mesh(V, [[0, 1, 2], [0, 0, 1]])
+
+
+def test_three_faces_on_one_edge_are_refused_or_resolved_to_the_flattest_pair():
+    # edge 0-1 on the x axis; faces towards +y, -y (a flat sheet) and +z (a fin)
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1]], float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    with pytest.raises(NonManifoldError) as info:
+        clean_mesh(V, F)
+    msg = str(info.value)
+    assert "1 edge(s) are shared by more than two faces (up to 3)" in msg
+    assert "[[0, 1]]" in msg and "faces [0, 1, 2]" in msg and "repair=True" in msg
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert len(F2) == 2 and np.all(V2[:, 2] == 0)  # the fin went
+    assert "resolved 1 non-manifold edges" in rep.repairs[0] and "first [2]" in rep.repairs[0]
+
+
+def test_non_manifold_resolution_prefers_consistently_wound_pairs():
+    # the flattest pair (+y, -y) is wound the same way; the fin, leaning to -y, runs
+    # the edge the other way: of the two consistent pairs, (+y, fin) is the flatter
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, -0.2, 1]], float)
+    F = np.array([[0, 1, 2], [0, 1, 3], [1, 0, 4]])
+    V2, F2, _ = clean_mesh(V, F, repair=True)
+    np.testing.assert_array_equal(V2, V[[0, 1, 2, 4]])  # vertex 3 (-y) went with its face
+    assert len(F2) == 2
+
+
+def test_bow_tie_pinched_vertex_is_refused_or_split():
+    V = np.array([[0, 0, 0], [1, 1, 0], [1, -1, 0], [-1, 1, 0], [-1, -1, 0.0]])
+    F = np.array([[0, 2, 1], [0, 3, 4]])
+    with pytest.raises(NonManifoldError) as info:
+        clean_mesh(V, F)
+    msg = str(info.value)
+    assert "1 pinched vertex" in msg and "2 separate fans" in msg and "[0]" in msg
+    assert "repair=True" in msg and "split" in msg
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert rep.n_components == 2 and len(F2) == 1  # split into two triangles, one kept
+    assert rep.repairs[0].startswith("split 1 pinched vertices into 2")
+
+
+def test_pinched_ring_splits_into_one_connected_strip():
+    # an annulus strip whose two ends touch at one inner vertex
+    V, F = band(12)
+    n = 12
+    F = F[~np.isin(np.arange(len(F)), [n - 1, 2 * n - 1])]  # open the band at the last segment
+    F = np.where(F == 2 * n - 1, n, F)  # ...and pinch its two ends together at vertex n
+    with pytest.raises(NonManifoldError, match="1 pinched vertex"):
+        clean_mesh(V, F)
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert rep.n_components == 1 and len(F2) == len(F)
+    assert len(V2) == len(np.unique(F)) + 1
+    assert rep.n_boundary_loops == 1 and rep.euler_characteristic == 1  # a disc-like strip
+
+
+def test_moebius_strip_is_not_orientable_even_with_repair():
+    V, F = band(24, twist=True)
+    for repair in (False, True):
+        with pytest.raises(NonOrientableError, match=r"not orientable .* 48 faces"):
+            clean_mesh(V, F, repair=repair)
+    _, _, rep = clean_mesh(*band(24, twist=False))  # the untwisted band is fine
+    assert rep.n_boundary_loops == 2
+
+
+def test_disconnected_mesh_is_refused_or_reduced_to_its_largest_component():
+    Va, Fa = tetrahedron(1.0)
+    Vb, Fb = tetrahedron(0.1, offset=(5, 0, 0))
+    V, F = np.vstack([Vb, Va]), np.vstack([Fb, Fa + 4])
+    with pytest.raises(DisconnectedMeshError, match=r"2 connected components .*\[4, 4\]"):
+        clean_mesh(V, F)
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    np.testing.assert_allclose(V2, Va)
+    assert rep.n_components == 2
+    assert any("dropped 4 faces, first [0, 1, 2, 3]" in r for r in rep.repairs)
+
+
+def test_repair_does_not_pick_one_piece_of_a_soup():
+    rng = np.random.default_rng(3)
+    tris = rng.random((10, 3, 3)) + 3 * np.arange(10)[:, None, None]
+    with pytest.raises(DisconnectedMeshError, match="collection of pieces"):
+        clean_mesh(tris.reshape(-1, 3), np.arange(30).reshape(-1, 3), repair=True)
+    assert MIN_KEPT_AREA == 0.25
+
+
+def test_size_limits():
+    V, F = tetrahedron()
+    with pytest.raises(MeshTooLargeError, match="decimate"):
+        clean_mesh(V, F, max_faces=3)
+    with pytest.raises(MeshTooLargeError, match="max_vertices=3"):
+        clean_mesh(V, F, max_vertices=3, max_faces=10)
+
+
+def test_slivers_are_removed_only_with_repair():
+    # a hexagonal fan whose first triangle is split by a point just inside its outer edge
+    ang = np.arange(6) * np.pi / 3
+    V = np.vstack([[0, 0, 0], np.stack([np.cos(ang), np.sin(ang), 0 * ang], 1)])
+    q = 0.5 * (V[1] + V[2]) * (1 - 1e-7)
+    V = np.vstack([V, q])
+    F = [[0, 1, 7], [0, 7, 2], [1, 2, 7]] + [[0, k, k % 6 + 1] for k in range(2, 7)]
+    _, F2, rep = clean_mesh(V, F)
+    assert len(F2) == 8 and rep.repairs == ()
+    _, F3, rep = clean_mesh(V, F, repair=True)
+    assert len(F3) == 7
+    assert rep.repairs[0].startswith("slivers (area < 1e-05 x median): dropped 1 faces, first [2]")
+
+
+def test_creases_are_reported_not_refused():
+    # two faces meeting at 60 degrees about the x axis (a sharp fold): normals 120 degrees apart
+    c, s = math.cos(math.pi / 3), math.sin(math.pi / 3)
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, c, s]])
+    F = np.array([[0, 1, 2], [1, 0, 3]])
+    _, F2, rep = clean_mesh(V, F)
+    np.testing.assert_array_equal(rep.creases, [[0, 1]])
+    assert "eq. (1)" in rep.summary() and rep.to_dict()["n_creases"] == 1
+    with pytest.raises(ValueError):
+        rep.creases[0, 0] = 5  # read-only
+    _, _, flat = clean_mesh(V[[0, 1, 2]] * [1, 1, 1], [[0, 1, 2]])
+    assert flat.n_creases == 0
+
+
+def test_report_is_json_able_and_readable():
+    V, F = icosphere(1)
+    soup = V[F].reshape(-1, 3)
+    _, _, rep = clean_mesh(soup, np.arange(len(soup)).reshape(-1, 3), source="ball.stl")
+    assert isinstance(rep, MeshReport)
+    d = json.loads(json.dumps(rep.to_dict()))
+    assert d["source"] == "ball.stl" and d["n_faces"] == len(F) and d["closed"] is True
+    assert d["repairs"] == list(rep.repairs) and d["creases_first"] == []
+    text = rep.summary()
+    assert text.startswith(f"ball.stl: {len(soup)} -> {len(V)} vertices") and "welded" in text
+
+
+def test_error_messages_name_the_source():
+    V, F = band(8, twist=True)
+    with pytest.raises(NonOrientableError, match="^strip.obj: "):
+        clean_mesh(V, F, source="strip.obj")
+
+
+# --------------------------------------------------------------------------------------
+# real meshes (../shared/meshes): every file gets the documented outcome
+
+OK = None
+#: file -> (outcome with repair=False, outcome with repair=True); None = loads
+OUTCOMES = {
+    "broken/gc_moebius.obj": (NonOrientableError, NonOrientableError),
+    "broken/gc_triple_vierbein.obj": (NonManifoldError, OK),
+    "broken/gc_hourglass_ico.obj": (NonManifoldError, OK),
+    "broken/trimesh_soup.stl": (DisconnectedMeshError, DisconnectedMeshError),
+    "broken/trimesh_wallhole.obj": (NonManifoldError, OK),
+    "broken/trimesh_bunny.ply": (NonManifoldError, OK),
+    "bench/noether_raw_mesh.ply": (NonManifoldError, OK),
+    "bench/paper_torus.off": (OK, OK),
+    "bench/c3d_stanford-bunny.obj": (OK, OK),
+    "small/c3d_spot.obj": (OK, OK),
+    "small/igl_bunny.off": (OK, OK),
+    "small/noether_wavy_mesh_with_hole.ply": (OK, OK),
+    "small/npm_bunny.obj": (OK, OK),
+    "small/paper_bunny_simple.off": (OK, OK),
+    "small/paper_torus_simple.off": (OK, OK),
+    "small/trimesh_torus.STL": (OK, OK),
+}
+#: what the repaired/loaded result must look like: (vertices, faces, boundary loops)
+RESULTS = {
+    "small/trimesh_torus.STL": (4350, 8700, 0),
+    "small/c3d_spot.obj": (2930, 5856, 0),
+    "bench/paper_torus.off": (24003, 48006, 0),
+    "bench/c3d_stanford-bunny.obj": (34834, 69451, 5),
+}
+
+
+@pytest.fixture(scope="module")
+def raw_arrays(shared_meshes):
+    cache = {}
+
+    def read(name):
+        if name not in cache:
+            m = trimesh.load(shared_meshes / name, force="mesh", process=False, skip_materials=True)
+            cache[name] = (np.array(m.vertices), np.array(m.faces))
+        return cache[name]
+
+    return read
+
+
+@pytest.mark.shared_meshes
+def test_outcome_table_covers_every_shared_mesh(shared_meshes):
+    on_disk = {
+        f"{d}/{p.name}" for d in ("small", "bench", "broken") for p in (shared_meshes / d).iterdir()
+    }
+    assert on_disk == set(OUTCOMES)
+
+
+@pytest.mark.shared_meshes
+@pytest.mark.parametrize("repair", [False, True], ids=["strict", "repair"])
+@pytest.mark.parametrize("name", sorted(OUTCOMES))
+def test_shared_mesh_gets_its_documented_outcome(raw_arrays, name, repair):
+    V, F = raw_arrays(name)
+    expected = OUTCOMES[name][repair]
+    if expected is not OK:
+        with pytest.raises(expected) as info:
+            clean_mesh(V, F, repair=repair, source=name)
+        msg = str(info.value)
+        assert msg.startswith(f"{name}: ") and ("first" in msg or "largest" in msg)
+        return
+    V2, F2, rep = clean_mesh(V, F, repair=repair, source=name)
+    assert_consistent(F2)
+    assert len(np.unique(F2)) == len(V2)  # no unreferenced vertices
+    assert rep.n_faces == len(F2)
+    if not name.startswith("broken/"):
+        assert len(F2) > 0.99 * len(F)  # real meshes lose (almost) nothing
+    if rep.closed:
+        assert signed_volume(V2, F2) > 0
+    if name in RESULTS:
+        assert (len(V2), len(F2), rep.n_boundary_loops) == RESULTS[name]
+    if repair and OUTCOMES[name][0] is not OK:
+        assert rep.repairs, "a repaired mesh must say what was repaired"
+
+
+@pytest.mark.shared_meshes
+def test_scanned_car_panel_is_usable_after_documented_repairs(raw_arrays):
+    V, F = raw_arrays("bench/noether_raw_mesh.ply")
+    with pytest.raises(NonManifoldError, match=r"65 pinched vertices .* --repair"):
+        clean_mesh(V, F)
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    text = " | ".join(rep.repairs)
+    assert "slivers" in text and "split 64 pinched vertices" in text
+    assert rep.n_boundary_loops > 400  # a scan full of holes: open, but one manifold sheet
+    assert len(F) - len(F2) < 20
