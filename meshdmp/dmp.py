@@ -1,0 +1,505 @@
+"""MeshDMP: a rhythmic DMP whose state lives on a triangle mesh (paper §III-C/D).
+
+Transformation and canonical systems (eq. 13 with DESIGN-NOTES §1)::
+
+    Nabla_z z = Omega * ( alpha * (beta * Log_y(g) - z) + forcing(y, z, phi) )
+    y_dot     = Omega * z
+    phi_dot   = Omega,               Omega = 2 pi / period
+
+with the forcing ``r * T * f(phi)``, ``f(phi) = sum_i Psi_i w_i / sum_i Psi_i``,
+``Psi_i = exp(h (cos(phi - c_i) - 1))`` (eq. 14) and ``w_i`` in R^2: the forcing is
+a 2-D vector expressed in a local frame ``T``:
+
+``frame="centre"`` (default)
+    a frame ``E = [e1, e2]`` fixed in the tangent plane at the centre ``g`` and
+    carried to ``y`` by parallel transport along the geodesic, ``T = P_{g->y} E``.
+    The forcing then depends on the phase and the position only; on a flat mesh
+    it is exactly a Euclidean rhythmic DMP.  ``e1`` points from the centre towards
+    the start (the *reference* sample of the demonstration), so a start elsewhere
+    around the centre rotates the pattern with it.
+``frame="velocity"``
+    the paper's ``T(y, z) = [z/|z|, n x z/|z|]``.  Measured less stable (see
+    README §Skills and DESIGN-NOTES §4): kept for comparison.
+
+Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
+
+* **amplitude** ``r = ||Log_{y0}(g)||``.  The skill stores its *reference
+  radius*: the distance from the centre of the reference sample, which is the
+  demonstration's first sample unless that lies within 25 % of the largest
+  centre distance (a figure-8 starting at its crossing point, ``r = 0``); then
+  the sample farthest from the centre is the reference and a rollout from a given
+  ``start`` begins at that sample's phase.  The rollout's scale is
+  ``||Log_{start}(g)|| / reference radius`` (1 on the demonstration itself).
+* **initial velocity**: the demonstration's velocity at the starting phase,
+  expressed in the centre frame and scaled like the pattern, transported to the
+  start.  The rollout therefore starts on the orbit instead of converging to it.
+* **integration**: semi-implicit Euler on the manifold: ``z`` is updated in the
+  tangent plane at ``y``, ``y`` steps with the exponential map (straightest walk),
+  and ``z`` is carried to the new point by the walk's own parallel transport.
+* **boundary**: a step that reaches the mesh boundary stops on it and keeps only
+  the velocity component along the boundary edge; the sample is flagged.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import _kernels as K
+from .errors import SkillError
+from .mesh import Mesh, SurfacePoint
+
+SKILL_FORMAT = "meshdmp.skill"
+SKILL_VERSION = 1
+#: the reference sample is the first one unless it is this close to the centre (fraction of max)
+_NEAR_CENTRE = 0.25
+
+
+@dataclass
+class Trajectory:
+    """A rollout: arrays of one row per time step.
+
+    Attributes
+    ----------
+    t : (n,) s
+    positions : (n, 3) surface points
+    velocities : (n, 3) m/s (``Omega * z``), tangent at each point
+    normals : (n, 3) unit outward face normals
+    faces : (n,) face indices, ``bary`` (n, 3) barycentric coordinates
+    hit_boundary : (n,) bool, the step was stopped by the mesh boundary
+    centres : (n, 3) the centre used at each step
+    phase : (n,) canonical phase
+    """
+
+    t: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    bary: np.ndarray
+    hit_boundary: np.ndarray
+    centres: np.ndarray
+    phase: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def to_csv(self, path) -> None:
+        """Write ``t,x,y,z,vx,vy,vz,nx,ny,nz,face,hit_boundary``."""
+        cols = np.column_stack([self.t, self.positions, self.velocities, self.normals, self.faces, self.hit_boundary])
+        header = "t,x,y,z,vx,vy,vz,nx,ny,nz,face,hit_boundary"
+        fmt = ["%.6f"] + ["%.9g"] * 9 + ["%d", "%d"]
+        np.savetxt(path, cols, delimiter=",", header=header, comments="", fmt=fmt)
+
+
+# --------------------------------------------------------------------- basis
+def basis_centres(n_basis: int) -> np.ndarray:
+    """Phases ``c_i`` of the basis functions, evenly spaced on [0, 2 pi)."""
+    return np.linspace(0.0, 2 * np.pi, n_basis, endpoint=False)
+
+
+def basis(phi, centres: np.ndarray, width: float) -> np.ndarray:
+    """Normalised periodic Gaussian basis ``Psi_i / sum Psi`` (eq. 14), shape (n, N)."""
+    phi = np.atleast_1d(np.asarray(phi, dtype=float))
+    psi = np.exp(width * (np.cos(phi[:, None] - centres[None, :]) - 1.0))
+    return psi / psi.sum(axis=1, keepdims=True)
+
+
+def _tangent_frame(n: np.ndarray, e1: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal frame ``[e1, n x e1]`` of the plane normal to ``n``."""
+    e1 = e1 - (e1 @ n) * n
+    e1 = e1 / np.linalg.norm(e1)
+    return np.column_stack([e1, np.cross(n, e1)])
+
+
+def _periodic_diff(X: np.ndarray, dt: float) -> np.ndarray:
+    return (np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)) / (2 * dt)
+
+
+class MeshDMP:
+    """A rhythmic skill on meshes: learn it on one surface, run it on any.
+
+    Parameters
+    ----------
+    n_basis : int
+        Number ``N`` of periodic Gaussian basis functions.
+    alpha, beta : float
+        Gains of the transformation system (``beta`` defaults to ``alpha / 4``).
+    frame : {"centre", "velocity"}
+        Local frame of the forcing term (module docstring).
+    width : float, optional
+        Basis width ``h`` (default ``N``; DESIGN-NOTES §6).
+    """
+
+    def __init__(
+        self,
+        n_basis: int = 20,
+        alpha: float = 22.0,
+        beta: float | None = None,
+        frame: str = "centre",
+        width: float | None = None,
+    ) -> None:
+        if int(n_basis) < 2:
+            raise SkillError(f"n_basis must be at least 2, got {n_basis}")
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise SkillError(f"alpha must be a positive number, got {alpha}")
+        if frame not in ("centre", "velocity"):
+            raise SkillError(f"frame must be 'centre' or 'velocity', got {frame!r}")
+        self.n_basis = int(n_basis)
+        self.alpha = float(alpha)
+        self.beta = float(alpha) / 4.0 if beta is None else float(beta)
+        self.frame = frame
+        self.width = float(self.n_basis if width is None else width)
+        self.centres_phase = basis_centres(self.n_basis)
+        self.weights_: np.ndarray | None = None
+
+    # ------------------------------------------------------------- learning
+    def _check_fitted(self) -> None:
+        if self.weights_ is None:
+            raise SkillError("this MeshDMP has not been fitted: call fit() or MeshDMP.load()")
+
+    @staticmethod
+    def _check_demo(t, positions) -> tuple[np.ndarray, np.ndarray, float]:
+        t = np.asarray(t, dtype=float).reshape(-1)
+        X = np.asarray(positions, dtype=float)
+        if X.ndim != 2 or X.shape[1] != 3:
+            raise SkillError(f"positions must have shape (n, 3), got {X.shape}")
+        if len(t) != len(X):
+            raise SkillError(f"t has {len(t)} samples but positions has {len(X)}")
+        if len(t) < 8:
+            raise SkillError(f"a demonstration needs at least 8 samples of one period, got {len(t)}")
+        bad = np.flatnonzero(~(np.isfinite(t) & np.isfinite(X).all(axis=1)))
+        if len(bad):
+            raise SkillError(f"{len(bad)} demonstration samples are not finite (first rows {bad[:5].tolist()})")
+        d = np.diff(t)
+        if (d <= 0).any():
+            i = int(np.flatnonzero(d <= 0)[0])
+            raise SkillError(f"t must increase strictly; it does not between samples {i} and {i + 1}")
+        dt = float(np.median(d))
+        if np.abs(d - dt).max() > 1e-3 * dt + 1e-12:
+            raise SkillError(
+                "the demonstration must be sampled uniformly (largest step deviation "
+                f"{np.abs(d - dt).max():.3g} s for dt {dt:.3g} s): resample it first"
+            )
+        # one period: drop a closing sample that repeats the first
+        span = np.linalg.norm(np.diff(X, axis=0), axis=1).max()
+        if np.linalg.norm(X[-1] - X[0]) < 1e-6 * max(span, 1e-12):
+            t, X = t[:-1], X[:-1]
+        return t, X, dt
+
+    def fit(self, mesh: Mesh, t, positions, centre=None) -> "MeshDMP":
+        """Learn the forcing term from one period of Cartesian samples (eqs. 15-18).
+
+        Parameters
+        ----------
+        mesh : Mesh
+        t : array, shape (n,)
+            Uniform sample times of one period (the period is ``n * dt``).
+        positions : array, shape (n, 3)
+            Cartesian samples; each is projected onto the mesh (closest point),
+            velocities by periodic central differences, projected onto the tangent
+            plane preserving their norm, and the covariant acceleration by
+            transporting the neighbours' velocities (eq. 18, centred).
+        centre : point or SurfacePoint, optional
+            The centre ``g``; default the projection of the samples' mean.
+        """
+        t, X, dt = self._check_demo(t, positions)
+        n = len(t)
+        period = n * dt
+        omega = 2 * np.pi / period
+        faces, bary, Y, _ = mesh.project_many(X)
+        off = np.linalg.norm(Y - X, axis=1)
+        if off.max() > mesh.offset_tolerance:
+            i = int(np.argmax(off))
+            raise SkillError(
+                f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
+                f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
+            )
+        g = mesh.surface_point(X.mean(axis=0) if centre is None else centre)
+        pts = [SurfacePoint(int(f), b, y) for f, b, y in zip(faces, bary, Y)]
+        FN = mesh.face_normals
+        Xd = _periodic_diff(X, dt)
+        Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, Xd)])
+        # covariant acceleration: transport neighbours' velocities to y_k along the short geodesic
+        nxt = np.array([self._short_transport(mesh, pts[(k + 1) % n], pts[k], Yd[(k + 1) % n]) for k in range(n)])
+        prv = np.array([self._short_transport(mesh, pts[k - 1], pts[k], Yd[k - 1]) for k in range(n)])
+        A = (nxt - prv) / (2 * dt)
+        radius = 2.0 * np.linalg.norm(Y - g.position, axis=1).max() + 4 * mesh.mean_edge_length
+        s = mesh.cache.get(g, radius)
+        L = np.empty((n, 3))
+        Rs = np.empty((n, 3, 3))
+        for k, p in enumerate(pts):
+            L[k], Rs[k] = self._log_to_centre(mesh, s, p, g)
+        dist = np.linalg.norm(L, axis=1)
+        if dist.max() <= 1e-12 * mesh.diagonal:
+            raise SkillError("the demonstration does not move away from its centre: nothing to learn")
+        k_ref = 0 if dist[0] >= _NEAR_CENTRE * dist.max() else int(np.argmax(dist))
+        r_ref = float(dist[k_ref])
+        fw = A / omega**2 - self.alpha * (self.beta * L - Yd / omega)
+        ng = FN[g.face]
+        # e1: from the centre towards the reference sample, in T_g
+        e1 = -(Rs[k_ref] @ L[k_ref])
+        E = _tangent_frame(ng, e1)
+        if self.frame == "centre":
+            floc = np.einsum("ji,kj->ki", E, np.einsum("kij,kj->ki", Rs, fw)) / r_ref
+        else:
+            floc = np.array([self._velocity_frame(FN[p.face], v).T @ f for p, v, f in zip(pts, Yd, fw)]) / r_ref
+        phi = omega * (t - t[0])
+        Psi = basis(phi, self.centres_phase, self.width)
+        W, *_ = np.linalg.lstsq(Psi, floc, rcond=None)
+        self.weights_ = W
+        self.period_ = float(period)
+        self.dt_ = dt
+        self.centre_ = g.position.copy()
+        self.start_ = Y[0].copy()
+        self.axis_ = E[:, 0].copy()
+        self.reference_radius_ = r_ref
+        self.reference_phase_ = float(phi[k_ref])
+        self.initial_velocity_ = E.T @ (Rs[k_ref] @ (Yd[k_ref] / omega)) / r_ref
+        self.start_velocity_ = E.T @ (Rs[0] @ (Yd[0] / omega)) / r_ref
+        self.fit_mesh_ = mesh.name
+        self.forcing_rmse_ = float(np.sqrt(np.mean(np.sum((Psi @ W - floc) ** 2, axis=1))) * r_ref)
+        roll = self.rollout(mesh, centre=g, duration=period - 0.5 * dt, dt=dt)
+        m = min(len(roll.t), n)
+        self.rmse_ = float(np.sqrt(np.mean(np.sum((roll.positions[:m] - Y[:m]) ** 2, axis=1))))
+        self.demo_positions_ = Y
+        return self
+
+    @staticmethod
+    def _velocity_frame(n: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return _tangent_frame(n, z)
+
+    @staticmethod
+    def _short_transport(mesh: Mesh, p: SurfacePoint, q: SurfacePoint, v: np.ndarray) -> np.ndarray:
+        """Transport ``v`` from ``p`` to a nearby ``q`` along the walk that follows the
+        chord (consecutive samples are a few faces apart at most)."""
+        if p.face == q.face:
+            return v
+        d = K.project_to_face_plane(mesh.face_normals, p.face, q.position - p.position)
+        path = np.empty((2, 3))
+        f, *_rest = K.walk(mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, p.face, p.bary, d, path, False)
+        R = _rest[4]
+        return K.project_to_face_plane(mesh.face_normals, q.face, R @ v)
+
+    @staticmethod
+    def _log_to_centre(mesh: Mesh, s, y: SurfacePoint, g: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
+        """``Log_y(g)`` and the transport ``T_y -> T_g`` from structure ``s``."""
+        if y.face == g.face:
+            return g.position - y.position, np.eye(3)
+        if not s.covered[y.face]:
+            s = mesh.cache.for_point(y, g)
+        v, R, _, _ = K.log_refined(
+            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, s.image, s.residual,
+            y.face, y.bary, y.position, g.face, g.position, mesh.refine_iterations,
+        )
+        return v, R
+
+    # ------------------------------------------------------------- execution
+    def forcing(self, phi) -> np.ndarray:
+        """The learned local forcing ``f(phi)`` (2-D, per unit radius), shape (n, 2)."""
+        self._check_fitted()
+        return basis(phi, self.centres_phase, self.width) @ self.weights_
+
+    def rollout(
+        self,
+        mesh: Mesh,
+        start=None,
+        centre=None,
+        duration: float | None = None,
+        dt: float = 0.001,
+        period: float | None = None,
+        scale: float | None = None,
+    ) -> Trajectory:
+        """Integrate the MeshDMP on ``mesh``.
+
+        Parameters
+        ----------
+        start : point or SurfacePoint, optional
+            Initial position ``y0``; default the demonstration's first sample.
+        centre : point, SurfacePoint or callable ``t -> point``, optional
+            The centre ``g`` (default the learned one), or a moving centre.
+        duration : float, optional
+            Seconds to integrate (default one period).
+        dt : float
+            Integration step (s).
+        period : float, optional
+            Cycle period (default the demonstration's).
+        scale : float, optional
+            Override the amplitude scale (default ``||Log_{y0}(g)|| / reference radius``).
+        """
+        self._check_fitted()
+        period = self.period_ if period is None else float(period)
+        duration = period if duration is None else float(duration)
+        if not (np.isfinite(dt) and dt > 0):
+            raise SkillError(f"dt must be a positive number of seconds, got {dt}")
+        if not (np.isfinite(duration) and duration > 0):
+            raise SkillError(f"duration must be a positive number of seconds, got {duration}")
+        if not (np.isfinite(period) and period > 0):
+            raise SkillError(f"period must be a positive number of seconds, got {period}")
+        n_steps = int(np.floor(duration / dt + 1e-9)) + 1
+        if n_steps > 20_000_000:
+            raise SkillError(f"{n_steps} steps requested: more than the 20 million a rollout may take")
+        from .moving import CentreTrack
+
+        track = CentreTrack.create(mesh, self, centre, n_steps, dt)
+        return self._integrate(mesh, track, start, n_steps, dt, period, scale)
+
+    def _initial_state(self, mesh, track, start, scale):
+        """Start point, initial ``z``, phase, centre frame ``E`` (3, 2) and amplitude ``r``."""
+        g = track.point(0)
+        if start is None:
+            y0, phase0, zloc = mesh.project(self.start_), 0.0, self.start_velocity_
+        else:
+            y0, phase0, zloc = mesh.surface_point(start), self.reference_phase_, self.initial_velocity_
+        L0, R0 = self._log_to_centre(mesh, track.structure(0), y0, g)
+        d0 = float(np.linalg.norm(L0))
+        ng = mesh.face_normals[g.face]
+        if start is None and self.reference_phase_ != 0.0:
+            # the demonstration starts at its centre (r = 0): learned orientation and size
+            E, s = _tangent_frame(ng, self.axis_), 1.0
+        else:
+            if d0 <= 1e-9 * mesh.diagonal:
+                raise SkillError(
+                    "the start lies on the centre, so the pattern's size and orientation are "
+                    "undefined: pass a start away from the centre"
+                )
+            E, s = _tangent_frame(ng, -(R0 @ L0)), d0 / self.reference_radius_
+        if scale is not None:
+            if not (np.isfinite(scale) and scale > 0):
+                raise SkillError(f"scale must be a positive number, got {scale}")
+            s = float(scale)
+        r = s * self.reference_radius_
+        z0 = K.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)
+        return y0, z0, phase0, E, r
+
+    def _integrate(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
+        """Readable reference integrator (semi-implicit Euler on the manifold)."""
+        V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
+        omega = 2 * np.pi / period
+        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        a, b = self.alpha, self.beta
+        out_p = np.empty((n_steps, 3))
+        out_v = np.empty((n_steps, 3))
+        out_f = np.empty(n_steps, dtype=np.int64)
+        out_b = np.empty((n_steps, 3))
+        out_hit = np.zeros(n_steps, dtype=bool)
+        out_c = np.empty((n_steps, 3))
+        path = np.empty((2, 3))
+        face, bary, pos = y.face, y.bary.copy(), y.position.copy()
+        zdir = z / np.linalg.norm(z) if np.linalg.norm(z) > 0 else None
+        hit = False
+        for k in range(n_steps):
+            out_p[k], out_v[k], out_f[k], out_b[k], out_hit[k] = pos, omega * z, face, bary, hit
+            g = track.point(k)
+            out_c[k] = g.position
+            if k == n_steps - 1:
+                break
+            L, R = track.log(k, SurfacePoint(face, bary, pos))
+            f2 = basis(phase0 + omega * k * dt, self.centres_phase, self.width)[0] @ self.weights_
+            if self.frame == "centre":
+                fw = r * (R.T @ (track.frame(k, E0) @ f2))
+            else:
+                zn = np.linalg.norm(z)
+                if zn > 1e-12:
+                    zdir = z / zn
+                fw = r * (self._velocity_frame(FN[face], zdir) @ f2)
+            zt = z + dt * omega * (a * (b * L - z) + fw)
+            zt = zt - (zt @ FN[face]) * FN[face]
+            face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
+            z = Rw @ zt
+            z = z - (z @ FN[face]) * FN[face]
+            if hit:
+                z = _slide_along_boundary(mesh, face, bary, z)
+        normals = FN[out_f]
+        t = np.arange(n_steps) * dt
+        return Trajectory(
+            t=t, positions=out_p, velocities=out_v, normals=np.array(normals), faces=out_f, bary=out_b,
+            hit_boundary=out_hit, centres=out_c, phase=phase0 + omega * t,
+            info={"scale": r / self.reference_radius_, "frame": self.frame, "period": period, "dt": dt},
+        )
+
+    # ------------------------------------------------------------- storage
+    def to_dict(self) -> dict:
+        """A JSON-able, versioned description holding every convention needed to run it."""
+        self._check_fitted()
+        return {
+            "format": SKILL_FORMAT,
+            "version": SKILL_VERSION,
+            "n_basis": self.n_basis,
+            "alpha": self.alpha,
+            "beta": self.beta,
+            "frame": self.frame,
+            "basis_width": self.width,
+            "basis_centres": self.centres_phase.tolist(),
+            "canonical_system": "phi_dot = Omega = 2 pi / period",
+            "period": self.period_,
+            "dt": self.dt_,
+            "weights": self.weights_.tolist(),
+            "reference_radius": self.reference_radius_,
+            "reference_phase": self.reference_phase_,
+            "initial_velocity": self.initial_velocity_.tolist(),
+            "start_velocity": self.start_velocity_.tolist(),
+            "centre": self.centre_.tolist(),
+            "start": self.start_.tolist(),
+            "axis": self.axis_.tolist(),
+            "fit_mesh": self.fit_mesh_,
+            "rmse": self.rmse_,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MeshDMP":
+        """Rebuild a skill from :meth:`to_dict` output; refuses unknown formats/versions."""
+        if not isinstance(d, dict) or d.get("format") != SKILL_FORMAT:
+            raise SkillError(f"not a MeshDMP skill (expected format {SKILL_FORMAT!r})")
+        if d.get("version") != SKILL_VERSION:
+            raise SkillError(
+                f"skill version {d.get('version')!r} is not supported by this meshdmp (it reads version "
+                f"{SKILL_VERSION}); upgrade meshdmp or re-fit the skill"
+            )
+        try:
+            s = cls(int(d["n_basis"]), float(d["alpha"]), float(d["beta"]), str(d["frame"]), float(d["basis_width"]))
+            s.centres_phase = np.asarray(d["basis_centres"], dtype=float)
+            s.weights_ = np.asarray(d["weights"], dtype=float).reshape(s.n_basis, 2)
+            s.period_ = float(d["period"])
+            s.dt_ = float(d["dt"])
+            s.reference_radius_ = float(d["reference_radius"])
+            s.reference_phase_ = float(d["reference_phase"])
+            s.initial_velocity_ = np.asarray(d["initial_velocity"], dtype=float).reshape(2)
+            s.start_velocity_ = np.asarray(d["start_velocity"], dtype=float).reshape(2)
+            s.centre_ = np.asarray(d["centre"], dtype=float).reshape(3)
+            s.start_ = np.asarray(d["start"], dtype=float).reshape(3)
+            s.axis_ = np.asarray(d["axis"], dtype=float).reshape(3)
+            s.fit_mesh_ = str(d.get("fit_mesh", ""))
+            s.rmse_ = float(d.get("rmse", np.nan))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SkillError(f"malformed skill: {exc!r}") from None
+        if len(s.centres_phase) != s.n_basis or not np.isfinite(s.weights_).all():
+            raise SkillError("malformed skill: basis centres/weights do not match n_basis or are not finite")
+        return s
+
+    def save(self, path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def load(cls, path) -> "MeshDMP":
+        try:
+            d = json.loads(Path(path).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SkillError(f"cannot read skill file {path}: {exc}") from None
+        return cls.from_dict(d)
+
+
+def _slide_along_boundary(mesh: Mesh, face: int, bary: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Keep only the component of ``z`` along the boundary edge the point lies on."""
+    j = int(np.argmin(bary))
+    if mesh.adjacency[face, j] >= 0:
+        return z
+    F, V = mesh.faces, mesh.vertices
+    e = V[F[face, (j + 2) % 3]] - V[F[face, (j + 1) % 3]]
+    e /= np.linalg.norm(e)
+    return (z @ e) * e

@@ -1,0 +1,127 @@
+"""The centre of a rollout: fixed, or moving every step (paper §IV-B/C).
+
+A moving centre ``g(t)`` is served by *anchors*: centres every ``spacing`` along
+the centre's path, each with its geodesic structure from the mesh's cache.  At a
+step whose centre ``g_k`` lies near anchor ``a``::
+
+    Log_y(g_k)  ~=  Log_y(a) + P_{a->y}( Log_a(g_k) )
+
+a first-order correction that is exact on developable surfaces and whose error
+on curved ones grows with ``|Log_a(g_k)| * |Log_y(a)| * curvature`` (measured in
+``tests/benchmarks/bench_moving_centre.py`` against the log map computed from
+scratch).  The forcing frame ``E`` is parallel-transported from anchor to anchor
+along the centre's path, so the pattern does not spin as the centre travels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _kernels as K
+from .errors import SkillError
+from .mesh import Mesh, SurfacePoint
+
+
+@dataclass
+class CentreTrack:
+    mesh: Mesh
+    centres: list  # SurfacePoint per anchor
+    anchor_of_step: np.ndarray | None  # (n_steps,) anchor index, None for a fixed centre
+    offsets: np.ndarray | None  # (n_steps, 3): Log_anchor(g_k) in T_anchor
+    step_points: tuple | None  # (faces, bary, positions) of g_k
+    frames_R: list  # (3,3) transport from anchor 0's plane to anchor i's plane
+    radius: float
+
+    @classmethod
+    def create(cls, mesh: Mesh, skill, centre, n_steps: int, dt: float, spacing: float | None = None) -> "CentreTrack":
+        radius = max(float(mesh.cache.default_radius), 3.0 * float(skill.reference_radius_) + 4 * mesh.mean_edge_length)
+        if centre is None:
+            centre = skill.centre_
+        if not callable(centre):
+            g = mesh.surface_point(centre)
+            mesh.cache.get(g, radius)
+            return cls(mesh, [g], None, None, None, [np.eye(3)], radius)
+        t = np.arange(n_steps) * dt
+        try:
+            G = np.array([np.asarray(centre(float(tk)), dtype=float).reshape(3) for tk in t])
+        except Exception as exc:  # a user's callable: say what went wrong
+            raise SkillError(f"the centre callable failed: {exc!r}") from None
+        faces, bary, P, dist = mesh.project_many(G)
+        if dist.max() > mesh.offset_tolerance:
+            k = int(np.argmax(dist))
+            raise SkillError(f"the moving centre leaves the surface at t = {t[k]:.3f} s ({dist[k]:.3g} away)")
+        if spacing is None:
+            spacing = max(0.25 * float(skill.reference_radius_), 2 * mesh.mean_edge_length)
+        # anchors every `spacing` of arc length along the centre's path
+        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        anchor_idx = [0]
+        for k in range(1, n_steps):
+            if s[k] - s[anchor_idx[-1]] >= spacing:
+                anchor_idx.append(k)
+        anchors = [SurfacePoint(int(faces[i]), bary[i], P[i]) for i in anchor_idx]
+        # each step uses the anchor nearest along the path
+        ai = np.asarray(anchor_idx)
+        mid = (s[ai[:-1]] + s[ai[1:]]) / 2 if len(ai) > 1 else np.array([])
+        anchor_of_step = np.searchsorted(mid, s, side="right")
+        V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
+        structs = [mesh.cache.get(a, radius) for a in anchors]
+        offsets = np.zeros((n_steps, 3))
+        for k in range(n_steps):
+            a = anchors[anchor_of_step[k]]
+            if faces[k] == a.face:
+                offsets[k] = P[k] - a.position
+                continue
+            st = structs[anchor_of_step[k]]
+            v, R, d, _ = K.log_refined(V, F, FN, ADJ, st.image, st.residual, int(faces[k]), bary[k], P[k],
+                                       a.face, a.position, mesh.refine_iterations)
+            offsets[k] = -np.linalg.norm(v) * d  # Log_a(g_k): reverse of the arrival direction at a
+        frames_R = [np.eye(3)]
+        for i in range(1, len(anchors)):
+            p, q = anchors[i - 1], anchors[i]
+            frames_R.append(_short_transport_R(mesh, p, q) @ frames_R[-1])
+        return cls(mesh, anchors, anchor_of_step, offsets, (faces, bary, P), frames_R, radius)
+
+    # ---------------------------------------------------------------- queries
+    def point(self, k: int) -> SurfacePoint:
+        if self.anchor_of_step is None:
+            return self.centres[0]
+        f, b, P = self.step_points
+        return SurfacePoint(int(f[k]), b[k], P[k])
+
+    def structure(self, k: int):
+        i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
+        return self.mesh.cache.get(self.centres[i], self.radius)
+
+    def log(self, k: int, y: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
+        """``Log_y(g_k)`` and the transport ``T_y -> T_anchor`` (3, 3)."""
+        from .dmp import MeshDMP
+
+        i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
+        a = self.centres[i]
+        L, R = MeshDMP._log_to_centre(self.mesh, self.mesh.cache.get(a, self.radius), y, a)
+        if self.anchor_of_step is not None:
+            L = L + R.T @ self.offsets[k]
+        return L, R
+
+    def frame(self, k: int, E0: np.ndarray) -> np.ndarray:
+        """The forcing frame at the anchor of step ``k``, (3, 2)."""
+        if self.anchor_of_step is None:
+            return E0
+        i = int(self.anchor_of_step[k])
+        n = self.mesh.face_normals[self.centres[i].face]
+        E = self.frames_R[i] @ E0
+        E = E - np.outer(n, n @ E)
+        return E / np.linalg.norm(E, axis=0, keepdims=True)
+
+
+def _short_transport_R(mesh: Mesh, p: SurfacePoint, q: SurfacePoint) -> np.ndarray:
+    """Transport rotation from ``p``'s plane to ``q``'s along the walk following the chord."""
+    if p.face == q.face:
+        return np.eye(3)
+    d = K.project_to_face_plane(mesh.face_normals, p.face, q.position - p.position)
+    path = np.empty((2, 3))
+    out = K.walk(mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, p.face, p.bary, d, path, False)
+    return out[5]
