@@ -243,32 +243,45 @@ def log_from_image(S, C, f, y):
 
 @njit(cache=True)
 def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
-    """Aim the straightest walk from ``(yface, ybary)`` at ``gpos`` starting from ``v``."""
+    """Aim the straightest walk from ``(yface, ybary)`` at ``gpos`` starting from ``v``.
+
+    Gauss-Newton on the walk's end point: the miss, carried back by the walk's
+    transport, corrects ``v``; a correction that does not reduce the miss is
+    halved (up to 6 times: it jumped to the other side of a vertex)."""
     path = np.empty((2, 3))
-    best_v = v.copy()
-    best_R = np.eye(3)
-    best_dir = np.zeros(3)
-    best_miss = np.inf
     n = FN[yface]
-    for _ in range(iters + 1):
-        ef, eb, epos, hit, trav, R, d, _ = walk(V, F, FN, ADJ, yface, ybary, v, path, False)
-        miss_v = gpos - epos
-        miss = np.sqrt(_dot(miss_v, miss_v))
-        if hit:
-            miss = np.inf
-        if miss < best_miss:
-            best_miss = miss
-            best_v = v.copy()
-            best_R = R
-            best_dir = d
-        else:
-            break
-        if miss <= 1e-12 * (1.0 + np.sqrt(_dot(v, v))):
+    ef, eb, epos, hit, trav, R, d, _ = walk(V, F, FN, ADJ, yface, ybary, v, path, False)
+    miss_v = gpos - epos
+    miss = np.inf if hit else np.sqrt(_dot(miss_v, miss_v))
+    tol = 1e-12 * (1.0 + np.sqrt(_dot(v, v)))
+    for _ in range(iters):
+        if miss <= tol or not np.isfinite(miss):
             break
         dv = R.T @ miss_v
         dv = dv - _dot(dv, n) * n
-        v = v + dv
-    return best_v, best_R, best_dir, best_miss
+        step = 1.0
+        accepted = False
+        for _h in range(6):
+            vt = v + step * dv
+            ef2, eb2, epos2, hit2, trav2, R2, d2, _ = walk(V, F, FN, ADJ, yface, ybary, vt, path, False)
+            mv2 = gpos - epos2
+            m2 = np.inf if hit2 else np.sqrt(_dot(mv2, mv2))
+            if m2 < miss:
+                if step == 1.0 and m2 > 0.3 * miss:
+                    # slow (the end point moves less than the correction): try a longer step
+                    vt3 = v + 2.0 * dv
+                    ef3, eb3, epos3, hit3, trav3, R3, d3, _ = walk(V, F, FN, ADJ, yface, ybary, vt3, path, False)
+                    mv3 = gpos - epos3
+                    m3 = np.inf if hit3 else np.sqrt(_dot(mv3, mv3))
+                    if m3 < m2:
+                        vt, R2, d2, mv2, m2 = vt3, R3, d3, mv3, m3
+                v, R, d, miss_v, miss = vt, R2, d2, mv2, m2
+                accepted = True
+                break
+            step *= 0.5
+        if not accepted:
+            break
+    return v, R, d, miss
 
 
 @njit(cache=True)

@@ -286,7 +286,7 @@ class Mesh:
         return self._log_refined(p, q)[0]
 
     #: shooting corrections applied to the face image (see kernels.log_refined)
-    refine_iterations = 3
+    refine_iterations = 8
 
     def _log_refined(self, p: SurfacePoint, q: SurfacePoint):
         s = self.cache.for_point(p, q)
