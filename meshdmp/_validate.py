@@ -35,7 +35,9 @@ Always done (``repair=False``), in this order:
 * resolve non-manifold edges: on each edge with more than two faces keep the
   two faces that continue the surface most smoothly (their half-planes about
   the edge closest to opposite), drop the others;
-* split pinched vertices: one copy of the vertex per fan of faces;
+* split pinched vertices: one copy of the vertex per fan of faces, each copy
+  moved by ``SPLIT_OFFSET`` (1e-6) of the diagonal into its fan so that the
+  result survives being saved and welded again;
 * keep the largest connected component (by area), dropping the others, when it
   holds at least ``MIN_KEPT_AREA`` (a quarter) of the area; a mesh of many
   similar pieces (a triangle soup) is refused even then.
@@ -97,6 +99,8 @@ __all__ = ["CREASE_NOTE", "MeshReport", "clean_mesh"]
 WELD_TOLERANCE = 1e-9
 #: welding bins vertices into cubes of the welding distance; fuller cubes are collapsed
 WELD_CELL_CAP = 64
+#: a copy made by splitting a pinched vertex moves this fraction of the diagonal into its fan
+SPLIT_OFFSET = 1e-6
 #: a face whose height is below this fraction of its longest edge has zero area
 DEGENERATE_HEIGHT = 1e-12
 #: with ``repair=True``, faces with area below this fraction of the median are slivers
@@ -397,29 +401,31 @@ def _check_finite(V: np.ndarray, vsrc: np.ndarray, source: str) -> None:
 def _weld(V: np.ndarray, F: np.ndarray, vsrc: np.ndarray, tol: float):
     """Merge vertices closer than ``tol`` (transitively); the first of each group survives.
 
-    Pairs within ``tol`` are found with a k-d tree.  To keep that linear, the
+    Exact duplicates are merged by sorting; pairs of the remaining distinct
+    vertices within ``tol`` are found with a k-d tree.  To keep that linear, the
     vertices are binned into cubes of side ``tol`` first: a cube holding more
-    than ``WELD_CELL_CAP`` vertices (a fan centre of a large STL soup, or a
-    pathological cluster) is collapsed onto its first vertex before the search,
+    than ``WELD_CELL_CAP`` distinct vertices (a pathological cluster) is collapsed onto its first vertex before the search,
     so each vertex has a bounded number of neighbours within ``tol``.
     """
     n = len(V)
-    if tol <= 0:  # all vertices coincide: exact duplicates only
-        labels, first = _group_rows(V)
-    else:
-        cells = np.floor((V - V.min(axis=0)) / tol).astype(np.int64)
+    exact, first = _group_rows(V)  # exact duplicates first: a soup has many
+    if tol > 0 and len(first) > 1:
+        U = V[first]
+        cells = np.floor((U - U.min(axis=0)) / tol).astype(np.int64)
         cell, first_in_cell = _group_rows(cells)
         crowded = np.bincount(cell)[cell] > WELD_CELL_CAP
-        node = np.where(crowded, first_in_cell[cell], np.arange(n))
-        active = np.flatnonzero(node == np.arange(n))
-        pairs = cKDTree(V[active]).query_pairs(r=tol, output_type="ndarray")
-        _, joined = _components(len(active), pairs[:, 0], pairs[:, 1])
-        position = np.empty(n, dtype=np.int64)
-        position[active] = np.arange(len(active))
-        labels, first = _group_rows(joined[position[node]][:, None])
+        node = np.where(crowded, first_in_cell[cell], np.arange(len(U)))
+        active = np.flatnonzero(node == np.arange(len(U)))
+        pairs = cKDTree(U[active]).query_pairs(r=tol, output_type="ndarray")
+        if len(pairs) or crowded.any():
+            _, joined = _components(len(active), pairs[:, 0], pairs[:, 1])
+            position = np.empty(len(U), dtype=np.int64)
+            position[active] = np.arange(len(active))
+            merged, keep = _group_rows(joined[position[node]][:, None])
+            exact, first = merged[exact], first[keep]
     if len(first) == n:
         return V, F, vsrc
-    return V[first], labels[F], vsrc[first]
+    return V[first], exact[F], vsrc[first]
 
 
 def _degenerate(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -494,14 +500,34 @@ def _fans(F: np.ndarray, E: _Edges, n: int):
     return n_fans, fan_key // n_groups, corner_fan.ravel()
 
 
-def _split_pinched(V, F, vsrc, fan_vertex, corner_fan):
-    """One vertex per fan: the first fan keeps the index, the others get new ones."""
+def _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step: float):
+    """One vertex per fan: the first fan keeps the index, the others get new ones.
+
+    Each new copy is moved by ``step`` (at most 1 % of its shortest edge) towards
+    the mean of its fan's other vertices, so that welding the result again (when
+    it is saved and re-loaded) does not pinch it back together.
+    """
     first_of_vertex = np.r_[True, fan_vertex[1:] != fan_vertex[:-1]]
     extra = ~first_of_vertex
     new_id = fan_vertex.copy()
     new_id[extra] = len(V) + np.arange(extra.sum())
+    corners = np.arange(F.size)
+    Fr = F.ravel()
+    k = len(fan_vertex)
+    moved = V[fan_vertex[extra]]
+    target = np.zeros((k, 3))
+    shortest = np.full(k, np.inf)
+    for off in (1, 2):  # the two other vertices of each corner's face
+        other = V[Fr[3 * (corners // 3) + (corners % 3 + off) % 3]]
+        for axis in range(3):
+            target[:, axis] += np.bincount(corner_fan, weights=other[:, axis], minlength=k)
+        np.minimum.at(shortest, corner_fan, np.linalg.norm(other - V[Fr], axis=1))
+    direction = target[extra] / (2 * np.bincount(corner_fan, minlength=k)[extra, None]) - moved
+    length = np.linalg.norm(direction, axis=1, keepdims=True)
+    shift = np.minimum(step, 0.01 * shortest[extra])[:, None]
+    moved = moved + np.where(length > 0, direction / np.maximum(length, 1e-300) * shift, 0.0)
     F = new_id[corner_fan].reshape(-1, 3)
-    V = np.vstack([V, V[fan_vertex[extra]]])
+    V = np.vstack([V, moved])
     vsrc = np.r_[vsrc, vsrc[fan_vertex[extra]]]
     return V, F, vsrc, int(extra.sum())
 
@@ -685,10 +711,11 @@ def clean_mesh(
                 f"must be a manifold at every vertex (paper §II). {REPAIR_HINT} to split each "
                 "pinched vertex into one copy per fan"
             )
-        V, F, vsrc, extra = _split_pinched(V, F, vsrc, fan_vertex, corner_fan)
+        step = SPLIT_OFFSET * diag
+        V, F, vsrc, extra = _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step)
         repairs.append(
-            f"split {len(pinched)} pinched vertices into {len(pinched) + extra} (one per fan), "
-            f"first {_listed(vsrc[pinched])}"
+            f"split {len(pinched)} pinched vertices into {len(pinched) + extra} (one per fan; "
+            f"copies moved by <= {step:.3g} into their fans), first {_listed(vsrc[pinched])}"
         )
         E = _edge_topology(F, len(V))
 

@@ -7,6 +7,7 @@ the project root (see its SOURCES.md); tests that need them take the
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,8 @@ import pytest
 #: project root (the directory holding pyproject.toml)
 ROOT = Path(__file__).resolve().parents[1]
 #: the shared real-mesh folder: ``../shared/meshes`` from the project root
-SHARED_MESHES = ROOT.parent / "shared" / "meshes"
+#: (``MESHDMP_SHARED_MESHES`` overrides it, e.g. to check the skips)
+SHARED_MESHES = Path(os.environ.get("MESHDMP_SHARED_MESHES", ROOT.parent / "shared" / "meshes"))
 
 
 @pytest.fixture(scope="session")

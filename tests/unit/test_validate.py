@@ -13,6 +13,7 @@ from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _weld, clean_mesh
 from meshdmp.errors import (
     DegenerateMeshError,
     DisconnectedMeshError,
+    InvalidMeshError,
     MeshTooLargeError,
     NonManifoldError,
     NonOrientableError,
@@ -54,8 +55,7 @@ def band(n: int = 24, twist: bool = False, R: float = 2.0, w: float = 0.4):
 def assert_consistent(F: np.ndarray) -> None:
     """Every edge with two faces is traversed once in each direction."""
     he = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    directed = {tuple(e) for e in he.tolist()}
-    assert len(directed) == len(he), "a directed edge appears twice: inconsistent winding"
+    assert len(np.unique(he, axis=0)) == len(he), "a directed edge appears twice: inconsistent winding"
 
 
 def signed_volume(V, F) -> float:
@@ -372,6 +372,32 @@ def test_error_messages_name_the_source():
         clean_mesh(V, F, source="strip.obj")
 
 
+def test_random_index_soups_never_crash_and_cleaning_is_idempotent():
+    """Random small face arrays: an InvalidMeshError or a clean mesh that stays clean."""
+    rng = np.random.default_rng(2235)
+    outcomes = set()
+    for _ in range(150):
+        n, m = rng.integers(3, 12), rng.integers(1, 25)
+        V = rng.integers(0, 3, size=(n, 3)).astype(float) if rng.random() < 0.3 else rng.random((n, 3))
+        F = rng.integers(0, n, size=(m, 3))
+        V0, F0 = V.copy(), F.copy()
+        for repair in (False, True):
+            try:
+                V2, F2, _ = clean_mesh(V, F, repair=repair)
+            except InvalidMeshError as exc:
+                outcomes.add(type(exc).__name__)
+                continue
+            outcomes.add("ok")
+            assert_consistent(F2)
+            V3, F3, again = clean_mesh(V2, F2)  # the result is accepted as it is
+            assert again.repairs == ()
+            np.testing.assert_array_equal(F3, F2)
+            np.testing.assert_array_equal(V3, V2)
+        np.testing.assert_array_equal(V, V0)  # the caller's arrays are not modified
+        np.testing.assert_array_equal(F, F0)
+    assert {"ok", "NonManifoldError", "DegenerateMeshError"} <= outcomes
+
+
 # --------------------------------------------------------------------------------------
 # real meshes (../shared/meshes): every file gets the documented outcome
 
@@ -449,6 +475,8 @@ def test_shared_mesh_gets_its_documented_outcome(raw_arrays, name, repair):
         assert (len(V2), len(F2), rep.n_boundary_loops) == RESULTS[name]
     if repair and OUTCOMES[name][0] is not OK:
         assert rep.repairs, "a repaired mesh must say what was repaired"
+        # a repaired mesh is clean: saved and loaded again it needs no repair
+        assert clean_mesh(V2, F2)[2].repairs == ()
 
 
 @pytest.mark.shared_meshes
