@@ -50,27 +50,34 @@ and so the tool's z axis and the tangent plane a skill's forcing lives in,
 jumps by 90 degrees or more there, and a closest-point projection near such an
 edge may switch between the two faces.
 
-Outcome on the public test meshes (``../shared/meshes``):
+Outcome on the public test meshes (``../shared/meshes``; sizes after cleaning):
 
-=================================  ===========================  ==========================================
-file                               ``repair=False``             ``repair=True``
-=================================  ===========================  ==========================================
-broken/gc_moebius.obj              NonOrientableError           NonOrientableError (no repair exists)
-broken/gc_triple_vierbein.obj      NonManifoldError (edges)     resolves 20 non-manifold edges (drops
-                                                                faces), splits pinched vertices, keeps the
-                                                                largest component, re-orients
-broken/gc_hourglass_ico.obj        NonManifoldError (pinched)   splits 1 pinched vertex, keeps the larger
-                                                                of the 2 resulting components
-broken/trimesh_soup.stl            DisconnectedMeshError        keeps the largest of 100 triangles
-broken/trimesh_wallhole.obj        loads: drops 11 zero-area    same
-                                   faces, welds, re-orients
-broken/trimesh_bunny.ply           NonManifoldError (edges)     drops 87 duplicate faces, resolves the
-                                                                non-manifold edges, splits pinched
-                                                                vertices, keeps the largest component
-bench/noether_raw_mesh.ply         NonManifoldError (pinched)   removes slivers, splits pinched vertices,
-                                                                keeps the largest component
-small/*, bench/* (the others)      load (welding where needed)  same
-=================================  ===========================  ==========================================
+=============================  ==========================  =============================================
+file                           ``repair=False``            ``repair=True``
+=============================  ==========================  =============================================
+broken/gc_moebius.obj          NonOrientableError          NonOrientableError (no repair exists)
+broken/gc_triple_vierbein.obj  NonManifoldError: 20        resolves the 20 edges (drops 20 faces), splits
+                               edges in 3 faces            24 pinched vertices, keeps the largest of 14
+                                                           components (67 % of the area; 54 of 108
+                                                           faces), flips 3 faces
+broken/gc_hourglass_ico.obj    NonManifoldError: 1         splits it, keeps one of the two equal cones
+                               pinched vertex              (20 of 40 faces)
+broken/trimesh_soup.stl        DisconnectedMeshError       DisconnectedMeshError: 100 equal pieces, the
+                               (100 components)            largest holds 2 % < ``MIN_KEPT_AREA``
+broken/trimesh_wallhole.obj    NonManifoldError: 6         welds 92 -> 35 vertices, drops 11 zero-area
+                               pinched vertices (after     faces, splits 6 pinched vertices, keeps the
+                               welding and dropping 11     largest of 2 components (95 %; 53 faces)
+                               zero-area faces)
+broken/trimesh_bunny.ply       NonManifoldError: 125       drops 87 duplicate faces, resolves 125 edges
+                               edges in 3-5 faces (after   (drops 91 faces), splits 7 pinched vertices,
+                               dropping 87 duplicates)     flips 2 faces (16123 of 16301 faces left)
+bench/noether_raw_mesh.ply     NonManifoldError: 65        removes 10 slivers, splits 64 pinched
+                               pinched vertices            vertices: 56874 of 56884 faces, one sheet
+                                                           with 436 boundary loops
+small/trimesh_torus.STL        welds 26100 -> 4350         same
+small/c3d_spot.obj             welds 3225 -> 2930 (UVs)    same
+other small/ and bench/ files  load unchanged              same
+=============================  ==========================  =============================================
 
 (``tests/unit/test_validate.py`` checks this table against the files.)
 """
@@ -714,7 +721,8 @@ def clean_mesh(
         step = SPLIT_OFFSET * diag
         V, F, vsrc, extra = _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step)
         repairs.append(
-            f"split {len(pinched)} pinched vertices into {len(pinched) + extra} (one per fan; "
+            f"split {_count(len(pinched), 'pinched vertex', 'pinched vertices')} into "
+            f"{len(pinched) + extra} (one per fan; "
             f"copies moved by <= {step:.3g} into their fans), first {_listed(vsrc[pinched])}"
         )
         E = _edge_topology(F, len(V))

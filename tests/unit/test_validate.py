@@ -272,7 +272,7 @@ def test_bow_tie_pinched_vertex_is_refused_or_split():
     assert "repair=True" in msg and "split" in msg
     V2, F2, rep = clean_mesh(V, F, repair=True)
     assert rep.n_components == 2 and len(F2) == 1  # split into two triangles, one kept
-    assert rep.repairs[0].startswith("split 1 pinched vertices into 2")
+    assert rep.repairs[0].startswith("split 1 pinched vertex into 2")
 
 
 def test_pinched_ring_splits_into_one_connected_strip():
