@@ -13,7 +13,7 @@ import json
 import math
 from typing import Any
 
-from meshdmp.errors import ProtocolError
+from meshdmp.errors import MessageTooLargeError, ProtocolError, UnsupportedVersionError
 
 #: the protocol version spoken by this package (``"version"`` of every message)
 PROTOCOL_VERSION = 1
@@ -68,7 +68,7 @@ def loads(payload: bytes | bytearray | memoryview | str, *, what: str,
         payload = payload.encode("utf-8")
     size = len(payload)
     if size > max_bytes:
-        raise ProtocolError(
+        raise MessageTooLargeError(
             f"{what}: payload is {size} bytes, over the limit of {max_bytes} bytes; "
             "send less data per message (e.g. a shorter demonstration or duration)")
     try:
@@ -98,7 +98,7 @@ def check_version(obj: dict[str, Any], *, what: str) -> None:
         raise ProtocolError(f"{what}: field 'version' must be an integer, got "
                             f"{type(version).__name__}")
     if version != PROTOCOL_VERSION:
-        raise ProtocolError(f"{what}: unsupported protocol version {version}; this side "
+        raise UnsupportedVersionError(f"{what}: unsupported protocol version {version}; this side "
                             f"speaks version {PROTOCOL_VERSION}")
 
 
@@ -151,3 +151,74 @@ def get(obj: dict[str, Any], name: str, kind: str, *, what: str, default: Any = 
         raise ProtocolError(f"{what}: field {name!r} has length {len(value)}, over the "
                             f"limit of {max_len}")
     return value
+
+
+def array(obj: dict[str, Any], name: str, width: int | None, *, what: str,
+          max_rows: int, min_rows: int = 1, default: Any = _MISSING) -> Any:
+    """Fetch a numeric array field: a list of numbers (``width=None``) or of ``width``-lists.
+
+    Returns
+    -------
+    ndarray, shape (n,) or (n, width), float64, all finite
+        Or ``default`` when the field is absent and a default is given.
+
+    Raises
+    ------
+    MessageTooLargeError
+        More than ``max_rows`` rows.
+    ProtocolError
+        Wrong type, ragged rows, non-numbers, non-finite values, fewer than ``min_rows``.
+    """
+    import numpy as np
+
+    value = obj.get(name)
+    if value is None:
+        if default is _MISSING:
+            raise ProtocolError(f"{what}: field {name!r} is missing")
+        return default
+    if not isinstance(value, list):
+        raise ProtocolError(f"{what}: field {name!r} must be an array, got "
+                            f"{type(value).__name__}")
+    if len(value) > max_rows:
+        raise MessageTooLargeError(f"{what}: field {name!r} has {len(value)} entries, over "
+                                   f"the limit of {max_rows}")
+    if len(value) < min_rows:
+        raise ProtocolError(f"{what}: field {name!r} has {len(value)} entries, at least "
+                            f"{min_rows} needed")
+    shape = "numbers" if width is None else f"[{', '.join(['x', 'y', 'z', 'w'][:width])}] rows"
+    for i, row in enumerate(value):  # reject bools/strings/nesting before numpy coerces them
+        items = [row] if width is None else row
+        if width is not None and (not isinstance(row, list) or len(row) != width):
+            raise ProtocolError(f"{what}: field {name!r} entry {i} must be a list of {width} "
+                                f"numbers ({shape}), got {_short(row)}")
+        for x in items:
+            if type(x) not in (int, float):
+                raise ProtocolError(f"{what}: field {name!r} entry {i} holds {_short(x)}, "
+                                    "expected numbers")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except OverflowError:
+        raise ProtocolError(f"{what}: field {name!r} holds an integer too large for a "
+                            "64-bit float") from None
+    if width is not None:
+        arr = arr.reshape(len(value), width)
+    if not np.isfinite(arr).all():
+        i = int(np.flatnonzero(~np.isfinite(arr.reshape(len(value), -1)).all(axis=1))[0])
+        raise ProtocolError(f"{what}: field {name!r} entry {i} is not finite")
+    return arr
+
+
+def point(obj: dict[str, Any], name: str, *, what: str, default: Any = _MISSING) -> Any:
+    """Fetch a ``[x, y, z]`` field as a float64 array of shape (3,)."""
+    value = obj.get(name)
+    if value is None:
+        if default is _MISSING:
+            raise ProtocolError(f"{what}: field {name!r} is missing")
+        return default
+    return array({name: [value]}, name, 3, what=what, max_rows=1)[0]
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value) if isinstance(value, (list, dict, str, bool)) or value is None \
+        else repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."

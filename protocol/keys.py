@@ -1,8 +1,14 @@
 """Key expressions of the MeshDMP service, all under :data:`PREFIX`.
 
-See ``protocol/README.md`` for what each key carries. Identifiers placed in a
-key (stream ids, server ids) are restricted to ``[A-Za-z0-9_-]{1,64}`` so they
-can never contain zenoh's special characters (``/ * $ ? # @``).
+See ``protocol/README.md`` for what each key carries. Requests that need a mesh
+carry the mesh name in the key (``meshdmp/v1/plan/{mesh}``), so zenoh itself
+routes a query to a server that serves that mesh. Names placed in a key are
+restricted (stream and server ids to ``[A-Za-z0-9_-]{1,64}``, mesh names also
+allow ``.``) so they can never contain zenoh's special characters
+(``/ * $ ? # @``).
+
+Everything that changes the server other than fitting a skill lives under
+``meshdmp/v1/admin/`` so an access-control rule can keep it to the admin.
 """
 
 from __future__ import annotations
@@ -13,32 +19,81 @@ from meshdmp.errors import ProtocolError
 
 #: versioned root of every key
 PREFIX = "meshdmp/v1"
+ADMIN = f"{PREFIX}/admin"
 
-# -- queryables (request -> reply, JSON) ---------------------------------------------------
-MESHES = f"{PREFIX}/meshes"                   # list meshes + info
-FIT = f"{PREFIX}/skills/fit"                  # fit a skill from a demonstration
-SKILLS_LIST = f"{PREFIX}/skills/list"         # list stored skills
-SKILLS_GET = f"{PREFIX}/skills/get"           # one skill (parameters)
-SKILLS_DELETE = f"{PREFIX}/admin/skills/delete"  # delete a skill (changes the server: admin)
-PLAN = f"{PREFIX}/plan"                       # plan a trajectory
-STREAM_START = f"{PREFIX}/stream/start"       # start a set-point stream
-STREAM_STOP = f"{PREFIX}/stream/stop"         # stop a set-point stream
-WARMUP = f"{PREFIX}/admin/cache/warmup"       # admin: warm the geodesic cache
+# -- request/reply (queries; JSON) --------------------------------------------------------------
+SKILLS_LIST = f"{PREFIX}/skills/list"            # list stored skills
+SKILLS_GET = f"{PREFIX}/skills/get"              # one skill with its parameters
+SKILLS_DELETE = f"{ADMIN}/skills/delete"          # delete a skill
+#: the stop queryable of every stream on a server
+STREAM_STOP_ALL = f"{PREFIX}/stream/*/stop"
 
-#: key expression a client may query to reach every server's request handlers
-ALL_QUERYABLES = (MESHES, FIT, SKILLS_LIST, SKILLS_GET, SKILLS_DELETE, PLAN,
-                  STREAM_START, STREAM_STOP, WARMUP)
+STATUS_ALL = f"{PREFIX}/status/*"
 
-# -- liveliness -------------------------------------------------------------------------------
-SERVERS = f"{PREFIX}/servers"                 # liveliness tokens live under here
+
+def status_key(server_id: str) -> str:
+    """Server status (streams, workers, pending requests): ``meshdmp/v1/status/{server_id}``."""
+    return f"{PREFIX}/status/{check_id(server_id, what='server id')}"
+
+
+# -- liveliness ---------------------------------------------------------------------------------
+SERVERS = f"{PREFIX}/servers"                    # liveliness tokens: {SERVERS}/{server_id}
+SERVERS_ALL = f"{SERVERS}/*"
+
+_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_MESH = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+def check_id(value: object, *, what: str) -> str:
+    """Return ``value`` if it is a valid stream/server/skill id, else raise ProtocolError."""
+    if not isinstance(value, str) or not _ID.fullmatch(value):
+        raise ProtocolError(f"{what} {value!r} is not valid: use 1 to 64 characters from "
+                            "A-Z a-z 0-9 _ -")
+    return value
+
+
+def check_mesh_name(value: object) -> str:
+    """Return ``value`` if it is a valid mesh name for a key, else raise ProtocolError."""
+    if not isinstance(value, str) or not _MESH.fullmatch(value) or value in (".", ".."):
+        raise ProtocolError(f"mesh name {value!r} is not valid: use 1 to 64 characters from "
+                            "A-Z a-z 0-9 _ - . (rename the mesh in the server configuration)")
+    return value
+
+
+def _mesh_key(kind: str, mesh: str) -> str:
+    return f"{PREFIX}/{kind}/{mesh if mesh == '*' else check_mesh_name(mesh)}"
+
+
+def meshes_key(mesh: str = "*") -> str:
+    """Mesh info: ``meshdmp/v1/meshes/{mesh}`` (``*`` lists every mesh of every server)."""
+    return _mesh_key("meshes", mesh)
+
+
+def fit_key(mesh: str) -> str:
+    """Fit a skill on a mesh: ``meshdmp/v1/fit/{mesh}``."""
+    return _mesh_key("fit", mesh)
+
+
+def plan_key(mesh: str) -> str:
+    """Plan a trajectory on a mesh: ``meshdmp/v1/plan/{mesh}``."""
+    return _mesh_key("plan", mesh)
+
+
+def stream_start_key(mesh: str) -> str:
+    """Start a set-point stream on a mesh: ``meshdmp/v1/streams/start/{mesh}``."""
+    return _mesh_key("streams/start", mesh)
+
+
+def warmup_key(mesh: str) -> str:
+    """Admin: warm the geodesic cache of a mesh: ``meshdmp/v1/admin/warmup/{mesh}``."""
+    return f"{ADMIN}/warmup/{mesh if mesh == '*' else check_mesh_name(mesh)}"
 
 
 def server_token(server_id: str) -> str:
-    """Liveliness token key announcing one server: ``meshdmp/v1/servers/{server_id}``."""
+    """Liveliness token announcing one server: ``meshdmp/v1/servers/{server_id}``."""
     return f"{SERVERS}/{check_id(server_id, what='server id')}"
 
 
-# -- streams (publish/subscribe) --------------------------------------------------------------
 def setpoints_key(stream_id: str) -> str:
     """Binary set-point chunks of one stream: ``meshdmp/v1/stream/{stream_id}/setpoints``."""
     return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/setpoints"
@@ -49,12 +104,19 @@ def control_key(stream_id: str) -> str:
     return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/control"
 
 
-_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+def stream_stop_key(stream_id: str) -> str:
+    """Stop one stream: ``meshdmp/v1/stream/{stream_id}/stop``."""
+    return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/stop"
 
 
-def check_id(value: object, *, what: str) -> str:
-    """Return ``value`` if it is a valid key chunk identifier, else raise ProtocolError."""
-    if not isinstance(value, str) or not _ID.fullmatch(value):
-        raise ProtocolError(f"{what} {value!r} is not valid: use 1 to 64 characters from "
-                            "A-Z a-z 0-9 _ -")
-    return value
+def last_chunk(key: str) -> str:
+    """The last ``/``-separated chunk of a key (the mesh name of a per-mesh key)."""
+    return str(key).rsplit("/", 1)[-1]
+
+
+def stream_id_of(key: str) -> str:
+    """The ``{stream_id}`` of ``meshdmp/v1/stream/{stream_id}/...``."""
+    parts = str(key).split("/")
+    if len(parts) < 4 or "/".join(parts[:3]) != f"{PREFIX}/stream":
+        raise ProtocolError(f"{key!r} is not a stream key (meshdmp/v1/stream/{{id}}/...)")
+    return check_id(parts[3], what="stream id")

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from meshdmp.errors import ProtocolError
+from meshdmp.errors import MessageTooLargeError, ProtocolError, UnsupportedVersionError
 
 from . import _json
 from .keys import check_id
@@ -263,7 +263,7 @@ def decode_chunk(payload: bytes | bytearray | memoryview) -> SetpointChunk:
         raise ProtocolError(f"set-point chunk: field 'magic' is {magic!r}, expected {MAGIC!r} "
                             "(not a MeshDMP set-point chunk)")
     if version != CHUNK_VERSION:
-        raise ProtocolError(f"set-point chunk: unsupported field 'version' {version}; this "
+        raise UnsupportedVersionError(f"set-point chunk: unsupported field 'version' {version}; this "
                             f"side speaks version {CHUNK_VERSION}")
     if flags & ~_CHUNK_FLAGS:
         raise ProtocolError(f"set-point chunk: field 'flags' = {flags:#x} has reserved bits "
@@ -272,7 +272,8 @@ def decode_chunk(payload: bytes | bytearray | memoryview) -> SetpointChunk:
         raise ProtocolError(f"set-point chunk: field 'record_size' is {record_size}, expected "
                             f"{RECORD_SIZE}")
     if not 1 <= count <= MAX_CHUNK_RECORDS:
-        raise ProtocolError(f"set-point chunk: field 'count' is {count}, expected 1 to "
+        error = MessageTooLargeError if count else ProtocolError
+        raise error(f"set-point chunk: field 'count' is {count}, expected 1 to "
                             f"{MAX_CHUNK_RECORDS}")
     expected = HEADER_SIZE + count * RECORD_SIZE
     if len(buf) != expected:
@@ -352,6 +353,9 @@ class StreamHeader:
     lead_ns : int
         How far ahead of play-out each chunk is sent: chunk ``k`` is scheduled for
         ``start_time_ns + t_ns[first record] - lead_ns``.
+    server : str
+        Id of the server sending the stream (its liveliness token is
+        ``meshdmp/v1/servers/{server}``: watch it to notice the server going away).
     """
 
     stream_id: str
@@ -363,6 +367,7 @@ class StreamHeader:
     skill: str
     frame_id: str = "world"
     lead_ns: int = 0
+    server: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (with ``"version"`` and ``"type": "header"``)."""
@@ -370,7 +375,7 @@ class StreamHeader:
                 "stream_id": self.stream_id, "rate_hz": self.rate_hz,
                 "chunk_size": self.chunk_size, "n_setpoints": self.n_setpoints,
                 "start_time_ns": self.start_time_ns, "mesh": self.mesh, "skill": self.skill,
-                "frame_id": self.frame_id, "lead_ns": self.lead_ns}
+                "frame_id": self.frame_id, "lead_ns": self.lead_ns, "server": self.server}
 
     def encode(self) -> bytes:
         """UTF-8 JSON payload for ``.../control``."""
@@ -395,6 +400,7 @@ class StreamHeader:
             skill=g(obj, "skill", "str", what=what, max_len=256),
             frame_id=g(obj, "frame_id", "str", what=what, default="world", max_len=256),
             lead_ns=g(obj, "lead_ns", "int", what=what, default=0, minimum=0),
+            server=g(obj, "server", "str", what=what, default="", max_len=256),
         )
         return header
 

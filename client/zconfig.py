@@ -1,0 +1,91 @@
+"""Zenoh session configuration shared by the server, the client and the bridge.
+
+Defaults are safe for one machine: peer mode on ``tcp/127.0.0.1:7447`` with
+multicast scouting off, so nothing is discovered or exposed beyond loopback
+unless you say so. A zenoh JSON5 file (access control, TLS, user/password) can
+be given as the base; explicit arguments override its mode and endpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from typing import Any
+
+#: where ``meshdmp serve`` listens and clients connect by default
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MODES = ("peer", "client", "router")
+
+
+def make_config(*, mode: str | None = "peer", connect: Sequence[str] | None = None,
+                listen: Sequence[str] | None = None, multicast: bool | None = False,
+                config_file: str | os.PathLike | None = None,
+                extra: dict[str, Any] | None = None) -> Any:
+    """Build a ``zenoh.Config``.
+
+    Parameters
+    ----------
+    mode : {"peer", "client", "router"} or None
+        Session mode; None keeps the config file's (or zenoh's) default.
+    connect, listen : sequence of str, optional
+        Zenoh endpoints such as ``"tcp/127.0.0.1:7447"``; None keeps the file's.
+    multicast : bool or None
+        Multicast scouting (off by default: peers meet only through endpoints).
+    config_file : path, optional
+        A zenoh JSON5 configuration used as the base (ACL, TLS, authentication, ...).
+    extra : dict, optional
+        More settings as ``{"json/path": value}`` (e.g. ``{"transport/link/tx/lease": 1000}``).
+    """
+    import zenoh
+
+    from meshdmp.errors import MeshDMPError
+
+    if config_file is not None:
+        try:
+            conf = zenoh.Config.from_file(str(config_file))
+        except Exception as exc:  # zenoh raises its own error type
+            raise MeshDMPError(f"cannot read zenoh config {config_file}: {exc}") from None
+    else:
+        conf = zenoh.Config()
+    settings: dict[str, Any] = {}
+    if mode is not None:
+        if mode not in MODES:
+            raise MeshDMPError(f"zenoh mode {mode!r} is not one of {', '.join(MODES)}")
+        settings["mode"] = mode
+    if connect is not None:
+        settings["connect/endpoints"] = list(connect)
+    if listen is not None:
+        settings["listen/endpoints"] = list(listen)
+    if multicast is not None:
+        settings["scouting/multicast/enabled"] = bool(multicast)
+    settings.update(extra or {})
+    for key, value in settings.items():
+        try:
+            conf.insert_json5(key, json.dumps(value))
+        except Exception as exc:
+            raise MeshDMPError(f"bad zenoh setting {key} = {value!r}: {exc}") from None
+    return conf
+
+
+def client_config(connect: Sequence[str] | None = None, *, mode: str = "peer",
+                  config_file: str | os.PathLike | None = None,
+                  multicast: bool = False) -> Any:
+    """Config of a client session: connect to ``connect`` (default :data:`DEFAULT_ENDPOINT`),
+    listen nowhere."""
+    return make_config(mode=mode, connect=list(connect or [DEFAULT_ENDPOINT]),
+                       listen=[] if mode != "router" else None, multicast=multicast,
+                       config_file=config_file)
+
+
+def open_session(conf: Any) -> Any:
+    """``zenoh.open(conf)`` with an error that says what to check."""
+    import zenoh
+
+    from meshdmp.errors import MeshDMPError
+
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        raise MeshDMPError(f"cannot open a zenoh session: {exc}; check the endpoints "
+                           "(is the port already in use? is the address right?)") from None

@@ -1,0 +1,300 @@
+"""Request handlers: plain functions from a decoded request to a reply.
+
+Nothing here touches zenoh, so every handler is testable without a session.
+Handlers raise :class:`meshdmp.errors.MeshDMPError` subclasses for user errors;
+:func:`meshdmp.protocol.messages.error_reply_for` turns any exception into a
+structured error reply. The numerics (fit, plan, warm-up) run in worker
+processes (:mod:`meshdmp.server.workers`) on a per-process :class:`Catalog`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
+from meshdmp.protocol import messages as msg
+from meshdmp.protocol import setpoints as sp
+
+from .store import SkillStore
+
+#: skills kept deserialised per worker process
+SKILL_CACHE_SIZE = 32
+
+
+@dataclass
+class MeshEntry:
+    """A preloaded mesh with its geodesic cache.
+
+    Attributes
+    ----------
+    name : str
+        Name used in keys (``meshdmp/v1/plan/{name}``).
+    mesh : meshdmp.Mesh
+    cache : meshdmp.GeodesicCache
+    source : str
+        ``"builtin:<name>"`` or the file path it was loaded from.
+    """
+
+    name: str
+    mesh: Any
+    cache: Any
+    source: str
+
+    def info(self) -> dict[str, Any]:
+        """JSON-able description (the mesh's own ``info()`` plus name and source)."""
+        info = dict(self.mesh.info())
+        info.update(name=self.name, source=self.source)
+        return info
+
+
+@dataclass
+class Catalog:
+    """Per-process planning state: meshes, skill store, recently used skills."""
+
+    meshes: dict[str, MeshEntry]
+    store: SkillStore
+    server: str = "meshdmp"
+    _skills: OrderedDict = field(default_factory=OrderedDict, repr=False)
+
+    def mesh(self, name: str) -> MeshEntry:
+        """The entry of a served mesh (NotFoundError names the served ones)."""
+        try:
+            return self.meshes[name]
+        except KeyError:
+            raise NotFoundError(f"mesh {name!r} is not served by {self.server}; it serves "
+                                f"{', '.join(sorted(self.meshes)) or 'no meshes'}") from None
+
+    def skill(self, skill_id: str) -> tuple[Any, Any]:
+        """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached)."""
+        from meshdmp import MeshDMP
+
+        cached = self._skills.get(skill_id)
+        if cached is not None:
+            self._skills.move_to_end(skill_id)
+            return cached
+        record, params = self.store.get(skill_id)
+        try:
+            skill = MeshDMP.from_dict(params)
+        except Exception as exc:
+            raise SkillError(f"stored skill {skill_id!r} cannot be loaded: {exc}") from None
+        self._skills[skill_id] = (record, skill)
+        while len(self._skills) > SKILL_CACHE_SIZE:
+            self._skills.popitem(last=False)
+        return record, skill
+
+    def forget_skill(self, skill_id: str) -> None:
+        self._skills.pop(skill_id, None)
+
+
+# -- main-process handlers (cheap; no numerics) --------------------------------------------------
+
+def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: msg.MeshesRequest,
+                  server: str) -> dict[str, Any]:
+    """Info of one served mesh (the queryable of ``meshdmp/v1/meshes/{mesh}``)."""
+    if mesh not in infos:
+        raise NotFoundError(f"mesh {mesh!r} is not served by {server}")
+    return msg.ok_reply(server, mesh=infos[mesh])
+
+
+def handle_skills_list(store: SkillStore, req: msg.SkillsListRequest,
+                       server: str) -> dict[str, Any]:
+    """Every stored skill (summaries, oldest first)."""
+    return msg.ok_reply(server, skills=[r.to_dict() for r in store.list()])
+
+
+def handle_skill_get(store: SkillStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
+    """One skill: summary and parameters (``MeshDMP.to_dict()``)."""
+    record, params = store.get(req.skill)
+    return msg.ok_reply(server, skill=record.to_dict(), params=params)
+
+
+def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
+                        server: str) -> dict[str, Any]:
+    """Delete one skill."""
+    record = store.delete(req.skill)
+    return msg.ok_reply(server, deleted=record.to_dict())
+
+
+# -- worker-process handlers (numerics) ----------------------------------------------------------
+
+def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    """``(t (n,), positions (n, 3))`` of a demonstration (built-ins generated on the mesh)."""
+    if demo.builtin is None:
+        return demo.t, demo.positions
+    from meshdmp import surfaces
+
+    kwargs: dict[str, Any] = {"period": demo.period, "dt": demo.dt}
+    if demo.amplitude is not None:
+        kwargs["amplitude"] = demo.amplitude
+    if demo.centre is not None:
+        kwargs["centre"] = entry.mesh.project(demo.centre)
+    return surfaces.figure8_demo(entry.mesh, **kwargs)
+
+
+def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
+    """Fit a MeshDMP on ``mesh`` from the request's demonstration and store it.
+
+    Reply: ``skill`` (summary with ``id``), ``rmse`` (m, reproduction error of the fit),
+    ``period`` (s), ``seconds`` (fit time).
+    """
+    from meshdmp import MeshDMP
+
+    entry = cat.mesh(mesh)
+    t, X = demonstration(entry, req.demo)
+    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha)) if v is not None}
+    t0 = time.perf_counter()
+    skill = MeshDMP(**kwargs).fit(entry.mesh, t, X)
+    seconds = time.perf_counter() - t0
+    rmse = _finite_or_none(getattr(skill, "rmse_", None))
+    period = _finite_or_none(getattr(skill, "period_", None))
+    record = cat.store.add(skill.to_dict(), mesh=mesh, name=req.name, rmse=rmse, period=period,
+                           n_basis=getattr(skill, "n_basis", kwargs.get("n_basis")))
+    return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
+                        seconds=seconds)
+
+
+def _finite_or_none(x: Any) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass
+class Plan:
+    """A planned trajectory with its set-point orientations (arrays of length n)."""
+
+    t: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    normals: np.ndarray
+    hit_boundary: np.ndarray
+    centres: np.ndarray
+    orientations: np.ndarray | None
+    skill: str
+    mesh: str
+    dt: float
+    seconds: float
+
+
+def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
+    """Roll the skill out on ``mesh`` as the request says (shared by plan and stream)."""
+    from meshdmp.orientation import orientation_setpoints
+
+    entry = cat.mesh(mesh)
+    _, skill = cat.skill(req.skill)
+    centre: Any = req.centre
+    if req.centre_path is not None:
+        centre = req.centre_path
+    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt}
+    t0 = time.perf_counter()
+    traj = skill.rollout(entry.mesh, **kwargs)
+    n = len(traj.t)
+    if n == 0:
+        raise SkillError("the rollout produced no samples; use a longer duration")
+    quats = None
+    if req.orientation:
+        quats = orientation_setpoints(traj.positions, traj.normals, req.dt,
+                                      cutoff_hz=req.cutoff_hz)
+    seconds = time.perf_counter() - t0
+    centres = getattr(traj, "centres", None)
+    return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
+                velocities=np.asarray(traj.velocities, float),
+                normals=np.asarray(traj.normals, float),
+                hit_boundary=np.asarray(traj.hit_boundary, bool),
+                centres=np.asarray(centres if centres is not None
+                                   else np.full((n, 3), np.nan), float),
+                orientations=quats, skill=req.skill, mesh=mesh, dt=req.dt, seconds=seconds)
+
+
+def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
+                part_samples: int = msg.PLAN_PART_SAMPLES) -> list[dict[str, Any]]:
+    """Plan a trajectory; the reply is split in parts of ``part_samples`` samples.
+
+    Every part carries ``part``, ``parts``, ``offset`` (index of its first sample), ``n``
+    (total samples) and the arrays ``t`` (s), ``positions`` (m), ``velocities`` (m/s),
+    ``normals``, ``orientations`` (xyzw, if requested), ``hit_boundary``, ``centres`` (m)
+    for its samples.
+    """
+    p = plan(cat, mesh, req)
+    n = len(p.t)
+    parts = max(1, math.ceil(n / part_samples))
+    replies = []
+    for i in range(parts):
+        s = slice(i * part_samples, min(n, (i + 1) * part_samples))
+        body: dict[str, Any] = dict(
+            mesh=mesh, skill=p.skill, part=i, parts=parts, offset=s.start, n=n, dt=p.dt,
+            seconds=p.seconds, t=p.t[s].tolist(), positions=p.positions[s].tolist(),
+            velocities=p.velocities[s].tolist(), normals=p.normals[s].tolist(),
+            hit_boundary=p.hit_boundary[s].tolist(),
+            centres=None if not np.isfinite(p.centres).all() else p.centres[s].tolist())
+        if p.orientations is not None:
+            body["orientations"] = p.orientations[s].tolist()
+        replies.append(msg.ok_reply(cat.server, **body))
+    return replies
+
+
+def stream_records(cat: Catalog, mesh: str,
+                   req: msg.StreamStartRequest) -> tuple[np.ndarray, dict[str, Any]]:
+    """Plan a stream: all its set-point records, and what the stream header needs."""
+    if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
+        req = req.with_defaults()
+    if not req.orientation:
+        raise SkillError("a set-point stream always carries orientations; "
+                         "drop 'orientation': false")
+    p = plan(cat, mesh, req)
+    n = len(p.t)
+    t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)
+    records = sp.setpoint_records(0, t_ns, p.positions, p.orientations, p.normals,
+                                  p.velocities, hit_boundary=p.hit_boundary, last=True)
+    meta = dict(stream_id=req.stream_id, mesh=mesh, skill=p.skill, rate_hz=req.rate_hz,
+                chunk_size=req.chunk_size, lead_ns=int(round(req.lead_s * 1e9)),
+                delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds)
+    return records, meta
+
+
+def warm_centres(entry: MeshEntry, req: msg.WarmupRequest) -> list[Any]:
+    """Surface points to warm: the request's centres, then its path every ``spacing``."""
+    points: list[Any] = []
+    if req.centres is not None:
+        points.extend(entry.mesh.project(c) for c in req.centres)
+    if req.path is not None:
+        P = req.path
+        spacing = req.spacing or 0.02 * float(entry.mesh.diagonal)
+        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        count = max(int(np.ceil(s[-1] / spacing)) + 1, 2) if s[-1] > 0 else 1
+        if count > msg.MAX_WARM_CENTRES:
+            raise MessageTooLargeError(
+                f"warm-up request: the path needs {count} centres at spacing {spacing:g}, "
+                f"over the limit of {msg.MAX_WARM_CENTRES}; use a larger 'spacing'")
+        u = np.linspace(0.0, s[-1], count)
+        pts = np.column_stack([np.interp(u, s, P[:, k]) for k in range(3)])
+        points.extend(entry.mesh.project(p) for p in pts)
+    return points
+
+
+def handle_warmup(cat: Catalog, mesh: str, req: msg.WarmupRequest,
+                  progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Build the geodesic structures for the request's centres; reply with cache statistics.
+
+    ``progress(done, total)`` is called after each centre.
+    """
+    entry = cat.mesh(mesh)
+    centres = warm_centres(entry, req)
+    t0 = time.perf_counter()
+    for i, c in enumerate(centres):
+        entry.cache.get(c, req.radius)
+        if progress is not None:
+            progress(i + 1, len(centres))
+    stats = entry.cache.stats()
+    return msg.ok_reply(cat.server, type="result", mesh=mesh, centres=len(centres),
+                        seconds=time.perf_counter() - t0,
+                        stats=stats.to_dict() if hasattr(stats, "to_dict") else dict(stats))

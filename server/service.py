@@ -1,0 +1,423 @@
+"""The MeshDMP planning server: zenoh queryables, worker processes, set-point streams.
+
+Threads of the main process:
+
+* zenoh's callback threads only hand each query to a small thread pool (no zenoh
+  call is made from inside a callback);
+* the thread pool decodes cheap requests and answers them (mesh list, skills,
+  stop, status), and forwards numerics (fit, plan, stream planning, warm-up) to
+  the worker processes (:class:`~meshdmp.server.workers.WorkerPool`), replying
+  when their future completes;
+* one thread per active stream (:class:`~meshdmp.server.streaming.Streamer`);
+* one thread relaying warm-up progress from the workers.
+
+Every query gets a reply (a result or a structured error) and is dropped after
+it (``with query:``); an exception in a handler becomes an ``internal`` error
+reply, never a dead server.
+"""
+
+from __future__ import annotations
+
+import collections
+import itertools
+import queue
+import sys
+import threading
+import time
+import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from meshdmp.client.zconfig import make_config, open_session
+from meshdmp.errors import NotFoundError
+from meshdmp.protocol import keys
+from meshdmp.protocol import messages as msg
+
+from . import handlers, workers
+from .config import ServerConfig
+from .store import SkillStore
+from .streaming import Streamer
+
+#: query kinds answered in the main process (cheap), and forwarded to workers
+LIGHT = ("meshes", "skills_list", "skill_get", "skill_delete", "stream_stop", "status")
+HEAVY = ("fit", "plan", "stream_start", "warmup")
+#: minimum time between two warm-up progress replies, s
+PROGRESS_INTERVAL = 0.2
+
+
+class _Reply:
+    """One query being answered: a lock so progress and final replies never interleave."""
+
+    def __init__(self, query: Any, key: str) -> None:
+        self.query, self.key = query, key
+        self.lock = threading.Lock()
+        self.closed = False
+        self.progress: dict[int, tuple[int, int]] = {}
+        self.last_progress = 0.0
+
+    def send(self, payloads: list[bytes], *, final: bool = True) -> None:
+        import zenoh
+
+        with self.lock:
+            if self.closed:
+                return
+            try:
+                for p in payloads:
+                    self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_JSON)
+            finally:
+                if final:
+                    self.closed = True
+                    self.query.drop()
+
+
+class Server:
+    """A running MeshDMP server (use as a context manager, or ``start()``/``close()``).
+
+    Parameters
+    ----------
+    config : ServerConfig
+    """
+
+    def __init__(self, config: ServerConfig) -> None:
+        self.config = config
+        self.id = config.server_id
+        self.pool = workers.WorkerPool(config)
+        self.store: SkillStore | None = None
+        self.session: Any = None
+        self.mesh_infos: dict[str, dict[str, Any]] = {}
+        self._threads: ThreadPoolExecutor | None = None
+        self._entities: list[Any] = []
+        self._token: Any = None
+        self._streams: dict[str, Streamer] = {}
+        self._finished: collections.deque = collections.deque(maxlen=32)
+        self._streams_lock = threading.Lock()
+        self._pending = 0
+        self._pending_lock = threading.Lock()
+        self._warmups: dict[int, _Reply] = {}
+        self._tokens = itertools.count(1)
+        self._closing = threading.Event()
+        self._progress_thread: threading.Thread | None = None
+        self.started_ns = 0
+
+    # -- life cycle ---------------------------------------------------------------------------
+    def start(self) -> Server:
+        """Start workers (meshes loaded, centres warmed), open the session, declare keys."""
+        self.store = SkillStore(self.config.skills_db)
+        self.mesh_infos = self.pool.start()
+        try:
+            self._threads = ThreadPoolExecutor(max_workers=4, thread_name_prefix="meshdmp-req")
+            self._progress_thread = threading.Thread(target=self._relay_progress,
+                                                     name="meshdmp-progress", daemon=True)
+            self._progress_thread.start()
+            c = self.config
+            conf = make_config(mode=c.mode, listen=c.listen, connect=c.connect,
+                               multicast=c.multicast, config_file=c.zenoh_config,
+                               extra=c.zenoh_settings)
+            self.session = open_session(conf)
+            s = self.session
+            for name in self.mesh_infos:
+                for kind, key, complete in (("meshes", keys.meshes_key(name), False),
+                                            ("fit", keys.fit_key(name), True),
+                                            ("plan", keys.plan_key(name), True),
+                                            ("stream_start", keys.stream_start_key(name), True),
+                                            ("warmup", keys.warmup_key(name), False)):
+                    self._declare(kind, key, name, complete)
+            self._declare("skills_list", keys.SKILLS_LIST, None, False)
+            self._declare("skill_get", keys.SKILLS_GET, None, False)
+            self._declare("skill_delete", keys.SKILLS_DELETE, None, False)
+            self._declare("stream_stop", keys.STREAM_STOP_ALL, None, False)
+            self._declare("status", keys.status_key(self.id), None, True)
+            self._token = s.liveliness().declare_token(keys.server_token(self.id))
+            self.started_ns = time.time_ns()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _declare(self, kind: str, key: str, mesh: str | None, complete: bool) -> None:
+        def callback(query: Any, kind: str = kind, key: str = key, mesh: str | None = mesh):
+            self._on_query(kind, key, mesh, query)
+
+        self._entities.append(self.session.declare_queryable(key, callback, complete=complete))
+
+    def __enter__(self) -> Server:
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Withdraw the liveliness token, end streams (``stopped``), close everything."""
+        self._closing.set()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:
+                pass
+            self._token = None
+        with self._streams_lock:
+            streams = list(self._streams.values())
+        for st in streams:
+            st.stop()
+        for st in streams:
+            st.join(timeout=2.0)
+        for e in self._entities:
+            try:
+                e.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
+        if self._threads is not None:
+            self._threads.shutdown(wait=True, cancel_futures=True)
+            self._threads = None
+        self.pool.close()
+        if self._progress_thread is not None:
+            self._progress_thread.join(timeout=2.0)
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    def serve_forever(self, stop: threading.Event | None = None) -> None:
+        """Block until ``stop`` is set (or KeyboardInterrupt)."""
+        stop = stop or threading.Event()
+        try:
+            while not stop.wait(0.5):
+                pass
+        except KeyboardInterrupt:
+            pass
+
+    # -- dispatch ------------------------------------------------------------------------------
+    def _on_query(self, kind: str, key: str, mesh: str | None, query: Any) -> None:
+        """zenoh callback: hand the query to a thread (no zenoh call here)."""
+        executor = self._threads
+        if executor is None or self._closing.is_set():
+            query.drop()
+            return
+        try:
+            executor.submit(self._handle, kind, key, mesh, query)
+        except RuntimeError:  # shutting down
+            query.drop()
+
+    def _reply_key(self, kind: str, key: str, query: Any) -> str:
+        if kind == "stream_stop":
+            qkey = str(query.key_expr)
+            return qkey if "*" not in qkey else f"{keys.PREFIX}/stream/{self.id}/stop"
+        return key
+
+    def _handle(self, kind: str, key: str, mesh: str | None, query: Any) -> None:
+        reply = _Reply(query, self._reply_key(kind, key, query))
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            if kind in LIGHT:
+                reply.send([msg.encode(self._light(kind, mesh, payload, query))])
+                return
+            with self._pending_lock:
+                if self._pending >= self.config.max_pending:
+                    raise _Busy(f"{self.id} has {self._pending} requests queued for its "
+                                f"{self.pool.n} planning worker(s); retry later")
+                self._pending += 1
+            try:
+                self._submit_heavy(kind, mesh, payload, reply)
+            except BaseException:
+                with self._pending_lock:
+                    self._pending -= 1
+                raise
+        except _Busy as exc:
+            reply.send([msg.encode(msg.error_reply(self.id, msg.BUSY, str(exc)))])
+        except Exception as exc:
+            reply.send([msg.encode(msg.error_reply_for(self.id, exc))])
+
+    def _light(self, kind: str, mesh: str | None, payload: bytes, query: Any) -> dict[str, Any]:
+        assert self.store is not None
+        if kind == "meshes":
+            return handlers.handle_meshes(self.mesh_infos, mesh or "",
+                                          msg.MeshesRequest.decode(payload), self.id)
+        if kind == "skills_list":
+            return handlers.handle_skills_list(self.store, msg.SkillsListRequest.decode(payload),
+                                               self.id)
+        if kind == "skill_get":
+            return handlers.handle_skill_get(self.store, msg.SkillGetRequest.decode(payload),
+                                             self.id)
+        if kind == "skill_delete":
+            req = msg.SkillDeleteRequest.decode(payload)
+            out = handlers.handle_skill_delete(self.store, req, self.id)
+            for _ in range(self.pool.n):  # best effort: drop it from the workers' skill caches
+                self.pool.submit(workers.forget_skill, req.skill)
+            return out
+        if kind == "stream_stop":
+            msg.StreamStopRequest.decode(payload)
+            return self._stop_streams(str(query.key_expr))
+        if kind == "status":
+            msg.Request.decode(payload)
+            return self.status()
+        raise AssertionError(kind)  # pragma: no cover
+
+    def _submit_heavy(self, kind: str, mesh: str | None, payload: bytes, reply: _Reply) -> None:
+        if kind == "warmup":
+            token = next(self._tokens)
+            self._warmups[token] = reply
+            futures = self.pool.broadcast(workers.run_warmup, mesh, payload, token)
+            remaining = [len(futures)]
+            lock = threading.Lock()
+
+            def one_done(_f: Future) -> None:
+                with lock:
+                    remaining[0] -= 1
+                    last = remaining[0] == 0
+                if last:
+                    self._submit_done(lambda: self._finish_warmup(token, futures, reply))
+
+            for f in futures:
+                f.add_done_callback(one_done)
+            return
+        fn = {"fit": workers.run_fit, "plan": workers.run_plan,
+              "stream_start": workers.run_stream_plan}[kind]
+        future = self.pool.submit(fn, mesh, payload)
+        future.add_done_callback(
+            lambda f: self._submit_done(lambda: self._finish(kind, f, reply)))
+
+    def _submit_done(self, fn: Any) -> None:
+        """Run a completion off the pool's management thread (it must not block)."""
+        executor = self._threads
+        try:
+            if executor is None:
+                raise RuntimeError
+            executor.submit(fn)
+        except RuntimeError:  # shutting down: answer from here, briefly
+            fn()
+
+    def _result(self, future: Future) -> Any:
+        try:
+            return future.result()
+        except BrokenProcessPool:
+            self.pool.note_broken()
+            raise RuntimeError("a planning worker died while handling this request; the "
+                               "server restarted its workers, retry") from None
+
+    def _finish(self, kind: str, future: Future, reply: _Reply) -> None:
+        with self._pending_lock:
+            self._pending -= 1
+        try:
+            result = self._result(future)
+            if kind == "stream_start":
+                payloads = [self._start_stream(*result)]
+            else:
+                payloads = result
+        except Exception as exc:
+            payloads = [msg.encode(msg.error_reply_for(self.id, exc))]
+        reply.send(payloads)
+
+    def _finish_warmup(self, token: int, futures: list[Future], reply: _Reply) -> None:
+        with self._pending_lock:
+            self._pending -= 1
+        self._warmups.pop(token, None)
+        try:
+            results = [msg.decode_reply(self._result(f)[0]) for f in futures]
+            bad = [r for r in results if not r["ok"]]
+            if bad:
+                payload = msg.encode(bad[0])
+            else:
+                final = dict(results[0])
+                final["workers"] = len(results)
+                final["seconds"] = max(r.get("seconds", 0.0) for r in results)
+                payload = msg.encode(final)
+        except Exception as exc:
+            payload = msg.encode(msg.error_reply_for(self.id, exc))
+        reply.send([payload])
+
+    def _relay_progress(self) -> None:
+        q = self.pool.progress
+        while not self._closing.is_set():
+            try:
+                token, pid, done, total = q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            except (EOFError, OSError, ValueError):
+                return
+            reply = self._warmups.get(token)
+            if reply is None:
+                continue
+            reply.progress[pid] = (done, total)
+            now = time.monotonic()
+            if now - reply.last_progress < PROGRESS_INTERVAL and done < total:
+                continue
+            reply.last_progress = now
+            d = sum(v[0] for v in reply.progress.values())
+            t = sum(v[1] for v in reply.progress.values())
+            reply.send([msg.encode(msg.ok_reply(self.id, type="progress", done=d, total=t,
+                                                workers_reporting=len(reply.progress)))],
+                       final=False)
+
+    # -- streams ------------------------------------------------------------------------------
+    def _start_stream(self, records: Any, meta: Any) -> bytes:
+        if records is None:
+            return meta  # an encoded error reply from the worker
+        sid = meta["stream_id"] or ("s" + uuid.uuid4().hex[:12])
+        with self._streams_lock:
+            if sid in self._streams:
+                return msg.encode(msg.error_reply(
+                    self.id, msg.INVALID, f"stream {sid!r} is already running on {self.id}; "
+                    "stop it first or choose another stream_id"))
+            if self._closing.is_set():
+                return msg.encode(msg.error_reply(self.id, msg.BUSY,
+                                                  f"{self.id} is shutting down"))
+            st = Streamer.create(self.session, records, meta, sid, self.id,
+                                 spin_ns=self.config.spin_us * 1000, on_done=self._stream_done)
+            self._streams[sid] = st
+        st.start()
+        h = st.header
+        return msg.encode(msg.ok_reply(
+            self.id, stream_id=sid, setpoints_key=keys.setpoints_key(sid),
+            control_key=keys.control_key(sid), header=h.to_dict(),
+            plan_seconds=meta.get("plan_seconds")))
+
+    def _stream_done(self, st: Streamer) -> None:
+        with self._streams_lock:
+            if self._streams.get(st.header.stream_id) is st:
+                del self._streams[st.header.stream_id]
+            self._finished.append(st.stats.summary())
+
+    def _stop_streams(self, query_key: str) -> dict[str, Any]:
+        import zenoh
+
+        wanted = zenoh.KeyExpr(query_key)
+        with self._streams_lock:
+            hits = [st for sid, st in self._streams.items()
+                    if wanted.intersects(zenoh.KeyExpr(keys.stream_stop_key(sid)))]
+        if not hits and "*" not in query_key:
+            raise NotFoundError(
+                f"no stream {keys.stream_id_of(query_key)!r} is running on {self.id}")
+        for st in hits:
+            st.stop()
+        for st in hits:
+            st.join(timeout=2.0)
+        return msg.ok_reply(self.id, stopped=[{"stream_id": st.header.stream_id,
+                                               "last_seq": st.stats.last_seq} for st in hits])
+
+    def wait_streams(self, timeout: float | None = None) -> bool:
+        """Wait until no stream is running (True) or ``timeout`` passes (False)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            with self._streams_lock:
+                streams = list(self._streams.values())
+            if not streams:
+                return True
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return False
+            streams[0].join(left)
+
+    def status(self) -> dict[str, Any]:
+        """Server status: meshes, workers, pending requests, running and recent streams."""
+        with self._streams_lock:
+            running = [st.stats.summary() for st in self._streams.values()]
+            finished = list(self._finished)
+        return msg.ok_reply(self.id, meshes=sorted(self.mesh_infos), workers=self.pool.n,
+                            worker_restarts=self.pool.restarts, pending=self._pending,
+                            started_ns=self.started_ns, streams=running, finished=finished,
+                            python=sys.version.split()[0])
+
+
+class _Busy(Exception):
+    pass

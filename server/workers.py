@@ -1,0 +1,230 @@
+"""Planning worker processes.
+
+Numerics (fit, plan, stream planning, cache warm-up) run in a
+``ProcessPoolExecutor`` (``spawn`` start method, so no zenoh threads are forked);
+each worker loads every configured mesh once in its initializer and keeps its
+own :class:`meshdmp.GeodesicCache` per mesh. The streaming publisher in the main
+process is therefore never blocked by planning holding the GIL.
+
+Every task takes the raw query payload (decoding big requests is work too) and
+returns encoded reply payloads; any exception becomes a structured error reply.
+A warm-up is *broadcast*: one task per worker, held at a barrier until every
+worker has taken one, so each worker's cache gets warmed.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import threading
+import time
+import traceback
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from meshdmp.protocol import messages as msg
+
+from . import handlers
+from .config import MeshSpec, ServerConfig
+from .store import SkillStore
+
+_CATALOG: handlers.Catalog | None = None
+_INIT_ERROR: str | None = None
+_PROGRESS: Any = None
+_BARRIER: Any = None
+_STREAM_DEFAULTS: dict[str, Any] = {}
+
+
+def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
+    """Load one configured mesh and make its cache (warmed at the configured centres)."""
+    import meshdmp
+    from meshdmp import surfaces
+
+    if spec.builtin:
+        mesh = surfaces.builtin(spec.builtin)
+    else:
+        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair)
+    cache = mesh.cache  # the mesh's own GeodesicCache: fit and rollout use it
+    cache.max_bytes = int(spec.cache_mb * 2**20)
+    if spec.warm:
+        cache.warm([mesh.project(c) for c in spec.warm])
+    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source)
+
+
+def build_catalog(config: ServerConfig) -> handlers.Catalog:
+    """The per-process planning state for ``config``."""
+    meshes = {spec.name: load_entry(spec) for spec in config.meshes}
+    return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
+                            server=config.server_id)
+
+
+def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
+    global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS
+    _PROGRESS, _BARRIER = progress, barrier
+    try:
+        cfg = ServerConfig.from_dict(config)
+        _STREAM_DEFAULTS = cfg.stream_defaults
+        _CATALOG = build_catalog(cfg)
+    except Exception as exc:  # reported by hello(), so the server can say what failed
+        _INIT_ERROR = f"{type(exc).__name__}: {exc}"
+
+
+def hello() -> dict[str, Any]:
+    """Start-up check: mesh infos of this worker, or the error that stopped it."""
+    if _INIT_ERROR is not None:
+        return {"error": _INIT_ERROR}
+    assert _CATALOG is not None
+    return {"pid": os.getpid(), "meshes": {n: e.info() for n, e in _CATALOG.meshes.items()}}
+
+
+def _catalog() -> handlers.Catalog:
+    if _CATALOG is None:
+        raise RuntimeError(f"worker failed to start: {_INIT_ERROR}")
+    return _CATALOG
+
+
+def _error(exc: BaseException) -> bytes:
+    server = _CATALOG.server if _CATALOG is not None else "meshdmp"
+    if msg.error_code(exc) == msg.INTERNAL:
+        traceback.print_exc()
+    return msg.encode(msg.error_reply_for(server, exc))
+
+
+def run_fit(mesh: str, payload: bytes) -> list[bytes]:
+    """Decode a fit request, fit and store the skill; encoded reply."""
+    try:
+        cat = _catalog()
+        return [msg.encode(handlers.handle_fit(cat, mesh, msg.FitRequest.decode(payload)))]
+    except Exception as exc:
+        return [_error(exc)]
+
+
+def run_plan(mesh: str, payload: bytes) -> list[bytes]:
+    """Decode a plan request and plan; encoded reply parts."""
+    try:
+        cat = _catalog()
+        parts = handlers.handle_plan(cat, mesh, msg.PlanRequest.decode(payload))
+        return [msg.encode(p) for p in parts]
+    except Exception as exc:
+        return [_error(exc)]
+
+
+def run_stream_plan(mesh: str, payload: bytes) -> tuple[Any, Any]:
+    """Plan a stream: ``(records, meta)`` or ``(None, encoded error reply)``."""
+    try:
+        cat = _catalog()
+        req = msg.StreamStartRequest.decode(payload).with_defaults(_STREAM_DEFAULTS)
+        return handlers.stream_records(cat, mesh, req)
+    except Exception as exc:
+        return None, _error(exc)
+
+
+def run_warmup(mesh: str, payload: bytes, token: int, n_workers: int) -> list[bytes]:
+    """Warm this worker's cache (one of ``n_workers`` broadcast tasks); encoded reply."""
+    try:
+        if n_workers > 1:
+            _BARRIER.wait(timeout=600)  # each worker takes exactly one of the broadcast tasks
+        cat = _catalog()
+        req = msg.WarmupRequest.decode(payload)
+        pid = os.getpid()
+
+        def progress(done: int, total: int) -> None:
+            if _PROGRESS is not None:
+                _PROGRESS.put((token, pid, done, total))
+
+        return [msg.encode(handlers.handle_warmup(cat, mesh, req, progress))]
+    except Exception as exc:
+        return [_error(exc)]
+
+
+def forget_skill(skill_id: str) -> None:
+    """Drop a deleted skill from this worker's skill cache."""
+    if _CATALOG is not None:
+        _CATALOG.forget_skill(skill_id)
+
+
+class WorkerPool:
+    """The planning processes of one server (restarted if a worker dies).
+
+    Parameters
+    ----------
+    config : ServerConfig
+    """
+
+    def __init__(self, config: ServerConfig) -> None:
+        self.config = config
+        self.n = config.workers
+        self._ctx = mp.get_context("spawn")
+        self.progress = self._ctx.Queue()
+        self._lock = threading.Lock()
+        self._broadcast = threading.Lock()
+        self._pool: ProcessPoolExecutor | None = None
+        self.mesh_infos: dict[str, dict[str, Any]] = {}
+        self.restarts = 0
+
+    def start(self, timeout: float = 300.0) -> dict[str, dict[str, Any]]:
+        """Start the workers and wait until each has loaded the meshes.
+
+        Returns the mesh infos; raises ConfigError-like MeshDMPError if a worker failed.
+        """
+        from meshdmp.errors import MeshDMPError
+
+        barrier = self._ctx.Barrier(self.n)
+        self._barrier = barrier
+        pool = ProcessPoolExecutor(max_workers=self.n, mp_context=self._ctx,
+                                   initializer=_init,
+                                   initargs=(self.config.to_dict(), self.progress, barrier))
+        t0 = time.perf_counter()
+        futures = [pool.submit(hello) for _ in range(self.n)]
+        try:
+            results = [f.result(timeout=max(1.0, timeout - (time.perf_counter() - t0)))
+                       for f in futures]
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        errors = [r["error"] for r in results if "error" in r]
+        if errors:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise MeshDMPError(f"server start-up failed in a worker: {errors[0]}")
+        self._pool = pool
+        self.mesh_infos = results[0]["meshes"]
+        return self.mesh_infos
+
+    def submit(self, fn: Any, *args: Any) -> Future:
+        """Submit a task (restarting the pool first if a worker had died)."""
+        with self._lock:
+            if self._pool is None:
+                raise RuntimeError("worker pool is closed")
+            try:
+                return self._pool.submit(fn, *args)
+            except BrokenProcessPool:
+                self._restart()
+                return self._pool.submit(fn, *args)
+
+    def broadcast(self, fn: Any, *args: Any) -> list[Future]:
+        """Run ``fn(*args, n_workers)`` once on every worker (fn waits at the barrier)."""
+        with self._broadcast:  # two broadcasts must not share the barrier
+            return [self.submit(fn, *args, self.n) for _ in range(self.n)]
+
+    def note_broken(self) -> None:
+        """Called when a task failed with BrokenProcessPool: restart for later requests."""
+        with self._lock:
+            if self._pool is not None:
+                self._restart()
+
+    def _restart(self) -> None:
+        old = self._pool
+        self.restarts += 1
+        if old is not None:
+            old.shutdown(wait=False, cancel_futures=True)
+        self._pool = None
+        self.start()
+
+    def close(self) -> None:
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        self.progress.close()
+        self.progress.join_thread()
