@@ -359,7 +359,12 @@ def _as_arrays(vertices, faces, source: str) -> tuple[np.ndarray, np.ndarray]:
         raise DegenerateMeshError(
             f"{source}: vertices must have shape (n, 3), got {V.shape}; pass one xyz row per vertex"
         )
-    F = np.asarray(faces)
+    try:
+        F = np.asarray(faces)
+    except (TypeError, ValueError) as exc:  # ragged lists
+        raise DegenerateMeshError(
+            f"{source}: faces are not an (m, 3) array ({exc}); triangulate polygons first"
+        ) from None
     if F.size == 0:
         F = F.reshape(0, 3)
     if F.ndim != 2 or F.shape[1] != 3:
@@ -399,9 +404,9 @@ def _check_finite(V: np.ndarray, vsrc: np.ndarray, source: str) -> None:
     if bad.any():
         rows = vsrc[bad]
         raise DegenerateMeshError(
-            f"{source}: {_count(len(rows), 'vertex', 'vertices')} used by faces have non-finite or huge "
-            f"(> {MAX_COORDINATE:g}) coordinates, first vertices {_listed(rows)}; "
-            "fix or remove them (and their faces) before loading"
+            f"{source}: non-finite or huge (> {MAX_COORDINATE:g}) coordinates at "
+            f"{_count(len(rows), 'vertex', 'vertices')} used by faces, first vertices "
+            f"{_listed(rows)}; fix or remove them (and their faces) before loading"
         )
 
 
@@ -411,7 +416,8 @@ def _weld(V: np.ndarray, F: np.ndarray, vsrc: np.ndarray, tol: float):
     Exact duplicates are merged by sorting; pairs of the remaining distinct
     vertices within ``tol`` are found with a k-d tree.  To keep that linear, the
     vertices are binned into cubes of side ``tol`` first: a cube holding more
-    than ``WELD_CELL_CAP`` distinct vertices (a pathological cluster) is collapsed onto its first vertex before the search,
+    than ``WELD_CELL_CAP`` distinct vertices (a pathological cluster) is
+    collapsed onto its first vertex before the search,
     so each vertex has a bounded number of neighbours within ``tol``.
     """
     n = len(V)
@@ -674,7 +680,8 @@ def clean_mesh(
     drop_faces(_duplicates(F), "duplicate faces (same three vertices)")
     if repair:
         area = _areas(V, F)
-        drop_faces(area < sliver_ratio * np.median(area), f"slivers (area < {sliver_ratio:g} x median)")
+        sliver = area < sliver_ratio * np.median(area)
+        drop_faces(sliver, f"slivers (area < {sliver_ratio:g} x median)")
     V, F, vsrc, unused = _compact(V, F, vsrc)
     if len(V) > max_vertices:
         raise MeshTooLargeError(
@@ -693,7 +700,8 @@ def clean_mesh(
             faces_on = np.unique(fsrc[E.order[E.starts[bad[0]] + np.arange(E.counts[bad[0]])] // 3])
             raise NonManifoldError(
                 f"{source}: {len(bad)} edge(s) are shared by more than two faces (up to "
-                f"{int(E.counts.max())}), first edges (vertex pairs) {pairs}, the first one in faces "
+                f"{int(E.counts.max())}), first edges (vertex pairs) {pairs}, the first one in "
+                "faces "
                 f"{_listed(faces_on)}; a surface has at most two faces per edge (paper §II). "
                 f"Fix the model, or {REPAIR_HINT} to keep the two faces that continue the "
                 "surface best on each such edge and drop the others"
@@ -701,7 +709,8 @@ def clean_mesh(
         dropped, n_edges = _nonmanifold_drop(V, F, E)
         mask = np.zeros(len(F), dtype=bool)
         mask[dropped] = True
-        drop_faces(mask, f"resolved {n_edges} non-manifold edges (kept the two smoothest faces on each)")
+        what = f"resolved {n_edges} non-manifold edges (kept the two smoothest faces on each)"
+        drop_faces(mask, what)
         V, F, vsrc, k = _compact(V, F, vsrc)
         unused += k
         E = _edge_topology(F, len(V))
@@ -712,7 +721,8 @@ def clean_mesh(
     if len(pinched):
         if not repair:
             raise NonManifoldError(
-                f"{source}: {_count(len(pinched), 'pinched vertex', 'pinched vertices')} (the faces around each form "
+                f"{source}: {_count(len(pinched), 'pinched vertex', 'pinched vertices')} (the "
+                "faces around each form "
                 f"{int(n_fans[pinched].sum())} separate fans instead of one), first vertices "
                 f"{_listed(vsrc[pinched])} at {np.round(V[pinched[0]], 6).tolist()}; the surface "
                 f"must be a manifold at every vertex (paper §II). {REPAIR_HINT} to split each "

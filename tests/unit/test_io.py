@@ -34,7 +34,9 @@ def test_every_format_reads_and_loads(tmp_path, ball, ext):
     mesh = load_mesh(path)
     assert mesh.name == "ball"
     assert (len(mesh.vertices), len(mesh.faces)) == (len(ball.vertices), len(ball.faces))
-    np.testing.assert_allclose(np.sort(mesh.vertices, axis=0), np.sort(ball.vertices, axis=0), atol=1e-6)
+    np.testing.assert_allclose(
+        np.sort(mesh.vertices, axis=0), np.sort(ball.vertices, axis=0), atol=1e-6
+    )
     assert mesh.report.closed and mesh.report.euler_characteristic == 2
 
 
@@ -145,7 +147,8 @@ def test_truncated_binary_stl_gets_a_clear_error(tmp_path, ball):
 def test_missing_file_unknown_extension_and_directory(tmp_path):
     with pytest.raises(MeshFileError, match="no such file"):
         read_mesh_arrays(tmp_path / "absent.ply")
-    with pytest.raises(MeshFileError, match=r"unsupported mesh format '\.dae'.*\.stl, \.obj, \.ply, \.off, \.glb"):
+    formats = r"unsupported mesh format '\.dae'.*\.stl, \.obj, \.ply, \.off, \.glb"
+    with pytest.raises(MeshFileError, match=formats):
         read_mesh_arrays(_write(tmp_path / "model.dae", "<xml/>"))
     with pytest.raises(MeshFileError, match="no extension"):
         read_mesh_arrays(_write(tmp_path / "model", "v 0 0 0\n"))
@@ -156,16 +159,18 @@ def test_missing_file_unknown_extension_and_directory(tmp_path):
 
 
 def test_mesh_errors_name_the_file(tmp_path):
+    # a Moebius strip of 2n triangles: a_k, b_k on either side of the centre line
     n = 16
-    theta = 2 * np.pi * np.arange(n) / n
-    a = np.stack([(2 + 0.3 * np.cos(theta / 2)) * np.cos(theta), (2 + 0.3 * np.cos(theta / 2)) * np.sin(theta), 0.3 * np.sin(theta / 2)], 1)
-    b = np.stack([(2 - 0.3 * np.cos(theta / 2)) * np.cos(theta), (2 - 0.3 * np.cos(theta / 2)) * np.sin(theta), -0.3 * np.sin(theta / 2)], 1)
+    t = 2 * np.pi * np.arange(n) / n
+    side = np.array([[+0.3], [-0.3]])  # (2, 1): half-widths of the two rims
+    r = 2 + side * np.cos(t / 2)
+    V = np.stack([r * np.cos(t), r * np.sin(t), side * np.sin(t / 2)], axis=-1).reshape(-1, 3)
     ia, ib = np.arange(n), n + np.arange(n)
     ia1, ib1 = np.roll(ia, -1), np.roll(ib, -1)
     ia1[-1], ib1[-1] = ib[0], ia[0]  # the half twist
     F = np.vstack([np.stack([ia, ib, ia1], 1), np.stack([ib, ib1, ia1], 1)])
     path = tmp_path / "strip.obj"
-    trimesh.Trimesh(np.vstack([a, b]), F, process=False).export(path)
+    trimesh.Trimesh(V, F, process=False).export(path)
     with pytest.raises(NonOrientableError) as info:
         load_mesh(path)
     assert str(info.value).startswith(f"{path}: the surface is not orientable")
@@ -201,7 +206,8 @@ def test_shared_mesh_raw_arrays(shared_meshes, name):
 
 @pytest.mark.shared_meshes
 @pytest.mark.parametrize(
-    "name", ["small/c3d_spot.obj", "small/trimesh_torus.STL", "small/noether_wavy_mesh_with_hole.ply"]
+    "name",
+    ["small/c3d_spot.obj", "small/trimesh_torus.STL", "small/noether_wavy_mesh_with_hole.ply"],
 )
 def test_shared_small_meshes_load_as_mesh(shared_meshes, name):
     mesh = load_mesh(shared_meshes / name)

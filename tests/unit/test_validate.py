@@ -55,7 +55,7 @@ def band(n: int = 24, twist: bool = False, R: float = 2.0, w: float = 0.4):
 def assert_consistent(F: np.ndarray) -> None:
     """Every edge with two faces is traversed once in each direction."""
     he = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    assert len(np.unique(he, axis=0)) == len(he), "a directed edge appears twice: inconsistent winding"
+    assert len(np.unique(he, axis=0)) == len(he), "a directed edge twice: inconsistent winding"
 
 
 def signed_volume(V, F) -> float:
@@ -176,7 +176,8 @@ def test_duplicate_faces_are_dropped_whatever_their_winding():
     Fx = np.vstack([F, F[0, ::-1], np.roll(F[2], 1)])
     _, F2, rep = clean_mesh(V, Fx)
     np.testing.assert_array_equal(F2, F)
-    assert any("duplicate faces (same three vertices): dropped 2 faces, first [4, 5]" in r for r in rep.repairs)
+    line = "duplicate faces (same three vertices): dropped 2 faces, first [4, 5]"
+    assert line in rep.repairs
 
 
 def test_unreferenced_vertices_are_dropped_and_numbering_compacted():
@@ -194,7 +195,7 @@ def test_unreferenced_vertices_are_dropped_and_numbering_compacted():
 def test_nan_vertex_is_refused_with_its_index():
     V, F = tetrahedron()
     V[2, 1] = np.nan
-    with pytest.raises(DegenerateMeshError, match=r"1 vertex used by faces have non-finite .* \[2\]"):
+    with pytest.raises(DegenerateMeshError, match=r"non-finite .* at 1 vertex used by faces, first vertices \[2\]"):
         clean_mesh(V, F)
     V[2, 1] = 1e300
     with pytest.raises(DegenerateMeshError, match="huge"):
@@ -223,6 +224,10 @@ def test_bad_shapes_and_types_are_refused():
         clean_mesh(V[:, :2], F)
     with pytest.raises(DegenerateMeshError, match="triangulate"):
         clean_mesh(V, np.array([[0, 1, 2, 3]]))
+    with pytest.raises(DegenerateMeshError, match="triangulate"):
+        clean_mesh(V, [[0, 1, 2], [0, 1, 2, 3]])
+    with pytest.raises(DegenerateMeshError, match="integer vertex indices"):
+        clean_mesh(V, F.astype(bool))
     with pytest.raises(DegenerateMeshError, match="non-integer"):
         clean_mesh(V, F + 0.5)
     np.testing.assert_array_equal(clean_mesh(V, F.astype(float))[1], F)  # integral floats are fine
@@ -378,7 +383,8 @@ def test_random_index_soups_never_crash_and_cleaning_is_idempotent():
     outcomes = set()
     for _ in range(150):
         n, m = rng.integers(3, 12), rng.integers(1, 25)
-        V = rng.integers(0, 3, size=(n, 3)).astype(float) if rng.random() < 0.3 else rng.random((n, 3))
+        grid = rng.random() < 0.3  # coincident and collinear vertices
+        V = rng.integers(0, 3, size=(n, 3)).astype(float) if grid else rng.random((n, 3))
         F = rng.integers(0, n, size=(m, 3))
         V0, F0 = V.copy(), F.copy()
         for repair in (False, True):
