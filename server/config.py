@@ -7,6 +7,8 @@ Example (every key optional)::
     workers = 1                   # planning processes (each loads every mesh once)
     skills_db = "skills.sqlite"   # SQLite file; share it between servers to share skills
     max_pending = 64              # queued numerics requests before replying "busy"
+    switch_interval_ms = 0.5      # Python GIL switch interval of the server process
+    worker_nice = 10              # workers run at lower CPU priority than the streamer
 
     [zenoh]
     mode = "peer"                 # peer | client | router
@@ -23,6 +25,7 @@ Example (every key optional)::
     lead_s = 0.05
     delay_s = 0.2
     spin_us = 1000                # pacing: sleep until this long before, then spin
+    realtime_priority = 10        # SCHED_FIFO for streamer threads if allowed (0: never)
 
     [[mesh]]
     name = "paper_surface"        # the name in keys: meshdmp/v1/plan/paper_surface
@@ -91,6 +94,9 @@ class ServerConfig:
     lead_s: float = 0.05
     delay_s: float = 0.2
     spin_us: int = 1000
+    realtime_priority: int = 10
+    switch_interval_ms: float = 0.5
+    worker_nice: int = 10
 
     def __post_init__(self) -> None:
         if not self.server_id:
@@ -146,12 +152,14 @@ def mesh_spec(value: str, *, base: Path | None = None) -> MeshSpec:
 
 _SECTIONS = {
     "server": {"id": "server_id", "workers": "workers", "skills_db": "skills_db",
-               "max_pending": "max_pending"},
+               "max_pending": "max_pending", "switch_interval_ms": "switch_interval_ms",
+               "worker_nice": "worker_nice"},
     "zenoh": {"mode": "mode", "listen": "listen", "connect": "connect",
               "multicast": "multicast", "config": "zenoh_config",
               "settings": "zenoh_settings"},
     "stream": {"rate_hz": "rate_hz", "chunk_size": "chunk_size", "lead_s": "lead_s",
-               "delay_s": "delay_s", "spin_us": "spin_us"},
+               "delay_s": "delay_s", "spin_us": "spin_us",
+               "realtime_priority": "realtime_priority"},
 }
 _MESH_KEYS = {"name", "builtin", "file", "repair", "warm", "cache_mb"}
 

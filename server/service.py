@@ -104,6 +104,9 @@ class Server:
     def start(self) -> Server:
         """Start workers (meshes loaded, centres warmed), open the session, declare keys."""
         self.store = SkillStore(self.config.skills_db)
+        if self.config.switch_interval_ms:
+            # a waking streamer thread gets the GIL within this long (default 5 ms)
+            sys.setswitchinterval(self.config.switch_interval_ms / 1000.0)
         self.mesh_infos = self.pool.start()
         try:
             self._threads = ThreadPoolExecutor(max_workers=4, thread_name_prefix="meshdmp-req")
@@ -363,7 +366,9 @@ class Server:
                 return msg.encode(msg.error_reply(self.id, msg.BUSY,
                                                   f"{self.id} is shutting down"))
             st = Streamer.create(self.session, records, meta, sid, self.id,
-                                 spin_ns=self.config.spin_us * 1000, on_done=self._stream_done)
+                                 spin_ns=self.config.spin_us * 1000,
+                                 realtime_priority=self.config.realtime_priority,
+                                 on_done=self._stream_done)
             self._streams[sid] = st
         st.start()
         h = st.header

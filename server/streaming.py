@@ -15,6 +15,7 @@ and a receiver computes the exact send lateness as
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -37,6 +38,7 @@ class StreamStats:
     last_seq: int = -1
     reason: str = ""
     message: str = ""
+    realtime: bool = False
     lateness_ns: list[int] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
@@ -45,7 +47,7 @@ class StreamStats:
         pct = {f"p{q}": float(np.percentile(lat, q)) for q in (50, 99)} if lat.size else {}
         return {"stream_id": self.stream_id, "n_setpoints": self.n_setpoints,
                 "chunks_sent": self.chunks_sent, "last_seq": self.last_seq,
-                "reason": self.reason, "message": self.message,
+                "reason": self.reason, "message": self.message, "realtime": self.realtime,
                 "lateness_ms": {**pct, "max": float(lat.max()) if lat.size else None}}
 
 
@@ -62,12 +64,18 @@ class Streamer:
         One simultaneous reading of ``perf_counter_ns`` and ``time_ns``.
     spin_ns : int
         Busy-wait window before each deadline.
+    realtime_priority : int
+        If > 0, the streamer thread asks for ``SCHED_FIFO`` at this priority (Linux; needs
+        CAP_SYS_NICE, e.g. root or ``docker run --cap-add SYS_NICE``); without it, or if
+        refused, it runs at normal priority and ``stats.realtime`` says so. On a loaded
+        machine this is what keeps the send lateness within a millisecond.
     on_done : callable(Streamer), optional
         Called from the streamer thread when the stream has ended.
     """
 
     def __init__(self, session: Any, header: sp.StreamHeader, records: np.ndarray, *,
                  perf_origin_ns: int, wall_origin_ns: int, spin_ns: int = 1_000_000,
+                 realtime_priority: int = 0,
                  on_done: Callable[[Streamer], None] | None = None) -> None:
         import zenoh
 
@@ -77,6 +85,7 @@ class Streamer:
         self._perf0 = perf_origin_ns
         self._wall0 = wall_origin_ns
         self._spin = int(spin_ns)
+        self._rt = int(realtime_priority)
         self._stop = threading.Event()
         self._on_done = on_done
         self._pub = session.declare_publisher(
@@ -93,8 +102,8 @@ class Streamer:
 
     @classmethod
     def create(cls, session: Any, records: np.ndarray, meta: dict[str, Any], stream_id: str,
-               server: str, spin_ns: int, on_done: Callable[[Streamer], None] | None = None
-               ) -> Streamer:
+               server: str, spin_ns: int, realtime_priority: int = 0,
+               on_done: Callable[[Streamer], None] | None = None) -> Streamer:
         """Schedule a planned stream (``meta`` from ``handlers.stream_records``)."""
         perf0, wall0 = time.perf_counter_ns(), time.time_ns()
         lead = int(meta["lead_ns"])
@@ -104,7 +113,7 @@ class Streamer:
             start_time_ns=wall0 + int(meta["delay_s"] * 1e9) + lead, mesh=meta["mesh"],
             skill=meta["skill"], lead_ns=lead, server=server)
         return cls(session, header, records, perf_origin_ns=perf0, wall_origin_ns=wall0,
-                   spin_ns=spin_ns, on_done=on_done)
+                   spin_ns=spin_ns, realtime_priority=realtime_priority, on_done=on_done)
 
     def start(self) -> None:
         self._thread.start()
@@ -135,8 +144,20 @@ class Streamer:
             pass
         return True
 
+    def _realtime(self) -> bool:
+        """Ask for SCHED_FIFO for this thread; True if granted."""
+        if self._rt <= 0 or not hasattr(os, "sched_setscheduler"):
+            return False
+        try:
+            prio = min(self._rt, os.sched_get_priority_max(os.SCHED_FIFO))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            return True
+        except (OSError, ValueError):
+            return False
+
     def _run(self) -> None:
         h, rec, stats = self.header, self.records, self.stats
+        stats.realtime = self._realtime()
         cs = h.chunk_size
         t_ns = rec["t_ns"]
         base = self._perf_of_wall(h.start_time_ns - h.lead_ns)

@@ -64,6 +64,8 @@ def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
     _PROGRESS, _BARRIER = progress, barrier
     try:
         cfg = ServerConfig.from_dict(config)
+        if cfg.worker_nice > 0 and hasattr(os, "nice"):
+            os.nice(cfg.worker_nice)  # numerics yield the CPU to the streamer and zenoh
         _STREAM_DEFAULTS = cfg.stream_defaults
         _CATALOG = build_catalog(cfg)
     except Exception as exc:  # reported by hello(), so the server can say what failed

@@ -1,0 +1,109 @@
+"""``meshdmp serve``: run a planning server (cheap to import: zenoh loads in the command)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from typing import Any
+
+EPILOG = """\
+examples:
+  meshdmp serve                               every built-in surface on tcp/127.0.0.1:7447
+  meshdmp serve --mesh paper_surface --mesh torus=../shared/meshes/small/torus_1k.obj
+  meshdmp serve --config server.toml --listen tcp/0.0.0.0:7447
+  meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
+
+The TOML file format is documented in meshdmp/server/config.py; flags override it.
+Keys and messages: protocol/README.md. Stop with Ctrl-C (streams end with reason "stopped").
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="run the planning server (zenoh): meshes, skills, plans, 1 kHz set-point streams",
+        description="Run a MeshDMP planning server. It preloads meshes, warms geodesic caches, "
+        "answers zenoh queries for fitting and planning (in worker processes) and streams "
+        "set-points. Skills are kept in SQLite and survive restarts.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", metavar="TOML", help="server configuration file")
+    p.add_argument("--mesh", action="append", metavar="[NAME=]SOURCE",
+                   help="mesh to serve: a built-in name (paper_surface, plane, torus, sphere, "
+                   "cylinder) or a mesh file; repeat for more (replaces the file's meshes; "
+                   "default: every built-in)")
+    p.add_argument("--warm", action="append", metavar="MESH=X,Y,Z",
+                   help="a centre to warm at start-up (repeatable)")
+    p.add_argument("--repair", action="store_true",
+                   help="apply the documented repairs to mesh files given with --mesh")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (default tcp/127.0.0.1:7447; repeatable)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to, e.g. a router (repeatable)")
+    p.add_argument("--mode", choices=("peer", "client", "router"),
+                   help="zenoh session mode (default peer)")
+    p.add_argument("--multicast", action="store_true", default=None,
+                   help="enable zenoh multicast scouting (off by default)")
+    p.add_argument("--zenoh-config", metavar="JSON5",
+                   help="base zenoh configuration (access control, TLS, users)")
+    p.add_argument("--id", dest="server_id", help="server id (liveliness token "
+                   "meshdmp/v1/servers/ID; default srv-<host>-<random>)")
+    p.add_argument("--workers", type=int, help="planning worker processes (default 1)")
+    p.add_argument("--db", dest="skills_db", help="SQLite skill store (default skills.sqlite)")
+    p.set_defaults(func=cmd_serve)
+
+
+def _warm_specs(config: Any, warm: list[str] | None) -> None:
+    from .config import ConfigError
+
+    by_name = {m.name: m for m in config.meshes}
+    for item in warm or []:
+        name, sep, xyz = item.partition("=")
+        try:
+            point = [float(v) for v in xyz.split(",")]
+        except ValueError:
+            point = []
+        if not sep or len(point) != 3:
+            raise ConfigError(f"--warm {item!r}: expected MESH=X,Y,Z")
+        if name not in by_name:
+            raise ConfigError(f"--warm {item!r}: mesh {name!r} is not served "
+                              f"({', '.join(by_name)})")
+        by_name[name].warm.append(point)
+
+
+def build_config(args: argparse.Namespace) -> Any:
+    """The ServerConfig for parsed ``serve`` arguments."""
+    from .config import load_config, mesh_spec
+
+    meshes = None
+    if args.mesh:
+        meshes = [mesh_spec(m) for m in args.mesh]
+        for m in meshes:
+            m.repair = bool(args.repair)
+    config = load_config(args.config, meshes=meshes, listen=args.listen, connect=args.connect,
+                         mode=args.mode, multicast=args.multicast,
+                         zenoh_config=args.zenoh_config, server_id=args.server_id,
+                         workers=args.workers, skills_db=args.skills_db)
+    _warm_specs(config, args.warm)
+    return config
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from .service import Server
+
+    config = build_config(args)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"meshdmp serve: starting {config.server_id} ({config.workers} worker(s); meshes "
+          f"{', '.join(m.name for m in config.meshes)}) ...", file=sys.stderr, flush=True)
+    try:
+        with Server(config) as server:
+            where = ", ".join(config.listen or []) or "no listen endpoint"
+            print(f"meshdmp serve: {server.id} ready on {where} (mode {config.mode}); skills "
+                  f"in {config.skills_db}. Ctrl-C to stop.", file=sys.stderr, flush=True)
+            server.serve_forever(stop)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print("meshdmp serve: stopped", file=sys.stderr)
+    return 0
