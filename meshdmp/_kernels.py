@@ -39,6 +39,34 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+@njit(cache=True, inline="always")
+def mv3(R, v):
+    """``R @ v`` for a 3x3 matrix, without BLAS (a call per step costs more than the product)."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
+    return out
+
+
+@njit(cache=True, inline="always")
+def mtv3(R, v):
+    """``R.T @ v`` for a 3x3 matrix."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2]
+    return out
+
+
+@njit(cache=True, inline="always")
+def mm3(A, B):
+    """``A @ B`` for 3x3 matrices."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return out
+
+
 @njit(cache=True)
 def bary_direction(V, F, f, r):
     """Rate of change of the barycentric coordinates of face ``f`` along ``r`` (3,)."""
@@ -199,8 +227,8 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
             lb = VERTEX_EPS
             la = 1.0 - VERTEX_EPS
         Rs = hinge_rotation(V, F, FN, face, jmin, nxt)
-        r = Rs @ r
-        R = Rs @ R
+        r = mv3(Rs, r)
+        R = mm3(Rs, R)
         va = F[face, ja]
         vb = F[face, jb]
         newlam = np.zeros(3)
@@ -257,7 +285,7 @@ def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
     for _ in range(iters):
         if miss <= tol or not np.isfinite(miss):
             break
-        dv = R.T @ miss_v
+        dv = mtv3(R, miss_v)
         dv = dv - _dot(dv, n) * n
         step = 1.0
         accepted = False
@@ -316,7 +344,7 @@ def log_refined(V, F, FN, ADJ, S, C, yface, ybary, ypos, gface, gpos, iters):
             continue
         Rh = hinge_rotation(V, F, FN, yface, j, nb)
         a = V[F[yface, (j + 1) % 3]]
-        img = a + Rh.T @ (S[nb] - a)  # neighbour's image unfolded into this face's plane
+        img = a + mtv3(Rh, S[nb] - a)  # neighbour's image unfolded into this face's plane
         w = img - ypos
         nw = np.sqrt(_dot(w, w))
         if nw < 1e-300:

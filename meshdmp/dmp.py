@@ -50,6 +50,7 @@ from typing import Callable
 import numpy as np
 
 from . import _kernels as K
+from ._rollout_fast import _basis_forcing, velocity_forcing
 from .errors import SkillError
 from .mesh import Mesh, SurfacePoint
 
@@ -314,6 +315,7 @@ class MeshDMP:
         dt: float = 0.001,
         period: float | None = None,
         scale: float | None = None,
+        fast: bool = True,
     ) -> Trajectory:
         """Integrate the MeshDMP on ``mesh``.
 
@@ -331,6 +333,9 @@ class MeshDMP:
             Cycle period (default the demonstration's).
         scale : float, optional
             Override the amplitude scale (default ``||Log_{y0}(g)|| / reference radius``).
+        fast : bool
+            Use the compiled integrator (default); ``False`` runs the readable
+            reference loop, which computes the same steps.
         """
         self._check_fitted()
         period = self.period_ if period is None else float(period)
@@ -347,6 +352,8 @@ class MeshDMP:
         from .moving import CentreTrack
 
         track = CentreTrack.create(mesh, self, centre, n_steps, dt)
+        if fast:
+            return self._integrate_fast(mesh, track, start, n_steps, dt, period, scale)
         return self._integrate(mesh, track, start, n_steps, dt, period, scale)
 
     def _initial_state(self, mesh, track, start, scale):
@@ -400,18 +407,19 @@ class MeshDMP:
             if k == n_steps - 1:
                 break
             L, R = track.log(k, SurfacePoint(face, bary, pos))
-            f2 = basis(phase0 + omega * k * dt, self.centres_phase, self.width)[0] @ self.weights_
+            f2 = np.array(_basis_forcing(phase0 + omega * k * dt, self.centres_phase, self.width, self.weights_))
             if self.frame == "centre":
-                fw = r * (R.T @ (track.frame(k, E0) @ f2))
+                E = track.frame(k, E0)
+                fw = r * K.mtv3(R, E[:, 0] * f2[0] + E[:, 1] * f2[1])
             else:
                 zn = np.linalg.norm(z)
                 if zn > 1e-12:
                     zdir = z / zn
-                fw = r * (self._velocity_frame(FN[face], zdir) @ f2)
+                fw = velocity_forcing(FN[face], zdir, f2[0], f2[1], r)
             zt = z + dt * omega * (a * (b * L - z) + fw)
             zt = zt - (zt @ FN[face]) * FN[face]
             face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
-            z = Rw @ zt
+            z = K.mv3(Rw, zt)
             z = z - (z @ FN[face]) * FN[face]
             if hit:
                 z = _slide_along_boundary(mesh, face, bary, z)
@@ -420,6 +428,58 @@ class MeshDMP:
         return Trajectory(
             t=t, positions=out_p, velocities=out_v, normals=np.array(normals), faces=out_f, bary=out_b,
             hit_boundary=out_hit, centres=out_c, phase=phase0 + omega * t,
+            info={"scale": r / self.reference_radius_, "frame": self.frame, "period": period, "dt": dt},
+        )
+
+    def _integrate_fast(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
+        """The compiled integrator (:mod:`meshdmp._rollout_fast`), same steps as :meth:`_integrate`."""
+        from . import _rollout_fast as RF
+
+        omega = 2 * np.pi / period
+        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        A = len(track.centres)
+        structs = [mesh.cache.get(c, track.radius) for c in track.centres]
+        images = np.stack([s.image for s in structs])
+        residuals = np.stack([s.residual for s in structs])
+        covered = np.stack([s.covered for s in structs])
+        anchor_face = np.array([c.face for c in track.centres], dtype=np.int64)
+        anchor_pos = np.array([c.position for c in track.centres])
+        if track.anchor_of_step is None:
+            anchor_of_step = np.zeros(n_steps, dtype=np.int64)
+            offsets = np.zeros((n_steps, 3))
+        else:
+            anchor_of_step = np.asarray(track.anchor_of_step, dtype=np.int64)
+            offsets = track.offsets
+        first_step = np.searchsorted(anchor_of_step, np.arange(A))  # anchors are in path order
+        frames = np.stack([track.frame(int(k), E0) for k in first_step])
+        out_p = np.empty((n_steps, 3))
+        out_v = np.empty((n_steps, 3))
+        out_f = np.empty(n_steps, dtype=np.int64)
+        out_b = np.empty((n_steps, 3))
+        out_hit = np.zeros(n_steps, dtype=bool)
+        nz = np.linalg.norm(z)
+        state = (0, y.face, y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
+        while True:
+            state = RF.integrate(
+                mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, images, residuals, covered,
+                anchor_face, anchor_pos, anchor_of_step, offsets, frames, self.weights_, self.centres_phase,
+                self.width, self.alpha, self.beta, omega, dt, r, phase0, self.frame == "velocity",
+                mesh.refine_iterations, *state, out_p, out_v, out_f, out_b, out_hit,
+            )
+            k = state[0]
+            if k >= n_steps:
+                break
+            a = int(anchor_of_step[k])  # left the covered area: grow that anchor's radius, resume
+            s = mesh.cache.for_point(SurfacePoint(int(state[1]), state[2], state[3]), track.centres[a])
+            images[a], residuals[a], covered[a] = s.image, s.residual, s.covered
+        t = np.arange(n_steps) * dt
+        if track.anchor_of_step is None:
+            centres = np.broadcast_to(track.centres[0].position, (n_steps, 3)).copy()
+        else:
+            centres = track.step_points[2].copy()
+        return Trajectory(
+            t=t, positions=out_p, velocities=out_v, normals=np.array(mesh.face_normals[out_f]), faces=out_f,
+            bary=out_b, hit_boundary=out_hit, centres=centres, phase=phase0 + omega * t,
             info={"scale": r / self.reference_radius_, "frame": self.frame, "period": period, "dt": dt},
         )
 

@@ -103,7 +103,7 @@ class CentreTrack:
         a = self.centres[i]
         L, R = MeshDMP._log_to_centre(self.mesh, self.mesh.cache.get(a, self.radius), y, a)
         if self.anchor_of_step is not None:
-            L = L + R.T @ self.offsets[k]
+            L = L + K.mtv3(R, self.offsets[k])
         return L, R
 
     def frame(self, k: int, E0: np.ndarray) -> np.ndarray:

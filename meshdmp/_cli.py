@@ -1,0 +1,227 @@
+"""Library sub-commands: ``demo``, ``fit``, ``rollout`` (local files, no server)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SkillError
+
+
+def mesh_from_arg(spec: str, repair: bool = False):
+    """A mesh from a file path, or a built-in surface name (``paper_surface``, ``plane``, ...)."""
+    from . import load_mesh, surfaces
+
+    name = spec[len("builtin:"):] if spec.startswith("builtin:") else spec
+    if name in surfaces.BUILTIN and not Path(spec).exists():
+        return surfaces.builtin(name)
+    return load_mesh(spec, repair=repair)
+
+
+def parse_point(text: str | None, what: str):
+    if text is None:
+        return None
+    try:
+        p = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise SkillError(f"--{what} must be three numbers x,y,z separated by commas, got {text!r}") from None
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise SkillError(f"--{what} must be three finite numbers x,y,z, got {text!r}")
+    return p
+
+
+def read_demo_csv(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read ``t,x,y,z`` rows (a header line is required); errors name the line."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise SkillError(f"cannot read demonstration {path}: {exc.strerror or exc}") from None
+    if not lines:
+        raise SkillError(f"{path}: the file is empty; expected a header 't,x,y,z' and one row per sample")
+    header = [h.strip().lower() for h in lines[0].split(",")]
+    if header[:4] != ["t", "x", "y", "z"]:
+        raise SkillError(f"{path}:1: the header must start with t,x,y,z, got {lines[0]!r}")
+    rows = []
+    for i, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) < 4:
+            raise SkillError(f"{path}:{i}: expected 4 values t,x,y,z, got {len(cells)}: {line!r}")
+        try:
+            vals = [float(c) for c in cells[:4]]
+        except ValueError:
+            raise SkillError(f"{path}:{i}: not a number in {line!r}") from None
+        if not np.isfinite(vals).all():
+            raise SkillError(f"{path}:{i}: non-finite value in {line!r}")
+        rows.append(vals)
+    if len(rows) < 8:
+        raise SkillError(f"{path}: {len(rows)} samples; a demonstration needs at least 8 samples of one period")
+    a = np.array(rows)
+    return a[:, 0], a[:, 1:4]
+
+
+# ----------------------------------------------------------------- commands
+def cmd_fit(args) -> int:
+    if getattr(args, "connect", None):
+        from .client.cli import remote_fit
+
+        return remote_fit(args)
+    from .dmp import MeshDMP
+
+    if not args.out:
+        raise SkillError("--out skill.json is required for a local fit (or pass --connect to fit on a server)")
+    mesh = mesh_from_arg(args.mesh, args.repair)
+    t, X = read_demo_csv(args.demo)
+    skill = MeshDMP(n_basis=args.n_basis, alpha=args.alpha, beta=args.beta, frame=args.frame)
+    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"))
+    skill.save(args.out)
+    print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.3f} s, "
+          f"reproduction RMSE {skill.rmse_:.3g}, reference radius {skill.reference_radius_:.4g}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    from .dmp import MeshDMP
+
+    skill = MeshDMP.load(args.skill)
+    mesh = mesh_from_arg(args.mesh, args.repair)
+    traj = skill.rollout(
+        mesh,
+        start=parse_point(args.start, "start"),
+        centre=parse_point(args.centre, "centre"),
+        duration=args.duration,
+        dt=args.dt,
+        period=args.period,
+    )
+    traj.to_csv(args.out)
+    hits = int(traj.hit_boundary.sum())
+    print(f"{len(traj)} samples over {traj.t[-1]:.3f} s on {mesh.name}; scale {traj.info['scale']:.3g}; "
+          f"{hits} boundary hits; wrote {args.out}")
+    if args.plot:
+        plot_rollout(mesh, traj, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def plot_rollout(mesh, traj, path, demo=None, title=None) -> None:
+    """3-D path on the mesh and x/y/z time series, one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 4.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    c = traj.centres.mean(axis=0)
+    near = np.linalg.norm(mesh.face_centroids - c, axis=1) < 1.5 * np.ptp(traj.positions, axis=0).max() + 1e-9
+    ax.plot_trisurf(*mesh.vertices.T, triangles=mesh.faces[near], color="0.85", alpha=0.5, linewidth=0)
+    if demo is not None:
+        ax.plot(*demo.T, "--", color="tab:orange", label="demonstration")
+    ax.plot(*traj.positions.T, color="tab:blue", lw=1, label="MeshDMP")
+    ax.legend(loc="upper left")
+    ax.set_title(title or f"MeshDMP on {mesh.name}")
+    ax2 = fig.add_subplot(1, 2, 2)
+    for k, lab in enumerate("xyz"):
+        ax2.plot(traj.t, traj.positions[:, k], label=lab)
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("position")
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def local_demo(args) -> int:
+    """The library demo: operators and a skill on the built-in paper surface."""
+    from . import surfaces
+    from .dmp import MeshDMP
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    mesh = surfaces.paper_surface()
+    print(f"{mesh}: the paper's §IV-A surface, generated in code")
+    p, q = mesh.project([-1.2, -0.8, -0.44]), mesh.project([1.3, 0.9, 0.92])
+    poly = mesh.geodesic(p, q)
+    L = mesh.log(p, q)
+    print(f"geodesic {np.round(p.position, 3)} -> {np.round(q.position, 3)}: {len(poly)} points, length "
+          f"{np.linalg.norm(np.diff(poly, axis=0), axis=1).sum():.4f} (chord {np.linalg.norm(q.position - p.position):.4f})")
+    print(f"log map Log_p(q) = {np.round(L, 4)}; exp(p, log) lands {np.linalg.norm(mesh.exp(p, L).position - q.position):.1e} from q")
+    t, X = surfaces.figure8_demo(mesh)
+    skill = MeshDMP(n_basis=20, alpha=22.0).fit(mesh, t, X)
+    print(f"figure-8 skill: N=20, alpha=22, period {skill.period_:.1f} s, reproduction RMSE {skill.rmse_:.2e} (paper: 8e-2)")
+    traj = skill.rollout(mesh, duration=4 * skill.period_)
+    n = len(t)
+    drift = np.sqrt(np.mean(np.sum((traj.positions[3 * n: 4 * n] - traj.positions[:n]) ** 2, axis=1)))
+    print(f"rollout 4 cycles at 1 kHz: cycle 4 vs cycle 1 RMS {drift:.1e}")
+    traj.to_csv(out / "demo_rollout.csv")
+    plot_rollout(mesh, traj, out / "demo_rollout.png", demo=X, title="figure-8 on the paper surface")
+    print(f"wrote {out / 'demo_rollout.csv'} and {out / 'demo_rollout.png'}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    if not args.local:
+        try:
+            from .server.demo import main as service_demo
+        except ModuleNotFoundError as exc:
+            if exc.name not in ("meshdmp.server.demo",):
+                raise
+        else:
+            return int(service_demo(args) or 0)
+    return local_demo(args)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="run the main job on built-in defaults (service demo; --local for the library demo)",
+        description="Run MeshDMP end to end on a built-in surface: start a planning server on loopback, fit "
+        "the built-in figure-8 through a query, plan and stream 15 s of 1 kHz set-points, and report. "
+        "With --local, only the numerics: geodesic, log/exp maps and a skill on the paper's surface.",
+    )
+    p.add_argument("--local", action="store_true", help="library demo only (no zenoh)")
+    p.add_argument("--out", default="out", help="folder for the files the demo writes (default: out)")
+    p.add_argument("--duration", type=float, default=15.0, help="seconds of motion to stream (default 15)")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "fit",
+        help="learn a skill from a demonstration CSV (t,x,y,z) on a mesh",
+        description="Fit a MeshDMP to one period of a demonstration. The samples are projected onto the mesh "
+        "(closest point); the centre defaults to the projection of their mean. Writes a versioned JSON skill.",
+    )
+    p.add_argument("--mesh", required=True, help="mesh file (STL/OBJ/PLY/OFF/GLB) or built-in name (paper_surface, plane, ...)")
+    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one period, uniform samples")
+    p.add_argument("--out", help="skill JSON to write")
+    p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
+    p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")
+    p.add_argument("--alpha", type=float, default=22.0, help="gain alpha (default 22)")
+    p.add_argument("--beta", type=float, default=None, help="gain beta (default alpha/4)")
+    p.add_argument("--frame", choices=("centre", "velocity"), default="centre", help="forcing frame (default centre)")
+    p.add_argument("--repair", action="store_true", help="apply the documented mesh repairs")
+    p.add_argument("--connect", metavar="ENDPOINT", help="fit on a planning server instead (zenoh endpoint)")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser(
+        "rollout",
+        help="run a skill on a mesh and write the trajectory CSV (and a plot)",
+        description="Integrate a fitted skill on any mesh. The pattern is scaled by the start's geodesic "
+        "distance to the centre relative to the demonstration's.",
+    )
+    p.add_argument("--skill", required=True, help="skill JSON from `meshdmp fit`")
+    p.add_argument("--mesh", required=True, help="mesh file or built-in name")
+    p.add_argument("--start", help="start x,y,z (default: the demonstration's start)")
+    p.add_argument("--centre", help="centre x,y,z (default: the learned centre)")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default one period)")
+    p.add_argument("--dt", type=float, default=0.001, help="time step in s (default 0.001)")
+    p.add_argument("--period", type=float, default=None, help="cycle period in s (default the demonstration's)")
+    p.add_argument("--out", required=True, help="trajectory CSV to write (t,x,y,z,...)")
+    p.add_argument("--plot", help="PNG to write (3-D path and time series)")
+    p.add_argument("--repair", action="store_true", help="apply the documented mesh repairs")
+    p.set_defaults(func=cmd_rollout)
+
