@@ -17,6 +17,8 @@ user's mistake with one ``except MeshDMPError``::
     │   ├── UnsupportedVersionError   a message of a protocol version this side does not speak
     │   └── MessageTooLargeError      over a documented size limit
     ├── NotFoundError (LookupError)   unknown skill, mesh or stream named in a request
+    ├── ToolClearanceError (ValueError) a plan whose tool body gouges or hits the mesh
+    ├── RecordingError (OSError)      an MCAP recording that cannot be written or read
     └── ServiceError                  talking to the planning service failed (client side)
         ├── NoServerError             no reply at all: no server, or access control refused
         ├── RequestRefusedError       the server answered with a structured error
@@ -86,6 +88,18 @@ class NotFoundError(MeshDMPError, LookupError):
     """A request names a skill, mesh or stream that does not exist."""
 
 
+class ToolClearanceError(MeshDMPError, ValueError):
+    """A plan was refused because the tool body gouges or collides (``report`` says where)."""
+
+    def __init__(self, message: str, report=None):
+        super().__init__(message)
+        self.report = report
+
+
+class RecordingError(MeshDMPError, OSError):
+    """A recording that cannot be written or read (path busy, not an MCAP file, ...)."""
+
+
 class ServiceError(MeshDMPError):
     """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
 
@@ -129,9 +143,11 @@ __all__ = [
     "NotFoundError",
     "OffSurfaceError",
     "ProtocolError",
+    "RecordingError",
     "RequestRefusedError",
     "ServiceError",
     "ServiceTimeoutError",
     "SkillError",
+    "ToolClearanceError",
     "UnsupportedVersionError",
 ]
