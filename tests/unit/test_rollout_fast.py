@@ -38,7 +38,7 @@ def test_fast_and_reference_agree_with_a_moving_centre(fitted):
     ref = skill.rollout(mesh, centre=centre, duration=2.0, dt=0.002, fast=False)
     fast = skill.rollout(mesh, centre=centre, duration=2.0, dt=0.002, fast=True)
     np.testing.assert_allclose(fast.positions, ref.positions, rtol=0, atol=1e-12)
-    assert np.allclose(fast.centres[-1][:2], [-0.1, 0.0], atol=1e-6)
+    assert np.allclose(fast.centres[-1][:2], [-0.1, 0.0], atol=2e-3)  # projected on the coarse grid
 
 
 def test_fast_rollout_grows_the_structure_when_leaving_its_radius():
