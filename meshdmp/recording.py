@@ -52,7 +52,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .errors import MeshDMPError
+from .errors import RecordingError
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -68,10 +68,6 @@ __all__ = [
     "summarize",
     "validate_json",
 ]
-
-
-class RecordingError(MeshDMPError, OSError):
-    """A recording that cannot be written or read (path busy, not an MCAP file, ...)."""
 
 
 DEFAULT_TOPICS = {

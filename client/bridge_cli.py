@@ -1,0 +1,102 @@
+"""``meshdmp bridge``: follow a set-point stream with the simulated impedance robot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    """Add the ``bridge`` sub-command."""
+    p = subparsers.add_parser(
+        "bridge", help="robot side: play a set-point stream out at 1 kHz to a robot backend",
+        description="Subscribe to meshdmp/v1/stream/STREAM_ID/*, play the set-points out at "
+                    "1 kHz to the simulated Cartesian impedance robot (K = blkdiag(2500, 2500, "
+                    "1200, 180, 180, 180)), reject unsafe set-points, stop smoothly when the "
+                    "stream ends, stalls or its server disappears. Start the bridge BEFORE "
+                    "starting the stream.")
+    p.add_argument("stream_id", help="the stream to follow")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="zenoh endpoint of the server (default tcp/127.0.0.1:7447); repeatable")
+    p.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config (TLS, ACL, ...)")
+    p.add_argument("--server-id", help="liveliness token to watch (default: the stream header's)")
+    p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check")
+    p.add_argument("--record", metavar="FILE.mcap", help="record commanded/followed poses (MCAP)")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="write commanded vs followed pose (needs --record; also OUT-3d.png)")
+    p.add_argument("--max-speed", type=float, help="m/s (default 1.0)")
+    p.add_argument("--max-jump", type=float, help="m between consecutive set-points (default 0.005)")
+    p.add_argument("--surface-tolerance", type=float, help="m from the mesh (default 0.002)")
+    p.add_argument("--stop-time", type=float, help="minimum stop ramp, s (default 0.1)")
+    p.add_argument("--max-decel", type=float, help="m/s^2 (default 2.0)")
+    p.add_argument("--prebuffer", type=float, help="s (default 0.02)")
+    p.add_argument("--start-timeout", type=float, help="s (default 10)")
+    p.add_argument("--timeout", type=float, help="stop (smoothly) after this many seconds")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_main)
+
+
+def _load_mesh(spec: str):
+    from meshdmp import load_mesh, surfaces
+
+    return surfaces.builtin(spec) if spec in surfaces.BUILTIN else load_mesh(spec)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from meshdmp.recording import Recorder
+    from meshdmp.robot import SimulatedImpedanceRobot
+
+    from .bridge import BridgeConfig, run_bridge
+    from .zconfig import DEFAULT_ENDPOINT, make_config
+
+    given = {k: getattr(args, k) for k in ("max_speed", "max_jump", "surface_tolerance",
+                                            "stop_time", "max_decel", "prebuffer",
+                                            "start_timeout", "server_id")}
+    cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
+    mesh = _load_mesh(args.mesh) if args.mesh else None
+    conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
+                       config_file=args.zenoh_config)
+    recorder = None
+    if args.record:
+        recorder = Recorder(args.record, mesh=mesh,
+                            metadata={"stream_id": args.stream_id, "role": "bridge"})
+        for s in recorder.salvaged:
+            print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
+    robot = SimulatedImpedanceRobot()
+    print(f"bridge: waiting for stream {args.stream_id!r} ...", flush=True)
+    t0 = time.monotonic()
+    try:
+        report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,
+                            timeout=args.timeout)
+    finally:
+        path = recorder.close() if recorder is not None else None
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2, default=str))
+    else:
+        tr = report.tracking or {}
+        print(f"bridge: {report.outcome} ({report.message}) after {time.monotonic() - t0:.2f} s")
+        print(f"  set-points: {report.received} received, {report.accepted} accepted, "
+              f"{report.rejected_total} rejected {report.rejected or ''}, "
+              f"{report.duplicates} duplicates, {report.missing} missing in {report.gaps} gaps")
+        print(f"  loop: {report.ticks} ticks, p99 lateness {report.p99_lateness * 1e3:.3f} ms, "
+              f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm")
+        if report.stop_duration is not None:
+            print(f"  stop: {report.stop_duration:.3f} s over {report.stop_distance * 1e3:.2f} mm"
+                  + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "
+                     "running dry" if report.detect_delay is not None else ""))
+        if tr:
+            print(f"  tracking error: position rms {tr['position_rms'] * 1e3:.3f} mm, max "
+                  f"{tr['position_max'] * 1e3:.3f} mm; orientation rms "
+                  f"{tr['orientation_rms']:.4f} rad, max {tr['orientation_max']:.4f} rad")
+    if path is not None:
+        print(f"recording: {path}")
+        if args.plot:
+            from meshdmp.plots import plot_recording
+
+            for w in plot_recording(path, Path(args.plot)):
+                print(f"wrote {w}")
+    elif args.plot:
+        print("--plot needs --record")
+    return 0 if report.outcome == "completed" else 1
