@@ -1,0 +1,207 @@
+"""The planning service end to end: `meshdmp serve` in a separate process, real zenoh
+sessions on 127.0.0.1 (multicast scouting off, free ports), the Python client here."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import pytest
+
+import zenoh
+from meshdmp.client.client import Client
+from meshdmp.errors import (
+    BadRequestError,
+    NoServerError,
+    RequestRefusedError,
+    ServiceTimeoutError,
+)
+from meshdmp.protocol import keys
+from meshdmp.protocol import messages as msg
+from meshdmp.server.demo import (
+    free_port,
+    start_server_process,
+    stop_server_process,
+    wait_for_server,
+)
+
+MESHES = ["paper_surface", "plane"]
+
+
+class RunningServer:
+    def __init__(self, tmp, name, meshes=MESHES, db=None, port=None, extra=None):
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.db = db or tmp / f"{name}.sqlite"
+        self.id = name
+        self.log_path = tmp / f"{name}.log"
+        self.meshes, self.extra = meshes, extra
+        self.proc = None
+
+    def start(self):
+        with open(self.log_path, "a") as log:
+            self.proc = start_server_process(self.endpoint, self.db, self.id, self.meshes,
+                                             extra=self.extra, log=log)
+        return self
+
+    def wait(self, client, timeout=120.0):
+        try:
+            wait_for_server(client, self.id, self.proc, timeout=timeout)
+        except Exception:
+            print(self.log_path.read_text())
+            raise
+        return self
+
+    def stop(self):
+        if self.proc is not None:
+            return stop_server_process(self.proc)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("service")
+    srv = RunningServer(tmp, "svc-test").start()
+    yield srv
+    assert srv.stop() == 0, srv.log_path.read_text()
+
+
+@pytest.fixture(scope="module")
+def client(server):
+    with Client([server.endpoint], timeout=60.0) as c:
+        server.wait(c)
+        yield c
+
+
+@pytest.fixture(scope="module")
+def skill(client):
+    return client.fit("paper_surface", name="figure-8")
+
+
+def test_meshes_are_listed_with_their_server(client, server):
+    meshes = client.meshes()
+    assert [(m["name"], m["server"]) for m in meshes] == [("paper_surface", server.id),
+                                                         ("plane", server.id)]
+    paper = meshes[0]
+    assert paper["n_vertices"] == 784 and paper["n_faces"] == 1458
+    assert paper["source"] == "builtin:paper_surface"
+    assert client.servers() == [server.id]
+
+
+def test_fit_list_get(client, skill):
+    sid = skill["skill"]["id"]
+    assert skill["rmse"] < 0.05 and skill["period"] == pytest.approx(2.0)
+    listed = {s["id"]: s for s in client.skills()}
+    assert listed[sid]["name"] == "figure-8" and listed[sid]["mesh"] == "paper_surface"
+    got = client.skill(sid)
+    assert got["params"]["n_basis"] == 20 and len(got["params"]["weights"]) == 20
+
+
+def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
+    traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0)
+    assert len(traj) == 3001 > msg.PLAN_PART_SAMPLES  # so it came in several parts
+    np.testing.assert_allclose(np.diff(traj.t), 0.001, atol=1e-9)
+    assert np.isfinite(traj.positions).all() and traj.orientations.shape == (3001, 4)
+    np.testing.assert_allclose(np.linalg.norm(traj.orientations, axis=1), 1, atol=1e-9)
+    # a rhythmic skill: after one period it is back near where it was
+    assert np.linalg.norm(traj.positions[2000] - traj.positions[0]) < 0.1
+
+
+def test_stream_delivers_every_setpoint_once_in_order(client, skill):
+    report = client.stream("paper_surface", skill["skill"]["id"], duration=2.0)
+    assert report.complete, report.summary()
+    h = report.header
+    assert (h.rate_hz, h.chunk_size, h.n_setpoints, h.mesh) == (1000.0, 10, 2001,
+                                                                 "paper_surface")
+    assert report.chunks == 201 and len(report.lateness_ms) == 201
+    print("2 s stream:", report.summary())
+
+
+def test_stop_ends_a_stream_early(client, skill):
+    with client.open_stream() as rx:
+        client.start_stream("paper_surface", skill["skill"]["id"], stream_id=rx.stream_id,
+                            duration=20.0, delay_s=0.0)
+        chunks = rx.chunks(timeout=10.0)
+        for _ in range(20):
+            next(chunks)
+        stopped = client.stop_stream(rx.stream_id)
+        assert [s["stream_id"] for s in stopped] == [rx.stream_id]
+        for _ in chunks:
+            pass
+        report = rx.report
+    assert report.end.reason == "stopped" and not report.gaps
+    assert 20 * 10 <= report.setpoints < 20001
+    assert report.end.last_seq == report.setpoints - 1
+    with pytest.raises(RequestRefusedError, match="not_found"):
+        client.stop_stream(rx.stream_id)
+
+
+@pytest.mark.parametrize("key", [
+    keys.meshes_key("plane"), keys.fit_key("plane"), keys.plan_key("plane"),
+    keys.stream_start_key("plane"), keys.warmup_key("plane"), keys.SKILLS_LIST,
+    keys.SKILLS_GET, keys.SKILLS_DELETE, keys.stream_stop_key("nope"),
+])
+def test_garbage_gets_a_structured_error_and_the_server_stays_up(client, server, key):
+    for payload in (b"", b"\x00\xff", b"{", b"[]", b'{"version": 2}', b'{"version": 1, "x": 1}',
+                    b'{"version": 1, "skill": ["a"]}'):
+        replies = list(client.session.get(key, payload=payload, timeout=10.0,
+                                          consolidation=zenoh.ConsolidationMode.NONE))
+        assert len(replies) == 1, (key, payload)
+        rep = msg.decode_reply(replies[0].ok.payload.to_bytes())
+        assert rep["ok"] is False and rep["server"] == server.id
+        assert rep["error"]["code"] in ("bad_request", "unsupported_version"), rep
+    assert len(client.meshes()) == 2  # still serving
+
+
+def test_client_errors_say_what_went_wrong(client, skill):
+    with pytest.raises(BadRequestError, match="too_large"):
+        client.plan("paper_surface", skill["skill"]["id"], duration=500.0)
+    with pytest.raises(RequestRefusedError, match="not_found.*sk_doesnotexist") as e:
+        client.plan("paper_surface", "sk_doesnotexist")
+    assert e.value.code == "not_found" and not isinstance(e.value, BadRequestError)
+    with pytest.raises(NoServerError, match="are up but none answered.*access control"):
+        client.plan("no_such_mesh", skill["skill"]["id"])
+
+
+def test_warmup_reports_progress_and_cache_statistics(client):
+    mesh = next(m for m in client.meshes() if m["name"] == "plane")
+    lo, hi = np.array(mesh["bbox_min"]), np.array(mesh["bbox_max"])
+    centres = lo + (hi - lo) * np.array([[0.3, 0.3, 0.0], [0.5, 0.5, 0.0], [0.7, 0.6, 0.0]])
+    progress = []
+    results = client.warmup("plane", centres, progress=progress.append)
+    assert len(results) == 1
+    r = results[0]
+    assert r["type"] == "result" and r["centres"] == 3 and r["stats"]["entries"] >= 3
+    assert progress and progress[-1]["done"] == progress[-1]["total"] == 3
+
+
+def test_status_reports_finished_streams(client):
+    status = client.status()
+    assert len(status) == 1 and status[0]["workers"] == 1
+    finished = status[0]["finished"]
+    assert finished and {"lateness_ms", "realtime", "chunks_sent"} <= set(finished[0])
+
+
+def test_a_timeout_is_reported_as_a_timeout(client, skill):
+    with pytest.raises(ServiceTimeoutError, match="did not finish answering"):
+        client.plan("paper_surface", skill["skill"]["id"], duration=5.0, timeout=0.02)
+
+
+def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
+    srv = RunningServer(tmp_path, "restart-test", meshes=["plane"]).start()
+    with Client([srv.endpoint], timeout=60.0) as c:
+        srv.wait(c)
+        sid = c.fit("plane", name="before restart")["skill"]["id"]
+        srv.proc.send_signal(signal.SIGKILL)  # no clean shutdown
+        srv.proc.wait(10)
+        t0 = time.monotonic()
+        with pytest.raises(NoServerError, match="no MeshDMP server is reachable.*access "
+                                                "control"):
+            c.skills()
+        assert time.monotonic() - t0 < 5.0  # said at once, not after a long timeout
+        srv.start()  # same port, same SQLite file
+        c.wait = 120.0  # the client retries while the server is away
+        assert sid in [s["id"] for s in c.skills()]
+        traj = c.plan("plane", sid, duration=0.5)
+        assert len(traj) == 501
+    assert srv.stop() == 0

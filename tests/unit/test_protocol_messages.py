@@ -1,0 +1,223 @@
+"""Round-trip and bad-input tests of every request, the reply envelope and the keys."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from meshdmp.errors import (
+    MessageTooLargeError,
+    NotFoundError,
+    OffSurfaceError,
+    ProtocolError,
+    UnsupportedVersionError,
+)
+from meshdmp.protocol import keys
+from meshdmp.protocol import messages as msg
+
+rng = np.random.default_rng(2235)
+T = np.arange(20) * 0.1
+X = rng.normal(size=(20, 3))
+
+REQUESTS = [
+    msg.MeshesRequest(),
+    msg.SkillsListRequest(),
+    msg.SkillGetRequest(skill="sk_0123abcd"),
+    msg.SkillDeleteRequest(skill="sk_0123abcd"),
+    msg.StreamStopRequest(),
+    msg.FitRequest(),
+    msg.FitRequest(demo=msg.Demonstration(t=T, positions=X), n_basis=15, alpha=10.0,
+                   name="wipe"),
+    msg.FitRequest(demo=msg.Demonstration(builtin="figure8", period=1.5, dt=0.002,
+                                          amplitude=0.3, centre=np.array([0.0, 0.1, 0.2]))),
+    msg.PlanRequest(skill="sk_1", duration=2.0, dt=0.002),
+    msg.PlanRequest(skill="sk_1", start=np.array([1.0, 0, 0.5]), centre=np.zeros(3),
+                    orientation=False, cutoff_hz=2.0),
+    msg.PlanRequest(skill="sk_1", centre_path=msg.CentrePath(t=np.array([0.0, 1.0, 2.0]),
+                                                             points=np.eye(3))),
+    msg.StreamStartRequest(skill="sk_1", stream_id="bridge-1", rate_hz=500.0, chunk_size=5,
+                           lead_s=0.1, delay_s=0.0, duration=3.0),
+    msg.StreamStartRequest(skill="sk_1"),
+    msg.WarmupRequest(centres=np.zeros((2, 3))),
+    msg.WarmupRequest(path=np.eye(3), spacing=0.1, radius=0.5),
+]
+
+
+@pytest.mark.parametrize("req", REQUESTS, ids=lambda r: type(r).__name__)
+def test_every_request_round_trips_and_carries_the_version(req):
+    payload = req.encode()
+    obj = json.loads(payload)
+    assert obj["version"] == 1
+    back = type(req).decode(payload)
+    assert back.to_dict() == req.to_dict()
+
+
+@pytest.mark.parametrize("cls", sorted({type(r) for r in REQUESTS}, key=lambda c: c.__name__))
+def test_every_request_refuses_versions_garbage_and_unknown_fields(cls):
+    good = json.loads([r for r in REQUESTS if type(r) is cls][0].encode())
+    with pytest.raises(UnsupportedVersionError, match="version 2"):
+        cls.decode(json.dumps({**good, "version": 2}))
+    with pytest.raises(ProtocolError, match="'version' is missing"):
+        cls.decode(json.dumps({k: v for k, v in good.items() if k != "version"}))
+    with pytest.raises(ProtocolError, match="unknown field.*'bogus'"):
+        cls.decode(json.dumps({**good, "bogus": 1}))
+    with pytest.raises(ProtocolError, match="no payload"):
+        cls.decode(b"")
+    with pytest.raises(ProtocolError, match="not valid JSON"):
+        cls.decode(b"{\"version\": 1,")
+    with pytest.raises(ProtocolError, match="UTF-8"):
+        cls.decode(b"\x80\x81")
+    with pytest.raises(ProtocolError, match="JSON object"):
+        cls.decode(b"[1]")
+    with pytest.raises(MessageTooLargeError, match="limit"):
+        cls.decode(b" " * (cls.MAX_BYTES + 1))
+
+
+def _plan(**fields):
+    return json.dumps({"version": 1, "skill": "sk_1", **fields})
+
+
+@pytest.mark.parametrize("payload, error, match", [
+    (_plan(duration="long"), ProtocolError, "'duration' must be a number"),
+    (_plan(duration=True), ProtocolError, "'duration' must be a number"),
+    (_plan(duration=-1), ProtocolError, "'duration'.*below"),
+    (_plan(duration=1e6), ProtocolError, "'duration'.*above"),
+    (_plan(dt=0), ProtocolError, "'dt'.*below"),
+    (_plan(duration=600, dt=0.001), MessageTooLargeError, "samples, over the limit"),
+    ('{"version": 1, "skill": "sk_1", "duration": NaN}', ProtocolError, "NaN"),
+    ('{"version": 1, "skill": "sk_1", "duration": Infinity}', ProtocolError, "Infinity"),
+    (_plan(start=[1, 2]), ProtocolError, "'start'.*3 numbers"),
+    (_plan(start=[1, "a", 2]), ProtocolError, "'start'.*expected numbers"),
+    (_plan(start=[1, True, 2]), ProtocolError, "'start'.*expected numbers"),
+    (_plan(centre=[0, 0, 0], centre_path={"t": [0], "points": [[0, 0, 0]]}), ProtocolError,
+     "not both"),
+    (_plan(centre_path={"t": [0, 0], "points": [[0, 0, 0], [1, 1, 1]]}), ProtocolError,
+     "strictly increasing"),
+    (_plan(centre_path={"t": [0, 1], "points": [[0, 0, 0]]}), ProtocolError, "'points' has 1"),
+    (_plan(centre_path=[1, 2]), ProtocolError, "centre_path"),
+    (_plan(orientation=1), ProtocolError, "'orientation' must be true or false"),
+    (json.dumps({"version": 1, "skill": "a/b"}), ProtocolError, "skill id"),
+    (json.dumps({"version": 1, "skill": 7}), ProtocolError, "'skill' must be a string"),
+    (json.dumps({"version": 1}), ProtocolError, "'skill' is missing"),
+    (_plan(start=[10**400, 0, 0]), ProtocolError, "too large"),
+])
+def test_plan_request_bad_fields_name_the_field(payload, error, match):
+    with pytest.raises(error, match=match):
+        msg.PlanRequest.decode(payload)
+
+
+def _fit(demo, **fields):
+    return json.dumps({"version": 1, "demo": demo, **fields})
+
+
+@pytest.mark.parametrize("payload, error, match", [
+    (_fit({"t": [0, 1], "positions": [[0, 0, 0]] * 2}), ProtocolError, "at least 10"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 11}), ProtocolError,
+     "'t' has 12 samples but 'positions' has 11"),
+    (_fit({"t": [0] * 12, "positions": [[0, 0, 0]] * 12}), ProtocolError, "strictly"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0]] * 12}), ProtocolError, "3 numbers"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 11 + [[0, 0, None]]}),
+     ProtocolError, "entry 11"),
+    (_fit({"t": list(range(12))}), ProtocolError, "'positions' is missing"),
+    (_fit({"builtin": "circle"}), ProtocolError, "built-in demonstrations: figure8"),
+    (_fit({"builtin": "figure8", "period": 100, "dt": 0.0001}), MessageTooLargeError,
+     "over the limit"),
+    (_fit({"builtin": "figure8", "colour": "red"}), ProtocolError, "'colour'"),
+    (_fit([1, 2]), ProtocolError, "'demo' must be an object"),
+    (_fit({"builtin": "figure8"}, n_basis=0), ProtocolError, "'n_basis'.*below"),
+    (_fit({"builtin": "figure8"}, n_basis=2.5), ProtocolError, "'n_basis' must be an integer"),
+    (_fit({"builtin": "figure8"}, name="x" * 200), ProtocolError, "'name' has length 200"),
+])
+def test_fit_request_bad_fields(payload, error, match):
+    with pytest.raises(error, match=match):
+        msg.FitRequest.decode(payload)
+
+
+def test_demo_sample_limit_is_enforced():
+    n = msg.MAX_DEMO_SAMPLES + 1
+    payload = _fit({"t": [0.0] * n, "positions": [[0, 0, 0]] * n})
+    with pytest.raises(MessageTooLargeError, match="entries, over the limit"):
+        msg.FitRequest.decode(payload)
+
+
+def test_stream_request_defaults_and_limits():
+    req = msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "sk_1"}))
+    assert req.rate_hz is None and req.chunk_size is None  # the server's defaults apply
+    full = req.with_defaults({"chunk_size": 20})
+    assert (full.rate_hz, full.chunk_size, full.lead_s, full.delay_s) == (1000.0, 20, 0.05, 0.2)
+    assert full.dt == pytest.approx(0.001) and full.n_samples == 15001
+    with pytest.raises(ProtocolError, match="'dt'"):
+        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s", "dt": 0.01}))
+    with pytest.raises(MessageTooLargeError, match="set-points"):
+        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+                                                  "duration": 600, "rate_hz": 5000}))
+    with pytest.raises(ProtocolError, match="stream id"):
+        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+                                                  "stream_id": "a*"}))
+    with pytest.raises(ProtocolError, match="chunk_size"):
+        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+                                                  "chunk_size": 1001}))
+
+
+def test_warmup_request_needs_centres_or_path():
+    with pytest.raises(ProtocolError, match="give 'centres'"):
+        msg.WarmupRequest.decode(json.dumps({"version": 1}))
+    with pytest.raises(MessageTooLargeError):
+        msg.WarmupRequest.decode(json.dumps({"version": 1, "centres": [[0, 0, 0]] * 10_001}))
+
+
+def test_centre_path_interpolates_and_holds_its_ends():
+    path = msg.CentrePath(t=np.array([0.0, 2.0]), points=np.array([[0, 0, 0], [2.0, 4, 0]]))
+    np.testing.assert_allclose(path(1.0), [1, 2, 0])
+    np.testing.assert_allclose(path(-1.0), [0, 0, 0])
+    np.testing.assert_allclose(path(5.0), [2, 4, 0])
+
+
+def test_reply_envelopes():
+    ok = msg.ok_reply("srv", skills=[])
+    assert msg.decode_reply(msg.encode(ok)) == ok
+    err = msg.error_reply_for("srv", NotFoundError("no skill 'x'"))
+    assert err["error"] == {"code": "not_found", "message": "no skill 'x'"}
+    assert msg.decode_reply(msg.encode(err))["ok"] is False
+    with pytest.raises(ProtocolError, match="'ok'"):
+        msg.decode_reply(b'{"version": 1}')
+    with pytest.raises(ProtocolError, match="'error'"):
+        msg.decode_reply(b'{"version": 1, "ok": false}')
+    with pytest.raises(UnsupportedVersionError):
+        msg.decode_reply(b'{"version": 3, "ok": true}')
+    with pytest.raises(ProtocolError, match="not JSON compliant"):
+        msg.encode({"x": float("nan")})
+
+
+@pytest.mark.parametrize("exc, code", [
+    (UnsupportedVersionError("v"), "unsupported_version"),
+    (MessageTooLargeError("big"), "too_large"),
+    (ProtocolError("bad"), "bad_request"),
+    (NotFoundError("none"), "not_found"),
+    (OffSurfaceError("far"), "invalid"),
+    (ZeroDivisionError("bug"), "internal"),
+])
+def test_error_codes(exc, code):
+    rep = msg.error_reply_for("srv", exc)
+    assert rep["error"]["code"] == code
+    if code == "internal":
+        assert "still up" in rep["error"]["message"]
+
+
+def test_keys_are_versioned_and_refuse_unsafe_names():
+    assert keys.plan_key("paper_surface") == "meshdmp/v1/plan/paper_surface"
+    assert keys.fit_key("bunny.v2") == "meshdmp/v1/fit/bunny.v2"
+    assert keys.meshes_key() == "meshdmp/v1/meshes/*"
+    assert keys.warmup_key("m").startswith("meshdmp/v1/admin/")
+    assert keys.SKILLS_DELETE.startswith("meshdmp/v1/admin/")
+    assert keys.stream_id_of(keys.setpoints_key("s-1")) == "s-1"
+    for bad in ("a/b", "*", "", "x" * 65, "$a", "..", "a b"):
+        with pytest.raises(ProtocolError):
+            keys.check_mesh_name(bad)
+    for bad in ("a.b", "a/b", "**", ""):
+        with pytest.raises(ProtocolError):
+            keys.check_id(bad, what="stream id")
+    with pytest.raises(ProtocolError, match="not a stream key"):
+        keys.stream_id_of("meshdmp/v1/plan/x")
