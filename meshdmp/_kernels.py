@@ -68,6 +68,13 @@ def mm3(A, B):
 
 
 @njit(cache=True)
+def tangent_part(v, n):
+    """``v - (v . n) n``: the component of ``v`` in the plane normal to unit ``n``."""
+    d = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    return v - d * n
+
+
+@njit(cache=True)
 def bary_direction(V, F, f, r):
     """Rate of change of the barycentric coordinates of face ``f`` along ``r`` (3,)."""
     A = V[F[f, 0]]
@@ -142,17 +149,27 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
         the unit direction of travel at the end (in the end face); ``n_path`` the
         number of rows of ``path`` written.  On the boundary the walk stops at the
         crossing point (inside the mesh, on the boundary edge) and the leftover
-        length is not travelled: ``hit_boundary`` is True.
+        length is not travelled: ``hit_boundary`` is True.  A walk that reaches a
+        vertex steps off it along the crossed edge by ``VERTEX_EPS`` (barycentric).
+
+    Notes
+    -----
+    Written with scalars: the per-crossing work allocates nothing (three small
+    arrays per walk), which makes a crossing cost tens of nanoseconds.
     """
     lam = bary.copy()
-    r = vec.copy()
+    r0 = vec[0]
+    r1 = vec[1]
+    r2 = vec[2]
     R = np.eye(3)
     travelled = 0.0
     n_path = 0
-    length = np.sqrt(_dot(r, r))
+    length = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     direction = np.zeros(3)
     if length > 0.0:
-        direction = r / length
+        direction[0] = r0 / length
+        direction[1] = r1 / length
+        direction[2] = r2 / length
     if record:
         path[0] = bary_position(V, F, face, lam)
         n_path = 1
@@ -160,40 +177,65 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
         return face, lam, bary_position(V, F, face, lam), False, 0.0, R, direction, n_path
     entered = -1
     for _ in range(MAX_CROSSINGS):
-        dl = bary_direction(V, F, face, r)
+        # barycentric rate along r (inline bary_direction)
+        i0 = F[face, 0]
+        i1 = F[face, 1]
+        i2 = F[face, 2]
+        ax = V[i0, 0]
+        ay = V[i0, 1]
+        az = V[i0, 2]
+        e1x = V[i1, 0] - ax
+        e1y = V[i1, 1] - ay
+        e1z = V[i1, 2] - az
+        e2x = V[i2, 0] - ax
+        e2y = V[i2, 1] - ay
+        e2z = V[i2, 2] - az
+        g11 = e1x * e1x + e1y * e1y + e1z * e1z
+        g12 = e1x * e2x + e1y * e2y + e1z * e2z
+        g22 = e2x * e2x + e2y * e2y + e2z * e2z
+        det = g11 * g22 - g12 * g12
+        b1 = r0 * e1x + r1 * e1y + r2 * e1z
+        b2 = r0 * e2x + r1 * e2y + r2 * e2z
+        d1 = (g22 * b1 - g12 * b2) / det
+        d2 = (g11 * b2 - g12 * b1) / det
+        d0 = -d1 - d2
         tmin = np.inf
         jmin = -1
         for j in range(3):
-            if dl[j] < 0.0:
+            dj = d0 if j == 0 else (d1 if j == 1 else d2)
+            if dj < 0.0:
                 if j == entered and lam[j] <= VERTEX_EPS:
                     continue  # grazing the edge just crossed: do not bounce back
-                t = lam[j] / (-dl[j])
+                t = lam[j] / (-dj)
                 if t < tmin:
                     tmin = t
                     jmin = j
-        rl = np.sqrt(_dot(r, r))
+        rl = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         if jmin < 0 or tmin >= 1.0:
-            for k in range(3):
-                lam[k] = lam[k] + dl[k]
-            # clamp round-off, keep on the face
-            s = 0.0
+            lam[0] += d0
+            lam[1] += d1
+            lam[2] += d2
+            ssum = 0.0
             for k in range(3):
                 if lam[k] < 0.0:
                     lam[k] = 0.0
-                s += lam[k]
+                ssum += lam[k]
             for k in range(3):
-                lam[k] /= s
+                lam[k] /= ssum
             travelled += rl
             pos = bary_position(V, F, face, lam)
             if record:
                 path[n_path] = pos
                 n_path += 1
             if rl > 0.0:
-                direction = r / rl
+                direction[0] = r0 / rl
+                direction[1] = r1 / rl
+                direction[2] = r2 / rl
             return face, lam, pos, False, travelled, R, direction, n_path
         # move to the exit edge (opposite vertex jmin)
-        for k in range(3):
-            lam[k] = lam[k] + tmin * dl[k]
+        lam[0] += tmin * d0
+        lam[1] += tmin * d1
+        lam[2] += tmin * d2
         lam[jmin] = 0.0
         ja = (jmin + 1) % 3
         jb = (jmin + 2) % 3
@@ -203,11 +245,13 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
             la = 0.0
         if lb < 0.0:
             lb = 0.0
-        s = la + lb
-        la /= s
-        lb /= s
+        ssum = la + lb
+        la /= ssum
+        lb /= ssum
         travelled += tmin * rl
-        r = r * (1.0 - tmin)
+        r0 *= 1.0 - tmin
+        r1 *= 1.0 - tmin
+        r2 *= 1.0 - tmin
         nxt = ADJ[face, jmin]
         if nxt < 0:
             lam[ja] = la
@@ -216,8 +260,11 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
             if record:
                 path[n_path] = pos
                 n_path += 1
+            rr = np.sqrt(max(r0 * r0 + r1 * r1 + r2 * r2, 1e-300))
             if rl > 0.0:
-                direction = r / np.sqrt(max(_dot(r, r), 1e-300))
+                direction[0] = r0 / rr
+                direction[1] = r1 / rr
+                direction[2] = r2 / rr
             return face, lam, pos, True, travelled, R, direction, n_path
         # a walk through a vertex: step off it along the edge (documented rule)
         if la < VERTEX_EPS:
@@ -226,21 +273,56 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
         elif lb < VERTEX_EPS:
             lb = VERTEX_EPS
             la = 1.0 - VERTEX_EPS
-        Rs = hinge_rotation(V, F, FN, face, jmin, nxt)
-        r = mv3(Rs, r)
-        R = mm3(Rs, R)
         va = F[face, ja]
         vb = F[face, jb]
-        newlam = np.zeros(3)
+        # hinge rotation about the edge va -> vb taking face's plane onto nxt's
+        ex = V[vb, 0] - V[va, 0]
+        ey = V[vb, 1] - V[va, 1]
+        ez = V[vb, 2] - V[va, 2]
+        en = np.sqrt(ex * ex + ey * ey + ez * ez)
+        ex /= en
+        ey /= en
+        ez /= en
+        nfx = FN[face, 0]
+        nfy = FN[face, 1]
+        nfz = FN[face, 2]
+        ngx = FN[nxt, 0]
+        ngy = FN[nxt, 1]
+        ngz = FN[nxt, 2]
+        mfx = nfy * ez - nfz * ey
+        mfy = nfz * ex - nfx * ez
+        mfz = nfx * ey - nfy * ex
+        mgx = ngy * ez - ngz * ey
+        mgy = ngz * ex - ngx * ez
+        mgz = ngx * ey - ngy * ex
+        # r <- Rs r
+        ce = r0 * ex + r1 * ey + r2 * ez
+        cm = r0 * mfx + r1 * mfy + r2 * mfz
+        cn = r0 * nfx + r1 * nfy + r2 * nfz
+        r0 = ce * ex + cm * mgx + cn * ngx
+        r1 = ce * ey + cm * mgy + cn * ngy
+        r2 = ce * ez + cm * mgz + cn * ngz
+        # R <- Rs R, column by column
+        for c in range(3):
+            x0 = R[0, c]
+            x1 = R[1, c]
+            x2 = R[2, c]
+            ce = x0 * ex + x1 * ey + x2 * ez
+            cm = x0 * mfx + x1 * mfy + x2 * mfz
+            cn = x0 * nfx + x1 * nfy + x2 * nfz
+            R[0, c] = ce * ex + cm * mgx + cn * ngx
+            R[1, c] = ce * ey + cm * mgy + cn * ngy
+            R[2, c] = ce * ez + cm * mgz + cn * ngz
         ent = -1
         for k in range(3):
-            if F[nxt, k] == va:
-                newlam[k] = la
-            elif F[nxt, k] == vb:
-                newlam[k] = lb
+            vk = F[nxt, k]
+            if vk == va:
+                lam[k] = la
+            elif vk == vb:
+                lam[k] = lb
             else:
+                lam[k] = 0.0
                 ent = k
-        lam = newlam
         face = nxt
         entered = ent
         if record and n_path < path.shape[0] - 1:

@@ -78,11 +78,9 @@ def integrate(V, F, FN, ADJ, images, residuals, covered, anchor_face, anchor_pos
             fg = E[:, 0] * f0 + E[:, 1] * f1
             fw = r * K.mtv3(R, fg)
         zt = z + dt * omega * (alpha * (beta * L - z) + fw)
-        zt = zt - (zt[0] * n[0] + zt[1] * n[1] + zt[2] * n[2]) * n
+        zt = K.tangent_part(zt, n)
         face, bary, pos, hit, _t, Rw, _dd, _np = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
-        z = K.mv3(Rw, zt)
-        n = FN[face]
-        z = z - (z[0] * n[0] + z[1] * n[1] + z[2] * n[2]) * n
+        z = K.tangent_part(K.mv3(Rw, zt), FN[face])
         if hit:
             j = 0
             for c in range(1, 3):

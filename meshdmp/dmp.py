@@ -417,10 +417,9 @@ class MeshDMP:
                     zdir = z / zn
                 fw = velocity_forcing(FN[face], zdir, f2[0], f2[1], r)
             zt = z + dt * omega * (a * (b * L - z) + fw)
-            zt = zt - (zt @ FN[face]) * FN[face]
+            zt = K.tangent_part(zt, FN[face])
             face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
-            z = K.mv3(Rw, zt)
-            z = z - (z @ FN[face]) * FN[face]
+            z = K.tangent_part(K.mv3(Rw, zt), FN[face])
             if hit:
                 z = _slide_along_boundary(mesh, face, bary, z)
         normals = FN[out_f]
