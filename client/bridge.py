@@ -65,7 +65,9 @@ from typing import Any, Callable
 import numpy as np
 
 from meshdmp.errors import MeshDMPError, OffSurfaceError, ProtocolError
+from meshdmp.orientation import _slerp
 from meshdmp.robot import Pose, RobotBackend
+from meshdmp.robot import _qmul as _quat_mul
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
 
@@ -114,6 +116,10 @@ class BridgeConfig:
         Refuse a stream whose first set-point is farther from the robot (m).
     spin : float
         Busy-wait window before each tick (s).
+    max_lateness : float
+        A tick this late (s) is a fault (``overrun``): the loop was starved and a real
+        driver would have faulted too.  Late ticks below it are run back to back
+        (catch-up) so the commanded trajectory keeps its 1 ms steps.
     server_id : str or None
         Liveliness token to watch (``meshdmp/v1/servers/{id}``); None: the one the
         stream header names, or else any server token seen alive.
@@ -141,6 +147,7 @@ class BridgeConfig:
     approach_angular_speed: float = 0.5
     max_approach_distance: float = 0.3
     spin: float = 0.0003
+    max_lateness: float = 0.2
     server_id: str | None = None
     record_every: int = 1
     switch_interval: float | None = 0.0005
@@ -370,33 +377,11 @@ class Ingest:
 # play-out (loop thread)
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
-    d = float(q0 @ q1)
-    if d < 0.0:
-        q1, d = -q1, -d
-    if d > 0.9995:
-        q = q0 + a * (q1 - q0)
-    else:
-        th = math.acos(d)
-        s = math.sin(th)
-        q = (math.sin((1 - a) * th) / s) * q0 + (math.sin(a * th) / s) * q1
-    return q / math.sqrt(float(q @ q))
-
-
 def _quat_exp(w: np.ndarray) -> np.ndarray:
     th = float(np.linalg.norm(w))
     if th < 1e-15:
         return np.array([0.0, 0.0, 0.0, 1.0])
     return np.concatenate([w / th * math.sin(th / 2), [math.cos(th / 2)]])
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
 
 
 def _angular_velocity(q0: np.ndarray, q1: np.ndarray, dt: float) -> np.ndarray:
@@ -464,7 +449,7 @@ class BridgeReport:
     """What a bridge run did.
 
     ``outcome``: ``completed`` (played to the end), ``source_lost``, ``stall``,
-    ``underrun``, ``server_stopped``, ``server_error``, ``interrupted`` (operator
+    ``underrun``, ``overrun`` (the loop itself was starved), ``server_stopped``, ``server_error``, ``interrupted`` (operator
     stop), ``refused`` (first set-point too far from the robot), ``no_stream``.
     Times are bridge-clock seconds since the loop started; ``dry_at`` is when the
     buffered data would have run out at nominal rate, ``fault_at`` when the
@@ -547,6 +532,7 @@ class Playout:
         self.end_reason: str | None = None
         self.lost: str | None = None
         self.interrupt = False
+        self.overrun: float | None = None
         self.T_prev: float | None = None
         self.s = 0.0               # play-out clock, stream seconds
         self.anchor = 0.0          # bridge time of stream time 0
@@ -638,6 +624,8 @@ class Playout:
             return "interrupted", "stop requested by the operator"
         if self.lost:
             return "source_lost", f"liveliness token {self.lost} disappeared"
+        if self.overrun is not None:
+            return "overrun", f"the control loop was {self.overrun * 1e3:.1f} ms late"
         if self.end_reason in ("stopped", "error"):
             return ("server_stopped" if self.end_reason == "stopped" else "server_error",
                     f"the server ended the stream ({self.end_reason})")
@@ -941,6 +929,8 @@ class Bridge:
                     pass
                 late = clock() - deadline
                 self._lateness.append(late)
+                if late > c.max_lateness and pl.overrun is None:
+                    pl.overrun = late
                 T = k * period
                 pose = pl.tick(T)
                 if pose is not None:

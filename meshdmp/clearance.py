@@ -154,6 +154,7 @@ class SurfaceDistance:
         self.reach = float(np.max([np.linalg.norm(X - cen, axis=1).max()
                                    for X in (self.A, self.B, self.C)]))
         self.tree = cKDTree(cen)
+        _min_distance(cen[0], self.A, self.B, self.C, np.zeros(1, dtype=np.int64))  # load the JIT now
 
     def distance(self, x, within: float) -> float:
         """Distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``."""

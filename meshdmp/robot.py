@@ -308,6 +308,9 @@ class SimulatedImpedanceRobot(RobotBackend):
         if initial_pose is not None:
             self._x = np.array(initial_pose.position, dtype=np.float64)
             self._q = np.array(initial_pose.orientation, dtype=np.float64)
+        # load the compiled kernel now (~0.6 s from numba's cache), not in the first 1 kHz tick
+        z3, q0 = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+        _impedance_steps(z3, z3, q0, z3, z3, q0, self.K, self.D, self.M, self.dt, 1)
 
     def command(self, t: float, pose: Pose) -> None:
         """Advance the simulation to ``t`` under the previous command, then take ``pose``.

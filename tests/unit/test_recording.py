@@ -276,3 +276,54 @@ def test_bad_paths_and_files_say_what_is_wrong(tmp_path):
     finally:
         rec.close()
     assert os.path.exists(tmp_path / "busy.mcap")
+
+
+def _bridge_like_recording(path):
+    mesh = _small_mesh()
+    t = np.arange(300) * 1e-3
+    P = np.stack([0.5 + 0.4 * np.cos(2 * np.pi * t), 1 + 0.4 * np.sin(2 * np.pi * t), 0 * t], 1)
+    Q = np.tile([1.0, 0, 0, 0], (300, 1))
+    with Recorder(path, mesh=mesh) as rec:
+        rec.record_plan(SimpleNamespace(positions=P), t=0.0)
+        for k in range(300):
+            rec.record_setpoints(float(t[k]), P[k], Q[k])
+            rec.record_robot_pose(float(t[k]), P[max(k - 20, 0)], Q[k])
+    return path
+
+
+def test_plot_recording_writes_both_pictures(tmp_path):
+    import matplotlib.image as mpimg
+
+    from meshdmp.plots import plot_recording
+
+    path = _bridge_like_recording(tmp_path / "run.mcap")
+    written = plot_recording(path, tmp_path / "fig.png")
+    assert [w.name for w in written] == ["fig.png", "fig-3d.png"]
+    for w in written:
+        assert w.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        img = mpimg.imread(w)
+        assert img.shape[0] > 300 and img.shape[1] > 300
+        assert img[..., :3].std() > 0.05  # not a blank canvas
+
+
+def test_inspect_cli_summarises_validates_salvages_and_plots(tmp_path, capsys):
+    from meshdmp.cli import main
+
+    path = _bridge_like_recording(tmp_path / "run.mcap")
+    assert main(["inspect", str(path), "--validate", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["complete"] and s["validation_errors"] == []
+    assert s["topics"]["/setpoints"] == {**s["topics"]["/setpoints"], "count": 300,
+                                         "schema": "foxglove.PoseInFrame"}
+    assert main(["inspect", str(path), "--plot", str(tmp_path / "p.png")]) == 0
+    out = capsys.readouterr().out
+    assert "foxglove.FrameTransform" in out and "p-3d.png" in out and (tmp_path / "p.png").exists()
+    # a crash leftover: cut the file in the middle of its data
+    data = path.read_bytes()
+    part = tmp_path / "cut.mcap.part"
+    part.write_bytes(data[: len(data) // 2])
+    assert main(["inspect", str(part)]) == 0
+    assert "TRUNCATED" in capsys.readouterr().out
+    assert main(["inspect", str(part), "--salvage"]) == 0
+    out = capsys.readouterr().out
+    assert "salvaged" in out and (tmp_path / "cut.mcap").exists() and not part.exists()

@@ -1,0 +1,95 @@
+"""A stand-in set-point server for the bridge tests (run as a separate process).
+
+It speaks the wire protocol (:mod:`meshdmp.protocol.setpoints`) on a real zenoh
+peer session listening on loopback, optionally declares a server liveliness
+token, records what it sends with a :class:`~meshdmp.recording.Recorder` (like
+the server does), and streams a circle of set-points in real time:
+
+    python _stream_publisher.py '{"listen": "tcp/127.0.0.1:PORT", "stream_id": "s1", ...}'
+
+It prints ``ready`` once declared, waits for ``go`` on stdin, waits for a
+subscriber, prints ``streaming`` and sends. A test kills it with SIGKILL.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+
+def records(n: int, rate: float, radius: float = 0.05, freq: float = 0.5):
+    from meshdmp.protocol import setpoints as sp
+
+    t = np.arange(n) / rate
+    w = 2 * math.pi * freq
+    P = np.stack([radius * np.cos(w * t), radius * np.sin(w * t), np.zeros(n)], 1)
+    V = np.stack([-radius * w * np.sin(w * t), radius * w * np.cos(w * t), np.zeros(n)], 1)
+    Q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    N = np.tile([0.0, 0.0, 1.0], (n, 1))
+    return sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, Q, N, V, last=True)
+
+
+def main(opts: dict) -> None:
+    import zenoh
+
+    from meshdmp.client.zconfig import make_config
+    from meshdmp.protocol import keys
+    from meshdmp.protocol import setpoints as sp
+    from meshdmp.recording import Recorder
+
+    n, rate, chunk = opts["n"], opts.get("rate", 1000.0), opts.get("chunk", 10)
+    lead = opts.get("lead", 0.05)
+    rec = records(n, rate)
+    for seq, field, value in opts.get("inject", []):  # raw edits, bypassing validation
+        rec[field][seq] = value
+    conf = make_config(mode="peer", listen=[opts["listen"]], connect=[], multicast=False,
+                       extra={"transport/link/tx/lease": 1000})
+    recorder = Recorder(opts["record"], t0_ns=None) if opts.get("record") else None
+    with zenoh.open(conf) as session:
+        token = None
+        if opts.get("server_id"):
+            token = session.liveliness().declare_token(keys.server_token(opts["server_id"]))
+        pub = session.declare_publisher(keys.setpoints_key(opts["stream_id"]),
+                                        express=True, priority=zenoh.Priority.REAL_TIME)
+        ctl = session.declare_publisher(keys.control_key(opts["stream_id"]))
+        print("ready", flush=True)
+        sys.stdin.readline()
+        deadline = time.monotonic() + 10
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.005)
+        start_wall = time.time_ns()
+        hdr = dict(stream_id=opts["stream_id"], rate_hz=rate, chunk_size=chunk, n_setpoints=n,
+                   start_time_ns=start_wall, mesh="plane", skill="test", lead_ns=int(lead * 1e9))
+        if "server" in sp.StreamHeader.__dataclass_fields__:
+            hdr["server"] = opts.get("server_id") or ""
+        ctl.put(sp.StreamHeader(**hdr).encode())
+        print("streaming", flush=True)
+        t0 = time.perf_counter() + lead  # stream time 0
+        for s in range(0, n, chunk):
+            target = t0 + rec["t_ns"][s] / 1e9 - lead
+            remaining = target - time.perf_counter()
+            if remaining > 0.0005:
+                time.sleep(remaining - 0.0005)
+            while time.perf_counter() < target:
+                pass
+            part = rec[s:s + chunk]
+            pub.put(sp.encode_chunk(part))
+            if recorder is not None:
+                now = recorder.now()
+                recorder.record_setpoints(now + (part["t_ns"] - part["t_ns"][0]) / 1e9,
+                                          part["position"], part["orientation"])
+        ctl.put(sp.StreamEnd(last_seq=n - 1).encode())
+        print("done", flush=True)
+        time.sleep(0.3)
+        if token is not None:
+            token.undeclare()
+    if recorder is not None:
+        recorder.close()
+
+
+if __name__ == "__main__":
+    main(json.loads(sys.argv[1]))
