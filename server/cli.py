@@ -38,7 +38,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--repair", action="store_true",
                    help="apply the documented repairs to mesh files given with --mesh")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
-                   help="zenoh endpoint to listen on (default tcp/127.0.0.1:7447; repeatable)")
+                   help="zenoh endpoint to listen on (default tcp/127.0.0.1:7447; repeatable; "
+                   "'none' to listen nowhere, e.g. behind a router)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint to connect to, e.g. a router (repeatable)")
     p.add_argument("--mode", choices=("peer", "client", "router"),
@@ -52,6 +53,23 @@ def register(subparsers: Any) -> None:
     p.add_argument("--workers", type=int, help="planning worker processes (default 1)")
     p.add_argument("--db", dest="skills_db", help="SQLite skill store (default skills.sqlite)")
     p.set_defaults(func=cmd_serve)
+
+    p = subparsers.add_parser(
+        "router", help="run a zenoh router (scale-out: several servers behind one endpoint)",
+        description="Run a zenoh router: a Python zenoh session in router mode (no zenohd "
+        "binary needed). Start servers with `meshdmp serve --mode client --listen none "
+        "--connect ENDPOINT` and point clients at the router; zenoh routes each query to a "
+        "server that serves the mesh it names.",
+        epilog="example:\n  meshdmp router --listen tcp/127.0.0.1:7446\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on (default tcp/127.0.0.1:7446; repeatable)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="other routers to connect to (repeatable)")
+    p.add_argument("--multicast", action="store_true", help="enable multicast scouting")
+    p.add_argument("--zenoh-config", metavar="JSON5",
+                   help="base zenoh configuration (access control, TLS, users)")
+    p.set_defaults(func=cmd_router)
 
 
 def _warm_specs(config: Any, warm: list[str] | None) -> None:
@@ -81,7 +99,8 @@ def build_config(args: argparse.Namespace) -> Any:
         meshes = [mesh_spec(m) for m in args.mesh]
         for m in meshes:
             m.repair = bool(args.repair)
-    config = load_config(args.config, meshes=meshes, listen=args.listen, connect=args.connect,
+    listen = [] if args.listen == ["none"] else args.listen
+    config = load_config(args.config, meshes=meshes, listen=listen, connect=args.connect,
                          mode=args.mode, multicast=args.multicast,
                          zenoh_config=args.zenoh_config, server_id=args.server_id,
                          workers=args.workers, skills_db=args.skills_db)
@@ -106,4 +125,33 @@ def cmd_serve(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     print("meshdmp serve: stopped", file=sys.stderr)
+    return 0
+
+
+#: where `meshdmp router` listens by default
+ROUTER_ENDPOINT = "tcp/127.0.0.1:7446"
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from meshdmp.client.zconfig import make_config, open_session
+
+    listen = args.listen or [ROUTER_ENDPOINT]
+    conf = make_config(mode="router", listen=listen, connect=args.connect or [],
+                       multicast=bool(args.multicast), config_file=args.zenoh_config)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        session = open_session(conf)
+        try:
+            print(f"meshdmp router: ready on {', '.join(listen)}. Ctrl-C to stop.",
+                  file=sys.stderr, flush=True)
+            try:
+                while not stop.wait(0.5):
+                    pass
+            except KeyboardInterrupt:
+                pass
+        finally:
+            session.close()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0

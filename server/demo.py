@@ -32,11 +32,16 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server_process(endpoint: str, db: Path, server_id: str, meshes: list[str],
+def start_server_process(endpoint: str | None, db: Path, server_id: str, meshes: list[str],
                          extra: list[str] | None = None, log: Any = None) -> subprocess.Popen:
-    """``meshdmp serve`` in a child process (stop it with :func:`stop_server_process`)."""
-    cmd = [sys.executable, "-m", "meshdmp.cli", "serve", "--listen", endpoint, "--db", str(db),
-           "--id", server_id]
+    """``meshdmp serve`` in a child process (stop it with :func:`stop_server_process`).
+
+    ``endpoint`` is where it listens (None: pass ``--listen`` in ``extra``, e.g.
+    ``["--listen", "none", "--mode", "client", "--connect", router]``).
+    """
+    cmd = [sys.executable, "-m", "meshdmp.cli", "serve", "--db", str(db), "--id", server_id]
+    if endpoint is not None:
+        cmd += ["--listen", endpoint]
     for m in meshes:
         cmd += ["--mesh", m]
     cmd += extra or []
