@@ -46,8 +46,9 @@ commanded speed): the commanded speed falls linearly to zero, the deceleration
 along the path is ``|v0| / T_stop <= max_decel`` and the stopping distance is
 ``|v0| T_stop / 2``.  While buffered set-points remain the ramp follows the
 planned path (it stays on the surface); past the last one it continues along the
-last commanded linear and angular velocity, scaled by the same ramp.  The
-commanded pose never jumps: each tick moves by at most ``max_speed / rate_hz``.
+last commanded linear and angular velocity, scaled by the same ramp, for at
+most ``max_extrapolation`` (the ramp is shortened if needed: there, leaving the
+path is worse than braking harder).  The commanded pose never jumps: each tick moves by at most ``max_speed / rate_hz``.
 Then the last pose is held for ``hold_time`` and the run ends.
 """
 
@@ -104,6 +105,11 @@ class BridgeConfig:
         Stop ramp: ``T_stop = max(stop_time, |v0| / max_decel)`` (s, m/s^2).
     hold_time : float
         Hold the final pose this long before the run ends (s).
+    max_extrapolation : float
+        Longest stop beyond the last buffered set-point (m): when the buffer is dry
+        the ramp continues along the last velocity, leaving the planned path; if the
+        rest of the ramp would go farther, it is shortened (deceleration raised to
+        ``v^2 / (2 max_extrapolation)``).
     max_jump, max_angle_jump : float
         Largest step between consecutive accepted set-points (m, rad).
     max_speed, max_angular_speed : float
@@ -138,6 +144,7 @@ class BridgeConfig:
     stop_time: float = 0.1
     max_decel: float = 2.0
     hold_time: float = 0.1
+    max_extrapolation: float = 0.01
     max_jump: float = 0.005
     max_angle_jump: float = 0.1
     max_speed: float = 1.0
@@ -767,6 +774,15 @@ class Playout:
                 scale = 1.0 / r_prev if r_prev > 1e-9 else 0.0
                 self.v_unit, self.w_unit = v * scale, w * scale
                 self.extrapolating = True
+                # the rest of the ramp leaves the path: keep it short
+                speed = float(np.linalg.norm(v))
+                remaining = self.rate * self.stop_T  # s until rate 0
+                if speed * remaining / 2 > self.c.max_extrapolation and self.rate > 0:
+                    shorter = 2 * self.c.max_extrapolation / speed
+                    self.stop_T = shorter / self.rate
+                    self.event(T, "stop", f"past the last set-point at {speed:.3f} m/s: stop "
+                               f"shortened to {shorter:.3f} s ({speed / shorter:.2f} m/s^2) to "
+                               f"stay within {self.c.max_extrapolation:g} m")
         if self.extrapolating:
             step = self.rate * dt
             p = self.p + self.v_unit * step

@@ -264,3 +264,17 @@ def test_server_stop_and_no_stream():
     assert speeds(P)[-3:].max() < 1e-9
     b, _, P, _, _ = drive(rec[:0], raw_chunks=[], config=BridgeConfig(start_timeout=0.2))
     assert b.report.outcome == "no_stream" and len(P) == 0
+
+
+def test_stop_past_the_last_setpoint_is_kept_short():
+    # 0.5 m/s: the bounded-deceleration ramp would coast 6 cm off the path; it is cut to 1 cm
+    rec = circle(3000, radius=0.1, freq=0.8)
+    cfg = BridgeConfig(max_decel=2.0, max_extrapolation=0.01)
+    b, _, P, _, _ = drive(rec, stop_after=1.0, config=cfg)
+    r = b.report
+    assert r.outcome == "underrun"
+    assert any("shortened" in m for _, _, m in r.events)
+    assert r.stop_distance == pytest.approx(0.01, rel=0.05)
+    v = speeds(P)
+    assert (np.diff(v[-60:]) <= 1e-9).all() and v[-1] < 1e-9
+    assert r.max_step <= cfg.max_speed * DT
