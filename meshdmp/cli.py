@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "meshdmp.server.cli",       # serve
     "meshdmp.client.cli",       # meshes, skills, plan, stream, warmup
     "meshdmp.client.bridge_cli",  # bridge (robot side)
+    "meshdmp.paper_cli",        # paper (reproduce the experiments)
 )
 
 

@@ -24,6 +24,24 @@ from .errors import SkillError
 from .mesh import Mesh, SurfacePoint
 
 
+#: barycentric share by which a centre on a vertex or an edge is moved into its face
+INTO_FACE = 1e-4
+
+
+def into_face(mesh: Mesh, p: SurfacePoint) -> SurfacePoint:
+    """``p`` if it lies inside its face, else moved ``INTO_FACE`` towards the face's centroid.
+
+    At a cone vertex (angle deficit) the centre frame carried to ``y`` depends on
+    which side of the vertex the geodesic passes, and an orbit through its centre
+    then wanders by up to ~1 % of its size per cycle (measured on the bunny;
+    less on an edge); a hair inside the face it is periodic to round-off
+    (``tests/unit/test_dmp_generalisation.py``).
+    """
+    if p.bary.min() > INTO_FACE / 3:
+        return p
+    return mesh.point(p.face, (1.0 - INTO_FACE) * np.asarray(p.bary) + INTO_FACE / 3)
+
+
 @dataclass
 class CentreTrack:
     mesh: Mesh
@@ -40,7 +58,7 @@ class CentreTrack:
         if centre is None:
             centre = skill.centre_
         if not callable(centre):
-            g = mesh.surface_point(centre)
+            g = into_face(mesh, mesh.surface_point(centre))
             mesh.cache.get(g, radius)
             return cls(mesh, [g], None, None, None, [np.eye(3)], radius)
         t = np.arange(n_steps) * dt
@@ -61,7 +79,7 @@ class CentreTrack:
         for k in range(1, n_steps):
             if s[k] - s[anchor_idx[-1]] >= spacing:
                 anchor_idx.append(k)
-        anchors = [SurfacePoint(int(faces[i]), bary[i], P[i]) for i in anchor_idx]
+        anchors = [into_face(mesh, SurfacePoint(int(faces[i]), bary[i], P[i])) for i in anchor_idx]
         # each step uses the anchor nearest along the path
         ai = np.asarray(anchor_idx)
         mid = (s[ai[:-1]] + s[ai[1:]]) / 2 if len(ai) > 1 else np.array([])
