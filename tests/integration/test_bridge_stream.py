@@ -171,3 +171,48 @@ def test_bad_setpoints_over_the_wire_are_rejected_and_never_reach_the_robot(tmp_
     assert len(rejected) == 3
     (_, mesh_msg), = rb.decoded("/mesh")
     assert len(mesh_msg["entities"][0]["triangles"][0]["indices"]) == 3 * len(mesh.faces)
+
+
+def test_real_server_killed_mid_stream(tmp_path):
+    """``meshdmp serve`` -> stream -> bridge -> simulated robot; SIGKILL the server mid-stream."""
+    import os
+    import signal as sig
+
+    demo = pytest.importorskip("meshdmp.server.demo")
+    from meshdmp.client.client import Client, new_stream_id
+
+    endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
+    server_id = f"bridge-e2e-{os.getpid()}"
+    with open(tmp_path / "server.log", "w") as log:
+        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id, ["plane"],
+                                         log=log)
+    try:
+        with Client([endpoint], timeout=60.0) as c:
+            demo.wait_for_server(c, server_id, proc)
+            skill = c.fit("plane", name="figure-8")["skill"]["id"]
+            # the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: loosen the speed limit
+            cfg = BridgeConfig(max_speed=6.0)
+            robot = SimulatedImpedanceRobot()
+            stream_id = new_stream_id()
+            with Recorder(tmp_path / "bridge.mcap", salvage=False) as rec:
+                bridge = Bridge(c.session, stream_id, robot, rec, config=cfg).start()
+                c.start_stream("plane", skill, stream_id=stream_id, duration=5.0)
+                deadline = time.monotonic() + 10
+                while bridge.report.play_started_at is None and bridge.playout.state != "done" \
+                        and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                time.sleep(0.5)
+                os.killpg(proc.pid, sig.SIGKILL)  # the server and its planning workers
+                proc.wait(10)
+                assert bridge.wait(timeout=15)
+                report = bridge.close()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, sig.SIGKILL)
+            proc.wait(10)
+    assert report.outcome in ("source_lost", "underrun"), report.events
+    assert report.detect_delay <= 0.05
+    assert report.rejected_total == 0 and report.played > 400
+    _assert_smooth(robot, cfg, report)
+    rb = read_recording(tmp_path / "bridge.mcap")
+    assert rb.complete and rb.validate() == []
