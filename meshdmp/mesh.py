@@ -198,26 +198,33 @@ class Mesh:
         return f"Mesh({self.name!r}, {len(self.vertices)} vertices, {len(self.faces)} faces)"
 
     # ---------------------------------------------------------------- points
+    @cached_property
+    def _bvh(self):
+        from . import _bvh
+
+        return _bvh.build(self.vertices, self.faces)
+
     def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Closest surface points of ``points`` (k, 3).
+        """Exact closest surface points of ``points`` (k, 3), by an AABB tree over
+        the faces (:mod:`meshdmp._bvh`, built on first use).
 
         Returns
         -------
         faces (k,), bary (k, 3), positions (k, 3), distances (k,)
         """
-        import trimesh
+        from . import _bvh
 
-        X = np.asarray(points, dtype=float).reshape(-1, 3)
+        X = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         if not np.isfinite(X).all():
             bad = np.flatnonzero(~np.isfinite(X).all(axis=1))[:5].tolist()
             raise OffSurfaceError(f"{len(bad)}+ query points are not finite (first rows {bad})")
-        P, dist, tri = trimesh.proximity.closest_point(self._trimesh, X)
-        tri = np.asarray(tri, dtype=np.int64)
-        bary = trimesh.triangles.points_to_barycentric(self.vertices[self.faces[tri]], P)
-        bary = np.clip(bary, 0.0, None)
-        bary /= bary.sum(axis=1, keepdims=True)
-        P = np.einsum("ki,kij->kj", bary, self.vertices[self.faces[tri]])
-        return tri, bary, P, np.asarray(dist, dtype=float)
+        n = len(X)
+        tri = np.empty(n, dtype=np.int64)
+        bary = np.empty((n, 3))
+        P = np.empty((n, 3))
+        dist = np.empty(n)
+        _bvh.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
+        return tri, bary, P, dist
 
     def project(self, x) -> SurfacePoint:
         """Closest point on the surface to ``x`` (3,).

@@ -213,3 +213,20 @@ def test_tetra_closed_mesh_has_no_boundary():
     # a walk around a closed surface never stops
     x = m.exp(m.project([0.2, 0.2, 0.0]), [3.0, 1.0, 0.0])
     assert not x.hit_boundary and np.isclose(x.travelled, np.sqrt(10.0))
+
+
+def test_projection_is_exact_against_brute_force():
+    from meshdmp import _kernels as K
+
+    m = surfaces.torus(n_major=24, n_minor=12)
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-3.5, 3.5, (60, 3)) * [1, 1, 0.5]
+    f, b, P, d = m.project_many(X)
+    V, F = m.vertices, m.faces
+    for i, x in enumerate(X):
+        best = np.inf
+        for j in range(len(F)):
+            u, v, w = K.closest_on_triangle(x, V[F[j, 0]], V[F[j, 1]], V[F[j, 2]])
+            best = min(best, np.linalg.norm(x - (u * V[F[j, 0]] + v * V[F[j, 1]] + w * V[F[j, 2]])))
+        assert abs(d[i] - best) <= 1e-12
+        assert np.allclose(b[i] @ V[F[f[i]]], P[i])
