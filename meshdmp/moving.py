@@ -29,17 +29,30 @@ INTO_FACE = 1e-4
 
 
 def into_face(mesh: Mesh, p: SurfacePoint) -> SurfacePoint:
-    """``p`` if it lies inside its face, else moved ``INTO_FACE`` towards the face's centroid.
+    """``p`` if it lies inside its face or where the faces around it are coplanar,
+    else moved ``INTO_FACE`` towards its face's centroid.
 
     At a cone vertex (angle deficit) the centre frame carried to ``y`` depends on
     which side of the vertex the geodesic passes, and an orbit through its centre
     then wanders by up to ~1 % of its size per cycle (measured on the bunny;
-    less on an edge); a hair inside the face it is periodic to round-off
-    (``tests/unit/test_dmp_generalisation.py``).
+    less on a folded edge); a hair inside the face it is periodic to round-off
+    (``tests/unit/test_dmp_generalisation.py``).  On a flat neighbourhood nothing
+    changes, so a plane keeps the exact Euclidean DMP.
     """
-    if p.bary.min() > INTO_FACE / 3:
+    b = np.asarray(p.bary)
+    on = b <= INTO_FACE / 3
+    if not on.any():
         return p
-    return mesh.point(p.face, (1.0 - INTO_FACE) * np.asarray(p.bary) + INTO_FACE / 3)
+    F = mesh.faces
+    if on.sum() >= 2:  # a vertex: every face of its fan
+        around = np.flatnonzero((F == F[p.face, int(np.argmax(b))]).any(axis=1))
+    else:  # an edge: the face across it
+        across = mesh.adjacency[p.face, int(np.argmax(on))]
+        around = np.array([p.face] + ([int(across)] if across >= 0 else []))
+    N = mesh.face_normals[around]
+    if np.all(N @ mesh.face_normals[p.face] >= 1.0 - 1e-12):
+        return p
+    return mesh.point(p.face, (1.0 - INTO_FACE) * b + INTO_FACE / 3)
 
 
 @dataclass
@@ -53,10 +66,17 @@ class CentreTrack:
     radius: float
 
     @classmethod
-    def create(cls, mesh: Mesh, skill, centre, n_steps: int, dt: float, spacing: float | None = None) -> "CentreTrack":
-        radius = max(float(mesh.cache.default_radius), 3.0 * float(skill.reference_radius_) + 4 * mesh.mean_edge_length)
+    def create(cls, mesh: Mesh, skill, centre, n_steps: int, dt: float, spacing: float | None = None,
+               start=None) -> "CentreTrack":
         if centre is None:
             centre = skill.centre_
+        # working radius: the orbit's extent at the expected scale, with margin (grown on demand)
+        c0 = np.asarray(centre(0.0) if callable(centre) else getattr(centre, "position", centre), dtype=float)
+        scale = 1.0
+        if start is not None:
+            sp = np.asarray(getattr(start, "position", start), dtype=float)
+            scale = max(1.0, float(np.linalg.norm(sp - c0)) / skill.reference_radius_)
+        radius = 1.5 * skill.extent_ * skill.reference_radius_ * scale + 4 * mesh.mean_edge_length
         if not callable(centre):
             g = into_face(mesh, mesh.surface_point(centre))
             mesh.cache.get(g, radius)
@@ -84,18 +104,17 @@ class CentreTrack:
         ai = np.asarray(anchor_idx)
         mid = (s[ai[:-1]] + s[ai[1:]]) / 2 if len(ai) > 1 else np.array([])
         anchor_of_step = np.searchsorted(mid, s, side="right")
-        V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
+        from . import _rollout_fast as RF
+
         structs = [mesh.cache.get(a, radius) for a in anchors]
         offsets = np.zeros((n_steps, 3))
-        for k in range(n_steps):
-            a = anchors[anchor_of_step[k]]
-            if faces[k] == a.face:
-                offsets[k] = P[k] - a.position
-                continue
-            st = structs[anchor_of_step[k]]
-            v, R, d, _ = K.log_refined(V, F, FN, ADJ, st.image, st.residual, int(faces[k]), bary[k], P[k],
-                                       a.face, a.position, mesh.refine_iterations)
-            offsets[k] = -np.linalg.norm(v) * d  # Log_a(g_k): reverse of the arrival direction at a
+        RF.centre_offsets(
+            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency,
+            np.stack([st.image for st in structs]), np.stack([st.residual for st in structs]),
+            np.array([a.face for a in anchors], dtype=np.int64), np.array([a.position for a in anchors]),
+            np.asarray(anchor_of_step, dtype=np.int64), np.asarray(faces, dtype=np.int64), bary, P,
+            mesh.refine_iterations, offsets,
+        )
         frames_R = [np.eye(3)]
         for i in range(1, len(anchors)):
             p, q = anchors[i - 1], anchors[i]

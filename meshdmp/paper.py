@@ -644,7 +644,7 @@ def run_fig2(out: Path, *, shared: Path | None = None, quick: bool = False) -> E
         centre=np.zeros(3), radius=1.3, view_normal=np.array([0.0, 0.0, 1.0]),
     ))
     if missing:
-        res.skipped = f"shared meshes absent, skipped: {', '.join(missing)}"
+        res.skipped = f"shared meshes absent, skipped: {', '.join(dict.fromkeys(missing))}"
     res.notes.append(
         "orbit radius = largest geodesic distance from the centre over cycle 10; 'radius ratio / start ratio' "
         "is 1 when the pattern scales with the start's distance; along/across = half-extents of Log_g(y) "

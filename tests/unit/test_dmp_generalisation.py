@@ -268,6 +268,21 @@ def test_plane_skill_generalises(case, figure8_skill, mesh_cache, request):
     assert radii[1] / radii[0] == pytest.approx(dists[1] / dists[0], rel=0.25), (name, radii, dists)
 
 
+def test_a_centre_on_a_vertex_moves_into_a_face_only_where_the_mesh_is_curved(plane):
+    from meshdmp.moving import into_face
+
+    interior = np.flatnonzero((np.abs(plane.vertices[:, :2]) < 1.5).all(axis=1))[0]
+    v = plane.surface_point(plane.vertices[interior])
+    assert v.bary.max() == pytest.approx(1.0) and into_face(plane, v) is v  # flat: the exact Euclidean DMP
+    torus = surfaces.torus()
+    for p in (torus.surface_point(torus.vertices[10]), torus.point(7, [0.5, 0.5, 0.0])):
+        q = into_face(torus, p)
+        assert q.face == p.face and q.bary.min() > 0
+        assert 0 < np.linalg.norm(q.position - p.position) <= 1e-4 * torus.mean_edge_length
+    inside = torus.point(7, [0.2, 0.3, 0.5])
+    assert into_face(torus, inside) is inside
+
+
 def test_figure8_keeps_its_shape_on_the_torus(figure8_skill):
     """Across its axis the figure-8 is half as wide as along it, on the torus as on the plane."""
     mesh = surfaces.torus()
