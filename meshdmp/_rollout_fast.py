@@ -91,3 +91,21 @@ def integrate(V, F, FN, ADJ, images, residuals, covered, anchor_face, anchor_pos
                 e = e / np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
                 z = (z[0] * e[0] + z[1] * e[1] + z[2] * e[2]) * e
     return n_steps, face, bary, pos, z, zdir, hit
+
+
+@njit(cache=True)
+def centre_offsets(V, F, FN, ADJ, images, residuals, anchor_face, anchor_pos, anchor_of_step,
+                   faces, barys, points, refine, out):
+    """``Log_a(g_k)`` for every step ``k`` of a moving centre, in its anchor's tangent plane:
+    the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor."""
+    for k in range(faces.shape[0]):
+        a = anchor_of_step[k]
+        if faces[k] == anchor_face[a]:
+            for c in range(3):
+                out[k, c] = points[k, c] - anchor_pos[a, c]
+            continue
+        v, R, d, m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], faces[k], barys[k], points[k],
+                                   anchor_face[a], anchor_pos[a], refine)
+        nv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        for c in range(3):
+            out[k, c] = -nv * d[c]

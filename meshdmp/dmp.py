@@ -241,6 +241,7 @@ class MeshDMP:
             raise SkillError("the demonstration does not move away from its centre: nothing to learn")
         k_ref = 0 if dist[0] >= _NEAR_CENTRE * dist.max() else int(np.argmax(dist))
         r_ref = float(dist[k_ref])
+        self.extent_ = float(dist.max() / r_ref)
         fw = A / omega**2 - self.alpha * (self.beta * L - Yd / omega)
         ng = FN[g.face]
         # e1: from the centre towards the reference sample, in T_g
@@ -351,7 +352,7 @@ class MeshDMP:
             raise SkillError(f"{n_steps} steps requested: more than the 20 million a rollout may take")
         from .moving import CentreTrack
 
-        track = CentreTrack.create(mesh, self, centre, n_steps, dt)
+        track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start)
         if fast:
             return self._integrate_fast(mesh, track, start, n_steps, dt, period, scale)
         return self._integrate(mesh, track, start, n_steps, dt, period, scale)
@@ -501,6 +502,7 @@ class MeshDMP:
             "weights": self.weights_.tolist(),
             "reference_radius": self.reference_radius_,
             "reference_phase": self.reference_phase_,
+            "extent": self.extent_,
             "initial_velocity": self.initial_velocity_.tolist(),
             "start_velocity": self.start_velocity_.tolist(),
             "centre": self.centre_.tolist(),
@@ -528,6 +530,7 @@ class MeshDMP:
             s.dt_ = float(d["dt"])
             s.reference_radius_ = float(d["reference_radius"])
             s.reference_phase_ = float(d["reference_phase"])
+            s.extent_ = float(d["extent"])
             s.initial_velocity_ = np.asarray(d["initial_velocity"], dtype=float).reshape(2)
             s.start_velocity_ = np.asarray(d["start_velocity"], dtype=float).reshape(2)
             s.centre_ = np.asarray(d["centre"], dtype=float).reshape(3)
