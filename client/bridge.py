@@ -1069,8 +1069,16 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
 
     from meshdmp.robot import SimulatedImpedanceRobot
 
-    own = not isinstance(session_or_config, zenoh.Session) and session_or_config is not None
-    session = zenoh.open(session_or_config) if own else session_or_config
+    if session_or_config is None:
+        raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
+                         "(meshdmp.client.zconfig.client_config([endpoint]))")
+    own = not isinstance(session_or_config, zenoh.Session)
+    if own:
+        from .zconfig import open_session
+
+        session = open_session(session_or_config)
+    else:
+        session = session_or_config
     backend = backend or SimulatedImpedanceRobot()
     bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh)
     try:
@@ -1088,6 +1096,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
             bridge.wait(5.0)
         return bridge.close()
     finally:
-        bridge.close() if not bridge._closing.is_set() else None
+        if not bridge._closing.is_set():
+            bridge.close()
         if own:
             session.close()
