@@ -395,7 +395,7 @@ def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
 
 
 @njit(cache=True)
-def log_refined(V, F, FN, ADJ, S, C, yface, ybary, ypos, gface, gpos, iters):
+def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
     """``Log_y(g)`` refined by shooting, with the transport ``T_y -> T_g``.
 
     The face image gives the first direction; then the straightest walk from
@@ -406,19 +406,63 @@ def log_refined(V, F, FN, ADJ, S, C, yface, ybary, ypos, gface, gpos, iters):
     does not reduce the miss is rejected.  A face that straddles the cut locus has
     an image mixing two geodesics: when the walk from it does not converge, the
     images of the three neighbouring faces (unfolded across the shared edge) are
-    tried too and the shortest converged vector wins.  A geodesic through a saddle
-    vertex, which no straight walk reaches, keeps the image's answer.
+    tried too and the shortest converged vector wins.  A converged shot longer
+    than ``min_i D_i + |y - v_i|`` (the exact vertex distances ``D`` bound the
+    distance) is a geodesic but not the shortest, and is refused.
+    Where nothing converges (a shortest path through a saddle vertex, which no
+    straight walk follows), the image's vector is returned.
 
     Returns
     -------
     v (3,), R (3, 3), arrival direction (3,), miss (float)
     """
     v0 = log_from_image(S, C, yface, ypos)
-    scale = 1.0 + np.sqrt(_dot(v0, v0))
-    bv, bR, bd, bm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, v0, iters)
+    L0 = np.sqrt(_dot(v0, v0))
+    scale = 1.0 + L0
     tol = 1e-9 * scale
-    if bm <= tol:
+    # bounds on the distance from the exact vertex distances D (triangle inequality
+    # inside the face): a converged shot longer than the upper bound is a geodesic,
+    # but not the shortest one (another strip), and is not accepted
+    upper = np.inf
+    lower = 0.0
+    for i in range(3):
+        dv = V[F[yface, i]] - ypos
+        e = np.sqrt(_dot(dv, dv))
+        upper = min(upper, D[F[yface, i]] + e)
+        lower = max(lower, D[F[yface, i]] - e)
+    longest = upper * (1.0 + 1e-12) + tol
+    bv, bR, bd, bm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, v0, iters)
+    if bm <= tol and np.sqrt(_dot(bv, bv)) <= longest:
         return bv, bR, bd, bm
+    fR, fd, fm = bR, bd, bm  # the primary shot's transport, if nothing better turns up
+    found = False
+    best_len = np.inf
+    for j in range(3):
+        nb = ADJ[yface, j]
+        if nb < 0 or np.isnan(S[nb, 0]):
+            continue
+        Rh = hinge_rotation(V, F, FN, yface, j, nb)
+        a = V[F[yface, (j + 1) % 3]]
+        img = a + mtv3(Rh, S[nb] - a)  # neighbour's image unfolded into this face's plane
+        w = img - ypos
+        nw = np.sqrt(_dot(w, w))
+        if nw < 1e-300:
+            continue
+        l2 = nw * nw - C[nb]
+        w = w * (np.sqrt(max(l2, 0.0)) / nw)
+        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, iters)
+        clen = np.sqrt(_dot(cv, cv))
+        if cm <= tol and clen <= longest and clen < best_len:
+            bv, bR, bd, bm, best_len, found = cv, cR, cd, cm, clen, True
+    if found:
+        return bv, bR, bd, bm
+    # no straight walk reaches g along a shortest path (a saddle vertex on the way, or
+    # a cut-locus face): the image's vector, its length kept within the bounds, with
+    # the primary shot's transport
+    if L0 > 0.0:
+        Lc = min(max(L0, lower), upper)
+        v0 = v0 * (Lc / L0)
+    return v0, fR, fd, fm
     best_len = np.inf
     for j in range(3):
         nb = ADJ[yface, j]

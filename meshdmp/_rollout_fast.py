@@ -39,7 +39,7 @@ def velocity_forcing(n, zdir, f0, f1, r):
 
 
 @njit(cache=True)
-def integrate(V, F, FN, ADJ, images, residuals, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames,
+def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames,
               W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame, refine,
               k0, face, bary, pos, z, zdir, hit,
               out_p, out_v, out_f, out_b, out_hit):
@@ -63,7 +63,7 @@ def integrate(V, F, FN, ADJ, images, residuals, covered, anchor_face, anchor_pos
         else:
             if not covered[a, face]:
                 return k, face, bary, pos, z, zdir, hit
-            L, R, _d, _m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], face, bary, pos,
+            L, R, _d, _m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], distances[a], face, bary, pos,
                                          anchor_face[a], anchor_pos[a], refine)
         L = L + K.mtv3(R, offsets[k])
         f0, f1 = _basis_forcing(phase0 + omega * k * dt, centres, width, W)
@@ -94,7 +94,7 @@ def integrate(V, F, FN, ADJ, images, residuals, covered, anchor_face, anchor_pos
 
 
 @njit(cache=True)
-def centre_offsets(V, F, FN, ADJ, images, residuals, anchor_face, anchor_pos, anchor_of_step,
+def centre_offsets(V, F, FN, ADJ, images, residuals, distances, anchor_face, anchor_pos, anchor_of_step,
                    faces, barys, points, refine, out):
     """``Log_a(g_k)`` for every step ``k`` of a moving centre, in its anchor's tangent plane:
     the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor."""
@@ -104,7 +104,8 @@ def centre_offsets(V, F, FN, ADJ, images, residuals, anchor_face, anchor_pos, an
             for c in range(3):
                 out[k, c] = points[k, c] - anchor_pos[a, c]
             continue
-        v, R, d, m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], faces[k], barys[k], points[k],
+        v, R, d, m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], distances[a], faces[k], barys[k],
+                                   points[k],
                                    anchor_face[a], anchor_pos[a], refine)
         nv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         for c in range(3):

@@ -296,7 +296,7 @@ class MeshDMP:
         if not s.covered[y.face]:
             s = mesh.cache.for_point(y, g)
         v, R, _, _ = K.log_refined(
-            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, s.image, s.residual,
+            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, s.image, s.residual, s.vertex_distance,
             y.face, y.bary, y.position, g.face, g.position, mesh.refine_iterations,
         )
         return v, R
@@ -441,6 +441,7 @@ class MeshDMP:
         structs = [mesh.cache.get(c, track.radius) for c in track.centres]
         images = np.stack([s.image for s in structs])
         residuals = np.stack([s.residual for s in structs])
+        distances = np.stack([s.vertex_distance for s in structs])
         covered = np.stack([s.covered for s in structs])
         anchor_face = np.array([c.face for c in track.centres], dtype=np.int64)
         anchor_pos = np.array([c.position for c in track.centres])
@@ -461,7 +462,7 @@ class MeshDMP:
         state = (0, y.face, y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
         while True:
             state = RF.integrate(
-                mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, images, residuals, covered,
+                mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, images, residuals, distances, covered,
                 anchor_face, anchor_pos, anchor_of_step, offsets, frames, self.weights_, self.centres_phase,
                 self.width, self.alpha, self.beta, omega, dt, r, phase0, self.frame == "velocity",
                 mesh.refine_iterations, *state, out_p, out_v, out_f, out_b, out_hit,
@@ -471,7 +472,7 @@ class MeshDMP:
                 break
             a = int(anchor_of_step[k])  # left the covered area: grow that anchor's radius, resume
             s = mesh.cache.for_point(SurfacePoint(int(state[1]), state[2], state[3]), track.centres[a])
-            images[a], residuals[a], covered[a] = s.image, s.residual, s.covered
+            images[a], residuals[a], distances[a], covered[a] = s.image, s.residual, s.vertex_distance, s.covered
         t = np.arange(n_steps) * dt
         if track.anchor_of_step is None:
             centres = np.broadcast_to(track.centres[0].position, (n_steps, 3)).copy()

@@ -43,6 +43,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
 _ON_EDGE = 1e-9
+#: the 26 grid cells around a cache key
+_NEIGHBOUR_CELLS = tuple(
+    (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
+)
 
 
 @dataclass
@@ -223,8 +227,9 @@ class GeodesicCache:
     """Per-mesh LRU map from a centre to its :class:`GeodesicStructure`.
 
     The key is the centre's surface position quantised to ``tolerance`` (mesh
-    units; default 1e-6 of the bounding-box diagonal): two centres closer than
-    that share a structure.  Entries are evicted least-recently-used once their
+    units; default 1e-6 of the bounding-box diagonal) on a grid; a miss also
+    looks in the 26 neighbouring cells, so two centres closer than the tolerance
+    share a structure even across a cell boundary.  Entries are evicted least-recently-used once their
     total size exceeds ``max_bytes``.  Thread-safe (one lock; builds run outside
     it, a concurrent duplicate build is harmless).
 
@@ -255,7 +260,7 @@ class GeodesicCache:
         radius = float(self.default_radius if radius is None else radius)
         k = self.key(c)
         with self._lock:
-            s = self._entries.get(k)
+            k, s = self._lookup(k, c)
             if s is not None and s.radius >= radius:
                 self._entries.move_to_end(k)
                 self._stats.hits += 1
@@ -265,9 +270,30 @@ class GeodesicCache:
         self._insert(k, s)
         return s
 
+    def _lookup(self, k: tuple, c: "SurfacePoint"):
+        """The entry for key ``k``, or for a neighbouring grid cell whose centre lies
+        within ``tolerance`` of ``c`` (two centres that close may round to adjacent
+        cells).  Call with the lock held.  Returns ``(key, structure or None)``."""
+        s = self._entries.get(k)
+        if s is not None:
+            return k, s
+        for dk in _NEIGHBOUR_CELLS:
+            k2 = (k[0] + dk[0], k[1] + dk[1], k[2] + dk[2])
+            s = self._entries.get(k2)
+            if s is not None and np.linalg.norm(s.centre.position - c.position) <= self.tolerance:
+                return k2, s
+        return k, None
+
     def for_point(self, y: "SurfacePoint", centre) -> GeodesicStructure:
-        """A structure towards ``centre`` that covers the face of ``y``."""
+        """A structure towards ``centre`` that covers the face of ``y``: the cached one
+        if it does, else one built (or rebuilt) with a radius large enough."""
         c = self.mesh.surface_point(centre)
+        with self._lock:
+            k, s = self._lookup(self.key(c), c)
+            if s is not None and s.covers(y.face):
+                self._entries.move_to_end(k)
+                self._stats.hits += 1
+                return s
         chord = float(np.linalg.norm(y.position - c.position))
         radius = max(float(self.default_radius), 2.0 * chord + 4.0 * self.mesh.mean_edge_length)
         while True:

@@ -298,7 +298,7 @@ class Mesh:
     def _log_refined(self, p: SurfacePoint, q: SurfacePoint):
         s = self.cache.for_point(p, q)
         return K.log_refined(
-            self.vertices, self.faces, self.face_normals, self.adjacency, s.image, s.residual,
+            self.vertices, self.faces, self.face_normals, self.adjacency, s.image, s.residual, s.vertex_distance,
             p.face, p.bary, p.position, q.face, q.position, self.refine_iterations,
         )
 

@@ -111,6 +111,7 @@ class CentreTrack:
         RF.centre_offsets(
             mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency,
             np.stack([st.image for st in structs]), np.stack([st.residual for st in structs]),
+            np.stack([st.vertex_distance for st in structs]),
             np.array([a.face for a in anchors], dtype=np.int64), np.array([a.position for a in anchors]),
             np.asarray(anchor_of_step, dtype=np.int64), np.asarray(faces, dtype=np.int64), bary, P,
             mesh.refine_iterations, offsets,

@@ -97,7 +97,7 @@ def _measure(mesh, rng):
         assert mesh.cache.stats().builds == b1, "the timed pass must be warm"
         s2 = mesh.cache.for_point(ys[0], g)
         tk = per_call_seconds(
-            lambda y: K.log_refined(V, F, FN, ADJ, s2.image, s2.residual, y.face, y.bary, y.position,
+            lambda y: K.log_refined(V, F, FN, ADJ, s2.image, s2.residual, s2.vertex_distance, y.face, y.bary, y.position,
                                     g.face, g.position, mesh.refine_iterations),
             [(y,) for y in ys],
         )

@@ -77,7 +77,7 @@ def test_centres_closer_than_the_tolerance_share_a_structure(torus):
     near = torus.point(c.face, c.bary + np.array([-db, db, 0.0]))
     assert 0 < np.linalg.norm(near.position - c.position) < 0.25 * tol
     s = cache.get(c, 0.5)
-    # unless the two straddle a rounding boundary of the grid (see the xfail below)
+    # even if the two straddle a rounding boundary of the grid (see the test below)
     if cache.key(near) == cache.key(c):
         assert cache.get(near, 0.5) is s
         assert cache.stats().hits == 1
@@ -87,13 +87,6 @@ def test_centres_closer_than_the_tolerance_share_a_structure(torus):
     assert cache.stats().misses == 2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GeodesicCache.key rounds position/tolerance: two centres 0.02 tolerance apart on either side of "
-    "a grid boundary get different keys, although the docstring says centres closer than the tolerance share "
-    "a structure (fix: on a miss, also look up the neighbouring grid cells and accept an entry whose centre "
-    "lies within the tolerance, or document the grid)",
-)
 def test_centres_closer_than_the_tolerance_share_a_structure_at_a_grid_boundary(torus):
     cache = GeodesicCache(torus)
     tol = cache.tolerance
@@ -101,7 +94,10 @@ def test_centres_closer_than_the_tolerance_share_a_structure_at_a_grid_boundary(
     a = SurfacePoint(0, np.array([1.0, 0.0, 0.0]), np.array([x - 0.01 * tol, 0.0, 0.0]))
     b = SurfacePoint(0, np.array([1.0, 0.0, 0.0]), np.array([x + 0.01 * tol, 0.0, 0.0]))
     assert np.linalg.norm(a.position - b.position) < 0.05 * tol
-    assert cache.key(a) == cache.key(b)
+    assert cache.key(a) != cache.key(b)  # they do round to neighbouring grid cells
+    sa = cache.get(a, 0.5)
+    assert cache.get(b, 0.5) is sa  # ... and still share one structure
+    assert cache.stats().builds == 1
 
 
 # ------------------------------------------------------------ radius growth
@@ -125,13 +121,6 @@ def test_a_query_outside_the_radius_grows_it(torus):
     assert np.isfinite(d) and d > 0.4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GeodesicCache.for_point asks for radius 2 x chord + 4 edges before looking at the cached entry, "
-    "so a point the cached structure already covers (chord > radius / 2) rebuilds it with a larger radius "
-    "(measured: 4-8 rebuilds per 400 warm queries within R_work on the Table I meshes); fix: return the "
-    "cached entry when it covers y.face",
-)
 def test_a_covered_query_does_not_rebuild(torus):
     cache = GeodesicCache(torus, default_radius=1.5)
     g = _centre(torus, 0)
@@ -270,13 +259,6 @@ def test_vertex_distances_on_the_papers_simple_bunny_are_exact(bunny_errors):
 
 
 @pytest.mark.shared_meshes
-@pytest.mark.xfail(
-    strict=True,
-    reason="on the paper's simple bunny about 10 % of points within R_work get a log length off by more than "
-    "1e-3 (up to ~100 %): _kernels.log_refined returns a non-converged shot (or a longer straightest geodesic) "
-    "where the face image's answer is exact; fix: keep the image vector unless the shot converges and is not "
-    "longer than the image length",
-)
 def test_log_lengths_on_the_papers_simple_bunny_match_exact_mmp(bunny_errors):
     _, length_err = bunny_errors
     assert np.percentile(length_err, 99) <= 1e-3
