@@ -546,3 +546,26 @@ def closest_among(V, F, X, cand, out_face, out_bary, out_pos, out_dist):
                 out_bary[i, 2] = w
                 out_pos[i] = q
                 out_dist[i] = d
+
+
+@njit(cache=True)
+def keep_inside(V, F, FN, ADJ, face, bary, v, margin):
+    """``v`` without its outward component through each boundary edge the point
+    ``(face, bary)`` lies on, plus ``margin * |v|`` inward (so that round-off does
+    not leave a walk stuck on the edge).  ``v`` unchanged away from the boundary."""
+    out = v.copy()
+    nv = np.sqrt(_dot(v, v))
+    for j in range(3):
+        if bary[j] > 1e-9 or ADJ[face, j] >= 0:
+            continue
+        a = V[F[face, (j + 1) % 3]]
+        b = V[F[face, (j + 2) % 3]]
+        e = b - a
+        e = e / np.sqrt(_dot(e, e))
+        u = V[F[face, j]] - a
+        u = u - _dot(u, e) * e
+        u = u / np.sqrt(_dot(u, u))  # in-plane, perpendicular to the edge, pointing inside
+        d = _dot(out, u)
+        if d < margin * nv:
+            out = out + (margin * nv - d) * u
+    return out

@@ -15,6 +15,10 @@ from numba import njit
 
 from . import _kernels as K
 
+#: inward share of the velocity kept by a step that starts on the boundary (see
+#: ``_kernels.keep_inside``): without it round-off can pin the point to the edge
+BOUNDARY_MARGIN = 1e-9
+
 
 @njit(cache=True)
 def _basis_forcing(phi, centres, width, W):
@@ -79,17 +83,12 @@ def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face,
             fw = r * K.mtv3(R, fg)
         zt = z + dt * omega * (alpha * (beta * L - z) + fw)
         zt = K.tangent_part(zt, n)
+        if hit:  # on the boundary: step along it or inwards, never out
+            zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
         face, bary, pos, hit, _t, Rw, _dd, _np = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
         z = K.tangent_part(K.mv3(Rw, zt), FN[face])
         if hit:
-            j = 0
-            for c in range(1, 3):
-                if bary[c] < bary[j]:
-                    j = c
-            if ADJ[face, j] < 0:
-                e = V[F[face, (j + 2) % 3]] - V[F[face, (j + 1) % 3]]
-                e = e / np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-                z = (z[0] * e[0] + z[1] * e[1] + z[2] * e[2]) * e
+            z = K.keep_inside(V, F, FN, ADJ, face, bary, z, 0.0)
     return n_steps, face, bary, pos, z, zdir, hit
 
 

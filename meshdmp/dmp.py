@@ -37,7 +37,9 @@ Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
   tangent plane at ``y``, ``y`` steps with the exponential map (straightest walk),
   and ``z`` is carried to the new point by the walk's own parallel transport.
 * **boundary**: a step that reaches the mesh boundary stops on it and keeps only
-  the velocity component along the boundary edge; the sample is flagged.
+  the velocity component along the boundary (or inwards); the next step leaves
+  along the edge or inwards, never out, so the path slides along a hole's rim
+  instead of sticking to it.  Such samples are flagged in ``hit_boundary``.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from typing import Callable
 import numpy as np
 
 from . import _kernels as K
-from ._rollout_fast import _basis_forcing, velocity_forcing
+from ._rollout_fast import BOUNDARY_MARGIN, _basis_forcing, velocity_forcing
 from .errors import SkillError
 from .mesh import Mesh, SurfacePoint
 
@@ -419,10 +421,12 @@ class MeshDMP:
                 fw = velocity_forcing(FN[face], zdir, f2[0], f2[1], r)
             zt = z + dt * omega * (a * (b * L - z) + fw)
             zt = K.tangent_part(zt, FN[face])
+            if hit:  # on the boundary: step along it or inwards, never out
+                zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
             face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
             z = K.tangent_part(K.mv3(Rw, zt), FN[face])
-            if hit:
-                z = _slide_along_boundary(mesh, face, bary, z)
+            if hit:  # keep only the velocity along the boundary (or inwards)
+                z = K.keep_inside(V, F, FN, ADJ, face, bary, z, 0.0)
         normals = FN[out_f]
         t = np.arange(n_steps) * dt
         return Trajectory(
@@ -555,14 +559,3 @@ class MeshDMP:
         except (OSError, json.JSONDecodeError) as exc:
             raise SkillError(f"cannot read skill file {path}: {exc}") from None
         return cls.from_dict(d)
-
-
-def _slide_along_boundary(mesh: Mesh, face: int, bary: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Keep only the component of ``z`` along the boundary edge the point lies on."""
-    j = int(np.argmin(bary))
-    if mesh.adjacency[face, j] >= 0:
-        return z
-    F, V = mesh.faces, mesh.vertices
-    e = V[F[face, (j + 2) % 3]] - V[F[face, (j + 1) % 3]]
-    e /= np.linalg.norm(e)
-    return (z @ e) * e

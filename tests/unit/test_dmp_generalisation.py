@@ -347,8 +347,6 @@ def test_save_load_rollout_identical(tmp_path, frame):
 
 
 # ---------------------------------------------------------------- boundaries (open meshes)
-@pytest.mark.xfail(strict=True, reason="reported: a step that starts on a boundary edge and points out of the "
-                   "mesh stops without moving, and the point stays there for ever (trapped by a hole)")
 def test_a_hole_on_the_path_does_not_trap_the_rollout():
     skill, plane, t, X = plane_skill("figure8")
     keep = np.linalg.norm(plane.face_centroids[:, :2] - [0.5, 0.433], axis=1) > 0.12
