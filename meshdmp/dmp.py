@@ -223,7 +223,9 @@ class MeshDMP:
                 f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
                 f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
             )
-        g = mesh.surface_point(X.mean(axis=0) if centre is None else centre)
+        from .moving import into_face  # the rollout moves a centre off a curved vertex/edge: so does the fit
+
+        g = into_face(mesh, mesh.surface_point(X.mean(axis=0) if centre is None else centre))
         pts = [SurfacePoint(int(f), b, y) for f, b, y in zip(faces, bary, Y)]
         FN = mesh.face_normals
         Xd = _periodic_diff(X, dt)
