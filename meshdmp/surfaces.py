@@ -6,6 +6,8 @@
 ``sphere``          icosphere (subdivision 5 by default)
 ``torus``           torus R=2, r=1
 ``paper_surface``   the paper's §IV-A graph surface on a 28x28 grid (784 v / 1458 f)
+``panel``           the same surface at workpiece scale: 0.4 m x 0.4 m, 0.15 m relief
+                    (the service demo's part: its figure-8 moves at ~0.35 m/s)
 ==================  ==========================================================
 """
 
@@ -15,7 +17,9 @@ import numpy as np
 
 from .mesh import Mesh
 
-BUILTIN = ("paper_surface", "plane", "cylinder", "sphere", "torus")
+BUILTIN = ("paper_surface", "panel", "plane", "cylinder", "sphere", "torus")
+#: metres per paper-surface unit for the ``panel``
+PANEL_SCALE = 0.1
 
 
 def _grid_faces(nu: int, nv: int, wrap_u: bool = False, wrap_v: bool = False) -> np.ndarray:
@@ -43,6 +47,12 @@ def paper_surface(n: int = 28, extent: float = 2.0) -> Mesh:
     X, Y = np.meshgrid(u, u, indexing="ij")
     V = np.column_stack([X.ravel(), Y.ravel(), paper_function(X, Y).ravel()])
     return Mesh(V, _grid_faces(n, n), name="paper_surface")
+
+
+def panel(n: int = 28) -> Mesh:
+    """The paper surface scaled to a workpiece: ``PANEL_SCALE`` m per unit (0.4 m square)."""
+    m = paper_surface(n)
+    return Mesh(m.vertices * PANEL_SCALE, m.faces, name="panel")
 
 
 def plane(size: float = 4.0, n: int = 25, jitter: float = 0.35, seed: int = 2235) -> Mesh:
@@ -91,6 +101,7 @@ def torus(R: float = 2.0, r: float = 1.0, n_major: int = 96, n_minor: int = 48) 
 
 _FACTORIES = {
     "paper_surface": paper_surface,
+    "panel": panel,
     "plane": plane,
     "cylinder": cylinder,
     "sphere": sphere,
@@ -153,15 +164,16 @@ def figure8_demo(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One period of a figure-8 demonstration on ``mesh``: ``(t (n,), positions (n, 3))``.
 
-    On the paper surface it is the paper's ``Pi o eta`` (the planar curve lifted
-    by ``z = f(x, y)``); elsewhere the curve is laid in the tangent plane at
+    On the paper surface (and the ``panel``) it is the paper's ``Pi o eta`` (the
+    planar curve lifted by ``z = f(x, y)``, amplitude 1 unit = 0.1 m); elsewhere the curve is laid in the tangent plane at
     ``centre`` (default: the vertex nearest the bounding-box centre) and
     projected onto the mesh.  ``amplitude`` defaults to 15 % of the diagonal."""
     t = np.arange(0.0, period, dt)
-    if mesh.name == "paper_surface" and centre is None:
-        a = 1.0 if amplitude is None else amplitude
+    if mesh.name in ("paper_surface", "panel") and centre is None:
+        k = 1.0 if mesh.name == "paper_surface" else PANEL_SCALE
+        a = 1.0 if amplitude is None else amplitude / k
         uv = figure8(t, period, a)
-        return t, np.column_stack([uv, paper_function(uv[:, 0], uv[:, 1])])
+        return t, k * np.column_stack([uv, paper_function(uv[:, 0], uv[:, 1])])
     if centre is None:
         mid = 0.5 * (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0))
         centre = mesh.vertices[np.argmin(np.linalg.norm(mesh.vertices - mid, axis=1))]
