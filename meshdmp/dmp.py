@@ -344,13 +344,13 @@ class MeshDMP:
         """
         self._check_fitted()
         period = self.period_ if period is None else float(period)
+        if not (np.isfinite(period) and period > 0):
+            raise SkillError(f"period must be a positive number of seconds, got {period}")
         duration = period if duration is None else float(duration)
         if not (np.isfinite(dt) and dt > 0):
             raise SkillError(f"dt must be a positive number of seconds, got {dt}")
         if not (np.isfinite(duration) and duration > 0):
             raise SkillError(f"duration must be a positive number of seconds, got {duration}")
-        if not (np.isfinite(period) and period > 0):
-            raise SkillError(f"period must be a positive number of seconds, got {period}")
         n_steps = int(np.floor(duration / dt + 1e-9)) + 1
         if n_steps > 20_000_000:
             raise SkillError(f"{n_steps} steps requested: more than the 20 million a rollout may take")
