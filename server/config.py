@@ -26,6 +26,8 @@ Example (every key optional)::
     delay_s = 0.2
     spin_us = 1000                # pacing: sleep until this long before, then spin
     realtime_priority = 10        # SCHED_FIFO for streamer threads if allowed (0: never)
+    streamer_mode = "client"      # streamer process session: client of the server, or
+                                  # "peer" on an ephemeral loopback port (direct to peers)
 
     [[mesh]]
     name = "paper_surface"        # the name in keys: meshdmp/v1/plan/paper_surface
@@ -95,6 +97,7 @@ class ServerConfig:
     delay_s: float = 0.2
     spin_us: int = 1000
     realtime_priority: int = 10
+    streamer_mode: str = "client"
     switch_interval_ms: float = 0.5
     worker_nice: int = 10
 
@@ -159,7 +162,7 @@ _SECTIONS = {
               "settings": "zenoh_settings"},
     "stream": {"rate_hz": "rate_hz", "chunk_size": "chunk_size", "lead_s": "lead_s",
                "delay_s": "delay_s", "spin_us": "spin_us",
-               "realtime_priority": "realtime_priority"},
+               "realtime_priority": "realtime_priority", "streamer_mode": "streamer_mode"},
 }
 _MESH_KEYS = {"name", "builtin", "file", "repair", "warm", "cache_mb"}
 

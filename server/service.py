@@ -8,7 +8,9 @@ Threads of the main process:
   stop, status), and forwards numerics (fit, plan, stream planning, warm-up) to
   the worker processes (:class:`~meshdmp.server.workers.WorkerPool`), replying
   when their future completes;
-* one thread per active stream (:class:`~meshdmp.server.streaming.Streamer`);
+* the streams run in a separate streamer process
+  (:class:`~meshdmp.server.streaming.StreamHost`) with its own zenoh session, so
+  nothing here can delay a set-point; a reader thread collects its reports;
 * one thread relaying warm-up progress from the workers.
 
 Every query gets a reply (a result or a structured error) and is dropped after
@@ -37,7 +39,7 @@ from meshdmp.protocol import messages as msg
 from . import handlers, workers
 from .config import ServerConfig
 from .store import SkillStore
-from .streaming import Streamer
+from .streaming import StreamHost, make_header, streamer_zenoh_conf
 
 #: query kinds answered in the main process (cheap), and forwarded to workers
 LIGHT = ("meshes", "skills_list", "skill_get", "skill_delete", "stream_stop", "status")
@@ -89,7 +91,7 @@ class Server:
         self._threads: ThreadPoolExecutor | None = None
         self._entities: list[Any] = []
         self._token: Any = None
-        self._streams: dict[str, Streamer] = {}
+        self.streams: StreamHost | None = None
         self._finished: collections.deque = collections.deque(maxlen=32)
         self._streams_lock = threading.Lock()
         self._pending = 0
@@ -104,9 +106,6 @@ class Server:
     def start(self) -> Server:
         """Start workers (meshes loaded, centres warmed), open the session, declare keys."""
         self.store = SkillStore(self.config.skills_db)
-        if self.config.switch_interval_ms:
-            # a waking streamer thread gets the GIL within this long (default 5 ms)
-            sys.setswitchinterval(self.config.switch_interval_ms / 1000.0)
         self.mesh_infos = self.pool.start()
         try:
             self._threads = ThreadPoolExecutor(max_workers=4, thread_name_prefix="meshdmp-req")
@@ -119,6 +118,12 @@ class Server:
                                extra=c.zenoh_settings)
             self.session = open_session(conf)
             s = self.session
+            self.streams = StreamHost(
+                streamer_zenoh_conf(c.mode, c.listen, c.connect, c.zenoh_config,
+                                    c.zenoh_settings, c.streamer_mode),
+                spin_ns=c.spin_us * 1000, realtime_priority=c.realtime_priority,
+                switch_interval_s=c.switch_interval_ms / 1000.0, on_done=self._stream_done)
+            self.streams.start()
             for name in self.mesh_infos:
                 for kind, key, complete in (("meshes", keys.meshes_key(name), False),
                                             ("fit", keys.fit_key(name), True),
@@ -159,12 +164,8 @@ class Server:
             except Exception:
                 pass
             self._token = None
-        with self._streams_lock:
-            streams = list(self._streams.values())
-        for st in streams:
-            st.stop()
-        for st in streams:
-            st.join(timeout=2.0)
+        if self.streams is not None:
+            self.streams.close()  # running streams end with reason "stopped"
         for e in self._entities:
             try:
                 e.undeclare()
@@ -356,70 +357,54 @@ class Server:
     def _start_stream(self, records: Any, meta: Any) -> bytes:
         if records is None:
             return meta  # an encoded error reply from the worker
+        assert self.streams is not None
         sid = meta["stream_id"] or ("s" + uuid.uuid4().hex[:12])
         with self._streams_lock:
-            if sid in self._streams:
+            if sid in self.streams.running():
                 return msg.encode(msg.error_reply(
                     self.id, msg.INVALID, f"stream {sid!r} is already running on {self.id}; "
                     "stop it first or choose another stream_id"))
             if self._closing.is_set():
                 return msg.encode(msg.error_reply(self.id, msg.BUSY,
                                                   f"{self.id} is shutting down"))
-            st = Streamer.create(self.session, records, meta, sid, self.id,
-                                 spin_ns=self.config.spin_us * 1000,
-                                 realtime_priority=self.config.realtime_priority,
-                                 on_done=self._stream_done)
-            self._streams[sid] = st
-        st.start()
-        h = st.header
+            header = make_header(records, meta, sid, self.id)
+            self.streams.start_stream(header, records)
         return msg.encode(msg.ok_reply(
             self.id, stream_id=sid, setpoints_key=keys.setpoints_key(sid),
-            control_key=keys.control_key(sid), header=h.to_dict(),
+            control_key=keys.control_key(sid), header=header.to_dict(),
             plan_seconds=meta.get("plan_seconds")))
 
-    def _stream_done(self, st: Streamer) -> None:
+    def _stream_done(self, summary: dict[str, Any]) -> None:
         with self._streams_lock:
-            if self._streams.get(st.header.stream_id) is st:
-                del self._streams[st.header.stream_id]
-            self._finished.append(st.stats.summary())
+            self._finished.append(summary)
 
     def _stop_streams(self, query_key: str) -> dict[str, Any]:
         import zenoh
 
+        assert self.streams is not None
         wanted = zenoh.KeyExpr(query_key)
-        with self._streams_lock:
-            hits = [st for sid, st in self._streams.items()
-                    if wanted.intersects(zenoh.KeyExpr(keys.stream_stop_key(sid)))]
+        hits = [sid for sid in self.streams.running()
+                if wanted.intersects(zenoh.KeyExpr(keys.stream_stop_key(sid)))]
         if not hits and "*" not in query_key:
             raise NotFoundError(
                 f"no stream {keys.stream_id_of(query_key)!r} is running on {self.id}")
-        for st in hits:
-            st.stop()
-        for st in hits:
-            st.join(timeout=2.0)
-        return msg.ok_reply(self.id, stopped=[{"stream_id": st.header.stream_id,
-                                               "last_seq": st.stats.last_seq} for st in hits])
+        stopped = [self.streams.stop_stream(sid) for sid in hits]
+        return msg.ok_reply(self.id, stopped=[{"stream_id": s["stream_id"],
+                                               "last_seq": s.get("last_seq", -1)}
+                                              for s in stopped])
 
     def wait_streams(self, timeout: float | None = None) -> bool:
         """Wait until no stream is running (True) or ``timeout`` passes (False)."""
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            with self._streams_lock:
-                streams = list(self._streams.values())
-            if not streams:
-                return True
-            left = None if deadline is None else deadline - time.monotonic()
-            if left is not None and left <= 0:
-                return False
-            streams[0].join(left)
+        return self.streams is None or self.streams.wait_idle(timeout)
 
     def status(self) -> dict[str, Any]:
         """Server status: meshes, workers, pending requests, running and recent streams."""
+        running = self.streams.running() if self.streams is not None else []
         with self._streams_lock:
-            running = [st.stats.summary() for st in self._streams.values()]
             finished = list(self._finished)
         return msg.ok_reply(self.id, meshes=sorted(self.mesh_infos), workers=self.pool.n,
                             worker_restarts=self.pool.restarts, pending=self._pending,
+                            streamer_restarts=self.streams.restarts if self.streams else 0,
                             started_ns=self.started_ns, streams=running, finished=finished,
                             python=sys.version.split()[0])
 

@@ -1,15 +1,19 @@
 """The set-point streamer: planned records published as timed chunks.
 
-A stream is planned completely before it starts (in a worker process), then one
-thread per stream publishes chunk ``k`` at
-``start_time_ns + t_ns[first record of k] - lead_ns`` on the server's clock,
-pacing with an interruptible sleep until ``spin_us`` before the deadline and a
-short busy-wait for the rest (``time.sleep`` alone is ~100 us late; spinning the
-whole time would starve everything else on a 2-core machine).
+Streams run in a **streamer process** of their own (:class:`StreamHost`), with its
+own zenoh session (mode ``client``, connected to the server's session or router),
+so nothing the server's main process does — answering queries, unpickling worker
+results, Python's GIL — can delay a chunk. In that process one thread per stream
+(:class:`Streamer`) publishes chunk ``k`` at
+``start_time_ns + t_ns[first record of k] - lead_ns``, pacing with an
+interruptible sleep until ``spin_us`` before the deadline and a short busy-wait
+for the rest (``time.sleep`` alone is ~100 us late; spinning the whole time would
+starve everything else on a 2-core machine), at ``SCHED_FIFO`` priority when the
+system allows it.
 
-Times are taken from ``time.perf_counter_ns`` and mapped to the wall clock once at
-creation, so ``send_time_ns`` and ``start_time_ns`` share one monotonic time base
-and a receiver computes the exact send lateness as
+Times are taken from ``time.perf_counter_ns`` and mapped to the wall clock once per
+stream, so ``send_time_ns`` and ``start_time_ns`` share one monotonic time base and
+a receiver computes the exact send lateness as
 ``send_time_ns - (start_time_ns + t_ns[0] - lead_ns)``.
 """
 
@@ -49,6 +53,17 @@ class StreamStats:
                 "chunks_sent": self.chunks_sent, "last_seq": self.last_seq,
                 "reason": self.reason, "message": self.message, "realtime": self.realtime,
                 "lateness_ms": {**pct, "max": float(lat.max()) if lat.size else None}}
+
+
+def make_header(records: np.ndarray, meta: dict[str, Any], stream_id: str,
+                server: str) -> sp.StreamHeader:
+    """The header of a planned stream (``meta`` from ``handlers.stream_records``), starting
+    ``delay_s + lead`` from now on this machine's wall clock."""
+    lead = int(meta["lead_ns"])
+    return sp.StreamHeader(
+        stream_id=stream_id, rate_hz=float(meta["rate_hz"]), chunk_size=int(meta["chunk_size"]),
+        n_setpoints=len(records), start_time_ns=time.time_ns() + int(meta["delay_s"] * 1e9) + lead,
+        mesh=meta["mesh"], skill=meta["skill"], lead_ns=lead, server=server)
 
 
 class Streamer:
@@ -99,21 +114,6 @@ class Streamer:
             priority=zenoh.Priority.REAL_TIME, express=True)  # same path as data: in order
         self._thread = threading.Thread(target=self._run, name=f"stream-{header.stream_id}",
                                         daemon=True)
-
-    @classmethod
-    def create(cls, session: Any, records: np.ndarray, meta: dict[str, Any], stream_id: str,
-               server: str, spin_ns: int, realtime_priority: int = 0,
-               on_done: Callable[[Streamer], None] | None = None) -> Streamer:
-        """Schedule a planned stream (``meta`` from ``handlers.stream_records``)."""
-        perf0, wall0 = time.perf_counter_ns(), time.time_ns()
-        lead = int(meta["lead_ns"])
-        header = sp.StreamHeader(
-            stream_id=stream_id, rate_hz=float(meta["rate_hz"]),
-            chunk_size=int(meta["chunk_size"]), n_setpoints=len(records),
-            start_time_ns=wall0 + int(meta["delay_s"] * 1e9) + lead, mesh=meta["mesh"],
-            skill=meta["skill"], lead_ns=lead, server=server)
-        return cls(session, header, records, perf_origin_ns=perf0, wall_origin_ns=wall0,
-                   spin_ns=spin_ns, realtime_priority=realtime_priority, on_done=on_done)
 
     def start(self) -> None:
         self._thread.start()
@@ -192,3 +192,234 @@ class Streamer:
                     pass
             if self._on_done is not None:
                 self._on_done(self)
+
+
+# -- the streamer process -------------------------------------------------------------------------
+
+def watch_parent(interval: float = 0.5) -> None:
+    """Exit this process when its parent dies (a killed server must not leave orphans)."""
+    parent = os.getppid()
+
+    def run() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=run, name="watch-parent", daemon=True).start()
+
+
+def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) -> None:
+    """Entry point of the streamer process: run streams on command from the server."""
+    import sys
+
+    watch_parent()
+    if switch_interval_s:
+        sys.setswitchinterval(switch_interval_s)
+    from meshdmp.client.zconfig import make_config, open_session
+
+    send_lock = threading.Lock()
+
+    def send(msg: tuple) -> None:
+        with send_lock:
+            try:
+                conn.send(msg)
+            except (OSError, EOFError, BrokenPipeError):
+                pass
+
+    try:
+        session = open_session(make_config(**zenoh_conf))
+    except Exception as exc:
+        send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    streams: dict[str, Streamer] = {}
+
+    def done(st: Streamer) -> None:
+        streams.pop(st.header.stream_id, None)
+        send(("done", st.header.stream_id, st.stats.summary()))
+
+    send(("ready", os.getpid()))
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                break
+            if msg[0] == "start":
+                _, header, body, spin_ns, rt = msg
+                h = sp.StreamHeader.from_dict(header)
+                records = np.frombuffer(body, sp.SETPOINT_DTYPE)
+                try:
+                    st = Streamer(session, h, records, perf_origin_ns=time.perf_counter_ns(),
+                                  wall_origin_ns=time.time_ns(), spin_ns=spin_ns,
+                                  realtime_priority=rt, on_done=done)
+                except Exception as exc:
+                    send(("done", h.stream_id, StreamStats(
+                        h.stream_id, len(records), reason="error",
+                        message=f"{type(exc).__name__}: {exc}").summary()))
+                    continue
+                streams[h.stream_id] = st
+                st.start()
+            elif msg[0] == "stop":
+                st = streams.get(msg[1])
+                if st is not None:
+                    st.stop()
+            elif msg[0] == "close":
+                break
+    finally:
+        for st in list(streams.values()):
+            st.stop()
+        for st in list(streams.values()):
+            st.join(2.0)
+        session.close()
+
+
+class StreamHost:
+    """The server's handle on its streamer process.
+
+    Parameters
+    ----------
+    zenoh_conf : dict
+        Keyword arguments of :func:`meshdmp.client.zconfig.make_config` for the streamer's
+        session (see :func:`streamer_zenoh_conf`).
+    spin_ns, realtime_priority : int
+        Pacing settings passed to every :class:`Streamer`.
+    on_done : callable(summary dict)
+        Called (from a reader thread) when a stream has ended.
+    """
+
+    def __init__(self, zenoh_conf: dict[str, Any], *, spin_ns: int = 1_000_000,
+                 realtime_priority: int = 0, switch_interval_s: float = 0.0,
+                 on_done: Callable[[dict[str, Any]], None] | None = None) -> None:
+        import multiprocessing as mp
+
+        self._ctx = mp.get_context("spawn")
+        self._args = (zenoh_conf, switch_interval_s)
+        self.spin_ns, self.rt = int(spin_ns), int(realtime_priority)
+        self._on_done = on_done
+        self._lock = threading.Lock()
+        self._running: dict[str, dict[str, Any]] = {}
+        self._waiters: dict[str, threading.Event] = {}
+        self._last: dict[str, dict[str, Any]] = {}
+        self._proc: Any = None
+        self._conn: Any = None
+        self.restarts = -1
+
+    def start(self, timeout: float = 60.0) -> None:
+        """Start (or restart) the streamer process and wait until its session is open."""
+        from meshdmp.errors import MeshDMPError
+
+        parent, child = self._ctx.Pipe()
+        proc = self._ctx.Process(target=_host_main, args=(child, *self._args),
+                                 name="meshdmp-streamer", daemon=True)
+        proc.start()
+        child.close()
+        if not parent.poll(timeout):
+            proc.kill()
+            raise MeshDMPError(f"the streamer process did not start within {timeout:g} s")
+        msg = parent.recv()
+        if msg[0] != "ready":
+            proc.join(5)
+            raise MeshDMPError(f"the streamer process failed to start: {msg[1]}")
+        self._proc, self._conn = proc, parent
+        self.restarts += 1
+        threading.Thread(target=self._read, args=(parent,), name="meshdmp-streamer-events",
+                         daemon=True).start()
+
+    def _read(self, conn: Any) -> None:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                break
+            if msg[0] == "done":
+                self._finish(msg[1], msg[2])
+        # the process is gone: every stream it ran has ended
+        with self._lock:
+            lost = list(self._running) if conn is self._conn else []
+        for sid in lost:
+            self._finish(sid, {**self._running.get(sid, {}), "stream_id": sid,
+                               "reason": "error", "message": "the streamer process died"})
+
+    def _finish(self, sid: str, summary: dict[str, Any]) -> None:
+        with self._lock:
+            self._running.pop(sid, None)
+            self._last[sid] = summary
+            event = self._waiters.pop(sid, None)
+        if event is not None:
+            event.set()
+        if self._on_done is not None:
+            self._on_done(summary)
+
+    def start_stream(self, header: sp.StreamHeader, records: np.ndarray) -> None:
+        """Hand a planned stream to the streamer process (restarted if it had died)."""
+        with self._lock:
+            if self._proc is None or not self._proc.is_alive():
+                self.start()
+            self._running[header.stream_id] = {"stream_id": header.stream_id,
+                                               "n_setpoints": len(records)}
+            self._conn.send(("start", header.to_dict(), records.tobytes(), self.spin_ns,
+                             self.rt))
+
+    def running(self) -> list[str]:
+        with self._lock:
+            return list(self._running)
+
+    def stop_stream(self, sid: str, timeout: float = 2.0) -> dict[str, Any]:
+        """Stop a stream and wait for its summary (``last_seq``, ``reason``)."""
+        with self._lock:
+            if sid not in self._running:
+                return self._last.get(sid, {"stream_id": sid, "last_seq": -1})
+            event = self._waiters.setdefault(sid, threading.Event())
+            self._conn.send(("stop", sid))
+        event.wait(timeout)
+        with self._lock:
+            return self._last.get(sid, {"stream_id": sid, "last_seq": -1})
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait until no stream is running."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.running():
+            if deadline is not None and time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop every stream (reason ``stopped``) and end the process."""
+        with self._lock:
+            proc, conn = self._proc, self._conn
+            self._proc = None
+        if proc is None:
+            return
+        try:
+            conn.send(("close",))
+        except (OSError, BrokenPipeError):
+            pass
+        proc.join(timeout)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(2)
+        conn.close()
+
+
+def streamer_zenoh_conf(mode: str, listen: list[str], connect: list[str],
+                        config_file: str | None, settings: dict[str, Any],
+                        streamer_mode: str = "client") -> dict[str, Any]:
+    """Session settings of a server's streamer process.
+
+    ``streamer_mode="client"``: a zenoh client of the server's own session, connected to
+    its listen endpoints (``0.0.0.0``/``[::]`` replaced by the loopback address), which
+    routes the publications on; a server that listens nowhere (behind a router) shares
+    its connect endpoints instead. ``"peer"``: a peer listening on an ephemeral loopback
+    port, so peers that learn of it by gossip connect to it directly (one hop less).
+    """
+    def loopback(ep: str) -> str:
+        return ep.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+    targets = [loopback(e) for e in listen] if listen and mode != "client" else list(connect)
+    if streamer_mode == "peer" and listen and mode == "peer":
+        return {"mode": "peer", "connect": targets, "listen": ["tcp/127.0.0.1:0"],
+                "multicast": False, "config_file": config_file, "extra": settings}
+    return {"mode": "client", "connect": targets, "listen": [], "multicast": False,
+            "config_file": config_file, "extra": settings}

@@ -28,6 +28,7 @@ from meshdmp.protocol import messages as msg
 from . import handlers
 from .config import MeshSpec, ServerConfig
 from .store import SkillStore
+from .streaming import watch_parent
 
 _CATALOG: handlers.Catalog | None = None
 _INIT_ERROR: str | None = None
@@ -62,6 +63,8 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
     global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS
     _PROGRESS, _BARRIER = progress, barrier
+    if progress is not None:  # a real worker process (tests call this in-process)
+        watch_parent()
     try:
         cfg = ServerConfig.from_dict(config)
         if cfg.worker_nice > 0 and hasattr(os, "nice"):
