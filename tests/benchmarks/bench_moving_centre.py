@@ -11,6 +11,8 @@ distance ``rho`` (the pattern's radius) from ``g_k`` in 8 directions.
 Meshes: the built-in torus (R = 2, r = 1, 192 x 96) on its outer equator
 (Gaussian curvature +1/3) and inner equator (-1), offsets along the equator and
 along the meridian; the flat plane as the control (the correction is exact there).
+Each site twice: the path starting at a mesh vertex (where the tangent plane
+is ambiguous) and at a generic point inside a face.
 """
 
 from __future__ import annotations
@@ -129,15 +131,10 @@ def test_moving_centre_first_order_error():
         rows,
         notes=[
             "error = |track.log(k, y) - mesh.log(y, g_k)| (mesh units) with meshdmp.moving.CentreTrack (one anchor a), "
-            f"y at rho in {RHOS} from g_k in {N_DIRECTIONS} directions, offsets along two directions; the tangent "
-            "plane at a vertex is ambiguous: the anchor-at-a-vertex columns show what that costs.",
+            f"y at rho in {RHOS} from g_k in {N_DIRECTIONS} directions, offsets along two directions.",
             "default anchor spacing in meshdmp.moving: max(0.25 x reference radius, 2 edges), i.e. delta <= 0.125 x rho.",
-            "anchor inside a face: the median error is round-off up to delta ~ 0.05 (the first-order formula is exact "
-            "within one developable strip of faces); the max is set by points y whose geodesics to a and to g_k pass "
-            "within ~1e-3 of a mesh vertex, on different sides of it (a floor ~ rho x the vertex's angle defect, "
-            "independent of delta). Anchor at a vertex: an extra error ~ 0.033 x delta = delta x the angle between "
-            "the faces around the vertex (2 pi / 192 on this torus): the offset Log_a(g) and the transport R of the "
-            "walk y -> a are expressed in the planes of different faces around a.",
+            "anchor at a vertex: the path starts on a mesh vertex (meshdmp.moving.into_face may move an anchor "
+            "there a hair into its face); anchor inside a face: a generic point (barycentric 0.3, 0.45, 0.25).",
             "growth of the max error with delta (log-log slope): " + "; ".join(slopes),
             f"total time {fmt_time(t_total)} (each exact log map builds a structure for g_k).",
         ],

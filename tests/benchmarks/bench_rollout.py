@@ -132,7 +132,10 @@ def test_rollouts(torus, skill):
     yard = float(np.median([seconds(lambda: euclidean_rhythmic_dmp(*yard_args)) for _ in range(REPEAT)]))
     assert np.isfinite(euclidean_rhythmic_dmp(*yard_args)).all()
 
-    rows, acc = [], []
+    from meshdmp.moving import CentreTrack
+
+    radius = CentreTrack.create(mesh, skill, g, 1, DT, start=start).radius
+    rows, acc, parts = [], [], []
     for label, kw in _variants():
         rep = REPEAT if kw.get("fast", True) else 1
         cold, warm, builds, traj = _time_rollout(mesh, skill, kw, rep, start=start, centre=g, duration=FIXED_SECONDS)
@@ -170,6 +173,7 @@ def test_rollouts(torus, skill):
             if kw.get("fast", True):
                 acc.append([f"65 s moving centre ({deg:g} deg), cold", fmt_time(cold), "<= 6.5 s",
                             verdict(cold <= 6.5)])
+                parts.append(_moving_breakdown(mesh, skill, centre, start, deg, cold))
     print_table(
         f"Rollouts on the 24k torus (dt = 1 ms; median of {REPEAT} for the compiled loop, 1 run for the reference)",
         ["rollout", "implementation", "cold (fresh cache)", "warm", "structures built (cold)", "warm / yardstick",
@@ -180,9 +184,38 @@ def test_rollouts(torus, skill):
             f"beta = {skill.beta:g}, per-step Python loop: {fmt_time(yard)} (DESIGN-NOTES: 160-245 ms).",
             "first call in the process (numba kernels loaded from their on-disk cache, 50 steps): "
             + ", ".join(f"{k}: {fmt_time(v)}" for k, v in jit.items()) + ".",
-            f"working radius: the cache's default {mesh.cache.default_radius:.3g} (0.25 x diagonal) or 3 x the "
-            "pattern radius + 4 edges, whichever is larger; moving-centre anchors every 0.25 x reference radius "
-            "(meshdmp.moving defaults).",
+            f"working radius chosen by meshdmp.moving.CentreTrack: {radius:.3g} mesh units (the cache's default "
+            f"would be {mesh.cache.default_radius:.3g}); moving centre: anchors placed by meshdmp.moving's default "
+            "spacing (see the breakdown table).",
         ],
     )
+    print_table(
+        "Where the cold 65 s moving-centre rollout spends its time (compiled loop; one run each)",
+        ["path", "cold total (median above)", "CentreTrack.create, cold", "of which structure builds",
+         f"of which projecting the {int(MOVING_SECONDS / DT) + 1} centre samples", "of which calling centre(t)",
+         "anchors", "rest: integration etc."],
+        parts,
+        notes=["CentreTrack.create (meshdmp.moving) evaluates the callable at every step, projects every sample "
+               "(Mesh.project_many), builds one structure per anchor and one offset per step; the rest is "
+               "MeshDMP._integrate_fast."],
+    )
     print_table("Acceptance, rollouts (issue 4)", ["criterion", "measured", "bound", "verdict"], acc)
+
+
+def _moving_breakdown(mesh, skill, centre, start, deg, cold_total):
+    """One row: the cold moving-centre rollout's main costs, timed separately."""
+    from meshdmp.moving import CentreTrack
+
+    n = int(MOVING_SECONDS / DT) + 1
+    t = np.arange(n) * DT
+    G = []
+    t_call = seconds(lambda: G.extend(centre(float(tk)) for tk in t))
+    t_proj = seconds(lambda: mesh.project_many(np.array(G)))
+    mesh.cache.clear()
+    b0 = mesh.cache.stats().build_seconds
+    box = []
+    t_create = seconds(lambda: box.append(CentreTrack.create(mesh, skill, centre, n, DT, start=start)))
+    t_build = mesh.cache.stats().build_seconds - b0
+    return [f"{deg:g} deg", fmt_time(cold_total), fmt_time(t_create), fmt_time(t_build), fmt_time(t_proj),
+            fmt_time(t_call), f"{len(box[0].centres)} (radius {box[0].radius:.3g})",
+            fmt_time(cold_total - t_create) if cold_total > t_create else "~0 (noise)"]

@@ -63,9 +63,32 @@ def _query_near(mesh, g, dist, rng):
     return y
 
 
-def _measure(mesh, rng):
+def _kernel(mesh, s, g):
+    """``y -> _kernels.log_refined(...)`` for structure ``s``, its arguments matched by name
+    (the kernel's signature may change); None if a parameter name is unknown."""
+    import inspect
+
     from meshdmp import _kernels as K
 
+    known = {"V": mesh.vertices, "F": mesh.faces, "FN": mesh.face_normals, "ADJ": mesh.adjacency,
+             "S": s.image, "C": s.residual, "D": s.vertex_distance, "gface": g.face, "gpos": g.position,
+             "iters": mesh.refine_iterations}
+    names = list(inspect.signature(K.log_refined.py_func).parameters)
+    per_point = ("yface", "ybary", "ypos")
+    if not set(names) <= set(known) | set(per_point):
+        return None
+    fixed = [known.get(n) for n in names]
+    slots = [names.index(n) for n in per_point]
+
+    def call(y):
+        args = list(fixed)
+        args[slots[0]], args[slots[1]], args[slots[2]] = y.face, y.bary, y.position
+        return K.log_refined(*args)
+
+    return call
+
+
+def _measure(mesh, rng):
     assert mesh.cache.default_radius == pytest.approx(WORK * mesh.diagonal)
     r_work, r_pol = WORK * mesh.diagonal, POLISH * mesh.diagonal
     # -- first log map to a new centre at the default working radius (cache miss)
@@ -82,7 +105,6 @@ def _measure(mesh, rng):
     # -- warm queries around one centre, within R_pol and within R_work
     g = _new_centre(mesh, rng)
     s = mesh.cache.get(g)
-    V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
     warm = {}
     for label, hi in (("pol", r_pol), ("work", r_work)):
         faces = faces_within(s, mesh, 0.0, hi)
@@ -95,12 +117,8 @@ def _measure(mesh, rng):
         b1 = mesh.cache.stats().builds
         t = per_call_seconds(mesh.log, [(y, g) for y in ys])
         assert mesh.cache.stats().builds == b1, "the timed pass must be warm"
-        s2 = mesh.cache.for_point(ys[0], g)
-        tk = per_call_seconds(
-            lambda y: K.log_refined(V, F, FN, ADJ, s2.image, s2.residual, s2.vertex_distance, y.face, y.bary, y.position,
-                                    g.face, g.position, mesh.refine_iterations),
-            [(y,) for y in ys],
-        )
+        kernel = _kernel(mesh, mesh.cache.for_point(ys[0], g), g)
+        tk = per_call_seconds(kernel, [(y,) for y in ys]) if kernel else np.array([np.nan])
         warm[label] = (np.median(t), np.percentile(t, 90), np.median(tk), rebuilt, len(ys))
     return {"first": float(np.median(first)), "pol": float(np.median(pol)), "warm": warm,
             "r_work": r_work, "r_pol": r_pol}
@@ -153,8 +171,9 @@ def test_table_i():
         query_rows,
         notes=[
             "kernel only: `_kernels.log_refined` called directly (no cache look-up, no Python wrapper); "
-            "rebuilds on 1st pass: structures rebuilt with a larger radius while the points were first queried "
-            "(GeodesicCache.for_point grows the radius to 2 x chord + 4 edges); the timed pass is always warm.",
+            "rebuilds on 1st pass: structures rebuilt with a larger radius while the points (all inside the "
+            "structure's radius) were first queried, 0 when the cache serves what it covers; the timed pass is "
+            "always warm.",
         ],
     )
     if torus is not None:
