@@ -19,6 +19,7 @@ user's mistake with one ``except MeshDMPError``::
     ├── NotFoundError (LookupError)   unknown skill, mesh or stream named in a request
     ├── ToolClearanceError (ValueError) a plan whose tool body gouges or hits the mesh
     ├── RecordingError (OSError)      an MCAP recording that cannot be written or read
+    ├── ConfigError (ValueError)      a server configuration file or flag that cannot be used
     └── ServiceError                  talking to the planning service failed (client side)
         ├── NoServerError             no reply at all: no server, or access control refused
         ├── RequestRefusedError       the server answered with a structured error
@@ -100,6 +101,10 @@ class RecordingError(MeshDMPError, OSError):
     """A recording that cannot be written or read (path busy, not an MCAP file, ...)."""
 
 
+class ConfigError(MeshDMPError, ValueError):
+    """A server configuration file or command-line flag that cannot be used."""
+
+
 class ServiceError(MeshDMPError):
     """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
 
@@ -130,6 +135,7 @@ class ServiceTimeoutError(ServiceError):
 
 __all__ = [
     "BadRequestError",
+    "ConfigError",
     "DegenerateMeshError",
     "DisconnectedMeshError",
     "InvalidMeshError",

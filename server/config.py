@@ -52,12 +52,11 @@ from pathlib import Path
 from typing import Any
 
 from meshdmp.client.zconfig import DEFAULT_ENDPOINT
-from meshdmp.errors import MeshDMPError
+from meshdmp.errors import ConfigError
 from meshdmp.protocol.keys import check_id, check_mesh_name
 
-
-class ConfigError(MeshDMPError, ValueError):
-    """A server configuration file or flag that cannot be used."""
+__all__ = ["ConfigError", "MeshSpec", "ServerConfig", "default_meshes", "load_config",
+           "mesh_spec"]
 
 
 @dataclass
