@@ -311,7 +311,8 @@ def _check_records(rec: np.ndarray, first_seq: int, prefix: str = "") -> None:
             i = int(np.flatnonzero(~finite)[0])
             raise ProtocolError(f"{prefix}record {i}: field {name!r} is not finite")
     for name in ("orientation", "normal"):
-        norm = np.linalg.norm(rec[name], axis=1)
+        with np.errstate(over="ignore"):  # huge components: norm inf, refused below
+            norm = np.linalg.norm(rec[name], axis=1)
         err = np.abs(norm - 1.0)
         if n and err.max() > UNIT_TOLERANCE:
             i = int(np.argmax(err))
