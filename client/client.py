@@ -149,6 +149,12 @@ class StreamReceiver:
         self._subs = [session.declare_subscriber(keys.setpoints_key(stream_id), on_data),
                       session.declare_subscriber(keys.control_key(stream_id), on_control)]
 
+    def use_header(self, header: sp.StreamHeader) -> None:
+        """Take the header from the stream-start reply if it was not received (yet)."""
+        if self.report.header is None:
+            self.report.header = header
+            self._watch(header.server)
+
     def _watch(self, server: str) -> None:
         import zenoh
 
@@ -493,7 +499,8 @@ class Client:
                **kwargs: Any) -> StreamReport:
         """Subscribe, start a stream, receive all of it; returns the receiver's report."""
         with self.open_stream(kwargs.pop("stream_id", None)) as rx:
-            self.start_stream(mesh, skill, stream_id=rx.stream_id, **kwargs)
+            rep = self.start_stream(mesh, skill, stream_id=rx.stream_id, **kwargs)
+            rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
             return rx.run(timeout=silence_timeout, on_chunk=on_chunk)
 
     def stop_stream(self, stream_id: str = "*", timeout: float | None = None) -> list[dict]:

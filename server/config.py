@@ -7,7 +7,7 @@ Example (every key optional)::
     workers = 1                   # planning processes (each loads every mesh once)
     skills_db = "skills.sqlite"   # SQLite file; share it between servers to share skills
     max_pending = 64              # queued numerics requests before replying "busy"
-    switch_interval_ms = 0.5      # Python GIL switch interval of the server process
+    switch_interval_ms = 0.5      # Python GIL switch interval of the streamer process
     worker_nice = 10              # workers run at lower CPU priority than the streamer
 
     [zenoh]

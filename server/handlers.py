@@ -72,13 +72,18 @@ class Catalog:
                                 f"{', '.join(sorted(self.meshes)) or 'no meshes'}") from None
 
     def skill(self, skill_id: str) -> tuple[Any, Any]:
-        """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached)."""
+        """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached).
+
+        Skills never change once stored, but they can be deleted (possibly by another
+        server sharing the file), so a cached skill is used only while it still exists.
+        """
         from meshdmp import MeshDMP
 
         cached = self._skills.get(skill_id)
-        if cached is not None:
+        if cached is not None and self.store.exists(skill_id):
             self._skills.move_to_end(skill_id)
             return cached
+        self._skills.pop(skill_id, None)
         record, params = self.store.get(skill_id)
         try:
             skill = MeshDMP.from_dict(params)
@@ -88,9 +93,6 @@ class Catalog:
         while len(self._skills) > SKILL_CACHE_SIZE:
             self._skills.popitem(last=False)
         return record, skill
-
-    def forget_skill(self, skill_id: str) -> None:
-        self._skills.pop(skill_id, None)
 
 
 # -- main-process handlers (cheap; no numerics) --------------------------------------------------

@@ -245,10 +245,7 @@ class Server:
                                              self.id)
         if kind == "skill_delete":
             req = msg.SkillDeleteRequest.decode(payload)
-            out = handlers.handle_skill_delete(self.store, req, self.id)
-            for _ in range(self.pool.n):  # best effort: drop it from the workers' skill caches
-                self.pool.submit(workers.forget_skill, req.skill)
-            return out
+            return handlers.handle_skill_delete(self.store, req, self.id)
         if kind == "stream_stop":
             msg.StreamStopRequest.decode(payload)
             return self._stop_streams(str(query.key_expr))
@@ -261,7 +258,11 @@ class Server:
         if kind == "warmup":
             token = next(self._tokens)
             self._warmups[token] = reply
-            futures = self.pool.broadcast(workers.run_warmup, mesh, payload, token)
+            try:
+                futures = self.pool.broadcast(workers.run_warmup, mesh, payload, token)
+            except BaseException:
+                self._warmups.pop(token, None)
+                raise
             remaining = [len(futures)]
             lock = threading.Lock()
 

@@ -114,6 +114,12 @@ class SkillStore:
                                 "skills with `meshdmp skills`, or fit one first")
         return SkillRecord(*row[:7]), json.loads(row[7])
 
+    def exists(self, skill_id: str) -> bool:
+        """Whether a skill with that id is stored (cheap: no parameters read)."""
+        with closing(self._connect()) as con:
+            return con.execute("SELECT 1 FROM skills WHERE id = ?",
+                               (skill_id,)).fetchone() is not None
+
     def delete(self, skill_id: str) -> SkillRecord:
         """Delete a skill; returns the record that was deleted (NotFoundError if absent)."""
         rec, _ = self.get(skill_id)

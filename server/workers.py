@@ -143,12 +143,6 @@ def run_warmup(mesh: str, payload: bytes, token: int, n_workers: int) -> list[by
         return [_error(exc)]
 
 
-def forget_skill(skill_id: str) -> None:
-    """Drop a deleted skill from this worker's skill cache."""
-    if _CATALOG is not None:
-        _CATALOG.forget_skill(skill_id)
-
-
 class WorkerPool:
     """The planning processes of one server (restarted if a worker dies).
 
@@ -215,8 +209,8 @@ class WorkerPool:
     def note_broken(self) -> None:
         """Called when a task failed with BrokenProcessPool: restart for later requests."""
         with self._lock:
-            if self._pool is not None:
-                self._restart()
+            if self._pool is not None and getattr(self._pool, "_broken", False):
+                self._restart()  # once per broken pool, however many tasks it failed
 
     def _restart(self) -> None:
         old = self._pool
@@ -226,10 +220,20 @@ class WorkerPool:
         self._pool = None
         self.start()
 
-    def close(self) -> None:
+    def close(self, timeout: float = 5.0) -> None:
+        """Cancel queued tasks, give running ones ``timeout`` s, then end the workers."""
         with self._lock:
             pool, self._pool = self._pool, None
         if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+            procs = list(getattr(pool, "_processes", {}).values())  # to bound the wait
+            pool.shutdown(wait=False, cancel_futures=True)
+            deadline = time.monotonic() + timeout
+            for p in procs:
+                p.join(max(0.0, deadline - time.monotonic()))
+            for p in procs:
+                if p.is_alive():
+                    p.terminate()
+                    p.join(2.0)
+            pool.shutdown(wait=True)
         self.progress.close()
         self.progress.join_thread()

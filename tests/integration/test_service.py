@@ -97,6 +97,15 @@ def test_fit_list_get(client, skill):
     assert got["params"]["n_basis"] == 20 and len(got["params"]["weights"]) == 20
 
 
+def test_a_deleted_skill_is_gone_even_where_it_was_cached(client):
+    sid = client.fit("plane", period=1.0, dt=0.002)["skill"]["id"]
+    assert len(client.plan("plane", sid, duration=0.2)) == 201  # now cached in the worker
+    assert client.delete_skill(sid)["deleted"]["id"] == sid
+    assert sid not in [s["id"] for s in client.skills()]
+    with pytest.raises(RequestRefusedError, match="not_found"):
+        client.plan("plane", sid, duration=0.2)
+
+
 def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
     traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0)
     assert len(traj) == 3001 > msg.PLAN_PART_SAMPLES  # so it came in several parts
