@@ -218,8 +218,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_stream_report(summary: dict[str, Any], out: Any = sys.stdout) -> None:
-    """Human-readable lines for a :meth:`StreamReport.summary`."""
+def print_stream_report(summary: dict[str, Any], out: Any = None) -> None:
+    """Human-readable lines for a :meth:`StreamReport.summary` (to ``out``, default stdout)."""
+    out = out if out is not None else sys.stdout
     lat, one_way = summary["send_lateness_ms"], summary["latency_ms"]
     print(f"stream {summary['stream_id']}: {summary['received']} of {summary['expected']} "
           f"set-points in {summary['chunks']} chunks; gaps {summary['gaps']}, out of order "

@@ -214,3 +214,37 @@ def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
         traj = c.plan("plane", sid, duration=0.5)
         assert len(traj) == 501
     assert srv.stop() == 0
+
+
+def test_command_line_clients(client, server, skill, tmp_path, capsys):
+    from meshdmp.cli import main
+
+    ep = ["--connect", server.endpoint]
+    assert main(["meshes", *ep]) == 0
+    assert "paper_surface" in capsys.readouterr().out
+    assert main(["skills", *ep]) == 0
+    assert skill["skill"]["id"] in capsys.readouterr().out
+    out_csv = tmp_path / "plan.csv"
+    assert main(["plan", *ep, "--mesh", "paper_surface", "--skill", "latest", "--duration",
+                 "0.5", "--out", str(out_csv)]) == 0
+    assert "planned 501 samples" in capsys.readouterr().out
+    rows = np.loadtxt(out_csv, delimiter=",", skiprows=1)
+    assert rows.shape == (501, 15)  # t, xyz, v, n, q, hit_boundary
+    assert main(["stream", *ep, "--mesh", "paper_surface", "--skill", skill["skill"]["id"],
+                 "--duration", "0.5"]) == 0
+    assert "501 of 501 set-points" in capsys.readouterr().out
+    assert main(["warmup", *ep, "--mesh", "plane", "--centre", "0.1,0.2,0"]) == 0
+    assert "warmed 1 centres" in capsys.readouterr().out
+    skill_json = tmp_path / "skill.json"
+    assert main(["skills", *ep, "--get", skill["skill"]["id"], "--out", str(skill_json)]) == 0
+    assert skill_json.exists()
+    # the lead's `meshdmp fit` routes --connect here
+    from meshdmp.client.cli import remote_fit
+    import argparse
+
+    assert remote_fit(argparse.Namespace(connect=server.endpoint, mesh="plane", demo="figure8",
+                                         n_basis=12, alpha=22.0, out=None)) == 0
+    assert "fitted skill sk_" in capsys.readouterr().out
+    # errors reach the user as one line, exit code 1
+    assert main(["plan", *ep, "--mesh", "paper_surface", "--skill", "sk_nope"]) == 1
+    assert "not_found" in capsys.readouterr().err

@@ -1,0 +1,17 @@
+"""`meshdmp demo` (server.demo.main) end to end on a short stream."""
+
+from __future__ import annotations
+
+import argparse
+
+from meshdmp.server import demo
+
+
+def test_demo_runs_and_reports(tmp_path, capsys):
+    code = demo.main(argparse.Namespace(duration=2.0, out=str(tmp_path)))
+    out = capsys.readouterr().out
+    assert code == 0, out + (tmp_path / "demo_server.log").read_text()
+    assert "2001 of 2001 set-points" in out and "gaps 0" in out and "end: completed" in out
+    assert "send lateness" in out and "reproduction RMSE" in out
+    assert (tmp_path / "service_stream.csv").read_text().count("\n") == 2002
+    assert "server stopped (exit code 0)" in out
