@@ -223,3 +223,16 @@ def test_bad_config_files_say_what_is_wrong(tmp_path, text, match):
     path.write_text(text)
     with pytest.raises(ConfigError if "mesh name" not in match else Exception, match=match):
         load_config(path)
+
+
+def test_the_shipped_example_config_is_valid(tmp_path):
+    from pathlib import Path
+
+    import meshdmp.server
+
+    example = Path(meshdmp.server.__file__).parent / "server.example.toml"
+    cfg = load_config(example, skills_db=str(tmp_path / "s.sqlite"), worker_nice=0)
+    assert cfg.server_id == "planner-1" and cfg.listen == ["tcp/127.0.0.1:7447"]
+    cat = workers.build_catalog(cfg)  # loads the meshes and warms the configured centres
+    assert set(cat.meshes) == {"paper_surface", "plane"}
+    assert cat.mesh("paper_surface").cache.stats().entries >= 1
