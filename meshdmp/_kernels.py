@@ -450,7 +450,7 @@ def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
             continue
         l2 = nw * nw - C[nb]
         w = w * (np.sqrt(max(l2, 0.0)) / nw)
-        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, iters)
+        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, min(iters, 2))
         clen = np.sqrt(_dot(cv, cv))
         if cm <= tol and clen <= longest and clen < best_len:
             bv, bR, bd, bm, best_len, found = cv, cR, cd, cm, clen, True
@@ -477,7 +477,7 @@ def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
             continue
         l2 = nw * nw - C[nb]
         w = w * (np.sqrt(max(l2, 0.0)) / nw)
-        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, iters)
+        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, min(iters, 2))
         clen = np.sqrt(_dot(cv, cv))
         if cm <= tol and (bm > tol or clen < best_len):
             bv, bR, bd, bm, best_len = cv, cR, cd, cm, clen

@@ -329,7 +329,8 @@ class MeshDMP:
         start : point or SurfacePoint, optional
             Initial position ``y0``; default the demonstration's first sample.
         centre : point, SurfacePoint or callable ``t -> point``, optional
-            The centre ``g`` (default the learned one), or a moving centre.
+            The centre ``g`` (default the learned one), or a moving centre; a
+            callable that maps an array of times (n,) to (n, 3) is called once.
         duration : float, optional
             Seconds to integrate (default one period).
         dt : float

@@ -235,6 +235,10 @@ class GeodesicCache:
 
     A structure built for a radius answers queries within that radius; a query
     farther out rebuilds it with a larger radius (doubling, up to the whole mesh).
+    ``default_radius`` (0.1 of the diagonal unless given) is the radius of a
+    structure built for a bare ``get``; rollouts ask for the radius their pattern
+    needs (1.5 x its extent), so a polishing skill on a large part builds only
+    the patch it works on.
     """
 
     mesh: "Mesh"
@@ -249,10 +253,13 @@ class GeodesicCache:
         if self.tolerance is None:
             self.tolerance = 1e-6 * self.mesh.diagonal
         if self.default_radius is None:
-            self.default_radius = 0.25 * self.mesh.diagonal
+            self.default_radius = 0.1 * self.mesh.diagonal
 
     def key(self, centre: "SurfacePoint") -> tuple:
-        return tuple(np.round(np.asarray(centre.position) / self.tolerance).astype(np.int64).tolist())
+        """The grid cell of ``centre``'s position (cells of size ``tolerance``)."""
+        x, y, z = centre.position.tolist()
+        t = self.tolerance
+        return (round(x / t), round(y / t), round(z / t))
 
     def get(self, centre, radius: float | None = None) -> GeodesicStructure:
         """The structure for ``centre`` covering at least ``radius`` (built on a miss)."""

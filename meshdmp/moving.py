@@ -82,10 +82,7 @@ class CentreTrack:
             mesh.cache.get(g, radius)
             return cls(mesh, [g], None, None, None, [np.eye(3)], radius)
         t = np.arange(n_steps) * dt
-        try:
-            G = np.array([np.asarray(centre(float(tk)), dtype=float).reshape(3) for tk in t])
-        except Exception as exc:  # a user's callable: say what went wrong
-            raise SkillError(f"the centre callable failed: {exc!r}") from None
+        G = _evaluate_centre(centre, t)
         faces, bary, P, dist = mesh.project_many(G)
         if dist.max() > mesh.offset_tolerance:
             k = int(np.argmax(dist))
@@ -153,6 +150,22 @@ class CentreTrack:
         E = self.frames_R[i] @ E0
         E = E - np.outer(n, n @ E)
         return E / np.linalg.norm(E, axis=0, keepdims=True)
+
+
+def _evaluate_centre(centre, t: np.ndarray) -> np.ndarray:
+    """``centre(t)`` for every step, (n, 3): one vectorised call when the callable
+    accepts an array of times and returns (n, 3), else one call per step."""
+    try:
+        with np.errstate(all="ignore"):
+            G = np.asarray(centre(t), dtype=float)
+        if G.shape == (len(t), 3):
+            return G
+    except Exception:  # not vectorised: fall back to scalar calls below
+        pass
+    try:
+        return np.array([np.asarray(centre(float(tk)), dtype=float).reshape(3) for tk in t])
+    except Exception as exc:  # a user's callable: say what went wrong
+        raise SkillError(f"the centre callable failed: {exc!r}") from None
 
 
 def _short_transport_R(mesh: Mesh, p: SurfacePoint, q: SurfacePoint) -> np.ndarray:
