@@ -108,12 +108,25 @@ def build_config(args: argparse.Namespace) -> Any:
     return config
 
 
+def _stop_on_signals(stop: threading.Event) -> dict[int, Any]:
+    """SIGINT/SIGTERM set ``stop`` (no KeyboardInterrupt: a second Ctrl-C cannot break the
+    orderly shutdown); returns the previous handlers."""
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    return previous
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
+    import faulthandler
+
     from .service import Server
 
     config = build_config(args)
+    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints every thread's stack to stderr
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    previous = _stop_on_signals(stop)
     print(f"meshdmp serve: starting {config.server_id} ({config.workers} worker(s); meshes "
           f"{', '.join(m.name for m in config.meshes)}) ...", file=sys.stderr, flush=True)
     try:
@@ -122,8 +135,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
             print(f"meshdmp serve: {server.id} ready on {where} (mode {config.mode}); skills "
                   f"in {config.skills_db}. Ctrl-C to stop.", file=sys.stderr, flush=True)
             server.serve_forever(stop)
+            print("meshdmp serve: stopping (streams end with reason 'stopped') ...",
+                  file=sys.stderr, flush=True)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     print("meshdmp serve: stopped", file=sys.stderr)
     return 0
 
@@ -139,19 +155,17 @@ def cmd_router(args: argparse.Namespace) -> int:
     conf = make_config(mode="router", listen=listen, connect=args.connect or [],
                        multicast=bool(args.multicast), config_file=args.zenoh_config)
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    previous = _stop_on_signals(stop)
     try:
         session = open_session(conf)
         try:
             print(f"meshdmp router: ready on {', '.join(listen)}. Ctrl-C to stop.",
                   file=sys.stderr, flush=True)
-            try:
-                while not stop.wait(0.5):
-                    pass
-            except KeyboardInterrupt:
+            while not stop.wait(0.5):
                 pass
         finally:
             session.close()
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0

@@ -156,31 +156,31 @@ class Server:
         self.close()
 
     def close(self) -> None:
-        """Withdraw the liveliness token, end streams (``stopped``), close everything."""
+        """Withdraw the liveliness token, end streams (``stopped``), close everything.
+
+        The zenoh session is closed whatever happens before (an open session keeps the
+        interpreter from exiting).
+        """
         self._closing.set()
-        if self._token is not None:
-            try:
-                self._token.undeclare()
-            except Exception:
-                pass
-            self._token = None
-        if self.streams is not None:
-            self.streams.close()  # running streams end with reason "stopped"
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:
-                pass
-        self._entities.clear()
-        if self._threads is not None:
-            self._threads.shutdown(wait=True, cancel_futures=True)
-            self._threads = None
-        self.pool.close()
-        if self._progress_thread is not None:
-            self._progress_thread.join(timeout=2.0)
-        if self.session is not None:
-            self.session.close()
-            self.session = None
+        try:
+            if self._token is not None:
+                _quietly(self._token.undeclare)
+                self._token = None
+            if self.streams is not None:
+                self.streams.close()  # running streams end with reason "stopped"
+            for e in self._entities:
+                _quietly(e.undeclare)
+            self._entities.clear()
+            if self._threads is not None:
+                self._threads.shutdown(wait=True, cancel_futures=True)
+                self._threads = None
+            self.pool.close()
+            if self._progress_thread is not None:
+                self._progress_thread.join(timeout=2.0)
+        finally:
+            if self.session is not None:
+                session, self.session = self.session, None
+                session.close()
 
     def serve_forever(self, stop: threading.Event | None = None) -> None:
         """Block until ``stop`` is set (or KeyboardInterrupt)."""
@@ -412,3 +412,10 @@ class Server:
 
 class _Busy(Exception):
     pass
+
+
+def _quietly(fn: Any) -> None:
+    try:
+        fn()
+    except Exception:
+        pass

@@ -197,7 +197,14 @@ class Streamer:
 # -- the streamer process -------------------------------------------------------------------------
 
 def watch_parent(interval: float = 0.5) -> None:
-    """Exit this process when its parent dies (a killed server must not leave orphans)."""
+    """Exit this process when its parent dies (a killed server must not leave orphans).
+
+    Also ignore SIGINT: Ctrl-C reaches the whole process group, and the server stops
+    its children in order itself.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
 
     def run() -> None:
