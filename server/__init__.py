@@ -1,1 +1,7 @@
-"""meshdmp.server."""
+"""meshdmp.server: the planning service (``meshdmp serve``).
+
+``service.Server`` wires zenoh queryables to the request handlers (``handlers``), runs
+numerics in worker processes (``workers``) and streams in a streamer process
+(``streaming``); skills live in SQLite (``store``); configuration in TOML (``config``);
+``demo.main`` is ``meshdmp demo``. The wire protocol is in ``meshdmp.protocol``.
+"""
