@@ -41,7 +41,7 @@ from benchutil import (
 )
 
 #: working radius (the cache's default) and polishing radius, fractions of the bbox diagonal
-WORK, POLISH = 0.25, 0.05
+WORK, POLISH = 0.1, 0.05
 #: warm queries timed per set
 N_QUERIES = 400
 
