@@ -363,7 +363,7 @@ def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
     ef, eb, epos, hit, trav, R, d, _ = walk(V, F, FN, ADJ, yface, ybary, v, path, False)
     miss_v = gpos - epos
     miss = np.inf if hit else np.sqrt(_dot(miss_v, miss_v))
-    tol = 1e-12 * (1.0 + np.sqrt(_dot(v, v)))
+    tol = 1e-10 * (1.0 + np.sqrt(_dot(v, v)))
     for _ in range(iters):
         if miss <= tol or not np.isfinite(miss):
             break
