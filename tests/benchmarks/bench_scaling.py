@@ -1,7 +1,7 @@
 """Memory per cached centre, and how build and query time grow with mesh size.
 
 The same surface (the built-in torus, R = 2, r = 1) at four resolutions.  The
-working radii are fixed in mesh units (the cache's default 0.25 x diagonal, and
+working radii are fixed in mesh units (0.25 x diagonal, and
 a polishing radius 0.5), so the area inside them is the same at every size and
 only the density changes.  Beside each size: one exact MMP field on the whole
 mesh (pygeodesic), measured in the same run.  The last row gives the growth
