@@ -673,7 +673,10 @@ class Playout:
                 st = self.state
             elif T > self.c.start_timeout:
                 self.r.outcome = "no_stream"
-                self.r.message = f"no set-point within {self.c.start_timeout:g} s"
+                self.r.message = (f"no set-point within {self.c.start_timeout:g} s: no "
+                                  "stream with this id was started, or access control "
+                                  "refuses this session its keys (zenoh cannot tell these "
+                                  "apart)")
                 self.event(T, "fault", self.r.message)
                 self.state = DONE
             if self.state in (WAIT, DONE):

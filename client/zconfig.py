@@ -4,6 +4,9 @@ Defaults are safe for one machine: peer mode on ``tcp/127.0.0.1:7447`` with
 multicast scouting off, so nothing is discovered or exposed beyond loopback
 unless you say so. A zenoh JSON5 file (access control, TLS, user/password) can
 be given as the base; explicit arguments override its mode and endpoints.
+Access control (ACL) is enforced where sessions are accepted; a session in
+``client`` mode never applies one (see :func:`make_config` and
+``meshdmp.server.acl``).
 """
 
 from __future__ import annotations
@@ -36,6 +39,11 @@ def make_config(*, mode: str | None = "peer", connect: Sequence[str] | None = No
         A zenoh JSON5 configuration used as the base (ACL, TLS, authentication, ...).
     extra : dict, optional
         More settings as ``{"json/path": value}`` (e.g. ``{"transport/link/tx/lease": 1000}``).
+
+    Notes
+    -----
+    In ``client`` mode the file's ``access_control`` is switched off (unless ``extra`` sets
+    ``access_control/enabled``): the ACL is enforced by the node that accepts the session.
     """
     import zenoh
 
@@ -65,6 +73,13 @@ def make_config(*, mode: str | None = "peer", connect: Sequence[str] | None = No
             conf.insert_json5(key, json.dumps(value))
         except Exception as exc:
             raise MeshDMPError(f"bad zenoh setting {key} = {value!r}: {exc}") from None
+    if json.loads(conf.get_json("mode")) == "client" and "access_control/enabled" not in settings:
+        # zenoh's user/password authentication is one-way (the connecting side proves who
+        # it is), so in a client session its own router is anonymous and a "deny" ACL
+        # would refuse the router's traffic: access control belongs to the accepting node
+        # (router or listening server). A server's streamer process and a server behind a
+        # router reuse the server's config file in client mode.
+        conf.insert_json5("access_control/enabled", "false")
     return conf
 
 
@@ -88,4 +103,6 @@ def open_session(conf: Any) -> Any:
         return zenoh.open(conf)
     except Exception as exc:
         raise MeshDMPError(f"cannot open a zenoh session: {exc}; check the endpoints "
-                           "(is the port already in use? is the address right?)") from None
+                           "(is the port already in use? is the address right?) and, if the "
+                           "router requires authentication, this session's user and password "
+                           "(--zenoh-config)") from None
