@@ -60,6 +60,8 @@ class PlannedTrajectory:
     hit_boundary : ndarray of bool, shape (n,)
     server, mesh, skill : str
     dt : float
+    clearance : dict or None
+        Tool clearance summary when the request gave a ``tool`` (protocol/README.md, plan).
     """
 
     t: np.ndarray
@@ -73,6 +75,7 @@ class PlannedTrajectory:
     mesh: str
     skill: str
     dt: float
+    clearance: dict[str, Any] | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -368,7 +371,7 @@ class Client:
         server = rep.get("server", "?")
         cls = BadRequestError if code in msg.CLIENT_FAULT_CODES else RequestRefusedError
         raise cls(f"server {server} refused {key} ({code}): {text}", code=code,
-                  server_message=text)
+                  server_message=text, details=err)
 
     def _one(self, key: str, request: msg.Request, *, target: str = "best",
              timeout: float | None = None) -> dict[str, Any]:
@@ -434,14 +437,19 @@ class Client:
     def plan(self, mesh: str, skill: str, *, start: Any = None, centre: Any = None,
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
+             tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
              timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
-        ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre.
+        ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
+        :class:`~meshdmp.protocol.messages.ToolSpec` or its dict) asks for a tool clearance
+        check: a plan that gouges raises RequestRefusedError with code ``gouging`` (its
+        ``details["clearance"]`` says where) unless ``allow_gouge``.
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
-                              orientation=orientation, cutoff_hz=cutoff_hz)
+                              orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
+                              allow_gouge=allow_gouge)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -468,7 +476,7 @@ class Client:
             normals=cat("normals", 3), orientations=cat("orientations", 4),
             hit_boundary=np.concatenate([np.asarray(p["hit_boundary"], bool) for p in ordered]),
             centres=cat("centres", 3), server=first["server"], mesh=first["mesh"],
-            skill=first["skill"], dt=float(first["dt"]))
+            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"))
         if len(traj) != first["n"]:
             raise ServiceError(f"{key}: plan reply holds {len(traj)} samples, expected "
                                f"{first['n']}")
@@ -479,15 +487,19 @@ class Client:
                      centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
                      rate_hz: float | None = None, chunk_size: int | None = None,
                      lead_s: float | None = None, delay_s: float | None = None,
-                     cutoff_hz: float = 5.0, timeout: float | None = None) -> dict[str, Any]:
+                     cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
+                     allow_gouge: bool = False,
+                     timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
+        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`.
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
-                                     chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s)
+                                     chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
+                                     tool=_tool(tool), allow_gouge=allow_gouge)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:
@@ -553,6 +565,12 @@ def new_stream_id() -> str:
 
 def _opt(p: Any) -> np.ndarray | None:
     return None if p is None else np.asarray(p, float).reshape(3)
+
+
+def _tool(tool: msg.ToolSpec | dict[str, Any] | None) -> msg.ToolSpec | None:
+    if tool is None or isinstance(tool, msg.ToolSpec):
+        return tool
+    return msg.ToolSpec.from_dict(dict(tool), "Client.plan")
 
 
 def _path(path: tuple[Any, Any] | None) -> msg.CentrePath | None:

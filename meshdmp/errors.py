@@ -116,12 +116,15 @@ class NoServerError(ServiceError):
 
 
 class RequestRefusedError(ServiceError):
-    """The server answered with a structured error (``code``, ``message``)."""
+    """The server answered with a structured error (``code``, ``message``; ``details``: the
+    whole ``error`` object, e.g. the ``clearance`` summary of a ``gouging`` refusal)."""
 
-    def __init__(self, message: str, code: str = "refused", server_message: str = ""):
+    def __init__(self, message: str, code: str = "refused", server_message: str = "",
+                 details: dict | None = None):
         super().__init__(message)
         self.code = code
         self.server_message = server_message
+        self.details = dict(details or {})
 
 
 class BadRequestError(RequestRefusedError):

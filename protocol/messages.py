@@ -23,6 +23,7 @@ from meshdmp.errors import (
     MessageTooLargeError,
     NotFoundError,
     ProtocolError,
+    ToolClearanceError,
     UnsupportedVersionError,
 )
 
@@ -65,7 +66,10 @@ INVALID = "invalid"
 BUSY = "busy"
 #: a server bug; the server stays up
 INTERNAL = "internal"
-ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL)
+#: the plan's tool body gouges or hits the mesh (the error carries a ``clearance`` summary)
+GOUGING = "gouging"
+ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL,
+               GOUGING)
 #: codes meaning "your request is wrong" (the client raises BadRequestError)
 CLIENT_FAULT_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE)
 
@@ -80,6 +84,8 @@ def error_code(exc: BaseException) -> str:
         return BAD_REQUEST
     if isinstance(exc, NotFoundError):
         return NOT_FOUND
+    if isinstance(exc, ToolClearanceError):
+        return GOUGING
     if isinstance(exc, MeshDMPError):
         return INVALID
     return INTERNAL
@@ -106,7 +112,11 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
         "please report this")
     if isinstance(exc, NotFoundError) and exc.args:
         message = str(exc.args[0])  # KeyError-style repr quotes otherwise
-    return error_reply(server, code, message)
+    reply = error_reply(server, code, message)
+    report = getattr(exc, "report", None)
+    if code == GOUGING and report is not None:
+        reply["error"]["clearance"] = report.to_dict()
+    return reply
 
 
 encode = _json.dumps
@@ -373,6 +383,51 @@ def _opt_point(v: np.ndarray | None) -> list[float] | None:
     return None if v is None else np.asarray(v, float).tolist()
 
 
+@dataclass(frozen=True)
+class ToolSpec:
+    """A tool body for the clearance check of a plan (``"tool"`` of plan / stream requests).
+
+    ``{"radius": 0.02, "length": 0.15, "tip_length": 0.01, "tolerance": 0.0002, "every": 10}``,
+    every field optional (these defaults): a cylinder along the tool axis (z into the
+    surface) with its end face at the set-point; interference of its first ``tip_length``
+    with the mesh is gouging, of the rest (the shaft) a collision; ``tolerance`` (m) is the
+    interference accepted as contact; every ``every``-th sample (and the last) is checked.
+    Lengths in metres.
+    """
+
+    radius: float = 0.02
+    length: float = 0.15
+    tip_length: float = 0.01
+    tolerance: float = 2e-4
+    every: int = 10
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"radius": self.radius, "length": self.length, "tip_length": self.tip_length,
+                "tolerance": self.tolerance, "every": self.every}
+
+    @classmethod
+    def from_dict(cls, obj: Any, what: str) -> ToolSpec:
+        what = f"{what} 'tool'"
+        if not isinstance(obj, dict):
+            raise ProtocolError(f"{what} must be an object such as {{\"radius\": 0.02}}")
+        _json.check_fields(obj, set(cls().to_dict()), what=what)
+        g = _json.get
+        tool = cls(radius=g(obj, "radius", "number", what=what, default=0.02, minimum=1e-4,
+                            maximum=1.0),
+                   length=g(obj, "length", "number", what=what, default=0.15, minimum=1e-4,
+                            maximum=10.0),
+                   tip_length=g(obj, "tip_length", "number", what=what, default=0.01,
+                                minimum=1e-5, maximum=10.0),
+                   tolerance=g(obj, "tolerance", "number", what=what, default=2e-4,
+                               minimum=0.0, maximum=0.1),
+                   every=g(obj, "every", "int", what=what, default=10, minimum=1,
+                           maximum=10_000))
+        if tool.tip_length > tool.length:
+            raise ProtocolError(f"{what}: 'tip_length' ({tool.tip_length:g} m) must not exceed "
+                                f"'length' ({tool.length:g} m)")
+        return tool
+
+
 @dataclass(frozen=True, eq=False)
 class PlanRequest(Request):
     """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``).
@@ -381,7 +436,10 @@ class PlanRequest(Request):
     demonstrated start), ``centre`` ``[x, y, z]`` or ``centre_path``
     (:class:`CentrePath`; default: the skill's centre), ``duration`` (s, default 15),
     ``dt`` (s, default 0.001), ``orientation`` (bool, default true: include set-point
-    quaternions), ``cutoff_hz`` (orientation low-pass, default 5).
+    quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
+    (:class:`ToolSpec`: check the plan's tool clearance; default none, no check) and
+    ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides is refused
+    with the error code ``gouging``).
     """
 
     KIND: ClassVar[str] = "plan"
@@ -395,13 +453,17 @@ class PlanRequest(Request):
     dt: float = 0.001
     orientation: bool = True
     cutoff_hz: float = 5.0
+    tool: ToolSpec | None = None
+    allow_gouge: bool = False
 
     def fields(self) -> dict[str, Any]:
         return {"skill": self.skill, "start": _opt_point(self.start),
                 "centre": _opt_point(self.centre),
                 "centre_path": None if self.centre_path is None else self.centre_path.to_dict(),
                 "duration": self.duration, "dt": self.dt, "orientation": self.orientation,
-                "cutoff_hz": self.cutoff_hz}
+                "cutoff_hz": self.cutoff_hz,
+                "tool": None if self.tool is None else self.tool.to_dict(),
+                "allow_gouge": True if self.allow_gouge else None}  # sent only when set
 
     @property
     def n_samples(self) -> int:
@@ -424,6 +486,8 @@ class PlanRequest(Request):
             orientation=g(obj, "orientation", "bool", what=what, default=True),
             cutoff_hz=g(obj, "cutoff_hz", "number", what=what, default=5.0, minimum=1e-3,
                         maximum=1e4),
+            tool=None if obj.get("tool") is None else ToolSpec.from_dict(obj["tool"], what),
+            allow_gouge=g(obj, "allow_gouge", "bool", what=what, default=False),
         )
 
     @classmethod
@@ -552,9 +616,10 @@ class WarmupRequest(Request):
 
 __all__ = [
     "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "CentrePath",
-    "Demonstration", "ERROR_CODES", "FitRequest", "INTERNAL", "INVALID", "MeshesRequest",
-    "NOT_FOUND", "PROTOCOL_VERSION", "PlanRequest", "Request", "SkillDeleteRequest",
-    "SkillGetRequest", "SkillRequest", "SkillsListRequest", "StreamStartRequest",
-    "StreamStopRequest", "TOO_LARGE", "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply",
-    "encode", "error_code", "error_reply", "error_reply_for", "ok_reply",
+    "Demonstration", "ERROR_CODES", "FitRequest", "GOUGING", "INTERNAL", "INVALID",
+    "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanRequest", "Request",
+    "SkillDeleteRequest", "SkillGetRequest", "SkillRequest", "SkillsListRequest",
+    "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec", "UNSUPPORTED_VERSION",
+    "WarmupRequest", "decode_reply", "encode", "error_code", "error_reply", "error_reply_for",
+    "ok_reply",
 ]

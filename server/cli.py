@@ -14,6 +14,7 @@ examples:
   meshdmp serve --mesh paper_surface --mesh torus=../shared/meshes/small/torus_1k.obj
   meshdmp serve --config server.toml --listen tcp/0.0.0.0:7447
   meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
+  meshdmp serve --mesh panel --record-dir recordings   MCAP of every fit, plan and stream
 
 The TOML file format is documented in meshdmp/server/config.py; flags override it.
 Keys and messages: protocol/README.md. Stop with Ctrl-C (streams end with reason "stopped").
@@ -52,6 +53,9 @@ def register(subparsers: Any) -> None:
                    "meshdmp/v1/servers/ID; default srv-<host>-<random>)")
     p.add_argument("--workers", type=int, help="planning worker processes (default 1)")
     p.add_argument("--db", dest="skills_db", help="SQLite skill store (default skills.sqlite)")
+    p.add_argument("--record-dir", metavar="DIR",
+                   help="record demonstrations, plans and streamed set-points as MCAP files "
+                   "in DIR (open in Foxglove; `meshdmp inspect FILE`); default: no recording")
     p.set_defaults(func=cmd_serve)
 
     p = subparsers.add_parser(
@@ -103,7 +107,8 @@ def build_config(args: argparse.Namespace) -> Any:
     config = load_config(args.config, meshes=meshes, listen=listen, connect=args.connect,
                          mode=args.mode, multicast=args.multicast,
                          zenoh_config=args.zenoh_config, server_id=args.server_id,
-                         workers=args.workers, skills_db=args.skills_db)
+                         workers=args.workers, skills_db=args.skills_db,
+                         record_dir=args.record_dir)
     _warm_specs(config, args.warm)
     return config
 
@@ -133,7 +138,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         with Server(config) as server:
             where = ", ".join(config.listen or []) or "no listen endpoint"
             print(f"meshdmp serve: {server.id} ready on {where} (mode {config.mode}); skills "
-                  f"in {config.skills_db}. Ctrl-C to stop.", file=sys.stderr, flush=True)
+                  f"in {config.skills_db}"
+                  + (f"; recording to {config.record_dir}" if config.record_dir else "")
+                  + ". Ctrl-C to stop.", file=sys.stderr, flush=True)
             server.serve_forever(stop)
             print("meshdmp serve: stopping (streams end with reason 'stopped') ...",
                   file=sys.stderr, flush=True)

@@ -29,6 +29,9 @@ Example (every key optional)::
     streamer_mode = "client"      # streamer process session: client of the server, or
                                   # "peer" on an ephemeral loopback port (direct to peers)
 
+    [recording]                   # MCAP recordings (meshdmp.server.recorder); off if absent
+    dir = "recordings"            # fit-*.mcap, plan-*.mcap, stream-*.mcap are written here
+
     [[mesh]]
     name = "paper_surface"        # the name in keys: meshdmp/v1/plan/paper_surface
     builtin = "paper_surface"     # a meshdmp.surfaces.builtin name ...
@@ -99,6 +102,7 @@ class ServerConfig:
     streamer_mode: str = "client"
     switch_interval_ms: float = 0.5
     worker_nice: int = 10
+    record_dir: str | None = None
 
     def __post_init__(self) -> None:
         if not self.server_id:
@@ -162,6 +166,7 @@ _SECTIONS = {
     "stream": {"rate_hz": "rate_hz", "chunk_size": "chunk_size", "lead_s": "lead_s",
                "delay_s": "delay_s", "spin_us": "spin_us",
                "realtime_priority": "realtime_priority", "streamer_mode": "streamer_mode"},
+    "recording": {"dir": "record_dir"},
 }
 _MESH_KEYS = {"name", "builtin", "file", "repair", "warm", "cache_mb"}
 
@@ -197,7 +202,7 @@ def load_config(path: str | os.PathLike | None = None, **overrides: Any) -> Serv
                     raise ConfigError(f"{path}: unknown key {key!r} in [{section}]; known: "
                                       f"{', '.join(_SECTIONS[section])}")
                 values[_SECTIONS[section][key]] = value
-        for key in ("skills_db", "zenoh_config"):
+        for key in ("skills_db", "zenoh_config", "record_dir"):
             if isinstance(values.get(key), str) and not Path(values[key]).is_absolute():
                 values[key] = str(base / values[key])
     extra_meshes = overrides.pop("meshes", None)

@@ -1,13 +1,20 @@
-"""The service demo (``meshdmp demo``): server, fit, plan and a 1 kHz stream on loopback.
+"""The main job (``meshdmp demo``): server -> fit -> plan -> stream -> bridge -> simulated robot.
 
 1. start ``meshdmp serve`` as a separate process (peer mode, ``tcp/127.0.0.1:<free port>``,
-   multicast scouting off) serving the built-in ``paper_surface``;
+   multicast scouting off) serving the built-in ``panel`` (the paper's surface at workpiece
+   scale, 0.4 m square) and recording to ``<out>/server/``;
 2. fit the built-in figure-8 demonstration through a query;
 3. plan one period through a query;
-4. subscribe to a new stream, ask the server to plan and stream ``--duration`` s of
-   set-points at 1 kHz (10 per message at 100 Hz), receive all of it;
-5. print what happened (counts, gaps, send lateness, latency) and write the received
-   set-points to ``<out>/service_stream.csv``; stop the server.
+4. run the robot-side bridge in this process (a thread) with the simulated Cartesian
+   impedance robot, subscribed before the stream starts and recording commanded and
+   followed poses to ``<out>/bridge.mcap``; ask the server to plan and stream ``--duration``
+   s of set-points at 1 kHz (10 per message at 100 Hz); a plain subscriber beside the
+   bridge measures the stream itself (arrivals, gaps, send lateness);
+5. draw ``<out>/tracking.png`` (commanded vs followed pose over time, the paper's Fig. 3(b))
+   and ``<out>/tracking-3d.png`` (the path on the mesh in 3-D) from the bridge's recording;
+6. stop the server and print a summary and every file written.
+
+About 30 s with the default 15 s stream.
 """
 
 from __future__ import annotations
@@ -18,11 +25,21 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
-MESH = "paper_surface"
+MESH = "panel"
+#: the bridge's angular speed limit in the demo (rad/s; BridgeConfig's default is 6). The
+#: panel's triangles meet at up to 63 deg (p99 42 deg) on its 14 mm grid, so the paper's
+#: face-normal orientation, low-passed at 5 Hz, turns the tool at up to ~32 rad/s on the
+#: figure-8 however slowly it moves (a step of d rad starts turning at d * 2 pi * 5 Hz).
+#: The simulated robot follows that; a real arm (~2.5 rad/s) needs a finer mesh.
+DEMO_MAX_ANGULAR_SPEED = 40.0
+#: the bridge's jitter buffer in the demo (s; default 0.02): the stream's lead, so the play-out
+#: keeps the server's schedule and a delivery hiccup shorter than ~50 ms does not run it dry
+DEMO_PREBUFFER = 0.05
 
 
 def free_port() -> int:
@@ -91,75 +108,210 @@ def _write_csv(path: Path, chunks: list[Any]) -> None:
                header="seq,t,x,y,z,qx,qy,qz,qw,nx,ny,nz,vx,vy,vz,hit_boundary")
 
 
+class _BridgeThread:
+    """``run_bridge`` in a thread of this process (the robot PC's side of the demo)."""
+
+    def __init__(self, session: Any, stream_id: str, robot: Any, recorder: Any, config: Any,
+                 mesh: Any) -> None:
+        self.ready = threading.Event()
+        self.report: Any = None
+        self.error: BaseException | None = None
+        self._args = (session, stream_id, robot, recorder, config, mesh)
+        self.thread = threading.Thread(target=self._run, name="demo-bridge", daemon=True)
+
+    def _run(self) -> None:
+        from meshdmp.client.bridge import run_bridge
+
+        session, stream_id, robot, recorder, config, mesh = self._args
+        try:
+            self.report = run_bridge(session, stream_id, robot, recorder, config=config,
+                                     mesh=mesh, ready=self.ready)
+        except BaseException as exc:  # reported by the demo
+            self.error = exc
+            self.ready.set()
+
+    def start(self, timeout: float = 30.0) -> None:
+        self.thread.start()
+        if not self.ready.wait(timeout) or self.error is not None:
+            raise RuntimeError(f"the bridge did not start: {self.error!r}")
+
+    def join(self, timeout: float) -> Any:
+        self.thread.join(timeout)
+        if self.error is not None:
+            raise self.error
+        if self.report is None:
+            raise RuntimeError(f"the bridge did not finish within {timeout:g} s")
+        return self.report
+
+
+def _print_bridge(report: Any) -> None:
+    r = report
+    print(f"  bridge: {r.received} set-points received, {r.accepted} accepted, {r.played} "
+          f"played, {r.rejected_total} rejected{' ' + str(r.rejected) if r.rejected else ''}; "
+          f"gaps {r.gaps} ({r.missing} missing), duplicates {r.duplicates}")
+    stop = ""
+    if r.stop_duration is not None:
+        stop = f"; stop ramp {r.stop_duration * 1e3:.0f} ms over {r.stop_distance * 1e3:.2f} mm"
+    if r.detect_delay is not None and r.outcome != "completed":
+        stop += f"; acted {r.detect_delay * 1e3:+.1f} ms from the buffer running dry"
+    print(f"  watchdog: {r.outcome} ({r.message or 'no fault'}){stop}")
+    print(f"  1 kHz loop: {r.ticks} ticks, lateness p99 {r.p99_lateness * 1e3:.3f} ms, max "
+          f"{r.max_lateness * 1e3:.3f} ms; largest step {r.max_step * 1e3:.3f} mm, "
+          f"{r.max_angle_step * 1e3:.2f} mrad")
+    tr = r.tracking
+    if tr:
+        import math
+
+        print(f"  tracking error (simulated impedance robot, K = diag(2500, 2500, 1200, 180, "
+              f"180, 180)): position RMS {tr['position_rms'] * 1e3:.2f} mm, max "
+              f"{tr['position_max'] * 1e3:.2f} mm; orientation RMS "
+              f"{math.degrees(tr['orientation_rms']):.2f} deg, max "
+              f"{math.degrees(tr['orientation_max']):.2f} deg")
+
+
+#: what each file the demo writes holds (by name pattern)
+FILES = (
+    ("bridge.mcap", "bridge recording: commanded /setpoints, followed /robot/pose, /mesh, /log"),
+    ("tracking.png", "commanded vs followed pose over time (paper Fig. 3(b))"),
+    ("tracking-3d.png", "the commanded and followed path on the mesh, 3-D"),
+    ("service_stream.csv", "the set-points as received by a plain subscriber"),
+    ("demo_server.log", "the server's log"),
+)
+SERVER_FILES = {"fit": "server recording of the demonstration (/demo, /mesh)",
+                "plan": "server recording of the one-period plan (/plan, /setpoints)",
+                "stream": "server recording of the stream as sent (/plan, /setpoints, /log)"}
+
+
+def _print_files(out: Path, server_files: list[Path]) -> None:
+    from meshdmp.recording import summarize
+
+    print(f"  files in {out}/:")
+    for name, what in FILES:
+        if (out / name).exists():
+            print(f"    {name:<19} {what}")
+    for p in server_files:
+        try:
+            s = summarize(p)
+            count = f"{s['messages']} messages{'' if s['complete'] else ', INCOMPLETE'}"
+        except Exception as exc:  # pragma: no cover - reported, not fatal
+            count = f"unreadable: {exc}"
+        kind = p.name.split("-", 1)[0]
+        print(f"    {p.relative_to(out)}\n      {SERVER_FILES.get(kind, '')}, {count}")
+    print("  open the .mcap files in Foxglove, or `meshdmp inspect FILE` (--plot OUT.png)")
+
+
 def main(args: argparse.Namespace | None = None) -> int:
-    """Run the demo; 0 if every set-point arrived once and in order."""
+    """Run the demo; 0 if the stream arrived complete and the bridge played all of it."""
+    from meshdmp import surfaces
+    from meshdmp.client.bridge import BridgeConfig
     from meshdmp.client.cli import print_stream_report
-    from meshdmp.client.client import Client
+    from meshdmp.client.client import Client, new_stream_id
+    from meshdmp.plots import plot_recording
+    from meshdmp.recording import Recorder
+    from meshdmp.robot import SimulatedImpedanceRobot
 
     duration = float(getattr(args, "duration", None) or 15.0)
     out = Path(getattr(args, "out", None) or "out")
     out.mkdir(parents=True, exist_ok=True)
+    rec_dir = out / "server"
+    before = set(rec_dir.glob("*.mcap")) if rec_dir.is_dir() else set()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     db = out / "demo_skills.sqlite"
     server_id = f"demo-{os.getpid()}"
-    print(f"[1/5] starting `meshdmp serve` ({MESH}) on {endpoint}, skills in {db} ...",
-          flush=True)
+    print(f"[1/6] starting `meshdmp serve` ({MESH}: 0.4 m workpiece) on {endpoint}, skills in "
+          f"{db}, recording to {rec_dir}/ ...", flush=True)
     with open(out / "demo_server.log", "w") as log:
-        proc = start_server_process(endpoint, db, server_id, [MESH], log=log)
+        proc = start_server_process(endpoint, db, server_id, [MESH],
+                                    extra=["--record-dir", str(rec_dir)], log=log)
     t_all = time.monotonic()
+    report = bridge_report = None
     try:
         with Client([endpoint], timeout=120.0) as c:
             waited = wait_for_server(c, server_id, proc)
-            mesh = c.meshes(MESH)[0]
-            print(f"      server {server_id} up after {waited:.1f} s: {mesh['name']} with "
-                  f"{mesh['n_vertices']} vertices, {mesh['n_faces']} faces")
+            info = c.meshes(MESH)[0]
+            print(f"      server {server_id} up after {waited:.1f} s: {info['name']} with "
+                  f"{info['n_vertices']} vertices, {info['n_faces']} faces")
 
-            print("[2/5] fitting the built-in figure-8 demonstration through a query ...",
+            print("[2/6] fitting the built-in figure-8 demonstration through a query ...",
                   flush=True)
             fit = c.fit(MESH, name="demo figure-8")
             sid = fit["skill"]["id"]
             print(f"      skill {sid}: period {fit['period']:.3f} s, reproduction RMSE "
-                  f"{fit['rmse']:.3g} m (fit {fit['seconds']:.2f} s on the server)")
+                  f"{fit['rmse'] * 1e3:.3g} mm (fit {fit['seconds']:.2f} s on the server)")
 
-            print("[3/5] planning one period through a query ...", flush=True)
+            print("[3/6] planning one period through a query ...", flush=True)
             t0 = time.monotonic()
             traj = c.plan(MESH, sid, duration=fit["period"])
+            import numpy as np
+
+            speed = float(np.linalg.norm(traj.velocities, axis=1).max())
+            q = traj.orientations
+            turn = 2 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0, 1))
+            rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
-                  f"{time.monotonic() - t0:.2f} s (positions, velocities, normals, "
-                  "orientations)")
+                  f"{time.monotonic() - t0:.2f} s; peak speed {speed:.2f} m/s, peak tool "
+                  f"rotation {rate:.1f} rad/s")
+            # jitter buffer = the stream's lead: the server sends each chunk 50 ms ahead
+            cfg = BridgeConfig(server_id=server_id, max_angular_speed=DEMO_MAX_ANGULAR_SPEED,
+                               prebuffer=DEMO_PREBUFFER)
+            print(f"      bridge limits: {cfg.max_speed:g} m/s, {cfg.max_angular_speed:g} rad/s "
+                  "(raised from 6 rad/s: the panel's coarse triangles turn the tool fast; see "
+                  f"server/demo.py), {cfg.max_jump * 1e3:g} mm per set-point, "
+                  f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
+                  f"{cfg.prebuffer * 1e3:g} ms")
 
-            print(f"[4/5] streaming {duration:g} s of set-points at 1 kHz (10 per message, "
-                  "100 Hz) to a subscriber ...", flush=True)
+            print(f"[4/6] bridge + simulated impedance robot subscribed; streaming {duration:g} "
+                  "s of set-points at 1 kHz (10 per message, 100 Hz) ...", flush=True)
+            mesh = surfaces.builtin(MESH)
+            stream_id = new_stream_id()
             chunks: list[Any] = []
-            t0 = time.monotonic()
-            with c.open_stream() as rx:
-                rep = c.start_stream(MESH, sid, stream_id=rx.stream_id, duration=duration)
-                print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
-                      f"{rx.stream_id} on {rep['setpoints_key']}", flush=True)
-                report = rx.run(timeout=30.0, on_chunk=chunks.append)
-            print(f"      received in {time.monotonic() - t0:.1f} s")
+            recorder = Recorder(out / "bridge.mcap", mesh=mesh,
+                                metadata={"role": "bridge", "stream_id": stream_id,
+                                          "server": server_id, "skill": sid})
+            try:
+                with c.open_stream(stream_id) as rx:
+                    bridge = _BridgeThread(c.session, stream_id, SimulatedImpedanceRobot(),
+                                           recorder, cfg, mesh)
+                    bridge.start()
+                    t0 = time.monotonic()
+                    rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration)
+                    print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
+                          f"{stream_id} on {rep['setpoints_key']}", flush=True)
+                    report = rx.run(timeout=30.0, on_chunk=chunks.append)
+                    bridge_report = bridge.join(timeout=30.0)
+                print(f"      streamed and played out in {time.monotonic() - t0:.1f} s")
+            finally:
+                recorder.close()
+            _write_csv(out / "service_stream.csv", chunks)
 
-            print("[5/5] what happened:")
+            print("[5/6] drawing the pictures from the bridge's recording ...", flush=True)
+            pictures = plot_recording(out / "bridge.mcap", out / "tracking.png")
+
             summary = report.summary()
-            print_stream_report(summary)
             done = [s for st in c.status() for s in st["finished"]
-                    if s["stream_id"] == rx.stream_id]
-            if done:
-                rt = "SCHED_FIFO" if done[0]["realtime"] else \
-                    "normal priority (SCHED_FIFO refused: no CAP_SYS_NICE)"
-                print(f"  server side: {done[0]['chunks_sent']} chunks sent, streamer thread "
-                      f"at {rt}")
-            csv = out / "service_stream.csv"
-            _write_csv(csv, chunks)
-            print(f"  wrote {csv} ({summary['received']} set-points)")
-            p99 = summary["send_lateness_ms"].get("p99")
-            if p99 is not None and p99 > 2.0:
-                print(f"  note: send lateness p99 {p99:.2f} ms is above the 2 ms target "
-                      "(a busy machine?)")
+                    if s["stream_id"] == stream_id]
     finally:
         code = stop_server_process(proc)
+    server_files = sorted(set(rec_dir.glob("*.mcap")) - before) if rec_dir.is_dir() else []
+
+    print("[6/6] what happened:")
+    print_stream_report(summary)
+    if done:
+        rt = "SCHED_FIFO" if done[0]["realtime"] else \
+            "normal priority (SCHED_FIFO refused: no CAP_SYS_NICE)"
+        print(f"  server side: {done[0]['chunks_sent']} chunks sent, streamer thread at {rt}")
+    _print_bridge(bridge_report)
+    p99 = summary["send_lateness_ms"].get("p99")
+    if p99 is not None and p99 > 2.0:
+        print(f"  note: send lateness p99 {p99:.2f} ms is above the 2 ms target "
+              "(a busy machine?)")
+    if len(pictures) < 2:
+        print(f"  note: only {len(pictures)} picture(s) written")
+    _print_files(out, server_files)
     print(f"server stopped (exit code {code}); demo took {time.monotonic() - t_all:.1f} s")
-    return 0 if report.complete else 1
+    ok = (report.complete and bridge_report.outcome == "completed"
+          and bridge_report.rejected_total == 0)
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -56,11 +56,14 @@ class MeshEntry:
 
 @dataclass
 class Catalog:
-    """Per-process planning state: meshes, skill store, recently used skills."""
+    """Per-process planning state: meshes, skill store, recently used skills, and the
+    recording hooks (``recordings``: a :class:`meshdmp.server.recorder.WorkerRecordings`, or
+    None when the server does not record)."""
 
     meshes: dict[str, MeshEntry]
     store: SkillStore
     server: str = "meshdmp"
+    recordings: Any = None
     _skills: OrderedDict = field(default_factory=OrderedDict, repr=False)
 
     def mesh(self, name: str) -> MeshEntry:
@@ -158,6 +161,8 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     period = _finite_or_none(getattr(skill, "period_", None))
     record = cat.store.add(skill.to_dict(), mesh=mesh, name=req.name, rmse=rmse, period=period,
                            n_basis=getattr(skill, "n_basis", kwargs.get("n_basis")))
+    if cat.recordings is not None:
+        cat.recordings.fit(entry, t, X, record.to_dict())
     return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
                         seconds=seconds)
 
@@ -171,7 +176,8 @@ def _finite_or_none(x: Any) -> float | None:
 
 @dataclass
 class Plan:
-    """A planned trajectory with its set-point orientations (arrays of length n)."""
+    """A planned trajectory with its set-point orientations (arrays of length n), and the
+    tool clearance summary (``ClearanceReport.to_dict()``) when the request gave a tool."""
 
     t: np.ndarray
     positions: np.ndarray
@@ -184,10 +190,17 @@ class Plan:
     mesh: str
     dt: float
     seconds: float
+    clearance: dict[str, Any] | None = None
 
 
 def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
-    """Roll the skill out on ``mesh`` as the request says (shared by plan and stream)."""
+    """Roll the skill out on ``mesh`` as the request says (shared by plan and stream).
+
+    With ``req.tool``, the tool body is checked against the mesh along the plan
+    (:func:`meshdmp.clearance.check_plan`, oriented by the set-point quaternions); a plan
+    that gouges or collides raises :class:`~meshdmp.errors.ToolClearanceError` (error code
+    ``gouging``) unless ``req.allow_gouge``.
+    """
     from meshdmp.orientation import orientation_setpoints
 
     entry = cat.mesh(mesh)
@@ -206,6 +219,9 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
         quats = orientation_setpoints(traj.positions, traj.normals, req.dt,
                                       cutoff_hz=req.cutoff_hz)
     seconds = time.perf_counter() - t0
+    clearance = None
+    if req.tool is not None:
+        clearance = _clearance(entry, traj, quats, req)
     centres = getattr(traj, "centres", None)
     return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
                 velocities=np.asarray(traj.velocities, float),
@@ -213,7 +229,23 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
                 hit_boundary=np.asarray(traj.hit_boundary, bool),
                 centres=np.asarray(centres if centres is not None
                                    else np.full((n, 3), np.nan), float),
-                orientations=quats, skill=req.skill, mesh=mesh, dt=req.dt, seconds=seconds)
+                orientations=quats, skill=req.skill, mesh=mesh, dt=req.dt, seconds=seconds,
+                clearance=clearance)
+
+
+def _clearance(entry: MeshEntry, traj: Any, quats: np.ndarray | None,
+               req: msg.PlanRequest) -> dict[str, Any]:
+    """The request's tool checked along the plan: the report summary (raises if refused)."""
+    from meshdmp.clearance import ToolBody, check_plan
+
+    spec = req.tool
+    tool = ToolBody(radius=spec.radius, length=spec.length, tip_length=spec.tip_length,
+                    tolerance=spec.tolerance)
+    t0 = time.perf_counter()
+    report = check_plan(entry.mesh, positions=traj.positions, normals=traj.normals,
+                        orientations=quats, tool=tool, every=spec.every,
+                        allow_gouging=req.allow_gouge, allow_collisions=req.allow_gouge)
+    return {**report.to_dict(), "seconds": time.perf_counter() - t0}
 
 
 def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
@@ -239,7 +271,11 @@ def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
             centres=None if not np.isfinite(p.centres).all() else p.centres[s].tolist())
         if p.orientations is not None:
             body["orientations"] = p.orientations[s].tolist()
+        if p.clearance is not None:
+            body["clearance"] = p.clearance
         replies.append(msg.ok_reply(cat.server, **body))
+    if cat.recordings is not None:
+        cat.recordings.plan(cat.mesh(mesh), p)
     return replies
 
 
@@ -258,7 +294,8 @@ def stream_records(cat: Catalog, mesh: str,
                                   p.velocities, hit_boundary=p.hit_boundary, last=True)
     meta = dict(stream_id=req.stream_id, mesh=mesh, skill=p.skill, rate_hz=req.rate_hz,
                 chunk_size=req.chunk_size, lead_ns=int(round(req.lead_s * 1e9)),
-                delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds)
+                delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds,
+                clearance=p.clearance)
     return records, meta
 
 

@@ -100,6 +100,7 @@ class Server:
         self._tokens = itertools.count(1)
         self._closing = threading.Event()
         self._progress_thread: threading.Thread | None = None
+        self.recordings: Any = None  # recorder.StreamRecordings when config.record_dir is set
         self.started_ns = 0
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -108,6 +109,11 @@ class Server:
         self.store = SkillStore(self.config.skills_db)
         self.mesh_infos = self.pool.start()
         try:
+            if self.config.record_dir:
+                from .recorder import StreamRecordings
+
+                self.recordings = StreamRecordings(self.config.record_dir, self.config.meshes,
+                                                   self.id)
             self._threads = ThreadPoolExecutor(max_workers=4, thread_name_prefix="meshdmp-req")
             self._progress_thread = threading.Thread(target=self._relay_progress,
                                                      name="meshdmp-progress", daemon=True)
@@ -168,6 +174,8 @@ class Server:
                 self._token = None
             if self.streams is not None:
                 self.streams.close()  # running streams end with reason "stopped"
+            if self.recordings is not None:
+                self.recordings.close()
             for e in self._entities:
                 _quietly(e.undeclare)
             self._entities.clear()
@@ -370,14 +378,19 @@ class Server:
                                                   f"{self.id} is shutting down"))
             header = make_header(records, meta, sid, self.id)
             self.streams.start_stream(header, records)
+            if self.recordings is not None:
+                self.recordings.stream_started(header, records, meta)
+        extra = {"clearance": meta["clearance"]} if meta.get("clearance") else {}
         return msg.encode(msg.ok_reply(
             self.id, stream_id=sid, setpoints_key=keys.setpoints_key(sid),
             control_key=keys.control_key(sid), header=header.to_dict(),
-            plan_seconds=meta.get("plan_seconds")))
+            plan_seconds=meta.get("plan_seconds"), **extra))
 
     def _stream_done(self, summary: dict[str, Any]) -> None:
         with self._streams_lock:
             self._finished.append(summary)
+        if self.recordings is not None:
+            self.recordings.stream_done(summary)
 
     def _stop_streams(self, query_key: str) -> dict[str, Any]:
         import zenoh

@@ -56,8 +56,13 @@ def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
 def build_catalog(config: ServerConfig) -> handlers.Catalog:
     """The per-process planning state for ``config``."""
     meshes = {spec.name: load_entry(spec) for spec in config.meshes}
+    recordings = None
+    if config.record_dir:
+        from .recorder import WorkerRecordings
+
+        recordings = WorkerRecordings(config.record_dir, config.server_id)
     return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
-                            server=config.server_id)
+                            server=config.server_id, recordings=recordings)
 
 
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
