@@ -132,8 +132,33 @@ def hinge_rotation(V, F, FN, f, j, g):
     return R
 
 
+@njit(cache=True, inline="always")
+def _bary_pos_into(V, F, f, lam, out):
+    i0 = F[f, 0]
+    i1 = F[f, 1]
+    i2 = F[f, 2]
+    for c in range(3):
+        out[c] = lam[0] * V[i0, c] + lam[1] * V[i1, c] + lam[2] * V[i2, c]
+
+
 @njit(cache=True)
 def walk(V, F, FN, ADJ, face, bary, vec, path, record):
+    """Straightest-geodesic walk (allocating wrapper of :func:`walk_into`).
+
+    Returns
+    -------
+    face, bary (3,), position (3,), hit_boundary, travelled, R (3, 3), direction (3,), n_path
+    """
+    lam = np.empty(3)
+    R = np.empty((3, 3))
+    direction = np.empty(3)
+    pos = np.empty(3)
+    face, hit, travelled, n_path = walk_into(V, F, FN, ADJ, face, bary, vec, path, record, lam, R, direction, pos)
+    return face, lam, pos, hit, travelled, R, direction, n_path
+
+
+@njit(cache=True)
+def walk_into(V, F, FN, ADJ, face, bary, vec, path, record, lam, R, direction, pos):
     """Straightest-geodesic walk from ``(face, bary)`` along ``vec`` (in the face plane).
 
     Parameters
@@ -141,9 +166,12 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
     path : array, shape (k, 3)
         Scratch space for the polyline (start, edge crossings, end) when ``record``.
 
+    lam, R, direction, pos : arrays, shapes (3,), (3, 3), (3,), (3,)
+        Written: end barycentric coordinates, transport, end direction, end position.
+
     Returns
     -------
-    face, bary (3,), position (3,), hit_boundary, travelled, R (3, 3), direction (3,), n_path
+    face, hit_boundary, travelled, n_path
         ``R`` is the parallel transport from the start face's plane to the end
         face's plane along the walk (product of hinge rotations); ``direction`` is
         the unit direction of travel at the end (in the end face); ``n_path`` the
@@ -154,27 +182,30 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
 
     Notes
     -----
-    Written with scalars: the per-crossing work allocates nothing (three small
-    arrays per walk), which makes a crossing cost tens of nanoseconds.
+    Written with scalars into the caller's buffers: a walk allocates nothing,
+    and a face crossing costs tens of nanoseconds.
     """
-    lam = bary.copy()
+    for c in range(3):
+        lam[c] = bary[c]
+        direction[c] = 0.0
+        for c2 in range(3):
+            R[c, c2] = 1.0 if c == c2 else 0.0
     r0 = vec[0]
     r1 = vec[1]
     r2 = vec[2]
-    R = np.eye(3)
     travelled = 0.0
     n_path = 0
     length = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    direction = np.zeros(3)
     if length > 0.0:
         direction[0] = r0 / length
         direction[1] = r1 / length
         direction[2] = r2 / length
     if record:
-        path[0] = bary_position(V, F, face, lam)
+        _bary_pos_into(V, F, face, lam, path[0])
         n_path = 1
     if length == 0.0:
-        return face, lam, bary_position(V, F, face, lam), False, 0.0, R, direction, n_path
+        _bary_pos_into(V, F, face, lam, pos)
+        return face, False, 0.0, n_path
     entered = -1
     for _ in range(MAX_CROSSINGS):
         # barycentric rate along r (inline bary_direction)
@@ -223,15 +254,16 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
             for k in range(3):
                 lam[k] /= ssum
             travelled += rl
-            pos = bary_position(V, F, face, lam)
+            _bary_pos_into(V, F, face, lam, pos)
             if record:
-                path[n_path] = pos
+                for c in range(3):
+                    path[n_path, c] = pos[c]
                 n_path += 1
             if rl > 0.0:
                 direction[0] = r0 / rl
                 direction[1] = r1 / rl
                 direction[2] = r2 / rl
-            return face, lam, pos, False, travelled, R, direction, n_path
+            return face, False, travelled, n_path
         # move to the exit edge (opposite vertex jmin)
         lam[0] += tmin * d0
         lam[1] += tmin * d1
@@ -256,16 +288,17 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
         if nxt < 0:
             lam[ja] = la
             lam[jb] = lb
-            pos = bary_position(V, F, face, lam)
+            _bary_pos_into(V, F, face, lam, pos)
             if record:
-                path[n_path] = pos
+                for c in range(3):
+                    path[n_path, c] = pos[c]
                 n_path += 1
             rr = np.sqrt(max(r0 * r0 + r1 * r1 + r2 * r2, 1e-300))
             if rl > 0.0:
                 direction[0] = r0 / rr
                 direction[1] = r1 / rr
                 direction[2] = r2 / rr
-            return face, lam, pos, True, travelled, R, direction, n_path
+            return face, True, travelled, n_path
         # a walk through a vertex: step off it along the edge (documented rule)
         if la < VERTEX_EPS:
             la = VERTEX_EPS
@@ -326,10 +359,10 @@ def walk(V, F, FN, ADJ, face, bary, vec, path, record):
         face = nxt
         entered = ent
         if record and n_path < path.shape[0] - 1:
-            path[n_path] = bary_position(V, F, face, lam)
+            _bary_pos_into(V, F, face, lam, path[n_path])
             n_path += 1
-    pos = bary_position(V, F, face, lam)
-    return face, lam, pos, True, travelled, R, direction, n_path
+    _bary_pos_into(V, F, face, lam, pos)
+    return face, True, travelled, n_path
 
 
 @njit(cache=True)
@@ -351,52 +384,125 @@ def log_from_image(S, C, f, y):
     return w * (np.sqrt(l2) / nw)
 
 
+#: rows of the vector scratch (k, 3) and matrix scratch (k, 3, 3) used by
+#: :func:`log_refined_into`; a caller keeps one pair and reuses it for every query
+SCRATCH_VECTORS = 24
+SCRATCH_MATRICES = 6
+
+
+@njit(cache=True, inline="always")
+def _copy3(src, dst):
+    for c in range(3):
+        dst[c] = src[c]
+
+
+@njit(cache=True, inline="always")
+def _copy33(src, dst):
+    for i in range(3):
+        for j in range(3):
+            dst[i, j] = src[i, j]
+
+
+@njit(cache=True, inline="always")
+def _miss_into(gpos, pos, out):
+    for c in range(3):
+        out[c] = gpos[c] - pos[c]
+    return np.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+
+
 @njit(cache=True)
-def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
-    """Aim the straightest walk from ``(yface, ybary)`` at ``gpos`` starting from ``v``.
+def _shoot_into(V, F, FN, ADJ, yface, ybary, gpos, v, iters, R, d, sv, sm):
+    """Aim the straightest walk from ``(yface, ybary)`` at ``gpos``, starting from ``v``.
 
     Gauss-Newton on the walk's end point: the miss, carried back by the walk's
     transport, corrects ``v``; a correction that does not reduce the miss is
-    halved (up to 6 times: it jumped to the other side of a vertex)."""
-    path = np.empty((2, 3))
+    halved (up to 6 times: it jumped to the other side of a vertex); a correction
+    that converges slowly is also tried at twice its length.  ``v`` (in/out),
+    ``R`` and ``d`` receive the best shot; uses rows 0-11 of ``sv`` and 0-1 of ``sm``.
+    Returns the miss (inf if every walk hit the boundary)."""
+    lam = sv[0]
+    pos = sv[1]
+    mv = sv[2]
+    dv = sv[3]
+    vt = sv[4]
+    d2 = sv[5]
+    mv2 = sv[6]
+    vt3 = sv[7]
+    d3 = sv[8]
+    mv3_ = sv[9]
+    path = sv[10:12]
+    R2 = sm[0]
+    R3 = sm[1]
     n = FN[yface]
-    ef, eb, epos, hit, trav, R, d, _ = walk(V, F, FN, ADJ, yface, ybary, v, path, False)
-    miss_v = gpos - epos
-    miss = np.inf if hit else np.sqrt(_dot(miss_v, miss_v))
+    ef, hit, trav, _ = walk_into(V, F, FN, ADJ, yface, ybary, v, path, False, lam, R, d, pos)
+    miss = _miss_into(gpos, pos, mv)
+    if hit:
+        miss = np.inf
     tol = 1e-10 * (1.0 + np.sqrt(_dot(v, v)))
     for _ in range(iters):
         if miss <= tol or not np.isfinite(miss):
             break
-        dv = mtv3(R, miss_v)
-        dv = dv - _dot(dv, n) * n
+        # dv = tangent part of R^T miss
+        for c in range(3):
+            dv[c] = R[0, c] * mv[0] + R[1, c] * mv[1] + R[2, c] * mv[2]
+        dd = dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]
+        for c in range(3):
+            dv[c] = dv[c] - dd * n[c]
         step = 1.0
         accepted = False
         for _h in range(6):
-            vt = v + step * dv
-            ef2, eb2, epos2, hit2, trav2, R2, d2, _ = walk(V, F, FN, ADJ, yface, ybary, vt, path, False)
-            mv2 = gpos - epos2
-            m2 = np.inf if hit2 else np.sqrt(_dot(mv2, mv2))
+            for c in range(3):
+                vt[c] = v[c] + step * dv[c]
+            ef2, hit2, trav2, _ = walk_into(V, F, FN, ADJ, yface, ybary, vt, path, False, lam, R2, d2, pos)
+            m2 = _miss_into(gpos, pos, mv2)
+            if hit2:
+                m2 = np.inf
             if m2 < miss:
                 if step == 1.0 and m2 > 0.3 * miss:
                     # slow (the end point moves less than the correction): try a longer step
-                    vt3 = v + 2.0 * dv
-                    ef3, eb3, epos3, hit3, trav3, R3, d3, _ = walk(V, F, FN, ADJ, yface, ybary, vt3, path, False)
-                    mv3 = gpos - epos3
-                    m3 = np.inf if hit3 else np.sqrt(_dot(mv3, mv3))
+                    for c in range(3):
+                        vt3[c] = v[c] + 2.0 * dv[c]
+                    ef3, hit3, trav3, _ = walk_into(V, F, FN, ADJ, yface, ybary, vt3, path, False, lam, R3, d3, pos)
+                    m3 = _miss_into(gpos, pos, mv3_)
+                    if hit3:
+                        m3 = np.inf
                     if m3 < m2:
-                        vt, R2, d2, mv2, m2 = vt3, R3, d3, mv3, m3
-                v, R, d, miss_v, miss = vt, R2, d2, mv2, m2
+                        _copy3(vt3, vt)
+                        _copy33(R3, R2)
+                        _copy3(d3, d2)
+                        _copy3(mv3_, mv2)
+                        m2 = m3
+                _copy3(vt, v)
+                _copy33(R2, R)
+                _copy3(d2, d)
+                _copy3(mv2, mv)
+                miss = m2
                 accepted = True
                 break
             step *= 0.5
         if not accepted:
             break
-    return v, R, d, miss
+    return miss
 
 
 @njit(cache=True)
-def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
-    """``Log_y(g)`` refined by shooting, with the transport ``T_y -> T_g``.
+def _shoot(V, F, FN, ADJ, yface, ybary, gpos, v, iters):
+    """Allocating wrapper of :func:`_shoot_into`: returns ``(v, R, d, miss)``."""
+    sv = np.zeros((SCRATCH_VECTORS, 3))
+    sm = np.zeros((SCRATCH_MATRICES, 3, 3))
+    vv = v.copy()
+    R = np.empty((3, 3))
+    d = np.empty(3)
+    miss = _shoot_into(V, F, FN, ADJ, yface, ybary, gpos, vv, iters, R, d, sv, sm)
+    return vv, R, d, miss
+
+
+@njit(cache=True)
+def log_refined_into(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters, v, R, d, sv, sm):
+    """``Log_y(g)`` refined by shooting, with the transport ``T_y -> T_g``, into the
+    caller's buffers ``v`` (3,), ``R`` (3, 3), ``d`` (3,) (the arrival direction);
+    ``sv``/``sm`` are scratch of shapes (SCRATCH_VECTORS, 3) and (SCRATCH_MATRICES, 3, 3).
+    Allocates nothing.  Returns the final miss.
 
     The face image gives the first direction; then the straightest walk from
     ``y`` is aimed at ``g``: the miss at the end, carried back by the walk's
@@ -411,12 +517,29 @@ def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
     distance) is a geodesic but not the shortest, and is refused.
     Where nothing converges (a shortest path through a saddle vertex, which no
     straight walk follows), the image's vector is returned.
-
-    Returns
-    -------
-    v (3,), R (3, 3), arrival direction (3,), miss (float)
     """
-    v0 = log_from_image(S, C, yface, ypos)
+    v0 = sv[12]
+    cv = sv[13]
+    cd = sv[14]
+    fd = sv[15]
+    img = sv[16]
+    cR = sm[2]
+    fR = sm[3]
+    Rh = sm[4]
+    # the image's vector (log_from_image, inline)
+    for c in range(3):
+        v0[c] = S[yface, c] - ypos[c]
+    nw = np.sqrt(_dot(v0, v0))
+    if nw < 1e-300:
+        for c in range(3):
+            v0[c] = 0.0
+    else:
+        l2 = nw * nw - C[yface]
+        if l2 < 0.0:
+            l2 = 0.0
+        k = np.sqrt(l2) / nw
+        for c in range(3):
+            v0[c] = v0[c] * k
     L0 = np.sqrt(_dot(v0, v0))
     scale = 1.0 + L0
     tol = 1e-9 * scale
@@ -426,64 +549,99 @@ def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
     upper = np.inf
     lower = 0.0
     for i in range(3):
-        dv = V[F[yface, i]] - ypos
-        e = np.sqrt(_dot(dv, dv))
-        upper = min(upper, D[F[yface, i]] + e)
-        lower = max(lower, D[F[yface, i]] - e)
+        vi = F[yface, i]
+        e = np.sqrt((V[vi, 0] - ypos[0]) ** 2 + (V[vi, 1] - ypos[1]) ** 2 + (V[vi, 2] - ypos[2]) ** 2)
+        upper = min(upper, D[vi] + e)
+        lower = max(lower, D[vi] - e)
     longest = upper * (1.0 + 1e-12) + tol
-    bv, bR, bd, bm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, v0, iters)
-    if bm <= tol and np.sqrt(_dot(bv, bv)) <= longest:
-        return bv, bR, bd, bm
-    fR, fd, fm = bR, bd, bm  # the primary shot's transport, if nothing better turns up
+    _copy3(v0, v)
+    bm = _shoot_into(V, F, FN, ADJ, yface, ybary, gpos, v, iters, R, d, sv, sm)
+    if bm <= tol and np.sqrt(_dot(v, v)) <= longest:
+        return bm
+    _copy33(R, fR)  # the primary shot's transport, if nothing better turns up
+    _copy3(d, fd)
+    fm = bm
     found = False
     best_len = np.inf
     for j in range(3):
         nb = ADJ[yface, j]
         if nb < 0 or np.isnan(S[nb, 0]):
             continue
-        Rh = hinge_rotation(V, F, FN, yface, j, nb)
-        a = V[F[yface, (j + 1) % 3]]
-        img = a + mtv3(Rh, S[nb] - a)  # neighbour's image unfolded into this face's plane
-        w = img - ypos
-        nw = np.sqrt(_dot(w, w))
+        # the neighbour's image unfolded into this face's plane: a + Rh^T (S[nb] - a)
+        ia = F[yface, (j + 1) % 3]
+        ib = F[yface, (j + 2) % 3]
+        ex = V[ib, 0] - V[ia, 0]
+        ey = V[ib, 1] - V[ia, 1]
+        ez = V[ib, 2] - V[ia, 2]
+        en = np.sqrt(ex * ex + ey * ey + ez * ez)
+        ex /= en
+        ey /= en
+        ez /= en
+        nf0, nf1, nf2 = FN[yface, 0], FN[yface, 1], FN[yface, 2]
+        ng0, ng1, ng2 = FN[nb, 0], FN[nb, 1], FN[nb, 2]
+        mf0, mf1, mf2 = nf1 * ez - nf2 * ey, nf2 * ex - nf0 * ez, nf0 * ey - nf1 * ex
+        mg0, mg1, mg2 = ng1 * ez - ng2 * ey, ng2 * ex - ng0 * ez, ng0 * ey - ng1 * ex
+        Rh[0, 0] = ex * ex + mg0 * mf0 + ng0 * nf0
+        Rh[0, 1] = ex * ey + mg0 * mf1 + ng0 * nf1
+        Rh[0, 2] = ex * ez + mg0 * mf2 + ng0 * nf2
+        Rh[1, 0] = ey * ex + mg1 * mf0 + ng1 * nf0
+        Rh[1, 1] = ey * ey + mg1 * mf1 + ng1 * nf1
+        Rh[1, 2] = ey * ez + mg1 * mf2 + ng1 * nf2
+        Rh[2, 0] = ez * ex + mg2 * mf0 + ng2 * nf0
+        Rh[2, 1] = ez * ey + mg2 * mf1 + ng2 * nf1
+        Rh[2, 2] = ez * ez + mg2 * mf2 + ng2 * nf2
+        for c in range(3):
+            img[c] = S[nb, c] - V[ia, c]
+        for c in range(3):
+            cv[c] = V[ia, c] + (Rh[0, c] * img[0] + Rh[1, c] * img[1] + Rh[2, c] * img[2]) - ypos[c]
+        nw = np.sqrt(_dot(cv, cv))
         if nw < 1e-300:
             continue
         l2 = nw * nw - C[nb]
-        w = w * (np.sqrt(max(l2, 0.0)) / nw)
-        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, min(iters, 2))
+        k = np.sqrt(max(l2, 0.0)) / nw
+        for c in range(3):
+            cv[c] = cv[c] * k
+        cm = _shoot_into(V, F, FN, ADJ, yface, ybary, gpos, cv, min(iters, 2), cR, cd, sv, sm)
         clen = np.sqrt(_dot(cv, cv))
         if cm <= tol and clen <= longest and clen < best_len:
-            bv, bR, bd, bm, best_len, found = cv, cR, cd, cm, clen, True
+            _copy3(cv, v)
+            _copy33(cR, R)
+            _copy3(cd, d)
+            bm = cm
+            best_len = clen
+            found = True
     if found:
-        return bv, bR, bd, bm
+        return bm
     # no straight walk reaches g along a shortest path (a saddle vertex on the way, or
     # a cut-locus face): the image's vector, its length kept within the bounds, with
     # the primary shot's transport
     if L0 > 0.0:
         Lc = min(max(L0, lower), upper)
-        v0 = v0 * (Lc / L0)
-    return v0, fR, fd, fm
-    best_len = np.inf
-    for j in range(3):
-        nb = ADJ[yface, j]
-        if nb < 0 or np.isnan(S[nb, 0]):
-            continue
-        Rh = hinge_rotation(V, F, FN, yface, j, nb)
-        a = V[F[yface, (j + 1) % 3]]
-        img = a + mtv3(Rh, S[nb] - a)  # neighbour's image unfolded into this face's plane
-        w = img - ypos
-        nw = np.sqrt(_dot(w, w))
-        if nw < 1e-300:
-            continue
-        l2 = nw * nw - C[nb]
-        w = w * (np.sqrt(max(l2, 0.0)) / nw)
-        cv, cR, cd, cm = _shoot(V, F, FN, ADJ, yface, ybary, gpos, w, min(iters, 2))
-        clen = np.sqrt(_dot(cv, cv))
-        if cm <= tol and (bm > tol or clen < best_len):
-            bv, bR, bd, bm, best_len = cv, cR, cd, cm, clen
-        elif bm > tol and cm < bm:
-            bv, bR, bd, bm = cv, cR, cd, cm
-    return bv, bR, bd, bm
+        for c in range(3):
+            v[c] = v0[c] * (Lc / L0)
+    else:
+        _copy3(v0, v)
+    _copy33(fR, R)
+    _copy3(fd, d)
+    return fm
+
+
+@njit(cache=True)
+def log_refined(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters):
+    """``Log_y(g)`` and the transport ``T_y -> T_g`` (allocating wrapper of
+    :func:`log_refined_into`, which documents the method).
+
+    Returns
+    -------
+    v (3,), R (3, 3), arrival direction (3,), miss (float)
+    """
+    sv = np.zeros((SCRATCH_VECTORS, 3))
+    sm = np.zeros((SCRATCH_MATRICES, 3, 3))
+    v = np.empty(3)
+    R = np.empty((3, 3))
+    d = np.empty(3)
+    miss = log_refined_into(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, iters, v, R, d, sv, sm)
+    return v, R, d, miss
 
 
 @njit(cache=True)
@@ -549,23 +707,47 @@ def closest_among(V, F, X, cand, out_face, out_bary, out_pos, out_dist):
 
 
 @njit(cache=True)
-def keep_inside(V, F, FN, ADJ, face, bary, v, margin):
-    """``v`` without its outward component through each boundary edge the point
-    ``(face, bary)`` lies on, plus ``margin * |v|`` inward (so that round-off does
-    not leave a walk stuck on the edge).  ``v`` unchanged away from the boundary."""
-    out = v.copy()
+def keep_inside_into(V, F, FN, ADJ, face, bary, v, margin):
+    """In place: ``v`` loses its outward component through each boundary edge the
+    point ``(face, bary)`` lies on, and gains ``margin * |v|`` inward (so that
+    round-off does not leave a walk stuck on the edge).  Unchanged away from the
+    boundary.  Allocates nothing."""
     nv = np.sqrt(_dot(v, v))
     for j in range(3):
         if bary[j] > 1e-9 or ADJ[face, j] >= 0:
             continue
-        a = V[F[face, (j + 1) % 3]]
-        b = V[F[face, (j + 2) % 3]]
-        e = b - a
-        e = e / np.sqrt(_dot(e, e))
-        u = V[F[face, j]] - a
-        u = u - _dot(u, e) * e
-        u = u / np.sqrt(_dot(u, u))  # in-plane, perpendicular to the edge, pointing inside
-        d = _dot(out, u)
+        ia = F[face, (j + 1) % 3]
+        ib = F[face, (j + 2) % 3]
+        io = F[face, j]
+        e0 = V[ib, 0] - V[ia, 0]
+        e1 = V[ib, 1] - V[ia, 1]
+        e2 = V[ib, 2] - V[ia, 2]
+        en = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        e0 /= en
+        e1 /= en
+        e2 /= en
+        u0 = V[io, 0] - V[ia, 0]
+        u1 = V[io, 1] - V[ia, 1]
+        u2 = V[io, 2] - V[ia, 2]
+        ue = u0 * e0 + u1 * e1 + u2 * e2
+        u0 -= ue * e0
+        u1 -= ue * e1
+        u2 -= ue * e2
+        un = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)  # in-plane, perpendicular to the edge, inwards
+        u0 /= un
+        u1 /= un
+        u2 /= un
+        d = v[0] * u0 + v[1] * u1 + v[2] * u2
         if d < margin * nv:
-            out = out + (margin * nv - d) * u
+            k = margin * nv - d
+            v[0] += k * u0
+            v[1] += k * u1
+            v[2] += k * u2
+
+
+@njit(cache=True)
+def keep_inside(V, F, FN, ADJ, face, bary, v, margin):
+    """:func:`keep_inside_into` on a copy of ``v``."""
+    out = v.copy()
+    keep_inside_into(V, F, FN, ADJ, face, bary, out, margin)
     return out

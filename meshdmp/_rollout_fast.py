@@ -1,9 +1,11 @@
 """Compiled MeshDMP integrator: the loop of :meth:`MeshDMP._integrate` in one numba call.
 
-It performs exactly the reference integrator's arithmetic (same kernels, same
-order), so the two agree step for step (``tests/unit/test_rollout_fast.py``).
-The steady state allocates nothing per step beyond numba's small fixed-size
-temporaries; outputs are preallocated.  When the point leaves the area a
+It performs exactly the reference integrator's arithmetic (the same operations
+in the same order, through the allocation-free ``*_into`` forms of the kernels
+the reference calls), so the two agree bit for bit
+(``tests/unit/test_rollout_fast.py``).  Buffers are allocated once per call: the
+steady state allocates nothing (``test_rollout_fast`` counts numba's
+allocations).  When the point leaves the area a
 structure covers, the loop returns early and the Python wrapper grows the
 structure's radius and resumes from that step.
 """
@@ -34,23 +36,54 @@ def _basis_forcing(phi, centres, width, W):
 
 
 @njit(cache=True)
-def velocity_forcing(n, zdir, f0, f1, r):
-    """``r T(y, z) f`` with the paper's frame ``T = [z/|z|, n x z/|z|]``."""
-    e1 = zdir - (zdir[0] * n[0] + zdir[1] * n[1] + zdir[2] * n[2]) * n
-    e1 = e1 / np.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
-    e2 = np.array((n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]))
-    return r * (e1 * f0 + e2 * f1)
+def velocity_forcing_into(n, zdir, f0, f1, r, out):
+    """``out = r T(y, z) f`` with the paper's frame ``T = [z/|z|, n x z/|z|]``."""
+    d = zdir[0] * n[0] + zdir[1] * n[1] + zdir[2] * n[2]
+    a0 = zdir[0] - d * n[0]
+    a1 = zdir[1] - d * n[1]
+    a2 = zdir[2] - d * n[2]
+    an = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0 /= an
+    a1 /= an
+    a2 /= an
+    b0 = n[1] * a2 - n[2] * a1
+    b1 = n[2] * a0 - n[0] * a2
+    b2 = n[0] * a1 - n[1] * a0
+    out[0] = r * (a0 * f0 + b0 * f1)
+    out[1] = r * (a1 * f0 + b1 * f1)
+    out[2] = r * (a2 * f0 + b2 * f1)
 
 
 @njit(cache=True)
-def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames,
-              W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame, refine,
+def velocity_forcing(n, zdir, f0, f1, r):
+    """:func:`velocity_forcing_into`, returning a new (3,) array."""
+    out = np.empty(3)
+    velocity_forcing_into(n, zdir, f0, f1, r, out)
+    return out
+
+
+@njit(cache=True)
+def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face, anchor_pos, anchor_of_step, offsets,
+              frames, W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame, refine,
               k0, face, bary, pos, z, zdir, hit,
               out_p, out_v, out_f, out_b, out_hit):
     """Integrate from step ``k0``; returns ``(k, face, bary, pos, z, zdir, hit)`` where
-    ``k == n_steps`` when done, else the step whose face the anchor does not cover."""
+    ``k == n_steps`` when done, else the step whose face the anchor does not cover.
+
+    ``bary``, ``pos``, ``z`` and ``zdir`` are updated in place.  Every buffer is
+    allocated once before the loop: a step allocates nothing."""
     n_steps = out_p.shape[0]
     path = np.empty((2, 3))
+    L = np.empty(3)
+    R = np.empty((3, 3))
+    d = np.empty(3)
+    fw = np.empty(3)
+    zt = np.empty(3)
+    stepv = np.empty(3)
+    Rw = np.empty((3, 3))
+    dw = np.empty(3)
+    sv = np.zeros((K.SCRATCH_VECTORS, 3))
+    sm = np.zeros((K.SCRATCH_MATRICES, 3, 3))
     for k in range(k0, n_steps):
         for c in range(3):
             out_p[k, c] = pos[c]
@@ -62,33 +95,53 @@ def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face,
             return n_steps, face, bary, pos, z, zdir, hit
         a = anchor_of_step[k]
         if face == anchor_face[a]:
-            L = anchor_pos[a] - pos
-            R = np.eye(3)
+            for c in range(3):
+                L[c] = anchor_pos[a, c] - pos[c]
+                for c2 in range(3):
+                    R[c, c2] = 1.0 if c == c2 else 0.0
         else:
             if not covered[a, face]:
                 return k, face, bary, pos, z, zdir, hit
-            L, R, _d, _m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], distances[a], face, bary, pos,
-                                         anchor_face[a], anchor_pos[a], refine)
-        L = L + K.mtv3(R, offsets[k])
+            K.log_refined_into(V, F, FN, ADJ, images[a], residuals[a], distances[a], face, bary, pos,
+                               anchor_face[a], anchor_pos[a], refine, L, R, d, sv, sm)
+        o0 = offsets[k, 0]
+        o1 = offsets[k, 1]
+        o2 = offsets[k, 2]
+        for c in range(3):
+            L[c] = L[c] + (R[0, c] * o0 + R[1, c] * o1 + R[2, c] * o2)
         f0, f1 = _basis_forcing(phase0 + omega * k * dt, centres, width, W)
         n = FN[face]
         if velocity_frame:
             zn = np.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
             if zn > 1e-12:
-                zdir = z / zn
-            fw = velocity_forcing(n, zdir, f0, f1, r)
+                for c in range(3):
+                    zdir[c] = z[c] / zn
+            velocity_forcing_into(n, zdir, f0, f1, r, fw)
         else:
             E = frames[a]
-            fg = E[:, 0] * f0 + E[:, 1] * f1
-            fw = r * K.mtv3(R, fg)
-        zt = z + dt * omega * (alpha * (beta * L - z) + fw)
-        zt = K.tangent_part(zt, n)
+            g0 = E[0, 0] * f0 + E[0, 1] * f1
+            g1 = E[1, 0] * f0 + E[1, 1] * f1
+            g2 = E[2, 0] * f0 + E[2, 1] * f1
+            for c in range(3):
+                fw[c] = r * (R[0, c] * g0 + R[1, c] * g1 + R[2, c] * g2)
+        for c in range(3):
+            zt[c] = z[c] + dt * omega * (alpha * (beta * L[c] - z[c]) + fw[c])
+        dn = zt[0] * n[0] + zt[1] * n[1] + zt[2] * n[2]
+        for c in range(3):
+            zt[c] = zt[c] - dn * n[c]
         if hit:  # on the boundary: step along it or inwards, never out
-            zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
-        face, bary, pos, hit, _t, Rw, _dd, _np = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
-        z = K.tangent_part(K.mv3(Rw, zt), FN[face])
+            K.keep_inside_into(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
+        for c in range(3):
+            stepv[c] = dt * omega * zt[c]
+        face, hit, _t, _np = K.walk_into(V, F, FN, ADJ, face, bary, stepv, path, False, bary, Rw, dw, pos)
+        n = FN[face]
+        for c in range(3):
+            z[c] = Rw[c, 0] * zt[0] + Rw[c, 1] * zt[1] + Rw[c, 2] * zt[2]
+        dn = z[0] * n[0] + z[1] * n[1] + z[2] * n[2]
+        for c in range(3):
+            z[c] = z[c] - dn * n[c]
         if hit:
-            z = K.keep_inside(V, F, FN, ADJ, face, bary, z, 0.0)
+            K.keep_inside_into(V, F, FN, ADJ, face, bary, z, 0.0)
     return n_steps, face, bary, pos, z, zdir, hit
 
 

@@ -51,3 +51,37 @@ def test_fast_rollout_grows_the_structure_when_leaving_its_radius():
     traj = skill.rollout(mesh, start=[1.2, 0.0, 0.0], duration=1.0, dt=0.002)
     assert np.isfinite(traj.positions).all()
     assert np.ptp(traj.positions[:, 0]) > 1.0  # the orbit scaled to the start's distance
+
+
+def test_compiled_loop_allocates_nothing_per_step():
+    """numba's allocation counter (NRT stats, enabled in a child process) is the same
+    for 500 and for 1000 steps: the steady state allocates nothing."""
+    import ast
+    import os
+    import subprocess
+    import sys
+
+    script = """
+import numpy as np
+from numba.core.runtime import rtsys
+from meshdmp import MeshDMP, surfaces
+mesh = surfaces.torus(n_major=48, n_minor=24)
+plane = surfaces.plane()
+t = np.arange(0, 2, 0.002)
+X = np.column_stack([surfaces.figure8(t, 2.0, 0.5), np.zeros(len(t))])
+s = MeshDMP().fit(plane, t, X, centre=[0, 0, 0])
+g = mesh.project([3.0, 0, 0])
+y0 = mesh.exp(g, [0, 0.4, 0.2])
+counts = []
+for d in (0.2, 1.0, 2.0):
+    a = rtsys.get_allocation_stats().alloc
+    s.rollout(mesh, start=y0, centre=g, duration=d, dt=0.002)
+    counts.append(rtsys.get_allocation_stats().alloc - a)
+print(counts)
+"""
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    counts = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    assert counts[1] == counts[2], counts  # 500 vs 1000 steps: same allocations (buffers only)
+    assert counts[2] < 200
