@@ -114,21 +114,31 @@ def project_to_face_plane(FN, f, v):
 
 
 @njit(cache=True)
-def hinge_rotation(V, F, FN, f, j, g):
-    """Rotation (3, 3) about the edge opposite vertex ``j`` of ``f`` taking face
-    ``f``'s plane onto face ``g``'s (it maps ``FN[f]`` to ``FN[g]`` and fixes the edge)."""
-    a = V[F[f, (j + 1) % 3]]
-    b = V[F[f, (j + 2) % 3]]
-    e = b - a
-    e = e / np.sqrt(_dot(e, e))
-    nf = FN[f]
-    ng = FN[g]
-    mf = _cross(nf, e)
-    mg = _cross(ng, e)
-    R = np.empty((3, 3))
+def hinge_rotation_into(V, F, FN, f, j, g, R):
+    """Rotation (3, 3), written into ``R``, about the edge opposite vertex ``j`` of
+    ``f`` taking face ``f``'s plane onto face ``g``'s (it maps ``FN[f]`` to ``FN[g]``
+    and fixes the edge): ``R = e e^T + m_g m_f^T + n_g n_f^T`` with ``m = n x e``."""
+    ia = F[f, (j + 1) % 3]
+    ib = F[f, (j + 2) % 3]
+    ex = V[ib, 0] - V[ia, 0]
+    ey = V[ib, 1] - V[ia, 1]
+    ez = V[ib, 2] - V[ia, 2]
+    en = np.sqrt(ex * ex + ey * ey + ez * ez)
+    e = (ex / en, ey / en, ez / en)
+    nf = (FN[f, 0], FN[f, 1], FN[f, 2])
+    ng = (FN[g, 0], FN[g, 1], FN[g, 2])
+    mf = (nf[1] * e[2] - nf[2] * e[1], nf[2] * e[0] - nf[0] * e[2], nf[0] * e[1] - nf[1] * e[0])
+    mg = (ng[1] * e[2] - ng[2] * e[1], ng[2] * e[0] - ng[0] * e[2], ng[0] * e[1] - ng[1] * e[0])
     for r in range(3):
         for c in range(3):
             R[r, c] = e[r] * e[c] + mg[r] * mf[c] + ng[r] * nf[c]
+
+
+@njit(cache=True)
+def hinge_rotation(V, F, FN, f, j, g):
+    """:func:`hinge_rotation_into`, returning a new (3, 3) array."""
+    R = np.empty((3, 3))
+    hinge_rotation_into(V, F, FN, f, j, g, R)
     return R
 
 
@@ -569,27 +579,7 @@ def log_refined_into(V, F, FN, ADJ, S, C, D, yface, ybary, ypos, gface, gpos, it
             continue
         # the neighbour's image unfolded into this face's plane: a + Rh^T (S[nb] - a)
         ia = F[yface, (j + 1) % 3]
-        ib = F[yface, (j + 2) % 3]
-        ex = V[ib, 0] - V[ia, 0]
-        ey = V[ib, 1] - V[ia, 1]
-        ez = V[ib, 2] - V[ia, 2]
-        en = np.sqrt(ex * ex + ey * ey + ez * ez)
-        ex /= en
-        ey /= en
-        ez /= en
-        nf0, nf1, nf2 = FN[yface, 0], FN[yface, 1], FN[yface, 2]
-        ng0, ng1, ng2 = FN[nb, 0], FN[nb, 1], FN[nb, 2]
-        mf0, mf1, mf2 = nf1 * ez - nf2 * ey, nf2 * ex - nf0 * ez, nf0 * ey - nf1 * ex
-        mg0, mg1, mg2 = ng1 * ez - ng2 * ey, ng2 * ex - ng0 * ez, ng0 * ey - ng1 * ex
-        Rh[0, 0] = ex * ex + mg0 * mf0 + ng0 * nf0
-        Rh[0, 1] = ex * ey + mg0 * mf1 + ng0 * nf1
-        Rh[0, 2] = ex * ez + mg0 * mf2 + ng0 * nf2
-        Rh[1, 0] = ey * ex + mg1 * mf0 + ng1 * nf0
-        Rh[1, 1] = ey * ey + mg1 * mf1 + ng1 * nf1
-        Rh[1, 2] = ey * ez + mg1 * mf2 + ng1 * nf2
-        Rh[2, 0] = ez * ex + mg2 * mf0 + ng2 * nf0
-        Rh[2, 1] = ez * ey + mg2 * mf1 + ng2 * nf1
-        Rh[2, 2] = ez * ez + mg2 * mf2 + ng2 * nf2
+        hinge_rotation_into(V, F, FN, yface, j, nb, Rh)
         for c in range(3):
             img[c] = S[nb, c] - V[ia, c]
         for c in range(3):
