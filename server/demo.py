@@ -37,9 +37,10 @@ MESH = "panel"
 #: figure-8 however slowly it moves (a step of d rad starts turning at d * 2 pi * 5 Hz).
 #: The simulated robot follows that; a real arm (~2.5 rad/s) needs a finer mesh.
 DEMO_MAX_ANGULAR_SPEED = 40.0
-#: the bridge's jitter buffer in the demo (s; default 0.02): the stream's lead, so the play-out
-#: keeps the server's schedule and a delivery hiccup shorter than ~50 ms does not run it dry
-DEMO_PREBUFFER = 0.05
+#: the bridge's jitter buffer in the demo (s; BridgeConfig's default is 0.02): play-out runs
+#: this far behind the first arrival, so a delivery hiccup shorter than that does not run the
+#: buffer dry (a busy 2-core machine shows hiccups of tens of ms, once over 50 ms)
+DEMO_PREBUFFER = 0.1
 
 
 def free_port() -> int:
@@ -251,7 +252,6 @@ def main(args: argparse.Namespace | None = None) -> int:
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.2f} m/s, peak tool "
                   f"rotation {rate:.1f} rad/s")
-            # jitter buffer = the stream's lead: the server sends each chunk 50 ms ahead
             cfg = BridgeConfig(server_id=server_id, max_angular_speed=DEMO_MAX_ANGULAR_SPEED,
                                prebuffer=DEMO_PREBUFFER)
             print(f"      bridge limits: {cfg.max_speed:g} m/s, {cfg.max_angular_speed:g} rad/s "

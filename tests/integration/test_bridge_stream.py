@@ -183,9 +183,10 @@ def test_real_server_killed_mid_stream(tmp_path):
 
     endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
     server_id = f"bridge-e2e-{os.getpid()}"
+    srv_dir = tmp_path / "srv"  # the server's own recordings
     with open(tmp_path / "server.log", "w") as log:
         proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id, ["plane"],
-                                         log=log)
+                                         extra=["--record-dir", str(srv_dir)], log=log)
     try:
         with Client([endpoint], timeout=60.0) as c:
             demo.wait_for_server(c, server_id, proc)
@@ -202,6 +203,7 @@ def test_real_server_killed_mid_stream(tmp_path):
                         and time.monotonic() < deadline:
                     time.sleep(0.01)
                 time.sleep(0.5)
+                kill_ns = time.time_ns()
                 os.killpg(proc.pid, sig.SIGKILL)  # the server and its planning workers
                 proc.wait(10)
                 assert bridge.wait(timeout=15)
@@ -216,3 +218,18 @@ def test_real_server_killed_mid_stream(tmp_path):
     _assert_smooth(robot, cfg, report)
     rb = read_recording(tmp_path / "bridge.mcap")
     assert rb.complete and rb.validate() == []
+    # the server's recordings: the fit was finished before the kill; the stream's is a
+    # leftover .part that salvages into a valid file holding what was sent up to within
+    # 0.5 s of the kill, and nothing that was not sent yet (at most the 50 ms lead ahead)
+    rf = read_recording(srv_dir / f"fit-{skill}.mcap")
+    assert rf.complete and rf.validate() == []
+    (part,) = srv_dir.glob(f"stream-{stream_id}-*.mcap.part")
+    (res,) = salvage_leftovers(srv_dir)
+    assert res.part == part and not part.exists()
+    rs = read_recording(res.output)
+    assert rs.complete and rs.validate() == []
+    assert {"/mesh", "/plan", "/setpoints", "/log"} <= set(rs.topics())
+    t_ns, P_srv, _ = rs.poses("/setpoints")
+    assert -0.05e9 <= kill_ns - int(t_ns.max()) < 0.5e9, (kill_ns - int(t_ns.max())) / 1e9
+    np.testing.assert_array_equal(np.diff(t_ns), 1_000_000)  # no hole from seq 0 on
+    assert len(P_srv) > 300 and np.abs(P_srv[:, 2]).max() == 0.0  # on the plane
