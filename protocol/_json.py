@@ -20,6 +20,9 @@ PROTOCOL_VERSION = 1
 
 #: largest JSON control message accepted anywhere, bytes (requests have their own limits)
 MAX_JSON_BYTES = 16 * 1024 * 1024
+#: largest magnitude of an array entry (coordinates in m, times in s): beyond it squared
+#: distances lose all precision or overflow, and no workpiece is that large
+MAX_ABS_VALUE = 1e6
 
 _MISSING = object()
 
@@ -135,7 +138,11 @@ def get(obj: dict[str, Any], name: str, kind: str, *, what: str, default: Any = 
         if type(value) not in (int, float):
             raise ProtocolError(f"{what}: field {name!r} must be a number, "
                                 f"got {type(value).__name__}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise ProtocolError(f"{what}: field {name!r} is too large for a 64-bit "
+                                "float") from None
         if not math.isfinite(value):
             raise ProtocolError(f"{what}: field {name!r} must be finite")
     elif kind != "any":
@@ -159,7 +166,7 @@ def array(obj: dict[str, Any], name: str, width: int | None, *, what: str,
 
     Returns
     -------
-    ndarray, shape (n,) or (n, width), float64, all finite
+    ndarray, shape (n,) or (n, width), float64, all finite, magnitudes <= MAX_ABS_VALUE
         Or ``default`` when the field is absent and a default is given.
 
     Raises
@@ -167,7 +174,8 @@ def array(obj: dict[str, Any], name: str, width: int | None, *, what: str,
     MessageTooLargeError
         More than ``max_rows`` rows.
     ProtocolError
-        Wrong type, ragged rows, non-numbers, non-finite values, fewer than ``min_rows``.
+        Wrong type, ragged rows, non-numbers, non-finite values or magnitudes over
+        :data:`MAX_ABS_VALUE`, fewer than ``min_rows``.
     """
     import numpy as np
 
@@ -205,6 +213,12 @@ def array(obj: dict[str, Any], name: str, width: int | None, *, what: str,
     if not np.isfinite(arr).all():
         i = int(np.flatnonzero(~np.isfinite(arr.reshape(len(value), -1)).all(axis=1))[0])
         raise ProtocolError(f"{what}: field {name!r} entry {i} is not finite")
+    big = np.abs(arr.reshape(len(value), -1)) > MAX_ABS_VALUE
+    if big.any():
+        i = int(np.flatnonzero(big.any(axis=1))[0])
+        raise ProtocolError(f"{what}: field {name!r} entry {i} has a magnitude over "
+                            f"{MAX_ABS_VALUE:g} (coordinates in m, times in s); send values "
+                            "in the mesh's own units and frame")
     return arr
 
 
