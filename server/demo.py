@@ -147,9 +147,9 @@ class _BridgeThread:
 
 def _print_bridge(report: Any) -> None:
     r = report
-    print(f"  bridge: {r.received} set-points received, {r.accepted} accepted, {r.played} "
-          f"played, {r.rejected_total} rejected{' ' + str(r.rejected) if r.rejected else ''}; "
-          f"gaps {r.gaps} ({r.missing} missing), duplicates {r.duplicates}")
+    print(f"  bridge: {r.received} set-points received, {r.accepted} accepted, "
+          f"{r.rejected_total} rejected{' ' + str(r.rejected) if r.rejected else ''}, played out "
+          f"over {r.played} ticks; gaps {r.gaps} ({r.missing} missing), duplicates {r.duplicates}")
     stop = ""
     if r.stop_duration is not None:
         stop = f"; stop ramp {r.stop_duration * 1e3:.0f} ms over {r.stop_distance * 1e3:.2f} mm"

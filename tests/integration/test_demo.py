@@ -22,7 +22,7 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert code == 0, out + (tmp_path / "demo_server.log").read_text()
     # the summary
     assert "3001 of 3001 set-points" in out and "gaps 0, out of order 0; end: completed" in out
-    assert "bridge: 3001 set-points received, 3001 accepted" in out and " 0 rejected" in out
+    assert "bridge: 3001 set-points received, 3001 accepted, 0 rejected, played out" in out
     assert "watchdog: completed" in out
     m = re.search(r"position RMS ([\d.]+) mm, max ([\d.]+) mm; orientation RMS ([\d.]+) deg, "
                   r"max ([\d.]+) deg", out)
