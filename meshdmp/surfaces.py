@@ -49,8 +49,9 @@ def paper_surface(n: int = 28, extent: float = 2.0) -> Mesh:
     return Mesh(V, _grid_faces(n, n), name="paper_surface")
 
 
-def panel(n: int = 28) -> Mesh:
-    """The paper surface scaled to a workpiece: ``PANEL_SCALE`` m per unit (0.4 m square)."""
+def panel(n: int = 64) -> Mesh:
+    """The paper surface scaled to a workpiece: ``PANEL_SCALE`` m per unit (0.4 m square),
+    on a finer grid than the paper's (64 x 64: 6 mm triangles, so the tool normal turns smoothly)."""
     m = paper_surface(n)
     return Mesh(m.vertices * PANEL_SCALE, m.faces, name="panel")
 
