@@ -180,9 +180,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
         help="run the main job on built-in defaults (service demo; --local for the library demo)",
-        description="Run MeshDMP end to end on a built-in surface: start a planning server on loopback, fit "
-        "the built-in figure-8 through a query, plan and stream 15 s of 1 kHz set-points, and report. "
-        "With --local, only the numerics: geodesic, log/exp maps and a skill on the paper's surface.",
+        description="Run MeshDMP end to end on the built-in 0.4 m panel: start a planning server on loopback, "
+        "fit the built-in figure-8 through a query, plan, and stream 15 s of 1 kHz set-points to the "
+        "robot-side bridge driving a simulated impedance robot; record MCAP files and draw PNG pictures "
+        "(in --out). With --local, only the numerics: geodesic, log/exp maps and a skill on the paper's "
+        "surface.",
     )
     p.add_argument("--local", action="store_true", help="library demo only (no zenoh)")
     p.add_argument("--out", default="out", help="folder for the files the demo writes (default: out)")
