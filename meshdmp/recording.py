@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import dataclasses
 import fcntl
 import json
 import os
@@ -592,6 +593,15 @@ def salvage(part, output=None, *, remove: bool = True) -> SalvageResult:
     return SalvageResult(part, out, len(rec.messages), rec.error)
 
 
+def _set_aside(result: SalvageResult, path: Path) -> SalvageResult:
+    """``result`` with its output moved off ``path`` (to ``NAME.salvaged-N.mcap``)."""
+    if result.output is None or result.output != path:
+        return result
+    free = _final_name(path.with_name(path.name + ".part"))
+    os.replace(result.output, free)
+    return dataclasses.replace(result, output=free)
+
+
 def _is_locked(path: Path) -> bool:
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -683,6 +693,9 @@ class Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.part = self.path.with_name(self.path.name + ".part")
         self.salvaged = salvage_leftovers(self.path.parent) if salvage else []
+        # the leftover of a killed run under this very name must survive this run's close()
+        # (which renames the new .part to self.path): move it to NAME.salvaged-N.mcap
+        self.salvaged = [_set_aside(r, self.path) for r in self.salvaged]
         self.t0_ns = time.time_ns() if t0_ns is None else int(t0_ns)
         self.flush_interval = float(flush_interval)
         self.stats = RecorderStats()
