@@ -1,0 +1,65 @@
+# MeshDMP with zenoh access control: a router (authentication + default-deny ACL), the
+# planning server behind it (identity "planner", also its streamer) and one robot-side
+# bridge (identity "robot1": may follow stream robot1 only), on one network. Only the
+# router's port is published, on the host's loopback. See docker/README.md.
+#
+#   docker compose -f docker/compose.yaml -p meshdmp up --build
+#
+# The zenoh files come from docker/zenoh/ (example passwords: regenerate them with
+# `python -m meshdmp.server.acl docker/zenoh --dictionary-path /etc/meshdmp/zenoh/users.txt`
+# before this leaves your desk). Each container mounts only its own credentials.
+
+x-meshdmp: &meshdmp
+  image: meshdmp:latest
+  build:
+    context: ..
+    dockerfile: docker/Dockerfile
+  networks: [meshdmp]
+  restart: unless-stopped
+
+services:
+  router:
+    <<: *meshdmp
+    command: ["router", "--listen", "tcp/0.0.0.0:7447",
+              "--zenoh-config", "/etc/meshdmp/zenoh/router.json5"]
+    volumes:
+      - ./zenoh/router.json5:/etc/meshdmp/zenoh/router.json5:ro
+      - ./zenoh/users.txt:/etc/meshdmp/zenoh/users.txt:ro
+    ports:
+      - "127.0.0.1:7447:7447"
+
+  server:
+    <<: *meshdmp
+    command: ["serve", "--mode", "client", "--listen", "none", "--connect", "tcp/router:7447",
+              "--zenoh-config", "/etc/meshdmp/zenoh/server.json5", "--id", "planner-1",
+              "--mesh", "plane", "--mesh", "panel",
+              "--db", "/var/lib/meshdmp/skills.sqlite",
+              "--record-dir", "/var/lib/meshdmp/recordings"]
+    volumes:
+      - ./zenoh/server.json5:/etc/meshdmp/zenoh/server.json5:ro
+      - planner-data:/var/lib/meshdmp
+    depends_on: [router]
+    # lets the (non-root) streamer thread take SCHED_FIFO: send lateness p99 ~1 us instead of
+    # ~3.5 ms under load (tests/benchmarks/bench_load.py); the status reply says "realtime"
+    ulimits:
+      rtprio: 95
+
+  bridge:
+    <<: *meshdmp
+    # one run per stream; restarted for the next one. Recordings are time-stamped, and a
+    # killed run's leftover .mcap.part is salvaged by the next start.
+    entrypoint: ["sh", "-c"]
+    command: ["exec meshdmp bridge robot1 --connect tcp/router:7447 --zenoh-config /etc/meshdmp/zenoh/bridge-robot1.json5 --mesh plane --start-timeout 86400 --record /var/lib/meshdmp/recordings/robot1-$$(date -u +%Y%m%dT%H%M%SZ).mcap"]
+    volumes:
+      - ./zenoh/bridge-robot1.json5:/etc/meshdmp/zenoh/bridge-robot1.json5:ro
+      - bridge-data:/var/lib/meshdmp
+    depends_on: [router]
+    ulimits:
+      rtprio: 95
+
+networks:
+  meshdmp: {}
+
+volumes:
+  planner-data: {}
+  bridge-data: {}

@@ -1,0 +1,163 @@
+"""docker/: the compose file and the Dockerfile, checked as far as a machine without a Docker
+engine allows: their structure, and the compose services' own commands run here as local
+processes (hostnames and container paths mapped to 127.0.0.1 and a temporary folder), with
+the shipped access-control files, end to end: operator fits and streams, the bridge
+follows its stream and records it, the operator is refused the admin keys.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from meshdmp.client.client import Client
+from meshdmp.errors import NoServerError
+from meshdmp.recording import read_recording
+from meshdmp.server.demo import free_port, stop_server_process, wait_for_server
+
+yaml = pytest.importorskip("yaml", reason="PyYAML (a dev dependency) reads compose.yaml")
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCKER = ROOT / "docker"
+ZENOH_IN_CONTAINER = "/etc/meshdmp/zenoh/"
+DATA_IN_CONTAINER = "/var/lib/meshdmp"
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load((DOCKER / "compose.yaml").read_text())
+
+
+def _mounts(service: dict) -> dict[str, str]:
+    """container path -> host path (relative to docker/) of a service's bind mounts."""
+    out = {}
+    for v in service.get("volumes", []):
+        src, dst = v.split(":")[:2]
+        out[dst] = src
+    return out
+
+
+def _argv(service: dict) -> list[str]:
+    """The command line a service runs (entrypoint + command, as the image's would)."""
+    entry = service.get("entrypoint", ["meshdmp"])
+    cmd = service["command"]
+    if entry == ["sh", "-c"]:
+        return shlex.split(cmd[0].replace("$$", "$"))
+    return [*entry, *cmd]
+
+
+def test_compose_services_network_and_credentials(compose):
+    services = compose["services"]
+    assert sorted(services) == ["bridge", "router", "server"]
+    for name, s in services.items():
+        assert s["networks"] == ["meshdmp"], name
+        assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
+        assert s["image"] == "meshdmp:latest" and s["restart"] == "unless-stopped"
+        for dst, src in _mounts(s).items():  # every mounted file is shipped
+            if src.startswith("./"):
+                assert (DOCKER / src).is_file(), (name, src)
+    # only the router is reachable from the host, and only on its loopback
+    assert services["router"]["ports"] == ["127.0.0.1:7447:7447"]
+    assert "ports" not in services["server"] and "ports" not in services["bridge"]
+    # each container holds only its own credentials; the dictionary only the router
+    zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
+                             if dst.startswith(ZENOH_IN_CONTAINER))
+                   for n, s in services.items()}
+    assert zenoh_files == {"router": ["./zenoh/router.json5", "./zenoh/users.txt"],
+                           "server": ["./zenoh/server.json5"],
+                           "bridge": ["./zenoh/bridge-robot1.json5"]}
+    server, bridge = _argv(services["server"]), _argv(services["bridge"])
+    assert server[:2] == ["meshdmp", "serve"] and "tcp/router:7447" in server
+    assert server[server.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "server.json5"
+    assert bridge[:3] == ["exec", "meshdmp", "bridge"] and bridge[3] == "robot1"
+    assert _argv(services["router"])[:2] == ["meshdmp", "router"]
+
+
+def test_dockerfile():
+    text = (DOCKER / "Dockerfile").read_text()
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    assert lines[0] == "FROM python:3.11-slim"
+    assert any(ln.startswith("RUN pip install --no-cache-dir .") for ln in lines)
+    for ln in lines:
+        if ln.startswith("COPY "):
+            for src in ln.split()[1:-1]:
+                assert (ROOT / src).exists(), src
+    assert 'ENTRYPOINT ["meshdmp"]' in lines and lines[-1].startswith('CMD ["serve"')
+    user = [ln for ln in lines if ln.startswith("USER ")]
+    assert user and not user[-1].endswith(" root") and not user[-1].endswith(" 0")
+    # no credentials baked into the image: compose mounts each container's own
+    assert not [ln for ln in lines if ln.startswith(("COPY", "ADD")) and "docker" in ln]
+
+
+def test_compose_commands_run_here(compose, tmp_path):
+    """The three services' commands, with ``router`` -> 127.0.0.1:PORT and the container
+    paths -> tmp_path, using the shipped docker/zenoh files (users.txt path mapped)."""
+    port = free_port()
+    etc, data = tmp_path / "etc", tmp_path / "data"
+    etc.mkdir()
+    for f in (DOCKER / "zenoh").iterdir():
+        shutil.copy(f, etc / f.name)
+    router_conf = etc / "router.json5"
+    router_conf.write_text(router_conf.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+
+    def local(arg: str) -> str:
+        arg = arg.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
+        arg = arg.replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+        return arg.replace(ZENOH_IN_CONTAINER, f"{etc}/").replace(DATA_IN_CONTAINER, str(data))
+
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}"
+                                 f"{os.environ.get('PATH', '')}"}
+    log = open(tmp_path / "compose.log", "w")
+    procs = {}
+
+    def start(name: str) -> subprocess.Popen:
+        service = compose["services"][name]
+        if service.get("entrypoint") == ["sh", "-c"]:  # the bridge: a shell line ($$ is $)
+            argv = ["sh", "-c", local(service["command"][0].replace("$$", "$"))]
+        else:
+            argv = [local(a) for a in _argv(service)]
+        procs[name] = subprocess.Popen(argv, stdout=log, stderr=log, env=env,
+                                       start_new_session=True)
+        return procs[name]
+
+    ep = f"tcp/127.0.0.1:{port}"
+    try:
+        start("router")
+        server = start("server")
+        with Client([ep], config_file=str(etc / "admin.json5"), timeout=60) as admin, \
+                Client([ep], config_file=str(etc / "operator.json5"), timeout=60) as op:
+            wait_for_server(admin, "planner-1", server, timeout=90)
+            assert sorted(m["name"] for m in op.meshes()) == ["panel", "plane"]
+            skill = op.fit("plane", amplitude=0.2)["skill"]["id"]  # <= 1 m/s: bridge defaults
+            bridge = start("bridge")
+            deadline = time.monotonic() + 60
+            while "bridge: waiting" not in (tmp_path / "compose.log").read_text():
+                assert time.monotonic() < deadline and bridge.poll() is None
+                time.sleep(0.1)
+            time.sleep(1.0)  # it subscribes right after saying so
+            rep = op.start_stream("plane", skill, stream_id="robot1", duration=1.0)
+            assert rep["stream_id"] == "robot1"
+            assert bridge.wait(60) == 0, (tmp_path / "compose.log").read_text()[-3000:]
+            with pytest.raises(NoServerError, match="access control"):
+                op.delete_skill(skill)
+            assert admin.delete_skill(skill)["deleted"]["id"] == skill
+    finally:
+        for name in ("bridge", "server", "router"):
+            if name in procs:
+                stop_server_process(procs[name])
+        log.close()
+    recordings = sorted((data / "recordings").glob("*.mcap"))
+    names = [r.name for r in recordings]
+    assert any(re.fullmatch(r"robot1-\d{8}T\d{6}Z\.mcap", n) for n in names), names
+    assert any(n.startswith("stream-robot1-") for n in names), names  # the server's copy
+    for r in recordings:
+        rec = read_recording(r)
+        assert rec.complete and rec.validate() == [], r
