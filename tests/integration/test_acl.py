@@ -48,10 +48,21 @@ def _deployment(tmp: Path) -> Path:
 
 
 def _client(dep: Path, who: str | None, endpoint: str, **kw) -> Client:
-    """A client session of identity ``who`` (a role, a bridge's stream id, or None)."""
+    """A client session of identity ``who`` (a role, a bridge's stream id, or None).
+
+    A known identity's session first waits (up to 10 s) until it sees a server token: a
+    fresh session learns of the queryables a moment after it opens, and a query sent
+    before would find none (the same empty answer as a refusal).
+    """
     name = f"bridge-{who}" if who in BRIDGES else who
-    return Client([endpoint], config_file=None if who is None else str(dep / f"{name}.json5"),
-                  timeout=30.0, **kw)
+    c = Client([endpoint], config_file=None if who is None else str(dep / f"{name}.json5"),
+               timeout=30.0, **kw)
+    deadline = time.monotonic() + 10.0
+    while who in (*BRIDGES, "admin", "operator") and not c.servers(timeout=0.5):
+        if time.monotonic() > deadline:
+            break  # the test's own assertions say what is wrong
+        time.sleep(0.05)
+    return c
 
 
 @pytest.fixture(scope="module")

@@ -134,7 +134,8 @@ def test_compose_commands_run_here(compose, tmp_path):
         server = start("server")
         with Client([ep], config_file=str(etc / "admin.json5"), timeout=60) as admin, \
                 Client([ep], config_file=str(etc / "operator.json5"), timeout=60) as op:
-            wait_for_server(admin, "planner-1", server, timeout=90)
+            for c in (admin, op):  # each session has seen the server's declarations
+                wait_for_server(c, "planner-1", server, timeout=90)
             assert sorted(m["name"] for m in op.meshes()) == ["panel", "plane"]
             skill = op.fit("plane", amplitude=0.2)["skill"]["id"]  # <= 1 m/s: bridge defaults
             bridge = start("bridge")

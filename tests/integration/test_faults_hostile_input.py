@@ -113,6 +113,11 @@ def test_hostile_queries_through_a_real_session(tmp_path):
             skill = c.fit(MESH, period=1.0, dt=0.01, n_basis=5)["skill"]["id"]
             rss0 = group_rss_mb(proc.pid)
             session = open_session(client_config([endpoint]))
+            deadline = time.monotonic() + 10  # until it has seen the server's declarations
+            while not [r for r in session.liveliness().get(keys.SERVERS_ALL, timeout=0.5)
+                       if r.ok is not None]:
+                assert time.monotonic() < deadline, "the raw session never saw the server"
+                time.sleep(0.05)
             codes: dict[str, int] = {}
             t0 = time.monotonic()
             slowest = 0.0
