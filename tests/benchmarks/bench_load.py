@@ -4,7 +4,9 @@ One `meshdmp serve` (paper_surface, 1 planning worker: the default) on loopback.
 grows in phases of ``MESHDMP_LOAD_PHASE_S`` seconds (default 10) with
 ``MESHDMP_LOAD_CLIENTS`` concurrent clients (default 0,1,4,16,32,64; separate processes of
 up to 4 client sessions each). ``MESHDMP_LOAD_REALTIME=0`` runs the streamer without
-SCHED_FIFO (what a container without CAP_SYS_NICE gets). Every client loops over plan (1 s of trajectory, 1001
+SCHED_FIFO (what a container without CAP_SYS_NICE gets); ``MESHDMP_LOAD_STREAMER_MODE=peer``
+lets the streamer publish straight to the subscribers instead of through the server's
+main process. Every client loops over plan (1 s of trajectory, 1001
 samples: a worker job), skills list and status (answered in the server's main process),
 one request at a time. During each phase one stream runs at 1 kHz (10 set-points per
 message) for the whole phase, received here. Phase 0 (the stream alone) is the baseline;
@@ -40,6 +42,9 @@ PHASE_S = float(os.environ.get("MESHDMP_LOAD_PHASE_S", "10"))
 LOADS = [int(x) for x in os.environ.get("MESHDMP_LOAD_CLIENTS", "0,1,4,16,32,64").split(",")]
 #: 0: the streamer runs without SCHED_FIFO (as in a container without CAP_SYS_NICE)
 REALTIME = os.environ.get("MESHDMP_LOAD_REALTIME", "1") != "0"
+#: the streamer's session: "client" of the server's session (default) or "peer" (publishes
+#: straight to the subscribers, not through the server's main process)
+STREAMER_MODE = os.environ.get("MESHDMP_LOAD_STREAMER_MODE", "client")
 SESSIONS_PER_PROCESS = 4
 MESH = "paper_surface"
 #: thresholds of "broken"
@@ -149,10 +154,11 @@ def run_phase(c: Client, endpoint: str, skill: str, n_clients: int, server_pgid:
 
 def test_bench_load(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    extra = []
+    toml = f'[stream]\nstreamer_mode = "{STREAMER_MODE}"\n'
     if not REALTIME:
-        (tmp_path / "server.toml").write_text("[stream]\nrealtime_priority = 0\n")
-        extra = ["--config", str(tmp_path / "server.toml")]
+        toml += "realtime_priority = 0\n"
+    (tmp_path / "server.toml").write_text(toml)
+    extra = ["--config", str(tmp_path / "server.toml")]
     with open(tmp_path / "server.log", "w") as log:
         server = start_server_process(endpoint, tmp_path / "s.sqlite", "load", [MESH],
                                       extra=extra, log=log)
@@ -201,7 +207,8 @@ def test_bench_load(tmp_path):
         breaks("light query p99 > 100 ms", n, bool(light) and l99 > LIGHT_P99_MS)
         breaks("any client error", n, bool(errors))
     print_table(f"Load: queries ({PHASE_S:g} s per phase, one server, 1 planning worker, "
-                f"{os.cpu_count()} cores)",
+                f"{os.cpu_count()} cores, streamer {STREAMER_MODE}, SCHED_FIFO "
+                f"{'allowed' if REALTIME else 'off'})",
                 ["clients", "queries", "queries/s", "plans/s", "plan p50/p99/max ms",
                  "light p50/p99/max ms", "errors", "server CPU"], rows_q,
                 ["plan = 1 s of trajectory (1001 samples) in the worker process; light = "
