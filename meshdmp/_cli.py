@@ -206,7 +206,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--beta", type=float, default=None, help="gain beta (default alpha/4)")
     p.add_argument("--frame", choices=("centre", "velocity"), default="centre", help="forcing frame (default centre)")
     p.add_argument("--repair", action="store_true", help="apply the documented mesh repairs")
-    p.add_argument("--connect", metavar="ENDPOINT", help="fit on a planning server instead (zenoh endpoint)")
+    p.add_argument("--connect", metavar="ENDPOINT",
+                   help="fit on a planning server instead (zenoh endpoint); --demo may then be 'figure8', "
+                   "the server's built-in demonstration")
+    p.add_argument("--zenoh-config", metavar="JSON5",
+                   help="with --connect: this client's zenoh configuration (credentials, TLS)")
+    p.add_argument("--timeout", type=float, default=30.0, help="with --connect: seconds allowed (default 30)")
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser(
