@@ -27,6 +27,7 @@ def register(subparsers) -> None:
     p.add_argument("--plot", metavar="OUT.png",
                    help="write commanded vs followed pose (needs --record; also OUT-3d.png)")
     p.add_argument("--max-speed", type=float, help="m/s (default 1.0)")
+    p.add_argument("--max-angular-speed", type=float, help="rad/s of the tool orientation (default 6.0)")
     p.add_argument("--max-jump", type=float, help="m between consecutive set-points (default 0.005)")
     p.add_argument("--surface-tolerance", type=float, help="m from the mesh (default 0.002)")
     p.add_argument("--stop-time", type=float, help="minimum stop ramp, s (default 0.1)")
@@ -51,7 +52,7 @@ def _main(args: argparse.Namespace) -> int:
     from .bridge import BridgeConfig, run_bridge
     from .zconfig import DEFAULT_ENDPOINT, make_config
 
-    given = {k: getattr(args, k) for k in ("max_speed", "max_jump", "surface_tolerance",
+    given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
                                             "start_timeout", "server_id")}
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
