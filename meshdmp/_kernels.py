@@ -674,29 +674,6 @@ def closest_on_triangle(p, a, b, c):
 
 
 @njit(cache=True)
-def closest_among(V, F, X, cand, out_face, out_bary, out_pos, out_dist):
-    """For each query row ``X[i]``, the closest point over candidate faces ``cand[i]``."""
-    for i in range(X.shape[0]):
-        best = np.inf
-        for c in range(cand.shape[1]):
-            f = cand[i, c]
-            a = V[F[f, 0]]
-            b = V[F[f, 1]]
-            cc = V[F[f, 2]]
-            u, v, w = closest_on_triangle(X[i], a, b, cc)
-            q = u * a + v * b + w * cc
-            d = np.sqrt(_dot(X[i] - q, X[i] - q))
-            if d < best:
-                best = d
-                out_face[i] = f
-                out_bary[i, 0] = u
-                out_bary[i, 1] = v
-                out_bary[i, 2] = w
-                out_pos[i] = q
-                out_dist[i] = d
-
-
-@njit(cache=True)
 def keep_inside_into(V, F, FN, ADJ, face, bary, v, margin):
     """In place: ``v`` loses its outward component through each boundary edge the
     point ``(face, bary)`` lies on, and gains ``margin * |v|`` inward (so that
