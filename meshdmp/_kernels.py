@@ -67,6 +67,16 @@ def mm3(A, B):
     return out
 
 
+@njit(cache=True, inline="always")
+def _edge_unit(V, ia, ib):
+    """Unit vector from vertex ``ia`` to vertex ``ib`` (three scalars)."""
+    ex = V[ib, 0] - V[ia, 0]
+    ey = V[ib, 1] - V[ia, 1]
+    ez = V[ib, 2] - V[ia, 2]
+    en = np.sqrt(ex * ex + ey * ey + ez * ez)
+    return ex / en, ey / en, ez / en
+
+
 @njit(cache=True)
 def tangent_part(v, n):
     """``v - (v . n) n``: the component of ``v`` in the plane normal to unit ``n``."""
@@ -120,11 +130,7 @@ def hinge_rotation_into(V, F, FN, f, j, g, R):
     and fixes the edge): ``R = e e^T + m_g m_f^T + n_g n_f^T`` with ``m = n x e``."""
     ia = F[f, (j + 1) % 3]
     ib = F[f, (j + 2) % 3]
-    ex = V[ib, 0] - V[ia, 0]
-    ey = V[ib, 1] - V[ia, 1]
-    ez = V[ib, 2] - V[ia, 2]
-    en = np.sqrt(ex * ex + ey * ey + ez * ez)
-    e = (ex / en, ey / en, ez / en)
+    e = _edge_unit(V, ia, ib)
     nf = (FN[f, 0], FN[f, 1], FN[f, 2])
     ng = (FN[g, 0], FN[g, 1], FN[g, 2])
     mf = (nf[1] * e[2] - nf[2] * e[1], nf[2] * e[0] - nf[0] * e[2], nf[0] * e[1] - nf[1] * e[0])
@@ -319,13 +325,7 @@ def walk_into(V, F, FN, ADJ, face, bary, vec, path, record, lam, R, direction, p
         va = F[face, ja]
         vb = F[face, jb]
         # hinge rotation about the edge va -> vb taking face's plane onto nxt's
-        ex = V[vb, 0] - V[va, 0]
-        ey = V[vb, 1] - V[va, 1]
-        ez = V[vb, 2] - V[va, 2]
-        en = np.sqrt(ex * ex + ey * ey + ez * ez)
-        ex /= en
-        ey /= en
-        ez /= en
+        ex, ey, ez = _edge_unit(V, va, vb)
         nfx = FN[face, 0]
         nfy = FN[face, 1]
         nfz = FN[face, 2]
@@ -686,13 +686,7 @@ def keep_inside_into(V, F, FN, ADJ, face, bary, v, margin):
         ia = F[face, (j + 1) % 3]
         ib = F[face, (j + 2) % 3]
         io = F[face, j]
-        e0 = V[ib, 0] - V[ia, 0]
-        e1 = V[ib, 1] - V[ia, 1]
-        e2 = V[ib, 2] - V[ia, 2]
-        en = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        e0 /= en
-        e1 /= en
-        e2 /= en
+        e0, e1, e2 = _edge_unit(V, ia, ib)
         u0 = V[io, 0] - V[ia, 0]
         u1 = V[io, 1] - V[ia, 1]
         u2 = V[io, 2] - V[ia, 2]
