@@ -47,7 +47,6 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -235,11 +234,11 @@ class MeshDMP:
         prv = np.array([self._short_transport(mesh, pts[k - 1], pts[k], Yd[k - 1]) for k in range(n)])
         A = (nxt - prv) / (2 * dt)
         radius = 2.0 * np.linalg.norm(Y - g.position, axis=1).max() + 4 * mesh.mean_edge_length
-        s = mesh.cache.get(g, radius)
+        mesh.cache.get(g, radius)  # one structure covering the whole demonstration
         L = np.empty((n, 3))
         Rs = np.empty((n, 3, 3))
         for k, p in enumerate(pts):
-            L[k], Rs[k] = self._log_to_centre(mesh, s, p, g)
+            L[k], Rs[k] = self._log_to_centre(mesh, p, g)
         dist = np.linalg.norm(L, axis=1)
         if dist.max() <= 1e-12 * mesh.diagonal:
             raise SkillError("the demonstration does not move away from its centre: nothing to learn")
@@ -254,7 +253,7 @@ class MeshDMP:
         if self.frame == "centre":
             floc = np.einsum("ji,kj->ki", E, np.einsum("kij,kj->ki", Rs, fw)) / r_ref
         else:
-            floc = np.array([self._velocity_frame(FN[p.face], v).T @ f for p, v, f in zip(pts, Yd, fw)]) / r_ref
+            floc = np.array([_tangent_frame(FN[p.face], v).T @ f for p, v, f in zip(pts, Yd, fw)]) / r_ref
         phi = omega * (t - t[0])
         Psi = basis(phi, self.centres_phase, self.width)
         W, *_ = np.linalg.lstsq(Psi, floc, rcond=None)
@@ -277,32 +276,19 @@ class MeshDMP:
         return self
 
     @staticmethod
-    def _velocity_frame(n: np.ndarray, z: np.ndarray) -> np.ndarray:
-        return _tangent_frame(n, z)
-
-    @staticmethod
     def _short_transport(mesh: Mesh, p: SurfacePoint, q: SurfacePoint, v: np.ndarray) -> np.ndarray:
         """Transport ``v`` from ``p`` to a nearby ``q`` along the walk that follows the
         chord (consecutive samples are a few faces apart at most)."""
         if p.face == q.face:
             return v
-        d = K.project_to_face_plane(mesh.face_normals, p.face, q.position - p.position)
-        path = np.empty((2, 3))
-        f, *_rest = K.walk(mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, p.face, p.bary, d, path, False)
-        R = _rest[4]
-        return K.project_to_face_plane(mesh.face_normals, q.face, R @ v)
+        return K.project_to_face_plane(mesh.face_normals, q.face, mesh._chord_transport(p, q) @ v)
 
     @staticmethod
-    def _log_to_centre(mesh: Mesh, s, y: SurfacePoint, g: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
-        """``Log_y(g)`` and the transport ``T_y -> T_g`` from structure ``s``."""
+    def _log_to_centre(mesh: Mesh, y: SurfacePoint, g: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
+        """``Log_y(g)`` and the transport ``T_y -> T_g``, from the mesh's cache."""
         if y.face == g.face:
             return g.position - y.position, np.eye(3)
-        if not s.covered[y.face]:
-            s = mesh.cache.for_point(y, g)
-        v, R, _, _ = K.log_refined(
-            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, s.image, s.residual, s.vertex_distance,
-            y.face, y.bary, y.position, g.face, g.position, mesh.refine_iterations,
-        )
+        v, R, _, _ = mesh._log_refined(y, g)
         return v, R
 
     # ------------------------------------------------------------- execution
@@ -369,7 +355,7 @@ class MeshDMP:
             y0, phase0, zloc = mesh.project(self.start_), 0.0, self.start_velocity_
         else:
             y0, phase0, zloc = mesh.surface_point(start), self.reference_phase_, self.initial_velocity_
-        L0, R0 = self._log_to_centre(mesh, track.structure(0), y0, g)
+        L0, R0 = self._log_to_centre(mesh, y0, g)
         d0 = float(np.linalg.norm(L0))
         ng = mesh.face_normals[g.face]
         if start is None and self.reference_phase_ != 0.0:

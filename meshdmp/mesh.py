@@ -170,12 +170,6 @@ class Mesh:
         F = self.faces
         return self._ro(np.column_stack([F[f, (j + 1) % 3], F[f, (j + 2) % 3]]))
 
-    @cached_property
-    def _trimesh(self):
-        import trimesh
-
-        return trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
-
     def info(self) -> dict:
         """JSON-able summary (sizes, extent, boundary, cleaning report)."""
         lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
@@ -269,6 +263,15 @@ class Mesh:
         path = np.empty((max(max_points, 2), 3))
         out = K.walk(self.vertices, self.faces, self.face_normals, self.adjacency, p.face, p.bary, v, path, record)
         return out, path
+
+    def _chord_transport(self, p: SurfacePoint, q: SurfacePoint) -> np.ndarray:
+        """Transport rotation (3, 3) from ``p``'s plane to a nearby ``q``'s along the walk
+        that follows the chord (for points a few faces apart: consecutive samples,
+        neighbouring anchors); the identity on one face."""
+        if p.face == q.face:
+            return np.eye(3)
+        d = K.project_to_face_plane(self.face_normals, p.face, q.position - p.position)
+        return self._walk(p, d)[0][5]
 
     def exp(self, p, v) -> SurfacePoint:
         """``Exp_p(v)``: walk the straightest geodesic from ``p`` along ``v``.

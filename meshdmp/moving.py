@@ -116,7 +116,7 @@ class CentreTrack:
         frames_R = [np.eye(3)]
         for i in range(1, len(anchors)):
             p, q = anchors[i - 1], anchors[i]
-            frames_R.append(_short_transport_R(mesh, p, q) @ frames_R[-1])
+            frames_R.append(mesh._chord_transport(p, q) @ frames_R[-1])
         return cls(mesh, anchors, anchor_of_step, offsets, (faces, bary, P), frames_R, radius)
 
     # ---------------------------------------------------------------- queries
@@ -126,17 +126,13 @@ class CentreTrack:
         f, b, P = self.step_points
         return SurfacePoint(int(f[k]), b[k], P[k])
 
-    def structure(self, k: int):
-        i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
-        return self.mesh.cache.get(self.centres[i], self.radius)
-
     def log(self, k: int, y: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
         """``Log_y(g_k)`` and the transport ``T_y -> T_anchor`` (3, 3)."""
         from .dmp import MeshDMP
 
         i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
         a = self.centres[i]
-        L, R = MeshDMP._log_to_centre(self.mesh, self.mesh.cache.get(a, self.radius), y, a)
+        L, R = MeshDMP._log_to_centre(self.mesh, y, a)
         if self.anchor_of_step is not None:
             L = L + K.mtv3(R, self.offsets[k])
         return L, R
@@ -166,13 +162,3 @@ def _evaluate_centre(centre, t: np.ndarray) -> np.ndarray:
         return np.array([np.asarray(centre(float(tk)), dtype=float).reshape(3) for tk in t])
     except Exception as exc:  # a user's callable: say what went wrong
         raise SkillError(f"the centre callable failed: {exc!r}") from None
-
-
-def _short_transport_R(mesh: Mesh, p: SurfacePoint, q: SurfacePoint) -> np.ndarray:
-    """Transport rotation from ``p``'s plane to ``q``'s along the walk following the chord."""
-    if p.face == q.face:
-        return np.eye(3)
-    d = K.project_to_face_plane(mesh.face_normals, p.face, q.position - p.position)
-    path = np.empty((2, 3))
-    out = K.walk(mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, p.face, p.bary, d, path, False)
-    return out[5]
