@@ -182,6 +182,7 @@ def setpoint_records(first_seq: int, t_ns: Any, positions: Any, orientations: An
     n = t.shape[0]
     if not np.issubdtype(t.dtype, np.integer):
         raise ProtocolError(f"t_ns must be integers (ns), got dtype {t.dtype}")
+    _check_seq_range(first_seq, n)
     rec = np.zeros(n, SETPOINT_DTYPE)
     rec["seq"] = np.arange(first_seq, first_seq + n, dtype=np.uint64)
     rec["t_ns"] = t
@@ -288,8 +289,20 @@ def decode_chunk(payload: bytes | bytearray | memoryview) -> SetpointChunk:
                          flags=int(flags), records=records)
 
 
+def _check_seq_range(first_seq: int, n: int, prefix: str = "") -> None:
+    """``first_seq .. first_seq + n - 1`` must fit the u64 ``seq`` field."""
+    if n and int(first_seq) + n - 1 > _MAX_SEQ:
+        raise ProtocolError(f"{prefix}field 'first_seq' {int(first_seq)} + {n} records overflows the "
+                            "u64 seq field")
+
+
+#: the largest value of the u64 ``seq`` field
+_MAX_SEQ = 2**64 - 1
+
+
 def _check_records(rec: np.ndarray, first_seq: int, prefix: str = "") -> None:
     n = rec.shape[0]
+    _check_seq_range(first_seq, n, prefix)
     seq = rec["seq"]
     bad = np.flatnonzero(seq != np.arange(first_seq, first_seq + n, dtype=np.uint64))
     if bad.size:

@@ -175,3 +175,15 @@ def test_control_messages_ignore_extra_fields():
 def test_bad_control_messages_are_refused_naming_the_problem(payload, field):
     with pytest.raises(ProtocolError, match=field):
         sp.decode_control(payload)
+
+
+def test_a_first_seq_that_overflows_u64_is_refused_not_a_crash():
+    # found by tests/unit/test_fuzz_handlers.py: first_seq 2**64 - 1 with 4 records raised OverflowError
+    rec = sp.setpoint_records(0, np.arange(4) * 1_000_000, np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)),
+                               np.tile([0, 0, 1.0], (4, 1)), np.zeros((4, 3)))
+    payload = sp.CHUNK_HEADER.pack(sp.MAGIC, sp.CHUNK_VERSION, 0, 2**64 - 1, 4, sp.RECORD_SIZE, 123) + rec.tobytes()
+    with pytest.raises(ProtocolError, match="overflows"):
+        sp.decode_chunk(payload)
+    with pytest.raises(ProtocolError, match="overflows"):
+        sp.setpoint_records(2**64 - 2, np.arange(4), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)),
+                             np.tile([0, 0, 1.0], (4, 1)), np.zeros((4, 3)))
