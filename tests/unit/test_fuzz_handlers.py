@@ -47,6 +47,10 @@ from meshdmp.server.store import SkillStore
 
 #: a case taking longer than this is a hang (s); the slowest legitimate case here is ~1 s
 HANG_S = 15.0
+#: deadline for plan / stream_start cases: a *valid* mutant may ask for the documented maximum
+#: (600 s of motion with a moving centre, 600,000 steps), which takes ~16 s for 432 s on this
+#: loaded 2-core machine (seed 9078 of test_mutated_valid_requests): legitimate work, not a hang
+PLAN_HANG_S = 60.0
 MAX_RSS_GROWTH_MB = 600
 SCALE = float(os.environ.get("MESHDMP_FUZZ_SCALE", "1"))
 MESH = "plane"
@@ -74,7 +78,8 @@ class _Hang(Exception):
 
 
 def _alarm(signum, frame):
-    raise _Hang(f"a case ran longer than {HANG_S} s")
+    raise _Hang("a case ran longer than its deadline "
+                f"({HANG_S} s, {PLAN_HANG_S} s for plan/stream_start)")
 
 
 class Service:
@@ -141,7 +146,7 @@ class Service:
         if isinstance(payload, str):
             payload = payload.encode("utf-8", "surrogatepass")
         previous = signal.signal(signal.SIGALRM, _alarm)
-        signal.setitimer(signal.ITIMER_REAL, HANG_S)
+        signal.setitimer(signal.ITIMER_REAL, PLAN_HANG_S if kind in ("plan", "stream_start") else HANG_S)
         t0 = time.perf_counter()
         try:
             raw = self.answer(kind, payload)
