@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import _kernels as K
+from . import _windows as Wn
 
 #: inward share of the velocity kept by a step that starts on the boundary (see
 #: ``_kernels.keep_inside``): without it round-off can pin the point to the edge
@@ -63,12 +64,13 @@ def velocity_forcing(n, zdir, f0, f1, r):
 
 
 @njit(cache=True)
-def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face, anchor_pos, anchor_of_step, offsets,
-              frames, W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame, refine,
+def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets,
+              frames, W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame,
               k0, face, bary, pos, z, zdir, hit,
               out_p, out_v, out_f, out_b, out_hit):
     """Integrate from step ``k0``; returns ``(k, face, bary, pos, z, zdir, hit)`` where
-    ``k == n_steps`` when done, else the step whose face the anchor does not cover.
+    ``k == n_steps`` when done, else the step whose face the anchor does not cover
+    (``windows``: the anchors' structures packed, :func:`meshdmp.geodesic.pack`).
 
     ``bary``, ``pos``, ``z`` and ``zdir`` are updated in place.  Every buffer is
     allocated once before the loop: a step allocates nothing."""
@@ -82,8 +84,6 @@ def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face,
     stepv = np.empty(3)
     Rw = np.empty((3, 3))
     dw = np.empty(3)
-    sv = np.zeros((K.SCRATCH_VECTORS, 3))
-    sm = np.zeros((K.SCRATCH_MATRICES, 3, 3))
     for k in range(k0, n_steps):
         for c in range(3):
             out_p[k, c] = pos[c]
@@ -102,8 +102,8 @@ def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face,
         else:
             if not covered[a, face]:
                 return k, face, bary, pos, z, zdir, hit
-            K.log_refined_into(V, F, FN, ADJ, images[a], residuals[a], distances[a], face, bary, pos,
-                               anchor_face[a], anchor_pos[a], refine, L, R, d, sv, sm)
+            if not Wn.log_into(F, FN, FX, P2, windows, a, face, bary, L, R, d):
+                return k, face, bary, pos, z, zdir, hit
         o0 = offsets[k, 0]
         o1 = offsets[k, 1]
         o2 = offsets[k, 2]
@@ -146,19 +146,20 @@ def integrate(V, F, FN, ADJ, images, residuals, distances, covered, anchor_face,
 
 
 @njit(cache=True)
-def centre_offsets(V, F, FN, ADJ, images, residuals, distances, anchor_face, anchor_pos, anchor_of_step,
-                   faces, barys, points, refine, out):
+def centre_offsets(F, FN, FX, P2, windows, anchor_face, anchor_pos, anchor_of_step, faces, barys, points, out):
     """``Log_a(g_k)`` for every step ``k`` of a moving centre, in its anchor's tangent plane:
-    the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor."""
+    the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor.
+    Returns the number of steps the anchors' structures do not answer (NaN rows)."""
+    missed = 0
     for k in range(faces.shape[0]):
         a = anchor_of_step[k]
         if faces[k] == anchor_face[a]:
             for c in range(3):
                 out[k, c] = points[k, c] - anchor_pos[a, c]
             continue
-        v, R, d, m = K.log_refined(V, F, FN, ADJ, images[a], residuals[a], distances[a], faces[k], barys[k],
-                                   points[k],
-                                   anchor_face[a], anchor_pos[a], refine)
+        v, R, d, ok = Wn.log(F, FN, FX, P2, windows, a, faces[k], barys[k])
+        missed += not ok
         nv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         for c in range(3):
             out[k, c] = -nv * d[c]
+    return missed

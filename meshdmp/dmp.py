@@ -53,6 +53,7 @@ import numpy as np
 from . import _kernels as K
 from ._rollout_fast import BOUNDARY_MARGIN, _basis_forcing, velocity_forcing
 from .errors import SkillError
+from .geodesic import pack
 from .mesh import Mesh, SurfacePoint
 
 SKILL_FORMAT = "meshdmp.skill"
@@ -288,7 +289,7 @@ class MeshDMP:
         """``Log_y(g)`` and the transport ``T_y -> T_g``, from the mesh's cache."""
         if y.face == g.face:
             return g.position - y.position, np.eye(3)
-        v, R, _, _ = mesh._log_refined(y, g)
+        v, R, _ = mesh._log_exact(y, g)
         return v, R
 
     # ------------------------------------------------------------- execution
@@ -432,9 +433,7 @@ class MeshDMP:
         y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
         A = len(track.centres)
         structs = [mesh.cache.get(c, track.radius) for c in track.centres]
-        images = np.stack([s.image for s in structs])
-        residuals = np.stack([s.residual for s in structs])
-        distances = np.stack([s.vertex_distance for s in structs])
+        windows = pack(structs)
         covered = np.stack([s.covered for s in structs])
         anchor_face = np.array([c.face for c in track.centres], dtype=np.int64)
         anchor_pos = np.array([c.position for c in track.centres])
@@ -455,17 +454,20 @@ class MeshDMP:
         state = (0, y.face, y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
         while True:
             state = RF.integrate(
-                mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, images, residuals, distances, covered,
-                anchor_face, anchor_pos, anchor_of_step, offsets, frames, self.weights_, self.centres_phase,
-                self.width, self.alpha, self.beta, omega, dt, r, phase0, self.frame == "velocity",
-                mesh.refine_iterations, *state, out_p, out_v, out_f, out_b, out_hit,
+                mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, mesh.face_frames, mesh.face_coords,
+                windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames, self.weights_,
+                self.centres_phase, self.width, self.alpha, self.beta, omega, dt, r, phase0,
+                self.frame == "velocity", *state, out_p, out_v, out_f, out_b, out_hit,
             )
             k = state[0]
             if k >= n_steps:
                 break
             a = int(anchor_of_step[k])  # left the covered area: grow that anchor's radius, resume
-            s = mesh.cache.for_point(SurfacePoint(int(state[1]), state[2], state[3]), track.centres[a])
-            images[a], residuals[a], distances[a], covered[a] = s.image, s.residual, s.vertex_distance, s.covered
+            if covered[a, int(state[1])]:  # covered, yet no answer: a defect, reported (never guessed)
+                mesh._log_exact(SurfacePoint(int(state[1]), state[2], state[3]), track.centres[a])
+            structs[a] = mesh.cache.for_point(SurfacePoint(int(state[1]), state[2], state[3]), track.centres[a])
+            windows = pack(structs)
+            covered[a] = structs[a].covered
         t = np.arange(n_steps) * dt
         if track.anchor_of_step is None:
             centres = np.broadcast_to(track.centres[0].position, (n_steps, 3)).copy()

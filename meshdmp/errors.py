@@ -12,6 +12,7 @@ user's mistake with one ``except MeshDMPError``::
     │   ├── MeshTooLargeError         over the configured size limit
     │   └── MeshFileError             missing, unknown format, unreadable, no triangles
     ├── OffSurfaceError (ValueError)  a point too far from the surface to be projected
+    ├── GeodesicError                 no exact geodesic where one was expected (a defect, never silent)
     ├── SkillError (ValueError)       a bad demonstration, skill file or rollout request
     ├── ProtocolError (ValueError)    a malformed or unsupported wire message
     │   ├── UnsupportedVersionError   a message of a protocol version this side does not speak
@@ -67,6 +68,10 @@ class MeshFileError(InvalidMeshError):
 
 class OffSurfaceError(MeshDMPError, ValueError):
     """A query point lies farther from the surface than the allowed tolerance."""
+
+
+class GeodesicError(MeshDMPError):
+    """A geodesic structure could not answer a query it covers (reported, never a silent guess)."""
 
 
 class SkillError(MeshDMPError, ValueError):

@@ -1,29 +1,24 @@
 """Geodesic structures towards a centre, and the cache that holds them.
 
-A :class:`GeodesicStructure` answers, for every surface point ``y`` within its
-working radius, the logarithmic map towards its centre ``g`` (paper eq. 6)::
+A :class:`GeodesicStructure` answers, for every surface point ``y`` of a face
+within its working radius, the logarithmic map towards its centre ``g`` (paper
+eq. 6) as the **exact polyhedral shortest geodesic**: its length, its direction at
+``y`` and the parallel transport along it.  It is built in three steps:
 
-    Log_y(g) = S_f - y    (length sqrt(|S_f - y|^2 - C_f))   for y on face f
+1. **exact distances** from ``g`` to the vertices within reach: Kirsanov's exact
+   MMP window propagation (``tvb-gdist``), run on the sub-mesh of faces that meet
+   the Euclidean ball of the reach around ``g`` (a geodesic shorter than the reach
+   never leaves that ball, so distances below it are exact), with ``g`` inserted as
+   a vertex (face or edge split) so any surface point can be a centre;
+2. **windows**: the wavefront from ``g`` and from every saddle/boundary vertex
+   (the pseudo-sources a shortest path may bend at) pushed through the faces and
+   trimmed against the exact vertex distances and each other
+   (:mod:`meshdmp._windows`);
+3. each pseudo-source vertex's own outgoing direction and transport, in order of
+   distance.
 
-where ``S_f`` is ``g`` *unfolded into the plane of face f* and ``C_f`` a residual.
-It is built in three steps:
-
-1. **exact distances** from ``g`` to the vertices within the radius: Kirsanov's
-   exact MMP window propagation (``tvb-gdist``), run on the sub-mesh of faces that
-   meet the Euclidean ball of the radius around ``g`` (a geodesic shorter than the
-   radius never leaves that ball, so distances below it are exact), with ``g``
-   inserted as a vertex (face or edge split) so any surface point can be a centre;
-2. **source image per face** by planar trilateration of its three vertex
-   distances (a 2x2 linear solve).  Where the three vertices see ``g`` through one
-   straight unfolding (always on developable surfaces) the image is exact and
-   ``C_f = 0``; elsewhere (faces straddling a cut locus or a saddle vertex's
-   shadow) ``C_f`` absorbs the mismatch so the length is still exact at the vertices;
-3. nothing else: parallel transport and ``Log_g(y)`` are obtained per query by a
-   straightest walk from ``y`` towards ``S_f`` (:func:`meshdmp._kernels.walk`),
-   whose hinge rotations are the discrete Levi-Civita transport.
-
-Queries are O(1) (a face look-up); the build is dominated by step 1 and grows
-with the area inside the radius, not with the mesh.
+A query is a minimum over the few windows stored in ``y``'s face (O(1), no
+shooting); the build grows with the area inside the radius, not with the mesh.
 """
 
 from __future__ import annotations
@@ -36,13 +31,15 @@ from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
-from .errors import OffSurfaceError
+from .errors import GeodesicError, OffSurfaceError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .mesh import Mesh, SurfacePoint
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
 _ON_EDGE = 1e-9
+#: bound on the windows of one structure, per face of the mesh (a propagation never runs away)
+MAX_WINDOWS_PER_FACE = 64
 #: the 26 grid cells around a cache key
 _NEIGHBOUR_CELLS = tuple(
     (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
@@ -51,38 +48,69 @@ _NEIGHBOUR_CELLS = tuple(
 
 @dataclass
 class GeodesicStructure:
-    """Distances and unfolded source images towards one centre.
+    """The exact geodesics towards one centre: vertex distances and windows.
 
     Attributes
     ----------
     centre : SurfacePoint
     radius : float
-        Working radius: every point with geodesic distance < radius is covered
-        (``inf`` for the whole mesh).
+        Working radius: every point of a covered face (all its vertices closer than
+        ``radius``) gets its exact geodesic (``inf`` for the whole mesh).
     vertex_distance : array, shape (n_vertices,)
-        Exact geodesic distance from the centre, ``inf`` outside the radius.
-    image : array, shape (n_faces, 3)
-        The centre unfolded into each face's plane (NaN where not covered).
-    residual : array, shape (n_faces,)
+        Exact geodesic distance from the centre, ``inf`` beyond the structure's reach.
+    covered : array, shape (n_faces,) bool
+    windows : meshdmp._windows.Windows
+        The wavefront's windows per face with their pseudo-sources and transports
+        (see :mod:`meshdmp._windows`); exact answers up to ``windows.reach[0]``.
+    self_check : float
+        Largest difference, over the pseudo-source vertices, between the windows' own
+        answer at the vertex and its MMP distance (round-off when nothing is missing).
     build_seconds : float
     """
 
     centre: "SurfacePoint"
     radius: float
     vertex_distance: np.ndarray
-    image: np.ndarray
-    residual: np.ndarray
     covered: np.ndarray
+    windows: "Windows"
+    self_check: float = 0.0
     build_seconds: float = 0.0
 
     @property
     def nbytes(self) -> int:
-        return int(
-            self.vertex_distance.nbytes + self.image.nbytes + self.residual.nbytes + self.covered.nbytes
-        )
+        return int(self.covered.nbytes + sum(getattr(a, "nbytes", 8) for a in self.windows))
+
+    @property
+    def n_windows(self) -> int:
+        return int(len(self.windows.wf))
 
     def covers(self, face: int) -> bool:
         return bool(self.covered[face])
+
+
+def pack(structures) -> "Windows":
+    """The windows of several structures in one :class:`~meshdmp._windows.Windows`
+    (structure ``i`` is index ``i`` of its per-structure rows), for compiled loops
+    that switch between centres."""
+    from ._windows import Windows
+
+    Ws = [s.windows for s in structures]
+    nw = np.cumsum([0] + [len(W.wf) for W in Ws])
+    nq = np.cumsum([0] + [len(W.q) for W in Ws])
+    wi = np.concatenate([W.wi for W in Ws])
+    for i, W in enumerate(Ws):  # parents point into the packed rows
+        p = wi[nw[i]: nw[i + 1], 4]
+        p[p >= 0] += nw[i]
+    return Windows(
+        face_start=np.concatenate([W.face_start + nw[i] for i, W in enumerate(Ws)]),
+        wf=np.concatenate([W.wf for W in Ws]),
+        wr=np.concatenate([W.wr for W in Ws]),
+        wi=wi,
+        vq=np.concatenate([np.where(W.vq >= 0, W.vq + nq[i], -1) for i, W in enumerate(Ws)]),
+        q=np.concatenate([W.q for W in Ws]),
+        d=np.concatenate([W.d for W in Ws]),
+        reach=np.concatenate([W.reach for W in Ws]),
+    )
 
 
 def _submesh_faces(mesh: "Mesh", centre: np.ndarray, radius: float) -> np.ndarray:
@@ -93,23 +121,17 @@ def _submesh_faces(mesh: "Mesh", centre: np.ndarray, radius: float) -> np.ndarra
     return np.flatnonzero(d < radius)
 
 
-def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf) -> GeodesicStructure:
-    """Build the geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
-
-    Parameters
-    ----------
-    mesh : Mesh
-    centre : SurfacePoint
-    radius : float
-        Working radius in mesh units; ``inf`` propagates over the whole mesh.
-    """
+def _vertex_distances(mesh: "Mesh", centre: "SurfacePoint", reach: float) -> np.ndarray:
+    """Exact geodesic distances from ``centre`` to the vertices closer than ``reach``
+    (``inf`` beyond): Kirsanov's MMP (``tvb-gdist``) on the faces that meet the
+    Euclidean ball of radius ``reach`` around the centre, the centre inserted as a
+    vertex (face or edge split)."""
     import gdist
 
-    t0 = time.perf_counter()
     V, F = mesh.vertices, mesh.faces
     g = centre.position
     f0 = int(centre.face)
-    sub = _submesh_faces(mesh, g, radius)
+    sub = _submesh_faces(mesh, g, reach)
     if not np.isin(f0, sub):
         sub = np.union1d(sub, [f0])
     SF = F[sub]
@@ -147,62 +169,155 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
             keep[local_f0] = False
             new = np.array([(a_, b_, src), (b_, c_, src), (c_, a_, src)], dtype=np.int32)
             faces_all = np.vstack([SF[keep], new])
-    max_d = float(radius) if np.isfinite(radius) else 0.0
     d = gdist.compute_gdist(
         np.ascontiguousarray(verts_all, dtype=np.float64),
         np.ascontiguousarray(faces_all, dtype=np.int32),
         source_indices=np.array([src], dtype=np.int32),
-        max_distance=max_d if max_d > 0 else np.finfo(np.float64).max,
+        max_distance=float(reach) if np.isfinite(reach) else np.finfo(np.float64).max,
     )
     d = np.asarray(d, dtype=float)[: len(SV)]
     d[d > 1e30] = np.inf
-    if np.isfinite(radius):
-        d[d >= radius] = np.inf
+    if np.isfinite(reach):
+        d[d >= reach] = np.inf
     D = np.full(len(V), np.inf)
     D[used] = d
-    image, residual, covered = _images(mesh, D, sub)
-    image[f0] = g
-    residual[f0] = 0.0
-    covered[f0] = True
+    return D
+
+
+def _centre_faces(mesh: "Mesh", centre: "SurfacePoint"):
+    """The faces holding the centre (one inside a face, two on an edge, the fan at a
+    vertex), each with the centre's barycentric coordinates in it and the transport
+    (3, 3) from its plane to the centre's face plane: hinge rotations across the
+    edges through the centre, fewest faces first (breadth-first)."""
+    from . import _kernels as K
+
+    V, F, ADJ = mesh.vertices, mesh.faces, mesh.adjacency
+    g = centre.position
+    f0 = int(centre.face)
+    b0 = np.asarray(centre.bary, dtype=float)
+    out = {f0: (b0, np.eye(3))}
+    queue = [f0]
+    while queue:
+        f = queue.pop(0)
+        b, T = out[f]
+        for j in range(3):
+            nb = int(ADJ[f, j])
+            if nb < 0 or nb in out or b[j] >= _ON_EDGE:
+                continue  # the centre is on edge j only when its coordinate j is 0
+            P = V[F[nb]]
+            bn = np.linalg.lstsq(np.vstack([P.T, np.ones(3)]), np.append(g, 1.0), rcond=None)[0]
+            bn = np.where(np.abs(bn) < _ON_EDGE, 0.0, bn)
+            out[nb] = (bn, T @ K.hinge_rotation(V, F, mesh.face_normals, nb, _local_opposite(F, nb, f), f))
+            queue.append(nb)
+    return out
+
+
+def _local_opposite(F: np.ndarray, f: int, g: int) -> int:
+    """The local index in face ``f`` of its vertex not shared with neighbour ``g``."""
+    return int(np.flatnonzero(~np.isin(F[f], F[g]))[0])
+
+
+def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf) -> GeodesicStructure:
+    """Build the exact geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
+
+    Exact vertex distances (:func:`_vertex_distances`) up to a reach of ``radius``
+    plus two of the mesh's longest edges (so every point of a covered face is
+    within reach), then the windows (:func:`meshdmp._windows.propagate`) seeded at
+    the centre and at the saddle/boundary vertices within reach, then each
+    pseudo-source vertex's own outgoing frame (:func:`meshdmp._windows.vertex_frames`).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    centre : SurfacePoint
+    radius : float
+        Working radius in mesh units; ``inf`` propagates over the whole mesh.
+    """
+    from . import _windows as Wn
+
+    t0 = time.perf_counter()
+    F = mesh.faces
+    reach = float(radius) + 2.0 * mesh.max_edge_length if np.isfinite(radius) else np.inf
+    D = _vertex_distances(mesh, centre, reach)
+    P2 = mesh.face_coords
+    ps = mesh.pseudo_source_vertices & np.isfinite(D)
+    # seeds: the centre into the edges of its faces, each pseudo-source vertex into the
+    # edges opposite it
+    direct_f, direct_r, direct_i = [], [], []
+    seeds_f, seeds_r, seeds_i = [], [], []
+    centre_vertex = -1
+    holding = _centre_faces(mesh, centre)
+    for h, (b, T) in holding.items():
+        gx, gy = b[1] * P2[h, 1] + b[2] * P2[h, 2]
+        direct_f.append((gx, gy, 0.0, np.nan, np.nan, np.nan, np.nan))
+        direct_r.append(T)
+        direct_i.append((h, -1, Wn.DIRECT, h, -1))
+        for k in range(3):
+            if b[k] >= _ON_EDGE:
+                seeds_f.append((gx, gy, 0.0, 0, 0, 0, 0))
+                seeds_r.append(T)
+                seeds_i.append((h, k, Wn.CENTRE, h, -1))
+        if (b >= _ON_EDGE).sum() == 1:
+            centre_vertex = int(F[h, int(np.argmax(b))])
+    if centre_vertex >= 0:
+        ps[centre_vertex] = False  # the centre itself, not a pseudo-source
+    start, vf, vl = mesh.vertex_faces
+    psv = np.flatnonzero(ps)
+    counts = start[psv + 1] - start[psv]
+    rows = np.repeat(start[psv], counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+    hs, js = vf[rows], vl[rows]
+    vs = np.repeat(psv, counts)
+    sf = np.zeros((len(rows), 7))
+    sf[:, :2] = P2[hs, js]
+    sf[:, 2] = D[vs]
+    si = np.column_stack([hs, js, vs, hs, np.full(len(rows), -1)]).astype(np.int64)
+    sr = np.broadcast_to(np.eye(3), (len(rows), 3, 3))
+    seeds_f = np.concatenate([np.array(seeds_f, dtype=float).reshape(-1, 7), sf])
+    seeds_r = np.ascontiguousarray(np.concatenate([np.array(seeds_r, dtype=float).reshape(-1, 3, 3), sr]))
+    seeds_i = np.concatenate([np.array(seeds_i, dtype=np.int64).reshape(-1, 5), si])
+    wf, wr, wi, complete = Wn.propagate(
+        mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, reach, seeds_f, seeds_r, seeds_i,
+        max(4 * len(seeds_i), 1024), MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i),
+    )
+    if not complete:
+        raise GeodesicError(
+            f"the wavefront towards {centre} needed more than {MAX_WINDOWS_PER_FACE} windows per face of the mesh"
+        )
+    nd = len(direct_i)
+    wf = np.concatenate([np.array(direct_f), wf])
+    wr = np.concatenate([np.array(direct_r), wr])
+    wi = np.concatenate([np.array(direct_i, dtype=np.int64), wi])
+    wi[nd:, 4] = np.where(wi[nd:, 4] >= 0, wi[nd:, 4] + nd, -1)
+    order = np.argsort(wi[:, 0], kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    wf, wr, wi = wf[order], wr[order], wi[order]
+    wi[:, 4] = np.where(wi[:, 4] >= 0, rank[np.maximum(wi[:, 4], 0)], -1)
+    face_start = np.zeros(len(F) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(wi[:, 0], minlength=len(F)), out=face_start[1:])
+    vq = np.full(len(D), -1, dtype=np.int64)
+    vq[psv] = np.arange(len(psv))
+    W = Wn.Windows(
+        face_start=face_start[None, :], wf=np.ascontiguousarray(wf), wr=np.ascontiguousarray(wr),
+        wi=np.ascontiguousarray(wi), vq=vq[None, :], q=np.zeros((int(ps.sum()), 3, 3)), d=D[None, :],
+        reach=np.array([reach]),
+    )
+    by_distance = psv[np.argsort(D[psv], kind="stable")]
+    check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
+    if np.isfinite(radius):
+        covered = (D[F] < radius).all(axis=1)
+    else:
+        covered = np.isfinite(D[F]).all(axis=1)
+    covered[list(holding)] = True
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
         vertex_distance=D,
-        image=image,
-        residual=residual,
         covered=covered,
+        windows=W,
+        self_check=float(check),
         build_seconds=time.perf_counter() - t0,
     )
-
-
-def _images(mesh: "Mesh", D: np.ndarray, faces: np.ndarray):
-    """Planar trilateration of the source image in each face (see module doc)."""
-    m = len(mesh.faces)
-    image = np.full((m, 3), np.nan)
-    residual = np.zeros(m)
-    covered = np.zeros(m, dtype=bool)
-    F = mesh.faces[faces]
-    dist = D[F]
-    ok = np.isfinite(dist).all(axis=1)
-    faces, F, dist = faces[ok], F[ok], dist[ok]
-    V = mesh.vertices
-    A = V[F[:, 0]]
-    e1 = V[F[:, 1]] - A
-    e2 = V[F[:, 2]] - A
-    g11 = np.einsum("ij,ij->i", e1, e1)
-    g12 = np.einsum("ij,ij->i", e1, e2)
-    g22 = np.einsum("ij,ij->i", e2, e2)
-    d0, d1, d2 = dist[:, 0], dist[:, 1], dist[:, 2]
-    r1 = 0.5 * (g11 + d0 * d0 - d1 * d1)
-    r2 = 0.5 * (g22 + d0 * d0 - d2 * d2)
-    det = g11 * g22 - g12 * g12
-    a = (g22 * r1 - g12 * r2) / det
-    b = (g11 * r2 - g12 * r1) / det
-    q = a[:, None] * e1 + b[:, None] * e2
-    image[faces] = A + q
-    residual[faces] = np.einsum("ij,ij->i", q, q) - d0 * d0
-    covered[faces] = True
-    return image, residual, covered
 
 
 @dataclass

@@ -28,7 +28,7 @@ from functools import cached_property
 import numpy as np
 
 from . import _kernels as K
-from .errors import OffSurfaceError
+from .errors import GeodesicError, OffSurfaceError
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,59 @@ class Mesh:
         return self._ro(adj.reshape(m, 3))
 
     @cached_property
+    def max_edge_length(self) -> float:
+        V, F = self.vertices, self.faces
+        return float(np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2).max())
+
+    @cached_property
+    def face_frames(self) -> np.ndarray:
+        """(m, 2, 3): each face's in-plane orthonormal axes ``x`` (along its first
+        edge) and ``y = n x x``; with :attr:`face_coords` its 2-D frame, origin at
+        its first vertex."""
+        V, F = self.vertices, self.faces
+        x = V[F[:, 1]] - V[F[:, 0]]
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        y = np.cross(self.face_normals, x)
+        return self._ro(np.stack([x, y], axis=1))
+
+    @cached_property
+    def face_coords(self) -> np.ndarray:
+        """(m, 3, 2): the 2-D coordinates of each face's corners in its frame
+        (:attr:`face_frames`); corner 0 at the origin, corner 1 on the x axis."""
+        V, F = self.vertices, self.faces
+        E = V[F] - V[F[:, :1]]
+        return self._ro(np.einsum("mkc,mac->mka", E, self.face_frames))
+
+    @cached_property
+    def vertex_faces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Faces around each vertex: ``(start (n + 1,), faces (3m,), local index (3m,))``;
+        vertex ``v``'s are ``faces[start[v]:start[v + 1]]``, ``v`` being their corner
+        ``local``."""
+        F = self.faces
+        flat = F.reshape(-1)
+        order = np.argsort(flat, kind="stable")
+        start = np.zeros(len(self.vertices) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(flat, minlength=len(self.vertices)), out=start[1:])
+        return self._ro(start), self._ro(order // 3), self._ro(order % 3)
+
+    @cached_property
+    def pseudo_source_vertices(self) -> np.ndarray:
+        """(n,) bool: the vertices a shortest path may pass through, saddle vertices
+        (angle sum above ``2 pi + 1e-9``) and boundary vertices.  A path through a
+        flatter vertex bends by less than 1e-9 there: the straight windows on both
+        sides of it serve it."""
+        V, F = self.vertices, self.faces
+        ang = np.zeros(len(V))
+        for j in range(3):
+            a = V[F[:, (j + 1) % 3]] - V[F[:, j]]
+            b = V[F[:, (j + 2) % 3]] - V[F[:, j]]
+            cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            np.add.at(ang, F[:, j], np.arccos(np.clip(cos, -1.0, 1.0)))
+        out = ang > 2.0 * np.pi + 1e-9
+        out[self.boundary_edges.reshape(-1)] = True
+        return self._ro(out)
+
+    @cached_property
     def boundary_edges(self) -> np.ndarray:
         """(k, 2) vertex pairs of the edges on the mesh boundary."""
         f, j = np.nonzero(self.adjacency < 0)
@@ -287,23 +340,35 @@ class Mesh:
 
     def log(self, p, q) -> np.ndarray:
         """``Log_p(q)`` (paper eq. 6): a vector in the tangent plane at ``p`` whose
-        direction is the shortest geodesic's initial tangent and whose length is the
-        geodesic distance.  Served from ``self.cache`` keyed by ``q``."""
+        direction is the initial tangent of the shortest polyhedral geodesic to ``q``
+        and whose length is its length, exact for every ``p`` in a face the structure
+        covers (:mod:`meshdmp._windows`).  Served from ``self.cache`` keyed by ``q``.
+
+        Where two shortest paths tie (``p`` on the cut locus of ``q``) the first
+        candidate in a fixed order wins (windows of ``p``'s face in the structure's
+        order, then its corners): the same inputs give the same path every time.
+        """
         p = self.surface_point(p)
         q = self.surface_point(q)
         if p.face == q.face:
             return q.position - p.position
-        return self._log_refined(p, q)[0]
+        return self._log_exact(p, q)[0]
 
-    #: shooting corrections applied to the face image (see kernels.log_refined)
-    refine_iterations = 8
+    def _log_exact(self, p: SurfacePoint, q: SurfacePoint):
+        """``(Log_p(q), R, d)``: the log, the transport ``R`` (3, 3) from ``p``'s face
+        plane to ``q``'s along the path, and the path's unit direction ``d`` on arrival."""
+        from . import _windows
 
-    def _log_refined(self, p: SurfacePoint, q: SurfacePoint):
         s = self.cache.for_point(p, q)
-        return K.log_refined(
-            self.vertices, self.faces, self.face_normals, self.adjacency, s.image, s.residual, s.vertex_distance,
-            p.face, p.bary, p.position, q.face, q.position, self.refine_iterations,
+        v, R, d, ok = _windows.log(
+            self.faces, self.face_normals, self.face_frames, self.face_coords, s.windows, 0, p.face, p.bary
         )
+        if not ok:  # a covered face always has a candidate within reach: never silently wrong
+            raise GeodesicError(
+                f"no exact geodesic from face {p.face} to the centre on face {q.face} within the "
+                f"structure's reach {s.windows.reach[0]:.6g}"
+            )
+        return v, R, d
 
     def distance(self, p, q) -> float:
         """Geodesic distance between ``p`` and ``q``."""
@@ -325,7 +390,7 @@ class Mesh:
         v = self.to_tangent(p, v)
         if p.face == q.face:
             return v
-        _, R, _, _ = self._log_refined(p, q)
+        _, R, _ = self._log_exact(p, q)
         w = R @ v
         # the walk may end a hair short of q's face (round-off): land in q's plane
         return K.project_to_face_plane(self.face_normals, q.face, w)

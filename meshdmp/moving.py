@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as K
-from .errors import SkillError
+from .errors import GeodesicError, SkillError
+from .geodesic import pack
 from .mesh import Mesh, SurfacePoint
 
 
@@ -105,14 +106,13 @@ class CentreTrack:
 
         structs = [mesh.cache.get(a, radius) for a in anchors]
         offsets = np.zeros((n_steps, 3))
-        RF.centre_offsets(
-            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency,
-            np.stack([st.image for st in structs]), np.stack([st.residual for st in structs]),
-            np.stack([st.vertex_distance for st in structs]),
+        missed = RF.centre_offsets(
+            mesh.faces, mesh.face_normals, mesh.face_frames, mesh.face_coords, pack(structs),
             np.array([a.face for a in anchors], dtype=np.int64), np.array([a.position for a in anchors]),
-            np.asarray(anchor_of_step, dtype=np.int64), np.asarray(faces, dtype=np.int64), bary, P,
-            mesh.refine_iterations, offsets,
+            np.asarray(anchor_of_step, dtype=np.int64), np.asarray(faces, dtype=np.int64), bary, P, offsets,
         )
+        if missed:
+            raise GeodesicError(f"{missed} steps of the moving centre lie beyond their anchor's geodesic structure")
         frames_R = [np.eye(3)]
         for i in range(1, len(anchors)):
             p, q = anchors[i - 1], anchors[i]

@@ -28,9 +28,11 @@ def _at_vertex(mesh, v):
 
 # ------------------------------------------------------------ LRU and bytes
 def test_hits_misses_and_lru_evictions_under_a_byte_bound(torus):
-    one = GeodesicCache(torus).get(_centre(torus, 0), 0.8).nbytes
-    cache = GeodesicCache(torus, max_bytes=int(2.5 * one))
     c1, c2, c3 = (_centre(torus, f) for f in (0, 700, 1400))
+    n1, n2, n3 = (GeodesicCache(torus).get(c, 0.8).nbytes for c in (c1, c2, c3))
+    bound = max(n1 + n2, n1 + n3)  # two fit, three do not
+    assert bound < n1 + n2 + n3
+    cache = GeodesicCache(torus, max_bytes=bound)
     s1 = cache.get(c1, 0.8)
     cache.get(c2, 0.8)
     st = cache.stats()
@@ -39,7 +41,7 @@ def test_hits_misses_and_lru_evictions_under_a_byte_bound(torus):
     cache.get(c3, 0.8)  # over the bound: the least recently used (c2) goes
     st = cache.stats()
     assert (st.hits, st.misses, st.evictions, st.entries) == (1, 3, 1, 2)
-    assert st.bytes == 2 * one <= st.max_bytes == int(2.5 * one)
+    assert st.bytes == n1 + n3 <= st.max_bytes == bound
     assert cache.get(c1, 0.8) is s1  # still there
     cache.get(c2, 0.8)  # evicted before: a miss, and c3 (now LRU) goes
     st = cache.stats()
@@ -222,8 +224,10 @@ def _log_length_errors(mesh, rng, n_centres=3):
         c = _at_vertex(mesh, int(v))
         d = _exact_distances(mesh, int(v))
         s = GeodesicCache(mesh).get(c, R)
-        inside = d < R * (1 - 1e-9)
-        assert np.array_equal(np.isfinite(s.vertex_distance), inside), "finite exactly within the radius"
+        reach = s.windows.reach[0]  # the radius plus two of the longest edges
+        assert reach == pytest.approx(R + 2 * mesh.max_edge_length)
+        inside = d < reach * (1 - 1e-9)
+        assert np.array_equal(np.isfinite(s.vertex_distance), inside), "finite exactly within the reach"
         vertex_err.append(np.abs(s.vertex_distance[inside] - d[inside]).max() / R)
         targets = np.flatnonzero(inside & (d > 2 * mesh.mean_edge_length))
         for w in rng.choice(targets, min(60, len(targets)), replace=False):
@@ -240,9 +244,7 @@ def test_distances_inside_the_working_radius_match_exact_mmp(name):
     mesh = surfaces.paper_surface() if name == "paper_surface" else surfaces.torus(n_major=48, n_minor=24)
     vertex_err, length_err = _log_length_errors(mesh, np.random.default_rng(7))
     assert vertex_err.max() <= 1e-9
-    assert np.median(length_err) <= 1e-9
-    assert np.percentile(length_err, 99) <= 1e-3
-    assert length_err.max() <= 1e-2
+    assert length_err.max() <= 1e-9  # exact inside faces (tests/unit/test_exact_log.py checks more)
 
 
 @pytest.fixture(scope="module")
@@ -255,11 +257,9 @@ def bunny_errors(shared_meshes):
 def test_vertex_distances_on_the_papers_simple_bunny_are_exact(bunny_errors):
     vertex_err, length_err = bunny_errors
     assert vertex_err.max() <= 1e-9
-    assert np.median(length_err) <= 1e-9
 
 
 @pytest.mark.shared_meshes
 def test_log_lengths_on_the_papers_simple_bunny_match_exact_mmp(bunny_errors):
     _, length_err = bunny_errors
-    assert np.percentile(length_err, 99) <= 1e-3
-    assert length_err.max() <= 1e-2
+    assert length_err.max() <= 1e-9

@@ -1,0 +1,818 @@
+"""Exact polyhedral log map from windows of the wavefront (compiled, numba ``cache=True``).
+
+A shortest path from a surface point ``y`` to the centre ``g`` is, in the faces it
+crosses unfolded into one plane, a straight segment from ``y`` to its *pseudo-source*:
+``g`` itself, or the last vertex it passes through, which is a saddle vertex (angle
+sum > 2 pi) or a boundary vertex (shortest paths never pass through other
+vertices).  Then ``d(y) = sigma + |y - s|`` with ``s`` the pseudo-source unfolded and
+``sigma`` its own distance (0 for ``g``).  This is the structure of Mitchell-Mount-
+Papadimitriou's and Chen-Han's algorithms; here it is built *after* the exact vertex
+distances ``D`` are known (Kirsanov's MMP on the cropped mesh, ``tvb-gdist``), which
+makes the propagation simple and order-free:
+
+* a **window** is an interval ``[p, q]`` of an edge lit by a pseudo-source ``s``
+  through a strip of faces; it is stored in the face it *enters*, in that face's 2-D
+  frame (:attr:`Mesh.face_frames`), with ``sigma`` and the transport along the strip;
+* windows start at ``g`` (into the edges of the faces holding it) and at every
+  saddle/boundary vertex within the radius (into the edges opposite it), and are
+  pushed through faces: the part of each further edge inside the window's wedge
+  becomes a child window;
+* a window is **trimmed** to the part of its edge where it is not longer than a
+  route through one of the edge's end vertices, ``D(a) + |x - a|``: a route longer
+  than that at ``x`` is longer than a real path at every point behind ``x`` too, so it
+  is never the shortest; the shortest path's own window is never trimmed (its length
+  at ``x`` is ``d(x) <= D(a) + |x - a|``).  Only exact numbers enter the test, so the
+  order of propagation does not matter and no window needed is lost;
+* a query ``y`` in face ``f`` takes the minimum over the windows stored in ``f`` that
+  see ``y`` through their interval, the saddle/boundary vertices of ``f``
+  (``D(v) + |y - v|``) and ``g`` if it lies on ``f``.  The direction is towards the
+  winning pseudo-source's image, the length ``sigma + |y - s|``.
+
+Transport along the path is the product of the hinge rotations about the crossed
+edges (stored per window) and, where the path passes through a pseudo-source vertex,
+the rotation that keeps the vector's angle to the path (incoming tangent onto
+outgoing tangent, normal onto normal), then the vertex's own path onward (stored
+per pseudo-source vertex, built in order of increasing distance).
+
+All arrays of one structure travel together as a :class:`Windows` tuple.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+#: pseudo-source kinds stored in ``WI[:, 2]`` besides a vertex index
+CENTRE = -1  #: a window lit by the centre g
+DIRECT = -2  #: the centre itself, on the face (no visibility test)
+
+#: columns of ``WF``: source (x, y), sigma, interval end p (x, y), end q (x, y)
+WF_COLUMNS = 7
+#: columns of ``WI``: face entered, entry edge (local index of its opposite vertex),
+#: pseudo-source (vertex, CENTRE or DIRECT), face the pseudo-source lit first, parent window
+WI_COLUMNS = 5
+
+#: relative tolerance of the visibility and trimming tests (lengths of the radius' order)
+TOL = 1e-11
+#: a window narrower than this share of its edge is dropped: what it lights is a ray
+#: (through a vertex), and a strip that narrow next to the other candidates changes
+#: no distance by more than about that share of an edge
+MIN_WIDTH = 1e-7
+#: a new window survives on an edge only where it is shorter than the windows already
+#: there by this share of the reach (the old ones give way where they are longer at
+#: all): near-ties of many strips (noisy scans) then stay one window, at a cost of at
+#: most this much length
+MARGIN = 1e-11
+
+
+class Windows(NamedTuple):
+    """The arrays of one structure's windows (or of several, packed; see :func:`pack`).
+
+    Attributes
+    ----------
+    face_start : array, shape (a, m + 1) int64
+        Windows of face ``f`` for structure ``i`` are rows
+        ``face_start[i, f]:face_start[i, f + 1]`` (``a`` structures packed, 1 for one).
+    wf : array, shape (w, 7)
+        Source (x, y) in the face's frame, ``sigma``, interval ends p and q (x, y).
+    wr : array, shape (w, 3, 3)
+        Transport from the face's plane to the plane of the face the pseudo-source lit
+        first (for the centre: to the centre's face).
+    wi : array, shape (w, 5) int64
+        Face, entry edge, pseudo-source, first lit face, parent window (-1 for a seed).
+    vq : array, shape (a, n) int64
+        Row of ``q`` of each pseudo-source vertex, -1 for the other vertices.
+    q : array, shape (k, 3, 3)
+        Per pseudo-source vertex: its outgoing frame ``[b, n x b, n]`` (columns)
+        carried on to the centre's plane.
+    d : array, shape (a, n)
+        Exact vertex distances (``inf`` outside the reach).
+    reach : array, shape (a,)
+        Every answer shorter than ``reach`` is exact; longer ones are flagged.
+    """
+
+    face_start: np.ndarray
+    wf: np.ndarray
+    wr: np.ndarray
+    wi: np.ndarray
+    vq: np.ndarray
+    q: np.ndarray
+    d: np.ndarray
+    reach: np.ndarray
+
+
+# ----------------------------------------------------------------- propagation
+@njit(cache=True, inline="always")
+def _cross2(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+@njit(cache=True)
+def _hinge_into(V, F, FN, f, g, R):
+    """Rotation taking face ``f``'s plane onto its neighbour ``g``'s about their shared edge."""
+    # the shared edge: the two vertices of f also in g
+    ia = -1
+    ib = -1
+    for k in range(3):
+        v = F[f, k]
+        if v == F[g, 0] or v == F[g, 1] or v == F[g, 2]:
+            if ia < 0:
+                ia = v
+            else:
+                ib = v
+    ex = V[ib, 0] - V[ia, 0]
+    ey = V[ib, 1] - V[ia, 1]
+    ez = V[ib, 2] - V[ia, 2]
+    en = np.sqrt(ex * ex + ey * ey + ez * ez)
+    e = (ex / en, ey / en, ez / en)
+    nf = (FN[f, 0], FN[f, 1], FN[f, 2])
+    ng = (FN[g, 0], FN[g, 1], FN[g, 2])
+    mf = (nf[1] * e[2] - nf[2] * e[1], nf[2] * e[0] - nf[0] * e[2], nf[0] * e[1] - nf[1] * e[0])
+    mg = (ng[1] * e[2] - ng[2] * e[1], ng[2] * e[0] - ng[0] * e[2], ng[0] * e[1] - ng[1] * e[0])
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = e[r] * e[c] + mg[r] * mf[c] + ng[r] * nf[c]
+
+
+@njit(cache=True)
+def _trim_at(sx, sy, sigma, e0x, e0y, e1x, e1y, d0, ta, tb, tol):
+    """Smallest ``t`` in ``[ta, tb]`` from which ``sigma + |x(t) - s| <= d0 + t L + tol``
+    along ``x(t) = e0 + t (e1 - e0)`` (the route through ``e0`` at distance ``d0``);
+    ``tb + 1`` if none.  The left side minus ``t L`` does not increase with ``t``."""
+    if not np.isfinite(d0):
+        return ta
+    ex = e1x - e0x
+    ey = e1y - e0y
+    L = np.sqrt(ex * ex + ey * ey)
+
+    def g(t):
+        return sigma + np.sqrt((e0x + t * ex - sx) ** 2 + (e0y + t * ey - sy) ** 2) - t * L - d0 - tol
+
+    if g(ta) <= 0.0:
+        return ta
+    if g(tb) > 0.0:
+        return tb + 1.0
+    c = d0 + tol - sigma
+    wx = e0x - sx
+    wy = e0y - sy
+    den = 2.0 * (ex * wx + ey * wy - c * L)
+    t = ta
+    if den != 0.0:
+        t = (c * c - wx * wx - wy * wy) / den
+    if not (t >= ta):
+        t = ta
+    if t > tb:
+        t = tb
+    return t
+
+
+@njit(cache=True)
+def _lit_interval(sx, sy, px, py, qx, qy, e0x, e0y, e1x, e1y):
+    """Interval ``[ta, tb]`` of ``t`` with ``e0 + t (e1 - e0)`` inside the wedge from ``s``
+    through ``[p, q]`` (``ta > tb`` when empty)."""
+    ax = px - sx
+    ay = py - sy
+    bx = qx - sx
+    by = qy - sy
+    if _cross2(ax, ay, bx, by) < 0.0:
+        ax, ay, bx, by = bx, by, ax, ay
+    ex = e1x - e0x
+    ey = e1y - e0y
+    wx = e0x - sx
+    wy = e0y - sy
+    scale = (np.sqrt(ax * ax + ay * ay) + np.sqrt(ex * ex + ey * ey)) * (
+        np.sqrt(bx * bx + by * by) + np.sqrt(ex * ex + ey * ey))
+    eps = 1e-12 * scale
+    ta = 0.0
+    tb = 1.0
+    # cross(a, w + t e) >= -eps and cross(w + t e, b) >= -eps, each linear in t
+    for side in range(2):
+        if side == 0:
+            c0 = _cross2(ax, ay, wx, wy) + eps
+            c1 = _cross2(ax, ay, ex, ey)
+        else:
+            c0 = _cross2(wx, wy, bx, by) + eps
+            c1 = _cross2(ex, ey, bx, by)
+        if c1 > 0.0:
+            ta = max(ta, -c0 / c1)
+        elif c1 < 0.0:
+            tb = min(tb, -c0 / c1)
+        elif c0 < 0.0:
+            return 1.0, 0.0
+    return ta, tb
+
+
+@njit(cache=True)
+def _seg_min_dist(sx, sy, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    ee = ex * ex + ey * ey
+    t = 0.0
+    if ee > 0.0:
+        t = ((sx - ax) * ex + (sy - ay) * ey) / ee
+        t = min(max(t, 0.0), 1.0)
+    return np.sqrt((ax + t * ex - sx) ** 2 + (ay + t * ey - sy) ** 2)
+
+
+@njit(cache=True)
+def _to_neighbour(P2, F, h, k, hn, x, y):
+    """2-D point ``(x, y)`` of face ``h``'s frame in the frame of ``hn``, its neighbour
+    across the edge opposite local vertex ``k`` (rigid: the unfolding)."""
+    va = F[h, (k + 1) % 3]
+    vb = F[h, (k + 2) % 3]
+    ka = 0
+    kb = 0
+    for i in range(3):
+        if F[hn, i] == va:
+            ka = i
+        elif F[hn, i] == vb:
+            kb = i
+    pax = P2[h, (k + 1) % 3, 0]
+    pay = P2[h, (k + 1) % 3, 1]
+    ux = P2[h, (k + 2) % 3, 0] - pax
+    uy = P2[h, (k + 2) % 3, 1] - pay
+    qax = P2[hn, ka, 0]
+    qay = P2[hn, ka, 1]
+    wx = P2[hn, kb, 0] - qax
+    wy = P2[hn, kb, 1] - qay
+    ll = ux * ux + uy * uy
+    c = (ux * wx + uy * wy) / ll
+    s = (ux * wy - uy * wx) / ll
+    dx = x - pax
+    dy = y - pay
+    return qax + c * dx - s * dy, qay + s * dx + c * dy
+
+
+@njit(cache=True)
+def _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t):
+    x = e0x + t * ex
+    y = e0y + t * ey
+    return sg1 + np.sqrt((x - s1x) ** 2 + (y - s1y) ** 2) - sg2 - np.sqrt((x - s2x) ** 2 + (y - s2y) ** 2)
+
+
+@njit(cache=True)
+def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol):
+    """Smallest ``t`` in ``[t0, t1]`` at which window 1 is no longer longer than window 2
+    by more than ``tol`` along ``e0 + t (e1 - e0)`` (``t0`` if it is not at ``t0``;
+    ``t1 + 1`` if it is longer on the whole of ``[t0, t1]``).  The crossings of
+    ``sigma1 + |x - s1| = sigma2 + |x - s2| + tol`` are the real roots of a quadratic
+    (squared twice); each piece between them is tested at its middle."""
+    ex = e1x - e0x
+    ey = e1y - e0y
+    if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t0) <= tol:
+        return t0
+    dl = sg2 + tol - sg1
+    p1x = e0x - s1x
+    p1y = e0y - s1y
+    p2x = e0x - s2x
+    p2y = e0y - s2y
+    A = (p1x * p1x + p1y * p1y) - (p2x * p2x + p2y * p2y) - dl * dl
+    B = 2.0 * (ex * (p1x - p2x) + ey * (p1y - p2y))
+    L2 = ex * ex + ey * ey
+    ep2 = ex * p2x + ey * p2y
+    qa = B * B - 4.0 * dl * dl * L2
+    qb = 2.0 * B * A - 8.0 * dl * dl * ep2
+    qc = A * A - 4.0 * dl * dl * (p2x * p2x + p2y * p2y)
+    r1 = np.inf
+    r2 = np.inf
+    if qa != 0.0:
+        disc = max(qb * qb - 4.0 * qa * qc, 0.0)  # a double root (equal sigmas) may round below 0
+        if True:
+            sq = np.sqrt(disc)
+            qq = -0.5 * (qb + (sq if qb >= 0.0 else -sq))
+            r1 = qq / qa
+            r2 = qc / qq if qq != 0.0 else np.inf
+    elif qb != 0.0:
+        r1 = -qc / qb
+    if r2 < r1:
+        r1, r2 = r2, r1
+    for k in range(2):
+        r = r1 if k == 0 else r2
+        if not (r > t0 and r <= t1):
+            continue
+        nxt = t1
+        if k == 0 and r2 > r and r2 < t1:
+            nxt = r2
+        if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, 0.5 * (r + nxt)) <= tol or (
+                _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, r) <= tol):
+            return r
+    # no crossing found: make sure (round-off in the quadratic must not drop a window
+    # where it is the shorter one), refining the first sample that is not beaten
+    prev = t0
+    for k in range(1, 17):
+        t = t0 + (t1 - t0) * k / 16.0
+        if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t) <= tol:
+            lo = prev
+            hi = t
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, mid) <= tol:
+                    hi = mid
+                else:
+                    lo = mid
+            return lo
+        prev = t
+    return t1 + 1.0
+
+
+@njit(cache=True)
+def _trim_by(wf, a, b, P2, h, j, tol):
+    """Trim window ``a``'s interval (columns 7, 8: ``t`` along face ``h``'s edge ``j``)
+    from both ends to where window ``b`` is not shorter by more than ``tol``; only
+    where ``b`` lights too.  Returns False if nothing of ``a`` is left."""
+    ta = wf[a, 7]
+    tb = wf[a, 8]
+    ua = wf[b, 7]
+    ub = wf[b, 8]
+    lo = max(ta, ua)
+    hi = min(tb, ub)
+    if hi <= lo:
+        return True
+    e0x = P2[h, (j + 1) % 3, 0]
+    e0y = P2[h, (j + 1) % 3, 1]
+    e1x = P2[h, (j + 2) % 3, 0]
+    e1y = P2[h, (j + 2) % 3, 1]
+    if lo == ta:  # from the start of a
+        t = _beaten_until(wf[a, 0], wf[a, 1], wf[a, 2], wf[b, 0], wf[b, 1], wf[b, 2],
+                          e0x, e0y, e1x, e1y, lo, hi, tol)
+        if t > hi:
+            t = hi if hi < tb else tb + 1.0
+        ta = t
+    if ta <= tb and hi == tb:  # from the end of a (u = 1 - t)
+        u = _beaten_until(wf[a, 0], wf[a, 1], wf[a, 2], wf[b, 0], wf[b, 1], wf[b, 2],
+                          e1x, e1y, e0x, e0y, 1.0 - hi, 1.0 - max(lo, ta), tol)
+        if u > 1.0 - max(lo, ta):
+            u = 1.0 - lo if lo > ta else 1.0 - ta + 1.0
+        tb = 1.0 - u
+    if tb - ta <= MIN_WIDTH:
+        return False
+    wf[a, 7] = ta
+    wf[a, 8] = tb
+    wf[a, 3] = e0x + ta * (e1x - e0x)
+    wf[a, 4] = e0y + ta * (e1y - e0y)
+    wf[a, 5] = e0x + tb * (e1x - e0x)
+    wf[a, 6] = e0y + tb * (e1y - e0y)
+    return True
+
+
+@njit(cache=True)
+def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_windows, envelope=True):
+    """Propagate the seed windows through the faces (see the module docstring).
+
+    Windows are pushed nearest first (a heap on their least distance, as in MMP);
+    a new window on an edge and the windows already there trim each other (a
+    window longer than another real path at a point of the edge is longer behind it
+    too), and a window left with nothing is not pushed on.
+
+    Parameters
+    ----------
+    seeds_f, seeds_r, seeds_i : arrays, shapes (k, 7), (k, 3, 3), (k, 5)
+        Seeds *emitted from* a face: ``seeds_i[i, 0]`` the face, ``[i, 1]`` the edge to
+        light (local index of its opposite vertex, the whole edge, from a source
+        inside or at a corner of the face), ``[i, 2]`` the pseudo-source, ``[i, 3]``
+        the face it lit first; ``seeds_f[i, :3]`` source and sigma in the face frame;
+        ``seeds_r[i]`` the transport from the face to the pseudo-source's first face.
+    cap : int
+        Initial capacity (grown as needed).
+    max_windows : int
+        Bound on the number of windows (a propagation never runs away): reaching it
+        returns ``ok = False``.
+
+    Returns
+    -------
+    wf (w, 7), wr (w, 3, 3), wi (w, 5): the live windows; ok
+    """
+    tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
+    margin = MARGIN * reach if np.isfinite(reach) else MARGIN
+    wf = np.empty((cap, 9))
+    wr = np.empty((cap, 3, 3))
+    wi = np.empty((cap, 5), dtype=np.int64)
+    nxt = np.empty(cap, dtype=np.int64)
+    alive = np.zeros(cap, dtype=np.bool_)
+    head = np.full(F.shape[0] * 3, -1, dtype=np.int64)
+    n = 0
+    H = np.empty((3, 3))
+    heap = [(0.0, np.int64(0))]
+    heap.pop()
+    total = seeds_i.shape[0]
+    i = 0
+    while True:
+        # phase 0 emits the seeds (each lights one edge of its face entirely), then
+        # every window popped is pushed through the face it enters
+        if i < total:
+            h = seeds_i[i, 0]
+            sx = seeds_f[i, 0]
+            sy = seeds_f[i, 1]
+            sigma = seeds_f[i, 2]
+            src = seeds_i[i, 2]
+            first = seeds_i[i, 3]
+            parent = -1
+            edges0 = seeds_i[i, 1]
+            edges1 = -1
+            Rp = seeds_r[i]
+            whole = True
+            px = py = qx = qy = 0.0
+            i += 1
+        else:
+            if len(heap) == 0:
+                break
+            _key, w = heapq.heappop(heap)
+            if not alive[w]:
+                continue
+            h = wi[w, 0]
+            jent = wi[w, 1]
+            sx = wf[w, 0]
+            sy = wf[w, 1]
+            sigma = wf[w, 2]
+            px = wf[w, 3]
+            py = wf[w, 4]
+            qx = wf[w, 5]
+            qy = wf[w, 6]
+            src = wi[w, 2]
+            first = wi[w, 3]
+            parent = w
+            edges0 = (jent + 1) % 3
+            edges1 = (jent + 2) % 3
+            Rp = wr[w]
+            whole = False
+        for ek in range(2):
+            k = edges0 if ek == 0 else edges1
+            if k < 0:
+                continue
+            hn = ADJ[h, k]
+            if hn < 0:
+                continue
+            a = (k + 1) % 3
+            b = (k + 2) % 3
+            e0x = P2[h, a, 0]
+            e0y = P2[h, a, 1]
+            e1x = P2[h, b, 0]
+            e1y = P2[h, b, 1]
+            if whole:
+                ta = 0.0
+                tb = 1.0
+            else:
+                ta, tb = _lit_interval(sx, sy, px, py, qx, qy, e0x, e0y, e1x, e1y)
+                if ta > tb:
+                    continue
+            ta = _trim_at(sx, sy, sigma, e0x, e0y, e1x, e1y, D[F[h, a]], ta, tb, tol)
+            if ta > tb:
+                continue
+            # the route through e1: the same test from the other end (u = 1 - t)
+            u = _trim_at(sx, sy, sigma, e1x, e1y, e0x, e0y, D[F[h, b]], 1.0 - tb, 1.0 - ta, tol)
+            if u > 1.0 - ta:
+                continue
+            tb = 1.0 - u
+            if tb - ta <= MIN_WIDTH:
+                continue  # a ray (through a vertex): lights no area
+            ax_ = e0x + ta * (e1x - e0x)
+            ay_ = e0y + ta * (e1y - e0y)
+            bx_ = e0x + tb * (e1x - e0x)
+            by_ = e0y + tb * (e1y - e0y)
+            dmin = sigma + _seg_min_dist(sx, sy, ax_, ay_, bx_, by_)
+            if dmin > reach:
+                continue
+            if n == max_windows:
+                return wf[:n, :7].copy(), wr[:n].copy(), wi[:n].copy(), False
+            if n == wf.shape[0]:
+                m2 = 2 * n
+                wf2 = np.empty((m2, 9))
+                wr2 = np.empty((m2, 3, 3))
+                wi2 = np.empty((m2, 5), dtype=np.int64)
+                nx2 = np.empty(m2, dtype=np.int64)
+                al2 = np.zeros(m2, dtype=np.bool_)
+                wf2[:n] = wf[:n]
+                wr2[:n] = wr[:n]
+                wi2[:n] = wi[:n]
+                nx2[:n] = nxt[:n]
+                al2[:n] = alive[:n]
+                wf = wf2
+                wr = wr2
+                wi = wi2
+                nxt = nx2
+                alive = al2
+                if parent >= 0:
+                    Rp = wr[parent]
+            # into the neighbour's frame, t along its edge jn (corner jn+1 -> jn+2)
+            jn = 0
+            for i2 in range(3):
+                if F[hn, i2] != F[h, a] and F[hn, i2] != F[h, b]:
+                    jn = i2
+            nsx, nsy = _to_neighbour(P2, F, h, k, hn, sx, sy)
+            wf[n, 0] = nsx
+            wf[n, 1] = nsy
+            wf[n, 2] = sigma
+            # the edge is reversed in the neighbour: t' = 1 - t
+            wf[n, 7] = 1.0 - tb
+            wf[n, 8] = 1.0 - ta
+            f0x = P2[hn, (jn + 1) % 3, 0]
+            f0y = P2[hn, (jn + 1) % 3, 1]
+            f1x = P2[hn, (jn + 2) % 3, 0]
+            f1y = P2[hn, (jn + 2) % 3, 1]
+            wf[n, 3] = f0x + (1.0 - tb) * (f1x - f0x)
+            wf[n, 4] = f0y + (1.0 - tb) * (f1y - f0y)
+            wf[n, 5] = f0x + (1.0 - ta) * (f1x - f0x)
+            wf[n, 6] = f0y + (1.0 - ta) * (f1y - f0y)
+            # the windows already on this edge and the new one trim each other
+            slot = 3 * hn + jn
+            keep = True
+            o = head[slot]
+            prev = -1
+            while o >= 0 and envelope:
+                if not _trim_by(wf, n, o, P2, hn, jn, -margin):
+                    keep = False
+                    break
+                if not _trim_by(wf, o, n, P2, hn, jn, tol):
+                    alive[o] = False  # unlinked: the list holds live windows only
+                    if prev < 0:
+                        head[slot] = nxt[o]
+                    else:
+                        nxt[prev] = nxt[o]
+                else:
+                    prev = o
+                o = nxt[o]
+            if not keep:
+                continue
+            _hinge_into(V, F, FN, hn, h, H)
+            for r in range(3):
+                for c in range(3):
+                    wr[n, r, c] = Rp[r, 0] * H[0, c] + Rp[r, 1] * H[1, c] + Rp[r, 2] * H[2, c]
+            wi[n, 0] = hn
+            wi[n, 1] = jn
+            wi[n, 2] = src
+            wi[n, 3] = first
+            wi[n, 4] = parent
+            alive[n] = True
+            nxt[n] = head[slot]
+            head[slot] = n
+            heapq.heappush(heap, (dmin, n))
+            n += 1
+    keep_rows = np.flatnonzero(alive[:n])
+    new_index = np.full(n, -1, dtype=np.int64)
+    new_index[keep_rows] = np.arange(keep_rows.shape[0])
+    wi_out = wi[keep_rows].copy()
+    for r in range(wi_out.shape[0]):
+        p = wi_out[r, 4]
+        wi_out[r, 4] = new_index[p] if p >= 0 else -1
+    return wf[keep_rows, :7].copy(), wr[keep_rows].copy(), wi_out, True
+
+
+# ----------------------------------------------------------------------- query
+@njit(cache=True)
+def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex):
+    """The shortest candidate for the point ``(yx, yy)`` of face ``f``'s frame.
+
+    Returns ``(length, kind, index, sx, sy)``: kind 0 a window (row ``index``), 1 a
+    corner (local vertex ``index``), -1 none.  Candidates whose pseudo-source is
+    ``skip_vertex`` (or that sit on ``y``) are left out.  Ties keep the first in the
+    order windows (stored order), then corners 0, 1, 2.
+    """
+    best = np.inf
+    kind = -1
+    idx = -1
+    bsx = 0.0
+    bsy = 0.0
+    wf = W.wf
+    for w in range(W.face_start[a, f], W.face_start[a, f + 1]):
+        src = W.wi[w, 2]
+        if src == skip_vertex and src >= 0:
+            continue
+        sx = wf[w, 0]
+        sy = wf[w, 1]
+        dx = yx - sx
+        dy = yy - sy
+        r = np.sqrt(dx * dx + dy * dy)
+        val = wf[w, 2] + r
+        if val >= best:
+            continue
+        if src != DIRECT:
+            if r <= 1e-14 * (1.0 + wf[w, 2]):
+                continue
+            ax = wf[w, 3] - sx
+            ay = wf[w, 4] - sy
+            bx = wf[w, 5] - sx
+            by = wf[w, 6] - sy
+            o = _cross2(ax, ay, bx, by)
+            if o < 0.0:
+                ax, ay, bx, by = bx, by, ax, ay
+            eps = TOL * (np.sqrt(ax * ax + ay * ay) + np.sqrt(bx * bx + by * by)) * r
+            if _cross2(ax, ay, dx, dy) < -eps or _cross2(dx, dy, bx, by) < -eps:
+                continue
+        best = val
+        kind = 0
+        idx = w
+        bsx = sx
+        bsy = sy
+    for j in range(3):
+        v = F[f, j]
+        if W.vq[a, v] < 0 or v == skip_vertex:
+            continue
+        sx = P2[f, j, 0]
+        sy = P2[f, j, 1]
+        r = np.sqrt((yx - sx) ** 2 + (yy - sy) ** 2)
+        if r <= 1e-14 * (1.0 + W.d[a, v]):
+            continue
+        val = W.d[a, v] + r
+        if val < best:
+            best = val
+            kind = 1
+            idx = j
+            bsx = sx
+            bsy = sy
+    return best, kind, idx, bsx, bsy
+
+
+@njit(cache=True)
+def transport_into(F, FN, W, a, f, kind, idx, ux, uy, uz, R):
+    """Transport (3, 3) from face ``f``'s plane to the centre's, along the path of the
+    candidate ``(kind, idx)`` leaving ``y`` in the unit direction ``u``; into ``R``."""
+    if kind == 0:
+        Rw = W.wr[idx]
+        src = W.wi[idx, 2]
+        if src < 0:
+            for r in range(3):
+                for c in range(3):
+                    R[r, c] = Rw[r, c]
+            return
+        nf = W.wi[idx, 3]
+        ax = Rw[0, 0] * ux + Rw[0, 1] * uy + Rw[0, 2] * uz
+        ay = Rw[1, 0] * ux + Rw[1, 1] * uy + Rw[1, 2] * uz
+        az = Rw[2, 0] * ux + Rw[2, 1] * uy + Rw[2, 2] * uz
+        Q = W.q[W.vq[a, src]]
+    else:
+        nf = f
+        ax = ux
+        ay = uy
+        az = uz
+        Q = W.q[W.vq[a, F[f, idx]]]
+    nx = FN[nf, 0]
+    ny = FN[nf, 1]
+    nz = FN[nf, 2]
+    # M = [a, n x a, n]; A = Q M^T
+    mx = ny * az - nz * ay
+    my = nz * ax - nx * az
+    mz = nx * ay - ny * ax
+    A = R  # Q M^T held in scalars, then times Rw
+    a00 = Q[0, 0] * ax + Q[0, 1] * mx + Q[0, 2] * nx
+    a01 = Q[0, 0] * ay + Q[0, 1] * my + Q[0, 2] * ny
+    a02 = Q[0, 0] * az + Q[0, 1] * mz + Q[0, 2] * nz
+    a10 = Q[1, 0] * ax + Q[1, 1] * mx + Q[1, 2] * nx
+    a11 = Q[1, 0] * ay + Q[1, 1] * my + Q[1, 2] * ny
+    a12 = Q[1, 0] * az + Q[1, 1] * mz + Q[1, 2] * nz
+    a20 = Q[2, 0] * ax + Q[2, 1] * mx + Q[2, 2] * nx
+    a21 = Q[2, 0] * ay + Q[2, 1] * my + Q[2, 2] * ny
+    a22 = Q[2, 0] * az + Q[2, 1] * mz + Q[2, 2] * nz
+    if kind == 0:
+        for c in range(3):
+            x0 = Rw[0, c]
+            x1 = Rw[1, c]
+            x2 = Rw[2, c]
+            A[0, c] = a00 * x0 + a01 * x1 + a02 * x2
+            A[1, c] = a10 * x0 + a11 * x1 + a12 * x2
+            A[2, c] = a20 * x0 + a21 * x1 + a22 * x2
+    else:
+        A[0, 0] = a00
+        A[0, 1] = a01
+        A[0, 2] = a02
+        A[1, 0] = a10
+        A[1, 1] = a11
+        A[1, 2] = a12
+        A[2, 0] = a20
+        A[2, 1] = a21
+        A[2, 2] = a22
+
+
+@njit(cache=True)
+def log_into(F, FN, FX, P2, W, a, f, bary, v, R, d):
+    """``Log_y(g)`` for ``y = (f, bary)``: the exact polyhedral shortest geodesic.
+
+    Writes ``v`` (3,) (direction of the path at ``y``, length the geodesic distance),
+    ``R`` (3, 3) (transport from ``f``'s plane to the centre's face plane along the
+    path) and ``d`` (3,) (the path's unit direction on arrival at ``g``, ``R u``).
+    Allocates nothing.
+
+    Returns
+    -------
+    ok : bool
+        False when no candidate shorter than ``W.reach`` exists (``y`` is beyond what the
+        structure answers exactly): ``v`` is then NaN.  A tie between paths (the cut
+        locus) keeps the first candidate in :func:`best_candidate`'s order.
+    """
+    yx = bary[1] * P2[f, 1, 0] + bary[2] * P2[f, 2, 0]
+    yy = bary[1] * P2[f, 1, 1] + bary[2] * P2[f, 2, 1]
+    L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1)
+    if kind < 0 or not (L < W.reach[a]):
+        for c in range(3):
+            v[c] = np.nan
+            d[c] = np.nan
+            for c2 in range(3):
+                R[c, c2] = np.nan
+        return False
+    dx = sx - yx
+    dy = sy - yy
+    r = np.sqrt(dx * dx + dy * dy)
+    ux = 0.0
+    uy = 0.0
+    uz = 0.0
+    if r > 0.0:
+        dx /= r
+        dy /= r
+        ux = dx * FX[f, 0, 0] + dy * FX[f, 1, 0]
+        uy = dx * FX[f, 0, 1] + dy * FX[f, 1, 1]
+        uz = dx * FX[f, 0, 2] + dy * FX[f, 1, 2]
+    v[0] = L * ux
+    v[1] = L * uy
+    v[2] = L * uz
+    transport_into(F, FN, W, a, f, kind, idx, ux, uy, uz, R)
+    for c in range(3):
+        d[c] = R[c, 0] * ux + R[c, 1] * uy + R[c, 2] * uz
+    return True
+
+
+@njit(cache=True)
+def log(F, FN, FX, P2, W, a, f, bary):
+    """Allocating wrapper of :func:`log_into`: returns ``(v, R, d, ok)``."""
+    v = np.empty(3)
+    R = np.empty((3, 3))
+    d = np.empty(3)
+    ok = log_into(F, FN, FX, P2, W, a, f, bary, v, R, d)
+    return v, R, d, ok
+
+
+@njit(cache=True)
+def vertex_frames(F, FN, FX, P2, W, order, vertex_faces_start, vertex_faces, vertex_local):
+    """Fill ``W.q`` for the pseudo-source vertices in ``order`` (increasing distance):
+    each vertex's own shortest path leaves it along ``b`` in face ``f_o``; ``q`` is
+    ``T [b, n_o x b, n_o]`` with ``T`` the transport along that path.  Returns the
+    largest mismatch between the candidates' length at a vertex and its exact distance
+    (a self-check of the structure: round-off size when every window is there)."""
+    R = np.empty((3, 3))
+    worst = 0.0
+    done = np.zeros(W.d.shape[1], dtype=np.bool_)
+    for i in range(order.shape[0]):
+        v = order[i]
+        best = np.inf
+        bf = -1
+        bk = -1
+        bidx = -1
+        bx = 0.0
+        by = 0.0
+        byx = 0.0
+        byy = 0.0
+        for t in range(vertex_faces_start[v], vertex_faces_start[v + 1]):
+            fo = vertex_faces[t]
+            jv = vertex_local[t]
+            yx = P2[fo, jv, 0]
+            yy = P2[fo, jv, 1]
+            L, kind, idx, sx, sy = best_candidate(P2, F, W, 0, fo, yx, yy, v)
+            if kind < 0:
+                continue
+            # the candidate's own pseudo-source must already have its frame
+            if kind == 0:
+                s = W.wi[idx, 2]
+            else:
+                s = F[fo, idx]
+            if s >= 0 and not done[s]:
+                continue
+            if L < best:
+                best = L
+                bf = fo
+                bk = kind
+                bidx = idx
+                bx = sx
+                by = sy
+                byx = yx
+                byy = yy
+        q = W.q[W.vq[0, v]]
+        if bf < 0:
+            worst = np.inf
+            for r in range(3):
+                for c in range(3):
+                    q[r, c] = 1.0 if r == c else 0.0
+            done[v] = True
+            continue
+        worst = max(worst, abs(best - W.d[0, v]))
+        dx = bx - byx
+        dy = by - byy
+        r = np.sqrt(dx * dx + dy * dy)
+        dx /= r
+        dy /= r
+        ux = dx * FX[bf, 0, 0] + dy * FX[bf, 1, 0]
+        uy = dx * FX[bf, 0, 1] + dy * FX[bf, 1, 1]
+        uz = dx * FX[bf, 0, 2] + dy * FX[bf, 1, 2]
+        transport_into(F, FN, W, 0, bf, bk, bidx, ux, uy, uz, R)
+        nx = FN[bf, 0]
+        ny = FN[bf, 1]
+        nz = FN[bf, 2]
+        mx = ny * uz - nz * uy
+        my = nz * ux - nx * uz
+        mz = nx * uy - ny * ux
+        for rr in range(3):
+            q[rr, 0] = R[rr, 0] * ux + R[rr, 1] * uy + R[rr, 2] * uz
+            q[rr, 1] = R[rr, 0] * mx + R[rr, 1] * my + R[rr, 2] * mz
+            q[rr, 2] = R[rr, 0] * nx + R[rr, 1] * ny + R[rr, 2] * nz
+        done[v] = True
+    return worst
