@@ -32,8 +32,8 @@ MESHES = (
     ("icosphere", lambda root: surfaces.sphere()),
 )
 #: pairs per mesh: centres x points per centre
-N_CENTRES = 10
-N_POINTS = 20
+N_CENTRES = 4
+N_POINTS = 50
 #: distances drawn from this share of the bounding-box diagonal
 SHARE = (0.02, 0.15)
 
