@@ -64,26 +64,13 @@ def _query_near(mesh, g, dist, rng):
 
 
 def _kernel(mesh, s, g):
-    """``y -> _kernels.log_refined(...)`` for structure ``s``, its arguments matched by name
-    (the kernel's signature may change); None if a parameter name is unknown."""
-    import inspect
+    """``y -> _windows.log(...)`` for structure ``s`` (the compiled query alone)."""
+    from meshdmp import _windows
 
-    from meshdmp import _kernels as K
-
-    known = {"V": mesh.vertices, "F": mesh.faces, "FN": mesh.face_normals, "ADJ": mesh.adjacency,
-             "S": s.image, "C": s.residual, "D": s.vertex_distance, "gface": g.face, "gpos": g.position,
-             "iters": mesh.refine_iterations}
-    names = list(inspect.signature(K.log_refined.py_func).parameters)
-    per_point = ("yface", "ybary", "ypos")
-    if not set(names) <= set(known) | set(per_point):
-        return None
-    fixed = [known.get(n) for n in names]
-    slots = [names.index(n) for n in per_point]
+    args = (mesh.faces, mesh.face_normals, mesh.face_frames, mesh.face_coords, s.windows, 0)
 
     def call(y):
-        args = list(fixed)
-        args[slots[0]], args[slots[1]], args[slots[2]] = y.face, y.bary, y.position
-        return K.log_refined(*args)
+        return _windows.log(*args, y.face, y.bary)
 
     return call
 
@@ -170,7 +157,7 @@ def test_table_i():
          "rebuilds on 1st pass (pol / work)", "paper delta_query"],
         query_rows,
         notes=[
-            "kernel only: `_kernels.log_refined` called directly (no cache look-up, no Python wrapper); "
+            "kernel only: `_windows.log` called directly (no cache look-up, no Python wrapper); "
             "rebuilds on 1st pass: structures rebuilt with a larger radius while the points (all inside the "
             "structure's radius) were first queried, 0 when the cache serves what it covers; the timed pass is "
             "always warm.",

@@ -198,15 +198,22 @@ def test_log_is_the_exact_shortest_geodesic_inside_faces(name, shared_root):
 
 
 def table(root: Path) -> str:
-    rows = ["| mesh | vertices | pairs | max length error (relative) | max direction error (field; gradient) | "
-            "flagged | transport: off the plane / length change |", "|---|---|---|---|---|---|---|"]
+    rows = ["| mesh | vertices | pairs | max length error (relative) | max direction error | median angle to the central-difference gradient | "
+            "flagged | transport: off the plane / length change |", "|---|---|---|---|---|---|---|---|"]
     for name, _ in MESHES:
         mesh = _load(name, root)
         r = measure(mesh, np.random.default_rng(2235))
         rows.append(
-            f"| {name} | {len(mesh.vertices)} | {len(r['rel'])} | {r['rel'].max():.1e} | {r['angle'].max():.1e}°; {r['gradient_angle'].max():.1e}° | "
+            f"| {name} | {len(mesh.vertices)} | {len(r['rel'])} | {r['rel'].max():.1e} | {r['angle'].max():.1e}° | {np.median(r['gradient_angle']):.1e}° | "
             f"{r['flagged']} | {r['plane'].max():.0e} / {r['norm'].max():.0e} |"
         )
+    rows.append(
+        f"\n{N_CENTRES} centres x {N_POINTS} points per mesh, both inside faces, distances {SHARE[0]:.0%}-{SHARE[1]:.0%} "
+        "of the diagonal; reference: exact MMP (tvb-gdist) with both points inserted as vertices, on the mesh cropped "
+        "to a ball around the centre; direction error through the reference distance field, "
+        "d(y + eps u) = d(y) - eps cos(error); the gradient column is a cross-check (its maximum is large only where "
+        "the probes at y +- eps straddle a kink of the field)."
+    )
     return "\n".join(rows)
 
 
