@@ -11,13 +11,21 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: setup demo test bench
-setup: $(STAMP)
+.PHONY: setup demo test bench chromium
+setup: $(STAMP) chromium
+
+# the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
+chromium:
+	@if [ -x /usr/bin/chromium ]; then :; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq chromium; \
+	else echo "make: /usr/bin/chromium is missing (the GUI test needs it): sudo apt-get install chromium" >&2; fi
 
 demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
 
-test: $(STAMP)
+test: $(STAMP) chromium
 	$(VENV)/bin/python -m pytest -q
 
 bench: $(STAMP)

@@ -438,18 +438,19 @@ class Client:
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
-             timeout: float | None = None) -> PlannedTrajectory:
+             period: float | None = None, timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
         ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
         :class:`~meshdmp.protocol.messages.ToolSpec` or its dict) asks for a tool clearance
         check: a plan that gouges raises RequestRefusedError with code ``gouging`` (its
-        ``details["clearance"]`` says where) unless ``allow_gouge``.
+        ``details["clearance"]`` says where) unless ``allow_gouge``. ``period`` (s) sets the
+        cycle period (default the demonstration's).
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
-                              allow_gouge=allow_gouge)
+                              allow_gouge=allow_gouge, period=period)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -488,18 +489,18 @@ class Client:
                      rate_hz: float | None = None, chunk_size: int | None = None,
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
-                     allow_gouge: bool = False,
+                     allow_gouge: bool = False, period: float | None = None,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`.
+        ``tool`` / ``allow_gouge`` / ``period``: as in :meth:`plan`.
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
-                                     tool=_tool(tool), allow_gouge=allow_gouge)
+                                     tool=_tool(tool), allow_gouge=allow_gouge, period=period)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:

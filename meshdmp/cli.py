@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "meshdmp.server.cli",       # serve
     "meshdmp.client.cli",       # meshes, skills, plan, stream, warmup
     "meshdmp.client.bridge_cli",  # bridge (robot side)
+    "meshdmp.client.gui_cli",   # gui (the operator's page; viser imported when it runs)
     "meshdmp.paper_cli",        # paper (reproduce the experiments)
 )
 

@@ -435,8 +435,8 @@ class PlanRequest(Request):
     Fields: ``skill`` (id), optional ``start`` ``[x, y, z]`` (m; default: the skill's
     demonstrated start), ``centre`` ``[x, y, z]`` or ``centre_path``
     (:class:`CentrePath`; default: the skill's centre), ``duration`` (s, default 15),
-    ``dt`` (s, default 0.001), ``orientation`` (bool, default true: include set-point
-    quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
+    ``dt`` (s, default 0.001), ``period`` (s, default the demonstration's: the cycle
+    period), ``orientation`` (bool, default true: include set-point quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
     (:class:`ToolSpec`: check the plan's tool clearance; default none, no check) and
     ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides is refused
     with the error code ``gouging``).
@@ -454,6 +454,7 @@ class PlanRequest(Request):
     orientation: bool = True
     cutoff_hz: float = 5.0
     tool: ToolSpec | None = None
+    period: float | None = None
     allow_gouge: bool = False
 
     def fields(self) -> dict[str, Any]:
@@ -463,7 +464,8 @@ class PlanRequest(Request):
                 "duration": self.duration, "dt": self.dt, "orientation": self.orientation,
                 "cutoff_hz": self.cutoff_hz,
                 "tool": None if self.tool is None else self.tool.to_dict(),
-                "allow_gouge": True if self.allow_gouge else None}  # sent only when set
+                "allow_gouge": True if self.allow_gouge else None,  # sent only when set
+                "period": self.period}
 
     @property
     def n_samples(self) -> int:
@@ -488,6 +490,8 @@ class PlanRequest(Request):
                         maximum=1e4),
             tool=None if obj.get("tool") is None else ToolSpec.from_dict(obj["tool"], what),
             allow_gouge=g(obj, "allow_gouge", "bool", what=what, default=False),
+            period=g(obj, "period", "number", what=what, default=None, minimum=1e-2,
+                     maximum=MAX_DURATION_S),
         )
 
     @classmethod

@@ -208,7 +208,8 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
     centre: Any = req.centre
     if req.centre_path is not None:
         centre = req.centre_path
-    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt}
+    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt,
+              "period": req.period}
     t0 = time.perf_counter()
     traj = skill.rollout(entry.mesh, **kwargs)
     n = len(traj.t)

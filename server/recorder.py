@@ -21,7 +21,8 @@ file in DIR                         written by              topics
 
 ``{stamp}`` is the UTC time ``YYYYmmddTHHMMSSZ`` plus 4 random hex digits. Metadata
 record ``meshdmp`` holds ``kind`` (fit/plan/stream), ``server``, ``mesh``, ``skill`` and
-what the request asked for.
+what the request asked for (a plan: also ``centre``, the surface point it planned around
+first, JSON ``[x, y, z]``).
 
 Nothing here is on the 1 kHz path. Fits and plans are recorded where they are made
 (the worker process, at lower CPU priority), after the reply is computed: the
@@ -161,7 +162,9 @@ class WorkerRecordings:
         return self._write(f"plan-{plan.skill}-{_stamp()}", entry, fill, kind="plan",
                            skill=plan.skill, n_samples=n, dt=plan.dt,
                            plan_seconds=plan.seconds, clearance=plan.clearance,
-                           orientations=plan.orientations is not None)
+                           orientations=plan.orientations is not None,
+                           centre=plan.centres[0].tolist() if n and np.isfinite(
+                               plan.centres[0]).all() else None)
 
     def _write(self, stem: str, entry: Any, fill: Callable[[Any], None],
                **meta: Any) -> Path | None:

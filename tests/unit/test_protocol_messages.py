@@ -34,7 +34,7 @@ REQUESTS = [
                                           amplitude=0.3, centre=np.array([0.0, 0.1, 0.2]))),
     msg.PlanRequest(skill="sk_1", duration=2.0, dt=0.002),
     msg.PlanRequest(skill="sk_1", start=np.array([1.0, 0, 0.5]), centre=np.zeros(3),
-                    orientation=False, cutoff_hz=2.0),
+                    orientation=False, cutoff_hz=2.0, period=1.25),
     msg.PlanRequest(skill="sk_1", centre_path=msg.CentrePath(t=np.array([0.0, 1.0, 2.0]),
                                                              points=np.eye(3))),
     msg.StreamStartRequest(skill="sk_1", stream_id="bridge-1", rate_hz=500.0, chunk_size=5,
