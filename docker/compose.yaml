@@ -1,7 +1,8 @@
 # MeshDMP with zenoh access control: a router (authentication + default-deny ACL), the
-# planning server behind it (identity "planner", also its streamer) and one robot-side
-# bridge (identity "robot1": may follow stream robot1 only), on one network. Only the
-# router's port is published, on the host's loopback. See docker/README.md.
+# planning server behind it (identity "planner", also its streamer), one robot-side
+# bridge (identity "robot1": may follow stream robot1 only) and the operator's page
+# (identity "operator"), on one network. Only the router's port and the page are
+# published, on the host's loopback (http://127.0.0.1:8080/). See docker/README.md.
 #
 #   docker compose -f docker/compose.yaml -p meshdmp up --build
 #
@@ -56,6 +57,20 @@ services:
     depends_on: [router]
     ulimits:
       rtprio: 95
+
+  gui:
+    <<: *meshdmp
+    # the operator's page: a client of the service with the operator's credentials (no
+    # admin keys); it listens on all of the container's addresses so the published port
+    # reaches it, and the host publishes it on loopback only
+    command: ["gui", "--connect", "tcp/router:7447",
+              "--zenoh-config", "/etc/meshdmp/zenoh/operator.json5",
+              "--host", "0.0.0.0", "--port", "8080", "--robot", "robot1"]
+    volumes:
+      - ./zenoh/operator.json5:/etc/meshdmp/zenoh/operator.json5:ro
+    ports:
+      - "127.0.0.1:8080:8080"
+    depends_on: [router]
 
 networks:
   meshdmp: {}

@@ -103,37 +103,11 @@ def cmd_rollout(args) -> int:
     print(f"{len(traj)} samples over {traj.t[-1]:.3f} s on {mesh.name}; scale {traj.info['scale']:.3g}; "
           f"{hits} boundary hits; wrote {args.out}")
     if args.plot:
-        plot_rollout(mesh, traj, args.plot)
+        from .plots import plot_rollout
+
+        plot_rollout(mesh, traj, args.plot, skill=skill)
         print(f"wrote {args.plot}")
     return 0
-
-
-def plot_rollout(mesh, traj, path, demo=None, title=None) -> None:
-    """3-D path on the mesh and x/y/z time series, one PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(11, 4.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    c = traj.centres.mean(axis=0)
-    near = np.linalg.norm(mesh.face_centroids - c, axis=1) < 1.5 * np.ptp(traj.positions, axis=0).max() + 1e-9
-    ax.plot_trisurf(*mesh.vertices.T, triangles=mesh.faces[near], color="0.85", alpha=0.5, linewidth=0)
-    if demo is not None:
-        ax.plot(*demo.T, "--", color="tab:orange", label="demonstration")
-    ax.plot(*traj.positions.T, color="tab:blue", lw=1, label="MeshDMP")
-    ax.legend(loc="upper left")
-    ax.set_title(title or f"MeshDMP on {mesh.name}")
-    ax2 = fig.add_subplot(1, 2, 2)
-    for k, lab in enumerate("xyz"):
-        ax2.plot(traj.t, traj.positions[:, k], label=lab)
-    ax2.set_xlabel("t [s]")
-    ax2.set_ylabel("position")
-    ax2.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def local_demo(args) -> int:
@@ -159,7 +133,10 @@ def local_demo(args) -> int:
     drift = np.sqrt(np.mean(np.sum((traj.positions[3 * n: 4 * n] - traj.positions[:n]) ** 2, axis=1)))
     print(f"rollout 4 cycles at 1 kHz: cycle 4 vs cycle 1 RMS {drift:.1e}")
     traj.to_csv(out / "demo_rollout.csv")
-    plot_rollout(mesh, traj, out / "demo_rollout.png", demo=X, title="figure-8 on the paper surface")
+    from .plots import plot_rollout
+
+    plot_rollout(mesh, traj, out / "demo_rollout.png", skill=skill, demo=X,
+                 title="figure-8 on the paper surface")
     print(f"wrote {out / 'demo_rollout.csv'} and {out / 'demo_rollout.png'}")
     return 0
 

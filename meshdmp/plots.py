@@ -10,7 +10,8 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["plot_path_on_mesh", "plot_recording", "plot_tracking"]
+__all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
+           "pattern_frame"]
 
 _AXES = ("x", "y", "z")
 _COLORS = ("tab:red", "tab:green", "tab:blue")
@@ -90,6 +91,55 @@ def plot_tracking(t, commanded_position, followed_position, out, *, commanded_or
     return out
 
 
+def _draw_mesh(ax, V: np.ndarray, F: np.ndarray, paths: Mapping[str, np.ndarray], *,
+               around: tuple[np.ndarray, float] | None, max_faces: int) -> None:
+    """Shaded translucent mesh and paths on a 3-D axis, with equal axes.
+
+    ``around = (centre (3,), half_size)`` frames the cube of that half size (only the faces
+    that reach into it are drawn); None frames the whole mesh.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    if around is not None:
+        c, r = np.asarray(around[0], dtype=float), float(around[1])
+        tri = V[F]
+        inside = (tri.max(axis=1) >= c - r).all(axis=1) & (tri.min(axis=1) <= c + r).all(axis=1)
+        F = F[inside]
+    else:
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        c, r = (lo + hi) / 2, (hi - lo).max() / 2
+    if len(F) > max_faces:
+        F = F[:: int(np.ceil(len(F) / max_faces))]
+    tri = V[F]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    shade = 0.45 + 0.45 * np.abs(n @ np.array([0.3, 0.4, 0.87]))
+    coll = Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade * 1.02, np.full(len(F), 0.35)],
+                            edgecolors="none")
+    ax.add_collection3d(coll)
+    palette = ("tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red")
+    for i, (name, P) in enumerate(paths.items()):
+        P = np.asarray(P, dtype=float).reshape(-1, 3)
+        if len(P):
+            ax.plot(P[:, 0], P[:, 1], P[:, 2], color=palette[i % len(palette)], lw=1.3, label=name)
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    if paths:
+        ax.legend(fontsize=8)
+
+
+def _save(fig, out) -> Path:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    return out
+
+
 def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
                       title: str | None = None, max_faces: int = 40_000) -> Path:
     """The mesh (shaded, translucent) with paths drawn on it, in 3-D.
@@ -106,42 +156,130 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
         Larger meshes are drawn with every n-th face (the picture, not the data).
     """
     plt = _plt()
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    V = np.asarray(vertices, dtype=float)
-    F = np.asarray(faces, dtype=np.int64)
-    if len(F) > max_faces:
-        F = F[:: int(np.ceil(len(F) / max_faces))]
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    tri = V[F]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    shade = 0.45 + 0.45 * np.abs(n @ np.array([0.3, 0.4, 0.87]))
-    coll = Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade * 1.02, np.full(len(F), 0.35)],
-                            edgecolors="none")
-    ax.add_collection3d(coll)
-    palette = ("tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red")
-    for i, (name, P) in enumerate(paths.items()):
-        P = np.asarray(P, dtype=float).reshape(-1, 3)
-        if len(P):
-            ax.plot(P[:, 0], P[:, 1], P[:, 2], color=palette[i % len(palette)], lw=1.3, label=name)
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    c, r = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    if paths:
-        ax.legend(fontsize=8)
+    _draw_mesh(ax, np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64), paths,
+               around=None, max_faces=max_faces)
     if title:
         ax.set_title(title)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    out = _save(fig, out)
+    plt.close(fig)
+    return out
+
+
+def centre_coordinates(mesh, centre, points, e1=None) -> tuple[np.ndarray, np.ndarray]:
+    """The points in the centre's geodesic coordinates: ``Log_g(y)`` in a frame of ``T_g``.
+
+    ``Log_g(y) = -P_{y->g} Log_y(g)`` (the geodesic from g to y, reversed and carried to g).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    centre : point or SurfacePoint
+        The centre ``g``.
+    points : array, shape (k, 3)
+        Points on the surface.
+    e1 : array, shape (3,), optional
+        First axis of the frame (projected onto ``T_g``); default: towards the first point.
+
+    Returns
+    -------
+    uv : ndarray, shape (k, 2)
+        Coordinates along ``e1`` and ``n x e1`` (m).
+    frame : ndarray, shape (3, 2)
+        ``[e1, n x e1]``.
+    """
+    g = mesh.surface_point(centre)
+    L = np.array([-mesh.transport(y, g, mesh.log(y, g)) for y in np.asarray(points, float)])
+    n = mesh.normal(g)
+    a = L[0] if e1 is None else np.asarray(e1, dtype=float)
+    a = a - (a @ n) * n
+    if np.linalg.norm(a) < 1e-15:
+        a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    E = np.stack([a, np.cross(n, a)], axis=1)
+    return L @ E, E
+
+
+def pattern_frame(positions, mesh) -> tuple[np.ndarray, float]:
+    """The cube (centre (3,), half size, m) that frames a path: its bounding box plus 20 %,
+    at least two mean edge lengths wide."""
+    P = np.asarray(positions, dtype=float)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    return (lo + hi) / 2, 0.6 * max(float((hi - lo).max()), 2 * mesh.mean_edge_length)
+
+
+def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = None,
+                 max_points: int = 600) -> Path:
+    """A rollout framed for the pattern, and the pattern in the centre's geodesic coordinates.
+
+    Left: the path in 3-D with equal axes, framed around the pattern (not the whole part),
+    with the mesh patch around it. Right: the path in ``Log_g`` coordinates of its (first)
+    centre, over the demonstration's (``demo``: samples on ``mesh``) and, with ``skill``,
+    over the learned pattern at the same size (the skill rolled out on a plane from a start
+    at the same distance: the Euclidean DMP the skill is on a flat part).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    traj : Trajectory
+        ``positions`` (n, 3), ``centres`` (n, 3), ``t`` (n,).
+    out : path
+        PNG file to write.
+    skill : MeshDMP, optional
+    demo : array, shape (m, 3), optional
+    max_points : int
+        At most this many samples per path go into the ``Log_g`` picture.
+    """
+    plt = _plt()
+    P = np.asarray(traj.positions, dtype=float)
+    g = np.asarray(traj.centres[0], dtype=float)
+    fig = plt.figure(figsize=(12, 5.4))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    paths = {"MeshDMP": P}
+    if demo is not None:
+        paths = {"demonstration": np.asarray(demo, float), **paths}
+    _draw_mesh(ax, mesh.vertices, mesh.faces, paths, around=pattern_frame(P, mesh),
+               max_faces=40_000)
+    ax.scatter(*g, color="k", s=12)
+    hit = np.asarray(getattr(traj, "hit_boundary", np.zeros(len(P), bool)), bool)
+    if hit.any():
+        ax.scatter(*P[hit].T, color="tab:red", s=4, label=f"boundary hits ({int(hit.sum())})")
+        ax.legend(fontsize=8)
+    n = mesh.normal(g)  # look at the pattern from above the surface, tilted
+    elev = float(min(abs(np.degrees(np.arcsin(np.clip(n[2], -1, 1)))), 55.0))
+    azim = float(np.degrees(np.arctan2(n[1], n[0]))) if abs(n[2]) < 0.95 else -60.0
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_title(title or f"MeshDMP on {mesh.name}")
+    ax2 = fig.add_subplot(1, 2, 2)
+
+    def thin(X):
+        X = np.asarray(X, float)
+        return X[:: max(1, -(-len(X) // max_points))]
+
+    uv, E = centre_coordinates(mesh, g, thin(P))
+    if skill is not None:
+        from . import surfaces
+
+        d = float(np.linalg.norm(uv[0]))
+        plane = surfaces.plane(size=max(8 * d, 1e-3), n=9, jitter=0.0)
+        ref = skill.rollout(plane, start=[d, 0.0, 0.0], centre=[0.0, 0.0, 0.0],
+                            duration=skill.period_, dt=0.002)
+        R, _ = centre_coordinates(plane, [0.0, 0.0, 0.0], thin(ref.positions))
+        ax2.plot(R[:, 0], R[:, 1], ":", color="0.45", lw=1.4, label="learned pattern (on a plane)")
+    if demo is not None:
+        dv, _ = centre_coordinates(mesh, g, thin(demo), e1=E[:, 0])
+        ax2.plot(dv[:, 0], dv[:, 1], "--", color="tab:orange", lw=1.2, label="demonstration")
+    ax2.plot(uv[:, 0], uv[:, 1], color="tab:blue", lw=1.0, label="MeshDMP")
+    ax2.plot([0], [0], "k+", ms=10)
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_xlabel("Log_g, e1 (m): towards the start")
+    ax2.set_ylabel("Log_g, e2 = n x e1 (m)")
+    ax2.set_title("in the centre's geodesic coordinates")
+    ax2.legend(fontsize=8, loc="upper right")
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    out = _save(fig, out)
     plt.close(fig)
     return out
 

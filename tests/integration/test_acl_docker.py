@@ -56,7 +56,7 @@ def _argv(service: dict) -> list[str]:
 
 def test_compose_services_network_and_credentials(compose):
     services = compose["services"]
-    assert sorted(services) == ["bridge", "router", "server"]
+    assert sorted(services) == ["bridge", "gui", "router", "server"]
     for name, s in services.items():
         assert s["networks"] == ["meshdmp"], name
         assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
@@ -66,6 +66,7 @@ def test_compose_services_network_and_credentials(compose):
                 assert (DOCKER / src).is_file(), (name, src)
     # only the router is reachable from the host, and only on its loopback
     assert services["router"]["ports"] == ["127.0.0.1:7447:7447"]
+    assert services["gui"]["ports"] == ["127.0.0.1:8080:8080"]  # the operator's page
     assert "ports" not in services["server"] and "ports" not in services["bridge"]
     # each container holds only its own credentials; the dictionary only the router
     zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
@@ -73,12 +74,16 @@ def test_compose_services_network_and_credentials(compose):
                    for n, s in services.items()}
     assert zenoh_files == {"router": ["./zenoh/router.json5", "./zenoh/users.txt"],
                            "server": ["./zenoh/server.json5"],
-                           "bridge": ["./zenoh/bridge-robot1.json5"]}
+                           "bridge": ["./zenoh/bridge-robot1.json5"],
+                           "gui": ["./zenoh/operator.json5"]}
     server, bridge = _argv(services["server"]), _argv(services["bridge"])
     assert server[:2] == ["meshdmp", "serve"] and "tcp/router:7447" in server
     assert server[server.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "server.json5"
     assert bridge[:3] == ["exec", "meshdmp", "bridge"] and bridge[3] == "robot1"
     assert _argv(services["router"])[:2] == ["meshdmp", "router"]
+    gui = _argv(services["gui"])
+    assert gui[:2] == ["meshdmp", "gui"] and "tcp/router:7447" in gui
+    assert gui[gui.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "operator.json5"
 
 
 def test_dockerfile():

@@ -21,7 +21,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from urllib.parse import urlparse
@@ -30,7 +29,6 @@ import numpy as np
 import pytest
 
 from meshdmp import surfaces
-from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client
 from meshdmp.picking import first_hit
 from meshdmp.recording import read_recording
@@ -45,25 +43,30 @@ ROOT = Path(__file__).resolve().parents[2]
 MESH = "panel"
 VIEW = {"width": 1200, "height": 800}
 ROBOT = "robot1"
-#: the panel's relief turns the tool at up to ~30 rad/s (as in the demo: DEMO_MAX_ANGULAR_SPEED)
+#: the bridge's angular speed limit typed into the page (the test bridge's, below)
 MAX_ANGULAR_SPEED = 40.0
 LOOPBACK = {"127.0.0.1", "localhost"}
 
 
-def _browser(pw):
+def _browser(pw, tmp: Path):
+    """Debian's chromium, at the lowest CPU priority: software WebGL takes whatever CPU it
+    gets, and the bridge's 1 kHz loop and the streamer must not wait for it."""
     if not CHROMIUM.exists():
         pytest.fail(f"{CHROMIUM} is missing: the GUI test drives Debian's chromium. Install it "
                     "with `make setup` (as root it runs apt-get install -y chromium) or "
                     "`apt-get install chromium`")
-    return pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    wrapper = tmp / "chromium-niced"
+    wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {CHROMIUM} "$@"\n')
+    wrapper.chmod(0o755)
+    return pw.chromium.launch(executable_path=str(wrapper), args=CHROMIUM_ARGS)
 
 
 @pytest.fixture(scope="module")
-def browser():
+def browser(tmp_path_factory):
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        b = _browser(pw)
+        b = _browser(pw, tmp_path_factory.mktemp("chromium"))
         try:
             yield b
         finally:
@@ -204,30 +207,55 @@ class Service:
         return sorted(self.rec.glob("plan-*.mcap"), key=lambda p: p.stat().st_mtime)
 
 
-class BridgeThread:
-    """A real bridge (its own session, the simulated robot) following ``ROBOT``'s stream."""
+#: a robot-side bridge process: ``run_bridge`` with the simulated robot, report as JSON
+BRIDGE = """
+import json, sys
+from meshdmp import surfaces
+from meshdmp.client.bridge import BridgeConfig, run_bridge
+from meshdmp.client.zconfig import client_config
+endpoint, robot, mesh, cfg = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+def ready():
+    print("ready", flush=True)
+report = run_bridge(client_config([endpoint]), robot, config=BridgeConfig(**cfg),
+                    mesh=surfaces.builtin(mesh), ready=ready)
+print(json.dumps(report.to_dict(), default=str), flush=True)
+"""
+#: the bridge's limits and buffers in this test: the panel's relief turns the tool at up to
+#: ~30 rad/s (as in the demo); the machine is a loaded 2-core VM where delivery stalls of
+#: 100-300 ms happen and the bridge's own loop is starved as long (load average 8 on 2 cores
+#: while this was written), so the jitter buffer, the stall and the overrun watchdogs are
+#: longer than the defaults (0.02 s, 0.25 s, 0.2 s), which suit a robot PC. This test is about
+#: the page; the bridge's timing is tested in test_bridge_*.py and bench_bridge.py
+BRIDGE_CONFIG = {"max_angular_speed": MAX_ANGULAR_SPEED, "prebuffer": 0.5, "stall_timeout": 1.5,
+                 "max_lateness": 1.5, "start_timeout": 40.0}
 
-    def __init__(self, endpoint: str, timeout: float = 40.0) -> None:
-        from meshdmp.client.zconfig import client_config
 
-        self.ready = threading.Event()
-        self.report = None
-        cfg = BridgeConfig(max_angular_speed=MAX_ANGULAR_SPEED, prebuffer=0.1,
-                           start_timeout=30.0)
+class BridgeProcess:
+    """A real bridge in its own process, as on a robot PC (a thread here would share the
+    GIL with the page and the browser driver), with the simulated robot."""
 
-        def run():
-            self.report = run_bridge(client_config([endpoint]), ROBOT, config=cfg,
-                                     mesh=surfaces.builtin(MESH), ready=self.ready,
-                                     timeout=timeout)
+    def __init__(self, endpoint: str, tmp: Path) -> None:
+        self.out = tmp / f"bridge-{time.time_ns()}.json"
+        self.err = open(self.out.with_suffix(".log"), "w")
+        self.stdout = open(self.out, "w")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", BRIDGE, endpoint, ROBOT, MESH, json.dumps(BRIDGE_CONFIG)],
+            stdout=self.stdout, stderr=self.err, start_new_session=True, cwd=ROOT)
+        _wait(lambda: "ready" in self.out.read_text() or self.proc.poll() is not None, 30,
+              "the bridge to subscribe")
+        assert self.proc.poll() is None, self.out.with_suffix(".log").read_text()
 
-        self.thread = threading.Thread(target=run, name="test-bridge", daemon=True)
-        self.thread.start()
-        assert self.ready.wait(20), "the bridge did not start"
-
-    def join(self, timeout: float):
-        self.thread.join(timeout)
-        assert not self.thread.is_alive(), "the bridge did not finish"
-        return self.report
+    def join(self, timeout: float) -> dict:
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(5)
+            raise AssertionError("the bridge did not finish") from None
+        finally:
+            self.stdout.close()
+            self.err.close()
+        return json.loads(self.out.read_text().splitlines()[-1])
 
 
 def _plan_centre(path: Path) -> np.ndarray:
@@ -263,7 +291,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
 
             # a known camera, then click the centre and the start where the test computes them
             c = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
-            cam = set_camera(page, c + np.array([0.05, -0.42, 0.42]), c)
+            cam = set_camera(page, c + np.array([0.03, -0.26, 0.27]), c)
             targets = [mesh.project(c + [-0.04, 0.01, 0]).position,
                        mesh.project(c + [0.01, 0.02, 0]).position]
             hits = []
@@ -303,15 +331,15 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
                 shutil.copy(preview, ROOT / "docs" / "operator-page.png")
 
             # Run: the bridge receives the whole stream
-            bridge = BridgeThread(svc.endpoint)
+            bridge = BridgeProcess(svc.endpoint, tmp_path)
             tab.button("Run")
             tab.text("running on " + ROBOT)
             time.sleep(1.5)
             tab.shot("running")
             report = bridge.join(40)
-            assert report.outcome == "completed", (report.outcome, report.message)
-            assert report.received == 3001 and report.rejected_total == 0
-            assert report.missing == 0
+            assert report["outcome"] == "completed", (report["outcome"], report["message"])
+            assert report["received"] == 3001 and report["accepted"] == 3001
+            assert report["missing"] == 0
             tab.text("ended completed", timeout=20)
             (done,) = _finished(client, ROBOT)
             assert done["reason"] == "completed" and done["last_seq"] == 3000
@@ -319,7 +347,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             # a second, longer run, stopped from the page
             tab.fill("Duration (s)", "20")
             _wait(lambda: page.num_duration.value == 20.0, 10, "duration 20")
-            bridge = BridgeThread(svc.endpoint)
+            bridge = BridgeProcess(svc.endpoint, tmp_path)
             tab.button("Run")
             tab.text("running on " + ROBOT)
             _wait(lambda: any(s["streams"] for s in client.status()), 20,
@@ -327,8 +355,8 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             time.sleep(1.0)
             tab.button("Stop")
             report = bridge.join(40)
-            assert report.outcome == "server_stopped", (report.outcome, report.message)
-            assert 0 < report.received < 20001
+            assert report["outcome"] == "server_stopped", (report["outcome"], report["message"])
+            assert 0 < report["received"] < 20001
             ends = _wait(lambda: [f for f in _finished(client, ROBOT) if f["reason"] == "stopped"],
                          20, "the stream to end stopped")
             assert ends[0]["last_seq"] < 20000
@@ -403,11 +431,11 @@ def test_the_page_with_operator_credentials_cannot_warm_up(tmp_path, browser):
             assert gui.poll() is None, (tmp_path / "gui.log").read_text()
             tab = Tab(browser, url, tmp_path)
             tab.text(f"mesh {MESH}:", timeout=40)  # the operator may list and load meshes
-            tab.text("(panel)")  # ... and skills
+            _wait(lambda: "acl (panel)" in tab.page.content(), 20, "the skills list")  # and skills
             tab.page.get_by_text("Admin", exact=True).click()
             tab.button("Warm up the cache at the centre")
             tab.text("click the centre first")
-            tab.page.mouse.click(420, 400)  # the part fills the middle of the default view
+            tab.page.mouse.click(580, 470)  # the part fills the middle of the default view
             _wait(lambda: "centre:" in tab.page.content(), 20, "the centre marker text")
             tab.button("Warm up the cache at the centre")
             tab.text("this page's identity is not allowed it", timeout=30)
