@@ -439,7 +439,7 @@ class OperatorPage:
             client.camera.look_at = tuple(c)
 
     def _marker_radius(self) -> float:
-        return max(0.008 * self.mesh.diagonal, 0.5 * self.mesh.mean_edge_length)
+        return max(0.012 * self.mesh.diagonal, 0.5 * self.mesh.mean_edge_length)
 
     def _on_click(self, event: Any) -> None:
         if self.mesh is None:
@@ -628,7 +628,7 @@ class OperatorPage:
     def warmup(self) -> None:
         """Admin: warm the server's geodesic cache at the centre (needs the admin identity)."""
         if self.state.centre is None or self.state.mesh is None:
-            raise MeshDMPError("warm-up: click the centre first")
+            raise MeshDMPError("click the centre first")
         try:
             res = self.client.warmup(self.state.mesh, [self.state.centre])
         except NoServerError as exc:

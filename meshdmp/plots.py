@@ -130,7 +130,7 @@ def _draw_mesh(ax, V: np.ndarray, F: np.ndarray, paths: Mapping[str, np.ndarray]
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     if paths:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left")  # "best" is slow (and warns) on big meshes
 
 
 def _save(fig, out) -> Path:
@@ -245,7 +245,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
     hit = np.asarray(getattr(traj, "hit_boundary", np.zeros(len(P), bool)), bool)
     if hit.any():
         ax.scatter(*P[hit].T, color="tab:red", s=4, label=f"boundary hits ({int(hit.sum())})")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left")
     n = mesh.normal(g)  # look at the pattern from above the surface, tilted
     elev = float(min(abs(np.degrees(np.arcsin(np.clip(n[2], -1, 1)))), 55.0))
     azim = float(np.degrees(np.arctan2(n[1], n[0]))) if abs(n[2]) < 0.95 else -60.0

@@ -108,7 +108,7 @@ class Tab:
 
     def dismiss_notices(self) -> None:
         """Close the browser-side notices (e.g. "software WebGL") so pictures show the part."""
-        for button in self.page.locator(".mantine-Notification-closeButton").all():
+        for button in self.page.locator("[class*='Notification'] button").all():
             try:
                 button.click(timeout=2000)
             except Exception:
@@ -291,23 +291,33 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
 
             # a known camera, then click the centre and the start where the test computes them
             c = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
-            cam = set_camera(page, c + np.array([0.03, -0.26, 0.27]), c)
-            targets = [mesh.project(c + [-0.04, 0.01, 0]).position,
-                       mesh.project(c + [0.01, 0.02, 0]).position]
+            cam = set_camera(page, c + np.array([0.04, -0.36, 0.38]), c)
             hits = []
-            for target in targets:
-                px, py = (round(v) for v in world_to_pixel(cam, target))
+            for offset in ([-0.04, 0.01], [0.01, 0.02]):  # centre, then start (5 cm away)
+                # the first surface point near the offset that this camera sees (not hidden
+                # behind the panel's relief), and the pixel it is under
+                for k in range(20):
+                    target = mesh.project(c + [offset[0] + 0.004 * k, offset[1], 0]).position
+                    px, py = (round(v) for v in world_to_pixel(cam, target))
+                    hit = first_hit(mesh, *pixel_ray(cam, px, py))
+                    if hit is not None and np.linalg.norm(hit.position - target) < 0.005:
+                        break
+                else:
+                    raise AssertionError(f"no visible surface point near {offset}")
                 assert 0 < px < 800 and 0 < py < VIEW["height"], (px, py)  # left of the panel
-                hit = first_hit(mesh, *pixel_ray(cam, px, py))
-                assert hit is not None and np.linalg.norm(hit.position - target) < 0.02
                 hits.append(hit.position)
                 tab.page.mouse.click(px, py)
                 time.sleep(0.5)
             tab.text("start distance")
             tab.fill("Duration (s)", "3")
+            tab.fill("Cycle period (s, 0: the skill's)", "1.5")  # the skill's is 2 s
             tab.fill("Bridge max angular speed (rad/s)", str(MAX_ANGULAR_SPEED))
-            _wait(lambda: page.num_duration.value == 3.0 and page.num_max_ang.value
-                  == MAX_ANGULAR_SPEED, 10, "the page to take the typed values")
+            typed = lambda: (page.num_duration.value, page.num_period.value,  # noqa: E731
+                             page.num_max_ang.value)
+            try:
+                _wait(lambda: typed() == (3.0, 1.5, MAX_ANGULAR_SPEED), 30, "typed values")
+            except AssertionError:
+                raise AssertionError(f"the page took {typed()}") from None
 
             before = set(svc.plans())
             tab.button("Preview")
@@ -323,6 +333,9 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             _, P, _ = read_recording(plan_file).poses("/setpoints")
             assert np.linalg.norm(P[0] - hits[1]) < edge, (P[0], hits[1])
             assert len(P) == 3001
+            # with the page's 1.5 s period the motion is back at its start after 1.5 s
+            away = np.linalg.norm(P[:1500] - P[0], axis=1).max()
+            assert np.linalg.norm(P[1500] - P[0]) < 0.05 * away, (P[1500], P[0], away)
             tab.dismiss_notices()
             time.sleep(4)  # software WebGL: let the path render before the picture
             preview = tab.shot("preview")
@@ -432,6 +445,14 @@ def test_the_page_with_operator_credentials_cannot_warm_up(tmp_path, browser):
             tab = Tab(browser, url, tmp_path)
             tab.text(f"mesh {MESH}:", timeout=40)  # the operator may list and load meshes
             _wait(lambda: "acl (panel)" in tab.page.content(), 20, "the skills list")  # and skills
+            # the operator may fit: a demonstration CSV uploaded in the page
+            t, X = surfaces.figure8_demo(surfaces.builtin(MESH), period=1.0, dt=0.005)
+            csv = tmp_path / "wipe_demo.csv"
+            np.savetxt(csv, np.c_[t, X], delimiter=",", header="t,x,y,z", comments="")
+            tab.page.set_input_files("input[type=file]", str(csv))
+            tab.text("fitted skill", timeout=60)
+            (fitted,) = [s for s in admin.skills() if s["name"] == "wipe_demo"]
+            assert fitted["period"] == pytest.approx(1.0, abs=0.01)
             tab.page.get_by_text("Admin", exact=True).click()
             tab.button("Warm up the cache at the centre")
             tab.text("click the centre first")
