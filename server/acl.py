@@ -14,9 +14,12 @@ Roles (one zenoh user name each; see :data:`ROLES`):
              changes a server other than fitting)
 ``operator`` queries on meshes, fit, skills list/get, plan, stream start/stop and
              status; liveliness of the servers; may watch (subscribe to) streams
-``planner``  the server and its streamer process: declares the queryables and the
-             server tokens, replies, and is the **only** identity that may publish
-             set-points and stream control messages
+``planner``  the server and its streamer process: declares the server's queryables
+             (:data:`SERVER_QUERYABLE_KEYS`, the admin keys among them) and its
+             liveliness token, receives their queries and replies, and is the **only**
+             identity that may publish set-points and stream control messages. It sends
+             no query and subscribes to nothing (the server needs neither), so its
+             credential cannot reach an admin key or anything else as a client
 ``bridge``   one robot-side bridge: subscribes to **its own** stream
              ``meshdmp/v1/stream/{stream_id}/{setpoints,control}`` only (and may stop
              it), watches the server tokens
@@ -57,10 +60,6 @@ from meshdmp.protocol import keys
 #: the roles an identity may have
 ROLES = ("admin", "operator", "planner", "bridge")
 
-#: every zenoh message kind the ACL knows (zenoh 1.x)
-ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
-                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query")
-
 P = keys.PREFIX
 #: query keys of an operator (every request that does not change a server, plus fit)
 OPERATOR_QUERY_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
@@ -70,6 +69,11 @@ OPERATOR_QUERY_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKI
 ADMIN_QUERY_KEYS = (f"{keys.ADMIN}/**",)
 #: the two publication keys of every stream
 STREAM_KEYS = (f"{P}/stream/*/setpoints", f"{P}/stream/*/control")
+#: every key a server declares a queryable on (server/service.py ``Server.start``): the
+#: planner receives queries on these and replies, it never sends one
+SERVER_QUERYABLE_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
+                         f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
+                         keys.STATUS_ALL, f"{keys.ADMIN}/warmup/*", keys.SKILLS_DELETE)
 
 _USER = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
@@ -137,6 +141,22 @@ def _common_rules() -> list[dict[str, Any]]:
     ]
 
 
+def _planner_rules() -> list[dict[str, Any]]:
+    """Rules of the server and its streamer: exactly what they declare, answer and publish."""
+    served = list(SERVER_QUERYABLE_KEYS)
+    return [
+        # its queryables and its liveliness token come in; the queries for them go out to it
+        # and its replies come back; it never sends a query of its own
+        _rule("planner-queryables", ["declare_queryable", "reply"], ["ingress"], served),
+        _rule("planner-queries", ["query"], ["egress"], served),
+        _rule("planner-token", ["liveliness_token"], ["ingress"], [keys.SERVERS_ALL]),
+        # it publishes the streams; it may learn who subscribes (write-side filtering), but
+        # may not subscribe itself
+        _rule("planner-publish", ["put"], ["ingress"], STREAM_KEYS),
+        _rule("planner-subscribers", ["declare_subscriber"], ["egress"], STREAM_KEYS),
+    ]
+
+
 def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
     """The ``access_control`` section of the accepting node (router or listening server).
 
@@ -154,7 +174,7 @@ def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
     for ident in identities:
         by_role[ident.role].append(ident.user)
     rules = [
-        _rule("planner-all", ALL_MESSAGES, ["ingress", "egress"], [f"{P}/**"]),
+        *_planner_rules(),
         *_client_rules("operator", OPERATOR_QUERY_KEYS),
         *_client_rules("admin", ADMIN_QUERY_KEYS),
         *_common_rules(),
@@ -173,7 +193,7 @@ def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
             policies.append({"id": name, "rules": rule_ids, "subjects": [name]})
 
     client = ["servers-watch", "servers-tokens", "streams-watch", "streams-samples"]
-    role("planner", by_role["planner"], ["planner-all"])
+    role("planner", by_role["planner"], [r["id"] for r in _planner_rules()])
     role("admin", by_role["admin"], ["operator-query", "operator-reply", "admin-query",
                                      "admin-reply", *client])
     role("operator", by_role["operator"], ["operator-query", "operator-reply", *client])

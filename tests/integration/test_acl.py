@@ -3,9 +3,16 @@
 
 Real processes on 127.0.0.1 with multicast scouting off: a `meshdmp router` holding the ACL,
 a `meshdmp serve` behind it (identity ``planner``, its streamer too), and sessions here for
-each identity; then a standalone server enforcing the same rules itself. For every rule an
-unauthorised session is refused and the client says "no server, or access control refuses
-this session" instead of returning nothing; the authorised session works.
+each identity; then a standalone server enforcing the same rules itself.
+
+The probe matrix (``test_matrix_*``): every identity (:data:`IDENTITIES`) tries every key
+class (:data:`EXPECTED`) through one router and one server, and each cell is judged by its
+effect, not only by the reply: a refused delete leaves the skill, a refused warm-up builds no
+geodesic structure, a refused fit stores no skill and a refused plan records none, a refused
+stream start or stop changes no stream, a refused publisher reaches no subscriber of the
+bridge's identity, a refused subscriber receives nothing. Every unauthorised cell is refused
+(and the client says "no server, or access control refuses this session" instead of
+returning nothing); every authorised one works.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +45,26 @@ SHIPPED = ROOT / "docker" / "zenoh"
 BRIDGES = ["robot1", "robot2"]
 MESH = "plane"
 REFUSED = "access control refuses this session"
+#: every identity of the probe matrix: the deployment's five, a session without credentials
+#: and the operator's user with a wrong password
+IDENTITIES = ("anonymous", "wrong_password", "operator", "planner", "admin", "robot1",
+              "robot2")
+#: key class -> the identities allowed it (protocol/README.md, docker/README.md)
+EXPECTED_ALLOWED = {
+    "meshes": {"operator", "admin"},
+    "fit": {"operator", "admin"},
+    "plan": {"operator", "admin"},
+    "status": {"operator", "admin"},
+    "stream_start": {"operator", "admin"},
+    "stream_stop": {"operator", "admin", "robot1"},  # robot1's stream
+    "admin_warmup": {"admin"},
+    "admin_delete": {"admin"},
+    "publish": {"planner"},  # set-points and control on robot1's stream
+    "subscribe": {"operator", "admin", "robot1"},  # to robot1's stream
+    "server_token": {"planner"},
+}
+#: a generous bound on any one refused request (refusal is immediate: ~0.3 s here)
+HANG_S = 15.0
 
 
 def _deployment(tmp: Path) -> Path:
@@ -47,16 +75,28 @@ def _deployment(tmp: Path) -> Path:
     return out
 
 
-def _client(dep: Path, who: str | None, endpoint: str, **kw) -> Client:
-    """A client session of identity ``who`` (a role, a bridge's stream id, or None).
+def _config_file(dep: Path, who: str) -> str | None:
+    """The zenoh config file of an identity of :data:`IDENTITIES` (None: no credentials)."""
+    if who == "anonymous":
+        return None
+    if who == "wrong_password":
+        path = dep / "wrong_password.json5"
+        if not path.exists():
+            path.write_text((dep / "operator.json5").read_text()
+                            .replace("change-me-operator", "guess"))
+        return str(path)
+    name = {"planner": "server"}.get(who, f"bridge-{who}" if who in BRIDGES else who)
+    return str(dep / f"{name}.json5")
 
-    A known identity's session first waits (up to 10 s) until it sees a server token: a
-    fresh session learns of the queryables a moment after it opens, and a query sent
-    before would find none (the same empty answer as a refusal).
+
+def _client(dep: Path, who: str, endpoint: str, **kw) -> Client:
+    """A client session of identity ``who`` (see :data:`IDENTITIES`).
+
+    An identity that may watch the servers first waits (up to 10 s) until it sees a server
+    token: a fresh session learns of the queryables a moment after it opens, and a query
+    sent before would find none (the same empty answer as a refusal).
     """
-    name = f"bridge-{who}" if who in BRIDGES else who
-    c = Client([endpoint], config_file=None if who is None else str(dep / f"{name}.json5"),
-               timeout=30.0, **kw)
+    c = Client([endpoint], config_file=_config_file(dep, who), timeout=30.0, **kw)
     deadline = time.monotonic() + 10.0
     while who in (*BRIDGES, "admin", "operator") and not c.servers(timeout=0.5):
         if time.monotonic() > deadline:
@@ -67,7 +107,8 @@ def _client(dep: Path, who: str | None, endpoint: str, **kw) -> Client:
 
 @pytest.fixture(scope="module")
 def routed(tmp_path_factory):
-    """router (ACL) + server behind it; yields (deployment dir, router endpoint, admin client)."""
+    """router (ACL) + server behind it (recording to ``rec/``); yields (deployment dir,
+    router endpoint, admin client, recording dir)."""
     tmp = tmp_path_factory.mktemp("acl")
     dep = _deployment(tmp)
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -77,11 +118,12 @@ def routed(tmp_path_factory):
                               stderr=log, start_new_session=True)
     server = start_server_process(None, tmp / "skills.sqlite", "acl-srv", [MESH], log=log,
                                   extra=["--mode", "client", "--listen", "none", "--connect",
-                                         ep, "--zenoh-config", str(dep / "server.json5")])
+                                         ep, "--zenoh-config", str(dep / "server.json5"),
+                                         "--record-dir", str(tmp / "rec")])
     try:
         with _client(dep, "admin", ep) as admin:
             wait_for_server(admin, "acl-srv", server, timeout=60)
-            yield dep, ep, admin
+            yield dep, ep, admin, tmp / "rec"
     finally:
         stop_server_process(server)
         router.send_signal(signal.SIGTERM)
@@ -95,8 +137,25 @@ def routed(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def skill(routed):
-    dep, ep, admin = routed
-    return admin.fit(MESH, name="acl")["skill"]["id"]
+    return routed[2].fit(MESH, name="acl")["skill"]["id"]
+
+
+@pytest.fixture(scope="module")
+def sessions(routed):
+    """One client per identity, reused by every cell of the matrix. The planner's is a
+    zenoh client like the server's streamer; the others are peers (a peer without valid
+    credentials opens, and gets nothing through the router)."""
+    dep, ep, admin, _ = routed
+    out = {}
+    try:
+        for who in IDENTITIES:
+            out[who] = admin if who == "admin" else _client(
+                dep, who, ep, mode="client" if who == "planner" else "peer")
+        yield out
+    finally:
+        for who, c in out.items():
+            if who != "admin":
+                c.close()
 
 
 def test_shipped_configuration_is_what_the_generator_writes(tmp_path):
@@ -124,117 +183,294 @@ def test_generator_refuses_bad_identities(tmp_path):
     assert kept[0].password == "secret" and len(kept[1].password) >= 20  # random otherwise
 
 
-def test_sessions_without_valid_credentials_get_nothing(routed):
-    dep, ep, admin = routed
+def _probe(fn: Callable[[], object]) -> str:
+    """``"ok"`` when ``fn()`` returns (it asserts the request's effect), ``"refused"`` when
+    the client says access control may refuse the session; never longer than HANG_S."""
+    t0 = time.monotonic()
+    try:
+        fn()
+        out = "ok"
+    except NoServerError as exc:
+        assert REFUSED in str(exc)
+        out = "refused"
+    assert time.monotonic() - t0 < HANG_S, "a request hung"
+    return out
+
+
+def _expected(cell: str, who: Iterable[str] = IDENTITIES) -> dict[str, str]:
+    return {w: "ok" if w in EXPECTED_ALLOWED[cell] else "refused" for w in who}
+
+
+def _wait_until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def test_generated_rules_give_admin_keys_to_the_admin_only():
+    """Read from the generator's own output: which identity may send a query (ingress at
+    the accepting node) that intersects ``meshdmp/v1/admin/**``. The planner may declare
+    the admin queryables and answer them, nothing more."""
+    import zenoh
+
+    ac = acl.access_control(acl.default_identities(bridges=BRIDGES, example=True))
+    rules = {r["id"]: r for r in ac["rules"]}
+    users = {s["id"]: s["usernames"] for s in ac["subjects"]}
+    admin_keys = zenoh.KeyExpr(f"{keys.ADMIN}/**")
+    may_query = set()
+    for policy in ac["policies"]:
+        for rid in policy["rules"]:
+            r = rules[rid]
+            if "query" in r["messages"] and "ingress" in r["flows"] and any(
+                    admin_keys.intersects(zenoh.KeyExpr(k)) for k in r["key_exprs"]):
+                may_query.update(u for s in policy["subjects"] for u in users[s])
+    assert may_query == {"admin"}
+    planner = [rules[rid] for p in ac["policies"] if p["id"] == "planner"
+               for rid in p["rules"]]
+    ingress = {m for r in planner if "ingress" in r["flows"] for m in r["messages"]}
+    assert ingress == {"declare_queryable", "reply", "liveliness_token", "put"}  # no query
+
+
+def test_client_mode_without_valid_credentials_cannot_open(routed):
+    dep, ep = routed[0], routed[1]
     (dep / "eve.json5").write_text(
         (dep / "operator.json5").read_text().replace('"operator"', '"eve"'))
-    (dep / "wrong.json5").write_text(
-        (dep / "operator.json5").read_text().replace("change-me-operator", "guess"))
-    for who in (None, "eve", "wrong"):
-        t0 = time.monotonic()
-        with _client(dep, who, ep) as c:  # peer mode: the session opens, nothing gets through
-            with pytest.raises(NoServerError, match=REFUSED):
-                c.meshes()
-            assert c.servers() == []
-        assert time.monotonic() - t0 < 10.0
-        # client mode: the router refuses the link itself, and the error says what to check
+    for cfg in (None, dep / "eve.json5", _config_file(dep, "wrong_password")):
+        # the router refuses the link itself, and the error says what to check
         with pytest.raises(MeshDMPError, match="user and password"):
-            _client(dep, who, ep, mode="client")
-    assert [m["name"] for m in admin.meshes()] == [MESH]  # while the admin is served
+            Client([ep], config_file=cfg and str(cfg), mode="client")
 
 
-def test_only_the_admin_may_query_the_admin_keys(routed, skill):
-    dep, ep, admin = routed
+def test_matrix_meshes_status_and_plan(routed, sessions, skill):
+    rec = routed[3]
+
+    def meshes(c):
+        assert [m["name"] for m in c.meshes()] == [MESH]
+
+    def status(c):
+        assert [s["server"] for s in c.status()] == ["acl-srv"]
+
+    def plan(c):
+        assert len(c.plan(MESH, skill, duration=0.2)) > 100
+
+    before = len(list(rec.glob("plan-*.mcap")))
+    rows = {cell: {w: _probe(lambda: fn(sessions[w])) for w in IDENTITIES}
+            for cell, fn in (("meshes", meshes), ("status", status), ("plan", plan))}
+    assert rows == {cell: _expected(cell) for cell in rows}
+    # a refused plan was not computed: only the two authorised ones are recorded (the
+    # worker finishes its file just after the reply)
+    def plans() -> int:
+        return len(list(rec.glob("plan-*.mcap"))) - before
+
+    assert _wait_until(lambda: plans() >= 2, 10.0)
+    time.sleep(0.5)
+    assert plans() == 2
+
+
+def test_matrix_fit(routed, sessions):
+    admin = routed[2]
+
+    def fit(who):
+        sid = sessions[who].fit(MESH, name=f"acl-fit-{who}")["skill"]["id"]
+        assert sid in [s["id"] for s in admin.skills()]
+
+    row = {w: _probe(lambda: fit(w)) for w in IDENTITIES}
+    assert row == _expected("fit")
+    stored = {s["name"] for s in admin.skills() if s["name"].startswith("acl-fit-")}
+    assert stored == {"acl-fit-operator", "acl-fit-admin"}  # refused fits stored nothing
+
+
+def test_matrix_admin_warmup(routed, sessions):
     from meshdmp import surfaces
 
+    admin = routed[2]
     vertices = surfaces.builtin(MESH).vertices
-    centre = vertices[len(vertices) // 2]
-    with _client(dep, "operator", ep) as op, _client(dep, "robot1", ep) as bridge:
-        assert skill in [s["id"] for s in op.skills()]  # the operator is served ...
-        for c in (op, bridge):
-            t0 = time.monotonic()
-            with pytest.raises(NoServerError, match=REFUSED):  # ... but not on admin keys
-                c.warmup(MESH, [centre])
-            with pytest.raises(NoServerError, match=REFUSED):
-                c.delete_skill(skill)
-            assert time.monotonic() - t0 < 5.0  # refused at once, not after a timeout
-        with pytest.raises(NoServerError, match=REFUSED):  # bridges only follow streams
-            bridge.meshes()
-        assert skill in [s["id"] for s in op.skills()]  # nothing was deleted
-    assert admin.warmup(MESH, [centre])[0]["type"] == "result"
-    extra = admin.fit(MESH, name="to delete")["skill"]["id"]
-    assert admin.delete_skill(extra)["deleted"]["id"] == extra
-    assert extra not in [s["id"] for s in admin.skills()]
+    known = vertices[len(vertices) // 2]
+
+    def builds() -> int:  # warming a centre already cached builds nothing
+        return admin.warmup(MESH, [known])[0]["stats"]["builds"]
+
+    def warm(who):  # a centre not cached yet, one per identity
+        centre = vertices[(IDENTITIES.index(who) + 1) * len(vertices) // 9]
+        assert sessions[who].warmup(MESH, [centre])[0]["type"] == "result"
+
+    builds()
+    before = builds()
+    row = {w: _probe(lambda: warm(w)) for w in IDENTITIES if w != "admin"}
+    assert builds() == before  # refused warm-ups built nothing
+    row["admin"] = _probe(lambda: warm("admin"))
+    assert builds() == before + 1
+    assert row == _expected("admin_warmup")
 
 
-def _forged_chunk() -> bytes:
+def test_matrix_admin_delete(routed, sessions):
+    admin = routed[2]
+    victim = admin.fit(MESH, name="acl-victim")["skill"]["id"]
+
+    def delete(who):
+        assert sessions[who].delete_skill(victim)["deleted"]["id"] == victim
+
+    row = {w: _probe(lambda: delete(w)) for w in IDENTITIES if w != "admin"}
+    assert victim in [s["id"] for s in admin.skills()]  # still there after every refusal
+    row["admin"] = _probe(lambda: delete("admin"))
+    assert victim not in [s["id"] for s in admin.skills()]
+    assert row == _expected("admin_delete")
+
+
+def _forged(who: str, skill: str) -> tuple[bytes, bytes]:
+    """A set-point chunk (first seq 1000 i) and a header (n_setpoints i) naming identity i."""
+    i = IDENTITIES.index(who) + 1
     n = 5
-    return sp.encode_chunk(sp.setpoint_records(
-        0, np.arange(n) * 1_000_000, np.full((n, 3), 0.05), np.tile([1.0, 0, 0, 0], (n, 1)),
-        np.tile([0, 0, 1.0], (n, 1)), np.zeros((n, 3)), last=True))
+    chunk = sp.encode_chunk(sp.setpoint_records(
+        1000 * i, np.arange(n) * 1_000_000, np.full((n, 3), 0.05),
+        np.tile([1.0, 0, 0, 0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)), np.zeros((n, 3)),
+        last=True))
+    header = sp.StreamHeader(stream_id="robot1", rate_hz=1000.0, chunk_size=n, n_setpoints=i,
+                             start_time_ns=time.time_ns(), mesh=MESH, skill=skill)
+    return chunk, header.encode()
 
 
-def test_only_the_planner_publishes_setpoints(routed, skill):
-    dep, ep, admin = routed
-    forged = _forged_chunk()
-    forged_header = sp.StreamHeader("robot1", 1000.0, 5, 5, time.time_ns(), MESH, skill).encode()
-    with _client(dep, "robot1", ep) as bridge, _client(dep, "operator", ep) as op:
-        seen: list[bytes] = []
-        raw = bridge.session.declare_subscriber(keys.setpoints_key("robot1"),
-                                                lambda s: seen.append(s.payload.to_bytes()))
-        with bridge.open_stream("robot1") as rx:
-            time.sleep(0.3)
-            for attacker in (op, admin):  # authenticated, but not the planner
-                attacker.session.put(keys.setpoints_key("robot1"), forged)
-                attacker.session.put(keys.control_key("robot1"), forged_header)
-            fake = op.session.liveliness().declare_token(keys.server_token("fake-server"))
-            time.sleep(0.5)
-            assert seen == []  # nothing forged reached the bridge
-            assert "fake-server" not in admin.servers()  # nor may anyone pose as a server
-            fake.undeclare()
-            op.start_stream(MESH, skill, stream_id="robot1", duration=0.3, delay_s=0.05)
-            report = rx.run(timeout=10.0)
-        raw.undeclare()
-    assert report.complete, report.summary()  # the planner's stream, all of it, in order
-    assert report.setpoints == 301 and len(seen) == report.chunks
-    assert forged not in seen
+def test_matrix_publish_on_robot1s_stream(routed, sessions, skill):
+    """Every identity publishes a forged chunk and header on robot1's keys; what reaches a
+    subscriber holding robot1's credentials (the bridge's view, a session of its own: a
+    session's own publications reach its own subscribers locally) is only the planner's."""
+    dep, ep = routed[0], routed[1]
+    chunks, headers = [], []
+    bridge = _client(dep, "robot1", ep)
+    subs = [bridge.session.declare_subscriber(keys.setpoints_key("robot1"),
+                                              lambda s: chunks.append(s.payload.to_bytes())),
+            bridge.session.declare_subscriber(keys.control_key("robot1"),
+                                              lambda s: headers.append(s.payload.to_bytes()))]
+    try:
+        time.sleep(0.3)
+
+        def publish(who):
+            chunk, header = _forged(who, skill)
+            sessions[who].session.put(keys.setpoints_key("robot1"), chunk)
+            sessions[who].session.put(keys.control_key("robot1"), header)
+
+        # the planner first and last: its samples show the subscription is in place
+        publish("planner")
+        assert _wait_until(lambda: len(chunks) >= 1 and len(headers) >= 1, 5.0)
+        for who in IDENTITIES:
+            if who != "planner":
+                publish(who)
+        publish("planner")
+        assert _wait_until(lambda: len(chunks) >= 2 and len(headers) >= 2, 5.0)
+        time.sleep(0.3)
+    finally:
+        for s in subs:
+            s.undeclare()
+        bridge.close()
+    by_chunk = {IDENTITIES[sp.decode_chunk(c).first_seq // 1000 - 1] for c in chunks}
+    by_header = {IDENTITIES[sp.decode_control(h).n_setpoints - 1] for h in headers}
+    assert by_chunk == by_header == EXPECTED_ALLOWED["publish"]
+    assert len(chunks) == len(headers) == 2  # the planner's two of each, nothing else
 
 
-def test_a_bridge_follows_only_its_own_stream(routed, skill):
-    dep, ep, admin = routed
-    # the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: loosen the speed limit
-    cfg = BridgeConfig(start_timeout=2.0, max_speed=6.0)
-    with _client(dep, "operator", ep) as op, _client(dep, "robot1", ep) as own, \
-            _client(dep, "robot2", ep) as other:
-        results = {}
+def test_matrix_streams_start_stop_and_subscribe(routed, sessions, skill):
+    """Stream start and stop of robot1's stream by every identity, with every identity
+    subscribed to robot1's keys; a real bridge follows the operator's stream as robot1, and
+    another as robot2 (refused its subscription: it ends ``no_stream``)."""
+    admin = routed[2]
+    seen = {w: 0 for w in IDENTITIES}  # samples received on robot1's keys
 
-        def follow(name, client):  # robot2 tries to follow robot1's stream
-            results[name] = run_bridge(client.session, "robot1", SimulatedImpedanceRobot(),
-                                       config=cfg, ready=ready[name].set, timeout=15.0)
+    def count(who):
+        def on_sample(_s):
+            seen[who] += 1
+        return on_sample
 
-        ready = {"own": threading.Event(), "other": threading.Event()}
-        threads = [threading.Thread(target=follow, args=(n, c))
-                   for n, c in (("own", own), ("other", other))]
+    subs = [sessions[w].session.declare_subscriber(k, count(w)) for w in IDENTITIES
+            for k in (keys.setpoints_key("robot1"), keys.control_key("robot1"))]
+
+    def status():
+        return admin.status()[0]
+
+    def start(who, duration=10.0):
+        rep = sessions[who].start_stream(MESH, skill, stream_id="robot1", duration=duration,
+                                         delay_s=0.05)
+        assert rep["stream_id"] == "robot1"
+        assert _wait_until(lambda: "robot1" in status()["streams"])
+
+    def stop(who):
+        stopped = sessions[who].stop_stream("robot1")
+        assert [s["stream_id"] for s in stopped] == ["robot1"]
+        assert _wait_until(lambda: status()["streams"] == [])
+        assert status()["finished"][-1]["reason"] == "stopped"
+
+    try:
+        time.sleep(0.3)
+        n_finished = len(status()["finished"])
+        starts = {w: _probe(lambda: start(w)) for w in IDENTITIES
+                  if w not in EXPECTED_ALLOWED["stream_start"]}
+        time.sleep(0.3)
+        assert status()["streams"] == [] and len(status()["finished"]) == n_finished
+        assert set(seen.values()) == {0}  # refused starts started nothing
+
+        starts["admin"] = _probe(lambda: start("admin"))
+        stops = {w: _probe(lambda: stop(w)) for w in IDENTITIES
+                 if w not in EXPECTED_ALLOWED["stream_stop"]}
+        assert status()["streams"] == ["robot1"]  # refused stops stopped nothing
+        at = seen["robot1"]
+        assert _wait_until(lambda: seen["robot1"] > at, 2.0)  # it is still streaming
+        stops["operator"] = _probe(lambda: stop("operator"))
+        time.sleep(0.3)
+        subscribed = {w: "ok" if seen[w] else "refused" for w in IDENTITIES}
+
+        # the operator's stream, followed by real bridges: robot1's completes, robot2's
+        # subscription to it is refused
+        cfg = BridgeConfig(start_timeout=2.0, max_speed=6.0)  # the 4 m plane's figure-8
+        reports, ready = {}, {w: threading.Event() for w in BRIDGES}
+
+        def follow(who):
+            reports[who] = run_bridge(sessions[who].session, "robot1",
+                                      SimulatedImpedanceRobot(), config=cfg,
+                                      ready=ready[who].set, timeout=15.0)
+
+        threads = [threading.Thread(target=follow, args=(w,)) for w in BRIDGES]
         for th in threads:
             th.start()
         assert all(e.wait(10) for e in ready.values())
         time.sleep(0.3)
-        op.start_stream(MESH, skill, stream_id="robot1", duration=0.5, delay_s=0.05)
+        starts["operator"] = _probe(lambda: start("operator", duration=0.5))
         for th in threads:
             th.join(30)
-        # robot2 may neither stop robot1's stream nor start one
-        with pytest.raises(NoServerError, match=REFUSED):
-            other.stop_stream("robot1")
-        with pytest.raises(NoServerError, match=REFUSED):
-            other.start_stream(MESH, skill, stream_id="robot2", duration=0.1)
-        with pytest.raises(MeshDMPError, match="not_found"):  # robot1 may stop its own
-            own.stop_stream("robot1")  # (already over: the server says so)
-    assert results["own"].outcome == "completed", results["own"].message
-    assert results["own"].received == 501 and results["own"].rejected_total == 0
-    other_report = results["other"]
-    assert other_report.outcome == "no_stream" and other_report.received == 0
-    assert "access control" in other_report.message  # says it may be refused, not just empty
+        assert reports["robot1"].outcome == "completed", reports["robot1"].message
+        assert reports["robot1"].received == 501 and reports["robot1"].rejected_total == 0
+        assert reports["robot2"].outcome == "no_stream" and reports["robot2"].received == 0
+        assert "access control" in reports["robot2"].message
+        assert _wait_until(lambda: status()["streams"] == [])
 
+        for starter, stopper in (("admin", "robot1"), ("admin", "admin")):
+            start(starter)
+            stops[stopper] = _probe(lambda: stop(stopper))
+    finally:
+        for s in subs:
+            s.undeclare()
+    assert starts == _expected("stream_start")
+    assert stops == _expected("stream_stop")
+    assert subscribed == _expected("subscribe")
+
+
+def test_matrix_server_token(routed, sessions):
+    """Only the planner may announce a server: a token from any other identity is not seen
+    (by a separate admin session, which sees no token of its own)."""
+    dep, ep = routed[0], routed[1]
+    tokens = [sessions[w].session.liveliness().declare_token(keys.server_token(f"fake-{w}"))
+              for w in IDENTITIES]
+    try:
+        with _client(dep, "admin", ep) as observer:
+            assert _wait_until(lambda: "fake-planner" in observer.servers(timeout=1.0), 5.0)
+            time.sleep(0.3)
+            visible = observer.servers(timeout=1.0)
+    finally:
+        for t in tokens:
+            t.undeclare()
+    row = {w: "ok" if f"fake-{w}" in visible else "refused" for w in IDENTITIES}
+    assert row == _expected("server_token")
 
 def test_a_standalone_server_enforces_the_same_rules(tmp_path):
     """No router: the listening server authenticates and filters; its streamer (a client
@@ -247,7 +483,7 @@ def test_a_standalone_server_enforces_the_same_rules(tmp_path):
                                                       str(dep / "server-standalone.json5")])
     try:
         with _client(dep, "admin", ep) as admin, _client(dep, "operator", ep) as op, \
-                _client(dep, "robot1", ep) as bridge, _client(dep, None, ep) as anon:
+                _client(dep, "robot1", ep) as bridge, _client(dep, "anonymous", ep) as anon:
             wait_for_server(admin, "acl-solo", server, timeout=60)
             sid = op.fit(MESH)["skill"]["id"]
             with bridge.open_stream("robot1") as rx:
