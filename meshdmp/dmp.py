@@ -338,12 +338,14 @@ class MeshDMP:
             raise SkillError(f"dt must be a positive number of seconds, got {dt}")
         if not (np.isfinite(duration) and duration > 0):
             raise SkillError(f"duration must be a positive number of seconds, got {duration}")
+        if scale is not None and not (np.isfinite(scale) and scale > 0):
+            raise SkillError(f"scale must be a positive number, got {scale}")
         n_steps = int(np.floor(duration / dt + 1e-9)) + 1
         if n_steps > 20_000_000:
             raise SkillError(f"{n_steps} steps requested: more than the 20 million a rollout may take")
         from .moving import CentreTrack
 
-        track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start)
+        track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start, scale=scale)
         if fast:
             return self._integrate_fast(mesh, track, start, n_steps, dt, period, scale)
         return self._integrate(mesh, track, start, n_steps, dt, period, scale)
@@ -368,9 +370,7 @@ class MeshDMP:
                     "undefined: pass a start away from the centre"
                 )
             E, s = _tangent_frame(ng, -(R0 @ L0)), d0 / self.reference_radius_
-        if scale is not None:
-            if not (np.isfinite(scale) and scale > 0):
-                raise SkillError(f"scale must be a positive number, got {scale}")
+        if scale is not None:  # checked by rollout()
             s = float(scale)
         r = s * self.reference_radius_
         z0 = K.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)

@@ -26,6 +26,40 @@ from .mesh import Mesh, SurfacePoint
 
 #: barycentric share by which a centre on a vertex or an edge is moved into its face
 INTO_FACE = 1e-4
+#: default anchor spacing of a moving centre, as a fraction of the pattern radius as run
+ANCHOR_SPACING = 0.25
+
+
+def pattern_radius(skill, centre, start=None, scale: float | None = None) -> float:
+    """The pattern radius ``r`` a rollout will run at (mesh units), before it starts.
+
+    ``scale x`` the skill's reference radius when ``scale`` is given; else the
+    start's straight-line distance from ``centre`` (a lower bound of the
+    geodesic amplitude ``||Log_start(g)||`` the rollout uses, close to it at the
+    scale of a pattern); without a ``start``, the demonstration's start (or,
+    for a demonstration that starts at its centre, the reference radius: the
+    rollout then keeps the learned size).  The size the skill was *taught* at
+    never enters otherwise: a skill taught at 1 m and run at 4.5 cm plans
+    for 4.5 cm.
+
+    Parameters
+    ----------
+    skill : MeshDMP
+        A fitted skill.
+    centre : array, shape (3,)
+        The (first) centre's position.
+    start : point or SurfacePoint, optional
+    scale : float, optional
+        The rollout's amplitude override.
+    """
+    if scale is not None:
+        return float(scale) * float(skill.reference_radius_)
+    if start is None:
+        if skill.reference_phase_ != 0.0:
+            return float(skill.reference_radius_)
+        start = skill.start_
+    sp = np.asarray(getattr(start, "position", start), dtype=float)
+    return float(np.linalg.norm(sp - np.asarray(centre, dtype=float)))
 
 
 def into_face(mesh: Mesh, p: SurfacePoint) -> SurfacePoint:
@@ -64,19 +98,23 @@ class CentreTrack:
     step_points: tuple | None  # (faces, bary, positions) of g_k
     frames_R: list  # (3,3) transport from anchor 0's plane to anchor i's plane
     radius: float
+    spacing: float | None = None  # anchor spacing along the path (None for a fixed centre)
 
     @classmethod
     def create(cls, mesh: Mesh, skill, centre, n_steps: int, dt: float, spacing: float | None = None,
-               start=None) -> "CentreTrack":
+               start=None, scale: float | None = None) -> "CentreTrack":
+        """The centre of a rollout and the geodesic structures it needs.
+
+        The working radius (``1.5 x`` the pattern's extent plus four mean edges; a
+        query farther out grows the structure) and the anchor ``spacing`` (default
+        a quarter of the pattern radius, at least two mean edges) come from the
+        pattern radius *as run* (:func:`pattern_radius`), never the taught size.
+        """
         if centre is None:
             centre = skill.centre_
-        # working radius: the orbit's extent at the expected scale, with margin (grown on demand)
         c0 = np.asarray(centre(0.0) if callable(centre) else getattr(centre, "position", centre), dtype=float)
-        scale = 1.0
-        if start is not None:
-            sp = np.asarray(getattr(start, "position", start), dtype=float)
-            scale = max(1.0, float(np.linalg.norm(sp - c0)) / skill.reference_radius_)
-        radius = 1.5 * skill.extent_ * skill.reference_radius_ * scale + 4 * mesh.mean_edge_length
+        rho = pattern_radius(skill, c0, start, scale)
+        radius = 1.5 * skill.extent_ * rho + 4 * mesh.mean_edge_length
         if not callable(centre):
             g = into_face(mesh, mesh.surface_point(centre))
             mesh.cache.get(g, radius)
@@ -88,7 +126,7 @@ class CentreTrack:
             k = int(np.argmax(dist))
             raise SkillError(f"the moving centre leaves the surface at t = {t[k]:.3f} s ({dist[k]:.3g} away)")
         if spacing is None:
-            spacing = max(0.25 * float(skill.reference_radius_), 2 * mesh.mean_edge_length)
+            spacing = max(ANCHOR_SPACING * rho, 2 * mesh.mean_edge_length)
         # anchors every `spacing` of arc length along the centre's path
         seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -117,7 +155,7 @@ class CentreTrack:
         for i in range(1, len(anchors)):
             p, q = anchors[i - 1], anchors[i]
             frames_R.append(mesh._chord_transport(p, q) @ frames_R[-1])
-        return cls(mesh, anchors, anchor_of_step, offsets, (faces, bary, P), frames_R, radius)
+        return cls(mesh, anchors, anchor_of_step, offsets, (faces, bary, P), frames_R, radius, spacing)
 
     # ---------------------------------------------------------------- queries
     def point(self, k: int) -> SurfacePoint:

@@ -219,3 +219,58 @@ def _moving_breakdown(mesh, skill, centre, start, deg, cold_total):
     return [f"{deg:g} deg", fmt_time(cold_total), fmt_time(t_create), fmt_time(t_build), fmt_time(t_proj),
             fmt_time(t_call), f"{len(box[0].centres)} (radius {box[0].radius:.3g})",
             fmt_time(cold_total - t_create) if cold_total > t_create else "~0 (noise)"]
+
+
+def test_taught_size_per_new_centre():
+    """Issue 12: a skill taught at 1 m and one taught at 4.5 cm, both run at 4.5 cm on the repaired
+    car panel: the time per new centre (structure build) of each, cold cache, fixed and moving centre.
+    Before the fix the 1 m skill asked for a 1.52 m working radius (the whole part) and took 1.5 s per
+    centre against 22 ms; the baseline here is the 4.5 cm skill, measured in the same run."""
+    from meshdmp import load_mesh
+    from meshdmp.moving import CentreTrack
+    from meshdmp.paper import face_centre_near, plane_skill, start_at_distance
+
+    path = SHARED_MESHES / "bench" / "noether_raw_mesh.ply"
+    if not path.is_file():
+        pytest.skip(f"the scanned car panel is not at {path} (../shared/meshes beside the project root)")
+    mesh = load_mesh(path, repair=True)
+    rho, travel, duration = 0.045, 0.0245, 4.0
+    g = face_centre_near(mesh, [0.2, 0.9, 0.8])
+    start = start_at_distance(mesh, g, rho, [1.0, 0.0, 0.0])
+    gb = mesh.project(g.position + travel * np.array([0.0, 1.0, 0.0])).position
+
+    def moving(t, ga=g.position.copy()):
+        return ga + (gb - ga) * np.minimum(np.asarray(t, dtype=float)[..., None] / duration, 1.0)
+
+    skills = {name: plane_skill("ellipse", alpha=10.0, amplitude=a)[0] for name, a in (("1 m", 1.0), ("4.5 cm", rho))}
+    skills["4.5 cm"].rollout(mesh, start=start, centre=g, duration=0.05)  # numba kernels loaded outside the timing
+    rows, per = [], {}
+    for case, centre in (("fixed", g), (f"moving {travel * 100:g} cm", moving)):
+        trajs = {}
+        for name, skill in skills.items():
+            times, totals = [], []
+            for _ in range(REPEAT):
+                mesh.cache.clear()
+                s0 = mesh.cache.stats()
+                box = []
+                totals.append(seconds(lambda: box.append(skill.rollout(mesh, start=start, centre=centre,
+                                                                       duration=duration, dt=DT))))
+                s1 = mesh.cache.stats()
+                times.append((s1.build_seconds - s0.build_seconds) / max(s1.builds - s0.builds, 1))
+                builds = s1.builds - s0.builds
+            trajs[name] = box[0].positions
+            track = CentreTrack.create(mesh, skill, centre, int(duration / DT) + 1, DT, start=start)
+            per[case, name] = float(np.median(times))
+            rows.append([case, f"taught at {name}", f"{track.radius:.4g}", str(builds), fmt_time(per[case, name]),
+                         fmt_time(float(np.median(totals))), ""])
+        rows[-2][-1] = fmt_ratio(per[case, "1 m"] / per[case, "4.5 cm"])
+        rows[-1][-1] = f"traj. max diff {np.abs(trajs['1 m'] - trajs['4.5 cm']).max() / rho:.1e} rho"
+    print_table(
+        f"Taught size vs the size as run: ellipse at rho = {rho * 100:g} cm on the repaired car panel "
+        f"({len(mesh.vertices)} v), {duration:g} s, cold cache (median of {REPEAT})",
+        ["centre", "skill", "working radius (m)", "structures built", "per new centre", "rollout, cold",
+         "1 m / 4.5 cm per centre"],
+        rows,
+        notes=["acceptance (issue 12): per-new-centre time within 2x of each other; trajectories equal to 1e-3 rho "
+               "(tests/unit/test_taught_size.py checks the radius and the trajectories)."],
+    )
