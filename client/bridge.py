@@ -66,6 +66,7 @@ from typing import Any, Callable
 import numpy as np
 
 from meshdmp.errors import MeshDMPError, OffSurfaceError, ProtocolError
+from meshdmp.limits import MotionLimits
 from meshdmp.orientation import _slerp
 from meshdmp.robot import Pose, RobotBackend
 from meshdmp.robot import _qmul as _quat_mul
@@ -145,10 +146,10 @@ class BridgeConfig:
     max_decel: float = 2.0
     hold_time: float = 0.1
     max_extrapolation: float = 0.01
-    max_jump: float = 0.005
-    max_angle_jump: float = 0.1
-    max_speed: float = 1.0
-    max_angular_speed: float = 6.0
+    max_jump: float = MotionLimits.max_jump  # the four set-point limits: meshdmp.limits
+    max_angle_jump: float = MotionLimits.max_angle_jump
+    max_speed: float = MotionLimits.max_speed
+    max_angular_speed: float = MotionLimits.max_angular_speed
     surface_tolerance: float = 0.002
     approach_speed: float = 0.05
     approach_angular_speed: float = 0.5

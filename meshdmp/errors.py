@@ -18,6 +18,7 @@ user's mistake with one ``except MeshDMPError``::
     │   └── MessageTooLargeError      over a documented size limit
     ├── NotFoundError (LookupError)   unknown skill, mesh or stream named in a request
     ├── ToolClearanceError (ValueError) a plan whose tool body gouges or hits the mesh
+    ├── LimitExceededError (ValueError) a plan over the robot's speed/acceleration limits
     ├── RecordingError (OSError)      an MCAP recording that cannot be written or read
     ├── ConfigError (ValueError)      a server configuration file or flag that cannot be used
     └── ServiceError                  talking to the planning service failed (client side)
@@ -97,6 +98,17 @@ class ToolClearanceError(MeshDMPError, ValueError):
         self.report = report
 
 
+class LimitExceededError(MeshDMPError, ValueError):
+    """A plan was refused because it exceeds motion limits (``violations`` says which, where;
+    ``peaks`` are the plan's :class:`~meshdmp.limits.MotionPeaks`, ``limits`` the limits)."""
+
+    def __init__(self, message: str, violations=(), peaks=None, limits=None):
+        super().__init__(message)
+        self.violations = list(violations)
+        self.peaks = peaks
+        self.limits = limits
+
+
 class RecordingError(MeshDMPError, OSError):
     """A recording that cannot be written or read (path busy, not an MCAP file, ...)."""
 
@@ -142,6 +154,7 @@ __all__ = [
     "DegenerateMeshError",
     "DisconnectedMeshError",
     "InvalidMeshError",
+    "LimitExceededError",
     "MeshDMPError",
     "MeshFileError",
     "MeshTooLargeError",
