@@ -14,7 +14,12 @@ Always done (``repair=False``), in this order:
 2. drop unreferenced vertices, then refuse non-finite (or absurdly large,
    ``|x| > 1e100``) coordinates;
 3. weld vertices closer than ``weld_tolerance`` x the bounding-box diagonal
-   (exact duplicates, STL soups, OBJ UV seams);
+   (exact duplicates, STL soups, OBJ UV seams), but never into a pinch the file
+   did not have: where the faces around a welded vertex form separate fans and
+   each fan is one vertex of the file (two sheets of a shell touching at a
+   point, each with its own vertex there), the vertices are kept apart (step 5
+   checks this; a fan the weld itself puts together, as in a polygon soup, does
+   not say which fans belong together, and the pinch is reported);
 4. drop degenerate faces (a repeated index, or zero area: height below 1e-12 of
    the longest edge) and duplicate faces (same vertex set, any winding);
 5. check edge-manifoldness (no edge in more than two faces) and
@@ -513,6 +518,58 @@ def _fans(F: np.ndarray, E: _Edges, n: int):
     return n_fans, fan_key // n_groups, corner_fan.ravel()
 
 
+def _weld_pinches(F: np.ndarray, F_file: np.ndarray, n: int, n_fans, fan_vertex, corner_fan):
+    """Pinched vertices that only the weld made, and a vertex for each of their fans.
+
+    A pinched vertex qualifies when each of its fans is exactly one vertex of the
+    file: the file held the fans apart, each on its own vertex (two sheets of a
+    shell touching at a point), and only the weld joined them.  Where a fan is
+    itself put together from several file vertices (a polygon soup, a seam
+    through the point) the file does not say which fans belong together, and
+    the pinch stays (it is reported, or split by ``repair=True``).
+
+    Parameters
+    ----------
+    F : (m, 3) faces after welding; F_file : (m, 3) the same faces in the file's vertex numbering
+    n : number of vertices after welding
+    n_fans, fan_vertex, corner_fan : from :func:`_fans`
+
+    Returns
+    -------
+    corner_vertex : array of int64, shape (3m,) or None
+        Vertex of each corner (``n + j`` for the j-th new vertex), None when no
+        pinched vertex qualifies.
+    copied : array of int64, shape (k,)
+        The welded vertex each new vertex comes from.
+    file_vertex : array of int64, shape (k,)
+        The file vertex of each new vertex.
+    """
+    none = np.empty(0, dtype=np.int64)
+    # distinct (fan, file vertex) pairs at pinched vertices
+    corners = np.flatnonzero((n_fans[fan_vertex] > 1)[corner_fan])
+    if not len(corners):
+        return None, none, none
+    pairs = np.unique(np.stack([corner_fan[corners], F_file.ravel()[corners]], axis=1), axis=0)
+    fan_files = np.bincount(pairs[:, 0], minlength=len(fan_vertex))  # file vertices per fan
+    one = fan_files == 1
+    # a file vertex in two fans is a pinch of the file itself: its welded vertex never qualifies
+    pinched_in_file = np.zeros(n, dtype=bool)
+    _, first, file_fans = np.unique(pairs[:, 1], return_index=True, return_counts=True)
+    pinched_in_file[fan_vertex[pairs[first[file_fans > 1], 0]]] = True
+    fans_of = np.bincount(fan_vertex[one], minlength=n)
+    ok = (fans_of == n_fans) & (n_fans > 1) & ~pinched_in_file
+    if not ok.any():
+        return None, none, none
+    fans = np.flatnonzero(ok[fan_vertex])  # fan_vertex is sorted: a vertex's fans are consecutive
+    extra = fans[np.r_[False, fan_vertex[fans[1:]] == fan_vertex[fans[:-1]]]]
+    new_id = fan_vertex.copy()
+    new_id[extra] = n + np.arange(len(extra))
+    corner_vertex = new_id[corner_fan]
+    file_of_fan = np.zeros(len(fan_vertex), dtype=np.int64)
+    file_of_fan[pairs[:, 0]] = pairs[:, 1]
+    return corner_vertex, fan_vertex[extra], file_of_fan[extra]
+
+
 def _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step: float):
     """One vertex per fan: the first fan keeps the index, the others get new ones.
 
@@ -657,7 +714,9 @@ def clean_mesh(
     diag = float(np.linalg.norm(np.ptp(V, axis=0)))
     tol = weld_tolerance * diag
     n0 = len(V)
+    F_file = vsrc[F]  # the faces in the file's numbering (rows follow fsrc below)
     V, F, vsrc = _weld(V, F, vsrc, tol)
+    n_weld, weld_line = len(V), len(repairs)
     if len(V) < n0:
         repairs.append(f"welded {n0} -> {len(V)} vertices (closer than {tol:.3g})")
 
@@ -717,6 +776,19 @@ def clean_mesh(
 
     # -- vertex-manifold ------------------------------------------------------------
     n_fans, fan_vertex, corner_fan = _fans(F, E, len(V))
+    corner_vertex, copied, file_vertex = _weld_pinches(F, F_file[fsrc], len(V), n_fans, fan_vertex, corner_fan)
+    if corner_vertex is not None:  # the weld pinched fans the file held apart: keep them apart
+        note = (f"kept {_count(len(copied), 'vertex', 'vertices')} apart that coincide with "
+                f"{_listed(vsrc[copied])} (welding would pinch the surface: their faces form "
+                f"separate fans), first {_listed(file_vertex)}")
+        welded = n_weld + len(copied)
+        if welded < n0:
+            repairs[weld_line] = f"welded {n0} -> {welded} vertices (closer than {tol:.3g}); {note}"
+        else:  # nothing welded in the end: nothing changed
+            del repairs[weld_line]
+        V, F, vsrc = np.vstack([V, V[copied]]), corner_vertex.reshape(-1, 3), np.r_[vsrc, file_vertex]
+        E = _edge_topology(F, len(V))
+        n_fans, fan_vertex, corner_fan = _fans(F, E, len(V))
     pinched = np.flatnonzero(n_fans > 1)
     if len(pinched):
         if not repair:

@@ -495,3 +495,130 @@ def test_scanned_car_panel_is_usable_after_documented_repairs(raw_arrays):
     assert "slivers" in text and "split 64 pinched vertices" in text
     assert rep.n_boundary_loops > 400  # a scan full of holes: open, but one manifold sheet
     assert len(F) - len(F2) < 20
+
+
+# --------------------------------------------------------------------------------------
+# the weld never makes a pinch the file did not have (issue 12)
+
+#: a strip of seven unit squares around a missing centre square whose two ends, squares (1, 0)
+#: and (0, 1), touch at the point (1, 1) only
+STRIP = [(1, 0), (2, 0), (2, 1), (2, 2), (1, 2), (0, 2), (0, 1)]
+
+
+def square_strip(squares=STRIP, apart=((1, 1), 0), soup: bool = False):
+    """Unit squares (two triangles each) on an integer grid, sharing the vertices of common grid
+    points, except that the squares listed from index ``apart[1]`` on get their own vertex at the
+    grid point ``apart[0]``; ``soup``: every triangle its own three vertices.
+
+    Returns V (n, 3), F (m, 3).
+    """
+    ids: dict = {}
+    V, F = [], []
+
+    def vertex(x, y, k):
+        key = (x, y, k >= apart[1] if (x, y) == apart[0] else False)
+        if soup or key not in ids:
+            ids[key] = len(V)
+            V.append((x, y, 0.0))
+        return ids[key] if not soup else len(V) - 1
+
+    for k, (i, j) in enumerate(squares):
+        for tri in (((i, j), (i + 1, j), (i + 1, j + 1)), ((i, j), (i + 1, j + 1), (i, j + 1))):
+            F.append([vertex(x, y, k) for x, y in tri])
+    return np.array(V, float), np.array(F)
+
+
+def test_two_sheets_touching_at_a_point_with_their_own_vertices_are_not_welded():
+    """A manifold file whose two ends touch at one point, each with its own vertex there (the
+    car-shell case): the weld used to merge them into a pinched vertex and blame the file."""
+    V, F = square_strip(apart=((1, 1), 6))  # the last square gets its own vertex at (1, 1)
+    assert len(np.unique(V, axis=0)) == len(V) - 1  # two file vertices at one point
+    V2, F2, rep = clean_mesh(V, F)
+    assert rep.repairs == ()  # nothing changed: the file is a clean strip
+    assert len(V2) == len(V) and len(F2) == len(F)
+    assert rep.n_components == 1 and rep.n_boundary_loops == 1 and rep.euler_characteristic == 1
+    assert_consistent(F2)
+    # saved and loaded again: the same
+    V3, F3, again = clean_mesh(V2, F2)
+    np.testing.assert_array_equal(V3, V2) and np.testing.assert_array_equal(F3, F2)
+    assert again.repairs == ()
+    # the same strip with ONE vertex at (1, 1) is pinched in the file: refused as today
+    V1, F1 = square_strip(apart=((1, 1), 99))
+    with pytest.raises(NonManifoldError, match=r"1 pinched vertex \(the faces around each form 2 separate fans"):
+        clean_mesh(V1, F1)
+
+
+def test_kept_apart_beside_other_welding_is_reported():
+    """A UV-seam-like duplicate elsewhere is still welded; the touching point is kept apart."""
+    V, F = square_strip(apart=((1, 1), 6))
+    seam = np.vstack([V, V[F[4, 0]]])  # a copy of the corner (2, 1) of square (2, 1) ...
+    F = F.copy()
+    F[5, np.flatnonzero(F[5] == F[4, 0])] = len(V)  # ... used by its second triangle (split at a seam)
+    V2, F2, rep = clean_mesh(seam, F)
+    assert len(V2) == len(V) and rep.n_components == 1 and rep.n_boundary_loops == 1
+    (line,) = rep.repairs
+    assert line.startswith(f"welded {len(V) + 1} -> {len(V)} vertices") and "kept 1 vertex apart" in line
+    assert f"first [{len(V) - 1}]" in line  # the file vertex kept apart: the last square's own
+
+
+def test_uv_seam_split_is_still_welded():
+    """An OBJ-style seam: a grid whose middle column is duplicated for the faces on its right."""
+    n = 6
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.column_stack([x.ravel(), y.ravel(), np.sin(x.ravel())])
+    idx = np.arange(n * n).reshape(n, n)
+    F = np.array([f for i in range(n - 1) for j in range(n - 1)
+                  for f in ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    mid = idx[n // 2]
+    seam = np.vstack([V, V[mid]])  # the seam copies
+    Fs = F.copy()
+    right = (V[F, 0] > n // 2).any(axis=1)  # faces right of the seam use the copies
+    for k, v in enumerate(mid):
+        Fs[right] = np.where(Fs[right] == v, len(V) + k, Fs[right])
+    V2, F2, rep = clean_mesh(seam, Fs)
+    assert len(V2) == len(V) and len(F2) == len(F)
+    assert rep.n_components == 1 and rep.n_boundary_loops == 1 and rep.euler_characteristic == 1
+    assert rep.repairs[0].startswith(f"welded {len(seam)} -> {len(V)} vertices")
+
+
+def test_separate_sheets_touching_at_a_point_are_refused_as_disconnected():
+    """Two squares that only touch at a corner, each with its own vertex: the file holds two pieces,
+    and the error says so (before: a pinched vertex the file did not have)."""
+    V, F = square_strip([(0, 0), (1, 1)], apart=((1, 1), 1))
+    with pytest.raises(DisconnectedMeshError, match="2 connected components"):
+        clean_mesh(V, F)
+    _, F2, rep = clean_mesh(V, F, repair=True)
+    assert len(F2) == 2 and rep.n_components == 2  # both equal: the first is kept
+
+
+def test_a_polygon_soup_touching_at_a_point_stays_pinched():
+    """In a triangle soup the weld itself puts the fans together (here two triangles each), so
+    nothing says which fans belong together: the pinch is reported as before (as for
+    broken/trimesh_wallhole.obj)."""
+    V, F = square_strip([(0, 0), (1, 1)], soup=True)  # both diagonals run through (1, 1)
+    with pytest.raises(NonManifoldError, match="1 pinched vertex"):
+        clean_mesh(V, F)
+
+
+#: today's refusals of the broken meshes (strict), which the weld change must keep
+BROKEN_MESSAGES = {
+    "broken/gc_moebius.obj": "no choice of face windings makes all 448 faces of the affected part agree",
+    "broken/gc_triple_vierbein.obj": "20 edge(s) are shared by more than two faces (up to 3), first edges "
+                                     "(vertex pairs) [[0, 1], [1, 8], [8, 12], [12, 16], [16, 58]]",
+    "broken/gc_hourglass_ico.obj": "1 pinched vertex (the faces around each form 2 separate fans instead of one), "
+                                   "first vertices [22] at [0.0, 0.0, 0.0]",
+    "broken/trimesh_soup.stl": "100 connected components (faces per component, largest first: [1, 1, 1, 1, 1, ...])",
+    "broken/trimesh_wallhole.obj": "6 pinched vertices (the faces around each form 13 separate fans instead of "
+                                   "one), first vertices [1, 10, 13, 22, 27, ...] at [0.0, 10.0, 0.0]",
+    "broken/trimesh_bunny.ply": "125 edge(s) are shared by more than two faces (up to 5), first edges (vertex "
+                                "pairs) [[2, 443], [66, 2705], [76, 884], [124, 5140], [128, 4918]]",
+}
+
+
+@pytest.mark.shared_meshes
+@pytest.mark.parametrize("name", sorted(BROKEN_MESSAGES))
+def test_broken_meshes_keep_their_messages(raw_arrays, name):
+    V, F = raw_arrays(name)
+    with pytest.raises(InvalidMeshError) as info:
+        clean_mesh(V, F, source=name)
+    assert BROKEN_MESSAGES[name] in str(info.value)
