@@ -302,16 +302,36 @@ class Client:
         except Exception:
             alive = []
         where = ", ".join(self.endpoints) if self._own else "this session's endpoints"
+        mesh = keys.mesh_of(key)
+        served = self._served_meshes() if alive and mesh not in (None, "*") else []
+        if served and mesh not in served:
+            return NoServerError(
+                f"no reply on {key}: no server serves mesh {mesh!r} (a query for a mesh "
+                f"nobody serves gets no reply: the mesh is in the key); served: "
+                f"{', '.join(served)} (list them with Client.meshes() or `meshdmp meshes`)")
         if alive:
             return NoServerError(
                 f"no reply on {key}: servers {', '.join(alive)} are up but none answered — "
-                "none of them serves what this key names (see `meshdmp meshes`), or access "
-                "control refuses this session for that key (zenoh cannot tell these apart)")
+                "none of them serves what this key names (list the served meshes with "
+                "Client.meshes() or `meshdmp meshes`), or access control refuses this "
+                "session for that key (zenoh cannot tell these apart)")
         return NoServerError(
             f"no reply on {key}: no MeshDMP server is reachable at {where} (no liveliness "
             f"token under {keys.SERVERS_ALL}), or access control refuses this session — zenoh "
             "cannot tell these apart. Start one with `meshdmp serve`, check --connect, and "
             "check this session's credentials")
+
+    def _served_meshes(self, timeout: float = 1.0) -> list[str]:
+        """Names of the meshes the visible servers serve ([] if none answers in time)."""
+        import zenoh
+
+        try:
+            replies = self.session.get(keys.meshes_key(), payload=msg.MeshesRequest().encode(),
+                                       target=zenoh.QueryTarget.ALL, timeout=timeout)
+            return sorted({msg.decode_reply(r.ok.payload.to_bytes())["mesh"]["name"]
+                           for r in replies if r.ok is not None})
+        except Exception:
+            return []
 
     def _get(self, key: str, request: msg.Request, *, target: str = "best",
              timeout: float | None = None,

@@ -180,6 +180,7 @@ class Mesh:
             "bbox_min": lo.tolist(),
             "bbox_max": hi.tolist(),
             "diagonal": self.diagonal,
+            "offset_tolerance": self.offset_tolerance,
             "mean_edge_length": self.mean_edge_length,
             "area": float(self.face_areas.sum()),
             "n_boundary_edges": int(len(self.boundary_edges)),

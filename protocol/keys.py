@@ -109,6 +109,16 @@ def stream_stop_key(stream_id: str) -> str:
     return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/stop"
 
 
+#: the request kinds whose key ends in the mesh name
+MESH_KINDS = ("meshes", "fit", "plan", "streams/start", "admin/warmup")
+
+
+def mesh_of(key: str) -> str | None:
+    """The ``{mesh}`` of a per-mesh request key (:data:`MESH_KINDS`), else None."""
+    kind, _, mesh = str(key).removeprefix(PREFIX + "/").rpartition("/")
+    return mesh if kind in MESH_KINDS else None
+
+
 def last_chunk(key: str) -> str:
     """The last ``/``-separated chunk of a key (the mesh name of a per-mesh key)."""
     return str(key).rsplit("/", 1)[-1]

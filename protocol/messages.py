@@ -577,6 +577,12 @@ class StreamStartRequest(PlanRequest):
         req._check_size(what)
         return req
 
+    def __post_init__(self) -> None:
+        if not self.orientation:
+            raise ProtocolError("stream start request: 'orientation' must be true (a "
+                                "set-point stream always carries orientations); drop the "
+                                "field")
+
 
 @dataclass(frozen=True, eq=False)
 class WarmupRequest(Request):

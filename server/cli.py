@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import json
+import re
 import signal
 import sys
 import threading
@@ -12,10 +15,14 @@ EPILOG = """\
 examples:
   meshdmp serve                               every built-in surface on tcp/127.0.0.1:7447
   meshdmp serve --mesh paper_surface --mesh torus=../shared/meshes/small/torus_1k.obj
-  meshdmp serve --config server.toml --listen tcp/0.0.0.0:7447
+  meshdmp serve --listen tcp/0.0.0.0:7447 --zenoh-config zenoh/server-standalone.json5
+                                              on every interface, with access control
   meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
   meshdmp serve --mesh panel --record-dir recordings   MCAP of every fit, plan and stream
 
+Without access control (an `access_control` section in --zenoh-config) the server
+listens on loopback only; `python -m meshdmp.server.acl DIR` writes the credentials and
+rules (--insecure: listen elsewhere anyway, on a network you trust).
 The TOML file format is documented in meshdmp/server/config.py; flags override it.
 Keys and messages: protocol/README.md. Stop with Ctrl-C (streams end with reason "stopped").
 """
@@ -31,8 +38,8 @@ def register(subparsers: Any) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="TOML", help="server configuration file")
     p.add_argument("--mesh", action="append", metavar="[NAME=]SOURCE",
-                   help="mesh to serve: a built-in name (paper_surface, plane, torus, sphere, "
-                   "cylinder) or a mesh file; repeat for more (replaces the file's meshes; "
+                   help="mesh to serve: a built-in name (paper_surface, panel, plane, cylinder, "
+                   "sphere, torus) or a mesh file; repeat for more (replaces the file's meshes; "
                    "default: every built-in)")
     p.add_argument("--warm", action="append", metavar="MESH=X,Y,Z",
                    help="a centre to warm at start-up (repeatable)")
@@ -49,6 +56,7 @@ def register(subparsers: Any) -> None:
                    help="enable zenoh multicast scouting (off by default)")
     p.add_argument("--zenoh-config", metavar="JSON5",
                    help="base zenoh configuration (access control, TLS, users)")
+    _insecure_flag(p)
     p.add_argument("--id", dest="server_id", help="server id (liveliness token "
                    "meshdmp/v1/servers/ID; default srv-<host>-<random>)")
     p.add_argument("--workers", type=int, help="planning worker processes (default 1)")
@@ -73,7 +81,81 @@ def register(subparsers: Any) -> None:
     p.add_argument("--multicast", action="store_true", help="enable multicast scouting")
     p.add_argument("--zenoh-config", metavar="JSON5",
                    help="base zenoh configuration (access control, TLS, users)")
+    _insecure_flag(p)
     p.set_defaults(func=cmd_router)
+
+
+def _insecure_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--insecure", action="store_true",
+                   help="listen on a non-loopback endpoint without access control (anyone "
+                   "who reaches it may plan, stream to a robot and delete skills)")
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether a zenoh endpoint (``proto/address[?metadata][#config]``) accepts connections
+    from this machine only: a loopback address, ``localhost`` or a Unix socket. A host name
+    is not resolved (it may name any interface) and counts as not loopback."""
+    proto, sep, address = endpoint.partition("/")
+    if not sep:
+        return False
+    if proto.startswith("unixsock") or proto == "unixpipe":
+        return True
+    address = re.split(r"[?#]", address, maxsplit=1)[0]
+    host = address.rsplit(":", 1)[0] if ":" in address else address
+    host = host.strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_access_control(conf: Any, command: str, insecure: bool) -> str | None:
+    """Refuse to accept sessions from other hosts without access control.
+
+    Parameters
+    ----------
+    conf : zenoh.Config
+        The session's configuration (nothing is opened).
+    command : str
+        ``"serve"`` or ``"router"`` (for the messages).
+    insecure : bool
+        ``--insecure``: listen anyway.
+
+    Returns
+    -------
+    str or None
+        The line to print: access control is off (on loopback, or with ``insecure``);
+        None when access control is on or the session listens nowhere.
+
+    Raises
+    ------
+    ConfigError
+        A non-loopback listen endpoint without access control, and not ``insecure``.
+    """
+    from meshdmp.errors import ConfigError
+
+    mode = json.loads(conf.get_json("mode"))
+    listen = json.loads(conf.get_json("listen/endpoints"))
+    if isinstance(listen, dict):  # zenoh's per-mode form
+        listen = listen.get(mode, [])
+    if mode == "client" or not listen or json.loads(conf.get_json("access_control/enabled")):
+        return None
+    exposed = [e for e in listen if not is_loopback(e)]
+    standalone = "router.json5" if command == "router" else "server-standalone.json5"
+    if exposed and not insecure:
+        raise ConfigError(
+            f"refusing to listen on {', '.join(exposed)} without access control: any host "
+            "that reaches it could plan, stream set-points to a robot and delete skills. "
+            "Write credentials and rules with `python -m meshdmp.server.acl DIR` and pass "
+            f"--zenoh-config DIR/{standalone}; or listen on loopback (tcp/127.0.0.1:PORT); "
+            "or pass --insecure on a network you trust")
+    if exposed:
+        return (f"meshdmp {command}: WARNING: access control is off and listening on "
+                f"{', '.join(exposed)} (--insecure): anyone who reaches it is served")
+    return (f"meshdmp {command}: access control is off (loopback only; "
+            "`python -m meshdmp.server.acl` writes credentials and rules)")
 
 
 def _warm_specs(config: Any, warm: list[str] | None) -> None:
@@ -128,6 +210,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from .service import Server
 
     config = build_config(args)
+    from .service import zenoh_config
+
+    notice = check_access_control(zenoh_config(config), "serve", args.insecure)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints every thread's stack to stderr
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
@@ -161,6 +248,9 @@ def cmd_router(args: argparse.Namespace) -> int:
     listen = args.listen or [ROUTER_ENDPOINT]
     conf = make_config(mode="router", listen=listen, connect=args.connect or [],
                        multicast=bool(args.multicast), config_file=args.zenoh_config)
+    notice = check_access_control(conf, "router", args.insecure)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
     stop = threading.Event()
     previous = _stop_on_signals(stop)
     try:

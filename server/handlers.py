@@ -284,9 +284,6 @@ def stream_records(cat: Catalog, mesh: str,
     """Plan a stream: all its set-point records, and what the stream header needs."""
     if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
         req = req.with_defaults()
-    if not req.orientation:
-        raise SkillError("a set-point stream always carries orientations; "
-                         "drop 'orientation': false")
     p = plan(cat, mesh, req)
     n = len(p.t)
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)

@@ -119,10 +119,7 @@ class Server:
                                                      name="meshdmp-progress", daemon=True)
             self._progress_thread.start()
             c = self.config
-            conf = make_config(mode=c.mode, listen=c.listen, connect=c.connect,
-                               multicast=c.multicast, config_file=c.zenoh_config,
-                               extra=c.zenoh_settings)
-            self.session = open_session(conf)
+            self.session = open_session(zenoh_config(c))
             s = self.session
             self.streams = StreamHost(
                 streamer_zenoh_conf(c.mode, c.listen, c.connect, c.zenoh_config,
@@ -162,18 +159,20 @@ class Server:
         self.close()
 
     def close(self) -> None:
-        """Withdraw the liveliness token, end streams (``stopped``), close everything.
+        """End streams (``stopped``, "server shutting down"), withdraw the liveliness
+        token, close everything.
 
-        The zenoh session is closed whatever happens before (an open session keeps the
-        interpreter from exiting).
+        The streams end first, so that a receiver gets their end message before it sees the
+        server go (it would take that for a failure). The zenoh session is closed whatever
+        happens before (an open session keeps the interpreter from exiting).
         """
         self._closing.set()
         try:
+            if self.streams is not None:
+                self.streams.close()  # running streams end with reason "stopped"
             if self._token is not None:
                 _quietly(self._token.undeclare)
                 self._token = None
-            if self.streams is not None:
-                self.streams.close()  # running streams end with reason "stopped"
             if self.recordings is not None:
                 self.recordings.close()
             for e in self._entities:
@@ -421,6 +420,13 @@ class Server:
                             streamer_restarts=self.streams.restarts if self.streams else 0,
                             started_ns=self.started_ns, streams=running, finished=finished,
                             python=sys.version.split()[0])
+
+
+def zenoh_config(config: ServerConfig) -> Any:
+    """The ``zenoh.Config`` of a server's session (nothing is opened)."""
+    c = config
+    return make_config(mode=c.mode, listen=c.listen, connect=c.connect, multicast=c.multicast,
+                       config_file=c.zenoh_config, extra=c.zenoh_settings)
 
 
 class _Busy(Exception):

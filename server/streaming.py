@@ -102,6 +102,7 @@ class Streamer:
         self._spin = int(spin_ns)
         self._rt = int(realtime_priority)
         self._stop = threading.Event()
+        self._stop_message = "stop request"
         self._on_done = on_done
         self._pub = session.declare_publisher(
             keys.setpoints_key(header.stream_id),
@@ -118,8 +119,11 @@ class Streamer:
     def start(self) -> None:
         self._thread.start()
 
-    def stop(self) -> None:
-        """Ask the stream to end after the chunk in flight (reason ``stopped``)."""
+    def stop(self, message: str = "stop request") -> None:
+        """Ask the stream to end after the chunk in flight (reason ``stopped``, the end
+        message's ``message``: why)."""
+        if not self._stop.is_set():
+            self._stop_message = message
         self._stop.set()
 
     def join(self, timeout: float | None = None) -> bool:
@@ -177,7 +181,7 @@ class Streamer:
                     stats.chunks_sent += 1
                     stats.last_seq = int(rec["seq"][min(s + cs, len(rec)) - 1])
             stats.reason = "completed" if stats.last_seq == len(rec) - 1 else "stopped"
-            stats.message = "" if stats.reason == "completed" else "stop request"
+            stats.message = "" if stats.reason == "completed" else self._stop_message
         except Exception as exc:  # the session closed under us, or a bug: say so at the end
             stats.reason, stats.message = "error", f"{type(exc).__name__}: {exc}"
         finally:
@@ -273,9 +277,9 @@ def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) 
                     st.stop()
             elif msg[0] == "close":
                 break
-    finally:
+    finally:  # the server closes (SIGTERM, Ctrl-C) or went away
         for st in list(streams.values()):
-            st.stop()
+            st.stop("server shutting down")
         for st in list(streams.values()):
             st.join(2.0)
         session.close()

@@ -72,7 +72,8 @@ def test_killing_one_server_leaves_the_other_answering(cluster):
     assert traj.server == other and len(traj) == 501
     print(f"{other} answered {time.monotonic() - t0:.2f} s after {first} was killed")
     c.wait = 0.0
-    gone = "paper_surface" if first == "srv-a" else "cylinder"
-    with pytest.raises(NoServerError, match="are up but none answered"):
+    gone, left = ("paper_surface", "cylinder, plane") if first == "srv-a" else \
+        ("cylinder", "paper_surface, plane")
+    with pytest.raises(NoServerError, match=f"no server serves mesh '{gone}'.*served: {left}"):
         c.plan(gone, sid)
     assert c.servers() == [other]

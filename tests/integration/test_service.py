@@ -86,6 +86,8 @@ def test_meshes_are_listed_with_their_server(client, server):
     assert paper["n_vertices"] == 784 and paper["n_faces"] == 1458
     assert paper["source"] == "builtin:paper_surface"
     assert client.servers() == [server.id]
+    # on loopback without access control the server says so, once
+    assert server.log_path.read_text().count("access control is off") == 1
 
 
 def test_fit_list_get(client, skill):
@@ -168,8 +170,55 @@ def test_client_errors_say_what_went_wrong(client, skill):
     with pytest.raises(RequestRefusedError, match="not_found.*sk_doesnotexist") as e:
         client.plan("paper_surface", "sk_doesnotexist")
     assert e.value.code == "not_found" and not isinstance(e.value, BadRequestError)
-    with pytest.raises(NoServerError, match="are up but none answered.*access control"):
+    # a mesh nobody serves gets no reply at all (the mesh is in the key): the client says
+    # which meshes are served
+    replies = list(client.session.get(keys.plan_key("no_such_mesh"), timeout=5.0,
+                                      payload=msg.PlanRequest(skill="sk_x").encode()))
+    assert replies == []
+    with pytest.raises(NoServerError, match=r"no server serves mesh 'no_such_mesh'.*served: "
+                                            r"paper_surface, plane.*Client\.meshes\(\)"):
         client.plan("no_such_mesh", skill["skill"]["id"])
+
+
+def _raw(client, key, request: dict) -> list[dict]:
+    """Replies to one raw JSON query (as a client written from protocol/README.md sends)."""
+    import json
+
+    return [msg.decode_reply(r.ok.payload.to_bytes()) for r in client.session.get(
+        key, payload=json.dumps({"version": 1, **request}).encode(), timeout=30.0,
+        consolidation=zenoh.ConsolidationMode.NONE) if r.ok is not None]
+
+
+def test_the_protocol_page_holds_against_the_server(client, skill):
+    """The points where protocol/README.md and the server disagreed (issue 10)."""
+    sid = skill["skill"]["id"]
+    # skill get: the params are the skill's versioned JSON, format "meshdmp.skill"
+    params = _raw(client, keys.SKILLS_GET, {"skill": sid})[0]["params"]
+    assert params["format"] == "meshdmp.skill" and params["version"] == 1
+    # warm-up: centres and path together warm both (2 centres + 2 m of path every 0.5 m)
+    *_, rep = _raw(client, keys.warmup_key("plane"),  # progress..., result
+                   {"centres": [[0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]],
+                    "path": [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0]], "spacing": 0.5})
+    assert rep["ok"] and rep["type"] == "result" and rep["centres"] == 2 + 5
+    # stream start: orientation false is a bad request that names the field
+    [rep] = _raw(client, keys.stream_start_key("plane"),
+                 {"skill": sid, "duration": 0.1, "orientation": False})
+    assert rep["error"]["code"] == "bad_request" and "'orientation'" in rep["error"]["message"]
+    # "one period", with or without the closing sample (one equal to the first is dropped)
+    t = np.arange(0.0, 1.0 + 5e-4, 0.001)  # 1001 samples, the last one closes the loop
+    X = np.column_stack([0.3 * np.cos(2 * np.pi * t), 0.3 * np.sin(2 * np.pi * t), 0 * t])
+    assert client.fit("plane", t, X)["period"] == pytest.approx(1.0)
+    circle = client.fit("plane", t[:-1], X[:-1])
+    assert circle["period"] == pytest.approx(1.0)
+    # off-surface tolerance: 5 % of the diagonal, in the meshes reply; beyond it, invalid
+    plane = next(m for m in client.meshes() if m["name"] == "plane")
+    tol = plane["offset_tolerance"]
+    assert tol == pytest.approx(0.05 * plane["diagonal"])
+    circle = circle["skill"]["id"]
+    assert len(client.plan("plane", circle, start=[0.3, 0.0, 0.9 * tol], duration=0.1)) == 101
+    with pytest.raises(RequestRefusedError, match="invalid.*tolerance") as e:
+        client.plan("plane", circle, start=[0.3, 0.0, 1.1 * tol], duration=0.1)
+    assert e.value.code == "invalid"
 
 
 def test_warmup_reports_progress_and_cache_statistics(client):
@@ -177,12 +226,17 @@ def test_warmup_reports_progress_and_cache_statistics(client):
     lo, hi = np.array(mesh["bbox_min"]), np.array(mesh["bbox_max"])
     centres = lo + (hi - lo) * np.array([[0.3, 0.3, 0.0], [0.5, 0.5, 0.0], [0.7, 0.6, 0.0]])
     progress = []
+    t0 = time.monotonic()
     results = client.warmup("plane", centres, progress=progress.append)
+    elapsed = time.monotonic() - t0
     assert len(results) == 1
     r = results[0]
     assert r["type"] == "result" and r["centres"] == 3 and r["stats"]["entries"] >= 3
     # progress messages are best effort (throttled; one racing the result is dropped)
     assert all(0 < p["done"] <= p["total"] == 3 for p in progress)
+    # the documented rate: the first at once, then one per 0.2 s at most, and the worker's
+    # last (done == total)
+    assert len(progress) <= 2 + elapsed / 0.2
 
 
 def test_status_reports_finished_streams(client):
@@ -197,7 +251,8 @@ def test_a_timeout_is_reported_as_a_timeout(client, skill):
         client.plan("paper_surface", skill["skill"]["id"], duration=5.0, timeout=0.02)
 
 
-def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
+def test_restart_keeps_skills_the_client_says_the_server_is_gone_and_sigterm_ends_streams(
+        tmp_path):
     srv = RunningServer(tmp_path, "restart-test", meshes=["plane"]).start()
     with Client([srv.endpoint], timeout=60.0) as c:
         srv.wait(c)
@@ -214,7 +269,19 @@ def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
         assert sid in [s["id"] for s in c.skills()]
         traj = c.plan("plane", sid, duration=0.5)
         assert len(traj) == 501
-    assert srv.stop() == 0
+        # SIGTERM mid-stream: the stream ends "stopped", saying the server is shutting down
+        with c.open_stream() as rx:
+            c.start_stream("plane", sid, stream_id=rx.stream_id, duration=20.0, delay_s=0.0)
+            chunks = rx.chunks(timeout=10.0)
+            for _ in range(10):
+                next(chunks)
+            srv.proc.send_signal(signal.SIGTERM)
+            for _ in chunks:
+                pass
+        assert rx.report.end is not None, rx.report.summary()
+        assert (rx.report.end.reason, rx.report.end.message) == ("stopped",
+                                                                 "server shutting down")
+    assert srv.proc.wait(30) == 0
 
 
 def test_command_line_clients(client, server, skill, tmp_path, capsys):
@@ -246,6 +313,15 @@ def test_command_line_clients(client, server, skill, tmp_path, capsys):
     assert remote_fit(argparse.Namespace(connect=server.endpoint, mesh="plane", demo="figure8",
                                          n_basis=12, alpha=22.0, out=None)) == 0
     assert "fitted skill sk_" in capsys.readouterr().out
+    # `meshdmp serve --help` names every built-in surface
+    from meshdmp import surfaces
+
+    with pytest.raises(SystemExit) as e:
+        main(["serve", "--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(name in text.split("a built-in name (")[1].split(")")[0]
+               for name in surfaces.BUILTIN)
     # errors reach the user as one line, exit code 1
     assert main(["plan", *ep, "--mesh", "paper_surface", "--skill", "sk_nope"]) == 1
     assert "not_found" in capsys.readouterr().err
