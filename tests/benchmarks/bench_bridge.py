@@ -133,6 +133,12 @@ def test_bench_recorder(tmp_path):
     t0 = time.perf_counter()
     path = rec.close()
     t_drain = time.perf_counter() - t0
+    full = Recorder(tmp_path / "full.mcap", queue_size=10)  # the writer is behind: drops
+    t0 = time.perf_counter()
+    for k in range(n):
+        full.record_setpoints(k * DT, p, q)
+    t_full = (time.perf_counter() - t0) / n
+    full.close()
     t0 = time.perf_counter()
     for k in range(2000):
         json.dumps(pose_in_frame(k, p, q), separators=(",", ":")).encode()
@@ -140,6 +146,8 @@ def test_bench_recorder(tmp_path):
     print_table("recorder", ["what", "per message"],
                 [["build + json.dumps one PoseInFrame (baseline: writer-thread work)", fmt_time(t_json)],
                  ["record_setpoints() in the caller (enqueue)", fmt_time(t_put)],
+                 ["record_setpoints() into a full queue (dropped and counted; "
+                  "tests/unit/test_recording.py)", fmt_time(t_full)],
                  ["writer thread, end to end (incl. MCAP chunks)",
                   fmt_time((t_drain + t_put * n) / n)]],
                 [f"{n} messages, {path.stat().st_size / 2**20:.2f} MiB, dropped {rec.stats.dropped}"])

@@ -18,8 +18,8 @@ pacing), one-way latency and chunk inter-arrival, and the server's CPU use (all 
 processes, % of one core). The verdict names, per criterion (:data:`CRITERIA`), the first
 load that broke it: stream send lateness p99 > 2 ms (the acceptance target), a lost
 set-point, one-way latency p99 > 10 ms, a chunk later than the 50 ms lead (a bridge would
-run dry), plan p99 > 2 s, light query p99 > 100 ms, any error. (tests/integration/test_service_load.py asserts the
-60 s / 8 clients case; this is the report on top of it.)
+run dry), plan p99 > 2 s, light query p99 > 100 ms, any error. (bench_service_load.py
+reports the 60 s / 8 clients case against its baseline; this is the wider sweep.)
 """
 
 from __future__ import annotations

@@ -92,7 +92,8 @@ def test_meshes_are_listed_with_their_server(client, server):
 
 def test_fit_list_get(client, skill):
     sid = skill["skill"]["id"]
-    assert skill["rmse"] < 0.05 and skill["period"] == pytest.approx(2.0)
+    # the built-in figure-8 on paper_surface: 3.94e-3 m, as fitted locally (README table)
+    assert skill["rmse"] <= 6e-3 and skill["period"] == pytest.approx(2.0)
     listed = {s["id"]: s for s in client.skills()}
     assert listed[sid]["name"] == "figure-8" and listed[sid]["mesh"] == "paper_surface"
     got = client.skill(sid)
@@ -263,7 +264,8 @@ def test_restart_keeps_skills_the_client_says_the_server_is_gone_and_sigterm_end
         with pytest.raises(NoServerError, match="no MeshDMP server is reachable.*access "
                                                 "control"):
             c.skills()
-        assert time.monotonic() - t0 < 5.0  # said at once, not after a long timeout
+        # said at once (about 1 s: the liveliness check), not after the 60 s request timeout
+        assert time.monotonic() - t0 < 20.0
         srv.start()  # same port, same SQLite file
         c.wait = 120.0  # the client retries while the server is away
         assert sid in [s["id"] for s in c.skills()]

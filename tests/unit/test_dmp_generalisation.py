@@ -177,12 +177,14 @@ def paper_skill():
 
 
 def test_paper_surface_reproduction(paper_skill):
+    """Bounds about 1.5x the measured (deterministic) figures: RMSE 3.94e-3 against the
+    projected demonstration, 5.78e-3 against the curve itself (README, `meshdmp paper`)."""
     mesh, t, X, skill = paper_skill
-    assert skill.rmse_ <= 1e-2
+    assert skill.rmse_ <= 6e-3
     traj = skill.rollout(mesh, duration=PERIOD - DT, dt=DT)
     Y = mesh.project_many(X)[2]
-    assert rms(traj.positions, Y) <= 1e-2
-    assert rms(traj.positions, X) <= 1e-2  # also against the curve itself, off the flat faces
+    assert rms(traj.positions, Y) <= 6e-3
+    assert rms(traj.positions, X) <= 8e-3  # also against the curve itself, off the flat faces
 
 
 def test_paper_surface_orbit_does_not_rotate(paper_skill):
@@ -190,7 +192,7 @@ def test_paper_surface_orbit_does_not_rotate(paper_skill):
     mesh, t, X, skill = paper_skill
     dt = 0.002
     traj = skill.rollout(mesh, duration=10 * PERIOD, dt=dt)
-    assert cycle_rms(traj.positions, PERIOD, dt, 10, 1) <= 1e-2
+    assert cycle_rms(traj.positions, PERIOD, dt, 10, 1) <= 1e-3  # measured 3.9e-4
     C = cycles(traj.positions, PERIOD, dt)
     # orientation of the orbit: its principal axis in xy, cycle 1 against cycle 10
     ax = [np.linalg.svd(Ci[:, :2] - Ci[:, :2].mean(axis=0), full_matrices=False)[2][0] for Ci in (C[0], C[9])]
@@ -260,12 +262,15 @@ def test_plane_skill_generalises(case, figure8_skill, mesh_cache, request):
         C = cycles(P, PERIOD, dt)
         assert len(C) == n_cyc
         radius = orbit_radius(mesh, C[-1], g)
-        # the pattern's size is its start's distance (the figure-8 is farthest from its centre at the start)
-        assert radius == pytest.approx(dist, rel=0.25), (name, radius, dist)
-        assert cycle_rms(P, PERIOD, dt, 10, 9) <= 0.01 * radius, (name, cycle_rms(P, PERIOD, dt, 10, 9) / radius)
+        # the pattern's size is its start's distance (the figure-8 is farthest from its centre
+        # at the start): measured within 0.12 % on every case
+        assert radius == pytest.approx(dist, rel=4e-3), (name, radius, dist)
+        # a limit cycle: cycle 10 repeats cycle 9 to rounding (measured 5.6e-15 of the radius)
+        assert cycle_rms(P, PERIOD, dt, 10, 9) <= 1e-12 * radius, (name, cycle_rms(P, PERIOD, dt, 10, 9) / radius)
         radii.append(radius)
         dists.append(dist)
-    assert radii[1] / radii[0] == pytest.approx(dists[1] / dists[0], rel=0.25), (name, radii, dists)
+    # measured within 0.12 % (ratio 1.00 in the README)
+    assert radii[1] / radii[0] == pytest.approx(dists[1] / dists[0], rel=4e-3), (name, radii, dists)
 
 
 def test_a_centre_on_a_vertex_moves_into_a_face_only_where_the_mesh_is_curved(plane):
@@ -298,7 +303,7 @@ def test_figure8_keeps_its_shape_on_the_torus(figure8_skill):
 def test_velocity_frame_rollout_on_a_torus():
     """The paper's frame T(y, z) runs off the plane too (alpha = 2, where it is stable)."""
     skill, *_ = plane_skill("figure8", alpha=2.0, frame="velocity")
-    assert skill.frame == "velocity" and skill.rmse_ <= 1e-2
+    assert skill.frame == "velocity" and skill.rmse_ <= 5e-3  # measured 2.4e-3
     mesh = surfaces.torus()
     g = face_centre_near(mesh, (3.0, 0.0, 0.0))
     start = start_at_distance(mesh, g, 0.6, (0.0, 1.0, 0.0))
@@ -306,7 +311,7 @@ def test_velocity_frame_rollout_on_a_torus():
     assert np.isfinite(traj.positions).all()
     assert surface_offset(mesh, traj.positions[::4]) <= 1e-9 * mesh.diagonal
     radius = orbit_radius(mesh, cycles(traj.positions, PERIOD, 0.002)[-1], g)
-    assert radius == pytest.approx(0.6, rel=0.25)
+    assert radius == pytest.approx(0.6, rel=0.03)  # measured 0.9 % larger
 
 
 def test_centre_frame_is_the_stable_one_at_alpha_22(plane):

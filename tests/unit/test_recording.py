@@ -185,9 +185,9 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path):
         rec.record_setpoints(k * 1e-3, [0, 0, 0], [0, 0, 0, 1.0])
     elapsed = time.perf_counter() - t0
     rec.close()
-    assert rec.stats.dropped > 0
+    assert rec.stats.dropped > 0  # a full queue drops: it never waits for the writer
     assert rec.stats.written + rec.stats.dropped == 5000
-    assert elapsed < 5.0  # never waits for the writer
+    assert elapsed < 5.0  # a hang bound only: 5000 calls take ~1 ms (bench_bridge.py)
 
 
 _WRITER = textwrap.dedent("""
