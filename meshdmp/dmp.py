@@ -119,10 +119,6 @@ def _tangent_frame(n: np.ndarray, e1: np.ndarray) -> np.ndarray:
     return np.column_stack([e1, np.cross(n, e1)])
 
 
-def _periodic_diff(X: np.ndarray, dt: float) -> np.ndarray:
-    return (np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)) / (2 * dt)
-
-
 class MeshDMP:
     """A rhythmic skill on meshes: learn it on one surface, run it on any.
 
@@ -165,74 +161,49 @@ class MeshDMP:
         if self.weights_ is None:
             raise SkillError("this MeshDMP has not been fitted: call fit() or MeshDMP.load()")
 
-    @staticmethod
-    def _check_demo(t, positions) -> tuple[np.ndarray, np.ndarray, float]:
-        t = np.asarray(t, dtype=float).reshape(-1)
-        X = np.asarray(positions, dtype=float)
-        if X.ndim != 2 or X.shape[1] != 3:
-            raise SkillError(f"positions must have shape (n, 3), got {X.shape}")
-        if len(t) != len(X):
-            raise SkillError(f"t has {len(t)} samples but positions has {len(X)}")
-        if len(t) < 8:
-            raise SkillError(f"a demonstration needs at least 8 samples of one period, got {len(t)}")
-        bad = np.flatnonzero(~(np.isfinite(t) & np.isfinite(X).all(axis=1)))
-        if len(bad):
-            raise SkillError(f"{len(bad)} demonstration samples are not finite (first rows {bad[:5].tolist()})")
-        d = np.diff(t)
-        if (d <= 0).any():
-            i = int(np.flatnonzero(d <= 0)[0])
-            raise SkillError(f"t must increase strictly; it does not between samples {i} and {i + 1}")
-        dt = float(np.median(d))
-        if np.abs(d - dt).max() > 1e-3 * dt + 1e-12:
-            raise SkillError(
-                "the demonstration must be sampled uniformly (largest step deviation "
-                f"{np.abs(d - dt).max():.3g} s for dt {dt:.3g} s): resample it first"
-            )
-        # one period: drop a closing sample that repeats the first
-        span = np.linalg.norm(np.diff(X, axis=0), axis=1).max()
-        if np.linalg.norm(X[-1] - X[0]) < 1e-6 * max(span, 1e-12):
-            t, X = t[:-1], X[:-1]
-        return t, X, dt
+    def fit(self, mesh: Mesh, t, positions, centre=None, period: float | None = None) -> "MeshDMP":
+        """Learn the forcing term from a recording of one or several cycles (eqs. 15-18).
 
-    def fit(self, mesh: Mesh, t, positions, centre=None) -> "MeshDMP":
-        """Learn the forcing term from one period of Cartesian samples (eqs. 15-18).
+        The recording is analysed by :func:`meshdmp.demonstration.prepare_demonstration`
+        (uneven timestamps resampled to the median step, gaps reported, the period found and
+        refined over whole cycles, noise smoothed, a hovering tool projected); what it found
+        is ``self.fit_report_``.  Then: the samples are projected onto the mesh (closest
+        point), their velocities onto the tangent planes preserving their norm, the covariant
+        acceleration by transporting the neighbours' velocities (eq. 18, centred), and the
+        weights of every used sample of every cycle by one least-squares fit, each sample with
+        its own ``Omega = dphi/dt``.
 
         Parameters
         ----------
         mesh : Mesh
         t : array, shape (n,)
-            Uniform sample times of one period (the period is ``n * dt``).
+            Sample times (s), strictly increasing.  One period of uniform samples (the period
+            is then ``n * dt``) fits exactly as it always did.
         positions : array, shape (n, 3)
-            Cartesian samples; each is projected onto the mesh (closest point),
-            velocities by periodic central differences, projected onto the tangent
-            plane preserving their norm, and the covariant acceleration by
-            transporting the neighbours' velocities (eq. 18, centred).
+            Cartesian samples, on the part or within ``mesh.offset_tolerance`` of it.
         centre : point or SurfacePoint, optional
-            The centre ``g``; default the projection of the samples' mean.
+            The centre ``g``; default the projection of the used samples' mean.
+        period : float, optional
+            The cycle period (s), if known; default: estimated from the recording.
         """
-        t, X, dt = self._check_demo(t, positions)
-        n = len(t)
-        period = n * dt
-        omega = 2 * np.pi / period
-        faces, bary, Y, _ = mesh.project_many(X)
-        off = np.linalg.norm(Y - X, axis=1)
-        if off.max() > mesh.offset_tolerance:
-            i = int(np.argmax(off))
-            raise SkillError(
-                f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
-                f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
-            )
+        from .demonstration import prepare_demonstration
         from .moving import into_face  # the rollout moves a centre off a curved vertex/edge: so does the fit
 
-        g = into_face(mesh, mesh.surface_point(X.mean(axis=0) if centre is None else centre))
+        demo = prepare_demonstration(mesh, t, positions, period=period)
+        dt, period = demo.step, demo.report.period
+        faces, bary, Y, _ = mesh.project_many(demo.positions)
+        use = np.flatnonzero(demo.used)
+        g = into_face(mesh, mesh.surface_point(demo.positions[use].mean(axis=0) if centre is None else centre))
         pts = [SurfacePoint(int(f), b, y) for f, b, y in zip(faces, bary, Y)]
         FN = mesh.face_normals
-        Xd = _periodic_diff(X, dt)
-        Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, Xd)])
+        Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, demo.velocities)])
         # covariant acceleration: transport neighbours' velocities to y_k along the short geodesic
-        nxt = np.array([self._short_transport(mesh, pts[(k + 1) % n], pts[k], Yd[(k + 1) % n]) for k in range(n)])
-        prv = np.array([self._short_transport(mesh, pts[k - 1], pts[k], Yd[k - 1]) for k in range(n)])
+        nxt = np.array([self._short_transport(mesh, pts[demo.next[k]], pts[k], Yd[demo.next[k]]) for k in use])
+        prv = np.array([self._short_transport(mesh, pts[demo.prev[k]], pts[k], Yd[demo.prev[k]]) for k in use])
         A = (nxt - prv) / (2 * dt)
+        pts, Y, Yd = [pts[k] for k in use], Y[use], Yd[use]
+        phi, omega = demo.phase[use], demo.omega[use][:, None]
+        n = len(use)
         radius = 2.0 * np.linalg.norm(Y - g.position, axis=1).max() + 4 * mesh.mean_edge_length
         mesh.cache.get(g, radius)  # one structure covering the whole demonstration
         L = np.empty((n, 3))
@@ -254,9 +225,9 @@ class MeshDMP:
             floc = np.einsum("ji,kj->ki", E, np.einsum("kij,kj->ki", Rs, fw)) / r_ref
         else:
             floc = np.array([_tangent_frame(FN[p.face], v).T @ f for p, v, f in zip(pts, Yd, fw)]) / r_ref
-        phi = omega * (t - t[0])
         Psi = basis(phi, self.centres_phase, self.width)
         W, *_ = np.linalg.lstsq(Psi, floc, rcond=None)
+        w0, wr = float(omega[0, 0]), float(omega[k_ref, 0])
         self.weights_ = W
         self.period_ = float(period)
         self.dt_ = dt
@@ -265,13 +236,21 @@ class MeshDMP:
         self.axis_ = E[:, 0].copy()
         self.reference_radius_ = r_ref
         self.reference_phase_ = float(phi[k_ref])
-        self.initial_velocity_ = E.T @ (Rs[k_ref] @ (Yd[k_ref] / omega)) / r_ref
-        self.start_velocity_ = E.T @ (Rs[0] @ (Yd[0] / omega)) / r_ref
+        self.initial_velocity_ = E.T @ (Rs[k_ref] @ (Yd[k_ref] / wr)) / r_ref
+        self.start_velocity_ = E.T @ (Rs[0] @ (Yd[0] / w0)) / r_ref
         self.fit_mesh_ = mesh.name
+        self.fit_report_ = demo.report
         self.forcing_rmse_ = float(np.sqrt(np.mean(np.sum((Psi @ W - floc) ** 2, axis=1))) * r_ref)
+        # reproduction: one period rolled out from the start, against every used sample at its phase
         roll = self.rollout(mesh, centre=g, duration=period - 0.5 * dt, dt=dt)
-        m = min(len(roll.t), n)
-        self.rmse_ = float(np.sqrt(np.mean(np.sum((roll.positions[:m] - Y[:m]) ** 2, axis=1))))
+        if len(roll.t) == n and np.allclose(phi, roll.phase, rtol=0, atol=1e-9):
+            err = roll.positions - Y  # one period of uniform samples: sample for sample
+        else:
+            ph = np.append(roll.phase, 2 * np.pi)
+            rp = np.vstack([roll.positions, roll.positions[:1]])
+            at = np.mod(phi, 2 * np.pi)
+            err = np.column_stack([np.interp(at, ph, rp[:, c]) for c in range(3)]) - Y
+        self.rmse_ = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
         self.demo_positions_ = Y
         return self
 

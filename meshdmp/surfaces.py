@@ -180,3 +180,63 @@ def figure8_demo(
         centre = mesh.vertices[np.argmin(np.linalg.norm(mesh.vertices - mid, axis=1))]
     a = 0.15 * mesh.diagonal if amplitude is None else amplitude
     return t, lift(mesh, centre, figure8(t, period, a))
+
+
+def figure8_recording(
+    mesh: Mesh,
+    duration: float = 10.0,
+    period: float = 2.0,
+    amplitude: float = 0.04,
+    step: float = 0.001,
+    jitter: float = 0.0,
+    noise: float = 0.0,
+    hover: float = 0.0,
+    period_drift: float = 0.0,
+    seed: int = 2235,
+):
+    """A synthetic kinesthetic recording of a figure-8 on the ``panel`` or ``paper_surface``.
+
+    ``duration`` s of the curve ``Pi o eta`` (as :func:`figure8_demo`, ``amplitude`` m: 8 x 4 cm
+    by default), timestamps ``step * (1 + U(-jitter, jitter))`` apart, Gaussian position noise
+    ``noise`` (m, per coordinate), the tool tip ``hover`` m above the surface along its normal,
+    and a period growing linearly by the fraction ``period_drift`` over the recording.
+
+    Returns ``(t (n,), positions (n, 3), clean)`` where ``clean(phase)`` is the noise-free
+    figure-8 on the surface (n, 3) at canonical phases ``phase`` (rad, 0 at ``t = 0``), and
+    ``phase_at(t)`` is its attribute mapping times to those phases.
+    """
+    if mesh.name not in ("paper_surface", "panel"):
+        raise ValueError("figure8_recording draws on the paper's graph surface: 'panel' or 'paper_surface'")
+    k = 1.0 if mesh.name == "paper_surface" else PANEL_SCALE
+    rng = np.random.default_rng(seed)
+    n = int(np.ceil(duration / step)) + 2
+    t = np.concatenate([[0.0], np.cumsum(step * (1.0 + rng.uniform(-jitter, jitter, n)))])
+    t = t[t < duration]
+
+    def phase_at(tt):
+        tt = np.asarray(tt, dtype=float)
+        if period_drift == 0.0:
+            return 2 * np.pi * tt / period
+        c = period_drift / duration  # T(t) = period (1 + c t)
+        return 2 * np.pi * np.log1p(c * tt) / (period * c)
+
+    def surface(phase, h=0.0):
+        uv = figure8(np.asarray(phase) / (2 * np.pi), 1.0, amplitude / k)
+        x, y = uv[:, 0], uv[:, 1]
+        z = paper_function(x, y)
+        if h == 0.0:
+            return k * np.column_stack([x, y, z])
+        e = 1e-6
+        fx = (paper_function(x + e, y) - paper_function(x - e, y)) / (2 * e)
+        fy = (paper_function(x, y + e) - paper_function(x, y - e)) / (2 * e)
+        nrm = np.column_stack([-fx, -fy, np.ones_like(x)])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        return k * np.column_stack([x, y, z]) + h * nrm
+
+    X = surface(phase_at(t), hover) + rng.normal(0.0, noise, (len(t), 3)) if noise else surface(phase_at(t), hover)
+
+    def clean(phase):
+        return surface(np.atleast_1d(phase))
+
+    clean.phase_at = phase_at
+    return t, X, clean

@@ -35,7 +35,7 @@ def test_panel_figure8_reproduces(skill):
         (np.arange(4.0), np.zeros((4, 3)), "at least 8"),
         (np.r_[np.arange(9.0), np.nan], np.zeros((10, 3)), "not finite"),
         (np.r_[0.0, np.arange(9.0)], np.zeros((10, 3)), "increase strictly"),
-        (np.r_[np.arange(9.0), 9.5], np.zeros((10, 3)), "uniformly"),
+        (np.r_[np.arange(9.0), 9.5], np.tile([0.0, 0.0, 0.05], (10, 1)), "does not move"),
     ],
 )
 def test_bad_demonstrations_get_clear_errors(panel, t, X, match):

@@ -1,0 +1,644 @@
+"""From a recording to a demonstration: the samples :meth:`MeshDMP.fit` learns from (paper §III-D).
+
+A kinesthetic recording is several cycles of a hand-guided tool, with uneven timestamps, noise,
+a tool tip that hovers above the part and a rhythm that drifts.  :func:`prepare_demonstration`
+analyses it and returns the samples the fit inverts (eqs. 15-16), with a :class:`FitReport`
+saying what it found::
+
+    recording t (n,), X (n, 3)
+      check_recording      shapes, finite, t strictly increasing; gaps (steps longer than
+                           GAP_STEPS median steps) split it into segments, reported
+      Mesh.project_many    foot points on the mesh; the hover (signed offset along the face
+                           normal): median and spread; samples beyond Mesh.offset_tolerance refused
+      resample             a uniform grid at the median step, per segment (a cubic spline through
+                           the samples; never across a gap); a uniform recording is its own grid
+      estimate_noise       per-coordinate noise from the recorded samples (4-neighbour residuals)
+      find_period          the request's period, or the autocorrelation's best repeat (refined
+                           by least squares over whole cycles, with a linear drift of the
+                           frequency), or one closed cycle; else a refusal that says what it found
+      smooth               Savitzky-Golay (cubic, window by generalised cross-validation, i.e.
+                           fitted to the noise) of the foot points: positions and velocities;
+                           a noise-free recording is differentiated as recorded (finite
+                           differences, the paper's Cartesian samples), which keeps exact
+                           demonstrations exactly as they were fitted before
+    -> Demonstration: grid samples, their phase and Omega, which ones the fit uses
+
+**Resampled, not fitted on the given times**: the fit runs on the uniform grid (the median
+step), so its finite differences and least squares are those of a uniform demonstration.
+One period of uniform samples (today's demonstrations) is its own grid: nothing changes for it.
+
+**Phase**: ``phi(t) = 2 pi int_0^t 1/T(s) ds`` with ``1/T(s)`` linear in time (a period that
+drifts slowly); the phase runs through every cycle, so all complete cycles enter one least
+squares fit of the forcing term, each sample with its own ``Omega = dphi/dt``.  Phase 0 is the
+first sample the fit uses (samples within half a smoothing window of a segment's end are left
+out: their derivatives are one-sided).
+
+**Hover**: samples within ``Mesh.offset_tolerance`` (default 5 % of the mesh's diagonal, 29 mm
+on the ``panel``) above or below the part are projected onto it; the signed offset's median and
+spread are reported.  The derivatives of a smoothed recording are those of its foot points, so
+a hovering tool's speed is the contact point's (not ``1 + h * curvature`` times it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .errors import SkillError
+
+#: a step longer than this many median steps is a gap (reported; never interpolated across)
+GAP_STEPS = 5.0
+#: a recording is uniform when no step differs from the median by more than this fraction
+UNIFORM = 1e-3
+#: a period candidate must explain at least this fraction of the variance
+MIN_EXPLAINED = 0.5
+#: cycles may differ from their mean by at most this fraction of the pattern's size (RMS)
+MAX_SPREAD = 0.3
+#: one closed cycle: the end, one step on, meets the start within this fraction of the size
+CLOSE_TOL = 0.1
+#: noise-free: finite differences pass less than this fraction of the pattern's acceleration
+NOISE_FREE = 1e-3
+#: Fourier harmonics of the mean cycle used to refine the period and measure the spread
+HARMONICS = 10
+#: at most this many grid samples in the least-squares period refinement (evenly thinned)
+_REFINE_SAMPLES = 4000
+#: the polynomial order of the Savitzky-Golay smoother
+SG_ORDER = 3
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A stretch without samples: ``start`` (s, the last sample before it), ``duration`` (s)."""
+
+    start: float
+    duration: float
+
+
+@dataclass
+class FitReport:
+    """What :func:`prepare_demonstration` found in a recording (SI units; JSON-able via
+    :meth:`to_dict`)."""
+
+    samples: int  #: recorded samples
+    duration: float  #: s, first to last sample
+    step: float  #: s, median sample step
+    uniform: bool  #: the timestamps were uniform (else resampled onto a uniform grid)
+    gaps: list  #: :class:`Gap` list (steps longer than GAP_STEPS median steps)
+    period: float  #: s, the period found (the mean over the recording) or given
+    period_source: str  #: "given", "repeat" (autocorrelation + least squares) or "closed"
+    explained: float  #: fraction of the recording's variance the mean cycle explains
+    cycles: int  #: complete cycles recorded
+    cycles_recorded: float  #: the recording's length in periods (with its last step)
+    period_drift: float  #: relative change of the period from the first to the last sample
+    centre_drift: float  #: m, how far the cycles' centre moves over the recording
+    cycle_spread: float | None  #: m RMS, the cycles around their mean cycle (None for one cycle)
+    noise: float  #: m, estimated position noise per coordinate
+    smoother: str  #: "none" (noise-free: finite differences) or "savitzky-golay"
+    window: float  #: s, smoothing window (0 without smoothing)
+    hover_median: float  #: m, median signed offset of the samples from the mesh (+ = above)
+    hover_spread: float  #: m, robust spread (1.4826 MAD) of that offset
+    offset_tolerance: float  #: m, the mesh's tolerance (farther samples are refused)
+    samples_used: int  #: grid samples the fit uses
+    origin: float  #: s, recording time of phase 0
+    size: float = field(default=0.0)  #: m, RMS distance of the pattern from its centre
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["gaps"] = [{"start": g.start, "duration": g.duration} for g in self.gaps]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FitReport":
+        d = dict(d)
+        d["gaps"] = [Gap(float(g["start"]), float(g["duration"])) for g in d.get("gaps", [])]
+        names = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+    def summary(self) -> str:
+        """One paragraph for people (the CLI prints it)."""
+        src = {"given": "given", "repeat": "found", "closed": "one closed cycle"}[self.period_source]
+        lines = [
+            f"{self.samples} samples over {self.duration:.3f} s (median step {self.step * 1e3:.3g} ms, "
+            f"{'uniform' if self.uniform else 'uneven: resampled to the median step'}); "
+            f"{len(self.gaps)} gap(s)" + (f", longest {max(g.duration for g in self.gaps):.3g} s"
+                                        if self.gaps else ""),
+            f"period {self.period:.4f} s ({src}), {self.cycles_recorded:.2f} cycles recorded, "
+            f"{self.cycles} complete, explains "
+            f"{100 * self.explained:.2f} % of the variance; period drift {100 * self.period_drift:+.2f} %, "
+            f"centre drift {self.centre_drift * 1e3:.3g} mm",
+            f"noise {self.noise * 1e3:.3g} mm per coordinate, smoother {self.smoother}"
+            + (f" ({self.window * 1e3:.0f} ms window)" if self.window else "")
+            + ("" if self.cycle_spread is None else f", cycle-to-cycle spread {self.cycle_spread * 1e3:.3g} mm RMS"),
+            f"hover {self.hover_median * 1e3:+.3g} mm (spread {self.hover_spread * 1e3:.3g} mm, tolerance "
+            f"{self.offset_tolerance * 1e3:.3g} mm); {self.samples_used} samples used from t = {self.origin:.3f} s",
+        ]
+        return "\n".join(lines)
+
+
+@dataclass
+class Demonstration:
+    """Uniform samples ready for the fit (arrays of one row per grid sample).
+
+    Attributes
+    ----------
+    t : array, shape (n,)
+        Grid times (s, recording clock).
+    positions : array, shape (n, 3)
+        Positions to project onto the mesh (the recording, or its smoothed foot points).
+    velocities : array, shape (n, 3)
+        Their time derivative (m/s), before projection onto the tangent planes.
+    phase : array, shape (n,)
+        Canonical phase (rad), 0 at the first used sample.
+    omega : array, shape (n,)
+        ``dphi/dt`` (rad/s) at each sample.
+    prev, next : array of int, shape (n,)
+        Neighbours for central differences (wrapping for one closed cycle; a segment's end is
+        its own neighbour, and is not used).
+    used : array of bool, shape (n,)
+        The samples the fit learns from.
+    step : float
+        Grid step (s).
+    report : FitReport
+    """
+
+    t: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    phase: np.ndarray
+    omega: np.ndarray
+    prev: np.ndarray
+    next: np.ndarray
+    used: np.ndarray
+    step: float
+    report: FitReport
+
+
+# ------------------------------------------------------------------ checks and layout
+def check_recording(t, positions) -> tuple[np.ndarray, np.ndarray]:
+    """``(t (n,), X (n, 3))`` as float arrays, or a :class:`SkillError` naming what is wrong.
+
+    ``t`` must increase strictly; a last sample repeating the first (a closed loop written
+    out) is dropped."""
+    t = np.asarray(t, dtype=float).reshape(-1)
+    X = np.asarray(positions, dtype=float)
+    if X.ndim != 2 or X.shape[1] != 3:
+        raise SkillError(f"positions must have shape (n, 3), got {X.shape}")
+    if len(t) != len(X):
+        raise SkillError(f"t has {len(t)} samples but positions has {len(X)}")
+    if len(t) < 8:
+        raise SkillError(f"a demonstration needs at least 8 samples of one period, got {len(t)}")
+    bad = np.flatnonzero(~(np.isfinite(t) & np.isfinite(X).all(axis=1)))
+    if len(bad):
+        raise SkillError(f"{len(bad)} demonstration samples are not finite (first rows {bad[:5].tolist()})")
+    d = np.diff(t)
+    if (d <= 0).any():
+        i = int(np.flatnonzero(d <= 0)[0])
+        raise SkillError(f"t must increase strictly; it does not between samples {i} and {i + 1}")
+    span = np.linalg.norm(np.diff(X, axis=0), axis=1).max()
+    if np.linalg.norm(X[-1] - X[0]) < 1e-6 * max(span, 1e-12):
+        t, X = t[:-1], X[:-1]
+    return t, X
+
+
+def find_gaps(t: np.ndarray) -> tuple[list, list]:
+    """Gaps (steps longer than ``GAP_STEPS`` median steps) and the segments between them.
+
+    Returns ``(gaps, segments)``: a :class:`Gap` list and ``(first, stop)`` index ranges."""
+    d = np.diff(t)
+    h = float(np.median(d))
+    cut = np.flatnonzero(d > GAP_STEPS * h)
+    gaps = [Gap(float(t[i]), float(d[i])) for i in cut]
+    bounds = np.concatenate([[0], cut + 1, [len(t)]])
+    return gaps, [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def estimate_noise(t: np.ndarray, X: np.ndarray, segments) -> float:
+    """Position noise (m, per coordinate) from the recorded samples.
+
+    Each interior sample is predicted by the cubic through its two neighbours on either side
+    (on their own times); for white noise ``sigma`` the residual has variance
+    ``sigma^2 (1 + sum l_j^2)`` (``l_j`` the Lagrange weights), while a smooth motion leaks only
+    ``~ step^4 x''''``.  Robust: the median of the normalised squared residuals."""
+    r2 = []
+    for a, b in segments:
+        if b - a < 5:
+            continue
+        ts, xs = t[a:b], X[a:b]
+        k = np.arange(2, b - a - 2)
+        nb = np.stack([k - 2, k - 1, k + 1, k + 2])  # (4, m)
+        tn = ts[nb]  # (4, m)
+        w = np.ones_like(tn)
+        for i in range(4):
+            for j in range(4):
+                if i != j:
+                    w[i] *= (ts[k] - tn[j]) / (tn[i] - tn[j])
+        pred = np.einsum("im,imc->mc", w, xs[nb])
+        res = xs[k] - pred
+        r2.append((res**2 / (1.0 + (w**2).sum(axis=0))[:, None]).ravel())
+    if not r2:
+        return 0.0
+    return float(np.sqrt(np.median(np.concatenate(r2)) / 0.454936))  # median of chi^2_1
+
+
+def resample(t: np.ndarray, arrays, segments, h: float, uniform: bool):
+    """Each array (n, c) on a uniform grid of step ``h`` per segment (cubic spline through the
+    samples of that segment); a uniform recording is returned as it is.
+
+    Returns ``(tg (m,), [arrays on the grid], seg_of_grid (m,))``."""
+    if uniform:
+        seg = np.zeros(len(t), dtype=np.int64)
+        for i, (a, b) in enumerate(segments):
+            seg[a:b] = i
+        return t, list(arrays), seg
+    from scipy.interpolate import make_interp_spline
+
+    tg, outs, seg = [], [[] for _ in arrays], []
+    for i, (a, b) in enumerate(segments):
+        ts = t[a:b]
+        m = int(np.floor((ts[-1] - ts[0]) / h + 1e-9)) + 1
+        grid = ts[0] + h * np.arange(m)
+        tg.append(grid)
+        seg.append(np.full(m, i, dtype=np.int64))
+        for o, A in zip(outs, arrays):
+            k = min(3, b - a - 1)
+            o.append(make_interp_spline(ts, A[a:b], k=k, axis=0)(grid) if k >= 1 else A[a:b])
+    return np.concatenate(tg), [np.concatenate(o) for o in outs], np.concatenate(seg)
+
+
+# ------------------------------------------------------------------ period
+def _masked_lag_mismatch(P: np.ndarray, valid: np.ndarray):
+    """Mean ``|P(t + lag) - P(t)|^2`` over valid pairs and the number of pairs, per lag (FFT)."""
+    n = len(P)
+    m = valid.astype(float)
+    Z = np.where(valid[:, None], P, 0.0)
+    L = 1 << int(np.ceil(np.log2(2 * n)))
+
+    def corr(a, b):  # sum_k a_k b_{k+lag}
+        return np.fft.irfft(np.conj(np.fft.rfft(a, L)) * np.fft.rfft(b, L), L)[:n]
+
+    sq = (Z**2).sum(axis=1)
+    pairs = corr(m, m)
+    cross = sum(corr(Z[:, c], Z[:, c]) for c in range(P.shape[1]))
+    msd = (corr(sq, m) + corr(m, sq) - 2 * cross) / np.maximum(pairs, 1.0)
+    return msd, np.rint(pairs)
+
+
+def autocorrelation_period(P: np.ndarray, valid: np.ndarray, h: float):
+    """The best repeat of a uniformly sampled motion: ``(period s or None, explained, lags s,
+    explained per lag)``.
+
+    ``explained(lag) = 1 - mean|P(t + lag) - P(t)|^2 / (2 var P)``: 1 for an exact repeat,
+    ``1 - noise^2 / var`` for a noisy one.  Candidates are local maxima after the first lag
+    where it turns negative (a periodic motion's average over a period is 0), whose overlap is
+    at least a quarter of the lag; the smallest lag within 0.05 of the best wins (not 2T).
+    The peak is refined by a parabola through its neighbours."""
+    Pv = P[valid]
+    var = float(np.mean(np.sum((Pv - Pv.mean(axis=0)) ** 2, axis=1)))
+    msd, pairs = _masked_lag_mismatch(P - Pv.mean(axis=0), valid)
+    ex = 1.0 - msd / (2.0 * max(var, 1e-300))
+    lags = np.arange(len(P))
+    ok = pairs >= np.maximum(0.25 * lags, 8)
+    ok[0] = False
+    neg = np.flatnonzero(ex < 0)
+    if not len(neg):
+        return None, float("nan"), lags * h, ex
+    first = int(neg[0])
+    last = int(np.flatnonzero(ok)[-1]) if ok.any() else 0
+    cand = [k for k in range(first + 1, last) if ok[k] and ex[k] >= ex[k - 1] and ex[k] >= ex[k + 1]]
+    if not cand:
+        return None, float(np.max(ex[first:last + 1])) if last > first else float("nan"), lags * h, ex
+    best = max(ex[k] for k in cand)
+    k = next(k for k in cand if ex[k] >= best - 0.05)
+    a, b, c = ex[k - 1], ex[k], ex[k + 1]
+    den = a - 2 * b + c
+    off = 0.5 * (a - c) / den if den < 0 else 0.0
+    return (k + float(np.clip(off, -0.5, 0.5))) * h, float(ex[k]), lags * h, ex
+
+
+def phase_of(s: np.ndarray, period: float, drift: float, span: float) -> tuple[np.ndarray, np.ndarray]:
+    """``phi(s)`` and ``dphi/ds`` for the frequency ``(1 + drift (s/span - 1/2)) / period``
+    (``s`` s since the first sample; ``period`` is the mean period)."""
+    span = max(span, 1e-12)
+    w = 2 * np.pi / period
+    return w * (s + drift * (s * s / (2 * span) - s / 2)), w * (1 + drift * (s / span - 0.5))
+
+
+def _cycle_model(phi: np.ndarray, s_rel: np.ndarray, harmonics: int) -> np.ndarray:
+    """Design matrix of the mean cycle: constant, linear centre drift, Fourier harmonics."""
+    cols = [np.ones_like(phi), s_rel - 0.5]
+    for k in range(1, harmonics + 1):
+        cols += [np.cos(k * phi), np.sin(k * phi)]
+    return np.column_stack(cols)
+
+
+def mean_cycle_fit(s, P, phi, span, harmonics=HARMONICS):
+    """Least squares of ``P`` on the mean cycle + a linear centre drift: ``(coefficients,
+    residuals (n, 3))``."""
+    B = _cycle_model(phi, s / max(span, 1e-12), harmonics)
+    try:  # normal equations: the columns are nearly orthogonal over whole cycles
+        C = np.linalg.solve(B.T @ B, B.T @ P)
+    except np.linalg.LinAlgError:
+        C, *_ = np.linalg.lstsq(B, P, rcond=None)
+    return C, P - B @ C
+
+
+def refine_period(s, P, period0, span, drift=True, harmonics=HARMONICS):
+    """Least squares over whole cycles: the mean period and frequency drift minimising the
+    residual of the mean-cycle model (variable projection, Nelder-Mead from ``period0``).
+
+    Returns ``(period, drift)``."""
+    from scipy.optimize import minimize
+
+    step = max(1, len(s) // _REFINE_SAMPLES)
+    ss, PP = s[::step], P[::step]
+
+    def rss(x):
+        T = period0 * (1 + 1e-3 * x[0])
+        d = 1e-2 * x[1] if drift else 0.0
+        if T <= 0:
+            return np.inf
+        phi, _ = phase_of(ss, T, d, span)
+        return float(np.sum(mean_cycle_fit(ss, PP, phi, span, harmonics)[1] ** 2))
+
+    x0 = np.zeros(2 if drift else 1)
+    simplex = np.vstack([x0, np.eye(len(x0))])
+    r = minimize(rss if drift else (lambda x: rss([x[0], 0.0])), x0, method="Nelder-Mead",
+                 options={"initial_simplex": simplex, "xatol": 1e-3, "fatol": 0.0, "maxiter": 300})
+    T = period0 * (1 + 1e-3 * r.x[0])
+    return float(T), float(1e-2 * r.x[1]) if drift else 0.0
+
+
+def returns_to_start(P: np.ndarray, valid: np.ndarray, h: float, tol: float) -> float | None:
+    """The time (s from the first sample) at which a motion of 1 to 1.25 cycles passes its
+    start again, in the same direction, within ``tol`` (m); None if it does not (the lag
+    analysis needs an overlap of a quarter cycle, so this covers the rest)."""
+    n = len(P)
+    k = np.arange(int(0.75 * n), n - 1)
+    k = k[valid[k] & valid[k + 1]]
+    if not len(k) or not (valid[0] and valid[1]):
+        return None
+    d = np.linalg.norm(P[k] - P[0], axis=1)
+    v0 = P[1] - P[0]
+    same = (P[k + 1] - P[k]) @ v0 > 0
+    if not (same & (d <= tol)).any():
+        return None
+    j = int(k[np.argmin(np.where(same, d, np.inf))])
+    return j * h
+
+
+def velocity_decorrelation(V: np.ndarray, h: float) -> float | None:
+    """The first lag (s) at which ``sum v(t) . v(t + lag)`` turns negative, or None (the
+    direction never reverses: a stroke)."""
+    n = len(V)
+    L = 1 << int(np.ceil(np.log2(2 * n)))
+    F = np.fft.rfft(V, L, axis=0)
+    c = np.fft.irfft((np.conj(F) * F).sum(axis=1), L)[: n // 2]
+    neg = np.flatnonzero(c < 0)
+    return float(neg[0] * h) if len(neg) else None
+
+
+def _refuse_not_periodic(tg, P, valid, h, explained, size, duration):
+    """The teaching refusal for a recording that neither repeats nor closes."""
+    from scipy.signal import savgol_filter
+
+    Pv = P[valid]
+    win = savgol_window(Pv, [(0, len(Pv))], h, max_window=int(duration / (8 * h)) | 1)
+    V = savgol_filter(Pv, win, SG_ORDER, deriv=1, delta=h, axis=0, mode="interp") if win < len(Pv) \
+        else np.gradient(Pv, h, axis=0)
+    tau = velocity_decorrelation(V, h)
+    end = float(np.linalg.norm(Pv[-1] - Pv[0]))
+    length = float(np.linalg.norm(np.diff(Pv, axis=0), axis=1).sum())
+    best = ("no lag brings it back onto itself" if not np.isfinite(explained)
+            else f"the best period candidate explains {100 * max(explained, 0.0):.0f} % of the variance "
+                 f"(at least {100 * MIN_EXPLAINED:.0f} % needed)")
+    if tau is None:
+        raise SkillError(
+            f"no repeating motion: a single stroke — over {duration:.3g} s the recording moves one way (its "
+            f"direction never reverses; it ends {end:.3g} m from its start after {length:.3g} m of path); "
+            "a rhythmic skill needs at least one whole cycle, preferably several")
+    if tau < duration / 8:
+        raise SkillError(
+            f"no repeating motion: {best}; the motion is irregular (its velocity decorrelates within "
+            f"{tau:.3g} s over {duration:.3g} s) and does not return to its start (it ends {end:.3g} m from it, "
+            f"{100 * end / max(size, 1e-300):.0f} % of its size): record several cycles of one pattern")
+    raise SkillError(
+        f"the recording is shorter than one cycle: {duration:.3g} s of smooth motion that neither repeats "
+        f"({best}) nor returns to its start (it ends {end:.3g} m from it, {100 * end / max(size, 1e-300):.0f} % "
+        "of its size); record at least one whole cycle, preferably several")
+
+
+# ------------------------------------------------------------------ smoothing
+def savgol_window(P: np.ndarray, valid_runs, h: float, max_window: int) -> int:
+    """Savitzky-Golay window (odd, samples) minimising generalised cross-validation
+    ``RSS / (1 - c0)^2`` (``c0`` the filter's centre weight, the hat matrix's diagonal), on up to
+    20,000 samples of the longest segment."""
+    from scipy.signal import savgol_coeffs, savgol_filter
+
+    a, b = max(valid_runs, key=lambda r: r[1] - r[0])
+    b = min(b, a + 20_000)
+    seg = P[a:b]
+    top = max(SG_ORDER + 2, min(max_window, (len(seg) - 1) // 2 * 2 - 1))
+    cands = np.unique((np.geomspace(SG_ORDER + 2, top, 28) // 2 * 2 + 1).astype(int))
+    cands = cands[(cands > SG_ORDER + 1) & (cands <= top)]
+    best, best_n = np.inf, int(cands[0]) if len(cands) else SG_ORDER + 2
+    for n in cands:
+        S = savgol_filter(seg, int(n), SG_ORDER, axis=0, mode="interp")
+        c0 = savgol_coeffs(int(n), SG_ORDER)[n // 2]
+        r = (S - seg)[n // 2: len(seg) - n // 2]
+        if not len(r):
+            continue
+        g = float(np.mean(np.sum(r**2, axis=1))) / (1 - c0) ** 2
+        if g < best:
+            best, best_n = g, int(n)
+    return best_n
+
+
+def _runs(seg: np.ndarray):
+    """``(first, stop)`` index ranges of equal consecutive values."""
+    cut = np.flatnonzero(np.diff(seg) != 0) + 1
+    b = np.concatenate([[0], cut, [len(seg)]])
+    return [(int(x), int(y)) for x, y in zip(b[:-1], b[1:])]
+
+
+# ------------------------------------------------------------------ the whole analysis
+def prepare_demonstration(mesh, t, positions, period: float | None = None) -> Demonstration:
+    """Analyse a recording on ``mesh`` and return the uniform samples the fit learns from.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    t : array, shape (n,)
+        Sample times (s), strictly increasing, not necessarily uniform.
+    positions : array, shape (n, 3)
+        Tool positions (m, the mesh's frame), on or within ``mesh.offset_tolerance`` of the part.
+    period : float, optional
+        The cycle period (s) if known; by default it is estimated from the recording.
+
+    Returns
+    -------
+    Demonstration
+
+    Raises
+    ------
+    SkillError
+        Malformed input; a sample off the part; a recording shorter than one cycle, not
+        periodic (a random walk, a single stroke) or whose cycles disagree: the message says
+        what was found.
+    """
+    t, X = check_recording(t, positions)
+    gaps, segments = find_gaps(t)
+    d = np.diff(t)
+    h = float(np.median(d))
+    duration = float(t[-1] - t[0])
+    uniform = not gaps and bool(np.abs(d - h).max() <= UNIFORM * h + 1e-12)
+    faces, _, Yraw, off = mesh.project_many(X)
+    if off.max() > mesh.offset_tolerance:
+        i = int(np.argmax(off))
+        raise SkillError(
+            f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
+            f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
+        )
+    signed = np.einsum("ij,ij->i", X - Yraw, mesh.face_normals[faces])
+    hover = float(np.median(signed))
+    hover_spread = float(1.4826 * np.median(np.abs(signed - hover)))
+    noise = estimate_noise(t, X, segments)
+    tg, (Xg, Yg), seg = resample(t, [X, Yraw], segments, h, uniform)
+    valid = np.ones(len(tg), dtype=bool)
+    if gaps:  # one grid over the whole span for the lag analysis, gaps masked out
+        span_n = int(np.floor((tg[-1] - tg[0]) / h + 1e-9)) + 1
+        idx = np.rint((tg - tg[0]) / h).astype(np.int64).clip(0, span_n - 1)
+        full = np.zeros((span_n, 3))
+        valid = np.zeros(span_n, dtype=bool)
+        full[idx], valid[idx] = Yg, True
+    else:
+        full = Yg
+    size = float(np.sqrt(np.mean(np.sum((Yg - Yg.mean(axis=0)) ** 2, axis=1))))
+    if size <= 1e-12 * mesh.diagonal:
+        raise SkillError("the demonstration does not move away from its centre: nothing to learn")
+    s_all = tg - tg[0]
+    closed = False
+    drift = 0.0
+    explained_lag = float("nan")
+    if period is not None:
+        period = float(period)
+        if not (np.isfinite(period) and period > 0):
+            raise SkillError(f"period must be a positive number of seconds, got {period}")
+        if duration + h < period * (1 - 1e-6):
+            raise SkillError(
+                f"the recording is shorter than one cycle: it lasts {duration + h:.4g} s (with its last "
+                f"step), the given period is {period:.4g} s")
+        source = "given"
+        closed = uniform and abs(duration + h - period) <= 0.5 * h
+    else:
+        T0, explained_lag, _, _ = autocorrelation_period(full, valid, h)
+        if T0 is not None and explained_lag >= MIN_EXPLAINED:
+            period, drift = refine_period(s_all, Yg, T0, duration)
+            source = "repeat"
+        else:
+            # one closed cycle: the last sample, one step on, meets the first
+            v_end = (Yg[-1] - Yg[-2]) / h
+            gap_close = float(np.linalg.norm(Yg[-1] + v_end * h - Yg[0]))
+            v0 = (Yg[1] - Yg[0]) / h
+            same_way = float(v0 @ v_end) > 0.5 * np.linalg.norm(v0) * np.linalg.norm(v_end)
+            back = returns_to_start(full, valid, h, CLOSE_TOL * size)
+            if not gaps and gap_close <= CLOSE_TOL * size and same_way:
+                period, closed, source = (len(tg)) * h if uniform else duration + h, True, "closed"
+            elif back is not None:  # 1 to 1.25 cycles: passes its start again near the end
+                period, drift = refine_period(s_all, Yg, back, duration, drift=False)
+                source = "repeat"
+            else:
+                _refuse_not_periodic(tg, full, valid, h, explained_lag, size, duration)
+    if closed and not uniform:  # one cycle resampled: a grid of exactly one period
+        n = max(8, int(round(period / h)))
+        h = period / n
+        from scipy.interpolate import make_interp_spline
+
+        tg = t[0] + h * np.arange(n)
+        ext_t = np.concatenate([t - period, t, t + period])
+        Xg = make_interp_spline(ext_t, np.concatenate([X, X, X]), k=3, axis=0)(tg)
+        Yg = make_interp_spline(ext_t, np.concatenate([Yraw, Yraw, Yraw]), k=3, axis=0)(tg)
+        seg = np.zeros(n, dtype=np.int64)
+        s_all = tg - tg[0]
+    phi_all, om_all = phase_of(s_all, period, drift, duration)
+    # smoothing: only where finite differences would pass noise into the accelerations
+    acc_scale = size * (2 * np.pi / period) ** 2
+    smooth = noise * np.sqrt(6.0) / h**2 > NOISE_FREE * acc_scale
+    runs = _runs(seg)
+    if smooth:
+        from scipy.signal import savgol_filter
+
+        win = savgol_window(Yg, runs, h, max_window=int(period / (4 * h)) | 1)
+        P = np.empty_like(Yg)
+        Vel = np.empty_like(Yg)
+        for a, b in runs:
+            w = min(win, (b - a) // 2 * 2 - 1)
+            if w <= SG_ORDER:
+                P[a:b], Vel[a:b] = Yg[a:b], np.gradient(Yg[a:b], h, axis=0) if b - a > 1 else 0.0
+                continue
+            mode = "wrap" if closed else "interp"
+            P[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, axis=0, mode=mode)
+            Vel[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, deriv=1, delta=h, axis=0, mode=mode)
+        trim = 0 if closed else win // 2 + 1
+        window = win * h
+    else:
+        P = Xg
+        Vel = np.empty_like(P)
+        for a, b in runs:
+            if closed:
+                Vel[a:b] = (np.roll(P[a:b], -1, axis=0) - np.roll(P[a:b], 1, axis=0)) / (2 * h)
+            else:
+                Vel[a:b] = np.gradient(P[a:b], h, axis=0)
+        trim = 0 if closed else 2
+        window = 0.0
+    n = len(tg)
+    idx = np.arange(n)
+    prev, nxt = idx - 1, idx + 1
+    used = np.zeros(n, dtype=bool)
+    for a, b in runs:
+        if closed:
+            prev[a], nxt[b - 1] = b - 1, a
+        else:
+            prev[a], nxt[b - 1] = a, b - 1
+        used[a + trim: b - trim] = True
+    if used.sum() < 8:
+        raise SkillError(f"only {int(used.sum())} samples remain once the smoothing window's ends are left "
+                         "out: record a longer demonstration")
+    k0 = int(np.flatnonzero(used)[0])
+    phase = phi_all - phi_all[k0]
+    # what the mean cycle says: explained variance, spread, centre drift
+    C, res = mean_cycle_fit(s_all[used], P[used], phase[used], duration)
+    Pu = P[used]
+    var = float(np.mean(np.sum((Pu - Pu.mean(axis=0)) ** 2, axis=1)))
+    _, res_raw = mean_cycle_fit(s_all, Yg, phase, duration)
+    explained = 1.0 - float(np.mean(np.sum(res_raw**2, axis=1))) / max(
+        float(np.mean(np.sum((Yg - Yg.mean(axis=0)) ** 2, axis=1))), 1e-300)
+    recorded = float((phi_all[-1] - phi_all[0] + om_all[-1] * h) / (2 * np.pi))
+    cycles = int(np.floor(recorded + 1e-6))
+    if cycles < 1:
+        raise SkillError(f"the recording is shorter than one cycle: {duration + h:.4g} s for a period of "
+                         f"{period:.4g} s")
+    spread = None if closed or cycles < 2 else float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
+    if spread is not None and spread > MAX_SPREAD * np.sqrt(var):
+        raise SkillError(
+            f"the cycles disagree: they differ from their mean cycle by {spread:.3g} m RMS, "
+            f"{100 * spread / np.sqrt(var):.0f} % of the pattern's size (at most {100 * MAX_SPREAD:.0f} %), "
+            f"over {cycles} cycles of {period:.4g} s: record one pattern, repeated steadily")
+    centre_drift = 0.0 if closed else float(np.linalg.norm(C[1]))
+    period_drift = (1 - drift / 2) / (1 + drift / 2) - 1 if drift else 0.0
+    report = FitReport(
+        samples=len(t), duration=duration, step=float(np.median(d)), uniform=uniform, gaps=gaps,
+        period=float(period), period_source=source, explained=float(explained), cycles=cycles,
+        cycles_recorded=recorded,
+        period_drift=float(period_drift), centre_drift=centre_drift, cycle_spread=spread, noise=noise,
+        smoother="savitzky-golay" if smooth else "none", window=float(window), hover_median=hover,
+        hover_spread=hover_spread, offset_tolerance=float(mesh.offset_tolerance),
+        samples_used=int(used.sum()), origin=float(tg[k0]), size=float(np.sqrt(var)),
+    )
+    return Demonstration(t=tg, positions=P, velocities=Vel, phase=phase, omega=om_all, prev=prev,
+                         next=nxt, used=used, step=h, report=report)
+
+
+__all__ = ["Demonstration", "FitReport", "Gap", "autocorrelation_period", "check_recording",
+           "estimate_noise", "find_gaps", "mean_cycle_fit", "phase_of", "prepare_demonstration",
+           "refine_period", "resample", "savgol_window", "velocity_decorrelation"]
