@@ -314,11 +314,18 @@ def remote_fit(args: argparse.Namespace) -> int:
 
             t, X = read_demo_csv(args.demo)
             rep = c.fit(args.mesh, t, X, n_basis=getattr(args, "n_basis", None),
-                        alpha=getattr(args, "alpha", None))
+                        alpha=getattr(args, "alpha", None), period=getattr(args, "period", None))
         skill = rep["skill"]
         print(f"fitted skill {skill['id']} on {skill['mesh']} at {rep['server']}: period "
-              f"{rep['period']:.3f} s, reproduction RMSE {rep['rmse']:.3g} m "
+              f"{rep['period']:.4f} s, reproduction RMSE {rep['rmse']:.3g} m "
               f"({rep['seconds']:.2f} s)")
+        if rep.get("demo"):
+            from meshdmp.demonstration import FitReport
+
+            try:
+                print(FitReport.from_dict(rep["demo"]).summary())
+            except (KeyError, TypeError, ValueError):  # a server of another version
+                print(json.dumps(rep["demo"]))
         if getattr(args, "out", None):
             params = c.skill(skill["id"])["params"]
             with open(args.out, "w", encoding="utf-8") as f:

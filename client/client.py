@@ -395,20 +395,23 @@ class Client:
         return sorted(out, key=lambda m: (m["name"], m["server"]))
 
     def fit(self, mesh: str, t: Any = None, positions: Any = None, *, n_basis: int | None = None,
-            alpha: float | None = None, name: str | None = None, period: float = 2.0,
+            alpha: float | None = None, name: str | None = None, period: float | None = None,
             dt: float = 0.001, amplitude: float | None = None,
             timeout: float | None = None) -> dict[str, Any]:
-        """Fit a skill on ``mesh`` from a demonstration ``(t (n,), positions (n, 3))``, or
-        from the server's built-in figure-8 when none is given.
+        """Fit a skill on ``mesh`` from a recording ``(t (n,), positions (n, 3))`` of one or
+        several cycles (``period`` s if known, else the server estimates it), or from the
+        server's built-in figure-8 (of ``period``, default 2 s) when none is given.
 
-        Returns the reply: ``skill`` (summary with ``id``), ``rmse`` (m), ``period`` (s).
+        Returns the reply: ``skill`` (summary with ``id``), ``rmse`` (m), ``period`` (s),
+        ``demo`` (what the server found in the recording: cycles, noise, hover, ...).
         """
         if t is None and positions is None:
             demo = msg.Demonstration(builtin="figure8", period=period, dt=dt,
                                      amplitude=amplitude)
         else:
             demo = msg.Demonstration(t=np.asarray(t, float), positions=np.asarray(positions,
-                                                                                 float))
+                                                                                 float),
+                                     period=period)
         req = msg.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name)
         return self._one(keys.fit_key(mesh), req, timeout=timeout)
 

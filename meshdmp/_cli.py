@@ -77,10 +77,11 @@ def cmd_fit(args) -> int:
     mesh = mesh_from_arg(args.mesh, args.repair)
     t, X = read_demo_csv(args.demo)
     skill = MeshDMP(n_basis=args.n_basis, alpha=args.alpha, beta=args.beta, frame=args.frame)
-    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"))
+    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"), period=args.period)
     skill.save(args.out)
-    print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.3f} s, "
+    print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.4f} s, "
           f"reproduction RMSE {skill.rmse_:.3g}, reference radius {skill.reference_radius_:.4g}")
+    print(skill.fit_report_.summary())
     print(f"wrote {args.out}")
     return 0
 
@@ -194,11 +195,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fit",
         help="learn a skill from a demonstration CSV (t,x,y,z) on a mesh",
-        description="Fit a MeshDMP to one period of a demonstration. The samples are projected onto the mesh "
-        "(closest point); the centre defaults to the projection of their mean. Writes a versioned JSON skill.",
+        description="Fit a MeshDMP to a recording of one or several cycles (timestamps need not be uniform). "
+        "The period is estimated from the recording unless --period is given; noise is smoothed; a tool hovering "
+        "within the mesh's offset tolerance is projected onto the part. Prints what it found (period, cycles, "
+        "noise, hover, gaps). The centre defaults to the projection of the samples' mean. Writes a versioned "
+        "JSON skill that records how it was fitted.",
     )
     p.add_argument("--mesh", required=True, help="mesh file (STL/OBJ/PLY/OFF/GLB) or built-in name (paper_surface, plane, ...)")
-    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one period, uniform samples")
+    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one or several cycles")
+    p.add_argument("--period", type=float, default=None,
+                   help="cycle period in s, if known (default: estimated from the recording)")
     p.add_argument("--out", help="skill JSON to write")
     p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
     p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")

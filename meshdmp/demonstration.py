@@ -530,6 +530,8 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
                 f"step), the given period is {period:.4g} s")
         source = "given"
         closed = uniform and abs(duration + h - period) <= 0.5 * h
+        if closed:  # one period of uniform samples: its grid wraps with one more step
+            period = len(tg) * h
     else:
         T0, explained_lag, _, _ = autocorrelation_period(full, valid, h)
         if T0 is not None and explained_lag >= MIN_EXPLAINED:

@@ -52,11 +52,14 @@ import numpy as np
 
 from . import _kernels as K
 from ._rollout_fast import BOUNDARY_MARGIN, _basis_forcing, velocity_forcing
+from .demonstration import FitReport, prepare_demonstration
 from .errors import SkillError
 from .mesh import Mesh, SurfacePoint
 
 SKILL_FORMAT = "meshdmp.skill"
-SKILL_VERSION = 1
+SKILL_VERSION = 2
+#: skill file versions this meshdmp reads (1: before the fit record; 2: with ``"fit"``)
+SKILL_VERSIONS_READ = (1, 2)
 #: the reference sample is the first one unless it is this close to the centre (fraction of max)
 _NEAR_CENTRE = 0.25
 
@@ -155,6 +158,7 @@ class MeshDMP:
         self.width = float(self.n_basis if width is None else width)
         self.centres_phase = basis_centres(self.n_basis)
         self.weights_: np.ndarray | None = None
+        self.fit_report_: FitReport | None = None
 
     # ------------------------------------------------------------- learning
     def _check_fitted(self) -> None:
@@ -186,7 +190,6 @@ class MeshDMP:
         period : float, optional
             The cycle period (s), if known; default: estimated from the recording.
         """
-        from .demonstration import prepare_demonstration
         from .moving import into_face  # the rollout moves a centre off a curved vertex/edge: so does the fit
 
         demo = prepare_demonstration(mesh, t, positions, period=period)
@@ -483,6 +486,7 @@ class MeshDMP:
             "axis": self.axis_.tolist(),
             "fit_mesh": self.fit_mesh_,
             "rmse": self.rmse_,
+            "fit": None if getattr(self, "fit_report_", None) is None else self.fit_report_.to_dict(),
         }
 
     @classmethod
@@ -490,10 +494,10 @@ class MeshDMP:
         """Rebuild a skill from :meth:`to_dict` output; refuses unknown formats/versions."""
         if not isinstance(d, dict) or d.get("format") != SKILL_FORMAT:
             raise SkillError(f"not a MeshDMP skill (expected format {SKILL_FORMAT!r})")
-        if d.get("version") != SKILL_VERSION:
+        if d.get("version") not in SKILL_VERSIONS_READ:
             raise SkillError(
-                f"skill version {d.get('version')!r} is not supported by this meshdmp (it reads version "
-                f"{SKILL_VERSION}); upgrade meshdmp or re-fit the skill"
+                f"skill version {d.get('version')!r} is not supported by this meshdmp (it reads versions "
+                f"{', '.join(map(str, SKILL_VERSIONS_READ))}); upgrade meshdmp or re-fit the skill"
             )
         try:
             s = cls(int(d["n_basis"]), float(d["alpha"]), float(d["beta"]), str(d["frame"]), float(d["basis_width"]))
@@ -511,6 +515,7 @@ class MeshDMP:
             s.axis_ = np.asarray(d["axis"], dtype=float).reshape(3)
             s.fit_mesh_ = str(d.get("fit_mesh", ""))
             s.rmse_ = float(d.get("rmse", np.nan))
+            s.fit_report_ = None if d.get("fit") is None else FitReport.from_dict(d["fit"])
         except (KeyError, TypeError, ValueError) as exc:
             raise SkillError(f"malformed skill: {exc!r}") from None
         if len(s.centres_phase) != s.n_basis or not np.isfinite(s.weights_).all():

@@ -240,14 +240,17 @@ class StreamStopRequest(Request):
 
 
 BUILTIN_DEMOS = ("figure8",)
+#: period of a built-in demonstration when the request gives none, s
+BUILTIN_PERIOD = 2.0
 
 
 @dataclass(frozen=True, eq=False)
 class Demonstration:
     """A demonstration: recorded samples, or a built-in curve generated on the server's mesh.
 
-    Recorded: ``{"t": [...], "positions": [[x, y, z], ...]}`` (s, m; t strictly increasing,
-    uniformly sampled is best). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
+    Recorded: ``{"t": [...], "positions": [[x, y, z], ...], "period": null}`` (s, m; t strictly
+    increasing, not necessarily uniform; one or several cycles; ``period`` in s if known, else
+    the server estimates it). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
     "amplitude": null, "centre": null}`` (one period; amplitude in m, default 15 % of the mesh
     diagonal or 1.0 on ``paper_surface``; centre ``[x, y, z]`` or the mesh's middle).
     """
@@ -255,21 +258,30 @@ class Demonstration:
     t: np.ndarray | None = None
     positions: np.ndarray | None = None
     builtin: str | None = None
-    period: float = 2.0
+    period: float | None = None
     dt: float = 0.001
     amplitude: float | None = None
     centre: np.ndarray | None = None
 
+    @property
+    def builtin_period(self) -> float:
+        """The period of a built-in demonstration (s)."""
+        return BUILTIN_PERIOD if self.period is None else float(self.period)
+
     def to_dict(self) -> dict[str, Any]:
         if self.builtin is not None:
-            d: dict[str, Any] = {"builtin": self.builtin, "period": self.period, "dt": self.dt}
+            d: dict[str, Any] = {"builtin": self.builtin, "period": self.builtin_period,
+                                 "dt": self.dt}
             if self.amplitude is not None:
                 d["amplitude"] = self.amplitude
             if self.centre is not None:
                 d["centre"] = np.asarray(self.centre, float).tolist()
             return d
-        return {"t": np.asarray(self.t, float).tolist(),
-                "positions": np.asarray(self.positions, float).tolist()}
+        d = {"t": np.asarray(self.t, float).tolist(),
+             "positions": np.asarray(self.positions, float).tolist()}
+        if self.period is not None:
+            d["period"] = self.period
+        return d
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> Demonstration:
@@ -281,7 +293,7 @@ class Demonstration:
             if name not in BUILTIN_DEMOS:
                 raise ProtocolError(f"{what}: field 'builtin' is {name!r}; built-in "
                                     f"demonstrations: {', '.join(BUILTIN_DEMOS)}")
-            period = _json.get(obj, "period", "number", what=what, default=2.0,
+            period = _json.get(obj, "period", "number", what=what, default=BUILTIN_PERIOD,
                                minimum=0.01, maximum=600.0)
             dt = _json.get(obj, "dt", "number", what=what, default=0.001, minimum=1e-4,
                            maximum=0.1)
@@ -295,7 +307,7 @@ class Demonstration:
                                   minimum=1e-9, maximum=1e6)
             centre = _json.point(obj, "centre", what=what, default=None)
             return cls(builtin=name, period=period, dt=dt, amplitude=amplitude, centre=centre)
-        _json.check_fields(obj, {"t", "positions"}, what=what)
+        _json.check_fields(obj, {"t", "positions", "period"}, what=what)
         t = _json.array(obj, "t", None, what=what, max_rows=MAX_DEMO_SAMPLES,
                         min_rows=MIN_DEMO_SAMPLES)
         positions = _json.array(obj, "positions", 3, what=what, max_rows=MAX_DEMO_SAMPLES,
@@ -308,7 +320,9 @@ class Demonstration:
             i = int(np.flatnonzero(steps <= 0)[0])
             raise ProtocolError(f"{what}: 't' must be strictly increasing; t[{i + 1}] = "
                                 f"{t[i + 1]} <= t[{i}] = {t[i]}")
-        return cls(t=t, positions=positions)
+        period = _json.get(obj, "period", "number", what=what, default=None, minimum=0.001,
+                           maximum=MAX_DURATION_S)
+        return cls(t=t, positions=positions, period=period)
 
 
 @dataclass(frozen=True, eq=False)

@@ -135,7 +135,7 @@ def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray
         return demo.t, demo.positions
     from meshdmp import surfaces
 
-    kwargs: dict[str, Any] = {"period": demo.period, "dt": demo.dt}
+    kwargs: dict[str, Any] = {"period": demo.builtin_period, "dt": demo.dt}
     if demo.amplitude is not None:
         kwargs["amplitude"] = demo.amplitude
     if demo.centre is not None:
@@ -147,15 +147,17 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     """Fit a MeshDMP on ``mesh`` from the request's demonstration and store it.
 
     Reply: ``skill`` (summary with ``id``), ``rmse`` (m, reproduction error of the fit),
-    ``period`` (s), ``seconds`` (fit time).
+    ``period`` (s), ``seconds`` (fit time), ``demo`` (what the analysis of the recording
+    found: :class:`meshdmp.demonstration.FitReport` as a dict).
     """
     from meshdmp import MeshDMP
 
     entry = cat.mesh(mesh)
     t, X = demonstration(entry, req.demo)
     kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha)) if v is not None}
+    given = req.demo.period if req.demo.builtin is None else None  # a built-in is one period
     t0 = time.perf_counter()
-    skill = MeshDMP(**kwargs).fit(entry.mesh, t, X)
+    skill = MeshDMP(**kwargs).fit(entry.mesh, t, X, period=given)
     seconds = time.perf_counter() - t0
     rmse = _finite_or_none(getattr(skill, "rmse_", None))
     period = _finite_or_none(getattr(skill, "period_", None))
@@ -164,7 +166,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     if cat.recordings is not None:
         cat.recordings.fit(entry, t, X, record.to_dict())
     return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
-                        seconds=seconds)
+                        seconds=seconds, demo=skill.fit_report_.to_dict())
 
 
 def _finite_or_none(x: Any) -> float | None:

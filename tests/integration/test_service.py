@@ -106,6 +106,29 @@ def test_a_deleted_skill_is_gone_even_where_it_was_cached(client):
         client.plan("plane", sid, duration=0.2)
 
 
+def test_fit_query_learns_an_uneven_multi_cycle_recording(client):
+    """A kinesthetic recording through the query: 6 s (three cycles) of the paper's figure-8 at
+    uneven 2 ms +-20 % timestamps, 3 mm noise, the tool 20 mm above the surface (paper units)."""
+    from meshdmp import surfaces
+
+    mesh = surfaces.builtin("paper_surface")
+    t, X, _ = surfaces.figure8_recording(mesh, duration=6.0, amplitude=1.0, step=0.002, jitter=0.2,
+                                         noise=3e-3, hover=0.02, seed=3)
+    rep = client.fit("paper_surface", t, X, name="recorded")
+    demo = rep["demo"]
+    assert rep["period"] == pytest.approx(2.0, rel=2e-3) and rep["rmse"] < 0.05
+    assert demo["period_source"] == "repeat" and demo["cycles_recorded"] == pytest.approx(3.0, abs=0.02)
+    assert demo["uniform"] is False and demo["smoother"] == "savitzky-golay"
+    assert demo["hover_median"] == pytest.approx(0.02, abs=3e-3)
+    assert client.skill(rep["skill"]["id"])["params"]["fit"]["cycles"] == demo["cycles"]
+    assert len(client.plan("paper_surface", rep["skill"]["id"], duration=0.5)) == 501
+    # the same recording cut to 0.7 cycles: refused, saying why
+    short = t < 1.4
+    with pytest.raises(RequestRefusedError, match="invalid.*shorter than one cycle"):
+        client.fit("paper_surface", t[short], X[short])
+    assert client.fit("paper_surface", t, X, period=2.0)["demo"]["period_source"] == "given"
+
+
 def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
     traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0)
     assert len(traj) == 3001 > msg.PLAN_PART_SAMPLES  # so it came in several parts

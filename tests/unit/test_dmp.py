@@ -76,7 +76,7 @@ def test_save_load_is_identical_and_versioned(skill, panel, tmp_path):
     path = tmp_path / "s.json"
     skill.save(path)
     d = json.loads(path.read_text())
-    assert d["format"] == "meshdmp.skill" and d["version"] == 1
+    assert d["format"] == "meshdmp.skill" and d["version"] == 2
     for key in ("alpha", "beta", "basis_centres", "basis_width", "period", "frame", "reference_radius", "weights"):
         assert key in d
     again = MeshDMP.load(path)
