@@ -23,15 +23,40 @@ the stream at ``s`` by linear interpolation of position and slerp of
 orientation between the bracketing set-points (so a stream slower than 1 kHz is
 upsampled); gaps up to ``max_gap`` are bridged.
 
-**Sequence handling.**  Records carry ``seq``; older or repeated ones are dropped
-(``duplicates``); a forward jump is a gap (``gaps`` events, ``missing`` records).
+**Sequence handling and resynchronisation.**  Every record is judged against the
+*accepted path* (the set-points accepted so far); a rejected record changes no
+stream state: not the last accepted ``seq``, not the jump reference, not the
+rate.  So one corrupt or forged record costs exactly its own slot, and the records
+that continue the accepted path are accepted again right after it.  Records at or
+below the last accepted ``seq`` are dropped (``duplicates``: repeats, reordering, a
+forged past seq); a forward hole between accepted records is a gap (``gaps``
+events, ``missing`` seqs whether lost or rejected, the first holes in
+``gap_ranges``), bridged by interpolation up to ``max_gap``.  Plausible ``seq`` lie
+in a bounded window: at most ``seq_window`` beyond the last accepted one and below
+the header's ``n_setpoints``; a record beyond is rejected (``seq_window``).  A hole
+wider than the window cannot be resumed, but the play-out has stopped at it
+already (it is wider than ``max_gap``).  Chunks carry no stream id: a record of
+another stream published on this key is refused only by not continuing the path.
 
 **Rejection.**  A set-point reaches the backend only if: all fields finite; unit
-quaternion; ``|velocity| <= max_speed``; play-out time after the previous accepted
-one; at most ``max_jump`` (m) and ``max_angle_jump`` (rad) from it and at most
-``max_speed`` / ``max_angular_speed`` apart in time; and, when the bridge knows the
-mesh, within ``surface_tolerance`` of the surface.  Rejections are counted per
-reason, logged (first few, then every 100th) and recorded on ``/log``.
+quaternion; ``|velocity| <= max_speed``; ``seq`` in the window; its time after the
+last accepted one by ``k`` periods for a ``seq`` step of ``k`` (the header's
+``1 / rate_hz``, else the accepted path's own; ``time_order`` otherwise); at most
+``max_jump`` from the accepted path (its last point, or that point moved on by the
+path's last velocity over the elapsed time, so a hole of ``k`` records does not
+make the next one a jump); at most ``max_angle_jump`` per ``seq`` step of turn;
+at most ``max_speed`` / ``max_angular_speed`` from the last accepted point over
+the elapsed time; and, when the bridge knows the mesh, within
+``surface_tolerance`` of the surface.  Rejections are counted per reason, logged
+(first few, then every 100th) and recorded on ``/log``.
+
+**Control messages.**  A header is taken only if it names this bridge's stream
+and, when the server is known (``server_id``, or once a header named it), that
+server; the first header wins and a different second one is refused.  An end is
+taken only if it matches the header: same stream and server (a header naming its
+server requires an end naming both), ``last_seq`` below ``n_setpoints``, and for
+``completed`` the last one.  Refused messages change nothing; they are counted
+(``control_refused``), logged and recorded on ``/log``.
 
 **Watchdog.**  Faults: the server's liveliness token disappears (``source_lost``;
 ~3 ms after a kill, ≤ the lease of a hung peer); no chunk for ``stall_timeout``
@@ -48,7 +73,12 @@ along the path is ``|v0| / T_stop <= max_decel`` and the stopping distance is
 planned path (it stays on the surface); past the last one it continues along the
 last commanded linear and angular velocity, scaled by the same ramp, for at
 most ``max_extrapolation`` (the ramp is shortened if needed: there, leaving the
-path is worse than braking harder).  The commanded pose never jumps: each tick moves by at most ``max_speed / rate_hz``.
+path is worse than braking harder).  When the bridge knows the mesh, that
+continuation walks on the surface (the exp map, :meth:`~meshdmp.mesh.Mesh.exp`,
+from the projection of the last commanded pose, at its height above the surface,
+the direction projected onto each new face): every commanded pose stays within
+``surface_tolerance``; without a mesh it is a straight line (off a surface of
+curvature ``k`` by about ``k d^2 / 2`` after ``d``).  The commanded pose never jumps: each tick moves by at most ``max_speed / rate_hz``.
 Then the last pose is held for ``hold_time`` and the run ends.
 """
 
@@ -111,7 +141,13 @@ class BridgeConfig:
         rest of the ramp would go farther, it is shortened (deceleration raised to
         ``v^2 / (2 max_extrapolation)``).
     max_jump, max_angle_jump : float
-        Largest step between consecutive accepted set-points (m, rad).
+        Largest step between consecutive accepted set-points (m, rad): a set-point is
+        at most ``max_jump`` from the accepted path (its last point, or that point moved
+        on by its velocity over the elapsed time) and turns at most
+        ``max_angle_jump`` per ``seq`` step.
+    seq_window : int
+        Plausible ``seq``: at most this far beyond the last accepted one (records); a
+        set-point farther ahead is rejected (``seq_window``) and moves nothing.
     max_speed, max_angular_speed : float
         Speed limits (m/s, rad/s), on the velocity field and on finite differences.
     surface_tolerance : float
@@ -147,6 +183,7 @@ class BridgeConfig:
     max_extrapolation: float = 0.01
     max_jump: float = 0.005
     max_angle_jump: float = 0.1
+    seq_window: int = 100
     max_speed: float = 1.0
     max_angular_speed: float = 6.0
     surface_tolerance: float = 0.002
@@ -166,6 +203,9 @@ class BridgeConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"bridge config: {name} must be a positive number, got {v!r}")
+        if not (isinstance(self.seq_window, int) and self.seq_window >= 1):
+            raise ValueError(f"bridge config: seq_window must be an int >= 1, got "
+                             f"{self.seq_window!r}")
         if self.record_every < 1:
             raise ValueError(f"bridge config: record_every must be >= 1, got {self.record_every}")
 
@@ -179,11 +219,14 @@ class BridgeConfig:
 
 
 REJECT_REASONS = ("non_finite", "bad_quaternion", "speed", "angular_speed", "jump",
-                  "time_order", "off_surface")
+                  "time_order", "seq_window", "off_surface")
 
 
 class SetpointValidator:
     """Decides, set-point by set-point, what may reach the robot.
+
+    A set-point is judged against the *accepted path* only: a rejected one changes
+    nothing here (see "Sequence handling" in the module docstring).
 
     Parameters
     ----------
@@ -199,6 +242,13 @@ class SetpointValidator:
     rejected : dict
         Reason -> count (reasons in :data:`REJECT_REASONS`).
     accepted : int
+    last_seq : int
+        ``seq`` of the last accepted set-point (-1 before any).
+    period : float or None
+        Stream time per ``seq`` step (s): ``1 / rate_hz`` of the accepted header, else
+        measured between the last two accepted set-points.
+    n_setpoints : int or None
+        From the accepted header: ``seq`` must stay below it.
     """
 
     def __init__(self, config: BridgeConfig, mesh=None):
@@ -211,19 +261,41 @@ class SetpointValidator:
             self._surface = SurfaceDistance(mesh.vertices, mesh.faces)
         self.rejected = {r: 0 for r in REJECT_REASONS}
         self.accepted = 0
+        self.last_seq = -1
+        self.period: float | None = None
+        self.n_setpoints: int | None = None
+        self._header_period = False
         self._last: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._velocity = np.zeros(3)  # of the accepted path at the last accepted set-point
 
-    def check(self, t: float, p: np.ndarray, q: np.ndarray, v: np.ndarray) -> str | None:
-        """Return None and remember the set-point if acceptable, else the reason."""
-        reason = self._reason(t, p, q, v)
+    def use_header(self, header: sp.StreamHeader) -> None:
+        """Take the rate and the length of the (accepted) stream header."""
+        self.period = 1.0 / header.rate_hz
+        self._header_period = True
+        self.n_setpoints = header.n_setpoints
+
+    def check(self, seq: int, t: float, p: np.ndarray, q: np.ndarray,
+              v: np.ndarray) -> str | None:
+        """Return None and extend the accepted path if acceptable, else the reason.
+
+        ``seq`` must be above :attr:`last_seq` (the caller drops the others as
+        duplicates).
+        """
+        reason = self._reason(seq, t, p, q, v)
         if reason is None:
+            if self._last is not None:
+                dt = t - self._last[0]
+                self._velocity = (p - self._last[1]) / dt
+                if not self._header_period:
+                    self.period = dt / (seq - self.last_seq)
             self.accepted += 1
+            self.last_seq = seq
             self._last = (t, p, q)
         else:
             self.rejected[reason] += 1
         return reason
 
-    def _reason(self, t, p, q, v) -> str | None:
+    def _reason(self, seq, t, p, q, v) -> str | None:
         c = self.config
         if not (math.isfinite(t) and np.isfinite(p).all() and np.isfinite(q).all()
                 and np.isfinite(v).all()):
@@ -232,14 +304,24 @@ class SetpointValidator:
             return "bad_quaternion"
         if float(v @ v) > c.max_speed ** 2 * (1 + 1e-9):
             return "speed"
+        if self.n_setpoints is not None and seq >= self.n_setpoints:
+            return "seq_window"
         if self._last is not None:
+            k = seq - self.last_seq
+            if k > c.seq_window:
+                return "seq_window"
             t0, p0, q0 = self._last
             dt = t - t0
             if not dt > 0:
                 return "time_order"
+            if self.period is not None and abs(dt - k * self.period) > 0.5 * self.period:
+                return "time_order"
             d = float(np.linalg.norm(p - p0))
+            # from the accepted path: its last point, or that point moved on by the
+            # path's last velocity over the elapsed time (after a hole of k seqs)
+            off = min(d, float(np.linalg.norm(p - (p0 + self._velocity * dt))))
             ang = 2.0 * math.acos(min(1.0, abs(float(q @ q0))))
-            if d > c.max_jump or ang > c.max_angle_jump:
+            if off > c.max_jump or ang > c.max_angle_jump * k:
                 return "jump"
             if d > c.max_speed * dt * (1 + 1e-9):
                 return "speed"
@@ -269,30 +351,48 @@ class Ingest:
     Attributes
     ----------
     chunks, bad_chunks, received, duplicates, gaps, missing : int
-        Counters (records received, chunks that could not be parsed at all, ...).
+        Counters (records received, chunks that could not be parsed at all, records at
+        or below the last accepted ``seq``, holes between accepted ``seq`` and the seqs
+        in them: lost or rejected).
+    gap_ranges : list of (int, int)
+        The first :attr:`MAX_GAP_RANGES` holes as ``(first, last)`` missing seq.
+    control_refused : int
+        Control messages refused (another stream's or server's, an end that does not
+        match the header); ``refusals`` holds the first few reasons.
     last_arrival : float or None
         Clock time of the last chunk.
     processed_seq : int
-        Highest ``seq`` handled (accepted or rejected), -1 before any.
+        Highest ``seq`` accepted, -1 before any (a rejected record moves nothing).
     """
 
     LOG_FIRST = 5
+    MAX_GAP_RANGES = 64
 
     def __init__(self, config: BridgeConfig, outbox: collections.deque, mesh=None,
-                 on_reject: Callable[[int, str], None] | None = None):
+                 on_reject: Callable[[int, str], None] | None = None,
+                 stream_id: str | None = None,
+                 on_refuse: Callable[[str], None] | None = None):
         self.config = config
         self.outbox = outbox
+        self.stream_id = stream_id
         self.validator = SetpointValidator(config, mesh)
         self.on_reject = on_reject
+        self.on_refuse = on_refuse
         self.chunks = self.bad_chunks = self.received = 0
         self.duplicates = self.gaps = self.missing = 0
+        self.gap_ranges: list[tuple[int, int]] = []
+        self.control_refused = 0
+        self.refusals: list[str] = []
         self.last_arrival: float | None = None
-        self.processed_seq = -1
         self.header: sp.StreamHeader | None = None
         self.end: sp.StreamEnd | None = None
         self._alive: set[str] = set()
         self._lost = False
         self._logged = collections.Counter()
+
+    @property
+    def processed_seq(self) -> int:
+        return self.validator.last_seq
 
     # -- set-points ---------------------------------------------------------------------
     def _parse(self, payload: bytes) -> np.ndarray | None:
@@ -323,22 +423,24 @@ class Ingest:
         for r in rec:
             self.received += 1
             seq = int(r["seq"])
-            if seq <= self.processed_seq:
+            last = self.validator.last_seq
+            if seq <= last:
                 self.duplicates += 1
                 continue
-            if seq > self.processed_seq + 1:
-                self.gaps += 1
-                self.missing += seq - self.processed_seq - 1
-            self.processed_seq = seq
             t = float(r["t_ns"]) / 1e9
             p = np.array(r["position"], dtype=np.float64)
             q = np.array(r["orientation"], dtype=np.float64)
             v = np.array(r["velocity"], dtype=np.float64)
-            reason = self.validator.check(t, p, q, v)
-            if reason is None:
-                self.outbox.append(("sp", seq, t, p, q, int(r["flags"])))
-            else:
+            reason = self.validator.check(seq, t, p, q, v)
+            if reason is not None:
                 self._rejected(seq, reason, p)
+                continue
+            if seq > last + 1:
+                self.gaps += 1
+                self.missing += seq - last - 1
+                if len(self.gap_ranges) < self.MAX_GAP_RANGES:
+                    self.gap_ranges.append((last + 1, seq - 1))
+            self.outbox.append(("sp", seq, t, p, q, int(r["flags"])))
 
     def _rejected(self, seq: int, reason: str, p: np.ndarray) -> None:
         n = self.validator.rejected[reason]
@@ -350,21 +452,69 @@ class Ingest:
 
     # -- control and liveliness ---------------------------------------------------------
     def control(self, payload: bytes, arrival: float) -> None:
-        """Handle one payload from ``.../control``."""
+        """Handle one payload from ``.../control`` (refusing what is not this stream's)."""
         try:
             msg = sp.decode_control(payload)
         except ProtocolError as exc:
             log.warning("ignored a bad stream control message: %s", exc)
             return
+        why = self._refusal(msg)
+        if why is not None:
+            self.control_refused += 1
+            if len(self.refusals) < self.LOG_FIRST:
+                self.refusals.append(why)
+            if self.control_refused <= self.LOG_FIRST or self.control_refused % 100 == 0:
+                log.warning("refused a stream control message (#%d): %s", self.control_refused,
+                            why)
+            if self.on_refuse is not None:
+                self.on_refuse(why)
+            return
         if isinstance(msg, sp.StreamHeader):
+            if self.header is not None:
+                return  # the same header again
             self.header = msg
+            self.validator.use_header(msg)
         else:
             self.end = msg
         self.outbox.append(("header" if isinstance(msg, sp.StreamHeader) else "end", msg))
 
+    def server(self) -> str | None:
+        """The stream's server, once known (configured, or named by the accepted header)."""
+        return self.config.server_id or (getattr(self.header, "server", "") or None)
+
+    def _refusal(self, msg: sp.StreamHeader | sp.StreamEnd) -> str | None:
+        """Why a control message is not this stream's (None: take it)."""
+        kind = "header" if isinstance(msg, sp.StreamHeader) else "end"
+        sid = getattr(msg, "stream_id", "")
+        if self.stream_id is not None and sid and sid != self.stream_id:
+            return f"{kind} of stream {sid!r} on the control key of {self.stream_id!r}"
+        mine, theirs = self.server(), getattr(msg, "server", "")
+        if mine and theirs and theirs != mine:
+            return f"{kind} from server {theirs!r}, the stream's server is {mine!r}"
+        h = self.header
+        if kind == "header":
+            if h is not None and msg != h:
+                return (f"a second, different header ({msg.n_setpoints} set-points at "
+                        f"{msg.rate_hz:g} Hz) after the accepted one ({h.n_setpoints} at "
+                        f"{h.rate_hz:g} Hz)")
+            return None
+        if self.end is not None:
+            return f"a second end ({msg.reason}, last seq {msg.last_seq})"
+        if h is not None:
+            if h.server and (msg.server, msg.stream_id) != (h.server, h.stream_id):
+                return (f"end naming stream {msg.stream_id!r} of server {msg.server!r}, the "
+                        f"header's are {h.stream_id!r} of {h.server!r}")
+            if msg.last_seq > h.n_setpoints - 1:
+                return (f"end with last seq {msg.last_seq} beyond the header's "
+                        f"{h.n_setpoints} set-points")
+            if msg.reason == "completed" and msg.last_seq != h.n_setpoints - 1:
+                return (f"end 'completed' at last seq {msg.last_seq}, the header says "
+                        f"{h.n_setpoints - 1}")
+        return None
+
     def watched(self) -> str | None:
         """Liveliness key being watched (None: any server token seen alive)."""
-        sid = self.config.server_id or (getattr(self.header, "server", "") or None)
+        sid = self.server()
         return keys.server_token(sid) if sid else None
 
     def liveliness(self, key: str, alive: bool, arrival: float) -> None:
@@ -462,6 +612,8 @@ class BridgeReport:
     buffered data would have run out at nominal rate, ``fault_at`` when the
     watchdog acted (``detect_delay = fault_at - dry_at``: negative when the
     watchdog acted before the buffer ran dry, e.g. on liveliness).
+    ``extrapolated``: ticks of the stop ramp commanded past the last buffered
+    set-point; ``gap_ranges``, ``control_refused``, ``refusals``: see :class:`Ingest`.
     """
 
     stream_id: str
@@ -481,6 +633,9 @@ class BridgeReport:
     duplicates: int = 0
     gaps: int = 0
     missing: int = 0
+    gap_ranges: list[tuple[int, int]] = field(default_factory=list)
+    control_refused: int = 0
+    refusals: list[str] = field(default_factory=list)
     first_setpoint_at: float | None = None
     play_started_at: float | None = None
     fault_at: float | None = None
@@ -490,6 +645,7 @@ class BridgeReport:
     stopped_at: float | None = None
     stop_duration: float | None = None
     stop_distance: float = 0.0
+    extrapolated: int = 0
     max_step: float = 0.0
     max_angle_step: float = 0.0
     max_buffer: int = 0
@@ -521,11 +677,20 @@ class Playout:
     robot_pose : Pose or None
         Where the robot is now (None: unknown; no approach then).
     report : BridgeReport
+    mesh : Mesh, optional
+        With ``project`` and ``exp`` (a :class:`~meshdmp.mesh.Mesh`): a stop past the
+        last buffered set-point walks on the surface instead of a straight line.
     """
 
     def __init__(self, config: BridgeConfig, inbox: collections.deque, ingest: Ingest,
-                 robot_pose: Pose | None, report: BridgeReport):
+                 robot_pose: Pose | None, report: BridgeReport, mesh=None):
         self.c = config
+        self.mesh = mesh if hasattr(mesh, "exp") and hasattr(mesh, "project") else None
+        self.on_mesh = None        # surface point of the stop past the path, and its height
+        self.height = 0.0
+        if self.mesh is not None:  # build the search tree and compile the walk now, not in a tick
+            v0 = self.mesh.vertices[self.mesh.faces[0]].mean(axis=0)
+            self.mesh.exp(v0, np.zeros(3))
         self.inbox = inbox
         self.ingest = ingest
         self.robot_pose = robot_pose
@@ -777,6 +942,7 @@ class Playout:
                 scale = 1.0 / r_prev if r_prev > 1e-9 else 0.0
                 self.v_unit, self.w_unit = v * scale, w * scale
                 self.extrapolating = True
+                self._leave_path()
                 # the rest of the ramp leaves the path: keep it short
                 speed = float(np.linalg.norm(v))
                 remaining = self.rate * self.stop_T  # s until rate 0
@@ -788,7 +954,8 @@ class Playout:
                                f"stay within {self.c.max_extrapolation:g} m")
         if self.extrapolating:
             step = self.rate * dt
-            p = self.p + self.v_unit * step
+            p = self._extrapolate(step)
+            self.r.extrapolated += 1
             q = _quat_mul(_quat_exp(self.w_unit * step), self.q)
             q /= math.sqrt(float(q @ q))
         if self.rate <= 0.0:
@@ -796,6 +963,29 @@ class Playout:
             self._finish(T)
             return self.p, self.q
         return p, q
+
+    def _leave_path(self) -> None:
+        """Past the last set-point: start walking on the mesh from the commanded pose."""
+        self.on_mesh = None
+        if self.mesh is None or self.p is None:
+            return
+        try:
+            on = self.mesh.project(self.p)
+        except (OffSurfaceError, ValueError):
+            return
+        self.on_mesh = on
+        self.height = float((self.p - on.position) @ self.mesh.face_normals[on.face])
+
+    def _extrapolate(self, step: float) -> np.ndarray:
+        """The next position past the path: ``step`` s along the last velocity, on the
+        surface (exp map from the last point, at the commanded pose's height above it)
+        when the mesh is known, else on a straight line."""
+        if self.on_mesh is None:
+            return self.p + self.v_unit * step
+        m = self.mesh
+        self.v_unit = m.to_tangent(self.on_mesh, self.v_unit)
+        self.on_mesh = m.exp(self.on_mesh, self.v_unit * step)
+        return self.on_mesh.position + self.height * m.face_normals[self.on_mesh.face]
 
     def _commanded(self, p: np.ndarray, q: np.ndarray, dt: float) -> None:
         if self.p is not None:
@@ -855,9 +1045,11 @@ class Bridge:
         self._raw: collections.deque = collections.deque()
         self._wake = threading.Event()
         self._accepted: collections.deque = collections.deque()
-        self.ingest = Ingest(self.config, self._accepted, mesh, on_reject=self._on_reject)
+        self.ingest = Ingest(self.config, self._accepted, mesh, on_reject=self._on_reject,
+                             stream_id=stream_id, on_refuse=self._on_refuse)
         state = backend.state()
-        self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report)
+        self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report,
+                               mesh=mesh)
         self._subs: list[Any] = []
         self._threads: list[threading.Thread] = []
         self._done = threading.Event()
@@ -887,10 +1079,15 @@ class Bridge:
         self.playout.interrupt = True
 
     def _on_reject(self, seq: int, reason: str) -> None:
+        self._log_warning(f"rejected set-point seq {seq}: {reason}")
+
+    def _on_refuse(self, why: str) -> None:
+        self._log_warning(f"refused a control message: {why}")
+
+    def _log_warning(self, text: str) -> None:
         if self.recorder is not None:
             try:
-                self.recorder.record_log(None, f"rejected set-point seq {seq}: {reason}",
-                                         "warning", name="bridge")
+                self.recorder.record_log(None, text, "warning", name="bridge")
             except MeshDMPError:
                 pass
 
@@ -1029,6 +1226,8 @@ class Bridge:
         r.accepted = ing.validator.accepted
         r.rejected = {k: v for k, v in ing.validator.rejected.items() if v}
         r.duplicates, r.gaps, r.missing = ing.duplicates, ing.gaps, ing.missing
+        r.gap_ranges = list(ing.gap_ranges)
+        r.control_refused, r.refusals = ing.control_refused, list(ing.refusals)
         if self._lateness:
             lat = np.asarray(self._lateness)
             r.max_lateness = float(lat.max())

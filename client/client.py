@@ -130,8 +130,11 @@ class StreamReceiver:
     """Subscribe to one stream's keys (before it starts) and collect what arrives.
 
     Use :meth:`chunks` to iterate the set-point chunks as they come, or :meth:`run` to
-    consume everything and get a :class:`StreamReport`. The server's liveliness token is
-    watched: if it disappears mid-stream, iteration ends with ``report.server_gone``.
+    consume everything and get a :class:`StreamReport`. Server liveliness tokens are
+    watched from subscribe time (``meshdmp/v1/servers/*``, with history): iteration ends
+    with ``report.server_gone`` when the stream's server (named by the header) has
+    disappeared — also before the header arrived or was given by :meth:`use_header` —
+    or, while no header is known, when every server seen since subscribing is gone.
     """
 
     def __init__(self, session: Any, stream_id: str) -> None:
@@ -140,7 +143,8 @@ class StreamReceiver:
         self._q: queue.Queue = queue.Queue()
         self._session = session
         self._next_seq = 0
-        self._live: Any = None
+        self._alive: set[str] = set()  # server ids seen alive since subscribing
+        self._gone: set[str] = set()   # ... and seen disappearing
         put = self._q.put
 
         def on_data(sample: Any) -> None:
@@ -149,34 +153,43 @@ class StreamReceiver:
         def on_control(sample: Any) -> None:
             put(("control", sample.payload.to_bytes(), time.time_ns()))
 
+        import zenoh
+
+        def on_live(sample: Any) -> None:
+            put(("live", (keys.last_chunk(sample.key_expr),
+                          sample.kind == zenoh.SampleKind.PUT), time.time_ns()))
+
         self._subs = [session.declare_subscriber(keys.setpoints_key(stream_id), on_data),
-                      session.declare_subscriber(keys.control_key(stream_id), on_control)]
+                      session.declare_subscriber(keys.control_key(stream_id), on_control),
+                      session.liveliness().declare_subscriber(keys.SERVERS_ALL, on_live,
+                                                              history=True)]
 
     def use_header(self, header: sp.StreamHeader) -> None:
         """Take the header from the stream-start reply if it was not received (yet)."""
         if self.report.header is None:
             self.report.header = header
-            self._watch(header.server)
 
-    def _watch(self, server: str) -> None:
-        import zenoh
+    def _live(self, server: str, alive: bool) -> None:
+        if alive:
+            self._alive.add(server)
+            self._gone.discard(server)
+        elif server in self._alive:
+            self._alive.discard(server)
+            self._gone.add(server)
 
-        if self._live is not None or not server:
-            return
-        put = self._q.put
-
-        def on_live(sample: Any) -> None:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                put(("gone", b"", time.time_ns()))
-
-        self._live = self._session.liveliness().declare_subscriber(
-            keys.server_token(server), on_live)
+    def _server_gone(self) -> bool:
+        h = self.report.header
+        if h is not None and h.server:
+            return h.server in self._gone
+        return bool(self._gone) and not self._alive
 
     #: after the end message, how long to wait for chunks still in flight, s
     END_GRACE = 0.5
 
     def _finished(self) -> bool:
         r = self.report
+        if not r.server_gone and r.end is None and self._server_gone():
+            r.server_gone = True
         return r.server_gone or (r.end is not None and self._next_seq > r.end.last_seq)
 
     def chunks(self, timeout: float = 5.0) -> Iterator[sp.SetpointChunk]:
@@ -197,14 +210,13 @@ class StreamReceiver:
                 raise ServiceTimeoutError(
                     f"stream {self.stream_id}: nothing received for {timeout:g} s after "
                     f"{r.setpoints} set-points (server stalled, or network down)") from None
-            if kind == "gone":
-                r.server_gone = True
-                break
+            if kind == "live":
+                self._live(*payload)
+                continue
             if kind == "control":
                 m = sp.decode_control(payload)
                 if isinstance(m, sp.StreamHeader):
                     r.header = m
-                    self._watch(m.server)
                 else:
                     r.end = m
                 continue
@@ -235,10 +247,7 @@ class StreamReceiver:
     def close(self) -> None:
         for s in self._subs:
             s.undeclare()
-        if self._live is not None:
-            self._live.undeclare()
         self._subs = []
-        self._live = None
 
     def __enter__(self) -> StreamReceiver:
         return self

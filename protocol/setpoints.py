@@ -431,16 +431,26 @@ class StreamEnd:
         Why the stream ended: all set-points sent, a stop request, or a server fault.
     message : str
         Human-readable detail (empty when completed).
+    stream_id, server : str
+        The stream and its server, as in the header (empty: not given; a receiver
+        refuses an end naming another stream or server).
     """
 
     last_seq: int
     reason: str = "completed"
     message: str = ""
+    stream_id: str = ""
+    server: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (with ``"version"`` and ``"type": "end"``)."""
-        return {"version": _json.PROTOCOL_VERSION, "type": "end", "last_seq": self.last_seq,
-                "reason": self.reason, "message": self.message}
+        d = {"version": _json.PROTOCOL_VERSION, "type": "end", "last_seq": self.last_seq,
+             "reason": self.reason, "message": self.message}
+        if self.stream_id:
+            d["stream_id"] = self.stream_id
+        if self.server:
+            d["server"] = self.server
+        return d
 
     def encode(self) -> bytes:
         """UTF-8 JSON payload for ``.../control``."""
@@ -460,7 +470,10 @@ class StreamEnd:
         return cls(last_seq=_json.get(obj, "last_seq", "int", what=what, minimum=-1),
                    reason=reason,
                    message=_json.get(obj, "message", "str", what=what, default="",
-                                     max_len=4096))
+                                     max_len=4096),
+                   stream_id=_json.get(obj, "stream_id", "str", what=what, default="",
+                                       max_len=256),
+                   server=_json.get(obj, "server", "str", what=what, default="", max_len=256))
 
 
 def decode_control(payload: bytes | bytearray | memoryview | str) -> StreamHeader | StreamEnd:

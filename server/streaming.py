@@ -182,7 +182,8 @@ class Streamer:
             stats.reason, stats.message = "error", f"{type(exc).__name__}: {exc}"
         finally:
             try:
-                self._ctl.put(sp.StreamEnd(stats.last_seq, stats.reason, stats.message).encode())
+                self._ctl.put(sp.StreamEnd(stats.last_seq, stats.reason, stats.message,
+                                           stream_id=h.stream_id, server=h.server).encode())
             except Exception:
                 pass
             for pub in (self._pub, self._ctl):

@@ -9,6 +9,13 @@ the server does), and streams a circle of set-points in real time:
 
 It prints ``ready`` once declared, waits for ``go`` on stdin, waits for a
 subscriber, prints ``streaming`` and sends. A test kills it with SIGKILL.
+
+``"rogue": [[seq, kind], ...]`` with ``"rogue_listen": ENDPOINT``: a second session
+(another participant, listening on its own endpoint) publishes, in the place of
+record ``seq``, a corrupt one on the same set-point key; the stream itself then
+lacks that record. Kinds: ``nan`` (position NaN), ``jump`` (1 m off), ``future``
+(seq 100,000 ahead), ``past`` (a copy of record 10), ``other_stream`` (another
+stream's record: the same motion on a circle 3 cm wider).
 """
 
 from __future__ import annotations
@@ -19,6 +26,25 @@ import sys
 import time
 
 import numpy as np
+
+
+def rogue_record(rec, seq: int, kind: str, rate: float):
+    """The corrupt record a rogue publishes in the place of ``rec[seq]``."""
+    r = rec[seq:seq + 1].copy()
+    if kind == "nan":
+        r["position"][0, 0] = float("nan")
+    elif kind == "jump":
+        r["position"][0, 0] += 1.0
+    elif kind == "future":
+        r["seq"] += 100_000
+    elif kind == "past":
+        r = rec[10:11].copy()
+    elif kind == "other_stream":
+        r["position"] = records(len(rec), rate, radius=0.08)[seq:seq + 1]["position"]
+    else:
+        raise ValueError(kind)
+    r["flags"] = 0
+    return r
 
 
 def records(n: int, rate: float, radius: float = 0.05, freq: float = 0.5):
@@ -49,6 +75,13 @@ def main(opts: dict) -> None:
     conf = make_config(mode="peer", listen=[opts["listen"]], connect=[], multicast=False,
                        extra={"transport/link/tx/lease": 1000})
     recorder = Recorder(opts["record"], t0_ns=None) if opts.get("record") else None
+    rogue = {int(s): kind for s, kind in opts.get("rogue", [])}
+    rogue_session = rogue_pub = None
+    if rogue:
+        rogue_session = zenoh.open(make_config(mode="peer", listen=[opts["rogue_listen"]],
+                                               connect=[], multicast=False))
+        rogue_pub = rogue_session.declare_publisher(keys.setpoints_key(opts["stream_id"]),
+                                                    express=True)
     with zenoh.open(conf) as session:
         token = None
         if opts.get("server_id"):
@@ -59,7 +92,9 @@ def main(opts: dict) -> None:
         print("ready", flush=True)
         sys.stdin.readline()
         deadline = time.monotonic() + 10
-        while not pub.matching_status.matching and time.monotonic() < deadline:
+        while not (pub.matching_status.matching and (rogue_pub is None or
+                                                     rogue_pub.matching_status.matching)) \
+                and time.monotonic() < deadline:
             time.sleep(0.005)
         start_wall = time.time_ns()
         hdr = dict(stream_id=opts["stream_id"], rate_hz=rate, chunk_size=chunk, n_setpoints=n,
@@ -77,16 +112,28 @@ def main(opts: dict) -> None:
             while time.perf_counter() < target:
                 pass
             part = rec[s:s + chunk]
-            pub.put(sp.encode_chunk(part))
+            lo = s
+            for slot in sorted(k for k in rogue if s <= k < s + chunk):
+                if slot > lo:
+                    pub.put(sp.encode_chunk(rec[lo:slot]))
+                rogue_pub.put(sp.encode_chunk(rogue_record(rec, slot, rogue[slot], rate)))
+                lo = slot + 1
+            if lo < s + chunk and lo < n:
+                pub.put(sp.encode_chunk(rec[lo:s + chunk]))
             if recorder is not None:
                 now = recorder.now()
                 recorder.record_setpoints(now + (part["t_ns"] - part["t_ns"][0]) / 1e9,
                                           part["position"], part["orientation"])
-        ctl.put(sp.StreamEnd(last_seq=n - 1).encode())
+        end = dict(last_seq=n - 1)
+        if "server" in sp.StreamEnd.__dataclass_fields__:
+            end.update(stream_id=opts["stream_id"], server=opts.get("server_id") or "")
+        ctl.put(sp.StreamEnd(**end).encode())
         print("done", flush=True)
         time.sleep(0.3)
         if token is not None:
             token.undeclare()
+    if rogue_session is not None:
+        rogue_session.close()
     if recorder is not None:
         recorder.close()
 

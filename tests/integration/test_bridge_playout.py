@@ -278,3 +278,88 @@ def test_stop_past_the_last_setpoint_is_kept_short():
     v = speeds(P)
     assert (np.diff(v[-60:]) <= 1e-9).all() and v[-1] < 1e-9
     assert r.max_step <= cfg.max_speed * DT
+
+
+def test_stop_past_the_last_setpoint_walks_on_the_mesh():
+    # the equator of a 10 cm sphere at 0.3 m/s, cut off at 1 s: the 0.3 s ramp runs 4.5 cm past
+    # the last set-point; a straight line would leave the sphere by d^2 / 2R ~ 10 mm there
+    from meshdmp.clearance import SurfaceDistance
+    from meshdmp.surfaces import sphere
+
+    mesh = sphere(subdivisions=4, radius=0.1)
+    n, w = 3000, 3.0
+    t = np.arange(n) * DT
+    _, _, P, _ = mesh.project_many(np.stack([0.1 * np.cos(w * t), 0.1 * np.sin(w * t),
+                                             np.zeros(n)], 1))
+    V = np.stack([-0.3 * np.sin(w * t), 0.3 * np.cos(w * t), np.zeros(n)], 1)
+    rec = sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, np.tile(DOWN, (n, 1)),
+                              P / np.linalg.norm(P, axis=1, keepdims=True), V, last=True)
+    cfg = BridgeConfig(stop_time=0.3, max_extrapolation=0.05)
+    b, _, C, _, _ = drive(rec, stop_after=1.0, config=cfg, mesh=mesh)
+    r = b.report
+    assert r.outcome == "underrun" and r.rejected_total == 0
+    surface = SurfaceDistance(mesh.vertices, mesh.faces)
+    assert max(surface.distance(p, 1.0) for p in C) < 1e-6
+    assert r.extrapolated > 250 and r.stop_distance > 0.04
+    v = speeds(C)
+    assert (np.diff(v[-r.extrapolated:]) <= 1e-6).all() and v[-1] < 1e-9
+    assert r.max_step <= cfg.max_speed * DT
+
+
+def test_rejections_change_no_stream_state_and_the_stream_resynchronises():
+    # 0.8 m/s: 15 corrupt records in a row (15 ms, under max_gap) put the next good one 12 mm
+    # from the last accepted, beyond max_jump 5 mm; it continues the accepted path, so it is
+    # accepted. A plausible-looking record 150 seqs ahead (beyond seq_window) moves nothing.
+    rec = circle(1500, radius=0.1, freq=0.8 / (2 * math.pi * 0.1)).copy()
+    rec["position"][500:515, 0] = np.nan
+    ahead = rec[450:451].copy()
+    ahead["seq"] = 450 + 150
+    cfg = BridgeConfig(seq_window=100)
+    b, _, P, _, _ = drive(rec, config=cfg, events=[
+        (0.3005, lambda b: b.ingest.chunk(sp.encode_chunk(ahead), 0.3005))])
+    r = b.report
+    assert r.outcome == "completed", (r.message, r.events)
+    assert r.rejected == {"non_finite": 15, "seq_window": 1}
+    assert r.duplicates == 0 and r.gap_ranges == [(500, 514)] and r.missing == 15
+    assert r.accepted == 1500 - 15
+    # on the circle; across the hole (499 -> 515) on its chord: sagitta 0.1 (1 - cos 0.064)
+    dev = np.abs(np.linalg.norm(P[:1200, :2], axis=1) - 0.1)
+    assert dev.max() == pytest.approx(0.1 * (1 - math.cos(0.064)), rel=0.01)
+    assert r.max_step <= cfg.max_speed * DT + 1e-12
+
+
+def test_seq_and_time_must_agree_with_the_header():
+    rec = circle(600).copy()
+    late = rec[200:201].copy()
+    late["t_ns"] += 50_000_000   # seq 200 claiming 50 ms later: its time does not match its seq
+    beyond = rec[599:600].copy()
+    beyond["seq"] = 600           # the header says 600 set-points: seq 0 .. 599
+    b, _, _, _, _ = drive(rec, events=[
+        (0.0, lambda b: b.ingest.control(header(600).encode(), 0.0)),
+        (0.195, lambda b: b.ingest.chunk(sp.encode_chunk(late), 0.195)),
+        (0.3, lambda b: b.ingest.chunk(sp.encode_chunk(beyond), 0.3))])
+    r = b.report
+    assert r.rejected == {"time_order": 1, "seq_window": 1}
+    assert r.outcome == "completed" and r.accepted == 600 and r.missing == 0
+
+
+def test_control_messages_that_do_not_match_the_stream_are_refused():
+    rec = circle(600)
+    h = sp.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
+                        start_time_ns=0, mesh="plane", skill="s", server="mine")
+    bad = [sp.StreamHeader(**{**h.__dict__, "stream_id": "intruder"}),      # another stream
+           sp.StreamHeader(**{**h.__dict__, "server": "other"}),            # another server
+           sp.StreamHeader(**{**h.__dict__, "n_setpoints": 3600}),          # a second header
+           sp.StreamEnd(last_seq=100, reason="stopped", stream_id="test", server="other"),
+           sp.StreamEnd(last_seq=100, reason="stopped"),                    # names no server
+           sp.StreamEnd(last_seq=700, reason="completed", stream_id="test", server="mine"),
+           sp.StreamEnd(last_seq=300, reason="completed", stream_id="test", server="mine")]
+    ev = [(0.0, lambda b: b.ingest.control(h.encode(), 0.0)),
+          (0.0, lambda b: b.ingest.control(h.encode(), 0.0))]  # the same header again: ignored
+    ev += [(0.1 + 0.01 * i, lambda b, m=m: b.ingest.control(m.encode(), 0.1))
+           for i, m in enumerate(bad)]
+    b, _, _, _, _ = drive(rec, events=ev)
+    r = b.report
+    assert r.control_refused == len(bad), r.refusals
+    assert r.outcome == "completed" and b.ingest.header == h and b.ingest.end is None
+    assert [kind for _, kind, _ in r.events] == ["header", "stop"]

@@ -34,6 +34,10 @@ class Publisher:
     def __init__(self, **opts):
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
         opts["listen"] = self.endpoint
+        self.endpoints = [self.endpoint]
+        if opts.get("rogue"):
+            opts["rogue_listen"] = f"tcp/127.0.0.1:{_free_port()}"
+            self.endpoints.append(opts["rogue_listen"])
         self.proc = subprocess.Popen([sys.executable, str(PUBLISHER), json.dumps(opts)],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                                      cwd=ROOT)
@@ -62,22 +66,27 @@ class Publisher:
             f.close()
 
 
-def _session(endpoint):
+def _session(*endpoints, listen=()):
     import zenoh
 
     from meshdmp.client.zconfig import make_config
 
-    return zenoh.open(make_config(mode="peer", connect=[endpoint], listen=[], multicast=False,
-                                  extra={"transport/link/tx/lease": 1000}))
+    return zenoh.open(make_config(mode="peer", connect=list(endpoints), listen=list(listen),
+                                  multicast=False, extra={"transport/link/tx/lease": 1000}))
 
 
-def _run(tmp_path, *, kill_after=None, mesh=None, config=None, **opts):
-    """Start publisher + bridge; optionally SIGKILL the publisher; return what happened."""
+def _run(tmp_path, *, kill_after=None, mesh=None, config=None, connect=(), during=None, **opts):
+    """Start publisher + bridge; optionally SIGKILL the publisher; return what happened.
+
+    ``connect``: more endpoints for the bridge's session (an intruder's);
+    ``during(phase)`` is called with ``"before"`` (subscribed, stream not started) and
+    ``"streaming"`` (0.3 s into the stream).
+    """
     pub = Publisher(stream_id="s1", record=str(tmp_path / "server.mcap"), **opts)
     robot = SimulatedImpedanceRobot()
     recorder = Recorder(tmp_path / "bridge.mcap", mesh=mesh, salvage=False)
     kill_ns = None
-    session = _session(pub.endpoint)
+    session = _session(*pub.endpoints, *connect)
     try:
         bridge = Bridge(session, "s1", robot, recorder, config=config or BridgeConfig(), mesh=mesh)
         bridge.start()
@@ -86,7 +95,12 @@ def _run(tmp_path, *, kill_after=None, mesh=None, config=None, **opts):
             while not bridge.ingest._alive and time.monotonic() < deadline:
                 time.sleep(0.005)
             assert bridge.ingest._alive, "the bridge never saw the server's liveliness token"
+        if during is not None:
+            during("before")
         pub.go()
+        if during is not None:
+            time.sleep(0.3)
+            during("streaming")
         if kill_after is not None:
             time.sleep(kill_after)
             kill_ns = pub.kill()
@@ -173,8 +187,14 @@ def test_bad_setpoints_over_the_wire_are_rejected_and_never_reach_the_robot(tmp_
     assert len(mesh_msg["entities"][0]["triangles"][0]["indices"]) == 3 * len(mesh.faces)
 
 
-def test_real_server_killed_mid_stream(tmp_path):
-    """``meshdmp serve`` -> stream -> bridge -> simulated robot; SIGKILL the server mid-stream."""
+def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(),
+                                 after=0.5):
+    """``meshdmp serve`` on ``mesh_name`` -> fit the built-in figure-8 -> stream 5 s -> bridge
+    -> simulated robot; SIGKILL the server (and its workers) ``after`` s into the play-out.
+
+    Returns (report, robot, kill_ns, skill id, stream id); the bridge records to
+    ``tmp_path / "bridge.mcap"``.
+    """
     import os
     import signal as sig
 
@@ -183,26 +203,23 @@ def test_real_server_killed_mid_stream(tmp_path):
 
     endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
     server_id = f"bridge-e2e-{os.getpid()}"
-    srv_dir = tmp_path / "srv"  # the server's own recordings
     with open(tmp_path / "server.log", "w") as log:
-        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id, ["plane"],
-                                         extra=["--record-dir", str(srv_dir)], log=log)
+        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id,
+                                         [mesh_name], extra=list(extra), log=log)
     try:
         with Client([endpoint], timeout=60.0) as c:
             demo.wait_for_server(c, server_id, proc)
-            skill = c.fit("plane", name="figure-8")["skill"]["id"]
-            # the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: loosen the speed limit
-            cfg = BridgeConfig(max_speed=6.0)
+            skill = c.fit(mesh_name, name="figure-8")["skill"]["id"]
             robot = SimulatedImpedanceRobot()
             stream_id = new_stream_id()
             with Recorder(tmp_path / "bridge.mcap", salvage=False) as rec:
-                bridge = Bridge(c.session, stream_id, robot, rec, config=cfg).start()
-                c.start_stream("plane", skill, stream_id=stream_id, duration=5.0)
+                bridge = Bridge(c.session, stream_id, robot, rec, config=cfg, mesh=mesh).start()
+                c.start_stream(mesh_name, skill, stream_id=stream_id, duration=5.0)
                 deadline = time.monotonic() + 10
                 while bridge.report.play_started_at is None and bridge.playout.state != "done" \
                         and time.monotonic() < deadline:
                     time.sleep(0.01)
-                time.sleep(0.5)
+                time.sleep(after)
                 kill_ns = time.time_ns()
                 os.killpg(proc.pid, sig.SIGKILL)  # the server and its planning workers
                 proc.wait(10)
@@ -212,6 +229,17 @@ def test_real_server_killed_mid_stream(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, sig.SIGKILL)
             proc.wait(10)
+    return report, robot, kill_ns, skill, stream_id
+
+
+def test_real_server_killed_mid_stream(tmp_path):
+    """``meshdmp serve`` -> stream -> bridge -> simulated robot; SIGKILL the server mid-stream."""
+    srv_dir = tmp_path / "srv"  # the server's own recordings
+    # the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: loosen the speed limit
+    # (prebuffer 50 ms: a jitter underrun on a loaded 2-core machine is not what this tests)
+    cfg = BridgeConfig(max_speed=6.0, prebuffer=0.05)
+    report, robot, kill_ns, skill, stream_id = _kill_real_server_mid_stream(
+        tmp_path, "plane", cfg, extra=["--record-dir", str(srv_dir)])
     assert report.outcome in ("source_lost", "underrun"), report.events
     assert report.detect_delay <= 0.05
     assert report.rejected_total == 0 and report.played > 400
@@ -234,3 +262,107 @@ def test_real_server_killed_mid_stream(tmp_path):
     np.testing.assert_array_equal(np.diff(t_ns), 1_000_000)  # no hole from seq 0 on
     assert len(P_srv) >= 50, len(P_srv)  # the kill came >= 0.5 s into the stream
     assert np.abs(P_srv[:, 2]).max() == 0.0  # on the plane
+
+
+ROGUE = {150: "nan", 300: "jump", 450: "future", 600: "past", 750: "other_stream"}
+
+
+def test_rogue_records_on_the_live_stream_are_rejected_and_the_stream_completes_without_them(tmp_path):
+    """A second participant publishes 5 corrupt records in the place of 5 of the stream's own
+    (NaN, 1 m jump, seq 100,000 ahead, a past seq, another stream's record): each is refused
+    without moving the bridge's sequence or jump reference, and the stream completes with
+    exactly those 5 seqs missing."""
+    cfg = BridgeConfig(prebuffer=0.06)  # a loaded 2-core machine: no underrun from jitter
+    report, robot, _ = _run(tmp_path, n=1000, lead=0.05, server_id="pub-r", config=cfg,
+                            rogue=[[s, k] for s, k in ROGUE.items()])
+    assert report.outcome == "completed", (report.message, report.events)
+    assert report.rejected == {"non_finite": 1, "jump": 2, "seq_window": 1}, report.rejected
+    assert report.duplicates == 1                                  # the past seq
+    assert report.accepted == 995 and report.received == 1000
+    assert report.missing == 5 and report.gap_ranges == [(s, s) for s in sorted(ROGUE)]
+    h = _assert_smooth(robot, cfg, report)
+    P = h["commanded_position"]
+    assert np.abs(np.linalg.norm(P[:, :2], axis=1) - 0.05).max() < 1e-4  # never the rogue's
+    assert np.linalg.norm(P[-1] - [0.05 * math.cos(math.pi * 0.999), 0.05 * math.sin(math.pi * 0.999), 0]) < 2e-4
+    rb = read_recording(tmp_path / "bridge.mcap")
+    rejected = sorted(int(m["message"].split()[3].rstrip(":")) for _, m in rb.decoded("/log")
+                      if m["message"].startswith("rejected set-point seq"))
+    assert rejected == [150, 300, 750, 100_450]
+
+
+def test_control_messages_of_another_stream_or_server_are_refused_and_change_nothing(tmp_path):
+    """An intruder's header (``stream_id: "intruder"``, 3600 set-points, its own server) before
+    and during the stream, and an intruder's ``stopped`` end, on the bridge's control key:
+    refused and counted; the bridge keeps the real header, keeps watching the real server's
+    token (its kill is noticed by liveliness, ahead of the buffer running dry) and is not
+    stopped by the forged end."""
+    from meshdmp.protocol import keys
+    from meshdmp.protocol import setpoints as sp
+
+    intruder_at = f"tcp/127.0.0.1:{_free_port()}"
+    intruder = _session(listen=[intruder_at])
+    ctl = intruder.declare_publisher(keys.control_key("s1"))
+    forged = sp.StreamHeader(stream_id="intruder", rate_hz=1000.0, chunk_size=10,
+                             n_setpoints=3600, start_time_ns=time.time_ns(), mesh="plane",
+                             skill="x", lead_ns=0, server="intruder-srv").encode()
+    forged_end = json.dumps({"version": 1, "type": "end", "last_seq": 100, "reason": "stopped",
+                             "message": "forged", "stream_id": "intruder",
+                             "server": "intruder-srv"}).encode()
+
+    def during(phase):
+        deadline = time.monotonic() + 5
+        while not ctl.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.005)
+        ctl.put(forged)
+        if phase == "streaming":
+            ctl.put(forged_end)
+        time.sleep(0.05)
+
+    try:
+        cfg = BridgeConfig(prebuffer=0.06)  # a loaded 2-core machine: no underrun from jitter
+        report, robot, _ = _run(tmp_path, kill_after=0.5, n=2500, lead=0.05, server_id="pub-c",
+                                config=cfg, connect=[intruder_at], during=during)
+    finally:
+        intruder.close()
+    headers = [m for _, kind, m in report.events if kind == "header"]
+    assert headers == ["stream s1: 2500 set-points at 1000 Hz on 'plane'"], headers
+    assert not any(kind == "end" for _, kind, _ in report.events)
+    assert report.outcome == "source_lost", (report.message, report.events)
+    assert report.detect_delay < 0
+    assert report.control_refused == 3, report.refusals
+    assert all("intruder" in why for why in report.refusals), report.refusals
+    assert report.rejected_total == 0 and report.missing == 0
+    _assert_smooth(robot, cfg, report)
+    rb = read_recording(tmp_path / "bridge.mcap")
+    refused = [m["message"] for _, m in rb.decoded("/log")
+               if m["message"].startswith("refused a control message")]
+    assert len(refused) == 3
+
+
+def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
+    """SIGKILL ``meshdmp serve`` mid-stream on the curved ``panel``: the stop ramp runs past the
+    buffered set-points (a 0.3 s ramp covers 150 ms of stream time, the buffer holds < 80 ms),
+    and there it walks on the mesh: every commanded pose of the bridge's recording is within
+    the bridge's surface tolerance (a straight line left the part by 10 mm here)."""
+    from meshdmp import surfaces
+    from meshdmp.clearance import SurfaceDistance
+
+    mesh = surfaces.builtin("panel")
+    # max_extrapolation 5 cm: most of the ramp is past the path; the angular limits are raised
+    # because the built-in figure-8's tool turns faster than the default 6 rad/s on the panel
+    cfg = BridgeConfig(stop_time=0.3, max_extrapolation=0.05, max_angular_speed=40.0,
+                       max_angle_jump=1.0)
+    report, robot, _, _, _ = _kill_real_server_mid_stream(tmp_path, "panel", cfg, mesh=mesh,
+                                                          after=1.0)
+    assert report.outcome in ("source_lost", "underrun"), report.events
+    assert report.detect_delay <= 0.05            # the ramp starts within 50 ms of the underrun
+    assert report.rejected_total == 0 and report.played > 500
+    _assert_smooth(robot, cfg, report)
+    rb = read_recording(tmp_path / "bridge.mcap")
+    assert rb.complete and rb.validate() == []
+    _, P, _ = rb.poses("/setpoints")
+    np.testing.assert_array_equal(P, robot.history()["commanded_position"])
+    surface = SurfaceDistance(mesh.vertices, mesh.faces)
+    dist = np.array([surface.distance(p, 1.0) for p in P])
+    assert dist.max() <= cfg.surface_tolerance, (dist.max(), int((dist > cfg.surface_tolerance).sum()))
+    assert report.extrapolated > 20, report.extrapolated  # the ramp did leave the buffered path

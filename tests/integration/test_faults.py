@@ -303,3 +303,34 @@ def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path)
     print(f"\nbridge SIGKILL: leftover held {killed.topics()['/setpoints'].count} set-points, "
           f"salvaged on the next start; the server's stream completed "
           f"({done['chunks_sent']} chunks); the next bridge run completed")
+
+
+def test_server_dying_before_the_header_is_reported_as_gone_not_a_timeout(tmp_path):
+    """The stream's server is SIGKILLed after its stream-start reply, before its header goes
+    out (``delay_s`` 5 s): a receiver that subscribed before the start and is given the
+    reply's header only after the death (as :meth:`Client.stream` may be, by a race), and
+    one that never gets a header, both end with ``server_gone`` at once, not with a
+    silence timeout."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with open(tmp_path / "server.log", "a") as log:
+        srv = start_server_process(ep, tmp_path / "skills.sqlite", "fault-h", [MESH], log=log)
+    try:
+        with Client([ep], timeout=30.0) as c:
+            wait_for_server(c, "fault-h", srv)
+            skill = c.fit(MESH, period=1.0, dt=0.01)["skill"]["id"]
+            with c.open_stream() as given, c.open_stream(given.stream_id) as bare:
+                rep = c.start_stream(MESH, skill, stream_id=given.stream_id, duration=1.0,
+                                     delay_s=5.0)
+                kill_group(srv)
+                time.sleep(0.5)  # the token is gone before the header is taken
+                given.use_header(sp.StreamHeader.from_dict(rep["header"]))
+                t0 = time.monotonic()
+                r_given = given.run(timeout=4.0)
+                r_bare = bare.run(timeout=4.0)
+                waited = time.monotonic() - t0
+    finally:
+        kill_group(srv)
+    for r in (r_given, r_bare):
+        assert r.server_gone and r.setpoints == 0 and not r.complete, r.summary()
+    assert r_given.header.server == "fault-h" and r_bare.header is None
+    assert waited < 2.0, waited  # not the 4 s silence timeout
