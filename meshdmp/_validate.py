@@ -45,7 +45,18 @@ Always done (``repair=False``), in this order:
   result survives being saved and welded again;
 * keep the largest connected component (by area), dropping the others, when it
   holds at least ``MIN_KEPT_AREA`` (a quarter) of the area; a mesh of many
-  similar pieces (a triangle soup) is refused even then.
+  similar pieces (a triangle soup) is refused even then;
+* fill small holes (after orienting): every boundary loop whose perimeter is
+  below ``hole_perimeter`` (default ``HOLE_EDGES`` = 16 mean edge lengths, but at
+  most ``HOLE_DIAGONAL`` = 0.1 of the bounding-box diagonal, so that a coarse CAD
+  part's openings stay) gets the triangulation of its polygon with the least
+  total area (dynamic programming over the loop), using no new vertex, no edge
+  already in the mesh, no degenerate triangle and no triangle whose normal is
+  more than 60 degrees from the mean normal of the faces around the hole; wound
+  like those faces.  A hole with no such triangulation (a scan's fold-over, a
+  loop twisted like a bow tie) stays open and is counted.  Larger loops (real
+  openings, outer rims) are kept.  Note that a designed hole below the bound (a
+  bolt hole on a finely meshed part) is filled too: pass ``hole_perimeter``.
 
 Creases, adjacent faces whose normals have ``dot <= 0`` (a dihedral turn of 90
 degrees or more), violate the paper's eq. (1).  They are *reported*
@@ -75,10 +86,12 @@ broken/trimesh_wallhole.obj    NonManifoldError: 6         welds 92 -> 35 vertic
                                zero-area faces)
 broken/trimesh_bunny.ply       NonManifoldError: 125       drops 87 duplicate faces, resolves 125 edges
                                edges in 3-5 faces (after   (drops 91 faces), splits 7 pinched vertices,
-                               dropping 87 duplicates)     flips 2 faces (16123 of 16301 faces left)
+                               dropping 87 duplicates)     flips 2 faces, fills 8 of its 15 small holes
+                                                           (16135 faces; 12 boundary loops left)
 bench/noether_raw_mesh.ply     NonManifoldError: 65        removes 10 slivers, splits 64 pinched
-                               pinched vertices            vertices: 56874 of 56884 faces, one sheet
-                                                           with 436 boundary loops
+                               pinched vertices            vertices, fills 409 of its 433 small holes
+                                                           (931 faces; 24 fold over and stay open): one
+                                                           sheet with 27 of its 436 boundary loops left
 small/trimesh_torus.STL        welds 26100 -> 4350         same
 small/c3d_spot.obj             welds 3225 -> 2930 (UVs)    same
 other small/ and bench/ files  load unchanged              same
@@ -120,6 +133,16 @@ SLIVER_RATIO = 1e-5
 #: with ``repair=True``, the largest component must hold at least this fraction of
 #: the area: keeping it is meant to remove debris, not to pick one of many pieces
 MIN_KEPT_AREA = 0.25
+#: with ``repair=True``, holes whose perimeter is below this many mean edge lengths...
+HOLE_EDGES = 16.0
+#: ...and below this fraction of the bounding-box diagonal are filled
+HOLE_DIAGONAL = 0.1
+#: a hole with more edges than this is never filled (the triangulation is O(k^3))
+MAX_HOLE_EDGES = 400
+#: a fill triangle must be at least this high, as a fraction of its longest edge...
+FILL_HEIGHT = 1e-9
+#: ...and its normal within 60 degrees of the mean normal of the faces around the hole
+FILL_MIN_COS = 0.5
 #: coordinates beyond this magnitude are refused (their products would overflow)
 MAX_COORDINATE = 1e100
 #: how many offending indices an error message lists
@@ -602,6 +625,127 @@ def _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step: float):
     return V, F, vsrc, int(extra.sum())
 
 
+def _boundary_loops(F: np.ndarray, E: _Edges) -> list[np.ndarray]:
+    """The boundary loops of a vertex-manifold, consistently oriented mesh.
+
+    Each loop lists its vertices in the direction of the boundary half-edges
+    (``loop[i] -> loop[i + 1]`` is a half-edge of an existing face).
+    """
+    h = E.order[E.starts[E.counts == 1]]
+    s, e = _half_edge_ends(F, h)
+    Fr = F.ravel()
+    nxt = dict(zip(Fr[s].tolist(), Fr[e].tolist()))  # one outgoing boundary half-edge per vertex
+    loops, seen = [], set()
+    for v in Fr[s].tolist():
+        if v in seen:
+            continue
+        loop = [v]
+        seen.add(v)
+        w = nxt[v]
+        while w != v:
+            loop.append(w)
+            seen.add(w)
+            w = nxt[w]
+        loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def _min_area_fill(V: np.ndarray, loop: np.ndarray, normal: np.ndarray, is_edge) -> np.ndarray | None:
+    """The triangulation of a hole of least total area, wound like the faces around it.
+
+    Dynamic programming over the loop's polygon (``W[i, j]`` = least area of
+    the polygon ``loop[i..j]``, split at the ``m`` that minimises
+    ``W[i, m] + W[m, j] + area(i, m, j)``); a triangle is not allowed when it
+    is degenerate (height below ``FILL_HEIGHT`` of its longest edge), folded
+    (its normal more than 60 degrees from ``normal``, the mean normal of the
+    faces around the hole: ``FILL_MIN_COS``), or when one of its diagonals is
+    already an edge of the mesh (that would put it in three faces).  Returns
+    the faces (k - 2, 3) or None when no such triangulation exists.
+    """
+    k = len(loop)
+    P = V[loop]
+    i, j = np.triu_indices(k, 2)
+    blocked = np.zeros((k, k), dtype=bool)
+    blocked[i, j] = is_edge(loop[i], loop[j])
+    blocked[0, k - 1] = False  # the loop's own closing edge
+    W = np.full((k, k), np.inf)
+    W[np.arange(k - 1), np.arange(1, k)] = 0.0
+    split = np.zeros((k, k), dtype=np.int64)
+    for span in range(2, k):
+        ii = np.arange(k - span)[:, None]
+        jj = ii + span
+        ms = ii + np.arange(1, span)[None, :]
+        a, b, c = P[ii], P[ms], P[jj]  # (n, 1, 3), (n, span - 1, 3), (n, 1, 3)
+        cross = np.cross(b - c, a - c)  # the normal of the face (c, b, a) as it is wound
+        twice = np.linalg.norm(cross, axis=2)
+        longest = np.maximum(np.maximum(np.sum((b - a) ** 2, axis=2), np.sum((c - b) ** 2, axis=2)),
+                             np.sum((c - a) ** 2, axis=2))
+        ok = (twice > FILL_HEIGHT * longest) & (cross @ normal > FILL_MIN_COS * twice)
+        area = np.where(ok, 0.5 * twice, np.inf)
+        cost = W[ii, ms] + W[ms, jj] + area
+        best = np.argmin(cost, axis=1)
+        rows = np.arange(len(ii))
+        W[ii[:, 0], jj[:, 0]] = np.where(blocked[ii[:, 0], jj[:, 0]], np.inf, cost[rows, best])
+        split[ii[:, 0], jj[:, 0]] = ms[rows, best]
+    if not np.isfinite(W[0, k - 1]):
+        return None
+    faces, todo = [], [(0, k - 1)]
+    while todo:
+        a, b = todo.pop()
+        if b - a < 2:
+            continue
+        m = int(split[a, b])
+        faces.append([loop[b], loop[m], loop[a]])  # reversed: loop[a] -> loop[a + 1] is taken
+        todo += [(a, m), (m, b)]
+    return np.array(faces, dtype=np.int64)
+
+
+def _fill_holes(V: np.ndarray, F: np.ndarray, E: _Edges, bound: float) -> tuple[np.ndarray, str]:
+    """Faces that fill every boundary loop with a perimeter below ``bound``, and a report line
+    (with ``{bound}`` to be filled in by the caller; empty when there is no hole to fill)."""
+    loops = _boundary_loops(F, E)
+    if not loops:
+        return np.empty((0, 3), dtype=np.int64), ""
+    h = E.order[E.starts[E.counts == 1]]  # the face on each boundary half-edge, by its start vertex
+    owner = np.zeros(len(V), dtype=np.int64)
+    owner[F.ravel()[h]] = h // 3
+    scaled = _face_geometry(V, F)[0]  # normals scaled by twice the area
+    key = np.sort(E.edges[:, 0] * np.int64(len(V)) + E.edges[:, 1])
+
+    def is_edge(a, b):
+        q = np.minimum(a, b) * np.int64(len(V)) + np.maximum(a, b)
+        at = np.minimum(np.searchsorted(key, q), len(key) - 1)
+        return key[at] == q
+
+    added, sizes, unfilled = [], [], 0
+    for loop in loops:
+        perimeter = float(np.linalg.norm(V[loop] - V[np.roll(loop, -1)], axis=1).sum())
+        if perimeter >= bound:
+            continue
+        n = scaled[owner[loop]].sum(axis=0)
+        n /= max(float(np.linalg.norm(n)), 1e-300)
+        faces = _min_area_fill(V, loop, n, is_edge) if len(loop) <= MAX_HOLE_EDGES else None
+        if faces is None:
+            unfilled += 1
+            continue
+        added.append(faces)
+        sizes.append((perimeter, len(loop)))
+    if not sizes and not unfilled:
+        return np.empty((0, 3), dtype=np.int64), ""
+    kept = len(loops) - len(sizes) - unfilled
+    line = f"filled {_count(len(sizes), 'hole', 'holes')} (perimeter below {{bound}})"
+    if sizes:
+        p, k = max(sizes)
+        line += (f" with {sum(len(a) for a in added)} faces, the largest of perimeter {p:.3g} "
+                 f"({k} edges); median perimeter {float(np.median([s[0] for s in sizes])):.3g}")
+    if unfilled:
+        line += (f"; left {unfilled} small one(s) open (every triangulation would fold over the faces "
+                 "around, be degenerate or repeat an edge of the mesh)")
+    line += f"; kept {_count(kept, 'larger opening', 'larger openings')}"
+    added = np.vstack(added) if added else np.empty((0, 3), dtype=np.int64)
+    return added, line
+
+
 def _orientation_flips(F: np.ndarray, E: _Edges, labels: np.ndarray):
     """Which faces to flip so neighbours agree; None-safe for non-orientable parts.
 
@@ -651,6 +795,7 @@ def clean_mesh(
     source: str = "<arrays>",
     weld_tolerance: float = WELD_TOLERANCE,
     sliver_ratio: float = SLIVER_RATIO,
+    hole_perimeter: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, MeshReport]:
     """Clean, check and orient a triangle mesh (see the module docstring).
 
@@ -674,6 +819,11 @@ def clean_mesh(
     sliver_ratio : float
         With ``repair=True``: faces with area below ``sliver_ratio`` times the
         median face area are removed.
+    hole_perimeter : float, optional
+        With ``repair=True``: holes (boundary loops) with a perimeter below this
+        (mesh units) are filled; default ``HOLE_EDGES`` (16) mean edge lengths,
+        but at most ``HOLE_DIAGONAL`` (0.1) of the bounding-box diagonal. ``0``
+        fills none.
 
     Returns
     -------
@@ -696,6 +846,8 @@ def clean_mesh(
         Over ``max_vertices`` / ``max_faces``.
     """
     V, F = _as_arrays(vertices, faces, source)
+    if hole_perimeter is not None and not (np.isfinite(hole_perimeter) and hole_perimeter >= 0):
+        raise ValueError(f"hole_perimeter must be a number >= 0 (mesh units), got {hole_perimeter!r}")
     n_in, m_in = len(V), len(F)
     if m_in > max_faces or n_in > max(max_vertices, 3 * max_faces):
         raise MeshTooLargeError(
@@ -867,6 +1019,18 @@ def clean_mesh(
         )
         E = _edge_topology(F, len(V))
     n_flipped = int(flip.sum())
+    if repair and (hole_perimeter is None or hole_perimeter > 0):
+        mean_edge = float(np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2).mean())
+        bound = (min(HOLE_EDGES * mean_edge, HOLE_DIAGONAL * diag) if hole_perimeter is None
+                 else float(hole_perimeter))
+        added, line = _fill_holes(V, F, E, bound)
+        if len(added):
+            F = np.vstack([F, added])
+            E = _edge_topology(F, len(V))
+        if line:
+            how = (f"{HOLE_EDGES:g} mean edge lengths, at most {HOLE_DIAGONAL:g} of the diagonal"
+                   if hole_perimeter is None else "hole_perimeter")
+            repairs.append(line.replace("{bound}", f"{bound:.3g}: {how}"))
     n_boundary_edges = int((E.counts == 1).sum())
     if n_boundary_edges == 0 and _signed_volume(V, F) < 0:
         F = F[:, ::-1].copy()

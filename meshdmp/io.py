@@ -110,9 +110,10 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, **kwargs) -> "Me
         An ``.stl``, ``.obj``, ``.ply``, ``.off`` or ``.glb`` file.
     repair : bool
         Apply the documented repairs (slivers, non-manifold edges, pinched
-        vertices, largest component); see :mod:`meshdmp._validate`.
+        vertices, largest component, small holes filled); see :mod:`meshdmp._validate`.
     **kwargs
-        Passed to :class:`meshdmp.Mesh` (e.g. ``max_faces``).
+        Passed to :class:`meshdmp.Mesh` (e.g. ``max_faces``, or ``hole_perimeter``:
+        holes with a shorter perimeter are filled by ``repair=True``, in mesh units).
 
     Returns
     -------

@@ -67,7 +67,8 @@ class Mesh:
     faces : array_like, shape (m, 3)
     repair : bool
         Also apply the documented repairs (split pinched vertices, drop slivers
-        and faces on non-manifold edges, keep the largest component); see
+        and faces on non-manifold edges, keep the largest component, fill small
+        holes); see
         :func:`meshdmp._validate.clean_mesh`.
     name : str
     offset_tolerance : float, optional

@@ -55,6 +55,7 @@ __all__ = [
     "cycles",
     "default_shared",
     "face_centre_near",
+    "fender_point",
     "orbit_extents",
     "orbit_radius",
     "run",
@@ -661,7 +662,7 @@ FENDER_CLEAN = (0.2, 0.9)
 FENDER_MOVE = ((0.3, 0.85), (-0.4, 0.85))
 
 
-def _fender_point(mesh: Mesh, xy) -> SurfacePoint:
+def fender_point(mesh: Mesh, xy) -> SurfacePoint:
     """The centroid of the face whose centroid is nearest ``xy`` seen from above (+z)."""
     C = mesh.face_centroids
     return mesh.point(int(np.argmin(np.linalg.norm(C[:, :2] - np.asarray(xy), axis=1))), np.full(3, 1.0 / 3.0))
@@ -684,7 +685,8 @@ def run_fender(out: Path, *, shared: Path | None = None, quick: bool = False) ->
     res.notes.append(
         f"skill: ellipse with semi-axes 1 and 0.25 on the built-in plane, fit RMSE {skill.rmse_:.2g}; "
         f"panel {len(mesh.vertices)} v / {len(mesh.faces)} f after repair ({t_load:.2f} s), "
-        f"{mesh.info()['n_boundary_edges']} boundary edges"
+        f"{mesh.info()['n_boundary_edges']} boundary edges in {mesh.report.n_boundary_loops} loops; "
+        + "; ".join(r for r in mesh.report.repairs if r.startswith("filled"))
     )
     dt = 0.001
     t_fixed, t_moving = (6.0, 20.0) if quick else (15.0, 65.0)
@@ -717,13 +719,13 @@ def run_fender(out: Path, *, shared: Path | None = None, quick: bool = False) ->
 
     fixed_runs = []
     for label, xy in (("fixed centre, across the crest", FENDER_FIXED), ("fixed centre, smooth area", FENDER_CLEAN)):
-        g = _fender_point(mesh, xy)
+        g = fender_point(mesh, xy)
         start = start_at_distance(mesh, g, semi, x_axis)
         b0 = mesh.cache.stats().build_seconds
         traj, secs = _timed(skill.rollout, mesh, start=start, centre=g, duration=t_fixed, dt=dt)
         res.rows.append(row(label, traj, secs, mesh.cache.stats().build_seconds - b0))
         fixed_runs.append((label, g, traj))
-    ga, gb = (_fender_point(mesh, xy).position for xy in FENDER_MOVE)
+    ga, gb = (fender_point(mesh, xy).position for xy in FENDER_MOVE)
     start = start_at_distance(mesh, mesh.surface_point(ga), semi, x_axis)
 
     def centre(t, ga=ga, gb=gb, T=t_moving):

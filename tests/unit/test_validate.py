@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _weld, clean_mesh
+from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _areas, _weld, clean_mesh
 from meshdmp.errors import (
     DegenerateMeshError,
     DisconnectedMeshError,
@@ -493,8 +493,35 @@ def test_scanned_car_panel_is_usable_after_documented_repairs(raw_arrays):
     V2, F2, rep = clean_mesh(V, F, repair=True)
     text = " | ".join(rep.repairs)
     assert "slivers" in text and "split 64 pinched vertices" in text
-    assert rep.n_boundary_loops > 400  # a scan full of holes: open, but one manifold sheet
-    assert len(F) - len(F2) < 20
+    assert len(F2) - len(F) > 800  # ~1000 faces added by filling the small holes
+    filled = [r for r in rep.repairs if r.startswith("filled")]
+    assert len(filled) == 1
+    n_filled = int(filled[0].split()[1])
+    assert n_filled > 400 and "kept 3 larger openings" in filled[0]  # 436 loops before
+    assert rep.n_boundary_loops < 30 and rep.n_creases == 0  # the fill folds nothing
+    assert_consistent(F2)
+    V0, F0, plain = clean_mesh(V, F, repair=True, hole_perimeter=0)  # the user's bound: fill none
+    assert plain.n_boundary_loops == 436 and len(F0) == len(F) - 10
+    assert not any(r.startswith("filled") for r in plain.repairs)
+
+
+@pytest.mark.shared_meshes
+def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes):
+    """``meshdmp paper``'s fender stand-in, fixed centre across the crest: the scan's slits made the
+    ellipse hit a hole 1,479 times and shrink to ratio 3.38; with them filled it keeps ratio 4."""
+    from meshdmp import load_mesh
+    from meshdmp.paper import FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill, start_at_distance
+
+    mesh = load_mesh(shared_meshes / "bench" / "noether_raw_mesh.ply", repair=True)
+    skill = plane_skill("ellipse", alpha=10.0)[0]
+    g = fender_point(mesh, FENDER_FIXED)
+    start = start_at_distance(mesh, g, 0.08, [1.0, 0.0, 0.0])
+    traj = skill.rollout(mesh, start=start, centre=g, duration=15.0)
+    assert int(traj.hit_boundary.sum()) == 0
+    last = cycles(traj.positions, skill.period_, 0.001)[-1]
+    along, across = orbit_extents(mesh, last, g, start.position - g.position)
+    assert along / across == pytest.approx(4.0, rel=0.05)
+    assert along == pytest.approx(0.08, rel=0.02)
 
 
 # --------------------------------------------------------------------------------------
@@ -622,3 +649,67 @@ def test_broken_meshes_keep_their_messages(raw_arrays, name):
     with pytest.raises(InvalidMeshError) as info:
         clean_mesh(V, F, source=name)
     assert BROKEN_MESSAGES[name] in str(info.value)
+
+
+# --------------------------------------------------------------------------------------
+# repair=True fills small holes and keeps real openings (issue 12)
+
+
+def sphere_with_holes(subdivisions: int = 5):
+    """An icosphere with a small hole (the faces around vertex 0: a ring of 5 edges, perimeter
+    about 4.4 mean edges) and a large one (a polar cap: a real opening)."""
+    V, F = icosphere(subdivisions)
+    ring = (F == 0).any(axis=1)
+    c = V[F].mean(axis=1)
+    cap = c[:, 2] > 0.8
+    assert not (ring & cap).any()
+    return V, F[~(ring | cap)], V, F, ring, cap
+
+
+def test_repair_fills_a_small_hole_and_keeps_a_large_one():
+    V, F, _, F_full, ring, cap = sphere_with_holes()
+    V2, F2, strict = clean_mesh(V, F)  # without repair: nothing is filled
+    assert strict.n_boundary_loops == 2 and not any(r.startswith("filled") for r in strict.repairs)
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert rep.n_boundary_loops == 1 and rep.euler_characteristic == 1  # a disc: the cap's opening
+    assert len(F2) == len(F) + int(ring.sum()) - 2  # a 5-edge ring gets 3 faces
+    assert_consistent(F2)
+    (line,) = [r for r in rep.repairs if r.startswith("filled")]
+    assert "filled 1 hole" in line and "3 faces" in line and "(5 edges)" in line
+    assert "kept 1 larger opening" in line
+    new = F2[len(F):]
+    assert not np.isin(new, [0]).any()  # the fill joins the ring's vertices: vertex 0 is gone
+    # wound like the sphere (outward), and flat over the ring: its area is the ring's planar area
+    n = np.cross(V2[new[:, 1]] - V2[new[:, 0]], V2[new[:, 2]] - V2[new[:, 0]])
+    assert (np.einsum("ij,ij->i", n, V2[new].mean(axis=1)) > 0).all()
+    assert rep.n_creases == 0
+    # cleaning the result again changes nothing
+    V3, F3, again = clean_mesh(V2, F2)
+    assert again.repairs == () and again.n_boundary_loops == 1
+    # a user's bound large enough also closes the cap: the sphere is closed again
+    V4, F4, closed = clean_mesh(V, F, repair=True, hole_perimeter=10.0)
+    assert closed.closed and closed.euler_characteristic == 2 and signed_volume(V4, F4) > 0
+    assert_consistent(F4)
+    # and 0 fills nothing
+    assert clean_mesh(V, F, repair=True, hole_perimeter=0)[2].n_boundary_loops == 2
+    with pytest.raises(ValueError, match="hole_perimeter"):
+        clean_mesh(V, F, repair=True, hole_perimeter=-1.0)
+
+
+def test_a_hole_in_a_plane_is_filled_flat_with_the_least_area():
+    """Three adjacent faces removed from a flat grid (a loop of 5 edges): the fill covers exactly the
+    removed area (any fold or overlap would add area)."""
+    n = 60
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.column_stack([x.ravel(), y.ravel(), np.zeros(n * n)])
+    idx = np.arange(n * n).reshape(n, n)
+    F = np.array([f for i in range(n - 1) for j in range(n - 1)
+                  for f in ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    hole = [3 * 2 * (n - 1) + 2 * 3, 3 * 2 * (n - 1) + 2 * 3 + 1, 3 * 2 * (n - 1) + 2 * 4]  # three adjacent faces
+    keep = np.setdiff1d(np.arange(len(F)), hole)
+    removed = _areas(V, F[hole]).sum()
+    V2, F2, rep = clean_mesh(V, F[keep], repair=True)
+    assert len(F2) == len(F) and rep.n_boundary_loops == 1
+    assert _areas(V2, F2[len(keep):]).sum() == pytest.approx(removed, rel=1e-12)
+    assert np.abs(V2[F2[len(keep):], 2]).max() == 0.0
+    assert_consistent(F2)
