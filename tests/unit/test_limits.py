@@ -129,7 +129,7 @@ def test_limits_agree_with_the_bridge_validator(factor):
     lim = MotionLimits()
     ok = not lim.violations(motion_peaks(t, P, Q, V))
     val = SetpointValidator(BridgeConfig())
-    rejected = [val.check(float(t[k]), P[k], Q[k], V[k]) for k in range(len(t))]
+    rejected = [val.check(k, float(t[k]), P[k], Q[k], V[k]) for k in range(len(t))]
     assert ok == (factor < 1)
     assert (all(r is None for r in rejected)) == ok
     if not ok:
