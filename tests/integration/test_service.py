@@ -11,6 +11,7 @@ import pytest
 
 import zenoh
 from meshdmp.client.client import Client
+from meshdmp.dmp import SKILL_FORMAT, SKILL_VERSION
 from meshdmp.errors import (
     BadRequestError,
     NoServerError,
@@ -218,7 +219,8 @@ def test_the_protocol_page_holds_against_the_server(client, skill):
     sid = skill["skill"]["id"]
     # skill get: the params are the skill's versioned JSON, format "meshdmp.skill"
     params = _raw(client, keys.SKILLS_GET, {"skill": sid})[0]["params"]
-    assert params["format"] == "meshdmp.skill" and params["version"] == 1
+    assert (params["format"], params["version"]) == (SKILL_FORMAT, SKILL_VERSION)
+    assert SKILL_FORMAT == "meshdmp.skill"  # as protocol/README.md says
     # warm-up: centres and path together warm both (2 centres + 2 m of path every 0.5 m)
     *_, rep = _raw(client, keys.warmup_key("plane"),  # progress..., result
                    {"centres": [[0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]],
