@@ -305,7 +305,8 @@ def autocorrelation_period(P: np.ndarray, valid: np.ndarray, h: float):
         return None, float("nan"), lags * h, ex
     first = int(neg[0])
     last = int(np.flatnonzero(ok)[-1]) if ok.any() else 0
-    cand = [k for k in range(first + 1, last) if ok[k] and ex[k] >= ex[k - 1] and ex[k] >= ex[k + 1]]
+    ks = np.arange(first + 1, max(first + 1, last))
+    cand = ks[ok[ks] & (ex[ks] >= ex[ks - 1]) & (ex[ks] >= ex[ks + 1])].tolist()
     if not cand:
         return None, float(np.max(ex[first:last + 1])) if last > first else float("nan"), lags * h, ex
     best = max(ex[k] for k in cand)
@@ -326,10 +327,11 @@ def phase_of(s: np.ndarray, period: float, drift: float, span: float) -> tuple[n
 
 def _cycle_model(phi: np.ndarray, s_rel: np.ndarray, harmonics: int) -> np.ndarray:
     """Design matrix of the mean cycle: constant, linear centre drift, Fourier harmonics."""
-    cols = [np.ones_like(phi), s_rel - 0.5]
-    for k in range(1, harmonics + 1):
-        cols += [np.cos(k * phi), np.sin(k * phi)]
-    return np.column_stack(cols)
+    B = np.empty((len(phi), 2 + 2 * harmonics))
+    B[:, 0], B[:, 1] = 1.0, s_rel - 0.5
+    zk = np.cumprod(np.broadcast_to(np.exp(1j * phi)[:, None], (len(phi), harmonics)), axis=1)
+    B[:, 2::2], B[:, 3::2] = zk.real, zk.imag  # cos k phi, sin k phi
+    return B
 
 
 def mean_cycle_fit(s, P, phi, span, harmonics=HARMONICS):
@@ -363,8 +365,11 @@ def refine_period(s, P, period0, span, drift=True, harmonics=HARMONICS):
 
     x0 = np.zeros(2 if drift else 1)
     simplex = np.vstack([x0, np.eye(len(x0))])
-    r = minimize(rss if drift else (lambda x: rss([x[0], 0.0])), x0, method="Nelder-Mead",
-                 options={"initial_simplex": simplex, "xatol": 1e-3, "fatol": 0.0, "maxiter": 300})
+    f = rss if drift else (lambda x: rss([x[0], 0.0]))
+    r = minimize(f, x0, method="Nelder-Mead", options={
+        "initial_simplex": simplex, "xatol": 1e-2, "fatol": 1e-7 * f(x0), "maxiter": 300})
+    if not (r.fun <= f(x0) and abs(r.x[0]) <= 50.0):  # never worse than the candidate, within 5 %
+        return float(period0), 0.0
     T = period0 * (1 + 1e-3 * r.x[0])
     return float(T), float(1e-2 * r.x[1]) if drift else 0.0
 

@@ -30,6 +30,7 @@ REQUESTS = [
     msg.FitRequest(),
     msg.FitRequest(demo=msg.Demonstration(t=T, positions=X), n_basis=15, alpha=10.0,
                    name="wipe"),
+    msg.FitRequest(demo=msg.Demonstration(t=T, positions=X, period=0.7)),  # a recording, period given
     msg.FitRequest(demo=msg.Demonstration(builtin="figure8", period=1.5, dt=0.002,
                                           amplitude=0.3, centre=np.array([0.0, 0.1, 0.2]))),
     msg.PlanRequest(skill="sk_1", duration=2.0, dt=0.002),
@@ -125,6 +126,10 @@ def _fit(demo, **fields):
     (_fit({"builtin": "figure8", "period": 100, "dt": 0.0001}), MessageTooLargeError,
      "over the limit"),
     (_fit({"builtin": "figure8", "colour": "red"}), ProtocolError, "'colour'"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 12, "period": -1}), ProtocolError,
+     "'period'.*below"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 12, "period": "2 s"}), ProtocolError,
+     "'period' must be a number"),
     (_fit([1, 2]), ProtocolError, "'demo' must be an object"),
     (_fit({"builtin": "figure8"}, n_basis=0), ProtocolError, "'n_basis'.*below"),
     (_fit({"builtin": "figure8"}, n_basis=2.5), ProtocolError, "'n_basis' must be an integer"),
