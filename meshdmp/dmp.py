@@ -30,9 +30,16 @@ Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
   the sample farthest from the centre is the reference and a rollout from a given
   ``start`` begins at that sample's phase.  The rollout's scale is
   ``||Log_{start}(g)|| / reference radius`` (1 on the demonstration itself).
-* **initial velocity**: the demonstration's velocity at the starting phase,
-  expressed in the centre frame and scaled like the pattern, transported to the
-  start.  The rollout therefore starts on the orbit instead of converging to it.
+* **initial velocity** (paper: "the algorithm determines the proper initial
+  velocity"): the demonstration's velocity at the starting phase, expressed in
+  the centre frame and scaled like the pattern, transported to the start: the
+  orbit's own on a flat neighbourhood.  On a curved one (with a ``start`` and a
+  fixed centre) it is not (up to ~13 % off on the bunny, a first-cycle
+  transient of ~1.5e-2 of the pattern), so the rollout reads the velocity and
+  the phase from a warm-up run's settled orbit at the point nearest the start,
+  and scales the amplitude (by ~1e-3) so the orbit passes through the start
+  (:meth:`MeshDMP._settled_state`, ``settle=True``).  Either way the rollout
+  starts on the orbit instead of converging to it.
 * **integration**: semi-implicit Euler on the manifold: ``z`` is updated in the
   tangent plane at ``y``, ``y`` steps with the exponential map (straightest walk),
   and ``z`` is carried to the new point by the walk's own parallel transport.
@@ -59,6 +66,22 @@ SKILL_FORMAT = "meshdmp.skill"
 SKILL_VERSION = 1
 #: the reference sample is the first one unless it is this close to the centre (fraction of max)
 _NEAR_CENTRE = 0.25
+#: a settling warm-up runs this many time constants of the transformation system (whole periods)...
+SETTLE_TIME_CONSTANTS = 20.0
+#: ...and this fraction of a period either side of the start's phase to find the start on the orbit
+SETTLE_WINDOW = 0.05
+#: the warm-up takes at most this many whole periods, and at most max(2 x the rollout's steps,
+#: SETTLE_MIN_BUDGET) steps: a slower decay settles only partly, a longer period not at all
+SETTLE_MAX_CYCLES = 5
+SETTLE_MIN_BUDGET = 20_000
+
+
+def _flat_around(mesh: Mesh, track) -> bool:
+    """Whether every face within the track's working radius of its centre is coplanar with the
+    centre's face (then the demonstration's velocity is the orbit's, exactly)."""
+    g = track.centres[0]
+    near = np.linalg.norm(mesh.face_centroids - g.position, axis=1) - mesh.face_circumradii < track.radius
+    return bool(np.all(mesh.face_normals[near] @ mesh.face_normals[g.face] >= 1.0 - 1e-12))
 
 
 @dataclass
@@ -307,6 +330,7 @@ class MeshDMP:
         period: float | None = None,
         scale: float | None = None,
         fast: bool = True,
+        settle: bool = True,
     ) -> Trajectory:
         """Integrate the MeshDMP on ``mesh``.
 
@@ -328,6 +352,16 @@ class MeshDMP:
         fast : bool
             Use the compiled integrator (default); ``False`` runs the readable
             reference loop, which computes the same steps.
+        settle : bool
+            With a ``start`` and a fixed centre on a curved neighbourhood, begin
+            on the settled orbit (:meth:`_settled_state`: the initial velocity
+            and phase are read from a warm-up run, which costs about one period
+            of integration, and the amplitude is adjusted by ~1e-3 so that the
+            orbit passes through the start unless ``scale`` is given) instead of
+            with the demonstration's velocity, which is the orbit's only where
+            the surface is flat.  ``False`` keeps the demonstration's velocity
+            (and its transient of up to ~1.5e-2 of the pattern in the first
+            cycle, measured on the bunny).
         """
         self._check_fitted()
         period = self.period_ if period is None else float(period)
@@ -346,9 +380,63 @@ class MeshDMP:
         from .moving import CentreTrack
 
         track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start, scale=scale)
-        if fast:
-            return self._integrate_fast(mesh, track, start, n_steps, dt, period, scale)
-        return self._integrate(mesh, track, start, n_steps, dt, period, scale)
+        init = self._initial_state(mesh, track, start, scale)
+        integrate = self._integrate_fast if fast else self._integrate
+        if settle and start is not None and track.anchor_of_step is None and not _flat_around(mesh, track):
+            budget = max(2 * n_steps, SETTLE_MIN_BUDGET)
+            init = self._settled_state(integrate, mesh, track, init, dt, period, budget, rescale=scale is None)
+        return integrate(mesh, track, init, n_steps, dt, period)
+
+    def _settled_state(self, integrate, mesh, track, init, dt, period, budget: int, rescale: bool = True):
+        """The initial state moved onto the settled orbit (paper: "the algorithm determines
+        the proper initial velocity").
+
+        The demonstration's velocity, carried to a curved surface, is not the
+        orbit's (up to ~13 % off on the bunny): the rollout then starts with a
+        transient of up to ~1e-2 of the pattern.  Instead a warm-up from
+        ``init`` runs ``SETTLE_TIME_CONSTANTS`` of the transformation system's
+        slowest decay (rounded up to whole periods, at least one, at most
+        ``SETTLE_MAX_CYCLES`` and ``budget`` steps; none if a period does not
+        fit) and a little more; the point of its last cycle nearest the start (linear between
+        samples) gives the phase and the velocity ``z`` the rollout starts with,
+        at the start itself (``y0`` is kept; ``z`` is put in its tangent plane,
+        length kept).  That orbit passes ~1e-3 of the pattern beside the start
+        (curvature changes the orbit's size a little): with ``rescale`` the
+        amplitude ``r`` and ``z`` are scaled by the ratio of the start's and that
+        orbit point's distances from the centre, so the orbit passes through the
+        start (measured: cycle 1 within 1.3e-4 of cycle 10 on the bunny and spot,
+        ``tests/unit/test_curved_scans.py``).
+
+        Returns ``(y0, z0, phase0, E, r)`` like :meth:`_initial_state`.
+        """
+        y0, _, phase0, E, r = init
+        omega = 2 * np.pi / period
+        a, b = self.alpha, self.beta
+        decay = omega * (a - np.sqrt(max(a * a - 4 * a * b, 0.0))) / 2  # slowest eigenvalue of (y, z)
+        n_period = int(round(period / dt))
+        settle_s = SETTLE_TIME_CONSTANTS / max(decay, 1e-9)  # beta <= 0 never settles: capped below
+        cycles = min(SETTLE_MAX_CYCLES, max(1, int(np.ceil(min(settle_s / period, 1e9)))))
+        window = max(2, int(np.ceil(SETTLE_WINDOW * n_period)))
+        cycles = min(cycles, (budget - window - 1) // max(n_period, 1))
+        if cycles < 1 or n_period < 4:  # no whole period fits the budget: keep the demonstration's velocity
+            return init
+        warm = integrate(mesh, track, init, cycles * n_period + window + 1, dt, period)
+        lo = cycles * n_period - window
+        P = warm.positions[lo:]
+        d = P[1:] - P[:-1]
+        w = np.einsum("ij,ij->i", y0.position - P[:-1], d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+        w = np.clip(w, 0.0, 1.0)
+        k = int(np.argmin(np.linalg.norm(P[:-1] + w[:, None] * d - y0.position, axis=1)))
+        v = (1 - w[k]) * warm.velocities[lo + k] + w[k] * warm.velocities[lo + k + 1]
+        z = K.project_to_face_plane(mesh.face_normals, y0.face, v / omega)
+        nz = np.linalg.norm(z)
+        if nz > 0:
+            z *= np.linalg.norm(v / omega) / nz
+        s = 1.0
+        if rescale:  # the orbit passes beside the start: scale it (amplitude, velocity) through it
+            g = track.centres[0].position
+            s = float(np.linalg.norm(y0.position - g) / np.linalg.norm(P[k] + w[k] * d[k] - g))
+        return y0, z * s, phase0 + omega * dt * (lo + k + w[k]), E, r * s
 
     def _initial_state(self, mesh, track, start, scale):
         """Start point, initial ``z``, phase, centre frame ``E`` (3, 2) and amplitude ``r``."""
@@ -376,11 +464,12 @@ class MeshDMP:
         z0 = K.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)
         return y0, z0, phase0, E, r
 
-    def _integrate(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
-        """Readable reference integrator (semi-implicit Euler on the manifold)."""
+    def _integrate(self, mesh, track, init, n_steps, dt, period) -> Trajectory:
+        """Readable reference integrator (semi-implicit Euler on the manifold) from
+        ``init = (y0, z0, phase0, E, r)`` (:meth:`_initial_state`)."""
         V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
         omega = 2 * np.pi / period
-        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        y, z, phase0, E0, r = init
         a, b = self.alpha, self.beta
         out_p = np.empty((n_steps, 3))
         out_v = np.empty((n_steps, 3))
@@ -424,12 +513,12 @@ class MeshDMP:
             info={"scale": r / self.reference_radius_, "frame": self.frame, "period": period, "dt": dt},
         )
 
-    def _integrate_fast(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
+    def _integrate_fast(self, mesh, track, init, n_steps, dt, period) -> Trajectory:
         """The compiled integrator (:mod:`meshdmp._rollout_fast`), same steps as :meth:`_integrate`."""
         from . import _rollout_fast as RF
 
         omega = 2 * np.pi / period
-        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        y, z, phase0, E0, r = init
         A = len(track.centres)
         structs = [mesh.cache.get(c, track.radius) for c in track.centres]
         images = np.stack([s.image for s in structs])

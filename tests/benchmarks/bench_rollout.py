@@ -91,10 +91,13 @@ def _check_on_surface(mesh, traj):
 
 
 def _variants():
-    has_fast = "fast" in inspect.signature(__import__("meshdmp").MeshDMP.rollout).parameters
-    return [("fast=True (compiled)", {"fast": True}), ("fast=False (reference)", {"fast": False})] if has_fast else [
-        ("rollout (only implementation)", {})
-    ]
+    params = inspect.signature(__import__("meshdmp").MeshDMP.rollout).parameters
+    if "fast" not in params:
+        return [("rollout (only implementation)", {})]
+    out = [("fast=True (compiled)", {"fast": True}), ("fast=False (reference)", {"fast": False})]
+    if "settle" in params:  # the warm-up that starts a curved-surface rollout on its orbit (~1 period)
+        out.insert(1, ("fast=True, settle=False (no warm-up)", {"fast": True, "settle": False}))
+    return out
 
 
 def _time_rollout(mesh, skill, kw, repeat, **args):
@@ -144,7 +147,7 @@ def test_rollouts(torus, skill):
         rows.append([f"fixed centre, 15 s ({len(traj)} steps)", label, fmt_time(cold), fmt_time(warm), str(builds),
                      fmt_ratio(warm / yard), fmt_ratio(warm / PAPER_FIXED), fmt_time(PAPER_FIXED),
                      f"{warm / len(traj) * 1e6:.2f} us"])
-        if kw.get("fast", True):
+        if kw.get("fast", True) and kw.get("settle", True):
             acc.append(["15,000 fixed-centre steps (warm) / numpy yardstick", fmt_ratio(warm / yard), "<= 0.5x",
                         verdict(warm <= 0.5 * yard)])
             acc.append(["15,000 fixed-centre steps (warm) vs the paper", fmt_time(warm), "< 119 ms",
@@ -159,6 +162,8 @@ def test_rollouts(torus, skill):
             return np.array([3.0 * np.cos(a), 0.0, 3.0 * np.sin(a)])
 
         for label, kw in _variants():
+            if "settle" in kw:  # a moving centre never settles: the same run
+                continue
             rep = REPEAT if kw.get("fast", True) else 1
             cold, warm, builds, traj = _time_rollout(mesh, skill, kw, rep, start=start, centre=centre,
                                                      duration=MOVING_SECONDS)
@@ -170,7 +175,7 @@ def test_rollouts(torus, skill):
                          fmt_time(cold), fmt_time(warm), str(builds),
                          fmt_ratio(warm / yard), fmt_ratio(cold / PAPER_MOVING), fmt_time(PAPER_MOVING),
                          f"{warm / len(traj) * 1e6:.2f} us"])
-            if kw.get("fast", True):
+            if kw.get("fast", True) and kw.get("settle", True):
                 acc.append([f"65 s moving centre ({deg:g} deg), cold", fmt_time(cold), "<= 6.5 s",
                             verdict(cold <= 6.5)])
                 parts.append(_moving_breakdown(mesh, skill, centre, start, deg, cold))

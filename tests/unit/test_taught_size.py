@@ -59,7 +59,9 @@ def check_same_plan(mesh, out, skills, moving: bool):
         assert skills[name].extent_ == pytest.approx(1.0, abs=1e-6)
         assert track.radius == pytest.approx(expected, rel=0.02), name
         assert radii == [track.radius], name  # every structure was built at the run's radius
-        assert traj.info["scale"] * skills[name].reference_radius_ == pytest.approx(RHO, rel=1e-6)
+        # the amplitude as run: the start's distance (on a curved part settled so the orbit passes
+        # through the start: within ~1e-3 of it)
+        assert traj.info["scale"] * skills[name].reference_radius_ == pytest.approx(RHO, rel=2e-3)
         if moving:
             assert track.spacing == pytest.approx(max(ANCHOR_SPACING * RHO, 2 * mesh.mean_edge_length), rel=0.02)
             assert len(track.centres) >= 2

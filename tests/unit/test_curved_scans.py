@@ -1,0 +1,88 @@
+"""Skills on curved scans (issue 12): a plane-taught figure-8 and a ratio-4 ellipse rolled out at
+5 centres each on ``bench/c3d_stanford-bunny`` and ``small/c3d_spot``.
+
+Acceptance, with ``rho`` the pattern radius as run (the start's geodesic distance from the centre):
+
+* **cycle 10 vs cycle 1 <= 1e-3 rho**: the largest distance between samples of the same phase in
+  cycle 1 and cycle 10 (no rotation, no drift, no transient at the start);
+* **the first cycle within 1e-2 rho of the settled orbit**: the largest distance from a sample of
+  cycle 1 to the curve of cycle 10 (1 ms samples);
+* the settled orbit is periodic: cycle 10 vs cycle 9 to round-off.
+
+The first two depend on the start being on the orbit (``MeshDMP.rollout(settle=True)``, the
+default): with the demonstration's velocity carried to the curved surface (``settle=False``) the
+first cycle differs from the orbit by up to 1.5e-2 rho at the start (printed beside, with ``-s``).
+They also depend on the log map: a shortest path through a saddle vertex that the shooting misses
+shows up as an orbit that is not periodic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from meshdmp import load_mesh
+from meshdmp.paper import cycles, plane_skill, start_at_distance
+
+MESHES = ("bench/c3d_stanford-bunny.obj", "small/c3d_spot.obj")
+N_CENTRES = 5
+N_CYCLES = 10
+DT = 0.001
+#: pattern radius as a fraction of the bounding-box diagonal
+RHO = 0.04
+
+
+@pytest.fixture(scope="module")
+def skills():
+    return {"figure-8": plane_skill("figure8")[0], "ellipse 4:1": plane_skill("ellipse", alpha=10.0)[0]}
+
+
+def centres(mesh, rho: float, k: int = N_CENTRES, seed: int = 12):
+    """``k`` face centroids drawn at random among those farther than 3 rho from the boundary."""
+    ok = np.ones(len(mesh.faces), dtype=bool)
+    if len(mesh.boundary_edges):
+        ok = cKDTree(mesh.vertices[np.unique(mesh.boundary_edges)]).query(mesh.face_centroids)[0] > 3 * rho
+    faces = np.random.default_rng(seed).choice(np.flatnonzero(ok), k, replace=False)
+    return [mesh.point(int(f), np.full(3, 1.0 / 3.0)) for f in faces]
+
+
+def measure(mesh, skill, g, rho, settle=True) -> dict:
+    F = mesh.faces[g.face]
+    start = start_at_distance(mesh, g, rho, mesh.vertices[F[1]] - mesh.vertices[F[0]])
+    traj = skill.rollout(mesh, start=start, centre=g, duration=N_CYCLES * skill.period_, dt=DT, settle=settle)
+    C = cycles(traj.positions, skill.period_, DT)
+    assert len(C) == N_CYCLES and np.isfinite(traj.positions).all()
+    r = float(np.linalg.norm(mesh.log(start, g)))
+    return {
+        "c10 vs c1": float(np.linalg.norm(C[-1] - C[0], axis=1).max()) / r,
+        "c1 off orbit": float(cKDTree(C[-1]).query(C[0])[0].max()) / r,
+        "c10 vs c9": float(np.linalg.norm(C[-1] - C[-2], axis=1).max()) / r,
+        "hits": int(traj.hit_boundary.sum()),
+    }
+
+
+@pytest.mark.shared_meshes
+@pytest.mark.parametrize("name", MESHES)
+def test_plane_skills_start_on_their_orbit_on_curved_scans(shared_meshes, skills, name):
+    mesh = load_mesh(shared_meshes / name)
+    rho = RHO * mesh.diagonal
+    rows = []
+    for label, skill in skills.items():
+        for i, g in enumerate(centres(mesh, rho)):
+            m = measure(mesh, skill, g, rho)
+            before = measure(mesh, skill, g, rho, settle=False)
+            rows.append((label, i, m, before))
+    print(f"\n{name}: rho = {rho:.4g} ({RHO:g} of the diagonal); per cycle, in units of rho")
+    print("skill        centre  c10 vs c1  c1 off orbit  c10 vs c9  | settle=False: c10 vs c1  c1 off orbit")
+    for label, i, m, b in rows:
+        print(f"{label:12s} {i:6d}  {m['c10 vs c1']:9.2e}  {m['c1 off orbit']:12.2e}  {m['c10 vs c9']:9.2e}  "
+              f"| {b['c10 vs c1']:22.2e}  {b['c1 off orbit']:12.2e}")
+    for label, i, m, _ in rows:
+        where = f"{name}, {label}, centre {i}"
+        assert m["hits"] == 0, where
+        assert m["c10 vs c1"] <= 1e-3, where
+        assert m["c1 off orbit"] <= 1e-2, where
+        assert m["c10 vs c9"] <= 1e-4, where
+    # the warm-up is what puts the start on the orbit: without it the first cycle is off
+    assert max(b["c10 vs c1"] for *_, b in rows) > 3 * max(m["c10 vs c1"] for _, _, m, _ in rows)
