@@ -713,3 +713,23 @@ def test_a_hole_in_a_plane_is_filled_flat_with_the_least_area():
     assert _areas(V2, F2[len(keep):]).sum() == pytest.approx(removed, rel=1e-12)
     assert np.abs(V2[F2[len(keep):], 2]).max() == 0.0
     assert_consistent(F2)
+
+
+@pytest.mark.parametrize("ext", ["ply", "obj", "stl"])
+def test_a_shell_file_touching_itself_loads_without_repair(tmp_path, ext):
+    """The strip whose ends touch at a point, saved and loaded by ``load_mesh``, loads without repair:
+    a PLY or OBJ file keeps the two vertices; an STL file is a triangle soup, welded, and at the
+    touching point each fan is one triangle (one file vertex), so the two stay apart there too."""
+    from meshdmp import load_mesh
+
+    V, F = square_strip(apart=((1, 1), 6))
+    path = tmp_path / f"strip.{ext}"
+    trimesh.Trimesh(V, F, process=False).export(path)
+    mesh = load_mesh(path)
+    assert len(mesh.vertices) == len(V) and len(mesh.faces) == len(F)
+    assert mesh.report.n_boundary_loops == 1 and mesh.report.euler_characteristic == 1
+    if ext == "stl":
+        (line,) = mesh.report.repairs
+        assert line.startswith(f"welded {3 * len(F)} -> {len(V)} vertices") and "kept 1 vertex apart" in line
+    else:
+        assert mesh.report.repairs == ()
