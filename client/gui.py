@@ -552,17 +552,35 @@ class OperatorPage:
             lines.append(f"tool clearance: {clearance.get('n_gouging', 0)} gouging, "
                          f"{clearance.get('n_collisions', 0)} colliding of "
                          f"{clearance.get('n_checked', 0)} checked samples")
-        over = [w for w, bad in (("speed", speed.max() > vmax), ("angular speed", ang.max() > wmax))
-                if bad]
+        verdict = self._limits_verdict(traj, vmax, wmax)
         if refused is not None:
             lines.insert(0, f"**Refused** ({refused.code}): {refused.server_message} — drawn "
                          "anyway, gouging in magenta")
-        elif over:
-            lines.insert(0, f"**The bridge would refuse this:** {' and '.join(over)} over its "
-                         "limit (orange)")
+        elif verdict:
+            lines.insert(0, "**The bridge would refuse this** (orange): " + verdict)
         else:
             lines.insert(0, "**Plan OK** within the bridge's limits")
         self.md_preview.content = "  \n".join(lines)
+
+    @staticmethod
+    def _limits_verdict(traj: Any, vmax: float, wmax: float) -> str:
+        """What the bridge's limits (:class:`meshdmp.limits.MotionLimits`, the bridge's own
+        check) say of a plan at 1 kHz: "" if it fits, else the limits it exceeds and the
+        slow-down that would fit."""
+        from meshdmp.limits import MotionLimits, motion_peaks
+
+        if traj.orientations is None or len(traj) < 2:
+            return ""
+        d = MotionLimits()
+        k = traj.dt / 0.001  # steps are judged per 1 kHz set-point; the preview may be coarser
+        limits = MotionLimits(max_speed=vmax, max_angular_speed=wmax,
+                              max_jump=d.max_jump * k, max_angle_jump=d.max_angle_jump * k)
+        peaks = motion_peaks(traj.t, traj.positions, traj.orientations, traj.velocities)
+        bad = limits.violations(peaks)
+        if not bad:
+            return ""
+        return ("; ".join(v.describe() for v in bad)
+                + f"; slowing down by x{limits.time_scale(peaks):.2f} (the cycle period) fits")
 
     def run(self) -> None:
         """Stream the motion to the robot id's bridge (returns once started; a thread

@@ -90,10 +90,21 @@ class Tab:
     def button(self, name: str) -> None:
         self.page.get_by_role("button", name=name, exact=True).click()
 
-    def fill(self, label: str, value: str) -> None:
+    def fill(self, label: str, value: float, handle, timeout: float = 20.0) -> None:
+        """Type ``value`` into the number field ``label``; wait until the page has it (the
+        page's ``handle``), typing again if a concurrent update overwrote it."""
         box = self.page.get_by_label(label, exact=True)
-        box.fill(value)
-        box.press("Tab")  # commit the value (blur), not arrow keys: they move the camera
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            box.fill(f"{value:g}")
+            box.press("Tab")  # commit the value (blur), not arrow keys: they move the camera
+            try:
+                _wait(lambda: handle.value == value, 5, label)
+                return
+            except AssertionError:
+                continue
+        raise AssertionError(f"the page did not take {label} = {value:g} (it has "
+                             f"{handle.value!r})")
 
     def shot(self, name: str) -> Path:
         path = self.shots / f"{name}.png"
@@ -309,15 +320,9 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
                 tab.page.mouse.click(px, py)
                 time.sleep(0.5)
             tab.text("start distance")
-            tab.fill("Duration (s)", "3")
-            tab.fill("Cycle period (s, 0: the skill's)", "1.5")  # the skill's is 2 s
-            tab.fill("Bridge max angular speed (rad/s)", str(MAX_ANGULAR_SPEED))
-            typed = lambda: (page.num_duration.value, page.num_period.value,  # noqa: E731
-                             page.num_max_ang.value)
-            try:
-                _wait(lambda: typed() == (3.0, 1.5, MAX_ANGULAR_SPEED), 30, "typed values")
-            except AssertionError:
-                raise AssertionError(f"the page took {typed()}") from None
+            tab.fill("Duration (s)", 3.0, page.num_duration)
+            tab.fill("Cycle period (s, 0: the skill's)", 1.5, page.num_period)  # skill's: 2 s
+            tab.fill("Bridge max angular speed (rad/s)", MAX_ANGULAR_SPEED, page.num_max_ang)
 
             before = set(svc.plans())
             tab.button("Preview")
@@ -358,8 +363,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             assert done["reason"] == "completed" and done["last_seq"] == 3000
 
             # a second, longer run, stopped from the page
-            tab.fill("Duration (s)", "20")
-            _wait(lambda: page.num_duration.value == 20.0, 10, "duration 20")
+            tab.fill("Duration (s)", 20.0, page.num_duration)
             bridge = BridgeProcess(svc.endpoint, tmp_path)
             tab.button("Run")
             tab.text("running on " + ROBOT)
