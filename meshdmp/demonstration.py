@@ -55,7 +55,7 @@ UNIFORM = 1e-3
 MIN_EXPLAINED = 0.5
 #: cycles may differ from their mean by at most this fraction of the pattern's size (RMS)
 MAX_SPREAD = 0.3
-#: one closed cycle: the end, one step on, meets the start within this fraction of the size
+#: one closed cycle: the end meets the start within this fraction of the pattern's size
 CLOSE_TOL = 0.1
 #: noise-free: finite differences pass less than this fraction of the pattern's acceleration
 NOISE_FREE = 1e-3
@@ -403,7 +403,7 @@ def velocity_decorrelation(V: np.ndarray, h: float) -> float | None:
     return float(neg[0] * h) if len(neg) else None
 
 
-def _refuse_not_periodic(tg, P, valid, h, explained, size, duration):
+def _refuse_not_periodic(P, valid, h, explained, size, duration):
     """The teaching refusal for a recording that neither repeats nor closes."""
     from scipy.signal import savgol_filter
 
@@ -467,6 +467,128 @@ def _runs(seg: np.ndarray):
 
 
 # ------------------------------------------------------------------ the whole analysis
+def project_recording(mesh, X: np.ndarray):
+    """Foot points of the samples on ``mesh`` and the hover: ``(faces (n,), Y (n, 3), median
+    signed offset m, its spread m)`` (+ above the part, along the face normal; spread 1.4826 MAD).
+
+    A sample farther than ``mesh.offset_tolerance`` is refused with its index."""
+    faces, _, Y, off = mesh.project_many(X)
+    if off.max() > mesh.offset_tolerance:
+        i = int(np.argmax(off))
+        raise SkillError(
+            f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
+            f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
+        )
+    signed = np.einsum("ij,ij->i", X - Y, mesh.face_normals[faces])
+    hover = float(np.median(signed))
+    return faces, Y, hover, float(1.4826 * np.median(np.abs(signed - hover)))
+
+
+def _lag_grid(tg: np.ndarray, Yg: np.ndarray, h: float, gapped: bool):
+    """``(P, valid)``: the segments on one grid over the whole span (gaps masked out)."""
+    if not gapped:
+        return Yg, np.ones(len(tg), dtype=bool)
+    span_n = int(np.floor((tg[-1] - tg[0]) / h + 1e-9)) + 1
+    idx = np.rint((tg - tg[0]) / h).astype(np.int64).clip(0, span_n - 1)
+    full = np.zeros((span_n, 3))
+    valid = np.zeros(span_n, dtype=bool)
+    full[idx], valid[idx] = Yg, True
+    return full, valid
+
+
+def find_period(tg, Yg, h, duration, uniform, gapped, size, period=None):
+    """The period of a gridded recording: ``(period s, frequency drift, source, closed)``.
+
+    In order: the ``period`` given (``closed`` when it is one period of uniform samples); the
+    autocorrelation's best repeat, refined by least squares over whole cycles (``"repeat"``);
+    one closed cycle, whose last sample meets the first moving the same way (``"closed"``,
+    ``T = n dt`` for uniform samples); a recording of 1 to 1.25 cycles that passes its start
+    again (``"repeat"``).  Otherwise a :class:`SkillError` saying what was found."""
+    s = tg - tg[0]
+    if period is not None:
+        period = float(period)
+        if not (np.isfinite(period) and period > 0):
+            raise SkillError(f"period must be a positive number of seconds, got {period}")
+        if duration + h < period * (1 - 1e-6):
+            raise SkillError(
+                f"the recording is shorter than one cycle: it lasts {duration + h:.4g} s (with its last "
+                f"step), the given period is {period:.4g} s")
+        closed = uniform and abs(duration + h - period) <= 0.5 * h
+        return (len(tg) * h if closed else period), 0.0, "given", closed  # closed: wraps with one step
+    full, valid = _lag_grid(tg, Yg, h, gapped)
+    T0, explained, _, _ = autocorrelation_period(full, valid, h)
+    if T0 is not None and explained >= MIN_EXPLAINED:
+        T, drift = refine_period(s, Yg, T0, duration)
+        return T, drift, "repeat", False
+    # one closed cycle (directions over 1 % of the samples, so that noise does not decide them)
+    j = max(1, len(Yg) // 100)
+    v0, v_end = Yg[j] - Yg[0], Yg[-1] - Yg[-1 - j]
+    same_way = float(v0 @ v_end) > 0.5 * np.linalg.norm(v0) * np.linalg.norm(v_end)
+    if not gapped and np.linalg.norm(Yg[-1] - Yg[0]) <= CLOSE_TOL * size and same_way:
+        return (len(tg) * h if uniform else duration + h), 0.0, "closed", True
+    back = returns_to_start(full, valid, h, CLOSE_TOL * size)
+    if back is not None:
+        return refine_period(s, Yg, back, duration, drift=False)[0], 0.0, "repeat", False
+    _refuse_not_periodic(full, valid, h, explained, size, duration)
+
+
+def one_period_grid(t, arrays, period: float):
+    """Arrays (n, c) of one closed cycle on a grid of exactly one period (cubic spline through
+    the samples extended periodically): ``(step, grid times, [arrays])``."""
+    from scipy.interpolate import make_interp_spline
+
+    n = max(8, int(round(period / np.median(np.diff(t)))))
+    h = period / n
+    tg = t[0] + h * np.arange(n)
+    ext = np.concatenate([t - period, t, t + period])
+    return h, tg, [make_interp_spline(ext, np.concatenate([A, A, A]), k=3, axis=0)(tg) for A in arrays]
+
+
+def differentiate(Xg, Yg, runs, h, period, closed, noise, size):
+    """Positions and velocities on the grid: ``(P, V, trim, window s)``.
+
+    Savitzky-Golay of the foot points ``Yg`` (window by :func:`savgol_window`, at most a quarter
+    period; periodic for one closed cycle) when finite differences would pass the ``noise`` into
+    the accelerations (more than ``NOISE_FREE`` of ``size * Omega^2``); else central differences
+    of the recording ``Xg`` as recorded.  ``trim``: samples to leave out at each segment end."""
+    from scipy.signal import savgol_filter
+
+    smooth = noise * np.sqrt(6.0) / h**2 > NOISE_FREE * size * (2 * np.pi / period) ** 2
+    P, V = (np.empty_like(Yg) if smooth else Xg), np.empty_like(Yg)
+    if not smooth:
+        for a, b in runs:
+            if closed:
+                V[a:b] = (np.roll(P[a:b], -1, axis=0) - np.roll(P[a:b], 1, axis=0)) / (2 * h)
+            else:
+                V[a:b] = np.gradient(P[a:b], h, axis=0)
+        return P, V, 0 if closed else 2, 0.0
+    win = savgol_window(Yg, runs, h, max_window=int(period / (4 * h)) | 1)
+    mode = "wrap" if closed else "interp"
+    for a, b in runs:
+        w = min(win, (b - a) // 2 * 2 - 1)
+        if w <= SG_ORDER:  # a short segment (it is left out below)
+            P[a:b], V[a:b] = Yg[a:b], 0.0
+            continue
+        P[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, axis=0, mode=mode)
+        V[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, deriv=1, delta=h, axis=0, mode=mode)
+    return P, V, 0 if closed else win // 2 + 1, win * h
+
+
+def neighbours(runs, n: int, closed: bool, trim: int):
+    """``(prev, next, used)`` of grid samples: neighbours within a segment (wrapping for one
+    closed cycle), and the samples at least ``trim`` from a segment's end."""
+    idx = np.arange(n)
+    prev, nxt = idx - 1, idx + 1
+    used = np.zeros(n, dtype=bool)
+    for a, b in runs:
+        prev[a], nxt[b - 1] = (b - 1, a) if closed else (a, b - 1)
+        used[a + trim: b - trim] = True
+    if used.sum() < 8:
+        raise SkillError(f"only {int(used.sum())} samples remain once the smoothing window's ends are left "
+                         "out: record a longer demonstration")
+    return prev, nxt, used
+
+
 def prepare_demonstration(mesh, t, positions, period: float | None = None) -> Demonstration:
     """Analyse a recording on ``mesh`` and return the uniform samples the fit learns from.
 
@@ -497,130 +619,29 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
     h = float(np.median(d))
     duration = float(t[-1] - t[0])
     uniform = not gaps and bool(np.abs(d - h).max() <= UNIFORM * h + 1e-12)
-    faces, _, Yraw, off = mesh.project_many(X)
-    if off.max() > mesh.offset_tolerance:
-        i = int(np.argmax(off))
-        raise SkillError(
-            f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
-            f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
-        )
-    signed = np.einsum("ij,ij->i", X - Yraw, mesh.face_normals[faces])
-    hover = float(np.median(signed))
-    hover_spread = float(1.4826 * np.median(np.abs(signed - hover)))
+    _, Yraw, hover, hover_spread = project_recording(mesh, X)
     noise = estimate_noise(t, X, segments)
     tg, (Xg, Yg), seg = resample(t, [X, Yraw], segments, h, uniform)
-    valid = np.ones(len(tg), dtype=bool)
-    if gaps:  # one grid over the whole span for the lag analysis, gaps masked out
-        span_n = int(np.floor((tg[-1] - tg[0]) / h + 1e-9)) + 1
-        idx = np.rint((tg - tg[0]) / h).astype(np.int64).clip(0, span_n - 1)
-        full = np.zeros((span_n, 3))
-        valid = np.zeros(span_n, dtype=bool)
-        full[idx], valid[idx] = Yg, True
-    else:
-        full = Yg
     size = float(np.sqrt(np.mean(np.sum((Yg - Yg.mean(axis=0)) ** 2, axis=1))))
     if size <= 1e-12 * mesh.diagonal:
         raise SkillError("the demonstration does not move away from its centre: nothing to learn")
-    s_all = tg - tg[0]
-    closed = False
-    drift = 0.0
-    explained_lag = float("nan")
-    if period is not None:
-        period = float(period)
-        if not (np.isfinite(period) and period > 0):
-            raise SkillError(f"period must be a positive number of seconds, got {period}")
-        if duration + h < period * (1 - 1e-6):
-            raise SkillError(
-                f"the recording is shorter than one cycle: it lasts {duration + h:.4g} s (with its last "
-                f"step), the given period is {period:.4g} s")
-        source = "given"
-        closed = uniform and abs(duration + h - period) <= 0.5 * h
-        if closed:  # one period of uniform samples: its grid wraps with one more step
-            period = len(tg) * h
-    else:
-        T0, explained_lag, _, _ = autocorrelation_period(full, valid, h)
-        if T0 is not None and explained_lag >= MIN_EXPLAINED:
-            period, drift = refine_period(s_all, Yg, T0, duration)
-            source = "repeat"
-        else:
-            # one closed cycle: the last sample, one step on, meets the first
-            v_end = (Yg[-1] - Yg[-2]) / h
-            gap_close = float(np.linalg.norm(Yg[-1] + v_end * h - Yg[0]))
-            v0 = (Yg[1] - Yg[0]) / h
-            same_way = float(v0 @ v_end) > 0.5 * np.linalg.norm(v0) * np.linalg.norm(v_end)
-            back = returns_to_start(full, valid, h, CLOSE_TOL * size)
-            if not gaps and gap_close <= CLOSE_TOL * size and same_way:
-                period, closed, source = (len(tg)) * h if uniform else duration + h, True, "closed"
-            elif back is not None:  # 1 to 1.25 cycles: passes its start again near the end
-                period, drift = refine_period(s_all, Yg, back, duration, drift=False)
-                source = "repeat"
-            else:
-                _refuse_not_periodic(tg, full, valid, h, explained_lag, size, duration)
-    if closed and not uniform:  # one cycle resampled: a grid of exactly one period
-        n = max(8, int(round(period / h)))
-        h = period / n
-        from scipy.interpolate import make_interp_spline
-
-        tg = t[0] + h * np.arange(n)
-        ext_t = np.concatenate([t - period, t, t + period])
-        Xg = make_interp_spline(ext_t, np.concatenate([X, X, X]), k=3, axis=0)(tg)
-        Yg = make_interp_spline(ext_t, np.concatenate([Yraw, Yraw, Yraw]), k=3, axis=0)(tg)
-        seg = np.zeros(n, dtype=np.int64)
-        s_all = tg - tg[0]
-    phi_all, om_all = phase_of(s_all, period, drift, duration)
-    # smoothing: only where finite differences would pass noise into the accelerations
-    acc_scale = size * (2 * np.pi / period) ** 2
-    smooth = noise * np.sqrt(6.0) / h**2 > NOISE_FREE * acc_scale
+    period, drift, source, closed = find_period(tg, Yg, h, duration, uniform, bool(gaps), size, period)
+    if closed and not uniform:
+        h, tg, (Xg, Yg) = one_period_grid(t, [X, Yraw], period)
+        seg = np.zeros(len(tg), dtype=np.int64)
     runs = _runs(seg)
-    if smooth:
-        from scipy.signal import savgol_filter
-
-        win = savgol_window(Yg, runs, h, max_window=int(period / (4 * h)) | 1)
-        P = np.empty_like(Yg)
-        Vel = np.empty_like(Yg)
-        for a, b in runs:
-            w = min(win, (b - a) // 2 * 2 - 1)
-            if w <= SG_ORDER:
-                P[a:b], Vel[a:b] = Yg[a:b], np.gradient(Yg[a:b], h, axis=0) if b - a > 1 else 0.0
-                continue
-            mode = "wrap" if closed else "interp"
-            P[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, axis=0, mode=mode)
-            Vel[a:b] = savgol_filter(Yg[a:b], w, SG_ORDER, deriv=1, delta=h, axis=0, mode=mode)
-        trim = 0 if closed else win // 2 + 1
-        window = win * h
-    else:
-        P = Xg
-        Vel = np.empty_like(P)
-        for a, b in runs:
-            if closed:
-                Vel[a:b] = (np.roll(P[a:b], -1, axis=0) - np.roll(P[a:b], 1, axis=0)) / (2 * h)
-            else:
-                Vel[a:b] = np.gradient(P[a:b], h, axis=0)
-        trim = 0 if closed else 2
-        window = 0.0
-    n = len(tg)
-    idx = np.arange(n)
-    prev, nxt = idx - 1, idx + 1
-    used = np.zeros(n, dtype=bool)
-    for a, b in runs:
-        if closed:
-            prev[a], nxt[b - 1] = b - 1, a
-        else:
-            prev[a], nxt[b - 1] = a, b - 1
-        used[a + trim: b - trim] = True
-    if used.sum() < 8:
-        raise SkillError(f"only {int(used.sum())} samples remain once the smoothing window's ends are left "
-                         "out: record a longer demonstration")
+    P, V, trim, window = differentiate(Xg, Yg, runs, h, period, closed, noise, size)
+    prev, nxt, used = neighbours(runs, len(tg), closed, trim)
+    s = tg - tg[0]
+    phi, omega = phase_of(s, period, drift, duration)
     k0 = int(np.flatnonzero(used)[0])
-    phase = phi_all - phi_all[k0]
-    # what the mean cycle says: explained variance, spread, centre drift
-    C, res = mean_cycle_fit(s_all[used], P[used], phase[used], duration)
-    Pu = P[used]
-    var = float(np.mean(np.sum((Pu - Pu.mean(axis=0)) ** 2, axis=1)))
-    _, res_raw = mean_cycle_fit(s_all, Yg, phase, duration)
-    explained = 1.0 - float(np.mean(np.sum(res_raw**2, axis=1))) / max(
-        float(np.mean(np.sum((Yg - Yg.mean(axis=0)) ** 2, axis=1))), 1e-300)
-    recorded = float((phi_all[-1] - phi_all[0] + om_all[-1] * h) / (2 * np.pi))
+    phase = phi - phi[k0]
+    # what the mean cycle says: explained variance, cycles, spread, centre drift
+    C, res = mean_cycle_fit(s[used], P[used], phase[used], duration)
+    var = float(np.mean(np.sum((P[used] - P[used].mean(axis=0)) ** 2, axis=1)))
+    res_raw = mean_cycle_fit(s, Yg, phase, duration)[1]
+    explained = 1.0 - float(np.mean(np.sum(res_raw**2, axis=1))) / max(size**2, 1e-300)
+    recorded = float((phi[-1] - phi[0] + omega[-1] * h) / (2 * np.pi))
     cycles = int(np.floor(recorded + 1e-6))
     if cycles < 1:
         raise SkillError(f"the recording is shorter than one cycle: {duration + h:.4g} s for a period of "
@@ -631,21 +652,20 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
             f"the cycles disagree: they differ from their mean cycle by {spread:.3g} m RMS, "
             f"{100 * spread / np.sqrt(var):.0f} % of the pattern's size (at most {100 * MAX_SPREAD:.0f} %), "
             f"over {cycles} cycles of {period:.4g} s: record one pattern, repeated steadily")
-    centre_drift = 0.0 if closed else float(np.linalg.norm(C[1]))
-    period_drift = (1 - drift / 2) / (1 + drift / 2) - 1 if drift else 0.0
     report = FitReport(
         samples=len(t), duration=duration, step=float(np.median(d)), uniform=uniform, gaps=gaps,
         period=float(period), period_source=source, explained=float(explained), cycles=cycles,
-        cycles_recorded=recorded,
-        period_drift=float(period_drift), centre_drift=centre_drift, cycle_spread=spread, noise=noise,
-        smoother="savitzky-golay" if smooth else "none", window=float(window), hover_median=hover,
+        cycles_recorded=recorded, period_drift=float((1 - drift / 2) / (1 + drift / 2) - 1),
+        centre_drift=0.0 if closed else float(np.linalg.norm(C[1])), cycle_spread=spread, noise=noise,
+        smoother="savitzky-golay" if window else "none", window=float(window), hover_median=hover,
         hover_spread=hover_spread, offset_tolerance=float(mesh.offset_tolerance),
         samples_used=int(used.sum()), origin=float(tg[k0]), size=float(np.sqrt(var)),
     )
-    return Demonstration(t=tg, positions=P, velocities=Vel, phase=phase, omega=om_all, prev=prev,
+    return Demonstration(t=tg, positions=P, velocities=V, phase=phase, omega=omega, prev=prev,
                          next=nxt, used=used, step=h, report=report)
 
 
 __all__ = ["Demonstration", "FitReport", "Gap", "autocorrelation_period", "check_recording",
-           "estimate_noise", "find_gaps", "mean_cycle_fit", "phase_of", "prepare_demonstration",
-           "refine_period", "resample", "savgol_window", "velocity_decorrelation"]
+           "differentiate", "estimate_noise", "find_gaps", "find_period", "mean_cycle_fit", "neighbours",
+           "one_period_grid", "phase_of", "prepare_demonstration", "project_recording", "refine_period",
+           "resample", "returns_to_start", "savgol_window", "velocity_decorrelation"]

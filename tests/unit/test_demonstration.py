@@ -90,6 +90,17 @@ def test_a_given_period_is_used_as_given(panel):
         MeshDMP().fit(panel, t, X, period=5.0)
 
 
+def test_one_noisy_cycle_cut_by_hand_is_smoothed_around_the_loop(panel):
+    """The issue measured 1.3 mm RMSE for one noisy cycle with raw differences."""
+    t, X, clean = surfaces.figure8_recording(panel, duration=2.0, jitter=0.2, noise=3e-4, hover=0.002, seed=2)
+    skill = MeshDMP().fit(panel, t, X)
+    r = skill.fit_report_
+    assert r.period_source == "closed" and r.cycles == 1 and r.smoother == "savitzky-golay"
+    assert r.samples_used == round(r.period / r.step)  # periodic smoothing: no end is left out
+    assert skill.period_ == pytest.approx(2.0, rel=2e-3)
+    assert clean_rms(panel, skill, clean) <= 5e-4
+
+
 def test_a_little_more_than_one_cycle_is_one_cycle(panel):
     t, X, clean = surfaces.figure8_recording(panel, duration=2.4, jitter=0.2, noise=3e-4, seed=19)
     skill = MeshDMP().fit(panel, t, X)
@@ -197,7 +208,8 @@ def test_skill_file_records_how_it_was_fitted(recording, panel, tmp_path):
     path.write_text(json.dumps(d))
     old = MeshDMP.load(path)
     assert old.fit_report_ is None
-    np.testing.assert_array_equal(old.rollout(panel, duration=0.2).positions, skill.rollout(panel, duration=0.2).positions)
+    np.testing.assert_array_equal(old.rollout(panel, duration=0.2).positions,
+                                  skill.rollout(panel, duration=0.2).positions)
 
 
 def test_cli_fit_prints_what_it_found(panel, tmp_path, capsys):
