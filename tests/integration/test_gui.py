@@ -76,9 +76,9 @@ def browser(tmp_path_factory):
 class Tab:
     """A browser page that records every request it makes."""
 
-    def __init__(self, browser, url: str, shots: Path) -> None:
+    def __init__(self, browser, url: str, shots: Path, viewport: dict | None = None) -> None:
         self.requests: list[str] = []
-        self.page = browser.new_page(viewport=VIEW)
+        self.page = browser.new_page(viewport=viewport or VIEW)
         self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("websocket", lambda ws: self.requests.append(ws.url))
         self.shots = shots
@@ -127,6 +127,14 @@ class Tab:
 
     def close(self) -> None:
         self.page.close()
+
+
+T0 = [time.monotonic()]
+
+
+def _lap(what: str) -> None:
+    if os.environ.get("MESHDMP_GUI_TIMING"):
+        print(f"{time.monotonic() - T0[0]:7.2f} s  {what}", flush=True)
 
 
 def _wait(cond, timeout: float, what: str, poll: float = 0.05):
@@ -186,6 +194,24 @@ def set_camera(page, position, look_at, timeout: float = 20.0) -> dict:
     return {"position": np.array(position, float), "look_at": np.array(look_at, float),
             "up": np.array([0.0, 0.0, 1.0]), "fov": float(cam.fov),
             "width": float(cam.image_width), "height": float(cam.image_height)}
+
+
+def click_on_part(tab, cam: dict, mesh, c, offset) -> np.ndarray:
+    """Click the pixel over the first surface point near ``c + offset`` (x, y) that the camera
+    sees (not hidden behind the relief); return the surface point under that pixel, computed
+    here from the camera (its ray intersected with the mesh)."""
+    for k in range(20):
+        target = mesh.project(c + [offset[0] + 0.004 * k, offset[1], 0]).position
+        px, py = (round(v) for v in world_to_pixel(cam, target))
+        hit = first_hit(mesh, *pixel_ray(cam, px, py))
+        if hit is not None and np.linalg.norm(hit.position - target) < 0.005:
+            break
+    else:
+        raise AssertionError(f"no visible surface point near {offset}")
+    assert 0 < px < 800 and 0 < py < VIEW["height"], (px, py)  # left of the page's panel
+    tab.page.mouse.click(px, py)
+    time.sleep(0.5)
+    return hit.position
 
 
 # -- processes ----------------------------------------------------------------------------------
@@ -275,6 +301,16 @@ def _plan_centre(path: Path) -> np.ndarray:
     return np.array(json.loads(meta["centre"]))
 
 
+def _centre_line(path: Path) -> np.ndarray:
+    """The centre path (m, (k, 3)) of a moving-centre plan, from the server's recording."""
+    rec = read_recording(path)
+    for _, m in rec.decoded("/plan"):
+        for ent in m["entities"]:
+            if ent["id"].endswith("/centre"):
+                return np.array([[p["x"], p["y"], p["z"]] for p in ent["lines"][0]["points"]])
+    raise AssertionError(f"{path.name} has no centre path")
+
+
 def _finished(client: Client, stream_id: str) -> list[dict]:
     return [f for s in client.status() for f in s["finished"] if f["stream_id"] == stream_id]
 
@@ -284,44 +320,38 @@ def _finished(client: Client, stream_id: str) -> list[dict]:
 def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
     from meshdmp.client.gui import OperatorPage
 
+    T0[0] = time.monotonic()
     svc = Service(tmp_path, "gui-srv")
     mesh = surfaces.builtin(MESH)
     with Client([svc.endpoint], timeout=60.0) as client:
         svc.start(client)
         page = OperatorPage(client, port=free_port())
+        _lap("server up + page")
         tab = None
         try:
             assert page.viser.get_host() == "127.0.0.1"
             tab = Tab(browser, page.url, tmp_path)
             tab.text("Service: up")
             tab.text(f"mesh {MESH}:")
-            # fit a skill from the page (the built-in figure-8); the service stores it
+            _lap("page loaded")
+            # fit a skill from the page (the built-in figure-8, 1 s); the service stores it
+            tab.fill("Pattern period (s)", 1.0, page.num_fit_period)
             tab.button("Fit the built-in figure-8")
             tab.text("fitted skill", timeout=60)
             (skill,) = [s for s in client.skills() if s["name"] == "figure-8"]
+            assert skill["period"] == pytest.approx(1.0)
+            _lap("fitted")
 
             # a known camera, then click the centre and the start where the test computes them
             c = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
             cam = set_camera(page, c + np.array([0.04, -0.36, 0.38]), c)
             hits = []
             for offset in ([-0.04, 0.01], [0.01, 0.02]):  # centre, then start (5 cm away)
-                # the first surface point near the offset that this camera sees (not hidden
-                # behind the panel's relief), and the pixel it is under
-                for k in range(20):
-                    target = mesh.project(c + [offset[0] + 0.004 * k, offset[1], 0]).position
-                    px, py = (round(v) for v in world_to_pixel(cam, target))
-                    hit = first_hit(mesh, *pixel_ray(cam, px, py))
-                    if hit is not None and np.linalg.norm(hit.position - target) < 0.005:
-                        break
-                else:
-                    raise AssertionError(f"no visible surface point near {offset}")
-                assert 0 < px < 800 and 0 < py < VIEW["height"], (px, py)  # left of the panel
-                hits.append(hit.position)
-                tab.page.mouse.click(px, py)
-                time.sleep(0.5)
+                hits.append(click_on_part(tab, cam, mesh, c, offset))
             tab.text("start distance")
+            _lap("clicked")
             tab.fill("Duration (s)", 3.0, page.num_duration)
-            tab.fill("Cycle period (s, 0: the skill's)", 1.5, page.num_period)  # skill's: 2 s
+            tab.fill("Cycle period (s, 0: the skill's)", 1.5, page.num_period)  # skill's: 1 s
             tab.fill("Bridge max angular speed (rad/s)", MAX_ANGULAR_SPEED, page.num_max_ang)
 
             before = set(svc.plans())
@@ -338,6 +368,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             _, P, _ = read_recording(plan_file).poses("/setpoints")
             assert np.linalg.norm(P[0] - hits[1]) < edge, (P[0], hits[1])
             assert len(P) == 3001
+            _lap("previewed")
             # with the page's 1.5 s period the motion is back at its start after 1.5 s
             away = np.linalg.norm(P[:1500] - P[0], axis=1).max()
             assert np.linalg.norm(P[1500] - P[0]) < 0.05 * away, (P[1500], P[0], away)
@@ -347,9 +378,37 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             if os.environ.get("MESHDMP_README_SCREENSHOT") == "1":
                 (ROOT / "docs").mkdir(exist_ok=True)
                 shutil.copy(preview, ROOT / "docs" / "operator-page.png")
+                _lap("screenshot")
 
+            # a moving centre: a third click sets where it goes, at the page's speed
+            tab.page.get_by_label("Moving centre", exact=True).check()
+            tab.fill("Centre speed (m/s)", 0.02, page.num_centre_speed)
+            tab.button("centre end")
+            _wait(lambda: page.bg_next.value == "centre end", 20, "the page to take the choice")
+            hits.append(click_on_part(tab, cam, mesh, c, [-0.04, -0.03]))
+            tab.text("centre end:")
+            before = set(svc.plans())
+            tab.button("Preview")
+            tab.text("Plan OK", timeout=60)
+            (plan_file,) = _wait(lambda: [p for p in svc.plans() if p not in before], 30,
+                                 "the server's recording of the moving-centre plan")
+            line = _centre_line(plan_file)  # the server's centre path: first click to third
+            assert np.linalg.norm(line[0] - hits[0]) < edge, (line[0], hits[0])
+            assert np.linalg.norm(line[-1] - hits[2]) < edge, (line[-1], hits[2])
+            _lap("moving previewed")
+            # a second browser on the same page sees the same choices
+            other = Tab(browser, page.url, tmp_path, viewport={"width": 640, "height": 480})
+            try:
+                other.text("centre end:")
+                other.text("Plan OK")
+                assert other.hosts() <= LOOPBACK, other.hosts()
+            finally:
+                other.close()
+
+            _lap("second browser")
             # Run: the bridge receives the whole stream
             bridge = BridgeProcess(svc.endpoint, tmp_path)
+            _lap("bridge started")
             tab.button("Run")
             tab.text("running on " + ROBOT)
             time.sleep(1.5)
@@ -359,6 +418,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             assert report["received"] == 3001 and report["accepted"] == 3001
             assert report["missing"] == 0
             tab.text("ended completed", timeout=20)
+            _lap("run done")
             (done,) = _finished(client, ROBOT)
             assert done["reason"] == "completed" and done["last_seq"] == 3000
 
@@ -378,6 +438,7 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
                          20, "the stream to end stopped")
             assert ends[0]["last_seq"] < 20000
             tab.text("ended stopped", timeout=20)
+            _lap("stop done")
             tab.shot("stopped")
             assert tab.hosts() <= LOOPBACK, tab.hosts()
         finally:
