@@ -6,6 +6,8 @@ then answers the operators MeshDMP needs:
 =====================  ==========================================================
 ``project(x)``         closest surface point (R-tree BVH over the faces)
 ``normal(p)``          unit normal of the face holding ``p`` (outward)
+``smooth_normals``     the continuous normal field: angle-weighted vertex normals
+                       interpolated barycentrically on each face (tool axis)
 ``log(p, q)``          ``Log_p(q)``: initial tangent of the shortest geodesic, of
                        length the geodesic distance (eq. 6); exact polyhedral
                        distances, served from a :class:`GeodesicCache` keyed by ``q``
@@ -120,6 +122,41 @@ class Mesh:
         V, F = self.vertices, self.faces
         n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
         return self._ro(n / np.linalg.norm(n, axis=1, keepdims=True))
+
+    @cached_property
+    def vertex_normals(self) -> np.ndarray:
+        """(n, 3) unit vertex normals, angle-weighted (Thürmer & Wüthrich): the face normals
+        around a vertex summed with the face's interior angle at it, so the result does not
+        depend on how the surface around the vertex is triangulated. A vertex whose sum
+        vanishes (a needle tip) takes the normal of one of its faces."""
+        V, F = self.vertices, self.faces
+        E = [V[F[:, (j + 1) % 3]] - V[F[:, j]] for j in range(3)]  # edge j -> j+1
+        N = np.zeros_like(V)
+        fallback = np.zeros_like(V)
+        for j in range(3):
+            a, b = E[j], -E[(j + 2) % 3]  # the two edges leaving vertex j
+            cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            np.add.at(N, F[:, j], np.arccos(np.clip(cos, -1.0, 1.0))[:, None] * self.face_normals)
+            fallback[F[:, j]] = self.face_normals
+        norm = np.linalg.norm(N, axis=1)
+        weak = norm < 1e-9
+        N[weak] = fallback[weak]
+        norm[weak] = 1.0
+        return self._ro(N / norm[:, None])
+
+    def smooth_normals(self, faces, bary) -> np.ndarray:
+        """(k, 3) unit normals of the smooth field at surface points (``faces`` (k,),
+        ``bary`` (k, 3)): the barycentric interpolation of :attr:`vertex_normals`, so the
+        field is continuous across edges and vertices (Phong normals). Where the
+        interpolation nearly vanishes the face normal is used."""
+        faces = np.asarray(faces, dtype=np.int64).reshape(-1)
+        bary = np.asarray(bary, dtype=np.float64).reshape(-1, 3)
+        N = np.einsum("kj,kji->ki", bary, self.vertex_normals[self.faces[faces]])
+        norm = np.linalg.norm(N, axis=1)
+        weak = norm < 1e-6
+        N[weak] = self.face_normals[faces[weak]]
+        norm[weak] = 1.0
+        return N / norm[:, None]
 
     @cached_property
     def face_areas(self) -> np.ndarray:

@@ -7,22 +7,39 @@ first-order low-pass filter because the face normals jump at triangle edges.
 Positions are used unfiltered (they come from a second-order system and are
 smooth already).
 
-The construction here, per sample ``k`` with outward unit normal ``n_k``:
+The construction here, per sample ``k`` with outward unit normal ``n_k`` (the
+server passes the *smooth* normal field :meth:`meshdmp.Mesh.smooth_normals`:
+angle-weighted vertex normals interpolated barycentrically on the face, continuous
+across edges, instead of the face normals that jump at every edge):
 
-1. **Raw frame** ``R_k = [x_k, z_k x x_k, z_k]`` with ``z_k = -n_k``.  The x axis
-   is the previous x axis carried by the *minimal rotation* that takes
-   ``z_{k-1}`` onto ``z_k`` (Rodrigues about ``z_{k-1} x z_k``): the rotation
-   between consecutive raw frames has no component about the tool axis, which is
-   the smallest end-effector rotation that reaches the new normal.  For an
-   antipodal flip (``z_k = -z_{k-1}``) the half turn about ``x_{k-1}`` is used.
-   The first x axis comes from ``initial`` (its x axis, transported the same way)
-   or else from the world axis least aligned with ``z_0``.
-2. **Low-pass filter on SO(3)**: ``q_k = slerp(q_{k-1}, q_raw_k, alpha)`` with
+1. **Target frame** ``R_k = [x_k, z_k x x_k, z_k]`` with ``z_k = -n_k``.  The x axis
+   is the reference frame's x axis carried by the *minimal rotation* that takes the
+   reference tool axis ``z_ref`` onto ``z_k`` (Rodrigues about ``z_ref x z_k``): the
+   target is the smallest rotation of one reference tool pose that reaches the
+   normal.  It is a function of ``z_k`` alone, so the tool pose is **periodic
+   whenever the normals are** (no net twist per cycle; the paper's step-to-step
+   minimal twist instead accumulates the holonomy of the loop, e.g. 3.3 deg per
+   figure-8 cycle on the ``panel``).  Step to step it twists about the tool axis by
+   ``(1 - cos theta) dphi`` (``theta`` the tilt from ``z_ref``, ``phi`` its azimuth),
+   so its angular speed is at most ``1 / cos(theta / 2)`` times that of the tool axis
+   itself (1.10 at 50 deg of tilt).  ``z_ref`` is the mean tool axis of the sequence
+   (or of the first chunk, or ``reference`` / ``initial`` when given), the x axis the
+   world axis least aligned with it, projected; it is singular only at
+   ``z_k = -z_ref`` (a tool turned upside down), where the half turn about ``x_ref``
+   is used.
+2. **Turn limiter** (creases): the tool turns by at most ``max_curvature`` rad per
+   metre travelled (``|p_k - p_{k-1}|``) towards the target: where the normal field
+   turns faster than that along the path (a crease, a needle, a noisy scan) the turn
+   is spread over the following travel and the samples are reported as limited,
+   with the lag (angle behind the target).  It is a geometric limit, so a slower
+   motion turns proportionally slower; smooth surfaces with curvature below it never
+   engage it.  ``None``: no limiter.
+3. **Low-pass filter on SO(3)**: ``q_k = slerp(q_{k-1}, q_lim_k, alpha)`` with
    ``alpha = dt / (dt + tau)``, ``tau = 1 / (2 pi f_c)``.  For a constant target
    the angle to it shrinks by ``(1 - alpha)`` per step, i.e. the discrete
    first-order lag of time constant ``tau``.  The filter starts at ``initial``
-   when given, else at the first raw frame.
-3. **Sign continuity**: each quaternion is chosen in the hemisphere of the
+   when given, else at the first target frame.
+4. **Sign continuity**: each quaternion is chosen in the hemisphere of the
    previous one (``q_k . q_{k-1} >= 0``), so consumers that interpolate
    component-wise never take the long way round.
 
@@ -38,16 +55,19 @@ readable numpy version it is tested against.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
     "OrientationFilter",
+    "ToolOrientation",
     "filter_alpha",
     "matrix_to_quaternion",
     "orientation_setpoints",
     "quaternion_angle",
     "quaternion_to_matrix",
+    "tool_orientation",
 ]
 
 
@@ -232,55 +252,86 @@ def _slerp(q0, q1, a):
 
 
 @_jit
-def _setpoints_kernel(z_axes, x0, z_prev0, q_state, alpha):
+def _target_quat(x_ref, z_ref, z, m):
+    """Target frame for tool axis z: the reference frame turned minimally onto z."""
+    x = _transport_x(x_ref, z_ref, z)
+    y = np.cross(z, x)
+    for r in range(3):
+        m[r, 0] = x[r]
+        m[r, 1] = y[r]
+        m[r, 2] = z[r]
+    return _mat_to_quat(m)
+
+
+@_jit
+def _setpoints_kernel(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_curvature):
     n = z_axes.shape[0]
     out = np.empty((n, 4))
-    x = x0.copy()
-    z_prev = z_prev0.copy()
+    lag = np.zeros(n)
+    limited = np.zeros(n, dtype=np.bool_)
+    q_lim = q_lim0.copy()
     q = q_state.copy()
     m = np.empty((3, 3))
     for k in range(n):
-        z = z_axes[k]
-        x = _transport_x(x, z_prev, z)
-        y = np.cross(z, x)
-        for r in range(3):
-            m[r, 0] = x[r]
-            m[r, 1] = y[r]
-            m[r, 2] = z[r]
-        q_raw = _mat_to_quat(m)
-        q = _slerp(q, q_raw, alpha)
+        q_raw = _target_quat(x_ref, z_ref, z_axes[k], m)
+        if max_curvature > 0.0:
+            d = abs(q_lim[0] * q_raw[0] + q_lim[1] * q_raw[1] + q_lim[2] * q_raw[2]
+                    + q_lim[3] * q_raw[3])
+            ang = 2.0 * math.acos(min(d, 1.0))
+            allow = max_curvature * steps[k]
+            if ang > allow + 1e-12:
+                q_lim = _slerp(q_lim, q_raw, allow / ang)
+                limited[k] = True
+                lag[k] = ang - allow
+            else:
+                q_lim = _slerp(q_lim, q_raw, 1.0)
+        else:
+            q_lim = q_raw
+        q = _slerp(q, q_lim, alpha)
         out[k] = q
-        z_prev = z
-    return out, x, z_prev, q
+    return out, lag, limited, q_lim, q
 
 
-def _setpoints_reference(z_axes, x0, z_prev0, q_state, alpha):
+def _setpoints_reference(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_curvature):
     """Readable numpy/scipy version of :func:`_setpoints_kernel` (for tests)."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    out = np.empty((len(z_axes), 4))
-    x, z_prev, q = np.array(x0, float), np.array(z_prev0, float), np.array(q_state, float)
+    def slerp(q0, q1, a):
+        if a >= 1.0:
+            r = Rotation.from_quat(q1)
+        else:
+            r = Slerp([0.0, 1.0], Rotation.concatenate([Rotation.from_quat(q0),
+                                                        Rotation.from_quat(q1)]))(a)
+        qn = r.as_quat()
+        return -qn if np.dot(qn, q0) < 0 else qn
+
+    n = len(z_axes)
+    out, lag, limited = np.empty((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
+    q_lim, q = np.array(q_lim0, float), np.array(q_state, float)
     for k, z in enumerate(z_axes):
-        c = float(np.dot(z_prev, z))
+        c = float(np.dot(z_ref, z))
+        x = np.array(x_ref, float)
         if c > -1.0 + 1e-9:
-            axis = np.cross(z_prev, z)
+            axis = np.cross(z_ref, z)
             s = np.linalg.norm(axis)
             if s > 0:
                 x = Rotation.from_rotvec(axis / s * math.atan2(s, c)).apply(x)
         x = x - np.dot(x, z) * z
         x /= np.linalg.norm(x)
-        raw = Rotation.from_matrix(np.column_stack([x, np.cross(z, x), z]))
-        if alpha >= 1.0:
-            filt = raw
+        raw = Rotation.from_matrix(np.column_stack([x, np.cross(z, x), z])).as_quat()
+        if max_curvature > 0:
+            ang = (Rotation.from_quat(q_lim).inv() * Rotation.from_quat(raw)).magnitude()
+            allow = max_curvature * steps[k]
+            if ang > allow + 1e-12:
+                q_lim = slerp(q_lim, raw, allow / ang)
+                limited[k], lag[k] = True, ang - allow
+            else:
+                q_lim = raw
         else:
-            filt = Slerp([0.0, 1.0], Rotation.concatenate([Rotation.from_quat(q), raw]))(alpha)
-        qn = filt.as_quat()
-        if np.dot(qn, q) < 0:
-            qn = -qn
-        q = qn
+            q_lim = raw
+        q = slerp(q, q_lim, alpha)
         out[k] = q
-        z_prev = z
-    return out, x, z_prev, q
+    return out, lag, limited, q_lim, q
 
 
 # --------------------------------------------------------------------------------------
@@ -307,11 +358,31 @@ def _seed_x(z: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
-class OrientationFilter:
-    """Stateful orientation set-point generator (minimal twist + SO(3) low-pass).
+def _unit_quaternion(q, name: str) -> np.ndarray:
+    a = np.asarray(q, dtype=np.float64).reshape(-1)
+    if a.shape != (4,) or not np.isfinite(a).all() or np.linalg.norm(a) < 1e-9:
+        raise ValueError(f"{name} must be a finite non-zero quaternion (x, y, z, w), got {q!r}")
+    return a / np.linalg.norm(a)
 
-    Feed it chunks of normals in order with :meth:`update`; the result equals
-    one :func:`orientation_setpoints` call on the whole sequence.
+
+def _default_reference(z_axes: np.ndarray) -> np.ndarray:
+    """Reference frame: the mean tool axis (the first one where the axes cancel out) with
+    the world axis least aligned with it, projected, as x; quaternion (4,)."""
+    m = z_axes.mean(axis=0)
+    nm = np.linalg.norm(m)
+    z_ref = m / nm if nm > 0.1 else z_axes[0].copy()
+    x_ref = _seed_x(z_ref)
+    return matrix_to_quaternion(np.column_stack([x_ref, np.cross(z_ref, x_ref), z_ref]))
+
+
+class OrientationFilter:
+    """Stateful orientation set-point generator (reference frame turned minimally onto
+    the normal, crease turn limiter, SO(3) low-pass); see the module docstring.
+
+    Feed it chunks of normals (and positions, for the limiter) in order with
+    :meth:`update`; the result equals one :func:`orientation_setpoints` call on the
+    whole sequence when the reference frame is the same (give ``reference``, or
+    ``initial``; otherwise the first chunk's mean tool axis is taken).
 
     Parameters
     ----------
@@ -320,9 +391,15 @@ class OrientationFilter:
     cutoff_hz : float or None, default 5.0
         Cut-off of the first-order low-pass filter (Hz); None disables it.
     initial : array, shape (4,), optional
-        Current tool orientation ``(x, y, z, w)``: the filter starts there and
-        the first raw frame's x axis is the initial x axis carried onto the
-        first tangent plane.  Default: start at the first raw frame.
+        Current tool orientation ``(x, y, z, w)``: the filter (and the limiter) start
+        there, and it is the reference frame unless ``reference`` is given.
+        Default: start at the first target frame.
+    reference : array, shape (4,), optional
+        Reference tool frame ``(x, y, z, w)`` whose minimal rotation onto each normal is
+        the target (its z axis is the reference tool axis).
+    max_curvature : float or None, default None
+        Turn limiter: at most this many radians of tool turn per metre travelled
+        (needs ``positions`` in :meth:`update`); None: no limiter.
 
     Attributes
     ----------
@@ -330,34 +407,46 @@ class OrientationFilter:
         Filter factor ``dt / (dt + 1/(2 pi f_c))``.
     state_ : array, shape (4,) or None
         Last output quaternion (None before the first update).
+    reference_ : array, shape (4,) or None
+        The reference frame in use.
+    lag_ : array, shape (n,)
+        Of the last update: the limiter's angle behind the target (rad; 0 where free).
+    limited_ : array, shape (n,) of bool
+        Of the last update: samples where the limiter held the turn back.
     """
 
-    def __init__(self, dt: float, cutoff_hz: float | None = 5.0, initial=None):
+    def __init__(self, dt: float, cutoff_hz: float | None = 5.0, initial=None,
+                 reference=None, max_curvature: float | None = None):
         self.dt = float(dt)
         self.cutoff_hz = cutoff_hz
         self.alpha = filter_alpha(self.dt, cutoff_hz)
+        if max_curvature is not None and not (np.isfinite(max_curvature) and max_curvature > 0):
+            raise ValueError(f"max_curvature must be > 0 rad/m (or None for no limiter), "
+                             f"got {max_curvature!r}")
+        self.max_curvature = None if max_curvature is None else float(max_curvature)
         self.state_: np.ndarray | None = None
-        self._x: np.ndarray | None = None
-        self._z: np.ndarray | None = None
+        self.reference_: np.ndarray | None = None
+        self.lag_ = np.zeros(0)
+        self.limited_ = np.zeros(0, dtype=bool)
+        self._lim: np.ndarray | None = None
+        self._p: np.ndarray | None = None
         if initial is not None:
-            q = np.asarray(initial, dtype=np.float64).reshape(-1)
-            if q.shape != (4,) or not np.isfinite(q).all() or np.linalg.norm(q) < 1e-9:
-                raise ValueError(
-                    f"initial must be a finite non-zero quaternion (x, y, z, w), got {initial!r}"
-                )
-            q = q / np.linalg.norm(q)
-            R = quaternion_to_matrix(q)
-            self.state_ = q
-            self._x = R[:, 0].copy()
-            self._z = R[:, 2].copy()
+            self.state_ = _unit_quaternion(initial, "initial")
+            self._lim = self.state_.copy()
+            self.reference_ = self.state_.copy()
+        if reference is not None:
+            self.reference_ = _unit_quaternion(reference, "reference")
 
-    def update(self, normals, *, reference: bool = False) -> np.ndarray:
+    def update(self, normals, positions=None, *, reference: bool = False) -> np.ndarray:
         """Orientation set-points for the next samples.
 
         Parameters
         ----------
         normals : array, shape (n, 3)
             Outward surface normals at the set-point positions (need not be unit).
+        positions : array, shape (n, 3), optional
+            The set-point positions (m): the limiter turns per metre travelled.
+            Required when ``max_curvature`` is set.
         reference : bool
             Use the slow numpy/scipy reference implementation (for tests).
 
@@ -367,46 +456,178 @@ class OrientationFilter:
             Unit quaternions ``(x, y, z, w)``, sign-continuous with the previous chunk.
         """
         normals = _check_vectors("normals", normals)
-        if len(normals) == 0:
+        n = len(normals)
+        if self.max_curvature is not None:
+            if positions is None:
+                raise ValueError("positions are needed for the turn limiter (max_curvature)")
+        if positions is not None:
+            positions = _check_vectors("positions", positions, n)
+        if n == 0:
+            self.lag_, self.limited_ = np.zeros(0), np.zeros(0, dtype=bool)
             return np.empty((0, 4))
         norms = np.linalg.norm(normals, axis=1)
         if (norms < 1e-12).any():
             i = int(np.flatnonzero(norms < 1e-12)[0])
             raise ValueError(f"normals has a zero-length row at index {i}")
         z_axes = np.ascontiguousarray(-normals / norms[:, None])
-        if self._x is None:
-            self._z = z_axes[0].copy()
-            self._x = _seed_x(z_axes[0])
-            R0 = np.column_stack([self._x, np.cross(self._z, self._x), self._z])
-            self.state_ = matrix_to_quaternion(R0)
+        if self.reference_ is None:
+            self.reference_ = _default_reference(z_axes)
+        R = quaternion_to_matrix(self.reference_)
+        x_ref, z_ref = np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2])
+        if self.state_ is None:
+            m = np.empty((3, 3))
+            self.state_ = np.asarray(_target_quat(x_ref, z_ref, z_axes[0], m))
+            self._lim = self.state_.copy()
+        steps = np.zeros(n)
+        if positions is not None:
+            prev = positions[0] if self._p is None else self._p
+            steps = np.linalg.norm(np.diff(positions, axis=0, prepend=prev[None]), axis=1)
+            self._p = positions[-1].copy()
         fn = _setpoints_reference if reference else _setpoints_kernel
-        out, x, z, q = fn(z_axes, self._x, self._z, self.state_, self.alpha)
-        self._x, self._z, self.state_ = np.asarray(x), np.asarray(z), np.asarray(q)
+        out, lag, limited, q_lim, q = fn(z_axes, steps, x_ref, z_ref, self._lim, self.state_,
+                                         self.alpha, self.max_curvature or 0.0)
+        self._lim, self.state_ = np.asarray(q_lim), np.asarray(q)
+        self.lag_, self.limited_ = np.asarray(lag), np.asarray(limited, dtype=bool)
         return np.asarray(out)
 
 
+@dataclass(frozen=True)
+class ToolOrientation:
+    """Orientation set-points with what the construction did (see :func:`tool_orientation`).
+
+    Attributes
+    ----------
+    quaternions : array, shape (n, 4)
+        Unit quaternions ``(x, y, z, w)``, sign-continuous.
+    reference : array, shape (4,)
+        The reference tool frame.
+    lag : array, shape (n,)
+        Turn limiter's angle behind the target (rad).
+    limited : array, shape (n,) of bool
+        Samples where the limiter held the turn back.
+    axis_error : array, shape (n,)
+        Angle between the set-point's tool axis and ``-normal`` (rad): filter lag plus
+        limiter lag.
+    tilt : array, shape (n,)
+        Angle between ``-normal`` and the reference tool axis (rad).
+    max_curvature : float or None
+        The limiter's rad per metre (None: no limiter).
+    """
+
+    quaternions: np.ndarray
+    reference: np.ndarray
+    lag: np.ndarray
+    limited: np.ndarray
+    axis_error: np.ndarray
+    tilt: np.ndarray
+    max_curvature: float | None
+
+    def summary(self, t) -> dict:
+        """JSON-able report: reference frame, largest tilt and axis error, and where the
+        turn limiter acted (samples, seconds, first and worst sample with their times)."""
+        t = np.asarray(t, dtype=float)
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        lim = np.flatnonzero(self.limited)
+
+        def at(values):
+            if len(values) == 0:
+                return {"deg": 0.0, "index": -1, "t": None}
+            i = int(np.argmax(values))
+            return {"deg": float(np.degrees(values[i])), "index": i, "t": float(t[i])}
+
+        return {
+            "normals": "smooth: angle-weighted vertex normals interpolated on the face",
+            "reference": self.reference.tolist(),
+            "max_tilt": at(self.tilt),
+            "max_axis_error": at(self.axis_error),
+            "turn_limiter": {
+                "max_curvature": self.max_curvature,
+                "limited_samples": int(len(lim)),
+                "limited_seconds": float(len(lim) * dt),
+                "first": None if len(lim) == 0 else {"index": int(lim[0]),
+                                                     "t": float(t[lim[0]])},
+                "max_lag": at(self.lag),
+            },
+        }
+
+
+def tool_orientation(positions, normals, dt: float, cutoff_hz: float | None = 5.0,
+                     initial=None, reference=None, max_curvature: float | None = None,
+                     warm_up: int = 0) -> ToolOrientation:
+    """Orientation set-points along a surface path with the report of how they were made.
+
+    Parameters are those of :func:`orientation_setpoints`, plus:
+
+    warm_up : int, default 0
+        Run the filter and the limiter over the first ``warm_up`` samples once before
+        the real pass, and start that pass from the state they end in. With
+        ``warm_up`` = one period of a periodic motion, the set-points start in the
+        filter's periodic steady state: no start-up transient, the first cycle equals
+        the later ones. 0: start at ``initial`` or the first target (a causal start).
+
+    Returns
+    -------
+    ToolOrientation
+    """
+    positions = _check_vectors("positions", positions)
+    normals = _check_vectors("normals", normals, len(positions))
+    f = OrientationFilter(dt, cutoff_hz, initial, reference, max_curvature)
+    warm_up = int(warm_up)
+    if not 0 <= warm_up <= len(positions):
+        raise ValueError(f"warm_up must be in [0, {len(positions)}] samples, got {warm_up}")
+    if warm_up:
+        if f.reference_ is None and len(normals):  # the whole sequence's, as without warm-up
+            f.reference_ = _default_reference(-normals / np.linalg.norm(normals, axis=1,
+                                                                        keepdims=True))
+        f.update(normals[:warm_up], positions[:warm_up])
+        f._p = None  # the real pass starts where the motion starts
+    q = f.update(normals, positions)
+    z_target = -normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    z_out = quaternion_to_matrix(q)[:, :, 2] if len(q) else np.zeros((0, 3))
+    z_ref = quaternion_to_matrix(f.reference_)[:, 2] if f.reference_ is not None else None
+
+    def angle(a, b):
+        return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+
+    return ToolOrientation(
+        quaternions=q,
+        reference=np.asarray(f.reference_) if f.reference_ is not None else np.full(4, np.nan),
+        lag=f.lag_, limited=f.limited_, axis_error=angle(z_out, z_target),
+        tilt=angle(z_target, z_ref) if z_ref is not None else np.zeros(0),
+        max_curvature=f.max_curvature)
+
+
 def orientation_setpoints(
-    positions, normals, dt: float, cutoff_hz: float | None = 5.0, initial=None
+    positions, normals, dt: float, cutoff_hz: float | None = 5.0, initial=None,
+    reference=None, max_curvature: float | None = None,
 ) -> np.ndarray:
     """Orientation set-points along a surface path (paper §IV-B).
 
-    Tool z axis = ``-normal`` (into the surface); rotation about it by minimal
-    twist from the previous set-point; first-order low-pass filter on SO(3).
-    See the module docstring for the exact construction.
+    Tool z axis = ``-normal`` (into the surface); rotation about it: the reference
+    frame's minimal rotation onto the normal (periodic whenever the normals are);
+    optional crease turn limiter; first-order low-pass filter on SO(3). See the
+    module docstring for the exact construction.
 
     Parameters
     ----------
     positions : array, shape (n, 3)
-        Set-point positions (m).  Not filtered and not used for the orientation
-        (they are checked for shape and finiteness only); pass them through.
+        Set-point positions (m): the turn limiter measures the travel between them
+        (otherwise they are checked for shape and finiteness only; not filtered).
     normals : array, shape (n, 3)
-        Outward surface normals at those positions (e.g. ``traj.normals``).
+        Outward surface normals at those positions (e.g.
+        ``mesh.smooth_normals(traj.faces, traj.bary)``).
     dt : float
         Sample period (s).
     cutoff_hz : float or None, default 5.0
         Low-pass cut-off (Hz); time constant ``1/(2 pi cutoff_hz)``.  None: no filter.
     initial : array, shape (4,), optional
-        Current tool orientation ``(x, y, z, w)`` where the filter starts.
+        Current tool orientation ``(x, y, z, w)`` where the filter starts (and the
+        reference frame, unless ``reference`` is given).
+    reference : array, shape (4,), optional
+        Reference tool frame; default: the mean tool axis with the world axis least
+        aligned with it as x.
+    max_curvature : float or None, default None
+        Turn limiter, rad per metre travelled; None: off.
 
     Returns
     -------
@@ -419,6 +640,5 @@ def orientation_setpoints(
     >>> np.allclose(q, q[0])
     True
     """
-    positions = _check_vectors("positions", positions)
-    normals = _check_vectors("normals", normals, len(positions))
-    return OrientationFilter(dt, cutoff_hz, initial).update(normals)
+    return tool_orientation(positions, normals, dt, cutoff_hz, initial, reference,
+                            max_curvature).quaternions

@@ -15,6 +15,7 @@ from meshdmp.orientation import (
     orientation_setpoints,
     quaternion_angle,
     quaternion_to_matrix,
+    tool_orientation,
 )
 
 DT = 1e-3
@@ -62,20 +63,66 @@ def test_rotating_normal_about_fixed_axis_has_no_twist_about_tool_axis():
     np.testing.assert_allclose(total, axis * angles[-1], atol=1e-9)
 
 
-def test_precessing_normal_still_twist_free_step_by_step():
-    # a normal going round a cone: minimal twist per step, holonomy overall
+def test_precessing_normal_returns_with_no_net_twist():
+    # a normal going round a cone about the reference axis: the paper's step-to-step
+    # minimal twist would come back rotated by the enclosed solid angle 2 pi (1 - cos c)
+    # (the holonomy); the reference frame turned minimally onto each normal comes back
+    # exactly, twisting by (1 - cos c) dphi per step on the way
     phi = np.linspace(0, 2 * math.pi, 2000)
     c = math.radians(30)
     n = np.stack([np.sin(c) * np.cos(phi), np.sin(c) * np.sin(phi), np.full_like(phi, np.cos(c))], 1)
     q = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=None)
     R = quaternion_to_matrix(q)
+    np.testing.assert_allclose(R[:, :, 2], -n, atol=1e-12)
+    assert quaternion_angle(q[0], q[-1]) < 1e-9  # periodic: no net twist
     rv = Rotation.from_matrix(np.einsum("kji,kjl->kil", R[:-1], R[1:])).as_rotvec()
-    assert np.abs(rv[:, 2]).max() < 1e-12
-    # a frame glued to the cone (twist about z every step) would rotate 2 pi about z;
-    # parallel transport round the cone rotates by the enclosed solid angle instead
-    solid = 2 * math.pi * (1 - math.cos(c))
-    twist = Rotation.from_matrix(R[0].T @ R[-1]).as_rotvec()
-    assert np.linalg.norm(twist) == pytest.approx(solid, abs=1e-3)
+    dphi = phi[1] - phi[0]
+    np.testing.assert_allclose(np.abs(rv[:, 2]), (1 - math.cos(c)) * dphi, rtol=2e-3)  # finite steps
+    # the tool turns at most 1 / cos(c / 2) times faster than its axis
+    axis_turn = np.arccos(np.clip(np.sum(n[1:] * n[:-1], axis=1), -1, 1))
+    ratio = np.linalg.norm(rv, axis=1) / axis_turn
+    assert ratio.max() == pytest.approx(1 / math.cos(c / 2), rel=1e-3)
+
+
+def test_reference_frame_can_be_given_and_is_the_target_on_its_axis():
+    ref = Rotation.from_euler("xyz", [0.2, -0.4, 1.0]).as_quat()
+    z_ref = Rotation.from_quat(ref).as_matrix()[:, 2]
+    n = np.tile(-z_ref, (10, 1))
+    q = orientation_setpoints(np.zeros_like(n), n, DT, reference=ref)
+    assert quaternion_angle(q, np.tile(ref, (10, 1))).max() < 1e-12
+
+
+def test_turn_limiter_spreads_a_crease_over_the_travel_and_reports_it():
+    # a 60 deg crease crossed at 0.1 m/s: with 50 rad/m the tool turns 0.1 * 50 = 5 rad/s
+    v, kappa, theta = 0.1, 50.0, math.radians(60)
+    n_s = 800
+    P = np.column_stack([v * DT * np.arange(n_s), np.zeros(n_s), np.zeros(n_s)])
+    n = np.tile([0.0, 0.0, 1.0], (n_s, 1))
+    n[200:] = [math.sin(theta), 0.0, math.cos(theta)]
+    res = tool_orientation(P, n, DT, cutoff_hz=None, max_curvature=kappa)
+    step = quaternion_angle(res.quaternions[1:], res.quaternions[:-1])
+    assert step.max() == pytest.approx(kappa * v * DT, rel=1e-6)  # rate-limited
+    k_end = 200 + math.ceil(theta / (kappa * v * DT))
+    assert res.limited[200:k_end - 1].all() and not res.limited[:200].any()
+    assert not res.limited[k_end + 1:].any()
+    assert res.lag[200] == pytest.approx(theta - kappa * v * DT, rel=1e-6)
+    assert res.axis_error[-1] < 1e-9  # caught up
+    rep = res.summary(np.arange(n_s) * DT)
+    lim = rep["turn_limiter"]
+    assert lim["first"] == {"index": 200, "t": pytest.approx(0.2)}
+    assert lim["limited_samples"] == int(res.limited.sum())
+    assert lim["max_lag"]["index"] == 200
+    assert rep["max_axis_error"]["deg"] == pytest.approx(60 - math.degrees(kappa * v * DT), rel=1e-6)
+    # the kernel and the reference agree with the limiter on
+    f_fast = OrientationFilter(DT, 8.0, max_curvature=kappa)
+    f_ref = OrientationFilter(DT, 8.0, max_curvature=kappa)
+    np.testing.assert_allclose(f_fast.update(n, P), f_ref.update(n, P, reference=True),
+                               atol=1e-9)
+    np.testing.assert_array_equal(f_fast.limited_, f_ref.limited_)
+    with pytest.raises(ValueError, match="positions are needed"):
+        OrientationFilter(DT, max_curvature=kappa).update(n)
+    with pytest.raises(ValueError, match="max_curvature must be > 0"):
+        OrientationFilter(DT, max_curvature=0.0)
 
 
 def test_step_in_normal_decays_with_the_filter_time_constant():
