@@ -49,6 +49,9 @@ def _plan_args(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument("--duration", type=float, default=15.0, help="seconds (default 15)")
     p.add_argument("--cutoff-hz", type=float, default=5.0,
                    help="orientation low-pass cut-off, Hz (default 5)")
+    p.add_argument("--time-scaling", action="store_true",
+                   help="slow the motion down until it fits the robot's limits (default: a "
+                        "plan over them is refused, naming the limit and the sample)")
 
 
 def register(subparsers: Any) -> None:
@@ -200,11 +203,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         skill = _skill_id(c, args.skill, args.mesh)
         traj = c.plan(args.mesh, skill, start=_point(args.start, "start"),
                       centre=_point(args.centre, "centre"), duration=args.duration, dt=args.dt,
-                      cutoff_hz=args.cutoff_hz)
+                      cutoff_hz=args.cutoff_hz, time_scaling=args.time_scaling)
     speed = np.linalg.norm(traj.velocities, axis=1)
     print(f"planned {len(traj)} samples ({traj.t[-1]:.3f} s at dt {traj.dt:g}) of skill {skill} "
           f"on {traj.mesh} by {traj.server}; speed mean {speed.mean():.3g} m/s, max "
           f"{speed.max():.3g} m/s; {int(traj.hit_boundary.sum())} boundary hits")
+    peaks, scaling = traj.report.get("peaks"), traj.report.get("time_scaling")
+    if peaks:
+        print(f"  peaks: {peaks['speed']['value']:.3g} m/s, "
+              f"{peaks['angular_speed']['value']:.3g} rad/s, "
+              f"{peaks['acceleration']['value']:.3g} m/s^2")
+    if scaling:
+        print(f"  time-scaled: {scaling['what']}")
     if args.out:
         cols = [traj.t[:, None], traj.positions, traj.velocities, traj.normals]
         header = "t,x,y,z,vx,vy,vz,nx,ny,nz"
@@ -248,7 +258,7 @@ def cmd_stream(args: argparse.Namespace) -> int:
                           start=_point(args.start, "start"),
                           centre=_point(args.centre, "centre"), duration=args.duration,
                           rate_hz=args.rate, chunk_size=args.chunk, cutoff_hz=args.cutoff_hz,
-                          timeout=args.timeout)
+                          time_scaling=args.time_scaling, timeout=args.timeout)
     summary = report.summary()
     if args.json:
         _print_json(summary)

@@ -44,6 +44,9 @@ from meshdmp.protocol import setpoints as sp
 
 from .zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
+#: plan reply fields that describe the whole plan (PlannedTrajectory.report)
+PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")
+
 #: default time allowed for one request, s
 DEFAULT_TIMEOUT = 30.0
 
@@ -62,6 +65,9 @@ class PlannedTrajectory:
     dt : float
     clearance : dict or None
         Tool clearance summary when the request gave a ``tool`` (protocol/README.md, plan).
+    report : dict
+        ``peaks``, ``limits``, ``tool_orientation`` and ``time_scaling`` of the reply
+        (protocol/README.md, plan).
     """
 
     t: np.ndarray
@@ -76,6 +82,7 @@ class PlannedTrajectory:
     skill: str
     dt: float
     clearance: dict[str, Any] | None = None
+    report: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -438,18 +445,23 @@ class Client:
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
+             limits: Any = None, time_scaling: bool = False,
              timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
         ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
         :class:`~meshdmp.protocol.messages.ToolSpec` or its dict) asks for a tool clearance
         check: a plan that gouges raises RequestRefusedError with code ``gouging`` (its
-        ``details["clearance"]`` says where) unless ``allow_gouge``.
+        ``details["clearance"]`` says where) unless ``allow_gouge``. ``limits`` (a
+        :class:`~meshdmp.limits.MotionLimits` or its dict; default the bridge's defaults):
+        a plan over them raises RequestRefusedError with code ``limits`` (``details
+        ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down.
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
-                              allow_gouge=allow_gouge)
+                              allow_gouge=allow_gouge, limits=_limits(limits),
+                              time_scaling=time_scaling)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -476,7 +488,8 @@ class Client:
             normals=cat("normals", 3), orientations=cat("orientations", 4),
             hit_boundary=np.concatenate([np.asarray(p["hit_boundary"], bool) for p in ordered]),
             centres=cat("centres", 3), server=first["server"], mesh=first["mesh"],
-            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"))
+            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"),
+            report={k: first.get(k) for k in PLAN_REPORT_FIELDS})
         if len(traj) != first["n"]:
             raise ServiceError(f"{key}: plan reply holds {len(traj)} samples, expected "
                                f"{first['n']}")
@@ -488,18 +501,20 @@ class Client:
                      rate_hz: float | None = None, chunk_size: int | None = None,
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
-                     allow_gouge: bool = False,
+                     allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`.
+        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`; ``limits`` /
+        ``time_scaling``: its limit check (a refused plan is never streamed).
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
-                                     tool=_tool(tool), allow_gouge=allow_gouge)
+                                     tool=_tool(tool), allow_gouge=allow_gouge,
+                                     limits=_limits(limits), time_scaling=time_scaling)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:
@@ -571,6 +586,15 @@ def _tool(tool: msg.ToolSpec | dict[str, Any] | None) -> msg.ToolSpec | None:
     if tool is None or isinstance(tool, msg.ToolSpec):
         return tool
     return msg.ToolSpec.from_dict(dict(tool), "Client.plan")
+
+
+def _limits(limits: Any) -> Any:
+    """A MotionLimits (or None) from a MotionLimits or a dict of its fields."""
+    from meshdmp.limits import MotionLimits
+
+    if limits is None or isinstance(limits, MotionLimits):
+        return limits
+    return MotionLimits.from_dict(dict(limits))
 
 
 def _path(path: tuple[Any, Any] | None) -> msg.CentrePath | None:

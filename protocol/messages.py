@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from meshdmp.errors import (
+    LimitExceededError,
     MeshDMPError,
     MessageTooLargeError,
     NotFoundError,
@@ -26,6 +27,8 @@ from meshdmp.errors import (
     ToolClearanceError,
     UnsupportedVersionError,
 )
+
+from meshdmp.limits import MotionLimits
 
 from . import _json
 from .keys import check_id
@@ -68,8 +71,10 @@ BUSY = "busy"
 INTERNAL = "internal"
 #: the plan's tool body gouges or hits the mesh (the error carries a ``clearance`` summary)
 GOUGING = "gouging"
+#: the plan exceeds the motion limits (the error carries ``limits``: violations, peaks, limits)
+LIMITS = "limits"
 ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL,
-               GOUGING)
+               GOUGING, LIMITS)
 #: codes meaning "your request is wrong" (the client raises BadRequestError)
 CLIENT_FAULT_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE)
 
@@ -86,6 +91,8 @@ def error_code(exc: BaseException) -> str:
         return NOT_FOUND
     if isinstance(exc, ToolClearanceError):
         return GOUGING
+    if isinstance(exc, LimitExceededError):
+        return LIMITS
     if isinstance(exc, MeshDMPError):
         return INVALID
     return INTERNAL
@@ -116,7 +123,17 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
     report = getattr(exc, "report", None)
     if code == GOUGING and report is not None:
         reply["error"]["clearance"] = report.to_dict()
+    if code == LIMITS:
+        reply["error"]["limits"] = limits_details(exc)
     return reply
+
+
+def limits_details(exc: LimitExceededError) -> dict[str, Any]:
+    """``error.limits`` of a ``limits`` refusal: every exceeded limit with its peak sample,
+    the plan's peaks and the limits it was checked against."""
+    return {"violations": [v.to_dict() for v in exc.violations],
+            "peaks": None if exc.peaks is None else exc.peaks.to_dict(),
+            "limits": None if exc.limits is None else exc.limits.to_dict()}
 
 
 encode = _json.dumps
@@ -428,6 +445,24 @@ class ToolSpec:
         return tool
 
 
+#: default crease turn limiter of a plan: 1 rad of tool turn per 10 mm travelled (rad/m)
+DEFAULT_MAX_TOOL_CURVATURE = 100.0
+
+
+def _limits(obj: Any, what: str) -> MotionLimits | None:
+    """The ``limits`` object of a plan / stream request (absent fields: the defaults)."""
+    if obj is None:
+        return None
+    what = f"{what} 'limits'"
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"{what} must be an object such as {{\"max_speed\": 0.5}}")
+    names = set(MotionLimits().to_dict())
+    _json.check_fields(obj, names, what=what)
+    values = {k: _json.get(obj, k, "number", what=what, default=None, minimum=1e-9,
+                           maximum=1e6) for k in names}
+    return MotionLimits(**{k: v for k, v in values.items() if v is not None})
+
+
 @dataclass(frozen=True, eq=False)
 class PlanRequest(Request):
     """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``).
@@ -439,7 +474,11 @@ class PlanRequest(Request):
     quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
     (:class:`ToolSpec`: check the plan's tool clearance; default none, no check) and
     ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides is refused
-    with the error code ``gouging``).
+    with the error code ``gouging``), ``limits`` (:class:`~meshdmp.limits.MotionLimits`
+    fields; default: the bridge's default limits), ``time_scaling`` (bool, default false:
+    a plan over the limits is refused with the code ``limits``; true: its phase is slowed
+    until it fits) and ``max_tool_curvature`` (rad of tool turn per metre travelled, the
+    crease turn limiter; default :data:`DEFAULT_MAX_TOOL_CURVATURE`).
     """
 
     KIND: ClassVar[str] = "plan"
@@ -455,6 +494,9 @@ class PlanRequest(Request):
     cutoff_hz: float = 5.0
     tool: ToolSpec | None = None
     allow_gouge: bool = False
+    limits: MotionLimits | None = None
+    time_scaling: bool = False
+    max_tool_curvature: float = DEFAULT_MAX_TOOL_CURVATURE
 
     def fields(self) -> dict[str, Any]:
         return {"skill": self.skill, "start": _opt_point(self.start),
@@ -463,7 +505,10 @@ class PlanRequest(Request):
                 "duration": self.duration, "dt": self.dt, "orientation": self.orientation,
                 "cutoff_hz": self.cutoff_hz,
                 "tool": None if self.tool is None else self.tool.to_dict(),
-                "allow_gouge": True if self.allow_gouge else None}  # sent only when set
+                "allow_gouge": True if self.allow_gouge else None,  # sent only when set
+                "limits": None if self.limits is None else self.limits.to_dict(),
+                "time_scaling": True if self.time_scaling else None,  # sent only when set
+                "max_tool_curvature": self.max_tool_curvature}
 
     @property
     def n_samples(self) -> int:
@@ -488,6 +533,11 @@ class PlanRequest(Request):
                         maximum=1e4),
             tool=None if obj.get("tool") is None else ToolSpec.from_dict(obj["tool"], what),
             allow_gouge=g(obj, "allow_gouge", "bool", what=what, default=False),
+            limits=_limits(obj.get("limits"), what),
+            time_scaling=g(obj, "time_scaling", "bool", what=what, default=False),
+            max_tool_curvature=g(obj, "max_tool_curvature", "number", what=what,
+                                 default=DEFAULT_MAX_TOOL_CURVATURE, minimum=1e-3,
+                                 maximum=1e6),
         )
 
     @classmethod
@@ -616,10 +666,11 @@ class WarmupRequest(Request):
 
 __all__ = [
     "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "CentrePath",
-    "Demonstration", "ERROR_CODES", "FitRequest", "GOUGING", "INTERNAL", "INVALID",
+    "DEFAULT_MAX_TOOL_CURVATURE", "Demonstration", "ERROR_CODES", "FitRequest", "GOUGING",
+    "INTERNAL", "INVALID", "LIMITS",
     "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanRequest", "Request",
     "SkillDeleteRequest", "SkillGetRequest", "SkillRequest", "SkillsListRequest",
     "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec", "UNSUPPORTED_VERSION",
     "WarmupRequest", "decode_reply", "encode", "error_code", "error_reply", "error_reply_for",
-    "ok_reply",
+    "limits_details", "ok_reply",
 ]

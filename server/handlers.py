@@ -177,7 +177,10 @@ def _finite_or_none(x: Any) -> float | None:
 @dataclass
 class Plan:
     """A planned trajectory with its set-point orientations (arrays of length n), and the
-    tool clearance summary (``ClearanceReport.to_dict()``) when the request gave a tool."""
+    tool clearance summary (``ClearanceReport.to_dict()``) when the request gave a tool.
+
+    ``normals`` are the smooth normal field the tool axis follows; ``report`` holds the
+    reply fields ``peaks``, ``limits``, ``tool_orientation`` and ``time_scaling``."""
 
     t: np.ndarray
     positions: np.ndarray
@@ -191,6 +194,34 @@ class Plan:
     dt: float
     seconds: float
     clearance: dict[str, Any] | None = None
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+#: time scaling: slow down by this much more than the peaks ask (the filter's lag and the
+#: sampling move the peaks a little); at most this many re-plans
+_SCALING_MARGIN = 1.01
+_SCALING_ROUNDS = 4
+
+
+def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest, period: float) -> tuple:
+    """One rollout at ``period`` with its tool orientation and motion peaks."""
+    from meshdmp.limits import motion_peaks
+    from meshdmp.orientation import tool_orientation
+
+    centre: Any = req.centre if req.centre_path is None else req.centre_path
+    traj = skill.rollout(entry.mesh, start=req.start, centre=centre, duration=req.duration,
+                         dt=req.dt, period=period)
+    n = len(traj.t)
+    if n == 0:
+        raise SkillError("the rollout produced no samples; use a longer duration")
+    normals = entry.mesh.smooth_normals(traj.faces, traj.bary)
+    # a fixed centre repeats the motion every period: start the filter in its periodic state
+    cycle = int(round(period / req.dt))
+    warm = cycle if req.centre_path is None and cycle <= n else 0
+    tool = tool_orientation(traj.positions, normals, req.dt, cutoff_hz=req.cutoff_hz,
+                            max_curvature=req.max_tool_curvature, warm_up=warm)
+    peaks = motion_peaks(traj.t, traj.positions, tool.quaternions, traj.velocities)
+    return traj, normals, tool, peaks
 
 
 def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
@@ -200,40 +231,63 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
     (:func:`meshdmp.clearance.check_plan`, oriented by the set-point quaternions); a plan
     that gouges or collides raises :class:`~meshdmp.errors.ToolClearanceError` (error code
     ``gouging``) unless ``req.allow_gouge``.
+
+    The tool axis follows the mesh's smooth normal field
+    (:meth:`meshdmp.Mesh.smooth_normals`; :func:`meshdmp.orientation.tool_orientation`).
+    The plan's motion peaks (:func:`meshdmp.limits.motion_peaks`) are checked against
+    ``req.limits`` (default: the bridge's default limits): over them, the plan raises
+    :class:`~meshdmp.errors.LimitExceededError` (code ``limits``, naming the limit and the
+    sample), or with ``req.time_scaling`` is rolled out again with the phase slowed
+    (period times :meth:`~meshdmp.limits.MotionLimits.time_scale`, a few rounds) until it
+    fits, and says so in ``report["time_scaling"]``.
     """
-    from meshdmp.orientation import orientation_setpoints
+    from meshdmp.limits import MotionLimits
 
     entry = cat.mesh(mesh)
     _, skill = cat.skill(req.skill)
-    centre: Any = req.centre
-    if req.centre_path is not None:
-        centre = req.centre_path
-    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt}
+    limits = req.limits if req.limits is not None else MotionLimits()
+    period = float(skill.period_)
     t0 = time.perf_counter()
-    traj = skill.rollout(entry.mesh, **kwargs)
-    n = len(traj.t)
-    if n == 0:
-        raise SkillError("the rollout produced no samples; use a longer duration")
-    quats = None
-    if req.orientation:
-        quats = orientation_setpoints(traj.positions, traj.normals, req.dt,
-                                      cutoff_hz=req.cutoff_hz)
+    traj, normals, tool, peaks = _roll(entry, skill, req, period)
+    scaling = None
+    if limits.violations(peaks):
+        what = f"the plan of skill {req.skill} on {mesh} (period {period:.4g} s)"
+        if not req.time_scaling:
+            limits.check(peaks, what=what)
+        factor, before = 1.0, peaks
+        for _ in range(_SCALING_ROUNDS):
+            factor *= limits.time_scale(peaks) * _SCALING_MARGIN
+            traj, normals, tool, peaks = _roll(entry, skill, req, period * factor)
+            if not limits.violations(peaks):
+                break
+        else:
+            limits.check(peaks, what=f"{what}, even slowed down {factor:.4g}x,")
+        scaling = {"factor": factor, "period": period * factor, "skill_period": period,
+                   "peaks_before": before.to_dict(),
+                   "what": f"the phase runs {factor:.4g}x slower (period {period:.4g} s -> "
+                           f"{period * factor:.4g} s) so that the peaks fit the limits; the "
+                           "duration is unchanged"}
     seconds = time.perf_counter() - t0
+    n = len(traj.t)
+    quats = tool.quaternions if req.orientation else None
     clearance = None
     if req.tool is not None:
-        clearance = _clearance(entry, traj, quats, req)
+        clearance = _clearance(entry, traj, normals, tool.quaternions if req.orientation
+                               else None, req)
     centres = getattr(traj, "centres", None)
+    report = {"peaks": peaks.to_dict(), "limits": limits.to_dict(),
+              "tool_orientation": tool.summary(traj.t), "time_scaling": scaling}
     return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
                 velocities=np.asarray(traj.velocities, float),
-                normals=np.asarray(traj.normals, float),
+                normals=np.asarray(normals, float),
                 hit_boundary=np.asarray(traj.hit_boundary, bool),
                 centres=np.asarray(centres if centres is not None
                                    else np.full((n, 3), np.nan), float),
                 orientations=quats, skill=req.skill, mesh=mesh, dt=req.dt, seconds=seconds,
-                clearance=clearance)
+                clearance=clearance, report=report)
 
 
-def _clearance(entry: MeshEntry, traj: Any, quats: np.ndarray | None,
+def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarray | None,
                req: msg.PlanRequest) -> dict[str, Any]:
     """The request's tool checked along the plan: the report summary (raises if refused)."""
     from meshdmp.clearance import ToolBody, check_plan
@@ -242,7 +296,7 @@ def _clearance(entry: MeshEntry, traj: Any, quats: np.ndarray | None,
     tool = ToolBody(radius=spec.radius, length=spec.length, tip_length=spec.tip_length,
                     tolerance=spec.tolerance)
     t0 = time.perf_counter()
-    report = check_plan(entry.mesh, positions=traj.positions, normals=traj.normals,
+    report = check_plan(entry.mesh, positions=traj.positions, normals=normals,
                         orientations=quats, tool=tool, every=spec.every,
                         allow_gouging=req.allow_gouge, allow_collisions=req.allow_gouge)
     return {**report.to_dict(), "seconds": time.perf_counter() - t0}
@@ -273,6 +327,7 @@ def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
             body["orientations"] = p.orientations[s].tolist()
         if p.clearance is not None:
             body["clearance"] = p.clearance
+        body.update(p.report)
         replies.append(msg.ok_reply(cat.server, **body))
     if cat.recordings is not None:
         cat.recordings.plan(cat.mesh(mesh), p)
@@ -295,7 +350,7 @@ def stream_records(cat: Catalog, mesh: str,
     meta = dict(stream_id=req.stream_id, mesh=mesh, skill=p.skill, rate_hz=req.rate_hz,
                 chunk_size=req.chunk_size, lead_ns=int(round(req.lead_s * 1e9)),
                 delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds,
-                clearance=p.clearance)
+                clearance=p.clearance, report=p.report)
     return records, meta
 
 

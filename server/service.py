@@ -381,6 +381,7 @@ class Server:
             if self.recordings is not None:
                 self.recordings.stream_started(header, records, meta)
         extra = {"clearance": meta["clearance"]} if meta.get("clearance") else {}
+        extra.update(meta.get("report") or {})  # peaks, limits, tool_orientation, time_scaling
         return msg.encode(msg.ok_reply(
             self.id, stream_id=sid, setpoints_key=keys.setpoints_key(sid),
             control_key=keys.control_key(sid), header=header.to_dict(),

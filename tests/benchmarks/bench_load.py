@@ -47,6 +47,9 @@ REALTIME = os.environ.get("MESHDMP_LOAD_REALTIME", "1") != "0"
 STREAMER_MODE = os.environ.get("MESHDMP_LOAD_STREAMER_MODE", "client")
 SESSIONS_PER_PROCESS = 4
 MESH = "paper_surface"
+#: the unit-scale paper surface runs its figure-8 at ~4.5 m/s: plan for a robot with room to
+#: spare (the default bridge limits would refuse it; this measures the service, not limits)
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 #: thresholds of "broken"
 LATENESS_P99_MS, PLAN_P99_S, LIGHT_P99_MS, ONE_WAY_P99_MS, LEAD_MS = 2.0, 2.0, 100.0, 10.0, 50.0
 CRITERIA = ("stream send lateness p99 > 2 ms", "stream lost or reordered a set-point",
@@ -59,6 +62,7 @@ import json, sys, threading, time
 from meshdmp.client.client import Client
 from meshdmp.errors import MeshDMPError
 endpoint, skill, n, seconds, k0 = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5])
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 clients = [Client([endpoint], timeout=60.0) for _ in range(n)]
 for c in clients:
     c.meshes()
@@ -74,7 +78,7 @@ def run(c, k):
         outcome = "ok"
         try:
             if kind == "plan":
-                c.plan("paper_surface", skill, duration=1.0)
+                c.plan("paper_surface", skill, duration=1.0, limits=ROOMY)
             elif kind == "skills":
                 c.skills()
             else:
@@ -131,7 +135,7 @@ def run_phase(c: Client, endpoint: str, skill: str, n_clients: int, server_pgid:
         arrivals: list[float] = []
         with c.open_stream(new_stream_id()) as rx:
             rep = c.start_stream(MESH, skill, stream_id=rx.stream_id, duration=PHASE_S,
-                                 delay_s=0.3)
+                                 delay_s=0.3, limits=ROOMY)
             cpu0, t0 = group_cpu_s(server_pgid), time.monotonic()
             for p in procs:
                 p.stdin.write("go\n")

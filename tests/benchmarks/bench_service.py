@@ -24,6 +24,9 @@ from meshdmp.server.demo import free_port, start_server_process, stop_server_pro
 
 N_QUERIES = 300
 STREAM_S = 10.0
+#: the unit-scale paper surface runs its figure-8 at ~4.5 m/s: plan for a robot with room to
+#: spare (the default bridge limits would refuse it; this measures the service, not limits)
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 
 ECHO = r"""
 import json, sys, time, zenoh
@@ -96,12 +99,13 @@ def test_bench_service(tmp_path):
                 ("meshes (list)", lambda: c.meshes("paper_surface")),
                 ("skills list (SQLite)", lambda: c.skills()),
                 ("skill get (SQLite)", lambda: c.skill(sid)),
-                ("plan 0.1 s (worker)", lambda: c.plan("paper_surface", sid, duration=0.1)),
+                ("plan 0.1 s (worker)", lambda: c.plan("paper_surface", sid, duration=0.1,
+                                                             limits=ROOMY)),
             ):
                 p50, p99, mx = _pct(_time_queries(fn) * 1e3)
                 rows.append([name, N_QUERIES, f"{p50:.3f} ms", f"{p99:.3f} ms", f"{mx:.2f} ms"])
             big = [time.perf_counter()]
-            traj = c.plan("paper_surface", sid, duration=15.0)
+            traj = c.plan("paper_surface", sid, duration=15.0, limits=ROOMY)
             big.append(time.perf_counter())
             rows.append(["plan 15 s (8 parts)", 1, fmt_time(big[1] - big[0]), "", ""])
             rows.append(["fit figure-8 (worker)", 1, fmt_time(fit_s), "", ""])
@@ -114,7 +118,7 @@ def test_bench_service(tmp_path):
             rx = c.open_stream()
             t0 = time.perf_counter()
             rep = c.start_stream("paper_surface", sid, stream_id=rx.stream_id,
-                                 duration=STREAM_S)
+                                 duration=STREAM_S, limits=ROOMY)
             start_s = time.perf_counter() - t0
             report = rx.run(timeout=30.0,
                             on_chunk=lambda ch: arrivals.append(time.perf_counter()))

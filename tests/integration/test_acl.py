@@ -96,7 +96,7 @@ def routed(tmp_path_factory):
 @pytest.fixture(scope="module")
 def skill(routed):
     dep, ep, admin = routed
-    return admin.fit(MESH, name="acl")["skill"]["id"]
+    return admin.fit(MESH, name="acl", amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within limits
 
 
 def test_shipped_configuration_is_what_the_generator_writes(tmp_path):
@@ -249,7 +249,7 @@ def test_a_standalone_server_enforces_the_same_rules(tmp_path):
         with _client(dep, "admin", ep) as admin, _client(dep, "operator", ep) as op, \
                 _client(dep, "robot1", ep) as bridge, _client(dep, None, ep) as anon:
             wait_for_server(admin, "acl-solo", server, timeout=60)
-            sid = op.fit(MESH)["skill"]["id"]
+            sid = op.fit(MESH, amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within the limits
             with bridge.open_stream("robot1") as rx:
                 time.sleep(0.3)
                 op.start_stream(MESH, sid, stream_id="robot1", duration=0.3, delay_s=0.05)

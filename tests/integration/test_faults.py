@@ -82,7 +82,7 @@ class Caller(threading.Thread):
             while not self.stop.is_set():
                 try:
                     if i % 3 == 0:
-                        sid = c.fit(MESH, period=1.0, dt=0.01, n_basis=5)["skill"]["id"]
+                        sid = c.fit(MESH, period=1.0, dt=0.01, n_basis=5, amplitude=0.1)["skill"]["id"]
                         self.fitted.append(sid)
                         self.outcomes.append((time.monotonic(), "ok", f"fit {sid}"))
                     else:
@@ -118,7 +118,8 @@ def test_server_killed_and_restarted_during_queries_and_a_stream(tmp_path):
     try:
         with Client([ep], timeout=30.0) as c:
             wait_for_server(c, "fault-a", srv)
-            before = [c.fit(MESH, period=1.0, dt=0.01, name=f"b{i}")["skill"]["id"]
+            before = [c.fit(MESH, period=1.0, dt=0.01, name=f"b{i}",
+                             amplitude=0.1)["skill"]["id"]  # 0.9 m/s: within the limits
                       for i in range(3)]
             skill = before[0]
             callers = [Caller(ep, skill, k) for k in range(3)]
@@ -198,7 +199,7 @@ def test_router_restarted_under_a_stream(tmp_path):
         with Client([ep], timeout=30.0) as c:
             wait_for_server(c, "fault-r", srv)
             started = c.status()[0]["started_ns"]
-            skill = c.fit(MESH)["skill"]["id"]  # period 2 s: within the bridge's limits
+            skill = c.fit(MESH, amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within the limits
             sid = new_stream_id()
             with Recorder(tmp_path / "bridge.mcap", salvage=False) as rec:
                 result = {}
@@ -262,7 +263,7 @@ def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path)
     try:
         with Client([ep], timeout=30.0) as c:
             wait_for_server(c, "fault-b", srv)
-            skill = c.fit(MESH)["skill"]["id"]  # period 2 s: within the bridge's limits
+            skill = c.fit(MESH, amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within the limits
             first = new_stream_id()
             bridges.append(_bridge_process(ep, first, record, log))
             assert "waiting" in bridges[0].stdout.readline()

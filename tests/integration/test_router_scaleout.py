@@ -59,7 +59,7 @@ def test_queries_reach_the_server_that_has_the_mesh(cluster):
 
 def test_killing_one_server_leaves_the_other_answering(cluster):
     _, servers, c = cluster
-    fit = c.fit("plane")
+    fit = c.fit("plane", amplitude=0.2)  # 0.9 m/s: within the default limits
     first = fit["server"]
     other = ({"srv-a", "srv-b"} - {first}).pop()
     sid = fit["skill"]["id"]

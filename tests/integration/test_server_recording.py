@@ -95,7 +95,8 @@ def server(tmp_path_factory):
 @pytest.fixture(scope="module")
 def skill(server):
     c, _, _ = server
-    return c.fit("panel", name="figure-8")["skill"]
+    # the panel's figure-8 at a polishing speed (0.1 m/s): within the default limits
+    return c.fit("panel", name="figure-8", period=10.0)["skill"]
 
 
 def test_the_server_salvages_a_dead_writers_leftover_on_start(server):
@@ -111,7 +112,7 @@ def test_a_fit_records_the_demonstration_and_the_mesh(server, skill):
     path = _wait_for(f"fit-{skill['id']}.mcap", rec_dir)
     rec = _check(path, {"/mesh": 1, "/demo": 1, "/demo/pose": None, "/log": 1})
     mesh = surfaces.builtin("panel")
-    t, X = surfaces.figure8_demo(mesh)  # what the server generated for the built-in demo
+    t, X = surfaces.figure8_demo(mesh, period=10.0)  # what the server generated
     t_ns, P, Q = rec.poses("/demo/pose")
     np.testing.assert_array_equal(P, X)  # lossless
     np.testing.assert_array_equal(t_ns - t_ns[0], np.round((t - t[0]) * 1e9).astype(np.int64))
@@ -224,7 +225,7 @@ def test_allow_gouge_returns_the_plan_with_its_clearance_report(server, skill):
 
 def test_a_flat_pad_on_the_plane_passes_the_check(server):
     c, _, _ = server
-    sk = c.fit("plane", name="figure-8")["skill"]["id"]
+    sk = c.fit("plane", name="figure-8", amplitude=0.2)["skill"]["id"]  # within limits
     traj = c.plan("plane", sk, duration=0.5, tool={"radius": 0.05, "every": 5})
     assert traj.clearance["ok"] is True and traj.clearance["n_gouging"] == 0
     assert traj.clearance["n_checked"] == 101

@@ -27,6 +27,10 @@ from meshdmp.server.demo import (
 )
 
 MESHES = ["paper_surface", "plane"]
+#: the unit-scale paper surface and the 4 m plane run their built-in figure-8s at several m/s:
+#: these tests are about the service's mechanics, so they plan for a robot with room to spare
+#: (the default limits and their refusal: test_limits_service.py)
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 
 
 class RunningServer:
@@ -99,15 +103,15 @@ def test_fit_list_get(client, skill):
 
 def test_a_deleted_skill_is_gone_even_where_it_was_cached(client):
     sid = client.fit("plane", period=1.0, dt=0.002)["skill"]["id"]
-    assert len(client.plan("plane", sid, duration=0.2)) == 201  # now cached in the worker
+    assert len(client.plan("plane", sid, duration=0.2, limits=ROOMY)) == 201  # now cached in the worker
     assert client.delete_skill(sid)["deleted"]["id"] == sid
     assert sid not in [s["id"] for s in client.skills()]
     with pytest.raises(RequestRefusedError, match="not_found"):
-        client.plan("plane", sid, duration=0.2)
+        client.plan("plane", sid, duration=0.2, limits=ROOMY)
 
 
 def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
-    traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0)
+    traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0, limits=ROOMY)
     assert len(traj) == 3001 > msg.PLAN_PART_SAMPLES  # so it came in several parts
     np.testing.assert_allclose(np.diff(traj.t), 0.001, atol=1e-9)
     assert np.isfinite(traj.positions).all() and traj.orientations.shape == (3001, 4)
@@ -117,7 +121,8 @@ def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
 
 
 def test_stream_delivers_every_setpoint_once_in_order(client, skill):
-    report = client.stream("paper_surface", skill["skill"]["id"], duration=2.0)
+    report = client.stream("paper_surface", skill["skill"]["id"], duration=2.0,
+                           limits=ROOMY)
     assert report.complete, report.summary()
     h = report.header
     assert (h.rate_hz, h.chunk_size, h.n_setpoints, h.mesh) == (1000.0, 10, 2001,
@@ -129,7 +134,7 @@ def test_stream_delivers_every_setpoint_once_in_order(client, skill):
 def test_stop_ends_a_stream_early(client, skill):
     with client.open_stream() as rx:
         client.start_stream("paper_surface", skill["skill"]["id"], stream_id=rx.stream_id,
-                            duration=20.0, delay_s=0.0)
+                            duration=20.0, delay_s=0.0, limits=ROOMY)
         chunks = rx.chunks(timeout=10.0)
         for _ in range(20):
             next(chunks)
@@ -194,7 +199,8 @@ def test_status_reports_finished_streams(client):
 
 def test_a_timeout_is_reported_as_a_timeout(client, skill):
     with pytest.raises(ServiceTimeoutError, match="did not finish answering"):
-        client.plan("paper_surface", skill["skill"]["id"], duration=5.0, timeout=0.02)
+        client.plan("paper_surface", skill["skill"]["id"], duration=5.0, timeout=0.02,
+                    limits=ROOMY)
 
 
 def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
@@ -212,7 +218,7 @@ def test_restart_keeps_skills_and_the_client_says_the_server_is_gone(tmp_path):
         srv.start()  # same port, same SQLite file
         c.wait = 120.0  # the client retries while the server is away
         assert sid in [s["id"] for s in c.skills()]
-        traj = c.plan("plane", sid, duration=0.5)
+        traj = c.plan("plane", sid, duration=0.5, limits=ROOMY)
         assert len(traj) == 501
     assert srv.stop() == 0
 
@@ -227,12 +233,12 @@ def test_command_line_clients(client, server, skill, tmp_path, capsys):
     assert skill["skill"]["id"] in capsys.readouterr().out
     out_csv = tmp_path / "plan.csv"
     assert main(["plan", *ep, "--mesh", "paper_surface", "--skill", "latest", "--duration",
-                 "0.5", "--out", str(out_csv)]) == 0
+                 "0.5", "--time-scaling", "--out", str(out_csv)]) == 0
     assert "planned 501 samples" in capsys.readouterr().out
     rows = np.loadtxt(out_csv, delimiter=",", skiprows=1)
     assert rows.shape == (501, 15)  # t, xyz, v, n, q, hit_boundary
     assert main(["stream", *ep, "--mesh", "paper_surface", "--skill", skill["skill"]["id"],
-                 "--duration", "0.5"]) == 0
+                 "--duration", "0.5", "--time-scaling"]) == 0
     assert "501 of 501 set-points" in capsys.readouterr().out
     assert main(["warmup", *ep, "--mesh", "plane", "--centre", "0.1,0.2,0"]) == 0
     assert "warmed 1 centres" in capsys.readouterr().out

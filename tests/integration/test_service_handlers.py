@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from meshdmp.errors import MessageTooLargeError, NotFoundError, OffSurfaceError
+from meshdmp.limits import MotionLimits
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 from meshdmp.server import handlers, workers
@@ -56,8 +57,13 @@ def test_fit_from_recorded_samples(catalog):
     assert rep["skill"]["n_basis"] == 12 and rep["rmse"] < 0.05
 
 
+#: the paper's unit-scale surface (2.8 m wide) runs its figure-8 at ~4.5 m/s: plan it for a
+#: robot with such limits (the default bridge limits refuse it, see test_limits_service.py)
+FAST = MotionLimits(max_speed=10.0, max_angular_speed=30.0, max_jump=0.02, max_angle_jump=0.2)
+
+
 def test_plan_is_chunked_and_reassembles(catalog, fitted):
-    req = msg.PlanRequest(skill=fitted["skill"]["id"], duration=1.0, dt=0.001)
+    req = msg.PlanRequest(skill=fitted["skill"]["id"], duration=1.0, dt=0.001, limits=FAST)
     parts = handlers.handle_plan(catalog, "paper_surface", req, part_samples=300)
     assert [p["part"] for p in parts] == [0, 1, 2, 3] and {p["parts"] for p in parts} == {4}
     assert [p["offset"] for p in parts] == [0, 300, 600, 900]
@@ -98,7 +104,8 @@ def test_plan_errors_name_what_is_missing(catalog, fitted):
 
 
 def test_stream_records_follow_the_layout(catalog, fitted):
-    req = msg.StreamStartRequest(skill=fitted["skill"]["id"], duration=0.5).with_defaults(
+    req = msg.StreamStartRequest(skill=fitted["skill"]["id"], duration=0.5,
+                                 limits=FAST).with_defaults(
         {"chunk_size": 20})
     records, meta = handlers.stream_records(catalog, "paper_surface", req)
     assert len(records) == meta["n_setpoints"] == 501

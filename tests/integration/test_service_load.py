@@ -22,6 +22,8 @@ import json, sys, time
 from meshdmp.client.client import Client
 from meshdmp.errors import MeshDMPError
 endpoint, skill, seconds, k = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+# the unit-scale paper surface runs its figure-8 at ~4.5 m/s: a robot with room to spare
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 stats = {"fit": [], "plan": [], "errors": []}
 with Client([endpoint], timeout=120.0) as c:
     c.meshes()
@@ -35,7 +37,7 @@ with Client([endpoint], timeout=120.0) as c:
                 c.fit("plane", period=1.0, dt=0.002)
                 stats["fit"].append(time.perf_counter() - t0)
             else:
-                c.plan("paper_surface", skill, duration=1.0)
+                c.plan("paper_surface", skill, duration=1.0, limits=ROOMY)
                 stats["plan"].append(time.perf_counter() - t0)
         except MeshDMPError as exc:
             stats["errors"].append(str(exc))
@@ -61,7 +63,10 @@ def test_60s_stream_with_8_busy_clients(tmp_path):
             for p in clients:
                 assert p.stdout.readline().strip() == "ready"
             report = c.stream("paper_surface", skill, duration=STREAM_S, timeout=120.0,
-                              silence_timeout=10.0)
+                              silence_timeout=10.0, limits={"max_speed": 10.0,
+                                                            "max_angular_speed": 50.0,
+                                                            "max_jump": 0.02,
+                                                            "max_angle_jump": 0.2})
             finished = c.status()[0]["finished"]
         results = [json.loads(p.communicate(timeout=180)[0].strip().splitlines()[-1])
                    for p in clients]

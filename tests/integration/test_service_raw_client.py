@@ -81,7 +81,7 @@ def run(endpoint):
         plane = next(r["mesh"] for r in meshes if r["mesh"]["name"] == "plane")
         lo, hi = plane["bbox_min"], plane["bbox_max"]
         centre = [(a + b) / 2 for a, b in zip(lo, hi)]
-        t, pos = figure8(centre, 0.2 * (hi[0] - lo[0]))
+        t, pos = figure8(centre, 0.05 * (hi[0] - lo[0]))  # 0.2 m: 0.9 m/s, within limits
 
         fit = query(s, "meshdmp/v1/fit/plane",
                     {"version": 1, "demo": {"t": t, "positions": pos}, "name": "raw client"})[0]

@@ -166,3 +166,44 @@ def test_no_millisecond_step_turns_the_tool_over_half_a_degree_on_the_car_panel(
           f"(raw face normals, unfiltered: {raw.max():.2f} deg); limiter held "
           f"{int(res.limited.sum())} samples")
     assert step.max() <= 0.5
+
+
+def test_vertex_normals_are_angle_weighted_and_the_field_is_continuous():
+    from meshdmp import Mesh
+
+    # a cube corner whose three faces are split into triangles differently (1, 2 and 3
+    # triangles at the corner): angle weighting gives (1, 1, 1)/sqrt 3 whatever the split
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1],
+                  [0.5, 0, 1]], float)
+    F = np.array([[0, 2, 4], [0, 4, 1],          # z = 0 face: two triangles at the corner
+                  [0, 3, 5], [0, 5, 2],          # x = 0 face: two triangles
+                  [0, 1, 6], [0, 6, 7], [0, 7, 3]])  # y = 0 face: three triangles
+    m = Mesh(V, F, name="corner")
+    n0 = m.vertex_normals[0]
+    np.testing.assert_allclose(np.abs(n0), np.full(3, 1 / math.sqrt(3)), atol=1e-12)
+    # a sphere: vertex normals radial, the interpolated field within the faces too
+    s = surfaces.builtin("sphere")
+    np.testing.assert_allclose(s.vertex_normals, s.vertices, atol=2e-3)
+    rng = np.random.default_rng(2235)
+    faces = rng.integers(0, len(s.faces), 500)
+    bary = rng.dirichlet([1.0, 1.0, 1.0], 500)
+    P = np.einsum("kj,kji->ki", bary, s.vertices[s.faces[faces]])
+    N = s.smooth_normals(faces, bary)
+    err = np.arccos(np.clip(np.sum(N * P / np.linalg.norm(P, axis=1, keepdims=True), 1), -1, 1))
+    face_err = np.arccos(np.clip(np.sum(s.face_normals[faces] * P / np.linalg.norm(
+        P, axis=1, keepdims=True), 1), -1, 1))
+    assert err.max() < 2e-3 and err.max() < face_err.max() / 5  # smooth beats the facets
+    # continuity: at a shared edge both faces give the same normal
+    f = 0
+    g = int(s.adjacency[f, 0])  # across the edge opposite local vertex 0: (v1, v2)
+    v1, v2 = s.faces[f, 1], s.faces[f, 2]
+    bf = np.zeros(3)
+    bf[1], bf[2] = 0.3, 0.7
+    bg = np.zeros(3)
+    bg[list(s.faces[g]).index(v1)], bg[list(s.faces[g]).index(v2)] = 0.3, 0.7
+    np.testing.assert_allclose(s.smooth_normals([f], [bf]), s.smooth_normals([g], [bg]),
+                               atol=1e-15)
+    # a plane: exactly the plane's normal
+    p = surfaces.builtin("plane")
+    np.testing.assert_allclose(p.vertex_normals, np.tile([0, 0, 1.0], (len(p.vertices), 1)),
+                               atol=1e-15)

@@ -1,0 +1,239 @@
+"""Limits in the plan (issue 13): peaks in the reply; a plan over the limits refused naming the
+limit and the sample, or time-scaled on request; through the handlers and through a real
+service with a real bridge (zenoh on 127.0.0.1, multicast scouting off)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from meshdmp.errors import LimitExceededError, RequestRefusedError
+from meshdmp.limits import MotionLimits, motion_peaks
+from meshdmp.orientation import quaternion_angle
+from meshdmp.protocol import messages as msg
+from meshdmp.server import handlers, workers
+from meshdmp.server.config import ServerConfig, mesh_spec
+
+MESH = "panel"
+
+
+@pytest.fixture(scope="module")
+def catalog(tmp_path_factory):
+    db = tmp_path_factory.mktemp("skills") / "skills.sqlite"
+    return workers.build_catalog(ServerConfig(server_id="lim", meshes=[mesh_spec(MESH)],
+                                              skills_db=str(db), worker_nice=0))
+
+
+@pytest.fixture(scope="module")
+def fast_skill(catalog):
+    """The old demo's skill: the built-in figure-8 on the panel, 2 s period: 0.48 m/s peak,
+    over the ridges of the panel (a fast tool turn)."""
+    return handlers.handle_fit(catalog, MESH, msg.FitRequest(name="old demo"))["skill"]["id"]
+
+
+def _joined(parts, name):
+    return np.concatenate([np.asarray(p[name], float) for p in parts])
+
+
+def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample(catalog,
+                                                                                 fast_skill):
+    req = msg.PlanRequest(skill=fast_skill, duration=2.0)
+    with pytest.raises(LimitExceededError) as ei:
+        handlers.handle_plan(catalog, MESH, req)
+    exc = ei.value
+    (v,) = exc.violations  # 0.48 m/s is under 1 m/s: only the tool's turn is too fast
+    assert v.limit == "max_angular_speed" and v.bound == 6.0
+    assert f"max_angular_speed = 6 rad/s: angular speed {v.peak.value:.4g} rad/s at sample " \
+           f"{v.peak.index} (t = {v.peak.t:.4f} s)" in str(exc)
+    assert "time_scaling" in str(exc)
+    # the sample named is where the plan (planned with room to spare) really turns fastest
+    roomy = MotionLimits(max_angular_speed=100.0, max_angle_jump=1.0)
+    parts = handlers.handle_plan(catalog, MESH, msg.PlanRequest(skill=fast_skill, duration=2.0,
+                                                                limits=roomy))
+    q = _joined(parts, "orientations")
+    rate = quaternion_angle(q[1:], q[:-1]) / 0.001
+    assert int(np.argmax(rate)) + 1 == v.peak.index
+    assert rate.max() == pytest.approx(v.peak.value, rel=1e-6)
+    assert 0.45 < parts[0]["peaks"]["speed"]["value"] < 0.5
+    # on the wire: code "limits" with the details
+    reply = msg.error_reply_for("lim", exc)
+    err = json.loads(msg.encode(reply))["error"]
+    assert err["code"] == "limits"
+    assert err["limits"]["violations"][0]["index"] == v.peak.index
+    assert err["limits"]["limits"]["max_angular_speed"] == 6.0
+    assert err["limits"]["peaks"]["speed"]["value"] == pytest.approx(exc.peaks.speed.value)
+
+
+def test_a_stream_over_the_limits_is_refused_before_any_setpoint_exists(catalog, fast_skill):
+    payload = msg.StreamStartRequest(skill=fast_skill, duration=2.0).encode()
+    records, err = _with_catalog(catalog, workers.run_stream_plan, MESH, payload)
+    assert records is None
+    reply = msg.decode_reply(err)
+    assert reply["error"]["code"] == "limits"
+    assert "max_angular_speed" in reply["error"]["message"]
+
+
+def _with_catalog(catalog, fn, *args):
+    """Run a worker entry point on this catalog (as the worker process does)."""
+    old = workers._CATALOG
+    workers._CATALOG = catalog
+    try:
+        return fn(*args)
+    finally:
+        workers._CATALOG = old
+
+
+def test_time_scaling_slows_the_phase_until_the_peaks_fit_and_says_so(catalog, fast_skill):
+    # two slowed cycles (the peak of a cut-short plan may lie beyond its end)
+    req = msg.PlanRequest(skill=fast_skill, duration=20.0, time_scaling=True)
+    parts = handlers.handle_plan(catalog, MESH, req)
+    first = parts[0]
+    ts = first["time_scaling"]
+    assert ts["skill_period"] == pytest.approx(2.0)
+    before = ts["peaks_before"]["angular_speed"]["value"]
+    assert ts["factor"] >= before / 6.0 and ts["period"] == pytest.approx(2.0 * ts["factor"])
+    assert "slower" in ts["what"]
+    t, P = _joined(parts, "t"), _joined(parts, "positions")
+    q, V = _joined(parts, "orientations"), _joined(parts, "velocities")
+    assert len(t) == 20001  # the duration is unchanged
+    pk = motion_peaks(t, P, q, V)
+    lim = MotionLimits()
+    assert lim.violations(pk) == []
+    assert pk.angular_speed.value == pytest.approx(first["peaks"]["angular_speed"]["value"])
+    assert pk.angular_speed.value > 0.9 * 6.0  # slowed just enough, not arbitrarily
+    print(f"\nthe panel's figure-8 fits 6 rad/s slowed {ts['factor']:.3f}x: period "
+          f"{ts['period']:.2f} s, peak {pk.speed.value:.3f} m/s, tool "
+          f"{pk.angular_speed.value:.2f} rad/s (was {before:.2f} rad/s at "
+          f"{ts['peaks_before']['speed']['value']:.3f} m/s)")
+    assert pk.speed.value == pytest.approx(0.475 / ts["factor"], rel=0.05)
+    assert first["limits"] == lim.to_dict()
+    rep = first["tool_orientation"]
+    assert rep["normals"].startswith("smooth") and rep["turn_limiter"]["max_curvature"] == 100.0
+    for p in parts:
+        json.dumps(p)
+
+
+def test_named_limits_are_used_and_the_reply_reports_the_peaks(catalog, fast_skill):
+    lim = MotionLimits(max_angular_speed=40.0, max_angle_jump=0.5, max_acceleration=None)
+    req = msg.PlanRequest.decode(msg.PlanRequest(skill=fast_skill, duration=1.0,
+                                                 limits=lim).encode())
+    assert req.limits == lim
+    parts = handlers.handle_plan(catalog, MESH, req, part_samples=400)
+    assert len(parts) == 3 and all(p["peaks"] == parts[0]["peaks"] for p in parts)
+    assert parts[0]["limits"]["max_angular_speed"] == 40.0 and parts[0]["time_scaling"] is None
+    # a limit on acceleration refuses the same plan
+    with pytest.raises(LimitExceededError, match="max_acceleration = 1 m/s\\^2"):
+        handlers.handle_plan(catalog, MESH, msg.PlanRequest(
+            skill=fast_skill, duration=1.0, limits=MotionLimits(max_angular_speed=40.0,
+                                                                max_angle_jump=0.5,
+                                                                max_acceleration=1.0)))
+
+
+@pytest.mark.parametrize("limits, match", [
+    ({"max_sped": 1.0}, "unknown field"),
+    ({"max_speed": -1.0}, "below the minimum"),
+    ({"max_speed": "fast"}, "must be a number"),
+    ([1.0], "must be an object"),
+])
+def test_bad_limits_in_a_request_say_what_is_wrong(limits, match):
+    from meshdmp.errors import ProtocolError
+
+    with pytest.raises(ProtocolError, match=match):
+        msg.PlanRequest.from_dict({"skill": "sk_1", "limits": limits})
+
+
+# -- a real service and a real bridge ---------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    from meshdmp.client.client import Client
+    from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+        wait_for_server
+
+    tmp = tmp_path_factory.mktemp("limits-service")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open(tmp / "server.log", "w") as log:
+        proc = start_server_process(endpoint, tmp / "skills.sqlite", "lim-svc", [MESH], log=log)
+    try:
+        with Client([endpoint], timeout=60.0) as c:
+            wait_for_server(c, "lim-svc", proc)
+            sid = c.fit(MESH, name="old demo")["skill"]["id"]
+            yield c, sid
+    finally:
+        assert stop_server_process(proc) == 0, (tmp / "server.log").read_text()
+
+
+class _Bridge:
+    """The robot side: ``run_bridge`` with the bridge's default limits, in a thread."""
+
+    def __init__(self, client, stream_id, **cfg):
+        import threading
+
+        from meshdmp import surfaces
+        from meshdmp.client.bridge import BridgeConfig, run_bridge
+        from meshdmp.robot import SimulatedImpedanceRobot
+
+        self.ready, self.report, self.error = threading.Event(), None, None
+
+        def run():
+            try:
+                self.report = run_bridge(client.session, stream_id, SimulatedImpedanceRobot(),
+                                         None, config=BridgeConfig(server_id="lim-svc", **cfg),
+                                         mesh=surfaces.builtin(MESH), ready=self.ready)
+            except BaseException as exc:
+                self.error = exc
+                self.ready.set()
+
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+        assert self.ready.wait(30.0) and self.error is None, self.error
+
+    def join(self, timeout):
+        self.thread.join(timeout)
+        if self.error is not None:
+            raise self.error
+        assert self.report is not None, "the bridge did not finish"
+        return self.report
+
+
+def _bridge(client, stream_id, **cfg):
+    return _Bridge(client, stream_id, **cfg)
+
+
+def test_service_refuses_the_fast_plan_and_the_arm_gets_nothing(service):
+    c, sid = service
+    with pytest.raises(RequestRefusedError) as ei:
+        c.plan(MESH, sid, duration=2.0)
+    assert ei.value.code == "limits" and "max_angular_speed = 6 rad/s" in str(ei.value)
+    assert ei.value.details["limits"]["violations"][0]["limit"] == "max_angular_speed"
+    bridge = _bridge(c, "lim-refused", start_timeout=1.0)
+    with c.open_stream("lim-refused") as rx:
+        with pytest.raises(RequestRefusedError, match="at sample") as ei:
+            c.start_stream(MESH, sid, stream_id="lim-refused", duration=2.0)
+        report = bridge.join(timeout=30.0)
+        assert rx.report.setpoints == 0 and rx.report.chunks == 0
+    assert ei.value.code == "limits"
+    assert report.received == 0 and report.commanded == 0 and report.outcome == "no_stream"
+
+
+def test_service_time_scales_on_request_and_the_default_bridge_accepts_every_setpoint(service):
+    c, sid = service
+    traj = c.plan(MESH, sid, duration=3.0, time_scaling=True)
+    assert traj.report["time_scaling"]["factor"] > 1.5
+    assert traj.report["peaks"]["angular_speed"]["value"] <= 6.0
+    bridge = _bridge(c, "lim-scaled")
+    with c.open_stream("lim-scaled") as rx:
+        rep = c.start_stream(MESH, sid, stream_id="lim-scaled", duration=3.0, time_scaling=True)
+        from meshdmp.protocol import setpoints as sp
+
+        rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
+        received = rx.run(timeout=10.0)
+        report = bridge.join(timeout=30.0)
+    assert rep["time_scaling"]["factor"] == pytest.approx(traj.report["time_scaling"]["factor"])
+    assert rep["peaks"]["angular_speed"]["value"] <= 6.0
+    assert received.complete
+    assert report.outcome == "completed", report.message
+    assert report.rejected_total == 0 and report.accepted == 3001
