@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
+from meshdmp.limits import MotionLimits
 from meshdmp.recording import Recorder, read_recording, salvage_leftovers
 from meshdmp.robot import SimulatedImpedanceRobot
 
@@ -214,7 +215,9 @@ def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(
             stream_id = new_stream_id()
             with Recorder(tmp_path / "bridge.mcap", salvage=False) as rec:
                 bridge = Bridge(c.session, stream_id, robot, rec, config=cfg, mesh=mesh).start()
-                c.start_stream(mesh_name, skill, stream_id=stream_id, duration=5.0)
+                # planned for this bridge's limits (the server refuses a plan over them)
+                c.start_stream(mesh_name, skill, stream_id=stream_id, duration=5.0,
+                               limits=MotionLimits.from_dict(cfg.to_dict(), ignore_unknown=True))
                 deadline = time.monotonic() + 10
                 while bridge.report.play_started_at is None and bridge.playout.state != "done" \
                         and time.monotonic() < deadline:

@@ -318,7 +318,7 @@ def test_server_dying_before_the_header_is_reported_as_gone_not_a_timeout(tmp_pa
     try:
         with Client([ep], timeout=30.0) as c:
             wait_for_server(c, "fault-h", srv)
-            skill = c.fit(MESH, period=1.0, dt=0.01)["skill"]["id"]
+            skill = c.fit(MESH, period=1.0, dt=0.01, amplitude=0.1)["skill"]["id"]  # in limits
             with c.open_stream() as given, c.open_stream(given.stream_id) as bare:
                 rep = c.start_stream(MESH, skill, stream_id=given.stream_id, duration=1.0,
                                      delay_s=5.0)

@@ -125,7 +125,8 @@ def test_fit_query_learns_an_uneven_multi_cycle_recording(client):
     assert demo["uniform"] is False and demo["smoother"] == "savitzky-golay"
     assert demo["hover_median"] == pytest.approx(0.02, abs=3e-3)
     assert client.skill(rep["skill"]["id"])["params"]["fit"]["cycles"] == demo["cycles"]
-    assert len(client.plan("paper_surface", rep["skill"]["id"], duration=0.5)) == 501
+    assert len(client.plan("paper_surface", rep["skill"]["id"], duration=0.5,
+                           limits=ROOMY)) == 501
     # the same recording cut to 0.7 cycles: refused, saying why
     short = t < 1.4
     with pytest.raises(RequestRefusedError, match="invalid.*shorter than one cycle"):
