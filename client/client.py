@@ -477,7 +477,7 @@ class Client:
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
-             limits: Any = None, time_scaling: bool = False,
+             limits: Any = None, time_scaling: bool = False, period: float | None = None,
              timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
@@ -487,13 +487,14 @@ class Client:
         ``details["clearance"]`` says where) unless ``allow_gouge``. ``limits`` (a
         :class:`~meshdmp.limits.MotionLimits` or its dict; default the bridge's defaults):
         a plan over them raises RequestRefusedError with code ``limits`` (``details
-        ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down.
+        ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down. ``period`` (s) sets the cycle period
+        (default the demonstration's).
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
                               allow_gouge=allow_gouge, limits=_limits(limits),
-                              time_scaling=time_scaling)
+                              time_scaling=time_scaling, period=period)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -534,18 +535,19 @@ class Client:
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
                      allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
+                     period: float | None = None,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`; ``limits`` /
+        ``tool`` / ``allow_gouge`` / ``period``: as in :meth:`plan`; ``limits`` /
         ``time_scaling``: its limit check (a refused plan is never streamed).
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
-                                     tool=_tool(tool), allow_gouge=allow_gouge,
+                                     tool=_tool(tool), allow_gouge=allow_gouge, period=period,
                                      limits=_limits(limits), time_scaling=time_scaling)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 

@@ -248,7 +248,7 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
     entry = cat.mesh(mesh)
     _, skill = cat.skill(req.skill)
     limits = req.limits if req.limits is not None else MotionLimits()
-    period = float(skill.period_)
+    period = float(skill.period_ if req.period is None else req.period)
     t0 = time.perf_counter()
     traj, normals, tool, peaks = _roll(entry, skill, req, period)
     scaling = None
@@ -264,7 +264,7 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
                 break
         else:
             limits.check(peaks, what=f"{what}, even slowed down {factor:.4g}x,")
-        scaling = {"factor": factor, "period": period * factor, "skill_period": period,
+        scaling = {"factor": factor, "period": period * factor, "period_before": period,
                    "peaks_before": before.to_dict(),
                    "what": f"the phase runs {factor:.4g}x slower (period {period:.4g} s -> "
                            f"{period * factor:.4g} s) so that the peaks fit the limits; the "

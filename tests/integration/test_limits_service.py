@@ -91,7 +91,7 @@ def test_time_scaling_slows_the_phase_until_the_peaks_fit_and_says_so(catalog, f
     parts = handlers.handle_plan(catalog, MESH, req)
     first = parts[0]
     ts = first["time_scaling"]
-    assert ts["skill_period"] == pytest.approx(2.0)
+    assert ts["period_before"] == pytest.approx(2.0)
     before = ts["peaks_before"]["angular_speed"]["value"]
     assert ts["factor"] >= before / 6.0 and ts["period"] == pytest.approx(2.0 * ts["factor"])
     assert "slower" in ts["what"]
