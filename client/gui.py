@@ -505,6 +505,9 @@ class OperatorPage:
             kw["centre"] = s.centre
         if self.cb_tool.value:
             kw["tool"] = {"radius": float(self.num_tool_radius.value)}
+        # the server checks the plan against the bridge's limits set on this page
+        kw["limits"] = {"max_speed": float(self.num_max_speed.value),
+                        "max_angular_speed": float(self.num_max_ang.value)}
         return {"mesh": self.state.mesh, "skill": skill, **kw}
 
     def preview(self) -> Any:

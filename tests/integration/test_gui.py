@@ -393,7 +393,7 @@ def test_a_page_left_open_survives_a_server_restart(tmp_path, browser):
     svc = Service(tmp_path, "gui-restart")
     with Client([svc.endpoint], timeout=30.0) as client:
         svc.start(client)
-        client.fit(MESH, name="before")
+        client.fit(MESH, name="before", period=10.0)  # 0.1 m/s: within the default limits
         page = OperatorPage(client, port=free_port(), health_period=0.5)
         tab = None
         try:
