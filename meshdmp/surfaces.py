@@ -8,6 +8,9 @@
 ``paper_surface``   the paper's §IV-A graph surface on a 28x28 grid (784 v / 1458 f)
 ``panel``           the same surface at workpiece scale: 0.4 m x 0.4 m, 0.15 m relief
                     (the service demo's part: its figure-8 moves at ~0.35 m/s)
+``fender``          a car-fender-like part, 0.5 m x 0.3 m: doubly curved (convex both
+                    ways) with a rounded crest along its length (the paper's §IV-B
+                    workpiece, generated in code; :func:`fender`)
 ==================  ==========================================================
 """
 
@@ -17,7 +20,7 @@ import numpy as np
 
 from .mesh import Mesh
 
-BUILTIN = ("paper_surface", "panel", "plane", "cylinder", "sphere", "torus")
+BUILTIN = ("paper_surface", "panel", "fender", "plane", "cylinder", "sphere", "torus")
 #: metres per paper-surface unit for the ``panel``
 PANEL_SCALE = 0.1
 
@@ -54,6 +57,41 @@ def panel(n: int = 64) -> Mesh:
     on a finer grid than the paper's (64 x 64: 6 mm triangles, so the tool normal turns smoothly)."""
     m = paper_surface(n)
     return Mesh(m.vertices * PANEL_SCALE, m.faces, name="panel")
+
+
+#: the fender's crest: flank slope (rise per run) and rounding half-width (m); the normal turns
+#: by 2 atan(FENDER_CREST_SLOPE) = 33 deg across the crest, at a curvature of up to
+#: slope / width = 5 /m there (a 0.2 m radius: a tool crossing it at 0.15 m/s turns at 0.75 rad/s,
+#: which the iiwa's wrist follows within its joint speed limits)
+FENDER_CREST_SLOPE = 0.3
+FENDER_CREST_WIDTH = 0.06
+
+
+def fender_function(x, y):
+    """Height of the :func:`fender` (m) over ``(x, y)`` (m): ``x`` along the crest, ``y`` across it.
+
+    ``z = -x^2 / (2 * 0.8) - y^2 / (2 * 1.2) - s (sqrt(d^2 + w^2) - w)`` with ``d = y - 0.4 x^2``
+    the distance across the (slightly bent) crest line, ``s`` = :data:`FENDER_CREST_SLOPE`,
+    ``w`` = :data:`FENDER_CREST_WIDTH`: convex along (0.8 m radius) and across (1.2 m), and a crest
+    whose flanks fall at slope ``s``.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    d = y - 0.4 * x**2
+    s, w = FENDER_CREST_SLOPE, FENDER_CREST_WIDTH
+    return -(x**2) / 1.6 - y**2 / 2.4 - s * (np.sqrt(d**2 + w**2) - w)
+
+
+def fender(length: float = 0.5, width: float = 0.3, spacing: float = 0.005) -> Mesh:
+    """A car-fender-like open part: :func:`fender_function` on a ``length x width`` grid (m)
+    of ``spacing`` (5 mm: 101 x 61 vertices, 12000 faces), centred on the origin, crest at
+    ``y = 0.4 x^2`` (its top at the origin, z = 0), normals up (+z)."""
+    nu = int(round(length / spacing)) + 1
+    nv = int(round(width / spacing)) + 1
+    X, Y = np.meshgrid(np.linspace(-length / 2, length / 2, nu),
+                       np.linspace(-width / 2, width / 2, nv), indexing="ij")
+    V = np.column_stack([X.ravel(), Y.ravel(), fender_function(X, Y).ravel()])
+    return Mesh(V, _grid_faces(nu, nv), name="fender")
 
 
 def plane(size: float = 4.0, n: int = 25, jitter: float = 0.35, seed: int = 2235) -> Mesh:
@@ -103,6 +141,7 @@ def torus(R: float = 2.0, r: float = 1.0, n_major: int = 96, n_minor: int = 48) 
 _FACTORIES = {
     "paper_surface": paper_surface,
     "panel": panel,
+    "fender": fender,
     "plane": plane,
     "cylinder": cylinder,
     "sphere": sphere,

@@ -1,0 +1,851 @@
+"""The paper's robot, simulated: a KUKA LBR iiwa 14 R820 in pybullet under Cartesian impedance.
+
+:class:`Iiwa14Robot` is a :class:`~meshdmp.robot.RobotBackend`: the bridge calls
+``command(t, pose)`` once per 1 kHz tick and the simulation advances to ``t`` in
+1 ms steps.  Every step runs, in Python, the controller a torque-controlled arm
+runs on its real-time side (paper §IV-B)::
+
+    e   = [x_d - x ; log(R_d R^T)]                    pose error (world frame, TCP)
+    F   = Lambda (a_d - Jdot qdot) + K e + D (v_d - J qdot)
+    tau = J^T F + n(q, qdot) + N^T (k_0 (q_0 - q) - d_0 qdot)          clipped at tau_max
+
+with ``K = R_d blkdiag(2500, 2500, 1200 N/m; 180, 180, 180 Nm/rad) R_d^T`` (the
+paper's stiffness in the commanded tool frame), ``Lambda = (J M^-1 J^T)^-1`` the
+task-space inertia and ``D = Lambda^1/2 K^1/2 + K^1/2 Lambda^1/2`` (critical damping
+per direction), ``n`` gravity and Coriolis from pybullet's inverse dynamics, ``N^T
+= I - J^T (M^-1 J^T Lambda)^T`` the dynamically consistent nullspace projector with
+a posture term towards ``q_0`` (the configuration at the start of the plan).
+``v_d, a_d`` are finite differences of the commanded TCP pose (the task-space
+acceleration feed-forward: DESIGN-NOTES "Robot simulation" measured 2.5 -> 1.6 mm).
+
+The model
+---------
+* ``pybullet_data/kuka_iiwa/model.urdf`` (inside the pybullet wheel; nothing is
+  downloaded), loaded with its own inertias (``URDF_USE_INERTIA_FROM_FILE``); link
+  and joint damping set to zero (the controller damps); the default velocity motors
+  disabled; ``TORQUE_CONTROL`` each step.  A tool link is added to the URDF on the
+  fly: a 0.1 m shaft on the flange (z = 0.045 m in link 7) ending in a sphere
+  (radius 10 mm) that is the only colliding part of the tool; the TCP is the
+  sphere's front point on the tool z axis.
+* The workpiece is a static concave triangle-mesh collider
+  (``GEOM_FORCE_CONCAVE_TRIMESH``, mass 0) at ``part_pose`` (the mesh frame in the
+  robot's base frame; default: the part's centre 0.6 m in front of the robot, its
+  top 0.3 m above the base), friction 0.3, ``contactBreakingThreshold`` 1 mm (the
+  default 20 mm gives 150 N spikes on a trimesh).
+* The set-point is pressed ``press_depth`` into the surface along the tool z axis
+  (``contact_force / K_z``: 10 N / 1200 N/m = 8.3 mm), so the z stiffness presses
+  ~10 N; the depth ramps in over the first ``press_ramp`` seconds.
+
+Poses in and out are in the **mesh frame** (what the planner and the bridge use);
+the backend converts with ``part_pose``.
+
+Limits (:data:`IIWA14_LIMITS`)
+------------------------------
+The real LBR iiwa 14 R820's torque (320, 320, 176, 176, 110, 40, 40 Nm) and speed
+(85, 85, 100, 75, 130, 135, 135 deg/s) limits, and the URDF's position limits (the
+URDF's own torque and speed values, 300 Nm and 10 rad/s, are wrong).  Every step
+checks the commanded torque (before clipping), the joint speeds and positions; the
+first violation is a *fault*: the reference stops following the commands and
+brakes to rest along its last velocity within ``stop_time`` (linear ramp), every
+violation is recorded (:attr:`Iiwa14Robot.violations`), and :meth:`fault` tells
+the bridge, which stops the stream.
+
+Reach
+-----
+:meth:`Iiwa14Robot.check_reach` runs inverse kinematics along a plan (every
+``every``-th sample, each solve seeded with the previous one) on a separate
+kinematic copy of the arm and raises :class:`UnreachableError` naming the first
+sample that cannot be reached within 1 mm / 1 deg inside the joint limits.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from meshdmp.errors import MeshDMPError
+from meshdmp.orientation import matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
+from meshdmp.robot import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError
+
+__all__ = [
+    "IIWA14_LIMITS",
+    "Iiwa14Robot",
+    "IiwaTracking",
+    "JointLimits",
+    "LimitViolation",
+    "Tool",
+    "UnreachableError",
+    "default_part_pose",
+]
+
+N_JOINTS = 7
+
+
+class UnreachableError(MeshDMPError, ValueError):
+    """A plan sample the arm cannot reach (inverse kinematics failed); names the sample."""
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits of an arm (SI: rad, rad/s, Nm), shape (7,) each."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    speed: np.ndarray
+    torque: np.ndarray
+
+
+#: KUKA's specification of the LBR iiwa 14 R820 (speed, torque) and the URDF's position limits
+#: (+-170, +-120, +-170, +-120, +-170, +-120, +-175 deg)
+IIWA14_LIMITS = JointLimits(
+    lower=-np.radians([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]),
+    upper=np.radians([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]),
+    speed=np.radians([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
+    torque=np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0]),
+)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """The polishing tool on the flange: a shaft along the flange z axis ending in a sphere.
+
+    Attributes
+    ----------
+    length : float
+        Flange to the sphere's centre (m).
+    tip_radius : float
+        Sphere radius (m); the TCP is the sphere's front point, ``length + tip_radius``
+        from the flange.
+    shaft_radius : float
+        Visual only (m).
+    mass : float
+        kg, at the shaft's middle.
+    """
+
+    length: float = 0.10
+    tip_radius: float = 0.01
+    shaft_radius: float = 0.02
+    mass: float = 0.5
+
+    @property
+    def tcp(self) -> float:
+        """Flange to TCP along z (m)."""
+        return self.length + self.tip_radius
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """One joint limit exceeded at one step.
+
+    Attributes
+    ----------
+    t : float
+        Backend time (s).
+    joint : int
+        1-based joint number (A1 ... A7).
+    kind : str
+        ``"torque"`` (commanded, before clipping), ``"speed"`` or ``"position"``.
+    value, limit : float
+        SI units; for positions the limit is the bound that was crossed.
+    """
+
+    t: float
+    joint: int
+    kind: str
+    value: float
+    limit: float
+
+    def __str__(self) -> str:
+        unit = {"torque": "Nm", "speed": "rad/s", "position": "rad"}[self.kind]
+        return (f"A{self.joint} {self.kind} {self.value:+.3f} {unit} beyond the limit "
+                f"{self.limit:+.3f} {unit} at t = {self.t:.3f} s")
+
+
+@dataclass(frozen=True)
+class IiwaTracking(TrackingError):
+    """:class:`~meshdmp.robot.TrackingError` of the simulated iiwa, plus contact and limits.
+
+    ``position_*`` is the **tangential** error: the followed TCP's offset from the
+    commanded surface point in the commanded tool's x-y plane (along the tool z axis
+    the TCP stays ``press_depth`` short of the set-point by design: ``normal_mean``).
+    Force figures use the 20 ms moving mean of the tool's normal contact force.
+    """
+
+    normal_mean: float = 0.0
+    force_mean: float = 0.0
+    force_std: float = 0.0
+    force_target: float = 0.0
+    force_within: float = 0.0
+    no_contact: float = 0.0
+    violations: int = 0
+    speed_margin: float = 0.0
+    torque_margin: float = 0.0
+    position_margin: float = 0.0
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        for k in ("normal_mean", "force_mean", "force_std", "force_target", "force_within",
+                  "no_contact", "violations", "speed_margin", "torque_margin",
+                  "position_margin", "sim_seconds", "wall_seconds"):
+            d[k] = getattr(self, k)
+        return d
+
+
+def default_part_pose(mesh, front: float = 0.6, height: float = 0.3) -> Pose:
+    """Where to put ``mesh`` in front of the robot: its bounding box's centre ``front`` m
+    along the base x axis, its top ``height`` m above the base (mesh axes kept)."""
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    c = 0.5 * (lo + hi)
+    return Pose.of([front - c[0], -c[1], height - hi[2]])
+
+
+def _urdf_with_tool(tool: Tool) -> str:
+    """The pybullet_data iiwa URDF with absolute mesh paths and the tool link appended."""
+    import pybullet_data
+
+    root = Path(pybullet_data.getDataPath()) / "kuka_iiwa"
+    text = (root / "model.urdf").read_text()
+    text = text.replace('filename="meshes/', f'filename="{root}/meshes/')
+    L, r, rs, m = tool.length, tool.tip_radius, tool.shaft_radius, tool.mass
+    ixx = m * (3 * rs ** 2 + L ** 2) / 12
+    link = f"""
+  <link name="tool">
+    <inertial><origin xyz="0 0 {L / 2}"/><mass value="{m}"/>
+      <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{ixx}" iyz="0" izz="{m * rs ** 2 / 2}"/></inertial>
+    <visual><origin xyz="0 0 {L / 2}"/><geometry><cylinder radius="{rs}" length="{L}"/></geometry></visual>
+    <visual><origin xyz="0 0 {L}"/><geometry><sphere radius="{r}"/></geometry></visual>
+    <collision><origin xyz="0 0 {L}"/><geometry><sphere radius="{r}"/></geometry></collision>
+  </link>
+  <joint name="tool_joint" type="fixed">
+    <parent link="lbr_iiwa_link_7"/><child link="tool"/><origin xyz="0 0 0.045" rpy="0 0 0"/>
+  </joint>
+</robot>"""
+    return text.replace("</robot>", link)
+
+
+def _rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix (axis * angle), shape (3,)."""
+    c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    ang = math.acos(c)
+    s = math.sin(ang)
+    if s > 1e-6:
+        return w * (0.5 * ang / s)
+    if c > 0:  # small angle
+        return 0.5 * w
+    # near pi: axis from the symmetric part
+    B = 0.5 * (R + np.eye(3))
+    k = int(np.argmax(np.diag(B)))
+    axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
+    return axis * ang
+
+
+def _sym_sqrt(A: np.ndarray) -> np.ndarray:
+    """Square root of a symmetric positive semi-definite matrix."""
+    w, U = np.linalg.eigh(A)
+    return (U * np.sqrt(np.clip(w, 0.0, None))) @ U.T
+
+
+class _Arm:
+    """One pybullet client holding the arm (and optionally the part): the shared plumbing."""
+
+    def __init__(self, tool: Tool, dt: float):
+        import pybullet as pb
+
+        self.pb = pb
+        self.cid = pb.connect(pb.DIRECT)
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "iiwa14_tool.urdf"
+            path.write_text(_urdf_with_tool(tool))
+            self.body = pb.loadURDF(str(path), useFixedBase=True,
+                                    flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.cid)
+        self.tool_link = pb.getNumJoints(self.body, physicsClientId=self.cid) - 1
+        self.joints = list(range(N_JOINTS))
+        pb.setGravity(0, 0, -9.81, physicsClientId=self.cid)
+        pb.setTimeStep(dt, physicsClientId=self.cid)
+        for j in range(-1, self.tool_link + 1):
+            pb.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0,
+                              jointDamping=0.0, physicsClientId=self.cid)
+        # the TCP in the tool link's centre-of-mass frame: getLinkState's CoM pose is double
+        # precision (its link-frame pose is rounded to float32)
+        com = pb.getDynamicsInfo(self.body, self.tool_link, physicsClientId=self.cid)[3]
+        self.tcp_in_link = np.array([0.0, 0.0, tool.tcp])
+        self.tcp_in_com = self.tcp_in_link - np.asarray(com)
+        self.jacobian_point = self._jacobian_convention()
+
+    def _jacobian_convention(self) -> list[float]:
+        """``calculateJacobian``'s ``localPosition`` for the TCP, checked against a central
+        difference of the forward kinematics: from the link frame or from the centre of mass
+        (DESIGN-NOTES says the latter for link 7; the fixed tool link takes the former)."""
+        q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.9, 0.4])
+        qd = np.array([0.3, -0.2, 0.5, 0.4, 0.8, -0.6, 0.9])
+        h = 1e-6
+        self.set_q(q + h * qd)
+        xp = self.tcp()[0]
+        self.set_q(q - h * qd)
+        xm = self.tcp()[0]
+        fd = (xp - xm) / (2 * h)
+        zeros = [0.0] * N_JOINTS
+        best, err = None, np.inf
+        for lp in (self.tcp_in_link, self.tcp_in_com):
+            lin, _ = self.pb.calculateJacobian(self.body, self.tool_link, lp.tolist(), q.tolist(),
+                                               zeros, zeros, physicsClientId=self.cid)
+            e = float(np.linalg.norm(np.asarray(lin) @ qd - fd))
+            if e < err:
+                best, err = lp.tolist(), e
+        if err > 1e-6:
+            raise MeshDMPError(f"pybullet's Jacobian does not match its kinematics ({err:.2e} m/s)")
+        self.set_q(np.zeros(N_JOINTS))
+        return best
+
+    def set_q(self, q) -> None:
+        for j, v in zip(self.joints, q):
+            self.pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
+
+    def tcp(self) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position (3,) and rotation matrix (3, 3) in the base frame, at the current state."""
+        ls = self.pb.getLinkState(self.body, self.tool_link, computeForwardKinematics=1,
+                                  physicsClientId=self.cid)
+        R = quaternion_to_matrix(np.asarray(ls[1]))
+        return np.asarray(ls[0]) + R @ self.tcp_in_com, R
+
+    def close(self) -> None:
+        try:
+            self.pb.disconnect(self.cid)
+        except Exception:  # already gone
+            pass
+
+
+class Iiwa14Robot(RobotBackend):
+    """KUKA LBR iiwa 14 R820 in pybullet under torque-level Cartesian impedance (module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh, optional
+        The workpiece (a static concave trimesh collider); None: free space, no contact.
+    part_pose : Pose, optional
+        The mesh frame in the robot's base frame (default :func:`default_part_pose`).
+    stiffness : sequence of 6 floats
+        ``K`` diagonal in the commanded tool frame (N/m x3, Nm/rad x3), the paper's by default.
+    contact_force : float
+        Target normal force (N): the set-point is pressed ``contact_force / K_z`` into the
+        surface (``press_depth`` overrides).
+    press_depth : float, optional
+        Metres along the tool z axis.
+    press_ramp : float
+        Seconds over which the depth ramps in from 0 after the first command.
+    tool : Tool
+    friction : float
+        Coulomb friction of tool and part.
+    dt : float
+        Simulation step (s).
+    feedforward : bool
+        Task-space acceleration feed-forward ``Lambda (a_d - Jdot qdot)``.
+    feedforward_cutoff : float
+        First-order low-pass on ``a_d`` (Hz): a path on a triangle mesh turns at every edge it
+        crosses, so the raw second difference has a spike per edge.
+    nullspace_stiffness : float
+        ``k_0`` (Nm/rad); damping ``2 sqrt(k_0)``.
+    stop_time : float
+        Braking ramp after a limit violation (s).
+    limits : JointLimits
+    q_home : array, shape (7,), optional
+        Start configuration; default one above the part's centre (inverse kinematics).
+    keep_history : bool
+        Keep per-command samples for :meth:`history` and :meth:`tracking_error`.
+    """
+
+    def __init__(self, mesh=None, *, part_pose: Pose | None = None, stiffness=PAPER_STIFFNESS,
+                 contact_force: float = 10.0, press_depth: float | None = None,
+                 press_ramp: float = 0.2, tool: Tool = Tool(), friction: float = 0.3,
+                 dt: float = 0.001, feedforward: bool = True, feedforward_cutoff: float = 20.0, nullspace_stiffness: float = 10.0,
+                 stop_time: float = 0.2, limits: JointLimits = IIWA14_LIMITS,
+                 q_home=None, keep_history: bool = True):
+        pb = _import_pybullet()
+        K = np.asarray(stiffness, dtype=np.float64)
+        if K.shape != (6,) or not (K > 0).all():
+            raise ValueError(f"stiffness must be 6 positive numbers, got {stiffness!r}")
+        if not (dt > 0 and press_ramp >= 0 and stop_time > 0 and contact_force >= 0):
+            raise ValueError("dt and stop_time must be positive, press_ramp and contact_force >= 0")
+        self.K, self.dt, self.tool, self.limits = K, float(dt), tool, limits
+        self.press_depth = float(contact_force / K[2] if press_depth is None else press_depth)
+        self.contact_force = float(K[2] * self.press_depth)
+        self.press_ramp, self.feedforward, self.stop_time = float(press_ramp), feedforward, stop_time
+        self.k0 = float(nullspace_stiffness)
+        self.mesh = mesh
+        if part_pose is None:
+            part_pose = default_part_pose(mesh) if mesh is not None else Pose.of([0.6, 0.0, 0.3])
+        self.part_pose = part_pose
+        self._Rp = quaternion_to_matrix(part_pose.orientation)
+        self._pp = np.asarray(part_pose.position, dtype=np.float64)
+        self._arm = _Arm(tool, self.dt)
+        self._pb, self._cid, self._body = pb, self._arm.cid, self._arm.body
+        self._tool_link = self._arm.tool_link
+        pb.setPhysicsEngineParameter(contactBreakingThreshold=0.001, physicsClientId=self._cid)
+        self._part = None
+        if mesh is not None:
+            shape = pb.createCollisionShape(
+                pb.GEOM_MESH, vertices=np.asarray(mesh.vertices, float).tolist(),
+                indices=np.asarray(mesh.faces, np.int32).ravel().tolist(),
+                flags=pb.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self._cid)
+            self._part = pb.createMultiBody(0.0, shape, basePosition=self._pp.tolist(),
+                                            baseOrientation=np.asarray(part_pose.orientation).tolist(),
+                                            physicsClientId=self._cid)
+            pb.changeDynamics(self._part, -1, lateralFriction=friction, physicsClientId=self._cid)
+        pb.changeDynamics(self._body, self._tool_link, lateralFriction=friction,
+                          physicsClientId=self._cid)
+        # velocity motors off: torque control from now on
+        pb.setJointMotorControlArray(self._body, self._arm.joints, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * N_JOINTS, physicsClientId=self._cid)
+        self._kin: _Arm | None = None  # kinematic copy for inverse kinematics (lazy)
+        if q_home is None:
+            q_home = self._home()
+        self.q_home = np.asarray(q_home, dtype=np.float64)
+        self._arm.set_q(self.q_home)
+        self.q0 = self.q_home.copy()
+        self._q, self._qd = self.q_home.copy(), np.zeros(N_JOINTS)
+        self._n_cmd = 0
+        self._ff_alpha = self.dt / (self.dt + 1.0 / (2 * math.pi * feedforward_cutoff))
+        self._lock = threading.Lock()
+        self._t = 0.0
+        self._t_first: float | None = None
+        self._cmd: Pose | None = None
+        self._xd: np.ndarray | None = None   # reference TCP (base frame), rotation, velocities
+        self._Rd: np.ndarray | None = None
+        self._vd = np.zeros(6)
+        self._ad = np.zeros(6)
+        self._J_prev: np.ndarray | None = None
+        self._tau = np.zeros(N_JOINTS)
+        self._wrench = np.zeros(6)
+        self._force = 0.0
+        self._fault: str | None = None
+        self._stop_left = 0.0
+        self._stop_v = np.zeros(6)
+        self.violations: list[LimitViolation] = []
+        self.keep_history = keep_history
+        self._hist: list[tuple] = []
+        self._peak = np.zeros(3)  # max |qdot|/limit, max |tau|/limit, min position margin (rad)
+        self._peak[2] = np.inf
+        self._steps = 0
+        self._wall = 0.0
+        self._x, self._R = self._arm.tcp()
+        self._v = np.zeros(6)
+
+    # -- frames ---------------------------------------------------------------------------
+    def _to_base(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._pp + self._Rp @ p, self._Rp @ R
+
+    def _to_part(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._Rp.T @ (p - self._pp), self._Rp.T @ R
+
+    def pose_to_base(self, pose: Pose) -> Pose:
+        """A mesh-frame pose in the robot's base frame."""
+        p, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
+        return Pose(p, matrix_to_quaternion(R))
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _kinematics(self) -> _Arm:
+        if self._kin is None:
+            self._kin = _Arm(self.tool, self.dt)
+        return self._kin
+
+    def _home(self) -> np.ndarray:
+        """A configuration with the tool pointing down at the part's centre, 5 cm above it."""
+        if self.mesh is not None:
+            lo, hi = self.mesh.vertices.min(axis=0), self.mesh.vertices.max(axis=0)
+            c = 0.5 * (lo + hi)
+            c[2] = hi[2] + 0.05
+            target = self._pp + self._Rp @ c
+        else:
+            target = self._pp + np.array([0.0, 0.0, 0.05])
+        down = np.diag([1.0, -1.0, -1.0])  # tool z along -base z
+        seed = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
+        # the turn of the tool about its axis that puts A7 mid-range (the plan's twist starts here)
+        best = None
+        for a in np.radians(np.arange(-180.0, 180.0, 30.0)):
+            c, s = math.cos(a), math.sin(a)
+            sol = self._ik(target, down @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), seed)
+            if sol[1] < 1e-3 and (best is None or abs(sol[0][6]) < abs(best[0][6])):
+                best = sol
+        q, err, ang = best if best is not None else self._ik(target, down, seed)
+        if err > 1e-3 or ang > math.radians(1.0):
+            raise UnreachableError(f"the part at {np.round(self._pp, 3).tolist()} is out of the "
+                                   f"arm's reach (home pose above its centre missed by {err * 1e3:.1f} "
+                                   "mm): choose another part_pose")
+        return q
+
+    def _ik(self, x: np.ndarray, R: np.ndarray, seed: np.ndarray, iterations: int = 100
+            ) -> tuple[np.ndarray, float, float]:
+        """Damped least-squares inverse kinematics of the TCP on the kinematic copy.
+
+        Returns the solution (7,), its position error (m) and angle error (rad); the solution
+        stays within the position limits (clipped every iteration).
+        """
+        kin = self._kinematics()
+        pb, lim = kin.pb, self.limits
+        q = np.clip(np.asarray(seed, float), lim.lower, lim.upper)
+        zeros = [0.0] * N_JOINTS
+        err = ang = np.inf
+        for _ in range(iterations):
+            kin.set_q(q)
+            p, Rc = kin.tcp()
+            e = np.concatenate([x - p, _rotvec(R @ Rc.T)])
+            err, ang = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+            if err < 1e-5 and ang < 1e-4:
+                break
+            lin, rot = pb.calculateJacobian(kin.body, kin.tool_link, kin.jacobian_point, q.tolist(),
+                                            zeros, zeros, physicsClientId=kin.cid)
+            J = np.vstack([np.asarray(lin), np.asarray(rot)])
+            # small nullspace pull towards the middle of the joint ranges
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e)
+            mid = 0.5 * (lim.lower + lim.upper)
+            Jp = np.linalg.pinv(J)
+            dq += 0.05 * (np.eye(N_JOINTS) - Jp @ J) @ (mid - q)
+            q = np.clip(q + dq, lim.lower + 1e-3, lim.upper - 1e-3)
+        return q, err, ang
+
+    def start_at(self, pose: Pose) -> np.ndarray:
+        """Put the arm at rest with its TCP at ``pose`` (mesh frame; before the first command).
+
+        Uses inverse kinematics seeded from the home configuration; the posture term then
+        pulls towards this configuration.  Returns the joint angles (7,).
+        """
+        x, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
+        q, err, ang = self._ik(x, R, self.q_home)
+        if err > 1e-3 or ang > math.radians(1.0):
+            raise UnreachableError(f"start pose {np.round(pose.position, 4).tolist()} unreachable "
+                                   f"(inverse kinematics missed by {err * 1e3:.1f} mm, "
+                                   f"{math.degrees(ang):.1f} deg)")
+        with self._lock:
+            self._arm.set_q(q)
+            self.q0 = q.copy()
+            self._q, self._qd = q.copy(), np.zeros(N_JOINTS)
+            self._x, self._R = self._arm.tcp()
+        return q
+
+    def tool_orientation_at(self, normal) -> np.ndarray:
+        """The tool orientation (mesh frame, quaternion (4,)) with its z axis into a surface of
+        outward ``normal`` and its x axis the current tool x axis carried onto that tangent plane:
+        the ``initial`` for :class:`~meshdmp.orientation.OrientationFilter` that starts a plan
+        where the arm is, without a turn (a first-order filter started off the surface normal
+        turns the tool at angle * 2 pi f_c at once)."""
+        n = np.asarray(normal, float)
+        z = -n / np.linalg.norm(n)
+        with self._lock:
+            x = self._Rp.T @ self._R[:, 0]
+        x = x - (x @ z) * z
+        if np.linalg.norm(x) < 1e-6:
+            x = np.eye(3)[int(np.argmin(np.abs(z)))] - z * z[int(np.argmin(np.abs(z)))]
+        x /= np.linalg.norm(x)
+        return matrix_to_quaternion(np.column_stack([x, np.cross(z, x), z]))
+
+    def check_reach(self, positions, orientations, every: int = 10) -> np.ndarray:
+        """Inverse kinematics along a plan (mesh frame); raise on the first unreachable sample.
+
+        Parameters
+        ----------
+        positions : array, shape (n, 3)
+        orientations : array, shape (n, 4)
+            Quaternions ``(x, y, z, w)``, tool z into the surface.
+        every : int
+            Check every ``every``-th sample (and the last).
+
+        Returns
+        -------
+        q : array, shape (m, 7)
+            The joint solutions at the checked samples.
+
+        Raises
+        ------
+        UnreachableError
+            Naming the first sample (index and position) out of reach within 1 mm / 1 deg
+            inside the joint limits.
+        """
+        P = np.asarray(positions, float)
+        Q = np.asarray(orientations, float)
+        if P.ndim != 2 or P.shape[1] != 3 or Q.shape != (len(P), 4):
+            raise ValueError(f"positions (n, 3) and orientations (n, 4) expected, got "
+                             f"{P.shape} and {Q.shape}")
+        idx = list(range(0, len(P), max(1, int(every))))
+        if idx and idx[-1] != len(P) - 1:
+            idx.append(len(P) - 1)
+        seed = self.q0
+        out = []
+        for i in idx:
+            x, R = self._to_base(P[i], quaternion_to_matrix(Q[i]))
+            q, err, ang = self._ik(x, R, seed)
+            if err > 1e-3 or ang > math.radians(1.0):
+                q2, err2, ang2 = self._ik(x, R, self.q_home)  # a fresh seed before giving up
+                if err2 > 1e-3 or ang2 > math.radians(1.0):
+                    raise UnreachableError(
+                        f"plan sample {i} at {np.round(P[i], 4).tolist()} (mesh frame) is out of "
+                        f"the iiwa14's reach: inverse kinematics missed by {err * 1e3:.1f} mm, "
+                        f"{math.degrees(ang):.1f} deg inside the joint limits; move the part "
+                        "(part_pose) or the path")
+                q = q2
+            out.append(q)
+            seed = q
+        return np.array(out)
+
+    # -- the 1 kHz interface --------------------------------------------------------------
+    def command(self, t: float, pose: Pose) -> None:
+        """Simulate up to ``t`` under the previous command, then take ``pose`` (mesh frame).
+
+        Raises
+        ------
+        ValueError
+            ``t`` earlier than the previous command, or a non-finite pose.
+        """
+        p = np.array(pose.position, dtype=np.float64)
+        q = np.array(pose.orientation, dtype=np.float64)
+        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+            raise ValueError(f"refusing a non-finite pose {p}, {q}")
+        q /= math.sqrt(float(q @ q))
+        w0 = time.perf_counter()
+        with self._lock:
+            if self._t_first is None:
+                self._t_first = self._t = float(t)
+            if t < self._t - 1e-12:
+                raise ValueError(f"command time went backwards: {t} < {self._t}")
+            if self._xd is not None and t > self._t:
+                n = max(1, int(math.ceil((t - self._t) / self.dt - 1e-9)))
+                for _ in range(n):
+                    self._step()
+            self._t = float(t)
+            self._take(p, q)
+            if self.keep_history:
+                xp, Rp = self._to_part(self._x, self._R)
+                self._hist.append((self._t, p, q, xp, matrix_to_quaternion(Rp), self._force,
+                                   self._q.copy(), self._qd.copy(), self._tau.copy()))
+        self._wall += time.perf_counter() - w0
+
+    def _take(self, p: np.ndarray, q: np.ndarray) -> None:
+        """The new command as the TCP reference (base frame), with finite-difference v_d, a_d."""
+        self._cmd = Pose(p, q)
+        if self._fault is not None:
+            return  # stopping or stopped: commands are ignored
+        R_cmd = quaternion_to_matrix(q)
+        ramp = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - self._t_first) / self.press_ramp)
+        p_cmd = p + (self.press_depth * ramp) * R_cmd[:, 2]
+        x, R = self._to_base(p_cmd, R_cmd)
+        if self._xd is not None:
+            h = self.dt
+            v = np.concatenate([(x - self._xd) / h, _rotvec(R @ self._Rd.T) / h])
+            if self._n_cmd > 1:  # low-passed: the path turns at every mesh edge
+                self._ad += self._ff_alpha * ((v - self._vd) / h - self._ad)
+            self._vd = v
+        self._xd, self._Rd = x, R
+        self._n_cmd += 1
+
+    def _step(self) -> None:
+        pb, cid, body = self._pb, self._cid, self._body
+        js = pb.getJointStates(body, self._arm.joints, physicsClientId=cid)
+        q = np.array([s[0] for s in js])
+        qd = np.array([s[1] for s in js])
+        ql, qdl = q.tolist(), qd.tolist()
+        zeros = [0.0] * N_JOINTS
+        ls = pb.getLinkState(body, self._tool_link, computeForwardKinematics=1,
+                             physicsClientId=cid)
+        R = quaternion_to_matrix(np.asarray(ls[1]))
+        x = np.asarray(ls[0]) + R @ self._arm.tcp_in_com
+        lin, rot = pb.calculateJacobian(body, self._tool_link, self._arm.jacobian_point, ql, qdl,
+                                        zeros, physicsClientId=cid)
+        J = np.vstack([np.asarray(lin), np.asarray(rot)])
+        M = np.asarray(pb.calculateMassMatrix(body, ql, physicsClientId=cid))
+        n = np.asarray(pb.calculateInverseDynamics(body, ql, qdl, zeros, physicsClientId=cid))
+        v = J @ qd
+        # reference: the command, or the braking ramp after a fault
+        if self._fault is not None:
+            if self._stop_left > 0:
+                a = max(0.0, self._stop_left - self.dt) / self.stop_time
+                vd = self._stop_v * a
+                self._xd = self._xd + vd[:3] * self.dt
+                self._Rd = quaternion_to_matrix(_quat_exp(vd[3:] * self.dt)) @ self._Rd
+                self._stop_left -= self.dt
+            else:
+                vd = np.zeros(6)
+            ad = np.zeros(6)
+        else:
+            vd, ad = self._vd, self._ad
+        e = np.concatenate([self._xd - x, _rotvec(self._Rd @ R.T)])
+        Minv_Jt = np.linalg.solve(M, J.T)
+        Lam = np.linalg.inv(J @ Minv_Jt)
+        Lam = 0.5 * (Lam + Lam.T)
+        Kw = np.zeros((6, 6))
+        Rd = self._Rd
+        Kw[:3, :3] = (Rd * self.K[:3]) @ Rd.T
+        Kw[3:, 3:] = (Rd * self.K[3:]) @ Rd.T
+        Ks = np.zeros((6, 6))
+        Ks[:3, :3] = (Rd * np.sqrt(self.K[:3])) @ Rd.T
+        Ks[3:, 3:] = (Rd * np.sqrt(self.K[3:])) @ Rd.T
+        Ls = _sym_sqrt(Lam)
+        D = Ls @ Ks + Ks @ Ls
+        F = Kw @ e + D @ (vd - v)
+        if self.feedforward:
+            Jdqd = (J - self._J_prev) @ qd / self.dt if self._J_prev is not None else np.zeros(6)
+            F += Lam @ (ad - Jdqd)
+        self._J_prev = J
+        # nullspace posture, dynamically consistent
+        Jbar = Minv_Jt @ Lam                      # (7, 6)
+        N_T = np.eye(N_JOINTS) - J.T @ Jbar.T
+        tau0 = self.k0 * (self.q0 - q) - 2.0 * math.sqrt(self.k0) * qd
+        tau = J.T @ F + n + N_T @ tau0
+        self._check_limits(q, qd, tau)
+        lim = self.limits.torque
+        tau = np.clip(tau, -lim, lim)
+        pb.setJointMotorControlArray(body, self._arm.joints, pb.TORQUE_CONTROL,
+                                     forces=tau.tolist(), physicsClientId=cid)
+        pb.stepSimulation(physicsClientId=cid)
+        self._steps += 1
+        force = 0.0
+        if self._part is not None:
+            for c in pb.getContactPoints(body, self._part, physicsClientId=cid):
+                force += c[9]
+        self._force = force
+        self._q, self._qd, self._tau = q, qd, tau
+        self._x, self._R, self._v = x, R, v
+        self._wrench = F
+
+    def _check_limits(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        lim = self.limits
+        rs = np.abs(qd) / lim.speed
+        rt = np.abs(tau) / lim.torque
+        margin = np.minimum(q - lim.lower, lim.upper - q)
+        pk = self._peak
+        pk[0] = max(pk[0], float(rs.max()))
+        pk[1] = max(pk[1], float(rt.max()))
+        pk[2] = min(pk[2], float(margin.min()))
+        if rs.max() <= 1.0 and rt.max() <= 1.0 and margin.min() >= 0.0:
+            return
+        t = self._t + self.dt
+        found = []
+        for j in np.flatnonzero(rs > 1.0):
+            found.append(LimitViolation(t, int(j) + 1, "speed", float(qd[j]),
+                                        float(math.copysign(lim.speed[j], qd[j]))))
+        for j in np.flatnonzero(rt > 1.0):
+            found.append(LimitViolation(t, int(j) + 1, "torque", float(tau[j]),
+                                        float(math.copysign(lim.torque[j], tau[j]))))
+        for j in np.flatnonzero(margin < 0.0):
+            b = lim.lower[j] if q[j] < lim.lower[j] else lim.upper[j]
+            found.append(LimitViolation(t, int(j) + 1, "position", float(q[j]), float(b)))
+        self.violations.extend(found)
+        if self._fault is None:
+            self._fault = f"joint limit: {found[0]}"
+            self._stop_left = self.stop_time
+            self._stop_v = self._vd.copy()
+
+    # -- reporting ------------------------------------------------------------------------
+    def fault(self) -> str | None:
+        """Why the robot stopped itself (the first limit violation), or None."""
+        return self._fault
+
+    def state(self) -> RobotState:
+        """Followed TCP pose (mesh frame), last command, TCP velocity and commanded wrench."""
+        with self._lock:
+            p, R = self._to_part(self._x, self._R)
+            Rp = self._Rp.T
+            vel = np.concatenate([Rp @ self._v[:3], Rp @ self._v[3:]])
+            wr = np.concatenate([Rp @ self._wrench[:3], Rp @ self._wrench[3:]])
+            return RobotState(self._t, Pose(p, matrix_to_quaternion(R)), self._cmd, vel, wr)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint positions (rad), speeds (rad/s) and commanded torques (Nm), shape (7,) each."""
+        with self._lock:
+            js = self._pb.getJointStates(self._body, self._arm.joints, physicsClientId=self._cid)
+            return np.array([s[0] for s in js]), np.array([s[1] for s in js]), self._tau.copy()
+
+    def link_poses(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """``(name, position (3,), quaternion (4,))`` of the base, links 1-7 and the tool, in the
+        robot's base frame (for recordings)."""
+        pb, out = self._pb, [("iiwa_link_0", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))]
+        with self._lock:
+            for j in range(self._tool_link + 1):
+                ls = pb.getLinkState(self._body, j, computeForwardKinematics=1,
+                                     physicsClientId=self._cid)
+                name = f"iiwa_link_{j + 1}" if j < N_JOINTS else "iiwa_tool"
+                out.append((name, np.asarray(ls[4]), np.asarray(ls[5])))
+        return out
+
+    def history(self) -> dict[str, np.ndarray]:
+        """Samples kept at each command (mesh frame).
+
+        Returns
+        -------
+        dict
+            ``t`` (n,), ``commanded_position`` (n, 3), ``commanded_orientation`` (n, 4),
+            ``followed_position`` (n, 3) (the TCP), ``followed_orientation`` (n, 4),
+            ``force`` (n,) normal contact force (N), ``q``, ``qd``, ``tau`` (n, 7).
+        """
+        with self._lock:
+            h = list(self._hist)
+        names = ("t", "commanded_position", "commanded_orientation", "followed_position",
+                 "followed_orientation", "force", "q", "qd", "tau")
+        if not h:
+            shapes = ((0,), (0, 3), (0, 4), (0, 3), (0, 4), (0,), (0, 7), (0, 7), (0, 7))
+            return {k: np.empty(s) for k, s in zip(names, shapes)}
+        return {k: np.array(col) for k, col in zip(names, zip(*h))}
+
+    def tracking_error(self) -> IiwaTracking | None:
+        """Tangential / orientation error, contact force and limit margins over the history."""
+        h = self.history()
+        if len(h["t"]) < 2:
+            return None
+        cp, fp = h["commanded_position"], h["followed_position"]
+        Rz = np.array([quaternion_to_matrix(qq)[:, 2] for qq in h["commanded_orientation"]])
+        d = fp - cp
+        along = np.einsum("ij,ij->i", d, Rz)
+        tang = np.linalg.norm(d - along[:, None] * Rz, axis=1)
+        eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
+        f = moving_mean(h["force"], max(1, int(round(0.02 / self.dt))))
+        target = self.contact_force
+        within = np.abs(f - target) <= 0.3 * target if target > 0 else np.ones(len(f), bool)
+        lim = self.limits
+        return IiwaTracking(
+            n=len(tang), position_rms=float(np.sqrt(np.mean(tang ** 2))),
+            position_max=float(tang.max()), orientation_rms=float(np.sqrt(np.mean(eq ** 2))),
+            orientation_max=float(eq.max()), normal_mean=float(along.mean()),
+            force_mean=float(f.mean()), force_std=float(f.std()), force_target=target,
+            force_within=float(within.mean()), no_contact=float((h["force"] <= 0).mean()),
+            violations=len(self.violations), speed_margin=float(1.0 - self._peak[0]),
+            torque_margin=float(1.0 - self._peak[1]),
+            position_margin=float(self._peak[2]) if np.isfinite(self._peak[2]) else float(
+                np.min(np.minimum(self.q0 - lim.lower, lim.upper - self.q0))),
+            sim_seconds=self._steps * self.dt, wall_seconds=self._wall)
+
+    def close(self) -> None:
+        """Disconnect the pybullet clients."""
+        self._arm.close()
+        if self._kin is not None:
+            self._kin.close()
+
+
+def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Trailing moving mean over ``n`` samples (shorter at the start), shape of ``x``."""
+    x = np.asarray(x, float)
+    c = np.cumsum(np.concatenate([[0.0], x]))
+    k = np.arange(1, len(x) + 1)
+    lo = np.maximum(0, k - n)
+    return (c[k] - c[lo]) / (k - lo)
+
+
+def _quat_exp(w: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(w))
+    if th < 1e-15:
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    return np.concatenate([w / th * math.sin(th / 2), [math.cos(th / 2)]])
+
+
+def _import_pybullet():
+    try:
+        import pybullet
+    except ImportError as exc:  # pragma: no cover - pybullet is a dependency
+        raise MeshDMPError("the iiwa14 backend needs pybullet (pip install pybullet)") from exc
+    return pybullet
