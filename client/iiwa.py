@@ -70,7 +70,7 @@ from pathlib import Path
 import numpy as np
 
 from meshdmp.errors import MeshDMPError
-from meshdmp.orientation import matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
+from meshdmp.orientation import _jit, matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
 from meshdmp.robot import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError
 
 __all__ = [
@@ -231,10 +231,12 @@ def _urdf_with_tool(tool: Tool) -> str:
     return text.replace("</robot>", link)
 
 
+@_jit
 def _rotvec(R: np.ndarray) -> np.ndarray:
     """Rotation vector of a rotation matrix (axis * angle), shape (3,)."""
     c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    w = np.empty(3)
+    w[0], w[1], w[2] = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
     ang = math.acos(c)
     s = math.sin(ang)
     if s > 1e-6:
@@ -243,15 +245,82 @@ def _rotvec(R: np.ndarray) -> np.ndarray:
         return 0.5 * w
     # near pi: axis from the symmetric part
     B = 0.5 * (R + np.eye(3))
-    k = int(np.argmax(np.diag(B)))
+    k = 0
+    for i in range(1, 3):
+        if B[i, i] > B[k, k]:
+            k = i
     axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
     return axis * ang
 
 
+@_jit
 def _sym_sqrt(A: np.ndarray) -> np.ndarray:
     """Square root of a symmetric positive semi-definite matrix."""
     w, U = np.linalg.eigh(A)
-    return (U * np.sqrt(np.clip(w, 0.0, None))) @ U.T
+    return (U * np.sqrt(np.maximum(w, 0.0))) @ U.T
+
+
+@_jit
+def _frame_gain(Rd: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """``blkdiag(Rd diag(k[:3]) Rd^T, Rd diag(k[3:]) Rd^T)``, shape (6, 6)."""
+    G = np.zeros((6, 6))
+    G[:3, :3] = (Rd * k[:3]) @ Rd.T
+    G[3:, 3:] = (Rd * k[3:]) @ Rd.T
+    return G
+
+
+@_jit
+def impedance_torque(J, J_prev, M, n, q, qd, x, R, xd, Rd, vd, ad, K, k0, q0, dt, feedforward):
+    """Joint torques of the Cartesian impedance law (module docstring), one control step.
+
+    Parameters
+    ----------
+    J, J_prev : array, shape (6, 7)
+        TCP Jacobian (linear; angular) now and one step earlier (for ``Jdot qdot``).
+    M : array, shape (7, 7)
+        Joint-space inertia.
+    n : array, shape (7,)
+        Gravity and Coriolis torques (inverse dynamics at zero acceleration).
+    q, qd : array, shape (7,)
+    x : array, shape (3,), R : array, shape (3, 3)
+        TCP pose (base frame).
+    xd, Rd : array, shape (3,), (3, 3)
+        Reference TCP pose.
+    vd, ad : array, shape (6,)
+        Reference twist and its derivative (world frame).
+    K : array, shape (6,)
+        Stiffness in the reference's tool frame.
+    k0 : float
+        Nullspace posture stiffness (damping ``2 sqrt(k0)``).
+    q0 : array, shape (7,)
+        Posture.
+    dt : float
+    feedforward : bool
+
+    Returns
+    -------
+    tau : array, shape (7,)
+        Unclipped joint torques.
+    F : array, shape (6,)
+        Task-space wrench (N, Nm; world frame).
+    """
+    e = np.empty(6)
+    e[:3] = xd - x
+    e[3:] = _rotvec(Rd @ R.T)
+    v = J @ qd
+    Minv_Jt = np.linalg.solve(M, np.ascontiguousarray(J.T))
+    Lam = np.linalg.inv(J @ Minv_Jt)
+    Lam = 0.5 * (Lam + Lam.T)
+    Ks = _frame_gain(Rd, np.sqrt(K))
+    Ls = _sym_sqrt(Lam)
+    D = Ls @ Ks + Ks @ Ls
+    F = _frame_gain(Rd, K) @ e + D @ (vd - v)
+    if feedforward:
+        F += Lam @ (ad - (J - J_prev) @ qd / dt)
+    Jbar = Minv_Jt @ Lam
+    N_T = np.eye(7) - J.T @ Jbar.T
+    tau0 = k0 * (q0 - q) - 2.0 * math.sqrt(k0) * qd
+    return J.T @ F + n + N_T @ tau0, F
 
 
 class _Arm:
@@ -314,8 +383,13 @@ class _Arm:
         """TCP position (3,) and rotation matrix (3, 3) in the base frame, at the current state."""
         ls = self.pb.getLinkState(self.body, self.tool_link, computeForwardKinematics=1,
                                   physicsClientId=self.cid)
-        R = quaternion_to_matrix(np.asarray(ls[1]))
+        R = self.matrix(ls[1])
         return np.asarray(ls[0]) + R @ self.tcp_in_com, R
+
+    def matrix(self, q) -> np.ndarray:
+        """Rotation matrix (3, 3) of one quaternion ``(x, y, z, w)`` (pybullet's C routine: the
+        numpy one costs ~100 us per call)."""
+        return np.array(self.pb.getMatrixFromQuaternion(q)).reshape(3, 3)
 
     def close(self) -> None:
         try:
@@ -621,10 +695,9 @@ class Iiwa14Robot(RobotBackend):
                     self._step()
             self._t = float(t)
             self._take(p, q)
-            if self.keep_history:
-                xp, Rp = self._to_part(self._x, self._R)
-                self._hist.append((self._t, p, q, xp, matrix_to_quaternion(Rp), self._force,
-                                   self._q.copy(), self._qd.copy(), self._tau.copy()))
+            if self.keep_history:  # base frame here, mesh frame in history()
+                self._hist.append((self._t, p, q, self._x, self._R, self._force,
+                                   self._q, self._qd, self._tau))
         self._wall += time.perf_counter() - w0
 
     def _take(self, p: np.ndarray, q: np.ndarray) -> None:
@@ -632,7 +705,7 @@ class Iiwa14Robot(RobotBackend):
         self._cmd = Pose(p, q)
         if self._fault is not None:
             return  # stopping or stopped: commands are ignored
-        R_cmd = quaternion_to_matrix(q)
+        R_cmd = self._arm.matrix(q)
         ramp = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - self._t_first) / self.press_ramp)
         p_cmd = p + (self.press_depth * ramp) * R_cmd[:, 2]
         x, R = self._to_base(p_cmd, R_cmd)
@@ -654,7 +727,7 @@ class Iiwa14Robot(RobotBackend):
         zeros = [0.0] * N_JOINTS
         ls = pb.getLinkState(body, self._tool_link, computeForwardKinematics=1,
                              physicsClientId=cid)
-        R = quaternion_to_matrix(np.asarray(ls[1]))
+        R = self._arm.matrix(ls[1])
         x = np.asarray(ls[0]) + R @ self._arm.tcp_in_com
         lin, rot = pb.calculateJacobian(body, self._tool_link, self._arm.jacobian_point, ql, qdl,
                                         zeros, physicsClientId=cid)
@@ -668,39 +741,20 @@ class Iiwa14Robot(RobotBackend):
                 a = max(0.0, self._stop_left - self.dt) / self.stop_time
                 vd = self._stop_v * a
                 self._xd = self._xd + vd[:3] * self.dt
-                self._Rd = quaternion_to_matrix(_quat_exp(vd[3:] * self.dt)) @ self._Rd
+                self._Rd = self._arm.matrix(_quat_exp(vd[3:] * self.dt)) @ self._Rd
                 self._stop_left -= self.dt
             else:
                 vd = np.zeros(6)
             ad = np.zeros(6)
         else:
             vd, ad = self._vd, self._ad
-        e = np.concatenate([self._xd - x, _rotvec(self._Rd @ R.T)])
-        Minv_Jt = np.linalg.solve(M, J.T)
-        Lam = np.linalg.inv(J @ Minv_Jt)
-        Lam = 0.5 * (Lam + Lam.T)
-        Kw = np.zeros((6, 6))
-        Rd = self._Rd
-        Kw[:3, :3] = (Rd * self.K[:3]) @ Rd.T
-        Kw[3:, 3:] = (Rd * self.K[3:]) @ Rd.T
-        Ks = np.zeros((6, 6))
-        Ks[:3, :3] = (Rd * np.sqrt(self.K[:3])) @ Rd.T
-        Ks[3:, 3:] = (Rd * np.sqrt(self.K[3:])) @ Rd.T
-        Ls = _sym_sqrt(Lam)
-        D = Ls @ Ks + Ks @ Ls
-        F = Kw @ e + D @ (vd - v)
-        if self.feedforward:
-            Jdqd = (J - self._J_prev) @ qd / self.dt if self._J_prev is not None else np.zeros(6)
-            F += Lam @ (ad - Jdqd)
+        Jp = self._J_prev if self._J_prev is not None else J
+        tau, F = impedance_torque(J, Jp, M, n, q, qd, x, R, self._xd, self._Rd, vd, ad, self.K,
+                                  self.k0, self.q0, self.dt, self.feedforward)
         self._J_prev = J
-        # nullspace posture, dynamically consistent
-        Jbar = Minv_Jt @ Lam                      # (7, 6)
-        N_T = np.eye(N_JOINTS) - J.T @ Jbar.T
-        tau0 = self.k0 * (self.q0 - q) - 2.0 * math.sqrt(self.k0) * qd
-        tau = J.T @ F + n + N_T @ tau0
         self._check_limits(q, qd, tau)
         lim = self.limits.torque
-        tau = np.clip(tau, -lim, lim)
+        tau = np.minimum(np.maximum(tau, -lim), lim)
         pb.setJointMotorControlArray(body, self._arm.joints, pb.TORQUE_CONTROL,
                                      forces=tau.tolist(), physicsClientId=cid)
         pb.stepSimulation(physicsClientId=cid)
@@ -791,7 +845,11 @@ class Iiwa14Robot(RobotBackend):
         if not h:
             shapes = ((0,), (0, 3), (0, 4), (0, 3), (0, 4), (0,), (0, 7), (0, 7), (0, 7))
             return {k: np.empty(s) for k, s in zip(names, shapes)}
-        return {k: np.array(col) for k, col in zip(names, zip(*h))}
+        out = {k: np.array(col) for k, col in zip(names, zip(*h))}
+        out["followed_position"] = (out["followed_position"] - self._pp) @ self._Rp
+        out["followed_orientation"] = matrix_to_quaternion(
+            np.einsum("ji,njk->nik", self._Rp, out["followed_orientation"]))
+        return out
 
     def tracking_error(self) -> IiwaTracking | None:
         """Tangential / orientation error, contact force and limit margins over the history."""
