@@ -456,7 +456,8 @@ class BridgeReport:
     """What a bridge run did.
 
     ``outcome``: ``completed`` (played to the end), ``source_lost``, ``stall``,
-    ``underrun``, ``overrun`` (the loop itself was starved), ``server_stopped``, ``server_error``, ``interrupted`` (operator
+    ``underrun``, ``overrun`` (the loop itself was starved), ``robot_fault`` (the backend
+    stopped itself, e.g. at a joint limit), ``server_stopped``, ``server_error``, ``interrupted`` (operator
     stop), ``refused`` (first set-point too far from the robot), ``no_stream``.
     Times are bridge-clock seconds since the loop started; ``dry_at`` is when the
     buffered data would have run out at nominal rate, ``fault_at`` when the
@@ -539,6 +540,7 @@ class Playout:
         self.end_reason: str | None = None
         self.lost: str | None = None
         self.interrupt = False
+        self.robot_fault: str | None = None  # the backend stopped itself (RobotBackend.fault)
         self.overrun: float | None = None
         self.T_prev: float | None = None
         self.s = 0.0               # play-out clock, stream seconds
@@ -629,6 +631,8 @@ class Playout:
     def _faults(self, T: float) -> tuple[str, str] | None:
         if self.interrupt:
             return "interrupted", "stop requested by the operator"
+        if self.robot_fault:
+            return "robot_fault", self.robot_fault
         if self.lost:
             return "source_lost", f"liveliness token {self.lost} disappeared"
         if self.overrun is not None:
@@ -955,12 +959,15 @@ class Bridge:
                 if pose is not None:
                     self.backend.command(T, pose)
                     self.report.commanded += 1
+                    if pl.robot_fault is None:
+                        pl.robot_fault = self.backend.fault()
                     if rec is not None and k % c.record_every == 0:
                         wall = rec.now()
                         rec.record_setpoints(wall, pose.position, pose.orientation)
                         st = self.backend.state().pose
                         if st is not None:
                             rec.record_robot_pose(wall, st.position, st.orientation)
+                        self.backend.record(rec, wall)
                 self.report.ticks = k + 1
                 k += 1
                 if pl.state == DONE:

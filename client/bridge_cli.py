@@ -1,9 +1,10 @@
-"""``meshdmp bridge``: follow a set-point stream with the simulated impedance robot."""
+"""``meshdmp bridge``: follow a set-point stream with a simulated robot (the iiwa14 or a free mass)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -13,16 +14,24 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "bridge", help="robot side: play a set-point stream out at 1 kHz to a robot backend",
         description="Subscribe to meshdmp/v1/stream/STREAM_ID/*, play the set-points out at "
-                    "1 kHz to the simulated Cartesian impedance robot (K = blkdiag(2500, 2500, "
-                    "1200, 180, 180, 180)), reject unsafe set-points, stop smoothly when the "
-                    "stream ends, stalls or its server disappears. Start the bridge BEFORE "
-                    "starting the stream.")
+                    "1 kHz to a simulated robot under Cartesian impedance (K = blkdiag(2500, "
+                    "2500, 1200, 180, 180, 180)): the KUKA LBR iiwa 14 in pybullet pressing on "
+                    "the workpiece (--robot iiwa14, needs --mesh) or a free 6-DoF mass "
+                    "(--robot point-mass); reject unsafe set-points, stop smoothly when the "
+                    "stream ends, stalls, its server disappears or the arm reaches a joint "
+                    "limit. Start the bridge BEFORE starting the stream.")
     p.add_argument("stream_id", help="the stream to follow")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint of the server (default tcp/127.0.0.1:7447); repeatable")
     p.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config (TLS, ACL, ...)")
     p.add_argument("--server-id", help="liveliness token to watch (default: the stream header's)")
-    p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check")
+    p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check "
+                   "(and is the iiwa14's workpiece)")
+    p.add_argument("--robot", choices=("iiwa14", "point-mass"), default="point-mass",
+                   help="simulated backend (default point-mass)")
+    p.add_argument("--part-pose", metavar="X,Y,Z[,ROLL,PITCH,YAW]",
+                   help="iiwa14: the mesh frame in the robot's base frame (m, degrees; default: the "
+                        "part's centre 0.6 m in front of the robot, its top 0.3 m up, its x axis along the robot's y)")
     p.add_argument("--record", metavar="FILE.mcap", help="record commanded/followed poses (MCAP)")
     p.add_argument("--plot", metavar="OUT.png",
                    help="write commanded vs followed pose (needs --record; also OUT-3d.png)")
@@ -45,9 +54,38 @@ def _load_mesh(spec: str):
     return surfaces.builtin(spec) if spec in surfaces.BUILTIN else load_mesh(spec)
 
 
+def parse_part_pose(text: str):
+    """``"x,y,z[,roll,pitch,yaw]"`` (m, degrees; extrinsic x-y-z) -> :class:`~meshdmp.robot.Pose`."""
+    from scipy.spatial.transform import Rotation
+
+    from meshdmp.robot import Pose
+
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) not in (3, 6):
+        raise ValueError(f"--part-pose wants X,Y,Z or X,Y,Z,ROLL,PITCH,YAW, got {text!r}")
+    rpy = v[3:] if len(v) == 6 else [0.0, 0.0, 0.0]
+    return Pose.of(v[:3], Rotation.from_euler("xyz", rpy, degrees=True).as_quat())
+
+
+def make_robot(kind: str, mesh=None, part_pose=None):
+    """The simulated backend ``kind`` (``"iiwa14"`` or ``"point-mass"``)."""
+    if kind == "iiwa14":
+        from .iiwa import Iiwa14Robot
+
+        return Iiwa14Robot(mesh, part_pose=part_pose)
+    if kind == "point-mass":
+        from meshdmp.robot import SimulatedImpedanceRobot
+
+        return SimulatedImpedanceRobot()
+    raise ValueError(f"unknown robot {kind!r}: iiwa14 or point-mass")
+
+
 def _main(args: argparse.Namespace) -> int:
+    from meshdmp.errors import MeshDMPError
     from meshdmp.recording import Recorder
-    from meshdmp.robot import SimulatedImpedanceRobot
 
     from .bridge import BridgeConfig, run_bridge
     from .zconfig import DEFAULT_ENDPOINT, make_config
@@ -57,6 +95,10 @@ def _main(args: argparse.Namespace) -> int:
                                             "start_timeout", "server_id")}
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
     mesh = _load_mesh(args.mesh) if args.mesh else None
+    if args.robot == "iiwa14" and mesh is None:
+        raise MeshDMPError("--robot iiwa14 needs --mesh (the workpiece it presses on)")
+    part_pose = parse_part_pose(args.part_pose) if args.part_pose else None
+    robot = make_robot(args.robot, mesh, part_pose)
     conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
                        config_file=args.zenoh_config)
     recorder = None
@@ -65,7 +107,6 @@ def _main(args: argparse.Namespace) -> int:
                             metadata={"stream_id": args.stream_id, "role": "bridge"})
         for s in recorder.salvaged:
             print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
-    robot = SimulatedImpedanceRobot()
     print(f"bridge: waiting for stream {args.stream_id!r} ...", flush=True)
     t0 = time.monotonic()
     try:
@@ -73,6 +114,7 @@ def _main(args: argparse.Namespace) -> int:
                             timeout=args.timeout)
     finally:
         path = recorder.close() if recorder is not None else None
+        robot.close()
     if args.json:
         print(json.dumps(report.to_dict(), indent=2, default=str))
     else:
@@ -87,7 +129,15 @@ def _main(args: argparse.Namespace) -> int:
             print(f"  stop: {report.stop_duration:.3f} s over {report.stop_distance * 1e3:.2f} mm"
                   + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "
                      "running dry" if report.detect_delay is not None else ""))
-        if tr:
+        if tr and "force_mean" in tr:
+            print(f"  iiwa14: tangential error rms {tr['position_rms'] * 1e3:.3f} mm, max "
+                  f"{tr['position_max'] * 1e3:.3f} mm; orientation rms "
+                  f"{math.degrees(tr['orientation_rms']):.3f} deg; contact force (20 ms mean) "
+                  f"{tr['force_mean']:.2f} +- {tr['force_std']:.2f} N, "
+                  f"{100 * tr['force_within']:.1f} % within {tr['force_target']:.0f} N +- 30 %; "
+                  f"{tr['violations']} joint-limit violations (speed margin "
+                  f"{100 * tr['speed_margin']:.0f} %, torque margin {100 * tr['torque_margin']:.0f} %)")
+        elif tr:
             print(f"  tracking error: position rms {tr['position_rms'] * 1e3:.3f} mm, max "
                   f"{tr['position_max'] * 1e3:.3f} mm; orientation rms "
                   f"{tr['orientation_rms']:.4f} rad, max {tr['orientation_max']:.4f} rad")

@@ -79,9 +79,12 @@ __all__ = [
     "IiwaTracking",
     "JointLimits",
     "LimitViolation",
+    "PlanRun",
     "Tool",
     "UnreachableError",
     "default_part_pose",
+    "follow_plan",
+    "impedance_torque",
 ]
 
 N_JOINTS = 7
@@ -199,12 +202,22 @@ class IiwaTracking(TrackingError):
         return d
 
 
-def default_part_pose(mesh, front: float = 0.6, height: float = 0.3) -> Pose:
-    """Where to put ``mesh`` in front of the robot: its bounding box's centre ``front`` m
-    along the base x axis, its top ``height`` m above the base (mesh axes kept)."""
+def default_part_pose(mesh, front: float = 0.6, height: float = 0.3, yaw: float = -90.0) -> Pose:
+    """Where to put ``mesh`` in front of the robot: its bounding box's centre ``front`` m along
+    the base x axis, its top ``height`` m above the base, turned ``yaw`` degrees about z.
+
+    The default turn lays the mesh's x axis (the long side of the built-in ``fender``) across
+    in front of the robot (along the base's +y), so that a path along the part keeps its
+    distance from the base (the elbow A4 nears its 120 deg limit closer than ~0.45 m, the arm
+    stretches out beyond ~0.78 m), and so that the planner's first tool x axis (the world axis
+    least aligned with the normal: mesh x on a part facing up) leaves A7 mid-range.
+    """
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     c = 0.5 * (lo + hi)
-    return Pose.of([front - c[0], -c[1], height - hi[2]])
+    a = math.radians(yaw)
+    Rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    p = np.array([front, 0.0, height - hi[2]]) - Rz @ np.array([c[0], c[1], 0.0])
+    return Pose.of(p, [0.0, 0.0, math.sin(a / 2), math.cos(a / 2)])
 
 
 def _urdf_with_tool(tool: Tool) -> str:
@@ -415,7 +428,7 @@ class Iiwa14Robot(RobotBackend):
     press_depth : float, optional
         Metres along the tool z axis.
     press_ramp : float
-        Seconds over which the depth ramps in from 0 after the first command.
+        Seconds over which the depth ramps in from 0 after the first command (smoothstep).
     tool : Tool
     friction : float
         Coulomb friction of tool and part.
@@ -493,6 +506,7 @@ class Iiwa14Robot(RobotBackend):
         self._t_first: float | None = None
         self._cmd: Pose | None = None
         self._xd: np.ndarray | None = None   # reference TCP (base frame), rotation, velocities
+        self._xd_full: np.ndarray | None = None  # the same fully pressed (before the ramp)
         self._Rd: np.ndarray | None = None
         self._vd = np.zeros(6)
         self._ad = np.zeros(6)
@@ -512,6 +526,11 @@ class Iiwa14Robot(RobotBackend):
         self._wall = 0.0
         self._x, self._R = self._arm.tcp()
         self._v = np.zeros(6)
+        # compile / load the kernel now, not in the first 1 kHz tick (numba caches it on disk)
+        J = np.hstack([np.eye(6), np.zeros((6, 1))])
+        impedance_torque(J, J, np.eye(N_JOINTS), np.zeros(N_JOINTS), self.q0, np.zeros(N_JOINTS),
+                         self._x, self._R, self._x, self._R, np.zeros(6), np.zeros(6), self.K,
+                         self.k0, self.q0, self.dt, self.feedforward)
 
     # -- frames ---------------------------------------------------------------------------
     def _to_base(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -541,12 +560,13 @@ class Iiwa14Robot(RobotBackend):
         else:
             target = self._pp + np.array([0.0, 0.0, 0.05])
         down = np.diag([1.0, -1.0, -1.0])  # tool z along -base z
-        seed = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
+        seed = np.array([math.atan2(target[1], target[0]), 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
         # the turn of the tool about its axis that puts A7 mid-range (the plan's twist starts here)
         best = None
         for a in np.radians(np.arange(-180.0, 180.0, 30.0)):
             c, s = math.cos(a), math.sin(a)
-            sol = self._ik(target, down @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), seed)
+            sol = self._solve(target, down @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
+                              seed)
             if sol[1] < 1e-3 and (best is None or abs(sol[0][6]) < abs(best[0][6])):
                 best = sol
         q, err, ang = best if best is not None else self._ik(target, down, seed)
@@ -556,7 +576,24 @@ class Iiwa14Robot(RobotBackend):
                                    "mm): choose another part_pose")
         return q
 
-    def _ik(self, x: np.ndarray, R: np.ndarray, seed: np.ndarray, iterations: int = 100
+    def _solve(self, x: np.ndarray, R: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """:meth:`_ik` from ``seed``, then (if it missed) from ``seed`` and the home posture
+        with A1 turned towards the target: the first solution within 1 mm / 1 deg, or the best."""
+        best = self._ik(x, R, seed)
+        if best[1] <= 1e-3 and best[2] <= math.radians(1.0):
+            return best
+        a1 = math.atan2(x[1], x[0])
+        for s0 in (seed, self.q_home if hasattr(self, "q_home") else seed):
+            s1 = np.array(s0, float)
+            s1[0] = a1
+            sol = self._ik(x, R, s1)
+            if sol[1] + sol[2] < best[1] + best[2]:
+                best = sol
+            if best[1] <= 1e-3 and best[2] <= math.radians(1.0):
+                break
+        return best
+
+    def _ik(self, x: np.ndarray, R: np.ndarray, seed: np.ndarray, iterations: int = 200
             ) -> tuple[np.ndarray, float, float]:
         """Damped least-squares inverse kinematics of the TCP on the kinematic copy.
 
@@ -593,7 +630,7 @@ class Iiwa14Robot(RobotBackend):
         pulls towards this configuration.  Returns the joint angles (7,).
         """
         x, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
-        q, err, ang = self._ik(x, R, self.q_home)
+        q, err, ang = self._solve(x, R, self.q_home)
         if err > 1e-3 or ang > math.radians(1.0):
             raise UnreachableError(f"start pose {np.round(pose.position, 4).tolist()} unreachable "
                                    f"(inverse kinematics missed by {err * 1e3:.1f} mm, "
@@ -655,16 +692,13 @@ class Iiwa14Robot(RobotBackend):
         out = []
         for i in idx:
             x, R = self._to_base(P[i], quaternion_to_matrix(Q[i]))
-            q, err, ang = self._ik(x, R, seed)
+            q, err, ang = self._solve(x, R, seed)
             if err > 1e-3 or ang > math.radians(1.0):
-                q2, err2, ang2 = self._ik(x, R, self.q_home)  # a fresh seed before giving up
-                if err2 > 1e-3 or ang2 > math.radians(1.0):
-                    raise UnreachableError(
-                        f"plan sample {i} at {np.round(P[i], 4).tolist()} (mesh frame) is out of "
-                        f"the iiwa14's reach: inverse kinematics missed by {err * 1e3:.1f} mm, "
-                        f"{math.degrees(ang):.1f} deg inside the joint limits; move the part "
-                        "(part_pose) or the path")
-                q = q2
+                raise UnreachableError(
+                    f"plan sample {i} at {np.round(P[i], 4).tolist()} (mesh frame) is out of "
+                    f"the iiwa14's reach: inverse kinematics missed by {err * 1e3:.1f} mm, "
+                    f"{math.degrees(ang):.1f} deg inside the joint limits; move the part "
+                    "(part_pose) or the path")
             out.append(q)
             seed = q
         return np.array(out)
@@ -706,16 +740,19 @@ class Iiwa14Robot(RobotBackend):
         if self._fault is not None:
             return  # stopping or stopped: commands are ignored
         R_cmd = self._arm.matrix(q)
-        ramp = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - self._t_first) / self.press_ramp)
-        p_cmd = p + (self.press_depth * ramp) * R_cmd[:, 2]
-        x, R = self._to_base(p_cmd, R_cmd)
-        if self._xd is not None:
+        # v_d, a_d from the fully pressed target; the press depth ramps in (smoothstep) as an
+        # offset outside them, so the ramp adds no damping or feed-forward force against the part
+        x, R = self._to_base(p + self.press_depth * R_cmd[:, 2], R_cmd)
+        if self._xd_full is not None:
             h = self.dt
-            v = np.concatenate([(x - self._xd) / h, _rotvec(R @ self._Rd.T) / h])
+            v = np.concatenate([(x - self._xd_full) / h, _rotvec(R @ self._Rd.T) / h])
             if self._n_cmd > 1:  # low-passed: the path turns at every mesh edge
                 self._ad += self._ff_alpha * ((v - self._vd) / h - self._ad)
             self._vd = v
-        self._xd, self._Rd = x, R
+        self._xd_full = x
+        s = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - self._t_first) / self.press_ramp)
+        lag = (1.0 - s * s * (3.0 - 2.0 * s)) * self.press_depth
+        self._xd, self._Rd = x - lag * (self._Rp @ R_cmd[:, 2]), R
         self._n_cmd += 1
 
     def _step(self) -> None:
@@ -828,6 +865,38 @@ class Iiwa14Robot(RobotBackend):
                 out.append((name, np.asarray(ls[4]), np.asarray(ls[5])))
         return out
 
+    def base_pose(self) -> Pose:
+        """The robot's base in the mesh frame (the inverse of ``part_pose``)."""
+        return Pose(-self._Rp.T @ self._pp, matrix_to_quaternion(self._Rp.T))
+
+    #: joint names in recordings (KUKA's axis names)
+    JOINT_NAMES = tuple(f"A{i}" for i in range(1, N_JOINTS + 1))
+
+    def arm_points(self) -> np.ndarray:
+        """Joint origins of the arm in its base frame, then the flange and the TCP, shape (10, 3)."""
+        P = [p for _, p, _ in self.link_poses()[:N_JOINTS + 1]]
+        with self._lock:
+            R = self._R
+            x = self._x
+        P.append(x - R[:, 2] * self.tool.tcp)
+        P.append(x)
+        return np.array(P)
+
+    def record(self, recorder, t: float, every: float = 0.02) -> None:
+        """Joint states, link frames and the arm's scene, at most every ``every`` s of
+        simulated time (the bridge calls this on each recorded tick)."""
+        if self._t - getattr(self, "_rec_last", -np.inf) < every - 1e-9:
+            return
+        self._rec_last = self._t
+        q, qd, tau = self.joint_state()
+        recorder.record_joint_state(t, self.JOINT_NAMES, q, qd, tau)
+        b = self.base_pose()
+        frames = [("world", "iiwa_base", b.position, b.orientation)]
+        frames += [("iiwa_base", name, p, qq) for name, p, qq in self.link_poses()[1:]]
+        recorder.record_frames(t, frames)
+        recorder.record_arm(t, self.arm_points() @ quaternion_to_matrix(b.orientation).T
+                            + b.position, frame_id="world")
+
     def history(self) -> dict[str, np.ndarray]:
         """Samples kept at each command (mesh frame).
 
@@ -883,6 +952,84 @@ class Iiwa14Robot(RobotBackend):
         self._arm.close()
         if self._kin is not None:
             self._kin.close()
+
+
+@dataclass
+class PlanRun:
+    """What :func:`follow_plan` measured.
+
+    Attributes
+    ----------
+    tracking : IiwaTracking
+    history : dict
+        :meth:`Iiwa14Robot.history`.
+    arm_t : array, shape (m,)
+        Times of the arm snapshots (s).
+    arm : array, shape (m, 10, 3)
+        :meth:`Iiwa14Robot.arm_points` in the mesh frame (base, joints, flange, TCP).
+    completed : bool
+        Every sample was followed (no limit violation stopped the arm).
+    fault : str or None
+    wall_seconds : float
+        Wall time of the whole run (physics, control, recording).
+    """
+
+    tracking: IiwaTracking
+    history: dict
+    arm_t: np.ndarray
+    arm: np.ndarray
+    completed: bool
+    fault: str | None
+    wall_seconds: float
+
+
+def follow_plan(robot: Iiwa14Robot, t, positions, orientations, *, recorder=None,
+                record_every: int = 10, arm_every: float = 0.02,
+                check_reach: bool = True) -> PlanRun:
+    """Drive ``robot`` through a plan as fast as the computer allows (no bridge, no clock).
+
+    The arm is first put at rest at the plan's first pose (:meth:`Iiwa14Robot.start_at`)
+    after the reach check over the plan (:meth:`Iiwa14Robot.check_reach`, every 10th sample),
+    then commanded sample by sample.
+
+    Parameters
+    ----------
+    t : array, shape (n,)
+        Sample times (s), uniform at the robot's ``dt``.
+    positions : array, shape (n, 3)
+    orientations : array, shape (n, 4)
+    recorder : Recorder, optional
+        Gets ``/setpoints`` and ``/robot/pose`` every ``record_every`` samples and the arm's
+        channels (:meth:`Iiwa14Robot.record`) every ``arm_every`` s, on the plan's time line.
+    """
+    t = np.asarray(t, float)
+    P = np.asarray(positions, float)
+    Q = np.asarray(orientations, float)
+    w0 = time.perf_counter()
+    if check_reach:
+        robot.check_reach(P, Q, every=10)
+    robot.start_at(Pose(P[0], Q[0]))
+    b = robot.base_pose()
+    Rb = quaternion_to_matrix(b.orientation)
+    arm_t, arm = [], []
+    next_arm = t[0]
+    for i in range(len(t)):
+        robot.command(float(t[i]), Pose(P[i], Q[i]))
+        if t[i] >= next_arm - 1e-9:
+            arm_t.append(t[i])
+            arm.append(robot.arm_points() @ Rb.T + b.position)
+            next_arm += arm_every
+            if recorder is not None:
+                robot.record(recorder, float(t[i]), every=arm_every)
+        if recorder is not None and i % record_every == 0:
+            st = robot.state().pose
+            recorder.record_setpoints(float(t[i]), P[i], Q[i])
+            recorder.record_robot_pose(float(t[i]), st.position, st.orientation)
+        if robot.fault() is not None and robot._stop_left <= 0:
+            break
+    tr = robot.tracking_error()
+    return PlanRun(tr, robot.history(), np.array(arm_t), np.array(arm),
+                   robot.fault() is None, robot.fault(), time.perf_counter() - w0)
 
 
 def moving_mean(x: np.ndarray, n: int) -> np.ndarray:

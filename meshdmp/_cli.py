@@ -189,6 +189,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--local", action="store_true", help="library demo only (no zenoh)")
     p.add_argument("--out", default="out", help="folder for the files the demo writes (default: out)")
     p.add_argument("--duration", type=float, default=15.0, help="seconds of motion to stream (default 15)")
+    p.add_argument("--robot", choices=("iiwa14", "point-mass"), default="iiwa14",
+                   help="simulated robot: the KUKA LBR iiwa 14 in pybullet (default) or a free "
+                        "6-DoF impedance mass")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(

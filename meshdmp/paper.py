@@ -17,6 +17,12 @@ returning an :class:`ExperimentResult` (table rows, figures written, notes);
 ``fender``          §IV-B stand-in: an ellipse (diameter ratio 4, alpha = 10)
                     on the scanned car panel ``noether_raw_mesh.ply``, with a
                     fixed centre (15 s) and a centre shifted at constant speed (65 s)
+``iiwa_fender``     §IV-B/C on the paper's robot: the built-in ``fender`` in front
+                    of a simulated KUKA LBR iiwa 14 (pybullet, Cartesian impedance,
+                    ~10 N press); the ellipse (ratio 4, alpha = 10, beta = alpha / 4,
+                    N = 20) 15 s at a fixed centre on the crest and a circle 65 s with
+                    the centre moving at constant speed; tracking, contact force and
+                    joint-limit margins; Fig. 3(b), 4 and 5(b)
 ==================  ===========================================================
 
 Conventions of the measurements (also used by the tests):
@@ -771,11 +777,241 @@ def run_fender(out: Path, *, shared: Path | None = None, quick: bool = False) ->
     return res
 
 
+# ------------------------------------------------------------------ §IV-B/C on the iiwa14
+#: the moving-centre run's circle (radius m, period s) and centre ends on the built-in fender (m)
+IIWA_CIRCLE = (0.03, 2.0)
+IIWA_MOVE = ((-0.12, -0.05), (0.12, 0.05))
+
+
+def iiwa_case(mesh: Mesh, skill, *, start, centre, duration: float, dt: float = 0.001,
+              out: Path | None = None, label: str = "run", record: bool = True):
+    """One plan on the simulated iiwa14: rollout, orientation set-points started where the arm
+    is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
+    ``(traj, orientations, PlanRun)`` and writes ``out/<label>.mcap`` when ``record``."""
+    from .client.iiwa import Iiwa14Robot, follow_plan
+    from .orientation import orientation_setpoints
+    from .recording import Recorder
+
+    traj = skill.rollout(mesh, start=start, centre=centre, duration=duration, dt=dt)
+    robot = Iiwa14Robot(mesh, dt=dt)
+    try:
+        Q = orientation_setpoints(traj.positions, traj.normals, dt,
+                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        rec = Recorder(Path(out) / f"{label}.mcap", mesh=mesh, salvage=False,
+                       metadata={"experiment": "iiwa_fender", "case": label}) \
+            if (record and out is not None) else None
+        try:
+            if rec is not None:
+                rec.record_plan(traj, t=0.0)
+            run = follow_plan(robot, traj.t, traj.positions, Q, recorder=rec)
+        finally:
+            if rec is not None:
+                rec.close()
+    finally:
+        robot.close()
+    return traj, Q, run
+
+
+def _iiwa_row(label: str, traj, run, mesh: Mesh) -> dict:
+    import math
+
+    tr = run.tracking
+    speed = np.linalg.norm(traj.velocities, axis=1)
+    return {
+        "case": label,
+        "duration s": float(traj.t[-1]),
+        "peak speed m/s": float(speed.max()),
+        "tangential rms mm": tr.position_rms * 1e3,
+        "tangential max mm": tr.position_max * 1e3,
+        "orient. rms deg": math.degrees(tr.orientation_rms),
+        "orient. max deg": math.degrees(tr.orientation_max),
+        "force N (20 ms)": f"{tr.force_mean:.2f} +- {tr.force_std:.2f}",
+        "within 10 N +-30 %": tr.force_within,
+        "no contact": tr.no_contact,
+        "limit violations": tr.violations,
+        "peak speed / limit": 1.0 - tr.speed_margin,
+        "peak torque / limit": 1.0 - tr.torque_margin,
+        "min pos. margin deg": math.degrees(tr.position_margin),
+        "completed": run.completed,
+        "x real time": tr.sim_seconds / tr.wall_seconds if tr.wall_seconds > 0 else float("nan"),
+    }
+
+
+def plot_iiwa_run(run, out, *, title: str) -> Path:
+    """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
+    time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
+    from .client.iiwa import IIWA14_LIMITS, moving_mean
+
+    plt = _plt()
+    h = run.history
+    t = h["t"]
+    lim = IIWA14_LIMITS
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    f = moving_mean(h["force"], 20)
+    target = run.tracking.force_target
+    ax[0].fill_between(t, 0.7 * target, 1.3 * target, color="tab:green", alpha=0.15,
+                       label="10 N +- 30 %")
+    ax[0].plot(t, h["force"], color="0.7", lw=0.5, label="contact force (1 ms)")
+    ax[0].plot(t, f, color="k", lw=1.0, label="20 ms mean")
+    ax[0].set_ylabel("normal force (N)")
+    ax[0].legend(fontsize=7, ncol=3, loc="upper right")
+    colors = plt.cm.tab10(np.arange(7))
+    for j in range(7):
+        ax[1].plot(t, np.abs(h["qd"][:, j]) / lim.speed[j], color=colors[j], lw=0.8, label=f"A{j + 1}")
+        ax[2].plot(t, np.abs(h["tau"][:, j]) / lim.torque[j], color=colors[j], lw=0.8)
+        margin = np.minimum(h["q"][:, j] - lim.lower[j], lim.upper[j] - h["q"][:, j])
+        ax[3].plot(t, np.degrees(margin), color=colors[j], lw=0.8)
+    for a in ax[1:3]:
+        a.axhline(1.0, color="r", lw=1.0, ls="--")
+    ax[1].set_ylabel("|joint speed| / limit")
+    ax[1].legend(fontsize=7, ncol=7, loc="upper right")
+    ax[2].set_ylabel("|torque| / limit")
+    ax[3].axhline(0.0, color="r", lw=1.0, ls="--")
+    ax[3].set_ylabel("to position limit (deg)")
+    ax[3].set_xlabel("time (s)")
+    ax[0].set_title(title, fontsize=9)
+    return _save(plt, fig, out)
+
+
+def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> Path:
+    """Fig. 4: the arm crossing the crest, ``n_poses`` snapshots around the first crossing of
+    the crest line (``y = 0.4 x^2`` on the built-in fender): the whole arm in 3-D, and the
+    tool (TCP to flange) over the surface's cross-section."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from .surfaces import fender_function
+
+    plt = _plt()
+    A = run.arm
+    tcp = A[:, -1]
+    d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
+    k = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1]))
+    k0 = int(k[0]) if len(k) else len(A) // 2
+    # snapshots spread over the crest's rounded band (|d| < 2 crest widths)
+    band = np.flatnonzero(np.abs(d) < 0.12)
+    seg = band[(band >= k0 - 40) & (band <= k0 + 40)]
+    lo = seg[0] if len(seg) else max(0, k0 - 10)
+    hi = seg[-1] if len(seg) else min(len(A) - 1, k0 + 10)
+    # the stretch of contiguous samples around the crossing
+    while lo > 0 and abs(d[lo - 1]) < 0.06 and k0 - lo < 40:
+        lo -= 1
+    idx = np.unique(np.linspace(max(lo, k0 - 12), min(hi, k0 + 12), n_poses).astype(int))
+    fig = plt.figure(figsize=(13, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    V, F = mesh.vertices, mesh.faces[::2]
+    ax.add_collection3d(Poly3DCollection(V[F], facecolors=(0.7, 0.72, 0.75, 0.35), edgecolors="none"))
+    cmap = plt.cm.viridis(np.linspace(0, 1, len(idx)))
+    for c, i in zip(cmap, idx):
+        ax.plot(*A[i].T, "-o", color=c, lw=3, ms=3, label=f"t = {run.arm_t[i]:.2f} s")
+    ax.plot(*tcp[max(0, k0 - 60):k0 + 60].T, color="tab:blue", lw=1.0)
+    allp = np.vstack([V, A[idx].reshape(-1, 3)])
+    c0, r = 0.5 * (allp.min(0) + allp.max(0)), 0.5 * (allp.max(0) - allp.min(0)).max()
+    ax.set_xlim(c0[0] - r, c0[0] + r)
+    ax.set_ylim(c0[1] - r, c0[1] + r)
+    ax.set_zlim(c0[2] - r, c0[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_title("the arm (base -> joints -> flange -> TCP)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax2 = fig.add_subplot(1, 2, 2)
+    x_mid = float(np.mean(tcp[idx, 0]))
+    y = np.linspace(-0.15, 0.15, 300)
+    ax2.plot(y, fender_function(np.full_like(y, x_mid), y), color="0.3", lw=1.5,
+             label=f"surface at x = {x_mid * 1e3:.0f} mm")
+    for c, i in zip(cmap, idx):
+        tool = A[i, -2:]  # flange, TCP
+        ax2.plot(tool[:, 1], tool[:, 2], "-", color=c, lw=3)
+        ax2.plot(tool[1, 1], tool[1, 2], "o", color=c, ms=5)
+    ax2.axvline(0.4 * x_mid ** 2, color="tab:purple", lw=0.8, ls=":", label="crest")
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("y (m, across the crest)")
+    ax2.set_ylabel("z (m)")
+    ax2.set_title("the tool (flange -> TCP) following the surface normal over the crest", fontsize=9)
+    ax2.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    return _save(plt, fig, out)
+
+
+def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
+    """§IV-B/C on the simulated iiwa14: the ellipse at a fixed centre, the circle with a moving centre."""
+    from . import surfaces
+    from .plots import plot_tracking
+
+    t0 = time.perf_counter()
+    res = ExperimentResult("iiwa_fender", "§IV-B/C on the paper's robot: a simulated KUKA LBR iiwa 14 "
+                           "polishing the built-in fender")
+    mesh = surfaces.builtin("fender")
+    el = surfaces.FENDER_ELLIPSE
+    t_fixed, t_moving = (3.0, 6.0) if quick else (15.0, 65.0)
+    out = Path(out)
+    # ellipse: learned on the plane (ratio 4, alpha 10, N 20), run across the crest
+    skill, *_ = plane_skill("ellipse", alpha=10.0, period=el["period"], ratio=el["ratio"])
+    g = face_centre_near(mesh, [0.0, 0.0, 0.0])
+    start = start_at_distance(mesh, g, el["semi_major"], np.array([0.0, 1.0, 0.0]))
+    traj, Q, run = iiwa_case(mesh, skill, start=start, centre=g, duration=t_fixed, out=out,
+                             label="iiwa_fender_ellipse")
+    res.rows.append(_iiwa_row(f"ellipse, fixed centre, {t_fixed:g} s", traj, run, mesh))
+    h = run.history
+    res.figures.append(plot_tracking(h["t"], h["commanded_position"], h["followed_position"],
+                                     out / "iiwa_fender_ellipse_tracking.png",
+                                     commanded_orientation=h["commanded_orientation"],
+                                     followed_orientation=h["followed_orientation"],
+                                     title="Fig. 3(b): ellipse on the fender, iiwa14: commanded "
+                                           "(dashed) vs followed (solid)"))
+    res.figures.append(plot_iiwa_run(run, out / "iiwa_fender_ellipse_force_limits.png",
+                                     title="ellipse, fixed centre: contact force and joint-limit margins"))
+    res.figures.append(plot_crest_poses(mesh, run, out / "iiwa_fender_crest_poses.png",
+                                        title="Fig. 4: end-effector poses crossing the crest"))
+    # circle, centre moving at constant speed (Fig. 5)
+    radius, period = IIWA_CIRCLE
+    circle, *_ = plane_skill("ellipse", alpha=10.0, period=period, ratio=1.0)
+    ga, gb = (face_centre_near(mesh, [x, y, 0.0]).position for x, y in IIWA_MOVE)
+    start = start_at_distance(mesh, mesh.surface_point(ga), radius, np.array([0.0, 1.0, 0.0]))
+
+    def centre(t, ga=ga, gb=gb, T=t_moving):
+        s = np.clip(np.asarray(t, float) / T, 0.0, 1.0)[..., None]
+        return ga + (gb - ga) * s
+
+    traj2, Q2, run2 = iiwa_case(mesh, circle, start=start, centre=centre, duration=t_moving,
+                                out=out, label="iiwa_fender_circle_moving")
+    res.rows.append(_iiwa_row(f"circle, centre moving, {t_moving:g} s", traj2, run2, mesh))
+    h2 = run2.history
+    res.figures.append(plot_tracking(h2["t"], h2["commanded_position"], h2["followed_position"],
+                                     out / "iiwa_fender_moving_tracking.png",
+                                     commanded_orientation=h2["commanded_orientation"],
+                                     followed_orientation=h2["followed_orientation"],
+                                     title="Fig. 5(b): circle with a moving centre, iiwa14: "
+                                           "commanded (dashed) vs followed (solid)"))
+    res.figures.append(plot_iiwa_run(run2, out / "iiwa_fender_moving_force_limits.png",
+                                     title="circle, moving centre: contact force and joint-limit margins"))
+    res.figures.append(plot_top_view(
+        mesh, {"followed": (h2["followed_position"], dict(color="tab:blue", lw=0.6)),
+               "centre g(t)": (traj2.centres, dict(color="tab:orange", lw=2.0))},
+        out / "iiwa_fender_moving_top.png",
+        title=f"Fig. 5(a): centre shifted from g_start to g_final in {t_moving:g} s (top view)"))
+    speed = float(np.linalg.norm(gb - ga)) / t_moving
+    res.notes.append(
+        f"fender: {len(mesh.vertices)} v / {len(mesh.faces)} f, 0.5 m x 0.3 m, crest normal turn "
+        f"{2 * np.degrees(np.arctan(surfaces.FENDER_CREST_SLOPE)):.0f} deg; part 0.6 m in front of the robot, its length across "
+        f"it, top 0.3 m up; ellipse semi-axes {el['semi_major'] * 1e3:g}/{el['semi_major'] / el['ratio'] * 1e3:g} "
+        f"mm, period {el['period']:g} s; circle radius {radius * 1e3:g} mm, period {period:g} s, centre moving "
+        f"{speed * 1e3:.1f} mm/s")
+    res.notes.append(
+        "tangential = followed TCP vs commanded surface point in the commanded tool's x-y plane (the TCP "
+        "stays ~press depth short of the set-point along z by design); limits: KUKA's LBR iiwa 14 R820 "
+        "torque/speed and the URDF's positions, checked every 1 ms step; 'x real time' = simulated / "
+        "compute seconds on this (shared) machine")
+    res.notes.append(f"recordings with joint states and links (Foxglove): "
+                     f"{out / 'iiwa_fender_ellipse.mcap'}, {out / 'iiwa_fender_circle_moving.mcap'}")
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
 EXPERIMENTS: dict[str, Callable[..., ExperimentResult]] = {
     "paper_surface": run_paper_surface,
     "frames": run_frames,
     "fig2": run_fig2,
     "fender": run_fender,
+    "iiwa_fender": run_iiwa_fender,
 }
 
 
@@ -792,7 +1028,7 @@ def run(out, only=None, *, shared=None, quick: bool = False, echo: Callable[[str
     shared : path, optional
         The real-mesh folder (default :func:`default_shared`).
     quick : bool
-        dt = 2 ms, shorter fender runs, no 24k-vertex torus.
+        dt = 2 ms, shorter fender runs (and iiwa runs of 3 s / 6 s), no 24k-vertex torus.
     echo : callable, optional
         Called with each experiment's printed report as it finishes.
     """

@@ -91,8 +91,8 @@ def plot_tracking(t, commanded_position, followed_position, out, *, commanded_or
 
 
 def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
-                      title: str | None = None, max_faces: int = 40_000) -> Path:
-    """The mesh (shaded, translucent) with paths drawn on it, in 3-D.
+                      title: str | None = None, max_faces: int = 40_000, arms=()) -> Path:
+    """The mesh (shaded, translucent) with paths drawn on it, in 3-D (and an arm's poses).
 
     Parameters
     ----------
@@ -104,6 +104,9 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
         PNG file to write.
     max_faces : int
         Larger meshes are drawn with every n-th face (the picture, not the data).
+    arms : sequence of array, shape (k, 3)
+        Arm poses to draw (joint origins from base to tool tip, e.g. ``/robot/arm``); the
+        view then takes in the arm.
     """
     plt = _plt()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -127,6 +130,12 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
         if len(P):
             ax.plot(P[:, 0], P[:, 1], P[:, 2], color=palette[i % len(palette)], lw=1.3, label=name)
     lo, hi = V.min(axis=0), V.max(axis=0)
+    for k, A in enumerate(arms):
+        A = np.asarray(A, dtype=float).reshape(-1, 3)
+        shade = 0.25 + 0.6 * k / max(1, len(arms) - 1)
+        ax.plot(A[:, 0], A[:, 1], A[:, 2], "-o", color=(1.0, 0.45 * shade + 0.2, 0.05),
+                lw=4, ms=4, alpha=0.8, label="arm" if k == 0 else None)
+        lo, hi = np.minimum(lo, A.min(axis=0)), np.maximum(hi, A.max(axis=0))
     c, r = (lo + hi) / 2, (hi - lo).max() / 2
     ax.set_xlim(c[0] - r, c[0] + r)
     ax.set_ylim(c[1] - r, c[1] + r)
@@ -135,7 +144,7 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    if paths:
+    if paths or len(arms):
         ax.legend(fontsize=8)
     if title:
         ax.set_title(title)
@@ -151,7 +160,8 @@ def plot_recording(path, out) -> list[Path]:
 
     Writes ``out`` (commanded ``/setpoints`` vs followed ``/robot/pose`` over time)
     when both topics are present, and ``<out stem>-3d.png`` (the ``/mesh`` scene
-    with ``/plan``, ``/setpoints`` and ``/robot/pose`` paths) when the mesh is.
+    with ``/plan``, ``/setpoints`` and ``/robot/pose`` paths, and five poses of the arm from
+    ``/robot/arm`` when recorded) when the mesh is.
 
     Returns
     -------
@@ -190,6 +200,12 @@ def plot_recording(path, out) -> list[Path]:
             V = np.array([[p["x"], p["y"], p["z"]] for p in tri["points"]])
             F = np.reshape(tri["indices"], (-1, 3)) if tri["indices"] else \
                 np.arange(len(V)).reshape(-1, 3)
+            arms = []
+            if "/robot/arm" in topics:
+                snaps = rec.decoded("/robot/arm")
+                for i in np.linspace(0, len(snaps) - 1, min(5, len(snaps))).astype(int):
+                    line = snaps[i][1]["entities"][0]["lines"][0]
+                    arms.append(np.array([[p["x"], p["y"], p["z"]] for p in line["points"]]))
             out3 = out.with_name(out.stem + "-3d" + out.suffix)
-            written.append(plot_path_on_mesh(V, F, paths, out3, title=Path(path).name))
+            written.append(plot_path_on_mesh(V, F, paths, out3, title=Path(path).name, arms=arms))
     return written

@@ -14,6 +14,12 @@ topic           schema                     content
 ``/plan``       ``foxglove.SceneUpdate``   a planned path (and its centre path)
 ``/setpoints``  ``foxglove.PoseInFrame``   commanded set-points
 ``/robot/pose`` ``foxglove.FrameTransform`` followed pose, ``world`` -> ``tool``
+``/robot/links`` ``foxglove.FrameTransforms`` an arm's frames (``world`` -> base -> links)
+``/robot/arm``  ``foxglove.SceneUpdate``   the arm drawn in its base frame: links as thick
+                                           lines between joint origins, joints as spheres
+``/robot/joint_states`` ``meshdmp.JointState`` joint names, positions (rad), velocities
+                                           (rad/s), efforts (Nm) (sensor_msgs/JointState's
+                                           fields; plot ``.position[3]`` in Foxglove)
 ``/log``        ``foxglove.Log``           events (watchdog, rejections, ...)
 ==============  =========================  ==========================================
 
@@ -78,6 +84,9 @@ DEFAULT_TOPICS = {
     "plan": "/plan",
     "setpoints": "/setpoints",
     "robot_pose": "/robot/pose",
+    "robot_links": "/robot/links",
+    "robot_arm": "/robot/arm",
+    "joint_states": "/robot/joint_states",
     "log": "/log",
 }
 
@@ -158,6 +167,13 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.FrameTransform": _obj("foxglove.FrameTransform", {
         "timestamp": _TIME, "parent_frame_id": _STR, "child_frame_id": _STR,
         "translation": _VEC3, "rotation": _QUAT}),
+    "foxglove.FrameTransforms": _obj("foxglove.FrameTransforms", {
+        "transforms": _array(_obj("foxglove.FrameTransform", {
+            "timestamp": _TIME, "parent_frame_id": _STR, "child_frame_id": _STR,
+            "translation": _VEC3, "rotation": _QUAT}))}),
+    "meshdmp.JointState": _obj("meshdmp.JointState", {
+        "timestamp": _TIME, "name": _array(_STR), "position": _array(_NUM),
+        "velocity": _array(_NUM), "effort": _array(_NUM)}),
     "foxglove.SceneUpdate": _obj("foxglove.SceneUpdate", {
         "deletions": _array(_SCENE_DELETION), "entities": _array(_SCENE_ENTITY)}),
     "foxglove.Log": _obj("foxglove.Log", {
@@ -268,12 +284,12 @@ def frame_transform(ns: int, position, orientation, parent: str = "world",
 
 
 def scene_entity(ns: int, entity_id: str, *, frame_id: str = "world", lines=(), triangles=(),
-                 models=(), metadata: dict[str, str] | None = None) -> dict[str, Any]:
+                 models=(), spheres=(), metadata: dict[str, str] | None = None) -> dict[str, Any]:
     """A ``foxglove.SceneEntity`` (no lifetime: stays until replaced)."""
     return {"timestamp": _time(ns), "frame_id": frame_id, "id": entity_id,
             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
             "metadata": [{"key": k, "value": str(v)} for k, v in (metadata or {}).items()],
-            "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": list(lines),
+            "arrows": [], "cubes": [], "spheres": list(spheres), "cylinders": [], "lines": list(lines),
             "triangles": list(triangles), "texts": [], "models": list(models)}
 
 
@@ -284,6 +300,25 @@ def line_primitive(points, color=(0.1, 0.4, 1.0, 1.0), thickness: float = 2.0,
     return {"type": 1 if loop else 0, "pose": _IDENTITY_POSE, "thickness": float(thickness),
             "scale_invariant": True, "points": [_v3(p) for p in P], "color": _color(color),
             "colors": [], "indices": []}
+
+
+def sphere_primitive(position, diameter: float, color=(1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
+    """A ``foxglove.SpherePrimitive`` of ``diameter`` (m) at ``position``."""
+    d = float(diameter)
+    return {"pose": {"position": _v3(position), "orientation": _IDENTITY_POSE["orientation"]},
+            "size": {"x": d, "y": d, "z": d}, "color": _color(color)}
+
+
+def arm_entity(ns: int, points, *, frame_id: str = "world", entity_id: str = "arm",
+               thickness: float = 0.1, color=(1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
+    """An arm drawn as a ``foxglove.SceneEntity``: a thick line (``thickness`` m, not
+    screen pixels) through the joint origins ``points`` (k, 3), a sphere at each."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    line = line_primitive(P, color, thickness)
+    line["scale_invariant"] = False
+    grey = (0.35, 0.35, 0.38, 1.0)
+    return scene_entity(ns, entity_id, frame_id=frame_id, lines=[line],
+                        spheres=[sphere_primitive(p, 1.15 * thickness, grey) for p in P])
 
 
 def triangle_list(vertices, faces, color=(0.7, 0.72, 0.75, 0.85)) -> dict[str, Any]:
@@ -815,6 +850,28 @@ class Recorder:
         """Followed pose as ``FrameTransform`` ``parent`` -> ``child``: one sample or arrays."""
         self._put(("tf", topic, t, (position, orientation, parent, child)))
 
+    def record_frames(self, t, frames, *, topic: str = DEFAULT_TOPICS["robot_links"]) -> None:
+        """Several frames at one time as ``foxglove.FrameTransforms``.
+
+        ``frames``: iterable of ``(parent, child, position (3,), quaternion (4,))``.
+        """
+        rows = [(str(a), str(b), np.array(p, dtype=np.float64), np.array(q, dtype=np.float64))
+                for a, b, p, q in frames]
+        self._put(("tfs", topic, self.stamp_ns(self._t(t)), rows))
+
+    def record_arm(self, t, points, *, frame_id: str = "world",
+                   topic: str = DEFAULT_TOPICS["robot_arm"], thickness: float = 0.1) -> None:
+        """The arm's joint origins (k, 3) in ``frame_id`` as a scene (:func:`arm_entity`)."""
+        self._put(("arm", topic, self.stamp_ns(self._t(t)),
+                   (np.array(points, dtype=np.float64), frame_id, float(thickness))))
+
+    def record_joint_state(self, t, names, position, velocity=(), effort=(), *,
+                           topic: str = DEFAULT_TOPICS["joint_states"]) -> None:
+        """Joint positions (rad), velocities (rad/s) and efforts (Nm) as ``meshdmp.JointState``."""
+        self._put(("joints", topic, self.stamp_ns(self._t(t)),
+                   (list(map(str, names)), np.array(position, dtype=np.float64),
+                    np.array(velocity, dtype=np.float64), np.array(effort, dtype=np.float64))))
+
     def record_log(self, t, message: str, level: str = "info", *, name: str = "meshdmp",
                    topic: str = DEFAULT_TOPICS["log"]) -> None:
         """An event as ``foxglove.Log`` (``level``: debug, info, warning, error, fatal)."""
@@ -879,6 +936,18 @@ class Recorder:
                 ents.append(scene_entity(when, f"{name}/centre",
                                          lines=[line_primitive(C, (0.6, 0.2, 0.8, 1.0))]))
             self._emit(topic, "foxglove.SceneUpdate", when, scene_update(ents))
+        elif kind == "tfs":
+            msg = {"transforms": [frame_transform(when, p, q, a, b) for a, b, p, q in args]}
+            self._emit(topic, "foxglove.FrameTransforms", when, msg)
+        elif kind == "arm":
+            P, frame, thickness = args
+            self._emit(topic, "foxglove.SceneUpdate", when,
+                       scene_update([arm_entity(when, P, frame_id=frame, thickness=thickness)]))
+        elif kind == "joints":
+            names, pos, vel, eff = args
+            self._emit(topic, "meshdmp.JointState", when,
+                       {"timestamp": _time(when), "name": names, "position": pos.tolist(),
+                        "velocity": vel.tolist(), "effort": eff.tolist()})
         elif kind == "log":
             message, level, name = args
             self._emit(topic, "foxglove.Log", when, log_message(when, message, level, name))

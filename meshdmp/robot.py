@@ -176,6 +176,15 @@ class RobotBackend(abc.ABC):
         """Commanded vs followed error over the run, if the backend keeps it."""
         return None
 
+    def record(self, recorder, t: float) -> None:
+        """Add the backend's own channels to a :class:`~meshdmp.recording.Recorder` at recorder
+        time ``t`` (s); called by the bridge on each recorded tick (default: nothing)."""
+
+    def fault(self) -> str | None:
+        """Why the robot stopped itself (e.g. a joint limit), or None; the bridge stops the
+        stream when this turns non-None (default: never)."""
+        return None
+
     def close(self) -> None:
         """Release the driver (default: nothing)."""
 

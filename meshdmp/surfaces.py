@@ -61,10 +61,10 @@ def panel(n: int = 64) -> Mesh:
 
 #: the fender's crest: flank slope (rise per run) and rounding half-width (m); the normal turns
 #: by 2 atan(FENDER_CREST_SLOPE) = 33 deg across the crest, at a curvature of up to
-#: slope / width = 5 /m there (a 0.2 m radius: a tool crossing it at 0.15 m/s turns at 0.75 rad/s,
+#: slope / width = 3.75 /m there (a 0.27 m radius: a tool crossing it at 0.15 m/s turns at 0.56 rad/s,
 #: which the iiwa's wrist follows within its joint speed limits)
 FENDER_CREST_SLOPE = 0.3
-FENDER_CREST_WIDTH = 0.06
+FENDER_CREST_WIDTH = 0.08
 
 
 def fender_function(x, y):
@@ -219,3 +219,25 @@ def figure8_demo(
         centre = mesh.vertices[np.argmin(np.linalg.norm(mesh.vertices - mid, axis=1))]
     a = 0.15 * mesh.diagonal if amplitude is None else amplitude
     return t, lift(mesh, centre, figure8(t, period, a))
+
+
+#: the fender experiments' ellipse (paper §IV-B: diameter ratio 4): semi-major axis (m) across
+#: the crest and period (s); peak speed 2 pi a / T = 0.126 m/s, a polishing speed
+FENDER_ELLIPSE = {"semi_major": 0.05, "ratio": 4.0, "period": 2.5}
+
+
+def fender_ellipse_demo(mesh: Mesh, centre=(0.0, 0.0, 0.0), period: float | None = None,
+                        semi_major: float | None = None, ratio: float | None = None,
+                        dt: float = 0.001, axis=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """One period of the fender experiments' ellipse on ``mesh``: ``(t (n,), positions (n, 3))``.
+
+    The planar ellipse (:func:`ellipse`, :data:`FENDER_ELLIPSE` by default) laid in the tangent
+    plane at ``centre`` with its major axis along ``axis`` (default across the :func:`fender`'s
+    crest) and projected onto the mesh.
+    """
+    d = FENDER_ELLIPSE
+    period = d["period"] if period is None else float(period)
+    a = d["semi_major"] if semi_major is None else float(semi_major)
+    ratio = d["ratio"] if ratio is None else float(ratio)
+    t = np.arange(0.0, period, dt)
+    return t, lift(mesh, centre, ellipse(t, period, a, ratio), axis=np.asarray(axis, float))

@@ -1,20 +1,28 @@
 """The main job (``meshdmp demo``): server -> fit -> plan -> stream -> bridge -> simulated robot.
 
-1. start ``meshdmp serve`` as a separate process (peer mode, ``tcp/127.0.0.1:<free port>``,
-   multicast scouting off) serving the built-in ``panel`` (the paper's surface at workpiece
-   scale, 0.4 m square) and recording to ``<out>/server/``;
-2. fit the built-in figure-8 demonstration through a query;
-3. plan one period through a query;
-4. run the robot-side bridge in this process (a thread) with the simulated Cartesian
-   impedance robot, subscribed before the stream starts and recording commanded and
-   followed poses to ``<out>/bridge.mcap``; ask the server to plan and stream ``--duration``
-   s of set-points at 1 kHz (10 per message at 100 Hz); a plain subscriber beside the
-   bridge measures the stream itself (arrivals, gaps, send lateness);
-5. draw ``<out>/tracking.png`` (commanded vs followed pose over time, the paper's Fig. 3(b))
-   and ``<out>/tracking-3d.png`` (the path on the mesh in 3-D) from the bridge's recording;
-6. stop the server and print a summary and every file written.
+The paper's fender experiment (§IV-B) as a service run:
 
-About 30 s with the default 15 s stream.
+1. start ``meshdmp serve`` as a separate process (peer mode, ``tcp/127.0.0.1:<free port>``,
+   multicast scouting off) serving the built-in ``fender`` (a doubly curved 0.5 m x 0.3 m
+   part with a crest) and recording to ``<out>/server/``;
+2. fit the fender ellipse (diameter ratio 4 across the crest, alpha = 10, N = 20, 2.5 s
+   period: 0.126 m/s peak, a polishing speed) through a query;
+3. plan one period through a query; with the iiwa14, check the plan's reach (inverse
+   kinematics over the plan; an unreachable plan is refused before anything moves);
+4. run the robot-side bridge in this process (a thread) with the simulated robot (``--robot``:
+   the KUKA LBR iiwa 14 in pybullet pressing ~10 N on the part, by default; ``point-mass``:
+   the free 6-DoF impedance mass) and the bridge's DEFAULT limits, subscribed before the
+   stream starts and recording to ``<out>/bridge.mcap`` (commanded and followed poses; with
+   the iiwa14 also its joint states and links); ask the server to plan and stream
+   ``--duration`` s of set-points at 1 kHz (10 per message at 100 Hz); a plain subscriber
+   beside the bridge measures the stream itself (arrivals, gaps, send lateness);
+5. draw ``<out>/tracking.png`` (commanded vs followed pose over time, the paper's Fig. 3(b))
+   and ``<out>/tracking-3d.png`` (the path on the mesh in 3-D, with the arm) from the
+   bridge's recording;
+6. stop the server and print a summary (with the iiwa14: tangential tracking error, contact
+   force, joint-limit margins, simulation speed) and every file written.
+
+About 40 s with the default 15 s stream.
 """
 
 from __future__ import annotations
@@ -30,13 +38,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-MESH = "panel"
-#: the bridge's angular speed limit in the demo (rad/s; BridgeConfig's default is 6). The
-#: panel's triangles meet at up to 63 deg (p99 42 deg) on its 14 mm grid, so the paper's
-#: face-normal orientation, low-passed at 5 Hz, turns the tool at up to ~32 rad/s on the
-#: figure-8 however slowly it moves (a step of d rad starts turning at d * 2 pi * 5 Hz).
-#: The simulated robot follows that; a real arm (~2.5 rad/s) needs a finer mesh.
-DEMO_MAX_ANGULAR_SPEED = 40.0
+MESH = "fender"
+#: the fit's gains (paper §IV-B: alpha = 10, beta = alpha / 4, N = 20)
+DEMO_ALPHA, DEMO_N_BASIS = 10.0, 20
 #: the bridge's jitter buffer in the demo (s; BridgeConfig's default is 0.02): play-out runs
 #: this far behind the first arrival, so a delivery hiccup shorter than that does not run the
 #: buffer dry (a busy 2-core machine shows hiccups of tens of ms, once over 50 ms)
@@ -145,6 +149,25 @@ class _BridgeThread:
         return self.report
 
 
+def _print_iiwa(tr: dict[str, Any]) -> None:
+    import math
+
+    print(f"  iiwa14 (pybullet, K = diag(2500, 2500, 1200, 180, 180, 180), ~{tr['force_target']:.0f} N "
+          f"press): tangential error RMS {tr['position_rms'] * 1e3:.2f} mm, max "
+          f"{tr['position_max'] * 1e3:.2f} mm; orientation RMS "
+          f"{math.degrees(tr['orientation_rms']):.3f} deg, max "
+          f"{math.degrees(tr['orientation_max']):.3f} deg")
+    print(f"    contact force (20 ms mean) {tr['force_mean']:.2f} +- {tr['force_std']:.2f} N, "
+          f"{100 * tr['force_within']:.1f} % of the run within {tr['force_target']:.0f} N +- 30 %, "
+          f"no contact {100 * tr['no_contact']:.2f} %")
+    print(f"    joint limits (KUKA's LBR iiwa 14 R820): {tr['violations']} violations; peak speed "
+          f"{100 * (1 - tr['speed_margin']):.0f} % and torque {100 * (1 - tr['torque_margin']):.0f} % "
+          f"of the limits, closest {math.degrees(tr['position_margin']):.1f} deg to a position limit")
+    if tr["wall_seconds"] > 0:
+        print(f"    simulation: {tr['sim_seconds']:.2f} s simulated in {tr['wall_seconds']:.2f} s "
+              f"of compute ({tr['sim_seconds'] / tr['wall_seconds']:.1f}x real time)")
+
+
 def _print_bridge(report: Any) -> None:
     r = report
     print(f"  bridge: {r.received} set-points received, {r.accepted} accepted, "
@@ -160,7 +183,9 @@ def _print_bridge(report: Any) -> None:
           f"{r.max_lateness * 1e3:.3f} ms; largest step {r.max_step * 1e3:.3f} mm, "
           f"{r.max_angle_step * 1e3:.2f} mrad")
     tr = r.tracking
-    if tr:
+    if tr and "force_mean" in tr:
+        _print_iiwa(tr)
+    elif tr:
         import math
 
         print(f"  tracking error (simulated impedance robot, K = diag(2500, 2500, 1200, 180, "
@@ -172,9 +197,10 @@ def _print_bridge(report: Any) -> None:
 
 #: what each file the demo writes holds (by name pattern)
 FILES = (
-    ("bridge.mcap", "bridge recording: commanded /setpoints, followed /robot/pose, /mesh, /log"),
+    ("bridge.mcap", "bridge recording: commanded /setpoints, followed /robot/pose, /mesh, /log; "
+                    "iiwa14: /robot/joint_states, /robot/links, /robot/arm"),
     ("tracking.png", "commanded vs followed pose over time (paper Fig. 3(b))"),
-    ("tracking-3d.png", "the commanded and followed path on the mesh, 3-D"),
+    ("tracking-3d.png", "the commanded and followed path on the mesh, 3-D (with the arm)"),
     ("service_stream.csv", "the set-points as received by a plain subscriber"),
     ("demo_server.log", "the server's log"),
 )
@@ -205,13 +231,15 @@ def main(args: argparse.Namespace | None = None) -> int:
     """Run the demo; 0 if the stream arrived complete and the bridge played all of it."""
     from meshdmp import surfaces
     from meshdmp.client.bridge import BridgeConfig
+    from meshdmp.client.bridge_cli import make_robot
     from meshdmp.client.cli import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.plots import plot_recording
     from meshdmp.recording import Recorder
-    from meshdmp.robot import SimulatedImpedanceRobot
+    from meshdmp.robot import Pose
 
     duration = float(getattr(args, "duration", None) or 15.0)
+    robot_kind = getattr(args, "robot", None) or "iiwa14"
     out = Path(getattr(args, "out", None) or "out")
     out.mkdir(parents=True, exist_ok=True)
     rec_dir = out / "server"
@@ -219,13 +247,15 @@ def main(args: argparse.Namespace | None = None) -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     db = out / "demo_skills.sqlite"
     server_id = f"demo-{os.getpid()}"
-    print(f"[1/6] starting `meshdmp serve` ({MESH}: 0.4 m workpiece) on {endpoint}, skills in "
-          f"{db}, recording to {rec_dir}/ ...", flush=True)
+    mesh = surfaces.builtin(MESH)
+    print(f"[1/6] starting `meshdmp serve` ({MESH}: a 0.5 m x 0.3 m doubly curved part with a "
+          f"crest) on {endpoint}, skills in {db}, recording to {rec_dir}/ ...", flush=True)
     with open(out / "demo_server.log", "w") as log:
         proc = start_server_process(endpoint, db, server_id, [MESH],
                                     extra=["--record-dir", str(rec_dir)], log=log)
     t_all = time.monotonic()
     report = bridge_report = None
+    robot = None
     try:
         with Client([endpoint], timeout=120.0) as c:
             waited = wait_for_server(c, server_id, proc)
@@ -233,9 +263,13 @@ def main(args: argparse.Namespace | None = None) -> int:
             print(f"      server {server_id} up after {waited:.1f} s: {info['name']} with "
                   f"{info['n_vertices']} vertices, {info['n_faces']} faces")
 
-            print("[2/6] fitting the built-in figure-8 demonstration through a query ...",
-                  flush=True)
-            fit = c.fit(MESH, name="demo figure-8")
+            el = surfaces.FENDER_ELLIPSE
+            print(f"[2/6] fitting the fender ellipse (ratio {el['ratio']:g}, {el['semi_major'] * 1e3:g} mm "
+                  f"semi-major axis across the crest, {el['period']:g} s; alpha {DEMO_ALPHA:g}, "
+                  f"N {DEMO_N_BASIS}) through a query ...", flush=True)
+            t_demo, X_demo = surfaces.fender_ellipse_demo(mesh)
+            fit = c.fit(MESH, t_demo, X_demo, alpha=DEMO_ALPHA, n_basis=DEMO_N_BASIS,
+                        name="demo fender ellipse")
             sid = fit["skill"]["id"]
             print(f"      skill {sid}: period {fit['period']:.3f} s, reproduction RMSE "
                   f"{fit['rmse'] * 1e3:.3g} mm (fit {fit['seconds']:.2f} s on the server)")
@@ -250,35 +284,43 @@ def main(args: argparse.Namespace | None = None) -> int:
             turn = 2 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0, 1))
             rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
-                  f"{time.monotonic() - t0:.2f} s; peak speed {speed:.2f} m/s, peak tool "
-                  f"rotation {rate:.1f} rad/s")
-            cfg = BridgeConfig(server_id=server_id, max_angular_speed=DEMO_MAX_ANGULAR_SPEED,
-                               prebuffer=DEMO_PREBUFFER)
-            print(f"      bridge limits: {cfg.max_speed:g} m/s, {cfg.max_angular_speed:g} rad/s "
-                  "(raised from 6 rad/s: the panel's coarse triangles turn the tool fast; see "
-                  f"server/demo.py), {cfg.max_jump * 1e3:g} mm per set-point, "
+                  f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "
+                  f"rotation {rate:.2f} rad/s")
+            cfg = BridgeConfig(server_id=server_id, prebuffer=DEMO_PREBUFFER)
+            print(f"      bridge limits (the defaults): {cfg.max_speed:g} m/s, "
+                  f"{cfg.max_angular_speed:g} rad/s, {cfg.max_jump * 1e3:g} mm per set-point, "
                   f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
                   f"{cfg.prebuffer * 1e3:g} ms")
+            robot = make_robot(robot_kind, mesh)
+            if robot_kind == "iiwa14":
+                t0 = time.monotonic()
+                qs = robot.check_reach(traj.positions, traj.orientations, every=10)
+                first = Pose.of(traj.positions[0], traj.orientations[0])
+                robot.start_at(first)
+                b = robot.part_pose.position
+                print(f"      iiwa14: the part's frame at ({b[0]:.3f}, {b[1]:.3f}, {b[2]:.3f}) m "
+                      f"in the robot's base frame; the plan is within reach ({len(qs)} inverse "
+                      f"kinematics solutions in {time.monotonic() - t0:.2f} s); the arm waits "
+                      "at the plan's start")
 
-            print(f"[4/6] bridge + simulated impedance robot subscribed; streaming {duration:g} "
+            print(f"[4/6] bridge + {robot_kind} subscribed; streaming {duration:g} "
                   "s of set-points at 1 kHz (10 per message, 100 Hz) ...", flush=True)
-            mesh = surfaces.builtin(MESH)
             stream_id = new_stream_id()
             chunks: list[Any] = []
             recorder = Recorder(out / "bridge.mcap", mesh=mesh,
                                 metadata={"role": "bridge", "stream_id": stream_id,
-                                          "server": server_id, "skill": sid})
+                                          "server": server_id, "skill": sid,
+                                          "robot": robot_kind})
             try:
                 with c.open_stream(stream_id) as rx:
-                    bridge = _BridgeThread(c.session, stream_id, SimulatedImpedanceRobot(),
-                                           recorder, cfg, mesh)
+                    bridge = _BridgeThread(c.session, stream_id, robot, recorder, cfg, mesh)
                     bridge.start()
                     t0 = time.monotonic()
                     rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration)
                     print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
                           f"{stream_id} on {rep['setpoints_key']}", flush=True)
                     report = rx.run(timeout=30.0, on_chunk=chunks.append)
-                    bridge_report = bridge.join(timeout=30.0)
+                    bridge_report = bridge.join(timeout=30.0 + duration)
                 print(f"      streamed and played out in {time.monotonic() - t0:.1f} s")
             finally:
                 recorder.close()
@@ -292,6 +334,8 @@ def main(args: argparse.Namespace | None = None) -> int:
                     if s["stream_id"] == stream_id]
     finally:
         code = stop_server_process(proc)
+        if robot is not None:
+            robot.close()
     server_files = sorted(set(rec_dir.glob("*.mcap")) - before) if rec_dir.is_dir() else []
 
     print("[6/6] what happened:")
@@ -318,4 +362,5 @@ if __name__ == "__main__":  # pragma: no cover
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=15.0)
     parser.add_argument("--out", default="out")
+    parser.add_argument("--robot", choices=("iiwa14", "point-mass"), default="iiwa14")
     sys.exit(main(parser.parse_args()))
