@@ -42,6 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--stop-time", type=float, help="minimum stop ramp, s (default 0.1)")
     p.add_argument("--max-decel", type=float, help="m/s^2 (default 2.0)")
     p.add_argument("--prebuffer", type=float, help="s (default 0.02)")
+    p.add_argument("--max-lateness", type=float,
+                   help="s the 1 kHz loop may fall behind before it faults (default 0.2; 30 with "
+                        "--robot iiwa14, whose physics runs inside the tick)")
     p.add_argument("--start-timeout", type=float, help="s (default 10)")
     p.add_argument("--timeout", type=float, help="stop (smoothly) after this many seconds")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -92,7 +95,9 @@ def _main(args: argparse.Namespace) -> int:
 
     given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
-                                            "start_timeout", "server_id")}
+                                            "start_timeout", "server_id", "max_lateness")}
+    if args.robot == "iiwa14" and given["max_lateness"] is None:
+        given["max_lateness"] = 30.0
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
     mesh = _load_mesh(args.mesh) if args.mesh else None
     if args.robot == "iiwa14" and mesh is None:

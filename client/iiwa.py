@@ -78,7 +78,7 @@ __all__ = [
     "Iiwa14Robot",
     "IiwaTracking",
     "JointLimits",
-    "LimitViolation",
+    "JointLimitViolation",
     "PlanRun",
     "Tool",
     "UnreachableError",
@@ -143,7 +143,7 @@ class Tool:
 
 
 @dataclass(frozen=True)
-class LimitViolation:
+class JointLimitViolation:
     """One joint limit exceeded at one step.
 
     Attributes
@@ -517,7 +517,7 @@ class Iiwa14Robot(RobotBackend):
         self._fault: str | None = None
         self._stop_left = 0.0
         self._stop_v = np.zeros(6)
-        self.violations: list[LimitViolation] = []
+        self.violations: list[JointLimitViolation] = []
         self.keep_history = keep_history
         self._hist: list[tuple] = []
         self._peak = np.zeros(3)  # max |qdot|/limit, max |tau|/limit, min position margin (rad)
@@ -819,14 +819,14 @@ class Iiwa14Robot(RobotBackend):
         t = self._t + self.dt
         found = []
         for j in np.flatnonzero(rs > 1.0):
-            found.append(LimitViolation(t, int(j) + 1, "speed", float(qd[j]),
+            found.append(JointLimitViolation(t, int(j) + 1, "speed", float(qd[j]),
                                         float(math.copysign(lim.speed[j], qd[j]))))
         for j in np.flatnonzero(rt > 1.0):
-            found.append(LimitViolation(t, int(j) + 1, "torque", float(tau[j]),
+            found.append(JointLimitViolation(t, int(j) + 1, "torque", float(tau[j]),
                                         float(math.copysign(lim.torque[j], tau[j]))))
         for j in np.flatnonzero(margin < 0.0):
             b = lim.lower[j] if q[j] < lim.lower[j] else lim.upper[j]
-            found.append(LimitViolation(t, int(j) + 1, "position", float(q[j]), float(b)))
+            found.append(JointLimitViolation(t, int(j) + 1, "position", float(q[j]), float(b)))
         self.violations.extend(found)
         if self._fault is None:
             self._fault = f"joint limit: {found[0]}"

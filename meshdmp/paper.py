@@ -928,7 +928,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     ax2.set_xlabel("y (m, across the crest)")
     ax2.set_ylabel("z (m)")
     ax2.set_title("the tool (flange -> TCP) following the surface normal over the crest", fontsize=9)
-    ax2.legend(fontsize=7)
+    ax2.legend(fontsize=7, loc="upper right")
     fig.suptitle(title, fontsize=10)
     return _save(plt, fig, out)
 

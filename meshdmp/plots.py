@@ -133,7 +133,7 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
     for k, A in enumerate(arms):
         A = np.asarray(A, dtype=float).reshape(-1, 3)
         shade = 0.25 + 0.6 * k / max(1, len(arms) - 1)
-        ax.plot(A[:, 0], A[:, 1], A[:, 2], "-o", color=(1.0, 0.45 * shade + 0.2, 0.05),
+        ax.plot(A[:, 0], A[:, 1], A[:, 2], "-o", color=(0.3 + 0.5 * shade, 0.3, 0.3),
                 lw=4, ms=4, alpha=0.8, label="arm" if k == 0 else None)
         lo, hi = np.minimum(lo, A.min(axis=0)), np.maximum(hi, A.max(axis=0))
     c, r = (lo + hi) / 2, (hi - lo).max() / 2
@@ -145,7 +145,7 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     if paths or len(arms):
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper right")
     if title:
         ax.set_title(title)
     out = Path(out)

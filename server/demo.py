@@ -41,6 +41,12 @@ from typing import Any
 MESH = "fender"
 #: the fit's gains (paper §IV-B: alpha = 10, beta = alpha / 4, N = 20)
 DEMO_ALPHA, DEMO_N_BASIS = 10.0, 20
+#: how late the bridge's 1 kHz loop may fall behind the wall clock with the simulated iiwa14
+#: (s; BridgeConfig's default is 0.2). Its physics and controller run inside the tick (~0.3 ms
+#: per 1 ms step here, so 3x real time on an idle core, below 1x when the shared machine is
+#: busy); a real arm runs its own loop. Late ticks are caught up back to back, the buffered
+#: stream plays out completely, and the report says how late it ran.
+DEMO_SIM_MAX_LATENESS = 30.0
 #: the bridge's jitter buffer in the demo (s; BridgeConfig's default is 0.02): play-out runs
 #: this far behind the first arrival, so a delivery hiccup shorter than that does not run the
 #: buffer dry (a busy 2-core machine shows hiccups of tens of ms, once over 50 ms)
@@ -286,11 +292,15 @@ def main(args: argparse.Namespace | None = None) -> int:
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "
                   f"rotation {rate:.2f} rad/s")
-            cfg = BridgeConfig(server_id=server_id, prebuffer=DEMO_PREBUFFER)
+            cfg = BridgeConfig(server_id=server_id, prebuffer=DEMO_PREBUFFER,
+                               max_lateness=DEMO_SIM_MAX_LATENESS if robot_kind == "iiwa14"
+                               else BridgeConfig.max_lateness)
             print(f"      bridge limits (the defaults): {cfg.max_speed:g} m/s, "
                   f"{cfg.max_angular_speed:g} rad/s, {cfg.max_jump * 1e3:g} mm per set-point, "
                   f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
-                  f"{cfg.prebuffer * 1e3:g} ms")
+                  f"{cfg.prebuffer * 1e3:g} ms"
+                  + (f"; the loop may run up to {cfg.max_lateness:g} s late (the arm's physics "
+                     "runs inside the tick: see server/demo.py)" if robot_kind == "iiwa14" else ""))
             robot = make_robot(robot_kind, mesh)
             if robot_kind == "iiwa14":
                 t0 = time.monotonic()

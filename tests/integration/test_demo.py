@@ -1,5 +1,5 @@
 """The main job (`meshdmp demo`) end to end on a 3 s stream: server -> fit -> plan -> stream ->
-bridge -> simulated impedance robot, with its recordings and pictures checked."""
+bridge -> simulated KUKA LBR iiwa 14 pressing on the fender, with its recordings and pictures checked."""
 
 from __future__ import annotations
 
@@ -17,35 +17,45 @@ from meshdmp.server import demo
 
 def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictures(
         tmp_path, capsys):
-    code = demo.main(argparse.Namespace(duration=3.0, out=str(tmp_path)))
+    code = demo.main(argparse.Namespace(duration=3.0, out=str(tmp_path), robot="iiwa14"))
     out = capsys.readouterr().out
     assert code == 0, out + (tmp_path / "demo_server.log").read_text()
     # the summary
     assert "3001 of 3001 set-points" in out and "gaps 0, out of order 0; end: completed" in out
     assert "bridge: 3001 set-points received, 3001 accepted, 0 rejected, played out" in out
     assert "watchdog: completed" in out
-    m = re.search(r"position RMS ([\d.]+) mm, max ([\d.]+) mm; orientation RMS ([\d.]+) deg, "
-                  r"max ([\d.]+) deg", out)
+    # the bridge ran with its default motion limits; the plan moves at a polishing speed
+    assert "bridge limits (the defaults): 1 m/s, 6 rad/s" in out
+    speed = float(re.search(r"peak speed ([\d.]+) m/s", out).group(1))
+    assert 0.05 < speed <= 0.15
+    assert "the plan is within reach" in out
+    m = re.search(r"tangential error RMS ([\d.]+) mm, max ([\d.]+) mm; orientation RMS ([\d.]+) "
+                  r"deg, max ([\d.]+) deg", out)
     assert m, out
     rms_mm, max_mm, rms_deg, max_deg = map(float, m.groups())
-    assert 0 < rms_mm <= max_mm and 0 < rms_deg <= max_deg
+    assert 0 < rms_mm <= max_mm and rms_mm <= 2.0 and 0 < rms_deg <= max_deg and rms_deg <= 0.5
+    f = re.search(r"contact force \(20 ms mean\) ([\d.]+) \+- ([\d.]+) N, ([\d.]+) % of the run", out)
+    assert f and abs(float(f.group(1)) - 10.0) < 2.0, out
+    assert "joint limits (KUKA's LBR iiwa 14 R820): 0 violations" in out
+    assert re.search(r"simulation: [\d.]+ s simulated in [\d.]+ s of compute", out)
     assert "server stopped (exit code 0)" in out
 
-    # the bridge's recording: complete, valid, commanded and followed at the same ticks
+    # the bridge's recording: complete, valid, commanded and followed at the same ticks, the arm
     rb = read_recording(tmp_path / "bridge.mcap")
     assert rb.complete and rb.validate() == []
-    assert set(rb.topics()) == {"/mesh", "/setpoints", "/robot/pose", "/log"}
+    assert set(rb.topics()) == {"/mesh", "/setpoints", "/robot/pose", "/log", "/robot/joint_states",
+                                "/robot/links", "/robot/arm"}
     tc, Pc, Qc = rb.poses("/setpoints")
     tf, Pf, Qf = rb.poses("/robot/pose")
     np.testing.assert_array_equal(tc, tf)
     assert len(tc) >= 3001
-    # the tracking error printed is the one recorded (commanded vs followed)
+    assert rb.topics()["/robot/joint_states"].count >= 3000 // 20
+    # the followed TCP stays on the part, close to the commanded point along it
     e = np.linalg.norm(Pc - Pf, axis=1)
-    assert abs(np.sqrt(np.mean(e ** 2)) * 1e3 - rms_mm) < 0.006
-    assert abs(e.max() * 1e3 - max_mm) < 0.006
-    assert abs(np.degrees(quaternion_angle(Qc, Qf).max()) - max_deg) < 0.006
-    # every commanded pose is on the panel (the bridge's surface check held), and steps are small
-    mesh = surfaces.builtin("panel")
+    assert np.percentile(e, 50) < 2e-3
+    assert np.degrees(quaternion_angle(Qc, Qf).max()) < 1.0
+    # every commanded pose is on the fender (the bridge's surface check held), and steps are small
+    mesh = surfaces.builtin("fender")
     surface = SurfaceDistance(mesh.vertices, mesh.faces)
     assert max(surface.distance(p, 0.01) for p in Pc[::10]) <= 0.002
     assert np.linalg.norm(np.diff(Pc, axis=0), axis=1).max() <= 1.0 / 1000 * (1 + 1e-9)
