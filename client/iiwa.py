@@ -283,6 +283,23 @@ def _frame_gain(Rd: np.ndarray, k: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def _update_peaks(q, qd, tau, lower, upper, speed, torque, peak) -> bool:
+    """Fold one step into ``peak`` = (max |qd|/speed, max |tau|/torque, min distance to the
+    position limits); True when every joint is within its limits."""
+    ok = True
+    for j in range(q.shape[0]):
+        rs = abs(qd[j]) / speed[j]
+        rt = abs(tau[j]) / torque[j]
+        m = min(q[j] - lower[j], upper[j] - q[j])
+        peak[0] = max(peak[0], rs)
+        peak[1] = max(peak[1], rt)
+        peak[2] = min(peak[2], m)
+        if rs > 1.0 or rt > 1.0 or m < 0.0:
+            ok = False
+    return ok
+
+
+@_jit
 def impedance_torque(J, J_prev, M, n, q, qd, x, R, xd, Rd, vd, ad, K, k0, q0, dt, feedforward):
     """Joint torques of the Cartesian impedance law (module docstring), one control step.
 
@@ -531,6 +548,9 @@ class Iiwa14Robot(RobotBackend):
         impedance_torque(J, J, np.eye(N_JOINTS), np.zeros(N_JOINTS), self.q0, np.zeros(N_JOINTS),
                          self._x, self._R, self._x, self._R, np.zeros(6), np.zeros(6), self.K,
                          self.k0, self.q0, self.dt, self.feedforward)
+        lim = self.limits
+        _update_peaks(self.q0, np.zeros(N_JOINTS), np.zeros(N_JOINTS), lim.lower, lim.upper,
+                      lim.speed, lim.torque, np.array([0.0, 0.0, np.inf]))
 
     # -- frames ---------------------------------------------------------------------------
     def _to_base(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -768,9 +788,9 @@ class Iiwa14Robot(RobotBackend):
         x = np.asarray(ls[0]) + R @ self._arm.tcp_in_com
         lin, rot = pb.calculateJacobian(body, self._tool_link, self._arm.jacobian_point, ql, qdl,
                                         zeros, physicsClientId=cid)
-        J = np.vstack([np.asarray(lin), np.asarray(rot)])
-        M = np.asarray(pb.calculateMassMatrix(body, ql, physicsClientId=cid))
-        n = np.asarray(pb.calculateInverseDynamics(body, ql, qdl, zeros, physicsClientId=cid))
+        J = np.array(lin + rot)
+        M = np.array(pb.calculateMassMatrix(body, ql, physicsClientId=cid))
+        n = np.array(pb.calculateInverseDynamics(body, ql, qdl, zeros, physicsClientId=cid))
         v = J @ qd
         # reference: the command, or the braking ramp after a fault
         if self._fault is not None:
@@ -807,15 +827,11 @@ class Iiwa14Robot(RobotBackend):
 
     def _check_limits(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
         lim = self.limits
+        if _update_peaks(q, qd, tau, lim.lower, lim.upper, lim.speed, lim.torque, self._peak):
+            return
         rs = np.abs(qd) / lim.speed
         rt = np.abs(tau) / lim.torque
         margin = np.minimum(q - lim.lower, lim.upper - q)
-        pk = self._peak
-        pk[0] = max(pk[0], float(rs.max()))
-        pk[1] = max(pk[1], float(rt.max()))
-        pk[2] = min(pk[2], float(margin.min()))
-        if rs.max() <= 1.0 and rt.max() <= 1.0 and margin.min() >= 0.0:
-            return
         t = self._t + self.dt
         found = []
         for j in np.flatnonzero(rs > 1.0):
