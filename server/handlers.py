@@ -210,7 +210,8 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
     centre: Any = req.centre
     if req.centre_path is not None:
         centre = req.centre_path
-    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt}
+    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt,
+              "period": req.period}
     t0 = time.perf_counter()
     traj = skill.rollout(entry.mesh, **kwargs)
     n = len(traj.t)
@@ -286,9 +287,6 @@ def stream_records(cat: Catalog, mesh: str,
     """Plan a stream: all its set-point records, and what the stream header needs."""
     if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
         req = req.with_defaults()
-    if not req.orientation:
-        raise SkillError("a set-point stream always carries orientations; "
-                         "drop 'orientation': false")
     p = plan(cat, mesh, req)
     n = len(p.t)
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)
