@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="TOML", help="server configuration file")
     p.add_argument("--mesh", action="append", metavar="[NAME=]SOURCE",
-                   help="mesh to serve: a built-in name (paper_surface, panel, plane, cylinder, "
+                   help="mesh to serve: a built-in name (paper_surface, panel, fender, plane, cylinder, "
                    "sphere, torus) or a mesh file; repeat for more (replaces the file's meshes; "
                    "default: every built-in)")
     p.add_argument("--warm", action="append", metavar="MESH=X,Y,Z",
