@@ -240,7 +240,6 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.client.bridge_cli import make_robot
     from meshdmp.client.cli import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
-    from meshdmp.limits import MotionLimits
     from meshdmp.plots import plot_recording
     from meshdmp.recording import Recorder
     from meshdmp.robot import Pose
@@ -283,9 +282,8 @@ def main(args: argparse.Namespace | None = None) -> int:
 
             print("[3/6] planning one period through a query ...", flush=True)
             t0 = time.monotonic()
-            # checked against the demo bridge's own limits (below), as the bridge will check it
-            limits = MotionLimits(max_angular_speed=DEMO_MAX_ANGULAR_SPEED)
-            traj = c.plan(MESH, sid, duration=fit["period"], limits=limits)
+            # checked by the server against the bridge's default limits, as the bridge will
+            traj = c.plan(MESH, sid, duration=fit["period"])
             import numpy as np
 
             speed = float(np.linalg.norm(traj.velocities, axis=1).max())
@@ -329,8 +327,7 @@ def main(args: argparse.Namespace | None = None) -> int:
                     bridge = _BridgeThread(c.session, stream_id, robot, recorder, cfg, mesh)
                     bridge.start()
                     t0 = time.monotonic()
-                    rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration,
-                                         limits=limits)
+                    rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration)
                     print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
                           f"{stream_id} on {rep['setpoints_key']}", flush=True)
                     report = rx.run(timeout=30.0, on_chunk=chunks.append)
