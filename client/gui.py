@@ -246,6 +246,7 @@ class OperatorPage:
             self.cb_moving = gui.add_checkbox("Moving centre", False)
             self.num_centre_speed = gui.add_number("Centre speed (m/s)", 0.01, min=1e-4,
                                                    max=1.0, step=0.001)
+            self.cb_scale = gui.add_checkbox("Slow down to fit the limits", False)
             self.cb_tool = gui.add_checkbox("Check tool clearance", False)
             self.num_tool_radius = gui.add_number("Tool radius (m)", 0.02, min=1e-4, max=1.0,
                                                   step=0.001)
@@ -508,24 +509,48 @@ class OperatorPage:
         # the server checks the plan against the bridge's limits set on this page
         kw["limits"] = {"max_speed": float(self.num_max_speed.value),
                         "max_angular_speed": float(self.num_max_ang.value)}
+        if self.cb_scale.value:
+            kw["time_scaling"] = True
         return {"mesh": self.state.mesh, "skill": skill, **kw}
 
     def preview(self) -> Any:
-        """Plan through the service and draw the path; returns the plan (None if refused)."""
+        """Plan through the service and draw the path; returns the plan (raises if refused,
+        after drawing what was refused when it can)."""
+        try:
+            return self._preview()
+        except Exception as exc:
+            if self.md_preview.content == "planning ...":
+                self.md_preview.content = f"**Error:** {exc}"
+            raise
+
+    def _preview(self) -> Any:
+        from meshdmp.limits import MotionLimits
+
         m = self._motion()
         self.md_preview.content = "planning ..."
         dt = max(0.001, m["duration"] / 100_000)
+        d = MotionLimits()  # steps are limited per 1 kHz set-point; the preview may be coarser
+        m["limits"] = {**m["limits"], "max_jump": d.max_jump * dt / 0.001,
+                       "max_angle_jump": d.max_angle_jump * dt / 0.001}
+        mesh, skill = m.pop("mesh"), m.pop("skill")
         try:
-            traj = self.client.plan(m.pop("mesh"), m.pop("skill"), dt=dt, **m)
+            traj = self.client.plan(mesh, skill, dt=dt, **m)
             refused = None
         except RequestRefusedError as exc:
-            if exc.code != "gouging":
+            if exc.code not in ("gouging", "limits"):
                 self.viser.scene.remove_by_name("/plan")
                 self.md_preview.content = f"**Refused** ({exc.code}): {exc.server_message}"
                 raise
+            # draw what was refused: the same plan, neither gouging nor limits refused
             refused = exc
-            traj = self.client.plan(self.state.mesh, self.skill_id(), dt=dt, allow_gouge=True,
-                                    **m)
+            m["limits"] = {k: 1e6 for k in ("max_speed", "max_angular_speed", "max_jump",
+                                            "max_angle_jump")}  # the protocol's largest
+            try:
+                traj = self.client.plan(mesh, skill, dt=dt, **{**m, "allow_gouge": True})
+            except MeshDMPError as again:
+                self.md_preview.content = (f"**Refused** ({exc.code}): {exc.server_message} "
+                                           f"(and it cannot be drawn: {again})")
+                raise exc from None
         self.state.plan = traj
         self._draw_plan(traj, refused)
         return traj
@@ -556,9 +581,12 @@ class OperatorPage:
                          f"{clearance.get('n_collisions', 0)} colliding of "
                          f"{clearance.get('n_checked', 0)} checked samples")
         verdict = self._limits_verdict(traj, vmax, wmax)
+        scaled = (traj.report or {}).get("time_scaling")
+        if scaled:
+            lines.append(f"slowed down: {scaled.get('what') or scaled}")
         if refused is not None:
             lines.insert(0, f"**Refused** ({refused.code}): {refused.server_message} — drawn "
-                         "anyway, gouging in magenta")
+                         "anyway: gouging magenta, over the limits orange")
         elif verdict:
             lines.insert(0, "**The bridge would refuse this** (orange): " + verdict)
         else:

@@ -352,6 +352,15 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             _lap("clicked")
             tab.fill("Duration (s)", 3.0, page.num_duration)
             tab.fill("Cycle period (s, 0: the skill's)", 1.5, page.num_period)  # skill's: 1 s
+            # the bridge's default angular limit (6 rad/s) is too low for the panel's relief:
+            # the service refuses, the page shows why and draws the refused path
+            tab.button("Preview")
+            try:
+                tab.text("Refused (limits)", timeout=60)
+            except Exception:
+                raise AssertionError(f"{page.md_preview.content!r} {page.md_message.content!r}")
+            assert "max_angular_speed = 6 rad/s" in tab.page.content()
+            tab.shot("refused")
             tab.fill("Bridge max angular speed (rad/s)", MAX_ANGULAR_SPEED, page.num_max_ang)
 
             before = set(svc.plans())
