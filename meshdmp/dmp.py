@@ -575,7 +575,7 @@ class MeshDMP:
             "axis": self.axis_.tolist(),
             "fit_mesh": self.fit_mesh_,
             "rmse": self.rmse_,
-            "fit": None if getattr(self, "fit_report_", None) is None else self.fit_report_.to_dict(),
+            "fit": None if self.fit_report_ is None else self.fit_report_.to_dict(),
         }
 
     @classmethod

@@ -110,7 +110,7 @@ def test_a_deleted_skill_is_gone_even_where_it_was_cached(client):
         client.plan("plane", sid, duration=0.2)
 
 
-def test_fit_query_learns_an_uneven_multi_cycle_recording(client):
+def test_fit_query_learns_an_uneven_multi_cycle_recording(client, server, tmp_path, capsys):
     """A kinesthetic recording through the query: 6 s (three cycles) of the paper's figure-8 at
     uneven 2 ms +-20 % timestamps, 3 mm noise, the tool 20 mm above the surface (paper units)."""
     from meshdmp import surfaces
@@ -131,6 +131,14 @@ def test_fit_query_learns_an_uneven_multi_cycle_recording(client):
     with pytest.raises(RequestRefusedError, match="invalid.*shorter than one cycle"):
         client.fit("paper_surface", t[short], X[short])
     assert client.fit("paper_surface", t, X, period=2.0)["demo"]["period_source"] == "given"
+    # and from the command line, which prints what the server found
+    from meshdmp.cli import main
+
+    csv = tmp_path / "recording.csv"
+    csv.write_text("t,x,y,z\n" + "\n".join(f"{a:.6f},{x:.6f},{y:.6f},{z:.6f}" for a, (x, y, z) in zip(t, X)))
+    assert main(["fit", "--connect", server.endpoint, "--mesh", "paper_surface", "--demo", str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert "period 2.00" in out and "2.99 cycles recorded" in out and "hover +20" in out
 
 
 def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
