@@ -15,6 +15,7 @@ from meshdmp.orientation import (
     quaternion_to_matrix,
     tool_orientation,
 )
+from meshdmp.protocol.messages import DEFAULT_MAX_TOOL_CURVATURE
 
 DT = 1e-3
 CUTOFF = 5.0
@@ -104,7 +105,7 @@ def test_tool_turns_no_faster_than_the_smooth_surface_requires(name, period):
     t, X = surfaces.figure8_demo(m, period=period)
     skill = MeshDMP().fit(m, t, X)
     tr = skill.rollout(m, duration=skill.period_, dt=DT)
-    res = _orient(m, tr)
+    res = _orient(m, tr, max_curvature=DEFAULT_MAX_TOOL_CURVATURE)  # as the server plans
     q = res.quaternions
     tool_rate = quaternion_angle(q[1:], q[:-1]) / DT
     Na = _analytic_normals(name, tr.positions)
@@ -122,7 +123,7 @@ def test_tool_turns_no_faster_than_the_smooth_surface_requires(name, period):
         assert tool_rate.max() < 1e-9  # a flat part never turns the tool
     assert (tool_rate <= 1.5 * need_window + 1e-6).all(), (
         f"sample {worst}: tool {tool_rate[worst]:.3f} rad/s, surface {need_window[worst]:.3f}")
-    assert not res.limited.any()  # the turn limiter stays off on smooth surfaces
+    assert not res.limited.any()  # the plan's turn limiter stays off on smooth surfaces
 
 
 def test_panel_periodic_motion_peaks_are_reported_consistently():
