@@ -238,7 +238,7 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
     MotionPeaks
         Each quantity's peak with its sample index and time.
     """
-    from scipy.spatial.transform import Rotation
+    from .orientation import relative_rotvec
 
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     P = np.asarray(positions, dtype=np.float64)
@@ -255,11 +255,7 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
         raise ValueError(f"motion_peaks: times must increase strictly (sample {k + 1})")
     dP = np.diff(P, axis=0)
     step = np.linalg.norm(dP, axis=1)
-    if n >= 2:
-        R = Rotation.from_quat(Q)
-        rotvec = (R[1:] * R[:-1].inv()).as_rotvec()
-    else:
-        rotvec = np.zeros((0, 3))
+    rotvec = relative_rotvec(Q[:-1], Q[1:]) if n >= 2 else np.zeros((0, 3))
     angle = np.linalg.norm(rotvec, axis=1)
     u = dP / dt[:, None]
     w = rotvec / dt[:, None]

@@ -67,6 +67,7 @@ __all__ = [
     "orientation_setpoints",
     "quaternion_angle",
     "quaternion_to_matrix",
+    "relative_rotvec",
     "tool_orientation",
 ]
 
@@ -142,6 +143,34 @@ def quaternion_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     q2 = q2 * sign
     # 4 atan2(|q1 - q2|, |q1 + q2|): accurate for small angles, unlike 2 arccos(q1.q2)
     return 4.0 * np.arctan2(np.linalg.norm(q1 - q2, axis=-1), np.linalg.norm(q1 + q2, axis=-1))
+
+
+def relative_rotvec(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, world frame) of ``q2 q1^-1``: the turn from q1 to q2.
+
+    Its norm is :func:`quaternion_angle` (``[0, pi]``, either quaternion sign).
+
+    Parameters
+    ----------
+    q1, q2 : array, shape (..., 4)
+        Unit quaternions ``(x, y, z, w)``.
+
+    Returns
+    -------
+    rotvec : array, shape (..., 3)
+    """
+    a = np.asarray(q2, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64)
+    av, aw = a[..., :3], a[..., 3:]
+    bv, bw = -b[..., :3], b[..., 3:]  # the conjugate of q1
+    w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
+    v = aw * bv + bw * av + np.cross(av, bv)
+    sign = np.where(w < 0, -1.0, 1.0)
+    w, v = w * sign, v * sign
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, w)
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / np.maximum(w, 1e-300))
+    return v * scale
 
 
 def filter_alpha(dt: float, cutoff_hz: float | None) -> float:
