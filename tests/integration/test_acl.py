@@ -137,7 +137,7 @@ def routed(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def skill(routed):
-    return routed[2].fit(MESH, name="acl")["skill"]["id"]
+    return routed[2].fit(MESH, name="acl", amplitude=0.2)["skill"]["id"]  # 0.9 m/s: in limits
 
 
 @pytest.fixture(scope="module")
@@ -485,7 +485,7 @@ def test_a_standalone_server_enforces_the_same_rules(tmp_path):
         with _client(dep, "admin", ep) as admin, _client(dep, "operator", ep) as op, \
                 _client(dep, "robot1", ep) as bridge, _client(dep, "anonymous", ep) as anon:
             wait_for_server(admin, "acl-solo", server, timeout=60)
-            sid = op.fit(MESH)["skill"]["id"]
+            sid = op.fit(MESH, amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within the limits
             with bridge.open_stream("robot1") as rx:
                 time.sleep(0.3)
                 op.start_stream(MESH, sid, stream_id="robot1", duration=0.3, delay_s=0.05)
