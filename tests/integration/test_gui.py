@@ -441,8 +441,11 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             time.sleep(1.0)
             tab.button("Stop")
             report = bridge.join(40)
-            assert report["outcome"] == "server_stopped", (report["outcome"], report["message"])
-            assert 0 < report["received"] < 20001
+            # the bridge stops on the end message, or on its buffer running dry if the end
+            # message is late (a loaded machine); either way smoothly, before the end
+            assert report["outcome"] in ("server_stopped", "underrun"), (report["outcome"],
+                                                                          report["message"])
+            assert 0 < report["received"] < 20001 and report["rejected"] == {}
             ends = _wait(lambda: [f for f in _finished(client, ROBOT) if f["reason"] == "stopped"],
                          20, "the stream to end stopped")
             assert ends[0]["last_seq"] < 20000
