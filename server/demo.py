@@ -47,6 +47,11 @@ DEMO_ALPHA, DEMO_N_BASIS = 10.0, 20
 #: busy); a real arm runs its own loop. Late ticks are caught up back to back, the buffered
 #: stream plays out completely, and the report says how late it ran.
 DEMO_SIM_MAX_LATENESS = 30.0
+#: the jitter buffer with the simulated iiwa14 (s): while the 1 kHz thread computes the arm's
+#: physics (and catches up after a busy spell) it holds the interpreter, so the zenoh callbacks
+#: and the ingest thread of this process deliver late (hundreds of ms at a load average of 10+
+#: on 2 cores); a deeper buffer keeps the stream from running dry meanwhile
+DEMO_SIM_PREBUFFER = 1.0
 #: the bridge's jitter buffer in the demo (s; BridgeConfig's default is 0.02): play-out runs
 #: this far behind the first arrival, so a delivery hiccup shorter than that does not run the
 #: buffer dry (a busy 2-core machine shows hiccups of tens of ms, once over 50 ms)
@@ -292,15 +297,16 @@ def main(args: argparse.Namespace | None = None) -> int:
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "
                   f"rotation {rate:.2f} rad/s")
-            cfg = BridgeConfig(server_id=server_id, prebuffer=DEMO_PREBUFFER,
-                               max_lateness=DEMO_SIM_MAX_LATENESS if robot_kind == "iiwa14"
-                               else BridgeConfig.max_lateness)
+            sim = robot_kind == "iiwa14"
+            cfg = BridgeConfig(server_id=server_id,
+                               prebuffer=DEMO_SIM_PREBUFFER if sim else DEMO_PREBUFFER,
+                               max_lateness=DEMO_SIM_MAX_LATENESS if sim else BridgeConfig.max_lateness)
             print(f"      bridge limits (the defaults): {cfg.max_speed:g} m/s, "
                   f"{cfg.max_angular_speed:g} rad/s, {cfg.max_jump * 1e3:g} mm per set-point, "
                   f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
                   f"{cfg.prebuffer * 1e3:g} ms"
                   + (f"; the loop may run up to {cfg.max_lateness:g} s late (the arm's physics "
-                     "runs inside the tick: see server/demo.py)" if robot_kind == "iiwa14" else ""))
+                     "runs inside the tick: see server/demo.py)" if sim else ""))
             robot = make_robot(robot_kind, mesh)
             if robot_kind == "iiwa14":
                 t0 = time.monotonic()

@@ -1,0 +1,96 @@
+"""The bridge's 1 kHz loop (threads, no network) driving the simulated iiwa14 on the fender: a stream
+plays out to the end; an arm that reaches a joint limit stops the stream (outcome ``robot_fault``)
+and the recording carries the arm."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from meshdmp import surfaces
+from meshdmp.client.bridge import Bridge, BridgeConfig
+from meshdmp.client.bridge_cli import make_robot, parse_part_pose
+from meshdmp.client.iiwa import IIWA14_LIMITS, Iiwa14Robot
+from meshdmp.orientation import orientation_setpoints
+from meshdmp.paper import face_centre_near, plane_skill, start_at_distance
+from meshdmp.protocol import setpoints as sp
+from meshdmp.recording import Recorder, read_recording
+from meshdmp.robot import Pose, SimulatedImpedanceRobot
+
+
+@pytest.fixture(scope="module")
+def fender():
+    return surfaces.builtin("fender")
+
+
+def _stream(fender, robot, seconds=1.5):
+    el = surfaces.FENDER_ELLIPSE
+    skill, *_ = plane_skill("ellipse", alpha=10.0, period=el["period"], ratio=el["ratio"])
+    g = face_centre_near(fender, [0.0, 0.0, 0.0])
+    start = start_at_distance(fender, g, el["semi_major"], np.array([0.0, 1.0, 0.0]))
+    traj = skill.rollout(fender, start=start, centre=g, duration=seconds, dt=0.001)
+    Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
+                              initial=robot.tool_orientation_at(traj.normals[0]))
+    robot.start_at(Pose(traj.positions[0], Q[0]))
+    rec = sp.setpoint_records(0, np.round(traj.t * 1e9).astype(np.int64), traj.positions, Q,
+                              traj.normals, traj.velocities, last=True)
+    return [sp.encode_chunk(rec[i:i + 10]) for i in range(0, len(rec), 10)]
+
+
+def _run(robot, chunks, fender, recorder=None):
+    cfg = BridgeConfig(max_lateness=30.0)
+    b = Bridge(None, "test", robot, recorder, config=cfg, mesh=fender).start()
+    try:
+        for c in chunks:  # the whole stream sent ahead
+            b.feed_chunk(c)
+        assert b.wait(120.0), "the bridge did not finish"
+    finally:
+        report = b.close()
+    return report
+
+
+def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
+    robot = Iiwa14Robot(fender)
+    try:
+        chunks = _stream(fender, robot)
+        with Recorder(tmp_path / "bridge.mcap", mesh=fender, salvage=False) as rec:
+            r = _run(robot, chunks, fender, rec)
+    finally:
+        robot.close()
+    assert r.outcome == "completed", r.message
+    assert r.accepted == 1501 and r.rejected_total == 0
+    tr = r.tracking
+    assert tr["violations"] == 0 and tr["position_rms"] < 2e-3 and tr["force_mean"] > 5.0
+    rb = read_recording(tmp_path / "bridge.mcap")
+    assert rb.validate() == []
+    assert rb.topics()["/robot/joint_states"].count >= 1500 // 20
+
+
+def test_a_joint_limit_stops_the_stream_with_outcome_robot_fault(fender):
+    slow = replace(IIWA14_LIMITS, speed=IIWA14_LIMITS.speed * 0.1)
+    robot = Iiwa14Robot(fender, limits=slow)
+    try:
+        chunks = _stream(fender, robot)
+        r = _run(robot, chunks, fender)
+    finally:
+        robot.close()
+    assert r.outcome == "robot_fault"
+    assert r.message.startswith("joint limit: A") and "speed" in r.message
+    assert r.played < 1500 and r.stop_duration is not None
+    assert r.tracking["violations"] >= 1
+    assert any(kind == "fault" and "robot_fault" in msg for _, kind, msg in r.events)
+
+
+def test_bridge_cli_robot_choices_and_part_pose():
+    p = parse_part_pose("0.7,0.1,0.2,0,0,90")
+    np.testing.assert_allclose(p.position, [0.7, 0.1, 0.2])
+    np.testing.assert_allclose(p.orientation, [0, 0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-12)
+    np.testing.assert_allclose(parse_part_pose("1,2,3").orientation, [0, 0, 0, 1.0])
+    for bad in ("1,2", "a,b,c", "1,2,3,4"):
+        with pytest.raises(ValueError, match="--part-pose wants"):
+            parse_part_pose(bad)
+    assert isinstance(make_robot("point-mass"), SimulatedImpedanceRobot)
+    with pytest.raises(ValueError, match="unknown robot"):
+        make_robot("ur5")
