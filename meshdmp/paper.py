@@ -913,7 +913,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     ax.set_zlim(c0[2] - r, c0[2] + r)
     ax.set_box_aspect((1, 1, 1))
     ax.set_title("the arm (base -> joints -> flange -> TCP)", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")
     ax2 = fig.add_subplot(1, 2, 2)
     x_mid = float(np.mean(tcp[idx, 0]))
     y = np.linspace(-0.15, 0.15, 300)

@@ -107,7 +107,8 @@ def test_free_space_tracking_with_the_acceleration_feedforward_is_sub_millimetre
         robot.close()
 
 
-def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptance(fender, ellipse_plan):
+@pytest.fixture(scope="module")
+def fender_run(fender, ellipse_plan):
     traj = ellipse_plan
     robot = Iiwa14Robot(fender)
     try:
@@ -116,6 +117,11 @@ def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptanc
         run = follow_plan(robot, traj.t, traj.positions, Q)
     finally:
         robot.close()
+    return robot, run
+
+
+def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptance(fender_run):
+    robot, run = fender_run
     tr = run.tracking
     assert run.completed and tr.violations == 0
     assert tr.position_rms <= 2e-3 and math.degrees(tr.orientation_rms) <= 0.5
@@ -204,3 +210,21 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
     base = np.array([pts[0]["x"], pts[0]["y"], pts[0]["z"]])
     np.testing.assert_allclose(base, default_part_pose(fender).matrix()[:3, :3].T
                                @ -default_part_pose(fender).position, atol=1e-9)
+
+
+def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path):
+    """``meshdmp paper --only iiwa_fender``'s figures and table row, on the short run."""
+    from meshdmp.paper import _iiwa_row, plot_crest_poses, plot_iiwa_run
+
+    _, run = fender_run
+    row = _iiwa_row("ellipse", ellipse_plan, run, fender)
+    assert row["limit violations"] == 0 and row["completed"]
+    assert row["peak speed m/s"] == pytest.approx(0.126, abs=0.005)
+    # the crest is crossed: the TCP changes sides of the crest line y = 0.4 x^2
+    tcp = run.arm[:, -1]
+    d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
+    assert (d > 0.02).any() and (d < -0.02).any()
+    for fig in (plot_iiwa_run(run, tmp_path / "limits.png", title="t"),
+                plot_crest_poses(fender, run, tmp_path / "crest.png", title="t")):
+        data = fig.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
