@@ -287,6 +287,7 @@ def main(args: argparse.Namespace | None = None) -> int:
 
             print("[3/6] planning one period through a query ...", flush=True)
             t0 = time.monotonic()
+            # checked by the server against the bridge's default limits, as the bridge will
             traj = c.plan(MESH, sid, duration=fit["period"])
             import numpy as np
 
