@@ -785,20 +785,29 @@ IIWA_CIRCLE = (0.03, 2.0)
 IIWA_MOVE = ((-0.12, -0.05), (0.12, 0.05))
 
 
+def tool_orientations(mesh: Mesh, traj, robot, dt: float = 0.001) -> np.ndarray:
+    """Orientation set-points (n, 4) of ``traj`` as the server plans them (the smooth normal
+    field, :func:`~meshdmp.orientation.orientation_setpoints`), started at the arm's tool
+    orientation carried onto the first normal (no turn at the start)."""
+    from .orientation import orientation_setpoints
+
+    normals = mesh.smooth_normals(traj.faces, traj.bary)
+    return orientation_setpoints(traj.positions, normals, dt,
+                                 initial=robot.tool_orientation_at(normals[0]))
+
+
 def iiwa_case(mesh: Mesh, skill, *, start, centre, duration: float, dt: float = 0.001,
               out: Path | None = None, label: str = "run", record: bool = True):
-    """One plan on the simulated iiwa14: rollout, orientation set-points started where the arm
-    is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
+    """One plan on the simulated iiwa14: rollout, orientation set-points (smooth normals) started
+    where the arm is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
     ``(traj, orientations, PlanRun)`` and writes ``out/<label>.mcap`` when ``record``."""
     from .client.iiwa import Iiwa14Robot, follow_plan
-    from .orientation import orientation_setpoints
     from .recording import Recorder
 
     traj = skill.rollout(mesh, start=start, centre=centre, duration=duration, dt=dt)
     robot = Iiwa14Robot(mesh, dt=dt)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, dt,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(mesh, traj, robot, dt)
         rec = Recorder(Path(out) / f"{label}.mcap", mesh=mesh, salvage=False,
                        metadata={"experiment": "iiwa_fender", "case": label}) \
             if (record and out is not None) else None

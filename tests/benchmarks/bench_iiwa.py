@@ -23,7 +23,8 @@ from benchutil import print_table
 from meshdmp import surfaces
 from meshdmp.client.iiwa import Iiwa14Robot, follow_plan
 from meshdmp.orientation import orientation_setpoints
-from meshdmp.paper import IIWA_CIRCLE, IIWA_MOVE, face_centre_near, plane_skill, start_at_distance
+from meshdmp.paper import (IIWA_CIRCLE, IIWA_MOVE, face_centre_near, plane_skill, start_at_distance,
+                           tool_orientations)
 from meshdmp.robot import Pose, SimulatedImpedanceRobot
 
 
@@ -64,8 +65,7 @@ def test_iiwa14_fender_runs():
     for label, traj in cases:
         robot = Iiwa14Robot(mesh)
         try:
-            Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                                      initial=robot.tool_orientation_at(traj.normals[0]))
+            Q = tool_orientations(mesh, traj, robot)
             run = follow_plan(robot, traj.t, traj.positions, Q)
         finally:
             robot.close()
@@ -88,7 +88,7 @@ def test_iiwa14_fender_runs():
         assert run.completed  # a hang or a stopped arm is a failure; speed is only printed
     # baselines on the ellipse plan: the free mass, and pybullet's physics step alone
     traj = cases[0][1]
-    Q = orientation_setpoints(traj.positions, traj.normals, 0.001)
+    Q = orientation_setpoints(traj.positions, mesh.smooth_normals(traj.faces, traj.bary), 0.001)
     mass = SimulatedImpedanceRobot(keep_history=False)
     t0 = time.perf_counter()
     for i in range(len(traj.t)):

@@ -13,8 +13,7 @@ from meshdmp import surfaces
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.client.bridge_cli import make_robot, parse_part_pose
 from meshdmp.client.iiwa import IIWA14_LIMITS, Iiwa14Robot
-from meshdmp.orientation import orientation_setpoints
-from meshdmp.paper import face_centre_near, plane_skill, start_at_distance
+from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol import setpoints as sp
 from meshdmp.recording import Recorder, read_recording
 from meshdmp.robot import Pose, SimulatedImpedanceRobot
@@ -31,8 +30,7 @@ def _stream(fender, robot, seconds=1.5):
     g = face_centre_near(fender, [0.0, 0.0, 0.0])
     start = start_at_distance(fender, g, el["semi_major"], np.array([0.0, 1.0, 0.0]))
     traj = skill.rollout(fender, start=start, centre=g, duration=seconds, dt=0.001)
-    Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                              initial=robot.tool_orientation_at(traj.normals[0]))
+    Q = tool_orientations(fender, traj, robot)
     robot.start_at(Pose(traj.positions[0], Q[0]))
     rec = sp.setpoint_records(0, np.round(traj.t * 1e9).astype(np.int64), traj.positions, Q,
                               traj.normals, traj.velocities, last=True)

@@ -16,8 +16,8 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
                                  follow_plan, impedance_torque, moving_mean)
-from meshdmp.orientation import orientation_setpoints, quaternion_to_matrix
-from meshdmp.paper import face_centre_near, plane_skill, start_at_distance
+from meshdmp.orientation import quaternion_to_matrix
+from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.recording import Recorder, read_recording
 from meshdmp.robot import Pose
 
@@ -112,8 +112,7 @@ def fender_run(fender, ellipse_plan):
     traj = ellipse_plan
     robot = Iiwa14Robot(fender)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)
         run = follow_plan(robot, traj.t, traj.positions, Q)
     finally:
         robot.close()
@@ -140,8 +139,7 @@ def test_a_limit_violation_stops_the_arm_smoothly_and_is_recorded(fender, ellips
     slow = replace(IIWA14_LIMITS, speed=IIWA14_LIMITS.speed * 0.1)  # 7.5-13.5 deg/s
     robot = Iiwa14Robot(fender, limits=slow)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)
         run = follow_plan(robot, traj.t, traj.positions, Q)
         assert not run.completed and run.fault.startswith("joint limit: A")
         v = robot.violations
@@ -184,8 +182,7 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
     n = 500
     robot = Iiwa14Robot(fender)
     try:
-        Q = orientation_setpoints(traj.positions[:n], traj.normals[:n], 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)[:n]
         with Recorder(tmp_path / "arm.mcap", mesh=fender, salvage=False) as rec:
             run = follow_plan(robot, traj.t[:n], traj.positions[:n], Q, recorder=rec)
     finally:
