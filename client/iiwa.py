@@ -571,25 +571,20 @@ class Iiwa14Robot(RobotBackend):
         return self._kin
 
     def _home(self) -> np.ndarray:
-        """A configuration with the tool pointing down at the part's centre, 5 cm above it."""
+        """A configuration with the tool 5 cm above the part's centre, its z axis along the
+        part's -z and its x axis along the part's x: the planner's first tool frame on a part
+        facing up (the world axis least aligned with the normal), so that the bridge's approach
+        to a plan's first set-point hardly turns the tool."""
         if self.mesh is not None:
             lo, hi = self.mesh.vertices.min(axis=0), self.mesh.vertices.max(axis=0)
             c = 0.5 * (lo + hi)
             c[2] = hi[2] + 0.05
             target = self._pp + self._Rp @ c
         else:
-            target = self._pp + np.array([0.0, 0.0, 0.05])
-        down = np.diag([1.0, -1.0, -1.0])  # tool z along -base z
+            target = self._pp + self._Rp @ np.array([0.0, 0.0, 0.05])
+        down = self._Rp @ np.diag([1.0, -1.0, -1.0])
         seed = np.array([math.atan2(target[1], target[0]), 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
-        # the turn of the tool about its axis that puts A7 mid-range (the plan's twist starts here)
-        best = None
-        for a in np.radians(np.arange(-180.0, 180.0, 30.0)):
-            c, s = math.cos(a), math.sin(a)
-            sol = self._solve(target, down @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
-                              seed)
-            if sol[1] < 1e-3 and (best is None or abs(sol[0][6]) < abs(best[0][6])):
-                best = sol
-        q, err, ang = best if best is not None else self._ik(target, down, seed)
+        q, err, ang = self._solve(target, down, seed)
         if err > 1e-3 or ang > math.radians(1.0):
             raise UnreachableError(f"the part at {np.round(self._pp, 3).tolist()} is out of the "
                                    f"arm's reach (home pose above its centre missed by {err * 1e3:.1f} "

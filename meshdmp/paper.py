@@ -994,9 +994,12 @@ def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = Fals
                                            "commanded (dashed) vs followed (solid)"))
     res.figures.append(plot_iiwa_run(run2, out / "iiwa_fender_moving_force_limits.png",
                                      title="circle, moving centre: contact force and joint-limit margins"))
+    xs = np.linspace(-0.25, 0.25, 101)
+    crest = np.column_stack([xs, 0.4 * xs ** 2, np.zeros_like(xs)])
     res.figures.append(plot_top_view(
         mesh, {"followed": (h2["followed_position"], dict(color="tab:blue", lw=0.6)),
-               "centre g(t)": (traj2.centres, dict(color="tab:orange", lw=2.0))},
+               "centre g(t)": (traj2.centres, dict(color="tab:orange", lw=2.0)),
+               "crest (y = 0.4 x^2)": (crest, dict(color="tab:purple", lw=1.0, ls=":"))},
         out / "iiwa_fender_moving_top.png",
         title=f"Fig. 5(a): centre shifted from g_start to g_final in {t_moving:g} s (top view)"))
     speed = float(np.linalg.norm(gb - ga)) / t_moving

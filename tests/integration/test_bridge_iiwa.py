@@ -4,6 +4,7 @@ and the recording carries the arm."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -24,25 +25,27 @@ def fender():
     return surfaces.builtin("fender")
 
 
-def _stream(fender, robot, seconds=1.5):
+def _stream(fender, robot, seconds=1.5, start_there=True):
     el = surfaces.FENDER_ELLIPSE
     skill, *_ = plane_skill("ellipse", alpha=10.0, period=el["period"], ratio=el["ratio"])
     g = face_centre_near(fender, [0.0, 0.0, 0.0])
     start = start_at_distance(fender, g, el["semi_major"], np.array([0.0, 1.0, 0.0]))
     traj = skill.rollout(fender, start=start, centre=g, duration=seconds, dt=0.001)
     Q = tool_orientations(fender, traj, robot)
-    robot.start_at(Pose(traj.positions[0], Q[0]))
+    if start_there:
+        robot.start_at(Pose(traj.positions[0], Q[0]))
     rec = sp.setpoint_records(0, np.round(traj.t * 1e9).astype(np.int64), traj.positions, Q,
                               traj.normals, traj.velocities, last=True)
     return [sp.encode_chunk(rec[i:i + 10]) for i in range(0, len(rec), 10)]
 
 
-def _run(robot, chunks, fender, recorder=None):
+def _run(robot, chunks, fender, recorder=None, pace=0.0):
     cfg = BridgeConfig(max_lateness=30.0)
     b = Bridge(None, "test", robot, recorder, config=cfg, mesh=fender).start()
     try:
-        for c in chunks:  # the whole stream sent ahead
+        for c in chunks:  # the whole stream sent ahead, or one chunk every `pace` s
             b.feed_chunk(c)
+            time.sleep(pace)
         assert b.wait(120.0), "the bridge did not finish"
     finally:
         report = b.close()
@@ -64,6 +67,25 @@ def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
     rb = read_recording(tmp_path / "bridge.mcap")
     assert rb.validate() == []
     assert rb.topics()["/robot/joint_states"].count >= 1500 // 20
+
+
+def test_from_its_home_above_the_part_the_arm_approaches_then_presses_and_plays(fender):
+    """What ``meshdmp bridge --robot iiwa14`` does: the arm starts 5 cm above the part's centre
+    with the planner's tool frame, the bridge's approach brings it to the first set-point."""
+    robot = Iiwa14Robot(fender)
+    try:
+        home = robot.state().pose.position.copy()
+        chunks = _stream(fender, robot, seconds=1.0, start_there=False)
+        r = _run(robot, chunks, fender, pace=0.01)  # 100 chunks/s, as the server sends them
+    finally:
+        robot.close()
+    assert r.outcome == "completed", r.message
+    (T, _, msg), = [e for e in r.events if e[1] == "approach"]
+    d, ang = (float(x) for x in msg.split("moving ")[1].split(" rad")[0].split(" m / "))
+    assert 0.05 < d < 0.1 and ang < 0.3  # hardly a turn: the home tool frame is the planner's
+    assert home[2] > 0.04 and r.played >= 900
+    tr = r.tracking
+    assert tr["violations"] == 0 and tr["force_mean"] > 3.0  # pressing after the approach
 
 
 def test_a_joint_limit_stops_the_stream_with_outcome_robot_fault(fender):

@@ -55,9 +55,14 @@ def test_the_model_has_the_urdf_position_limits_and_a_tool_with_a_tip(fender):
         frame7 = np.asarray(ls[0]) - R7 @ np.asarray(com7)
         x, R = robot._arm.tcp()
         np.testing.assert_allclose(x, frame7 + R7 @ [0.0, 0.0, 0.045 + 0.11], atol=1e-9)
-        # the part sits in front of the robot, its top 0.3 m up; the home posture has A7 mid-range
+        # the part sits in front of the robot, its top 0.3 m up; at home the tool points down
+        # with its x axis along the part's x (the planner's first tool frame on an upward part)
         top = max((robot.part_pose.matrix() @ np.r_[v, 1.0])[2] for v in fender.vertices)
-        assert abs(top - 0.3) < 1e-9 and abs(robot.q_home[6]) < math.radians(30)
+        assert abs(top - 0.3) < 1e-9
+        Rh = quaternion_to_matrix(robot.state().pose.orientation)  # mesh frame
+        np.testing.assert_allclose(Rh, np.diag([1.0, -1.0, -1.0]), atol=1e-3)
+        margin = np.minimum(robot.q_home - IIWA14_LIMITS.lower, IIWA14_LIMITS.upper - robot.q_home)
+        assert margin.min() > math.radians(30)
     finally:
         robot.close()
 
