@@ -36,7 +36,8 @@ out: their derivatives are one-sided).
 **Hover**: samples within ``Mesh.offset_tolerance`` (default 5 % of the mesh's diagonal, 29 mm
 on the ``panel``) above or below the part are projected onto it; the signed offset's median and
 spread are reported.  The derivatives of a smoothed recording are those of its foot points, so
-a hovering tool's speed is the contact point's (not ``1 + h * curvature`` times it).
+a hovering tool's speed is the contact point's (not ``1 + h * curvature`` times it); so are a
+noise-free recording's when it hovers (its offset's median is over ``HOVERING`` times its spread).
 """
 
 from __future__ import annotations
@@ -59,6 +60,9 @@ MAX_SPREAD = 0.3
 CLOSE_TOL = 0.1
 #: noise-free: finite differences pass less than this fraction of the pattern's acceleration
 NOISE_FREE = 1e-3
+#: the tool hovers when its offset's median exceeds this many times its spread (a steady offset,
+#: unlike a mesh's chord error, which scatters both ways)
+HOVERING = 3.0
 #: Fourier harmonics of the mean cycle used to refine the period and measure the spread
 HARMONICS = 10
 #: at most this many grid samples in the least-squares period refinement (evenly thinned)
@@ -544,17 +548,19 @@ def one_period_grid(t, arrays, period: float):
     return h, tg, [make_interp_spline(ext, np.concatenate([A, A, A]), k=3, axis=0)(tg) for A in arrays]
 
 
-def differentiate(Xg, Yg, runs, h, period, closed, noise, size):
+def differentiate(Xg, Yg, runs, h, period, closed, noise, size, hovering=False):
     """Positions and velocities on the grid: ``(P, V, trim, window s)``.
 
     Savitzky-Golay of the foot points ``Yg`` (window by :func:`savgol_window`, at most a quarter
     period; periodic for one closed cycle) when finite differences would pass the ``noise`` into
     the accelerations (more than ``NOISE_FREE`` of ``size * Omega^2``); else central differences
-    of the recording ``Xg`` as recorded.  ``trim``: samples to leave out at each segment end."""
+    of the recording ``Xg`` as recorded, or of its foot points when the tool is ``hovering``
+    (the tip's speed is ``1 + h * curvature`` times the contact point's).  ``trim``: samples to
+    leave out at each segment end."""
     from scipy.signal import savgol_filter
 
     smooth = noise * np.sqrt(6.0) / h**2 > NOISE_FREE * size * (2 * np.pi / period) ** 2
-    P, V = (np.empty_like(Yg) if smooth else Xg), np.empty_like(Yg)
+    P, V = (np.empty_like(Yg) if smooth else Yg if hovering else Xg), np.empty_like(Yg)
     if not smooth:
         for a, b in runs:
             if closed:
@@ -630,7 +636,8 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
         h, tg, (Xg, Yg) = one_period_grid(t, [X, Yraw], period)
         seg = np.zeros(len(tg), dtype=np.int64)
     runs = _runs(seg)
-    P, V, trim, window = differentiate(Xg, Yg, runs, h, period, closed, noise, size)
+    hovering = abs(hover) > HOVERING * hover_spread  # a steady offset, not chord error both ways
+    P, V, trim, window = differentiate(Xg, Yg, runs, h, period, closed, noise, size, hovering)
     prev, nxt, used = neighbours(runs, len(tg), closed, trim)
     s = tg - tg[0]
     phi, omega = phase_of(s, period, drift, duration)

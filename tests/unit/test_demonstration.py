@@ -82,6 +82,13 @@ def test_noise_free_cycles_are_differentiated_as_recorded(panel):
     assert clean_rms(panel, skill, clean) <= 5e-4
 
 
+def test_a_noise_free_hovering_tool_is_differentiated_at_the_contact_point(panel):
+    t, X, clean = surfaces.figure8_recording(panel, hover=0.002)
+    skill = MeshDMP().fit(panel, t, X)
+    assert skill.fit_report_.smoother == "none" and skill.fit_report_.hover_median == pytest.approx(0.002, abs=1e-4)
+    assert clean_rms(panel, skill, clean) <= 1.2e-4  # the tip's speed would give 0.21 mm
+
+
 def test_a_given_period_is_used_as_given(panel):
     t, X, clean = surfaces.figure8_recording(panel, duration=4.0, jitter=0.2, noise=3e-4, seed=18)
     skill = MeshDMP().fit(panel, t, X, period=2.0)
