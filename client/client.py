@@ -44,6 +44,9 @@ from meshdmp.protocol import setpoints as sp
 
 from .zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
+#: plan reply fields that describe the whole plan (PlannedTrajectory.report)
+PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")
+
 #: default time allowed for one request, s
 DEFAULT_TIMEOUT = 30.0
 
@@ -62,6 +65,9 @@ class PlannedTrajectory:
     dt : float
     clearance : dict or None
         Tool clearance summary when the request gave a ``tool`` (protocol/README.md, plan).
+    report : dict
+        ``peaks``, ``limits``, ``tool_orientation`` and ``time_scaling`` of the reply
+        (protocol/README.md, plan).
     """
 
     t: np.ndarray
@@ -76,6 +82,7 @@ class PlannedTrajectory:
     skill: str
     dt: float
     clearance: dict[str, Any] | None = None
+    report: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -130,8 +137,11 @@ class StreamReceiver:
     """Subscribe to one stream's keys (before it starts) and collect what arrives.
 
     Use :meth:`chunks` to iterate the set-point chunks as they come, or :meth:`run` to
-    consume everything and get a :class:`StreamReport`. The server's liveliness token is
-    watched: if it disappears mid-stream, iteration ends with ``report.server_gone``.
+    consume everything and get a :class:`StreamReport`. Server liveliness tokens are
+    watched from subscribe time (``meshdmp/v1/servers/*``, with history): iteration ends
+    with ``report.server_gone`` when the stream's server (named by the header) has
+    disappeared — also before the header arrived or was given by :meth:`use_header` —
+    or, while no header is known, when every server seen since subscribing is gone.
     """
 
     def __init__(self, session: Any, stream_id: str) -> None:
@@ -140,7 +150,8 @@ class StreamReceiver:
         self._q: queue.Queue = queue.Queue()
         self._session = session
         self._next_seq = 0
-        self._live: Any = None
+        self._alive: set[str] = set()  # server ids seen alive since subscribing
+        self._gone: set[str] = set()   # ... and seen disappearing
         put = self._q.put
 
         def on_data(sample: Any) -> None:
@@ -149,34 +160,43 @@ class StreamReceiver:
         def on_control(sample: Any) -> None:
             put(("control", sample.payload.to_bytes(), time.time_ns()))
 
+        import zenoh
+
+        def on_live(sample: Any) -> None:
+            put(("live", (keys.last_chunk(sample.key_expr),
+                          sample.kind == zenoh.SampleKind.PUT), time.time_ns()))
+
         self._subs = [session.declare_subscriber(keys.setpoints_key(stream_id), on_data),
-                      session.declare_subscriber(keys.control_key(stream_id), on_control)]
+                      session.declare_subscriber(keys.control_key(stream_id), on_control),
+                      session.liveliness().declare_subscriber(keys.SERVERS_ALL, on_live,
+                                                              history=True)]
 
     def use_header(self, header: sp.StreamHeader) -> None:
         """Take the header from the stream-start reply if it was not received (yet)."""
         if self.report.header is None:
             self.report.header = header
-            self._watch(header.server)
 
-    def _watch(self, server: str) -> None:
-        import zenoh
+    def _live(self, server: str, alive: bool) -> None:
+        if alive:
+            self._alive.add(server)
+            self._gone.discard(server)
+        elif server in self._alive:
+            self._alive.discard(server)
+            self._gone.add(server)
 
-        if self._live is not None or not server:
-            return
-        put = self._q.put
-
-        def on_live(sample: Any) -> None:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                put(("gone", b"", time.time_ns()))
-
-        self._live = self._session.liveliness().declare_subscriber(
-            keys.server_token(server), on_live)
+    def _server_gone(self) -> bool:
+        h = self.report.header
+        if h is not None and h.server:
+            return h.server in self._gone
+        return bool(self._gone) and not self._alive
 
     #: after the end message, how long to wait for chunks still in flight, s
     END_GRACE = 0.5
 
     def _finished(self) -> bool:
         r = self.report
+        if not r.server_gone and r.end is None and self._server_gone():
+            r.server_gone = True
         return r.server_gone or (r.end is not None and self._next_seq > r.end.last_seq)
 
     def chunks(self, timeout: float = 5.0) -> Iterator[sp.SetpointChunk]:
@@ -197,14 +217,13 @@ class StreamReceiver:
                 raise ServiceTimeoutError(
                     f"stream {self.stream_id}: nothing received for {timeout:g} s after "
                     f"{r.setpoints} set-points (server stalled, or network down)") from None
-            if kind == "gone":
-                r.server_gone = True
-                break
+            if kind == "live":
+                self._live(*payload)
+                continue
             if kind == "control":
                 m = sp.decode_control(payload)
                 if isinstance(m, sp.StreamHeader):
                     r.header = m
-                    self._watch(m.server)
                 else:
                     r.end = m
                 continue
@@ -235,10 +254,7 @@ class StreamReceiver:
     def close(self) -> None:
         for s in self._subs:
             s.undeclare()
-        if self._live is not None:
-            self._live.undeclare()
         self._subs = []
-        self._live = None
 
     def __enter__(self) -> StreamReceiver:
         return self
@@ -302,16 +318,36 @@ class Client:
         except Exception:
             alive = []
         where = ", ".join(self.endpoints) if self._own else "this session's endpoints"
+        mesh = keys.mesh_of(key)
+        served = self._served_meshes() if alive and mesh not in (None, "*") else []
+        if served and mesh not in served:
+            return NoServerError(
+                f"no reply on {key}: no server serves mesh {mesh!r} (a query for a mesh "
+                f"nobody serves gets no reply: the mesh is in the key); served: "
+                f"{', '.join(served)} (list them with Client.meshes() or `meshdmp meshes`)")
         if alive:
             return NoServerError(
                 f"no reply on {key}: servers {', '.join(alive)} are up but none answered — "
-                "none of them serves what this key names (see `meshdmp meshes`), or access "
-                "control refuses this session for that key (zenoh cannot tell these apart)")
+                "none of them serves what this key names (list the served meshes with "
+                "Client.meshes() or `meshdmp meshes`), or access control refuses this "
+                "session for that key (zenoh cannot tell these apart)")
         return NoServerError(
             f"no reply on {key}: no MeshDMP server is reachable at {where} (no liveliness "
             f"token under {keys.SERVERS_ALL}), or access control refuses this session — zenoh "
             "cannot tell these apart. Start one with `meshdmp serve`, check --connect, and "
             "check this session's credentials")
+
+    def _served_meshes(self, timeout: float = 1.0) -> list[str]:
+        """Names of the meshes the visible servers serve ([] if none answers in time)."""
+        import zenoh
+
+        try:
+            replies = self.session.get(keys.meshes_key(), payload=msg.MeshesRequest().encode(),
+                                       target=zenoh.QueryTarget.ALL, timeout=timeout)
+            return sorted({msg.decode_reply(r.ok.payload.to_bytes())["mesh"]["name"]
+                           for r in replies if r.ok is not None})
+        except Exception:
+            return []
 
     def _get(self, key: str, request: msg.Request, *, target: str = "best",
              timeout: float | None = None,
@@ -395,20 +431,23 @@ class Client:
         return sorted(out, key=lambda m: (m["name"], m["server"]))
 
     def fit(self, mesh: str, t: Any = None, positions: Any = None, *, n_basis: int | None = None,
-            alpha: float | None = None, name: str | None = None, period: float = 2.0,
+            alpha: float | None = None, name: str | None = None, period: float | None = None,
             dt: float = 0.001, amplitude: float | None = None,
             timeout: float | None = None) -> dict[str, Any]:
-        """Fit a skill on ``mesh`` from a demonstration ``(t (n,), positions (n, 3))``, or
-        from the server's built-in figure-8 when none is given.
+        """Fit a skill on ``mesh`` from a recording ``(t (n,), positions (n, 3))`` of one or
+        several cycles (``period`` s if known, else the server estimates it), or from the
+        server's built-in figure-8 (of ``period``, default 2 s) when none is given.
 
-        Returns the reply: ``skill`` (summary with ``id``), ``rmse`` (m), ``period`` (s).
+        Returns the reply: ``skill`` (summary with ``id``), ``rmse`` (m), ``period`` (s),
+        ``demo`` (what the server found in the recording: cycles, noise, hover, ...).
         """
         if t is None and positions is None:
             demo = msg.Demonstration(builtin="figure8", period=period, dt=dt,
                                      amplitude=amplitude)
         else:
             demo = msg.Demonstration(t=np.asarray(t, float), positions=np.asarray(positions,
-                                                                                 float))
+                                                                                 float),
+                                     period=period)
         req = msg.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name)
         return self._one(keys.fit_key(mesh), req, timeout=timeout)
 
@@ -438,18 +477,24 @@ class Client:
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
+             limits: Any = None, time_scaling: bool = False, period: float | None = None,
              timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
         ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
         :class:`~meshdmp.protocol.messages.ToolSpec` or its dict) asks for a tool clearance
         check: a plan that gouges raises RequestRefusedError with code ``gouging`` (its
-        ``details["clearance"]`` says where) unless ``allow_gouge``.
+        ``details["clearance"]`` says where) unless ``allow_gouge``. ``limits`` (a
+        :class:`~meshdmp.limits.MotionLimits` or its dict; default the bridge's defaults):
+        a plan over them raises RequestRefusedError with code ``limits`` (``details
+        ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down. ``period`` (s) sets the cycle period
+        (default the demonstration's).
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
-                              allow_gouge=allow_gouge)
+                              allow_gouge=allow_gouge, limits=_limits(limits),
+                              time_scaling=time_scaling, period=period)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -476,7 +521,8 @@ class Client:
             normals=cat("normals", 3), orientations=cat("orientations", 4),
             hit_boundary=np.concatenate([np.asarray(p["hit_boundary"], bool) for p in ordered]),
             centres=cat("centres", 3), server=first["server"], mesh=first["mesh"],
-            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"))
+            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"),
+            report={k: first.get(k) for k in PLAN_REPORT_FIELDS})
         if len(traj) != first["n"]:
             raise ServiceError(f"{key}: plan reply holds {len(traj)} samples, expected "
                                f"{first['n']}")
@@ -488,18 +534,21 @@ class Client:
                      rate_hz: float | None = None, chunk_size: int | None = None,
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
-                     allow_gouge: bool = False,
+                     allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
+                     period: float | None = None,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge``: the clearance check of :meth:`plan`.
+        ``tool`` / ``allow_gouge`` / ``period``: as in :meth:`plan`; ``limits`` /
+        ``time_scaling``: its limit check (a refused plan is never streamed).
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
-                                     tool=_tool(tool), allow_gouge=allow_gouge)
+                                     tool=_tool(tool), allow_gouge=allow_gouge, period=period,
+                                     limits=_limits(limits), time_scaling=time_scaling)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:
@@ -571,6 +620,15 @@ def _tool(tool: msg.ToolSpec | dict[str, Any] | None) -> msg.ToolSpec | None:
     if tool is None or isinstance(tool, msg.ToolSpec):
         return tool
     return msg.ToolSpec.from_dict(dict(tool), "Client.plan")
+
+
+def _limits(limits: Any) -> Any:
+    """A MotionLimits (or None) from a MotionLimits or a dict of its fields."""
+    from meshdmp.limits import MotionLimits
+
+    if limits is None or isinstance(limits, MotionLimits):
+        return limits
+    return MotionLimits.from_dict(dict(limits))
 
 
 def _path(path: tuple[Any, Any] | None) -> msg.CentrePath | None:

@@ -30,9 +30,16 @@ Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
   the sample farthest from the centre is the reference and a rollout from a given
   ``start`` begins at that sample's phase.  The rollout's scale is
   ``||Log_{start}(g)|| / reference radius`` (1 on the demonstration itself).
-* **initial velocity**: the demonstration's velocity at the starting phase,
-  expressed in the centre frame and scaled like the pattern, transported to the
-  start.  The rollout therefore starts on the orbit instead of converging to it.
+* **initial velocity** (paper: "the algorithm determines the proper initial
+  velocity"): the demonstration's velocity at the starting phase, expressed in
+  the centre frame and scaled like the pattern, transported to the start: the
+  orbit's own on a flat neighbourhood.  On a curved one (with a ``start`` and a
+  fixed centre) it is not (up to ~13 % off on the bunny, a first-cycle
+  transient of ~1.5e-2 of the pattern), so the rollout reads the velocity and
+  the phase from a warm-up run's settled orbit at the point nearest the start,
+  and scales the amplitude (by ~1e-3) so the orbit passes through the start
+  (:meth:`MeshDMP._settled_state`, ``settle=True``).  Either way the rollout
+  starts on the orbit instead of converging to it.
 * **integration**: semi-implicit Euler on the manifold: ``z`` is updated in the
   tangent plane at ``y``, ``y`` steps with the exponential map (straightest walk),
   and ``z`` is carried to the new point by the walk's own parallel transport.
@@ -52,14 +59,33 @@ import numpy as np
 
 from . import _kernels as K
 from ._rollout_fast import BOUNDARY_MARGIN, _basis_forcing, velocity_forcing
+from .demonstration import FitReport, prepare_demonstration
 from .errors import SkillError
 from .geodesic import pack
 from .mesh import Mesh, SurfacePoint
 
 SKILL_FORMAT = "meshdmp.skill"
-SKILL_VERSION = 1
+SKILL_VERSION = 2
+#: skill file versions this meshdmp reads (1: before the fit record; 2: with ``"fit"``)
+SKILL_VERSIONS_READ = (1, 2)
 #: the reference sample is the first one unless it is this close to the centre (fraction of max)
 _NEAR_CENTRE = 0.25
+#: a settling warm-up runs this many time constants of the transformation system (whole periods)...
+SETTLE_TIME_CONSTANTS = 20.0
+#: ...and this fraction of a period either side of the start's phase to find the start on the orbit
+SETTLE_WINDOW = 0.05
+#: the warm-up takes at most this many whole periods, and at most max(2 x the rollout's steps,
+#: SETTLE_MIN_BUDGET) steps: a slower decay settles only partly, a longer period not at all
+SETTLE_MAX_CYCLES = 5
+SETTLE_MIN_BUDGET = 20_000
+
+
+def _flat_around(mesh: Mesh, track) -> bool:
+    """Whether every face within the track's working radius of its centre is coplanar with the
+    centre's face (then the demonstration's velocity is the orbit's, exactly)."""
+    g = track.centres[0]
+    near = np.linalg.norm(mesh.face_centroids - g.position, axis=1) - mesh.face_circumradii < track.radius
+    return bool(np.all(mesh.face_normals[near] @ mesh.face_normals[g.face] >= 1.0 - 1e-12))
 
 
 @dataclass
@@ -120,10 +146,6 @@ def _tangent_frame(n: np.ndarray, e1: np.ndarray) -> np.ndarray:
     return np.column_stack([e1, np.cross(n, e1)])
 
 
-def _periodic_diff(X: np.ndarray, dt: float) -> np.ndarray:
-    return (np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)) / (2 * dt)
-
-
 class MeshDMP:
     """A rhythmic skill on meshes: learn it on one surface, run it on any.
 
@@ -160,80 +182,55 @@ class MeshDMP:
         self.width = float(self.n_basis if width is None else width)
         self.centres_phase = basis_centres(self.n_basis)
         self.weights_: np.ndarray | None = None
+        self.fit_report_: FitReport | None = None
 
     # ------------------------------------------------------------- learning
     def _check_fitted(self) -> None:
         if self.weights_ is None:
             raise SkillError("this MeshDMP has not been fitted: call fit() or MeshDMP.load()")
 
-    @staticmethod
-    def _check_demo(t, positions) -> tuple[np.ndarray, np.ndarray, float]:
-        t = np.asarray(t, dtype=float).reshape(-1)
-        X = np.asarray(positions, dtype=float)
-        if X.ndim != 2 or X.shape[1] != 3:
-            raise SkillError(f"positions must have shape (n, 3), got {X.shape}")
-        if len(t) != len(X):
-            raise SkillError(f"t has {len(t)} samples but positions has {len(X)}")
-        if len(t) < 8:
-            raise SkillError(f"a demonstration needs at least 8 samples of one period, got {len(t)}")
-        bad = np.flatnonzero(~(np.isfinite(t) & np.isfinite(X).all(axis=1)))
-        if len(bad):
-            raise SkillError(f"{len(bad)} demonstration samples are not finite (first rows {bad[:5].tolist()})")
-        d = np.diff(t)
-        if (d <= 0).any():
-            i = int(np.flatnonzero(d <= 0)[0])
-            raise SkillError(f"t must increase strictly; it does not between samples {i} and {i + 1}")
-        dt = float(np.median(d))
-        if np.abs(d - dt).max() > 1e-3 * dt + 1e-12:
-            raise SkillError(
-                "the demonstration must be sampled uniformly (largest step deviation "
-                f"{np.abs(d - dt).max():.3g} s for dt {dt:.3g} s): resample it first"
-            )
-        # one period: drop a closing sample that repeats the first
-        span = np.linalg.norm(np.diff(X, axis=0), axis=1).max()
-        if np.linalg.norm(X[-1] - X[0]) < 1e-6 * max(span, 1e-12):
-            t, X = t[:-1], X[:-1]
-        return t, X, dt
+    def fit(self, mesh: Mesh, t, positions, centre=None, period: float | None = None) -> "MeshDMP":
+        """Learn the forcing term from a recording of one or several cycles (eqs. 15-18).
 
-    def fit(self, mesh: Mesh, t, positions, centre=None) -> "MeshDMP":
-        """Learn the forcing term from one period of Cartesian samples (eqs. 15-18).
+        The recording is analysed by :func:`meshdmp.demonstration.prepare_demonstration`
+        (uneven timestamps resampled to the median step, gaps reported, the period found and
+        refined over whole cycles, noise smoothed, a hovering tool projected); what it found
+        is ``self.fit_report_``.  Then: the samples are projected onto the mesh (closest
+        point), their velocities onto the tangent planes preserving their norm, the covariant
+        acceleration by transporting the neighbours' velocities (eq. 18, centred), and the
+        weights of every used sample of every cycle by one least-squares fit, each sample with
+        its own ``Omega = dphi/dt``.
 
         Parameters
         ----------
         mesh : Mesh
         t : array, shape (n,)
-            Uniform sample times of one period (the period is ``n * dt``).
+            Sample times (s), strictly increasing.  One period of uniform samples (the period
+            is then ``n * dt``) fits exactly as it always did.
         positions : array, shape (n, 3)
-            Cartesian samples; each is projected onto the mesh (closest point),
-            velocities by periodic central differences, projected onto the tangent
-            plane preserving their norm, and the covariant acceleration by
-            transporting the neighbours' velocities (eq. 18, centred).
+            Cartesian samples, on the part or within ``mesh.offset_tolerance`` of it.
         centre : point or SurfacePoint, optional
-            The centre ``g``; default the projection of the samples' mean.
+            The centre ``g``; default the projection of the used samples' mean.
+        period : float, optional
+            The cycle period (s), if known; default: estimated from the recording.
         """
-        t, X, dt = self._check_demo(t, positions)
-        n = len(t)
-        period = n * dt
-        omega = 2 * np.pi / period
-        faces, bary, Y, _ = mesh.project_many(X)
-        off = np.linalg.norm(Y - X, axis=1)
-        if off.max() > mesh.offset_tolerance:
-            i = int(np.argmax(off))
-            raise SkillError(
-                f"demonstration sample {i} lies {off[i]:.4g} from the surface of {mesh.name!r} "
-                f"(tolerance {mesh.offset_tolerance:.4g}): is it recorded on this part, in its units?"
-            )
         from .moving import into_face  # the rollout moves a centre off a curved vertex/edge: so does the fit
 
-        g = into_face(mesh, mesh.surface_point(X.mean(axis=0) if centre is None else centre))
+        demo = prepare_demonstration(mesh, t, positions, period=period)
+        dt, period = demo.step, demo.report.period
+        faces, bary, Y, _ = mesh.project_many(demo.positions)
+        use = np.flatnonzero(demo.used)
+        g = into_face(mesh, mesh.surface_point(demo.positions[use].mean(axis=0) if centre is None else centre))
         pts = [SurfacePoint(int(f), b, y) for f, b, y in zip(faces, bary, Y)]
         FN = mesh.face_normals
-        Xd = _periodic_diff(X, dt)
-        Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, Xd)])
+        Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, demo.velocities)])
         # covariant acceleration: transport neighbours' velocities to y_k along the short geodesic
-        nxt = np.array([self._short_transport(mesh, pts[(k + 1) % n], pts[k], Yd[(k + 1) % n]) for k in range(n)])
-        prv = np.array([self._short_transport(mesh, pts[k - 1], pts[k], Yd[k - 1]) for k in range(n)])
+        nxt = np.array([self._short_transport(mesh, pts[demo.next[k]], pts[k], Yd[demo.next[k]]) for k in use])
+        prv = np.array([self._short_transport(mesh, pts[demo.prev[k]], pts[k], Yd[demo.prev[k]]) for k in use])
         A = (nxt - prv) / (2 * dt)
+        pts, Y, Yd = [pts[k] for k in use], Y[use], Yd[use]
+        phi, omega = demo.phase[use], demo.omega[use][:, None]
+        n = len(use)
         radius = 2.0 * np.linalg.norm(Y - g.position, axis=1).max() + 4 * mesh.mean_edge_length
         mesh.cache.get(g, radius)  # one structure covering the whole demonstration
         L = np.empty((n, 3))
@@ -255,9 +252,9 @@ class MeshDMP:
             floc = np.einsum("ji,kj->ki", E, np.einsum("kij,kj->ki", Rs, fw)) / r_ref
         else:
             floc = np.array([_tangent_frame(FN[p.face], v).T @ f for p, v, f in zip(pts, Yd, fw)]) / r_ref
-        phi = omega * (t - t[0])
         Psi = basis(phi, self.centres_phase, self.width)
         W, *_ = np.linalg.lstsq(Psi, floc, rcond=None)
+        w0, wr = float(omega[0, 0]), float(omega[k_ref, 0])
         self.weights_ = W
         self.period_ = float(period)
         self.dt_ = dt
@@ -266,13 +263,21 @@ class MeshDMP:
         self.axis_ = E[:, 0].copy()
         self.reference_radius_ = r_ref
         self.reference_phase_ = float(phi[k_ref])
-        self.initial_velocity_ = E.T @ (Rs[k_ref] @ (Yd[k_ref] / omega)) / r_ref
-        self.start_velocity_ = E.T @ (Rs[0] @ (Yd[0] / omega)) / r_ref
+        self.initial_velocity_ = E.T @ (Rs[k_ref] @ (Yd[k_ref] / wr)) / r_ref
+        self.start_velocity_ = E.T @ (Rs[0] @ (Yd[0] / w0)) / r_ref
         self.fit_mesh_ = mesh.name
+        self.fit_report_ = demo.report
         self.forcing_rmse_ = float(np.sqrt(np.mean(np.sum((Psi @ W - floc) ** 2, axis=1))) * r_ref)
+        # reproduction: one period rolled out from the start, against every used sample at its phase
         roll = self.rollout(mesh, centre=g, duration=period - 0.5 * dt, dt=dt)
-        m = min(len(roll.t), n)
-        self.rmse_ = float(np.sqrt(np.mean(np.sum((roll.positions[:m] - Y[:m]) ** 2, axis=1))))
+        if len(roll.t) == n and np.allclose(phi, roll.phase, rtol=0, atol=1e-9):
+            err = roll.positions - Y  # one period of uniform samples: sample for sample
+        else:
+            ph = np.append(roll.phase, 2 * np.pi)
+            rp = np.vstack([roll.positions, roll.positions[:1]])
+            at = np.mod(phi, 2 * np.pi)
+            err = np.column_stack([np.interp(at, ph, rp[:, c]) for c in range(3)]) - Y
+        self.rmse_ = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
         self.demo_positions_ = Y
         return self
 
@@ -308,6 +313,7 @@ class MeshDMP:
         period: float | None = None,
         scale: float | None = None,
         fast: bool = True,
+        settle: bool = True,
     ) -> Trajectory:
         """Integrate the MeshDMP on ``mesh``.
 
@@ -329,6 +335,16 @@ class MeshDMP:
         fast : bool
             Use the compiled integrator (default); ``False`` runs the readable
             reference loop, which computes the same steps.
+        settle : bool
+            With a ``start`` and a fixed centre on a curved neighbourhood, begin
+            on the settled orbit (:meth:`_settled_state`: the initial velocity
+            and phase are read from a warm-up run, which costs about one period
+            of integration, and the amplitude is adjusted by ~1e-3 so that the
+            orbit passes through the start unless ``scale`` is given) instead of
+            with the demonstration's velocity, which is the orbit's only where
+            the surface is flat.  ``False`` keeps the demonstration's velocity
+            (and its transient of up to ~1.5e-2 of the pattern in the first
+            cycle, measured on the bunny).
         """
         self._check_fitted()
         period = self.period_ if period is None else float(period)
@@ -339,15 +355,71 @@ class MeshDMP:
             raise SkillError(f"dt must be a positive number of seconds, got {dt}")
         if not (np.isfinite(duration) and duration > 0):
             raise SkillError(f"duration must be a positive number of seconds, got {duration}")
+        if scale is not None and not (np.isfinite(scale) and scale > 0):
+            raise SkillError(f"scale must be a positive number, got {scale}")
         n_steps = int(np.floor(duration / dt + 1e-9)) + 1
         if n_steps > 20_000_000:
             raise SkillError(f"{n_steps} steps requested: more than the 20 million a rollout may take")
         from .moving import CentreTrack
 
-        track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start)
-        if fast:
-            return self._integrate_fast(mesh, track, start, n_steps, dt, period, scale)
-        return self._integrate(mesh, track, start, n_steps, dt, period, scale)
+        track = CentreTrack.create(mesh, self, centre, n_steps, dt, start=start, scale=scale)
+        init = self._initial_state(mesh, track, start, scale)
+        integrate = self._integrate_fast if fast else self._integrate
+        if settle and start is not None and track.anchor_of_step is None and not _flat_around(mesh, track):
+            budget = max(2 * n_steps, SETTLE_MIN_BUDGET)
+            init = self._settled_state(integrate, mesh, track, init, dt, period, budget, rescale=scale is None)
+        return integrate(mesh, track, init, n_steps, dt, period)
+
+    def _settled_state(self, integrate, mesh, track, init, dt, period, budget: int, rescale: bool = True):
+        """The initial state moved onto the settled orbit (paper: "the algorithm determines
+        the proper initial velocity").
+
+        The demonstration's velocity, carried to a curved surface, is not the
+        orbit's (up to ~13 % off on the bunny): the rollout then starts with a
+        transient of up to ~1e-2 of the pattern.  Instead a warm-up from
+        ``init`` runs ``SETTLE_TIME_CONSTANTS`` of the transformation system's
+        slowest decay (rounded up to whole periods, at least one, at most
+        ``SETTLE_MAX_CYCLES`` and ``budget`` steps; none if a period does not
+        fit) and a little more; the point of its last cycle nearest the start (linear between
+        samples) gives the phase and the velocity ``z`` the rollout starts with,
+        at the start itself (``y0`` is kept; ``z`` is put in its tangent plane,
+        length kept).  That orbit passes ~1e-3 of the pattern beside the start
+        (curvature changes the orbit's size a little): with ``rescale`` the
+        amplitude ``r`` and ``z`` are scaled by the ratio of the start's and that
+        orbit point's distances from the centre, so the orbit passes through the
+        start (measured: cycle 1 within 1.3e-4 of cycle 10 on the bunny and spot,
+        ``tests/unit/test_curved_scans.py``).
+
+        Returns ``(y0, z0, phase0, E, r)`` like :meth:`_initial_state`.
+        """
+        y0, _, phase0, E, r = init
+        omega = 2 * np.pi / period
+        a, b = self.alpha, self.beta
+        decay = omega * (a - np.sqrt(max(a * a - 4 * a * b, 0.0))) / 2  # slowest eigenvalue of (y, z)
+        n_period = int(round(period / dt))
+        settle_s = SETTLE_TIME_CONSTANTS / max(decay, 1e-9)  # beta <= 0 never settles: capped below
+        cycles = min(SETTLE_MAX_CYCLES, max(1, int(np.ceil(min(settle_s / period, 1e9)))))
+        window = max(2, int(np.ceil(SETTLE_WINDOW * n_period)))
+        cycles = min(cycles, (budget - window - 1) // max(n_period, 1))
+        if cycles < 1 or n_period < 4:  # no whole period fits the budget: keep the demonstration's velocity
+            return init
+        warm = integrate(mesh, track, init, cycles * n_period + window + 1, dt, period)
+        lo = cycles * n_period - window
+        P = warm.positions[lo:]
+        d = P[1:] - P[:-1]
+        w = np.einsum("ij,ij->i", y0.position - P[:-1], d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+        w = np.clip(w, 0.0, 1.0)
+        k = int(np.argmin(np.linalg.norm(P[:-1] + w[:, None] * d - y0.position, axis=1)))
+        v = (1 - w[k]) * warm.velocities[lo + k] + w[k] * warm.velocities[lo + k + 1]
+        z = K.project_to_face_plane(mesh.face_normals, y0.face, v / omega)
+        nz = np.linalg.norm(z)
+        if nz > 0:
+            z *= np.linalg.norm(v / omega) / nz
+        s = 1.0
+        if rescale:  # the orbit passes beside the start: scale it (amplitude, velocity) through it
+            g = track.centres[0].position
+            s = float(np.linalg.norm(y0.position - g) / np.linalg.norm(P[k] + w[k] * d[k] - g))
+        return y0, z * s, phase0 + omega * dt * (lo + k + w[k]), E, r * s
 
     def _initial_state(self, mesh, track, start, scale):
         """Start point, initial ``z``, phase, centre frame ``E`` (3, 2) and amplitude ``r``."""
@@ -369,19 +441,18 @@ class MeshDMP:
                     "undefined: pass a start away from the centre"
                 )
             E, s = _tangent_frame(ng, -(R0 @ L0)), d0 / self.reference_radius_
-        if scale is not None:
-            if not (np.isfinite(scale) and scale > 0):
-                raise SkillError(f"scale must be a positive number, got {scale}")
+        if scale is not None:  # checked by rollout()
             s = float(scale)
         r = s * self.reference_radius_
         z0 = K.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)
         return y0, z0, phase0, E, r
 
-    def _integrate(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
-        """Readable reference integrator (semi-implicit Euler on the manifold)."""
+    def _integrate(self, mesh, track, init, n_steps, dt, period) -> Trajectory:
+        """Readable reference integrator (semi-implicit Euler on the manifold) from
+        ``init = (y0, z0, phase0, E, r)`` (:meth:`_initial_state`)."""
         V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
         omega = 2 * np.pi / period
-        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        y, z, phase0, E0, r = init
         a, b = self.alpha, self.beta
         out_p = np.empty((n_steps, 3))
         out_v = np.empty((n_steps, 3))
@@ -425,12 +496,12 @@ class MeshDMP:
             info={"scale": r / self.reference_radius_, "frame": self.frame, "period": period, "dt": dt},
         )
 
-    def _integrate_fast(self, mesh, track, start, n_steps, dt, period, scale) -> Trajectory:
+    def _integrate_fast(self, mesh, track, init, n_steps, dt, period) -> Trajectory:
         """The compiled integrator (:mod:`meshdmp._rollout_fast`), same steps as :meth:`_integrate`."""
         from . import _rollout_fast as RF
 
         omega = 2 * np.pi / period
-        y, z, phase0, E0, r = self._initial_state(mesh, track, start, scale)
+        y, z, phase0, E0, r = init
         A = len(track.centres)
         structs = [mesh.cache.get(c, track.radius) for c in track.centres]
         windows = pack(structs)
@@ -506,6 +577,7 @@ class MeshDMP:
             "axis": self.axis_.tolist(),
             "fit_mesh": self.fit_mesh_,
             "rmse": self.rmse_,
+            "fit": None if self.fit_report_ is None else self.fit_report_.to_dict(),
         }
 
     @classmethod
@@ -513,10 +585,10 @@ class MeshDMP:
         """Rebuild a skill from :meth:`to_dict` output; refuses unknown formats/versions."""
         if not isinstance(d, dict) or d.get("format") != SKILL_FORMAT:
             raise SkillError(f"not a MeshDMP skill (expected format {SKILL_FORMAT!r})")
-        if d.get("version") != SKILL_VERSION:
+        if d.get("version") not in SKILL_VERSIONS_READ:
             raise SkillError(
-                f"skill version {d.get('version')!r} is not supported by this meshdmp (it reads version "
-                f"{SKILL_VERSION}); upgrade meshdmp or re-fit the skill"
+                f"skill version {d.get('version')!r} is not supported by this meshdmp (it reads versions "
+                f"{', '.join(map(str, SKILL_VERSIONS_READ))}); upgrade meshdmp or re-fit the skill"
             )
         try:
             s = cls(int(d["n_basis"]), float(d["alpha"]), float(d["beta"]), str(d["frame"]), float(d["basis_width"]))
@@ -534,6 +606,7 @@ class MeshDMP:
             s.axis_ = np.asarray(d["axis"], dtype=float).reshape(3)
             s.fit_mesh_ = str(d.get("fit_mesh", ""))
             s.rmse_ = float(d.get("rmse", np.nan))
+            s.fit_report_ = None if d.get("fit") is None else FitReport.from_dict(d["fit"])
         except (KeyError, TypeError, ValueError) as exc:
             raise SkillError(f"malformed skill: {exc!r}") from None
         if len(s.centres_phase) != s.n_basis or not np.isfinite(s.weights_).all():

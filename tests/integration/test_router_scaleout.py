@@ -59,7 +59,7 @@ def test_queries_reach_the_server_that_has_the_mesh(cluster):
 
 def test_killing_one_server_leaves_the_other_answering(cluster):
     _, servers, c = cluster
-    fit = c.fit("plane")
+    fit = c.fit("plane", amplitude=0.2)  # 0.9 m/s: within the default limits
     first = fit["server"]
     other = ({"srv-a", "srv-b"} - {first}).pop()
     sid = fit["skill"]["id"]
@@ -72,7 +72,8 @@ def test_killing_one_server_leaves_the_other_answering(cluster):
     assert traj.server == other and len(traj) == 501
     print(f"{other} answered {time.monotonic() - t0:.2f} s after {first} was killed")
     c.wait = 0.0
-    gone = "paper_surface" if first == "srv-a" else "cylinder"
-    with pytest.raises(NoServerError, match="are up but none answered"):
+    gone, left = ("paper_surface", "cylinder, plane") if first == "srv-a" else \
+        ("cylinder", "paper_surface, plane")
+    with pytest.raises(NoServerError, match=f"no server serves mesh '{gone}'.*served: {left}"):
         c.plan(gone, sid)
     assert c.servers() == [other]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _weld, clean_mesh
+from meshdmp._validate import MIN_KEPT_AREA, MeshReport, _areas, _weld, clean_mesh
 from meshdmp.errors import (
     DegenerateMeshError,
     DisconnectedMeshError,
@@ -493,5 +493,243 @@ def test_scanned_car_panel_is_usable_after_documented_repairs(raw_arrays):
     V2, F2, rep = clean_mesh(V, F, repair=True)
     text = " | ".join(rep.repairs)
     assert "slivers" in text and "split 64 pinched vertices" in text
-    assert rep.n_boundary_loops > 400  # a scan full of holes: open, but one manifold sheet
-    assert len(F) - len(F2) < 20
+    assert len(F2) - len(F) > 800  # ~1000 faces added by filling the small holes
+    filled = [r for r in rep.repairs if r.startswith("filled")]
+    assert len(filled) == 1
+    n_filled = int(filled[0].split()[1])
+    assert n_filled > 400 and "kept 3 larger openings" in filled[0]  # 436 loops before
+    assert rep.n_boundary_loops < 30 and rep.n_creases == 0  # the fill folds nothing
+    assert_consistent(F2)
+    V0, F0, plain = clean_mesh(V, F, repair=True, hole_perimeter=0)  # the user's bound: fill none
+    assert plain.n_boundary_loops == 436 and len(F0) == len(F) - 10
+    assert not any(r.startswith("filled") for r in plain.repairs)
+
+
+@pytest.mark.shared_meshes
+def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes):
+    """``meshdmp paper``'s fender stand-in, fixed centre across the crest: the scan's slits made the
+    ellipse hit a hole 1,479 times and shrink to ratio 3.38; with them filled it keeps ratio 4."""
+    from meshdmp import load_mesh
+    from meshdmp.paper import FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill, start_at_distance
+
+    mesh = load_mesh(shared_meshes / "bench" / "noether_raw_mesh.ply", repair=True)
+    skill = plane_skill("ellipse", alpha=10.0)[0]
+    g = fender_point(mesh, FENDER_FIXED)
+    start = start_at_distance(mesh, g, 0.08, [1.0, 0.0, 0.0])
+    traj = skill.rollout(mesh, start=start, centre=g, duration=15.0)
+    assert int(traj.hit_boundary.sum()) == 0
+    last = cycles(traj.positions, skill.period_, 0.001)[-1]
+    along, across = orbit_extents(mesh, last, g, start.position - g.position)
+    assert along / across == pytest.approx(4.0, rel=0.05)
+    assert along == pytest.approx(0.08, rel=0.02)
+
+
+# --------------------------------------------------------------------------------------
+# the weld never makes a pinch the file did not have (issue 12)
+
+#: a strip of seven unit squares around a missing centre square whose two ends, squares (1, 0)
+#: and (0, 1), touch at the point (1, 1) only
+STRIP = [(1, 0), (2, 0), (2, 1), (2, 2), (1, 2), (0, 2), (0, 1)]
+
+
+def square_strip(squares=STRIP, apart=((1, 1), 0), soup: bool = False):
+    """Unit squares (two triangles each) on an integer grid, sharing the vertices of common grid
+    points, except that the squares listed from index ``apart[1]`` on get their own vertex at the
+    grid point ``apart[0]``; ``soup``: every triangle its own three vertices.
+
+    Returns V (n, 3), F (m, 3).
+    """
+    ids: dict = {}
+    V, F = [], []
+
+    def vertex(x, y, k):
+        key = (x, y, k >= apart[1] if (x, y) == apart[0] else False)
+        if soup or key not in ids:
+            ids[key] = len(V)
+            V.append((x, y, 0.0))
+        return ids[key] if not soup else len(V) - 1
+
+    for k, (i, j) in enumerate(squares):
+        for tri in (((i, j), (i + 1, j), (i + 1, j + 1)), ((i, j), (i + 1, j + 1), (i, j + 1))):
+            F.append([vertex(x, y, k) for x, y in tri])
+    return np.array(V, float), np.array(F)
+
+
+def test_two_sheets_touching_at_a_point_with_their_own_vertices_are_not_welded():
+    """A manifold file whose two ends touch at one point, each with its own vertex there (the
+    car-shell case): the weld used to merge them into a pinched vertex and blame the file."""
+    V, F = square_strip(apart=((1, 1), 6))  # the last square gets its own vertex at (1, 1)
+    assert len(np.unique(V, axis=0)) == len(V) - 1  # two file vertices at one point
+    V2, F2, rep = clean_mesh(V, F)
+    assert rep.repairs == ()  # nothing changed: the file is a clean strip
+    assert len(V2) == len(V) and len(F2) == len(F)
+    assert rep.n_components == 1 and rep.n_boundary_loops == 1 and rep.euler_characteristic == 1
+    assert_consistent(F2)
+    # saved and loaded again: the same
+    V3, F3, again = clean_mesh(V2, F2)
+    np.testing.assert_array_equal(V3, V2) and np.testing.assert_array_equal(F3, F2)
+    assert again.repairs == ()
+    # the same strip with ONE vertex at (1, 1) is pinched in the file: refused as today
+    V1, F1 = square_strip(apart=((1, 1), 99))
+    with pytest.raises(NonManifoldError, match=r"1 pinched vertex \(the faces around each form 2 separate fans"):
+        clean_mesh(V1, F1)
+
+
+def test_kept_apart_beside_other_welding_is_reported():
+    """A UV-seam-like duplicate elsewhere is still welded; the touching point is kept apart."""
+    V, F = square_strip(apart=((1, 1), 6))
+    seam = np.vstack([V, V[F[4, 0]]])  # a copy of the corner (2, 1) of square (2, 1) ...
+    F = F.copy()
+    F[5, np.flatnonzero(F[5] == F[4, 0])] = len(V)  # ... used by its second triangle (split at a seam)
+    V2, F2, rep = clean_mesh(seam, F)
+    assert len(V2) == len(V) and rep.n_components == 1 and rep.n_boundary_loops == 1
+    (line,) = rep.repairs
+    assert line.startswith(f"welded {len(V) + 1} -> {len(V)} vertices") and "kept 1 vertex apart" in line
+    assert f"first [{len(V) - 1}]" in line  # the file vertex kept apart: the last square's own
+
+
+def test_uv_seam_split_is_still_welded():
+    """An OBJ-style seam: a grid whose middle column is duplicated for the faces on its right."""
+    n = 6
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.column_stack([x.ravel(), y.ravel(), np.sin(x.ravel())])
+    idx = np.arange(n * n).reshape(n, n)
+    F = np.array([f for i in range(n - 1) for j in range(n - 1)
+                  for f in ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    mid = idx[n // 2]
+    seam = np.vstack([V, V[mid]])  # the seam copies
+    Fs = F.copy()
+    right = (V[F, 0] > n // 2).any(axis=1)  # faces right of the seam use the copies
+    for k, v in enumerate(mid):
+        Fs[right] = np.where(Fs[right] == v, len(V) + k, Fs[right])
+    V2, F2, rep = clean_mesh(seam, Fs)
+    assert len(V2) == len(V) and len(F2) == len(F)
+    assert rep.n_components == 1 and rep.n_boundary_loops == 1 and rep.euler_characteristic == 1
+    assert rep.repairs[0].startswith(f"welded {len(seam)} -> {len(V)} vertices")
+
+
+def test_separate_sheets_touching_at_a_point_are_refused_as_disconnected():
+    """Two squares that only touch at a corner, each with its own vertex: the file holds two pieces,
+    and the error says so (before: a pinched vertex the file did not have)."""
+    V, F = square_strip([(0, 0), (1, 1)], apart=((1, 1), 1))
+    with pytest.raises(DisconnectedMeshError, match="2 connected components"):
+        clean_mesh(V, F)
+    _, F2, rep = clean_mesh(V, F, repair=True)
+    assert len(F2) == 2 and rep.n_components == 2  # both equal: the first is kept
+
+
+def test_a_polygon_soup_touching_at_a_point_stays_pinched():
+    """In a triangle soup the weld itself puts the fans together (here two triangles each), so
+    nothing says which fans belong together: the pinch is reported as before (as for
+    broken/trimesh_wallhole.obj)."""
+    V, F = square_strip([(0, 0), (1, 1)], soup=True)  # both diagonals run through (1, 1)
+    with pytest.raises(NonManifoldError, match="1 pinched vertex"):
+        clean_mesh(V, F)
+
+
+#: today's refusals of the broken meshes (strict), which the weld change must keep
+BROKEN_MESSAGES = {
+    "broken/gc_moebius.obj": "no choice of face windings makes all 448 faces of the affected part agree",
+    "broken/gc_triple_vierbein.obj": "20 edge(s) are shared by more than two faces (up to 3), first edges "
+                                     "(vertex pairs) [[0, 1], [1, 8], [8, 12], [12, 16], [16, 58]]",
+    "broken/gc_hourglass_ico.obj": "1 pinched vertex (the faces around each form 2 separate fans instead of one), "
+                                   "first vertices [22] at [0.0, 0.0, 0.0]",
+    "broken/trimesh_soup.stl": "100 connected components (faces per component, largest first: [1, 1, 1, 1, 1, ...])",
+    "broken/trimesh_wallhole.obj": "6 pinched vertices (the faces around each form 13 separate fans instead of "
+                                   "one), first vertices [1, 10, 13, 22, 27, ...] at [0.0, 10.0, 0.0]",
+    "broken/trimesh_bunny.ply": "125 edge(s) are shared by more than two faces (up to 5), first edges (vertex "
+                                "pairs) [[2, 443], [66, 2705], [76, 884], [124, 5140], [128, 4918]]",
+}
+
+
+@pytest.mark.shared_meshes
+@pytest.mark.parametrize("name", sorted(BROKEN_MESSAGES))
+def test_broken_meshes_keep_their_messages(raw_arrays, name):
+    V, F = raw_arrays(name)
+    with pytest.raises(InvalidMeshError) as info:
+        clean_mesh(V, F, source=name)
+    assert BROKEN_MESSAGES[name] in str(info.value)
+
+
+# --------------------------------------------------------------------------------------
+# repair=True fills small holes and keeps real openings (issue 12)
+
+
+def sphere_with_holes(subdivisions: int = 5):
+    """An icosphere with a small hole (the faces around vertex 0: a ring of 5 edges, perimeter
+    about 4.4 mean edges) and a large one (a polar cap: a real opening)."""
+    V, F = icosphere(subdivisions)
+    ring = (F == 0).any(axis=1)
+    c = V[F].mean(axis=1)
+    cap = c[:, 2] > 0.8
+    assert not (ring & cap).any()
+    return V, F[~(ring | cap)], V, F, ring, cap
+
+
+def test_repair_fills_a_small_hole_and_keeps_a_large_one():
+    V, F, _, F_full, ring, cap = sphere_with_holes()
+    V2, F2, strict = clean_mesh(V, F)  # without repair: nothing is filled
+    assert strict.n_boundary_loops == 2 and not any(r.startswith("filled") for r in strict.repairs)
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert rep.n_boundary_loops == 1 and rep.euler_characteristic == 1  # a disc: the cap's opening
+    assert len(F2) == len(F) + int(ring.sum()) - 2  # a 5-edge ring gets 3 faces
+    assert_consistent(F2)
+    (line,) = [r for r in rep.repairs if r.startswith("filled")]
+    assert "filled 1 hole" in line and "3 faces" in line and "(5 edges)" in line
+    assert "kept 1 larger opening" in line
+    new = F2[len(F):]
+    assert not np.isin(new, [0]).any()  # the fill joins the ring's vertices: vertex 0 is gone
+    # wound like the sphere (outward), and flat over the ring: its area is the ring's planar area
+    n = np.cross(V2[new[:, 1]] - V2[new[:, 0]], V2[new[:, 2]] - V2[new[:, 0]])
+    assert (np.einsum("ij,ij->i", n, V2[new].mean(axis=1)) > 0).all()
+    assert rep.n_creases == 0
+    # cleaning the result again changes nothing
+    V3, F3, again = clean_mesh(V2, F2)
+    assert again.repairs == () and again.n_boundary_loops == 1
+    # a user's bound large enough also closes the cap: the sphere is closed again
+    V4, F4, closed = clean_mesh(V, F, repair=True, hole_perimeter=10.0)
+    assert closed.closed and closed.euler_characteristic == 2 and signed_volume(V4, F4) > 0
+    assert_consistent(F4)
+    # and 0 fills nothing
+    assert clean_mesh(V, F, repair=True, hole_perimeter=0)[2].n_boundary_loops == 2
+    with pytest.raises(ValueError, match="hole_perimeter"):
+        clean_mesh(V, F, repair=True, hole_perimeter=-1.0)
+
+
+def test_a_hole_in_a_plane_is_filled_flat_with_the_least_area():
+    """Three adjacent faces removed from a flat grid (a loop of 5 edges): the fill covers exactly the
+    removed area (any fold or overlap would add area)."""
+    n = 60
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.column_stack([x.ravel(), y.ravel(), np.zeros(n * n)])
+    idx = np.arange(n * n).reshape(n, n)
+    F = np.array([f for i in range(n - 1) for j in range(n - 1)
+                  for f in ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    hole = [3 * 2 * (n - 1) + 2 * 3, 3 * 2 * (n - 1) + 2 * 3 + 1, 3 * 2 * (n - 1) + 2 * 4]  # three adjacent faces
+    keep = np.setdiff1d(np.arange(len(F)), hole)
+    removed = _areas(V, F[hole]).sum()
+    V2, F2, rep = clean_mesh(V, F[keep], repair=True)
+    assert len(F2) == len(F) and rep.n_boundary_loops == 1
+    assert _areas(V2, F2[len(keep):]).sum() == pytest.approx(removed, rel=1e-12)
+    assert np.abs(V2[F2[len(keep):], 2]).max() == 0.0
+    assert_consistent(F2)
+
+
+@pytest.mark.parametrize("ext", ["ply", "obj", "stl"])
+def test_a_shell_file_touching_itself_loads_without_repair(tmp_path, ext):
+    """The strip whose ends touch at a point, saved and loaded by ``load_mesh``, loads without repair:
+    a PLY or OBJ file keeps the two vertices; an STL file is a triangle soup, welded, and at the
+    touching point each fan is one triangle (one file vertex), so the two stay apart there too."""
+    from meshdmp import load_mesh
+
+    V, F = square_strip(apart=((1, 1), 6))
+    path = tmp_path / f"strip.{ext}"
+    trimesh.Trimesh(V, F, process=False).export(path)
+    mesh = load_mesh(path)
+    assert len(mesh.vertices) == len(V) and len(mesh.faces) == len(F)
+    assert mesh.report.n_boundary_loops == 1 and mesh.report.euler_characteristic == 1
+    if ext == "stl":
+        (line,) = mesh.report.repairs
+        assert line.startswith(f"welded {3 * len(F)} -> {len(V)} vertices") and "kept 1 vertex apart" in line
+    else:
+        assert mesh.report.repairs == ()
