@@ -11,7 +11,8 @@ saying what it found::
       Mesh.project_many    foot points on the mesh; the hover (signed offset along the face
                            normal): median and spread; samples beyond Mesh.offset_tolerance refused
       resample             a uniform grid at the median step, per segment (a cubic spline through
-                           the samples; never across a gap); a uniform recording is its own grid
+                           the samples; never across a gap); a uniform recording is its own grid;
+                           across a gap each part's phase is re-aligned (align_parts: a pause)
       estimate_noise       per-coordinate noise from the recorded samples (4-neighbour residuals)
       find_period          the request's period, or the autocorrelation's best repeat (refined
                            by least squares over whole cycles, with a linear drift of the
@@ -60,6 +61,8 @@ MAX_SPREAD = 0.3
 CLOSE_TOL = 0.1
 #: noise-free: finite differences pass less than this fraction of the pattern's acceleration
 NOISE_FREE = 1e-3
+#: the frequency may drift by at most this fraction over the recording (a slow drift)
+MAX_DRIFT = 0.05
 #: the tool hovers when its offset's median exceeds this many times its spread (a steady offset,
 #: unlike a mesh's chord error, which scatters both ways)
 HOVERING = 3.0
@@ -73,10 +76,13 @@ SG_ORDER = 3
 
 @dataclass(frozen=True)
 class Gap:
-    """A stretch without samples: ``start`` (s, the last sample before it), ``duration`` (s)."""
+    """A stretch without samples: ``start`` (s, the last sample before it), ``duration`` (s),
+    and ``phase_jump`` (cycles): how far the motion's phase after it is from running on (0 when
+    samples were lost while the motion went on; a pause shows as a jump, and is followed)."""
 
     start: float
     duration: float
+    phase_jump: float = 0.0
 
 
 @dataclass
@@ -109,13 +115,14 @@ class FitReport:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["gaps"] = [{"start": g.start, "duration": g.duration} for g in self.gaps]
+        d["gaps"] = [{"start": g.start, "duration": g.duration, "phase_jump": g.phase_jump} for g in self.gaps]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "FitReport":
         d = dict(d)
-        d["gaps"] = [Gap(float(g["start"]), float(g["duration"])) for g in d.get("gaps", [])]
+        d["gaps"] = [Gap(float(g["start"]), float(g["duration"]), float(g.get("phase_jump", 0.0)))
+                     for g in d.get("gaps", [])]
         names = set(cls.__dataclass_fields__)
         return cls(**{k: v for k, v in d.items() if k in names})
 
@@ -125,7 +132,8 @@ class FitReport:
         lines = [
             f"{self.samples} samples over {self.duration:.3f} s (median step {self.step * 1e3:.3g} ms, "
             f"{'uniform' if self.uniform else 'uneven: resampled to the median step'}); "
-            f"{len(self.gaps)} gap(s)" + (f", longest {max(g.duration for g in self.gaps):.3g} s"
+            f"{len(self.gaps)} gap(s)" + (f", longest {max(g.duration for g in self.gaps):.3g} s, phase "
+                                        f"jumps up to {max(abs(g.phase_jump) for g in self.gaps):.3f} cycles"
                                         if self.gaps else ""),
             f"period {self.period:.4f} s ({src}), {self.cycles_recorded:.2f} cycles recorded, "
             f"{self.cycles} complete, explains "
@@ -350,8 +358,9 @@ def mean_cycle_fit(s, P, phi, span, harmonics=HARMONICS):
 
 
 def refine_period(s, P, period0, span, drift=True, harmonics=HARMONICS):
-    """Least squares over whole cycles: the mean period and frequency drift minimising the
-    residual of the mean-cycle model (variable projection, Nelder-Mead from ``period0``).
+    """Least squares over whole cycles: the mean period and frequency drift (at most
+    ``MAX_DRIFT``) minimising the residual of the mean-cycle model (variable projection,
+    Nelder-Mead from ``period0``).
 
     Returns ``(period, drift)``."""
     from scipy.optimize import minimize
@@ -362,7 +371,7 @@ def refine_period(s, P, period0, span, drift=True, harmonics=HARMONICS):
     def rss(x):
         T = period0 * (1 + 1e-3 * x[0])
         d = 1e-2 * x[1] if drift else 0.0
-        if T <= 0:
+        if T <= 0 or abs(d) > MAX_DRIFT:  # a slow drift only: a jump of phase is not one
             return np.inf
         phi, _ = phase_of(ss, T, d, span)
         return float(np.sum(mean_cycle_fit(ss, PP, phi, span, harmonics)[1] ** 2))
@@ -394,6 +403,39 @@ def returns_to_start(P: np.ndarray, valid: np.ndarray, h: float, tol: float) -> 
         return None
     j = int(k[np.argmin(np.where(same, d, np.inf))])
     return j * h
+
+
+def phase_offsets(s, P, phase, C, runs, span, samples: int = 2000) -> np.ndarray:
+    """Per segment, the phase shift (cycles, in [-0.5, 0.5)) that best fits its samples to the
+    mean cycle ``C`` (least squares on a grid of 1/400 cycle): 0 for each when the motion ran
+    on through the gaps, different ones when it paused there.  Shape (len(runs),)."""
+    shifts = np.arange(-200, 200) / 400.0
+    out = np.zeros(len(runs))
+    for j, (a, b) in enumerate(runs):
+        k = np.arange(a, b, max(1, (b - a) // samples))
+        if len(k) < 8:
+            continue
+        err = [np.sum((P[k] - _cycle_model(phase[k] + 2 * np.pi * u, s[k] / max(span, 1e-12), (len(C) - 2) // 2)
+                       @ C) ** 2) for u in shifts]
+        i = int(np.argmin(err))
+        e0, e1, e2 = err[i - 1], err[i], err[(i + 1) % len(err)]
+        den = e0 - 2 * e1 + e2
+        out[j] = shifts[i] + (0.5 * (e0 - e2) / den / 400.0 if den > 0 else 0.0)
+    return out
+
+
+def align_parts(s, P, phase, runs, trim: int, span: float) -> list:
+    """Across gaps the motion may have paused: shift each part's ``phase`` (in place) by the
+    least-squares offset that fits it to the mean cycle of the longest part; returns the phase
+    jump at each gap (cycles, ~0 where samples were merely lost)."""
+    a, b = max(runs, key=lambda r: r[1] - r[0])
+    ref = np.arange(a + trim, b - trim)
+    C_ref = mean_cycle_fit(s[ref], P[ref], phase[ref], span)[0]
+    off = phase_offsets(s, P, phase, C_ref, [(x + trim, y - trim) for x, y in runs], span)
+    off -= off[runs.index((a, b))]
+    for (x, y), o in zip(runs, off):
+        phase[x:y] += 2 * np.pi * o
+    return np.diff(off).tolist()
 
 
 def velocity_decorrelation(V: np.ndarray, h: float) -> float | None:
@@ -522,6 +564,12 @@ def find_period(tg, Yg, h, duration, uniform, gapped, size, period=None):
     full, valid = _lag_grid(tg, Yg, h, gapped)
     T0, explained, _, _ = autocorrelation_period(full, valid, h)
     if T0 is not None and explained >= MIN_EXPLAINED:
+        if gapped:  # the longest part, which the motion ran through without a pause
+            runs = _runs(np.cumsum(np.r_[0, np.diff(tg) > 1.5 * h]))
+            a, b = max(runs, key=lambda r: r[1] - r[0])
+            if tg[b - 1] - tg[a] >= 2 * T0:
+                T, drift = refine_period(s[a:b] - s[a], Yg[a:b], T0, tg[b - 1] - tg[a])
+                return T, drift, "repeat", False
         T, drift = refine_period(s, Yg, T0, duration)
         return T, drift, "repeat", False
     # one closed cycle (directions over 1 % of the samples, so that noise does not decide them)
@@ -643,12 +691,14 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
     phi, omega = phase_of(s, period, drift, duration)
     k0 = int(np.flatnonzero(used)[0])
     phase = phi - phi[k0]
+    jumps = align_parts(s, P, phase, runs, trim, duration) if len(runs) > 1 else []
+    phase -= phase[k0]  # phase 0 stays at the first used sample
     # what the mean cycle says: explained variance, cycles, spread, centre drift
     C, res = mean_cycle_fit(s[used], P[used], phase[used], duration)
     var = float(np.mean(np.sum((P[used] - P[used].mean(axis=0)) ** 2, axis=1)))
     res_raw = mean_cycle_fit(s, Yg, phase, duration)[1]
     explained = 1.0 - float(np.mean(np.sum(res_raw**2, axis=1))) / max(size**2, 1e-300)
-    recorded = float((phi[-1] - phi[0] + omega[-1] * h) / (2 * np.pi))
+    recorded = float((phase[-1] - phase[0] + omega[-1] * h) / (2 * np.pi))
     cycles = int(np.floor(recorded + 1e-6))
     if cycles < 1:
         raise SkillError(f"the recording is shorter than one cycle: {duration + h:.4g} s for a period of "
@@ -659,6 +709,7 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
             f"the cycles disagree: they differ from their mean cycle by {spread:.3g} m RMS, "
             f"{100 * spread / np.sqrt(var):.0f} % of the pattern's size (at most {100 * MAX_SPREAD:.0f} %), "
             f"over {cycles} cycles of {period:.4g} s: record one pattern, repeated steadily")
+    gaps = [Gap(g.start, g.duration, float(j)) for g, j in zip(gaps, jumps)] if jumps else gaps
     report = FitReport(
         samples=len(t), duration=duration, step=float(np.median(d)), uniform=uniform, gaps=gaps,
         period=float(period), period_source=source, explained=float(explained), cycles=cycles,
@@ -674,5 +725,5 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
 
 __all__ = ["Demonstration", "FitReport", "Gap", "autocorrelation_period", "check_recording",
            "differentiate", "estimate_noise", "find_gaps", "find_period", "mean_cycle_fit", "neighbours",
-           "one_period_grid", "phase_of", "prepare_demonstration", "project_recording", "refine_period",
+           "one_period_grid", "phase_of", "phase_offsets", "align_parts", "prepare_demonstration", "project_recording", "refine_period",
            "resample", "returns_to_start", "savgol_window", "velocity_decorrelation"]

@@ -69,6 +69,18 @@ def test_gaps_are_reported_not_interpolated(panel):
     gaps = skill.fit_report_.gaps
     assert [round(g.start, 2) for g in gaps] == [3.0, 7.0]
     assert gaps[0].duration == pytest.approx(0.05, abs=2e-3) and gaps[1].duration == pytest.approx(0.012, abs=2e-3)
+    assert max(abs(g.phase_jump) for g in gaps) < 2e-3  # samples lost, the motion went on
+    assert clean_rms(panel, skill, clean) <= 5e-4
+
+
+def test_a_pause_is_followed_across_its_gap(panel):
+    """The tool rests 2.3 s (no samples), then goes on where it was: 0.15 cycles behind running on."""
+    t, X, clean = surfaces.figure8_recording(panel, duration=12.0, jitter=0.2, noise=3e-4, seed=23)
+    paused = np.where(t > 4.0, t + 2.3, t)
+    skill = MeshDMP().fit(panel, paused, X)
+    (gap,) = skill.fit_report_.gaps
+    assert gap.duration == pytest.approx(2.3, abs=0.01) and abs(gap.phase_jump) == pytest.approx(0.15, abs=0.01)
+    assert skill.period_ == pytest.approx(2.0, rel=2e-3)
     assert clean_rms(panel, skill, clean) <= 5e-4
 
 
