@@ -171,9 +171,13 @@ def test_a_tool_beyond_the_tolerance_is_refused(panel):
 
 
 # -------------------------------------------------------------------- today's demonstrations
-# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240)
-BEFORE = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
-          ("paper_surface", 0.001): 0.003938072089131175}
+# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240) ...
+F6AE240 = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
+           ("paper_surface", 0.001): 0.003938072089131175}
+# ... and again once the log map became the exact polyhedral geodesic inside faces (issue 12): the
+# geometry, not the demonstration handling, moved them (by 0.08-0.6 %)
+BEFORE = {("panel", 0.002): 0.0003739614492779353, ("panel", 0.001): 0.00035867452712321055,
+          ("paper_surface", 0.001): 0.0039134419458013315}
 
 
 @pytest.mark.parametrize("name, dt", sorted(BEFORE))
@@ -182,6 +186,7 @@ def test_one_period_demonstrations_fit_exactly_as_before(name, dt):
     t, X = surfaces.figure8_demo(mesh, dt=dt)
     skill = MeshDMP().fit(mesh, t, X)
     assert skill.rmse_ == pytest.approx(BEFORE[name, dt], rel=1e-9, abs=1e-9)
+    assert skill.rmse_ == pytest.approx(F6AE240[name, dt], rel=1e-2)
     r = skill.fit_report_
     assert r.period_source == "closed" and r.cycles == 1 and r.smoother == "none" and r.uniform
     assert skill.period_ == pytest.approx(len(t) * dt, rel=1e-12)  # n samples of one period
