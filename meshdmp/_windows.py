@@ -61,6 +61,8 @@ TOL = 1e-11
 #: (through a vertex), and a strip that narrow next to the other candidates changes
 #: no distance by more than about that share of an edge
 MIN_WIDTH = 1e-7
+#: visibility slack (multiple of TOL) of the second look for a point no window sees
+SLIVER_SLACK = 1e5
 #: a new window survives on an edge only where it is shorter than the windows already
 #: there by this share of the reach (the old ones give way where they are longer at
 #: all): near-ties of many strips (noisy scans) then stay one window, at a cost of at
@@ -562,13 +564,14 @@ def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_w
 
 # ----------------------------------------------------------------------- query
 @njit(cache=True)
-def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex):
+def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex, slack=1.0):
     """The shortest candidate for the point ``(yx, yy)`` of face ``f``'s frame.
 
     Returns ``(length, kind, index, sx, sy)``: kind 0 a window (row ``index``), 1 a
     corner (local vertex ``index``), -1 none.  Candidates whose pseudo-source is
     ``skip_vertex`` (or that sit on ``y``) are left out.  Ties keep the first in the
-    order windows (stored order), then corners 0, 1, 2.
+    order windows (stored order), then corners 0, 1, 2.  ``slack`` widens the
+    visibility test (a multiple of ``TOL``).
     """
     best = np.inf
     kind = -1
@@ -598,7 +601,7 @@ def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex):
             o = _cross2(ax, ay, bx, by)
             if o < 0.0:
                 ax, ay, bx, by = bx, by, ax, ay
-            eps = TOL * (np.sqrt(ax * ax + ay * ay) + np.sqrt(bx * bx + by * by)) * r
+            eps = slack * TOL * (np.sqrt(ax * ax + ay * ay) + np.sqrt(bx * bx + by * by)) * r
             if _cross2(ax, ay, dx, dy) < -eps or _cross2(dx, dy, bx, by) < -eps:
                 continue
         best = val
@@ -704,6 +707,10 @@ def log_into(F, FN, FX, P2, W, a, f, bary, v, R, d):
     yx = bary[1] * P2[f, 1, 0] + bary[2] * P2[f, 2, 0]
     yy = bary[1] * P2[f, 1, 1] + bary[2] * P2[f, 2, 1]
     L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1)
+    if kind < 0:
+        # y in a sliver no window kept (narrower than MIN_WIDTH of an edge): the windows
+        # beside it, seen with a 1e-6 visibility slack, are off by about the sliver's width
+        L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1, SLIVER_SLACK)
     if kind < 0 or not (L < W.reach[a]):
         for c in range(3):
             v[c] = np.nan

@@ -435,7 +435,13 @@ class Mesh:
         return K.project_to_face_plane(self.face_normals, q.face, w)
 
     def geodesic(self, p, q) -> np.ndarray:
-        """The geodesic from ``p`` to ``q`` as a polyline (k, 3) (paper eq. 2)."""
+        """The geodesic from ``p`` to ``q`` as a polyline (k, 3) (paper eq. 2).
+
+        The straightest walk from ``p`` along ``log(p, q)``: the exact shortest path where
+        it passes no saddle/boundary vertex; where it does (the walk cannot bend there)
+        the walk leaves the path at that vertex and the polyline's last point is set to
+        ``q``.  ``log``, ``distance`` and ``transport`` follow the exact path in both cases.
+        """
         p = self.surface_point(p)
         q = self.surface_point(q)
         if p.face == q.face:
