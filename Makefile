@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: setup demo test bench chromium
+.PHONY: setup demo test bench chromium docker-check
 setup: $(STAMP) chromium
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -30,3 +30,8 @@ test: $(STAMP) chromium
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks
+
+# the image, the compose stack and a stream to the bridge in real containers (needs a Docker
+# engine; not part of `make test`): docker/check.sh, its output in docker/README.md
+docker-check: $(STAMP)
+	MESHDMP_PYTHON=$(CURDIR)/$(VENV)/bin/python bash docker/check.sh

@@ -97,6 +97,7 @@ import numpy as np
 
 from meshdmp.errors import MeshDMPError, OffSurfaceError, ProtocolError
 from meshdmp.limits import MotionLimits
+from meshdmp.realtime import sched_fifo
 from meshdmp.orientation import _slerp
 from meshdmp.robot import Pose, RobotBackend
 from meshdmp.robot import _qmul as _quat_mul
@@ -171,6 +172,10 @@ class BridgeConfig:
     switch_interval : float or None
         ``sys.setswitchinterval`` while running (the GIL hand-over period; Python's
         5 ms default would let another thread delay a tick by 5 ms).  None: leave it.
+    realtime_priority : int
+        If > 0, the 1 kHz loop asks for ``SCHED_FIFO`` at this priority (see
+        :mod:`meshdmp.realtime`); refused, it runs at normal priority.  The report's
+        ``realtime`` says which it got.
     """
 
     rate_hz: float = 1000.0
@@ -196,6 +201,7 @@ class BridgeConfig:
     server_id: str | None = None
     record_every: int = 1
     switch_interval: float | None = 0.0005
+    realtime_priority: int = 0
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "stop_time", "max_decel", "max_jump", "max_angle_jump",
@@ -615,6 +621,7 @@ class BridgeReport:
     watchdog acted before the buffer ran dry, e.g. on liveliness).
     ``extrapolated``: ticks of the stop ramp commanded past the last buffered
     set-point; ``gap_ranges``, ``control_refused``, ``refusals``: see :class:`Ingest`.
+    ``realtime``: the 1 kHz loop's scheduling, e.g. ``"SCHED_FIFO priority 10"``.
     """
 
     stream_id: str
@@ -637,6 +644,7 @@ class BridgeReport:
     gap_ranges: list[tuple[int, int]] = field(default_factory=list)
     control_refused: int = 0
     refusals: list[str] = field(default_factory=list)
+    realtime: str = ""
     first_setpoint_at: float | None = None
     play_started_at: float | None = None
     fault_at: float | None = None
@@ -1133,6 +1141,8 @@ class Bridge:
         clock = self.clock
         pl = self.playout
         rec = self.recorder
+        self.report.realtime = sched_fifo(c.realtime_priority)[1]
+        log.info("bridge 1 kHz loop at %s", self.report.realtime)
         t0 = clock()
         pl.t_start = t0
         k = 0

@@ -34,6 +34,9 @@ def register(subparsers) -> None:
     p.add_argument("--max-decel", type=float, help="m/s^2 (default 2.0)")
     p.add_argument("--prebuffer", type=float, help="s (default 0.02)")
     p.add_argument("--start-timeout", type=float, help="s (default 10)")
+    p.add_argument("--realtime-priority", type=int,
+                   help="ask SCHED_FIFO at this priority for the 1 kHz loop (default 0: don't); "
+                        "the report says whether it was granted")
     p.add_argument("--timeout", type=float, help="stop (smoothly) after this many seconds")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_main)
@@ -54,7 +57,7 @@ def _main(args: argparse.Namespace) -> int:
 
     given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
-                                            "start_timeout", "server_id")}
+                                            "start_timeout", "server_id", "realtime_priority")}
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
     mesh = _load_mesh(args.mesh) if args.mesh else None
     conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
@@ -82,7 +85,8 @@ def _main(args: argparse.Namespace) -> int:
               f"{report.rejected_total} rejected {report.rejected or ''}, "
               f"{report.duplicates} duplicates, {report.missing} missing in {report.gaps} gaps")
         print(f"  loop: {report.ticks} ticks, p99 lateness {report.p99_lateness * 1e3:.3f} ms, "
-              f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm")
+              f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm; "
+              f"at {report.realtime}")
         if report.stop_duration is not None:
             print(f"  stop: {report.stop_duration:.3f} s over {report.stop_distance * 1e3:.2f} mm"
                   + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "

@@ -1,10 +1,14 @@
 # MeshDMP with zenoh access control: a router (authentication + default-deny ACL), the
 # planning server behind it (identity "planner", also its streamer), one robot-side
 # bridge (identity "robot1": may follow stream robot1 only) and the operator's page
-# (identity "operator"), on one network. Only the router's port and the page are
-# published, on the host's loopback (http://127.0.0.1:8080/). See docker/README.md.
+# (identity "operator"). Server and bridge are on an internal network only (no route out:
+# they reach the router and nothing else); the router and the page also on "edge", whose
+# ports are published on the host's loopback only (7447, http://127.0.0.1:8080/; other host
+# ports: MESHDMP_PORT, MESHDMP_GUI_PORT). See docker/README.md.
 #
 #   docker compose -f docker/compose.yaml -p meshdmp up --build
+#   # real-time priority for the streamer and the bridge's 1 kHz loop, where the host allows it:
+#   docker compose -f docker/compose.yaml -f docker/compose.rt.yaml -p meshdmp up --build
 #
 # The zenoh files come from docker/zenoh/ (example passwords: regenerate them with
 # `python -m meshdmp.server.acl docker/zenoh --dictionary-path /etc/meshdmp/zenoh/users.txt`
@@ -26,8 +30,9 @@ services:
     volumes:
       - ./zenoh/router.json5:/etc/meshdmp/zenoh/router.json5:ro
       - ./zenoh/users.txt:/etc/meshdmp/zenoh/users.txt:ro
+    networks: [meshdmp, edge]
     ports:
-      - "127.0.0.1:7447:7447"
+      - "127.0.0.1:${MESHDMP_PORT:-7447}:7447"
 
   server:
     <<: *meshdmp
@@ -40,23 +45,18 @@ services:
       - ./zenoh/server.json5:/etc/meshdmp/zenoh/server.json5:ro
       - planner-data:/var/lib/meshdmp
     depends_on: [router]
-    # lets the (non-root) streamer thread take SCHED_FIFO: send lateness p99 ~1 us instead of
-    # ~3.5 ms under load (tests/benchmarks/bench_load.py); the status reply says "realtime"
-    ulimits:
-      rtprio: 95
+    # SCHED_FIFO for the streamer needs docker/compose.rt.yaml; its log says which it got
 
   bridge:
     <<: *meshdmp
     # one run per stream; restarted for the next one. Recordings are time-stamped, and a
     # killed run's leftover .mcap.part is salvaged by the next start.
     entrypoint: ["sh", "-c"]
-    command: ["exec meshdmp bridge robot1 --connect tcp/router:7447 --zenoh-config /etc/meshdmp/zenoh/bridge-robot1.json5 --mesh plane --start-timeout 86400 --record /var/lib/meshdmp/recordings/robot1-$$(date -u +%Y%m%dT%H%M%SZ).mcap"]
+    command: ["exec meshdmp bridge robot1 --connect tcp/router:7447 --zenoh-config /etc/meshdmp/zenoh/bridge-robot1.json5 --mesh plane --start-timeout 86400 --realtime-priority 10 --record /var/lib/meshdmp/recordings/robot1-$$(date -u +%Y%m%dT%H%M%SZ).mcap"]
     volumes:
       - ./zenoh/bridge-robot1.json5:/etc/meshdmp/zenoh/bridge-robot1.json5:ro
       - bridge-data:/var/lib/meshdmp
     depends_on: [router]
-    ulimits:
-      rtprio: 95
 
   gui:
     <<: *meshdmp
@@ -68,12 +68,15 @@ services:
               "--host", "0.0.0.0", "--port", "8080", "--robot", "robot1"]
     volumes:
       - ./zenoh/operator.json5:/etc/meshdmp/zenoh/operator.json5:ro
+    networks: [meshdmp, edge]
     ports:
-      - "127.0.0.1:8080:8080"
+      - "127.0.0.1:${MESHDMP_GUI_PORT:-8080}:8080"
     depends_on: [router]
 
 networks:
-  meshdmp: {}
+  meshdmp:
+    internal: true
+  edge: {}
 
 volumes:
   planner-data: {}

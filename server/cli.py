@@ -207,6 +207,8 @@ def _stop_on_signals(stop: threading.Event) -> dict[int, Any]:
 def cmd_serve(args: argparse.Namespace) -> int:
     import faulthandler
 
+    from meshdmp.realtime import probe
+
     from .service import Server
 
     config = build_config(args)
@@ -228,6 +230,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
                   f"in {config.skills_db}"
                   + (f"; recording to {config.record_dir}" if config.record_dir else "")
                   + ". Ctrl-C to stop.", file=sys.stderr, flush=True)
+            print(f"meshdmp serve: streamer threads get {probe(config.realtime_priority)[1]}",
+                  file=sys.stderr, flush=True)
             server.serve_forever(stop)
             print("meshdmp serve: stopping (streams end with reason 'stopped') ...",
                   file=sys.stderr, flush=True)

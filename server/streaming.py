@@ -30,6 +30,7 @@ import numpy as np
 
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
+from meshdmp.realtime import sched_fifo
 
 
 @dataclass
@@ -150,14 +151,7 @@ class Streamer:
 
     def _realtime(self) -> bool:
         """Ask for SCHED_FIFO for this thread; True if granted."""
-        if self._rt <= 0 or not hasattr(os, "sched_setscheduler"):
-            return False
-        try:
-            prio = min(self._rt, os.sched_get_priority_max(os.SCHED_FIFO))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            return True
-        except (OSError, ValueError):
-            return False
+        return sched_fifo(self._rt)[0]
 
     def _run(self) -> None:
         h, rec, stats = self.header, self.records, self.stats

@@ -1,8 +1,9 @@
-"""docker/: the compose file and the Dockerfile, checked as far as a machine without a Docker
-engine allows: their structure, and the compose services' own commands run here as local
-processes (hostnames and container paths mapped to 127.0.0.1 and a temporary folder), with
-the shipped access-control files, end to end: operator fits and streams, the bridge
-follows its stream and records it, the operator is refused the admin keys.
+"""docker/: the compose files and the Dockerfile, checked without a Docker engine: their
+structure, and the compose services' own commands run here as local processes (hostnames
+and container paths mapped to 127.0.0.1 and a temporary folder), with the shipped
+access-control files, end to end: operator fits and streams, the bridge follows its stream
+and records it, the operator is refused the admin keys.  The same in real containers is
+`make docker-check` (docker/check.sh; needs an engine, not part of `make test`).
 """
 
 from __future__ import annotations
@@ -58,15 +59,19 @@ def test_compose_services_network_and_credentials(compose):
     services = compose["services"]
     assert sorted(services) == ["bridge", "gui", "router", "server"]
     for name, s in services.items():
-        assert s["networks"] == ["meshdmp"], name
         assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
         assert s["image"] == "meshdmp:latest" and s["restart"] == "unless-stopped"
+        assert "ulimits" not in s, name  # they are in compose.rt.yaml: hosts may refuse them
         for dst, src in _mounts(s).items():  # every mounted file is shipped
             if src.startswith("./"):
                 assert (DOCKER / src).is_file(), (name, src)
-    # only the router is reachable from the host, and only on its loopback
-    assert services["router"]["ports"] == ["127.0.0.1:7447:7447"]
-    assert services["gui"]["ports"] == ["127.0.0.1:8080:8080"]  # the operator's page
+    # server and bridge only on the internal network (no route out); the router and the
+    # page also on "edge", the only ones reachable from the host, and only on its loopback
+    assert compose["networks"]["meshdmp"] == {"internal": True} and "edge" in compose["networks"]
+    assert services["server"]["networks"] == services["bridge"]["networks"] == ["meshdmp"]
+    assert services["router"]["networks"] == services["gui"]["networks"] == ["meshdmp", "edge"]
+    assert services["router"]["ports"] == ["127.0.0.1:${MESHDMP_PORT:-7447}:7447"]
+    assert services["gui"]["ports"] == ["127.0.0.1:${MESHDMP_GUI_PORT:-8080}:8080"]  # the page
     assert "ports" not in services["server"] and "ports" not in services["bridge"]
     # each container holds only its own credentials; the dictionary only the router
     zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
@@ -86,20 +91,43 @@ def test_compose_services_network_and_credentials(compose):
     assert gui[gui.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "operator.json5"
 
 
+def test_compose_rt_override(compose):
+    """The real-time limits: an override for server and bridge, which ask for SCHED_FIFO."""
+    rt = yaml.safe_load((DOCKER / "compose.rt.yaml").read_text())
+    assert rt == {"services": {"server": {"ulimits": {"rtprio": 95}},
+                               "bridge": {"ulimits": {"rtprio": 95}}}}
+    bridge = _argv(compose["services"]["bridge"])
+    assert int(bridge[bridge.index("--realtime-priority") + 1]) > 0
+    # the server's streamer asks by default (ServerConfig.realtime_priority)
+    assert "--realtime-priority" not in _argv(compose["services"]["server"])
+
+
 def test_dockerfile():
     text = (DOCKER / "Dockerfile").read_text()
     lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
-    assert lines[0] == "FROM python:3.11-slim"
-    assert any(ln.startswith("RUN pip install --no-cache-dir .") for ln in lines)
+    assert lines[0] == "ARG BASE_IMAGE=python:3.11-slim"
+    assert [ln for ln in lines if ln.startswith("FROM ")] == ["FROM ${BASE_IMAGE} AS build",
+                                                              "FROM ${BASE_IMAGE}"]
+    # offline: only the wheelhouse; the venv is built in the first stage, copied to the image
+    assert "ARG OFFLINE=0" in lines and "--no-index" in text
+    assert "pip install \"$@\" --find-links /wheelhouse ." in text
+    assert "COPY --from=build /opt/meshdmp /opt/meshdmp" in lines
     for ln in lines:
-        if ln.startswith("COPY "):
+        if ln.startswith("COPY ") and "--from=" not in ln:
             for src in ln.split()[1:-1]:
                 assert (ROOT / src).exists(), src
     assert 'ENTRYPOINT ["meshdmp"]' in lines and lines[-1].startswith('CMD ["serve"')
     user = [ln for ln in lines if ln.startswith("USER ")]
     assert user and not user[-1].endswith(" root") and not user[-1].endswith(" 0")
-    # no credentials baked into the image: compose mounts each container's own
-    assert not [ln for ln in lines if ln.startswith(("COPY", "ADD")) and "docker" in ln]
+    # no credentials baked into the image: compose mounts each container's own; the
+    # build context (.dockerignore: all but what is let in) holds neither docker/zenoh nor
+    # docker/base.sh's cache
+    assert [ln for ln in lines if ln.startswith(("COPY", "ADD")) and "docker" in ln] == \
+        ["COPY docker/wheelhouse/ /wheelhouse/"]
+    ignore = [ln.strip() for ln in (ROOT / ".dockerignore").read_text().splitlines()
+              if ln.strip() and not ln.startswith("#")]
+    assert ignore[0] == "*"
+    assert [ln for ln in ignore if ln.startswith("!docker")] == ["!docker/wheelhouse/"]
 
 
 def test_compose_commands_run_here(compose, tmp_path):

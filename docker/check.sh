@@ -1,0 +1,162 @@
+#!/usr/bin/env bash
+# `make docker-check`: the Docker path end to end, on a machine with a Docker engine.
+#  1. base image: $BASE_IMAGE (python:3.11-slim) if present or pullable, else docker/base.sh
+#     makes one (debootstrap bookworm + a Python 3.11 venv; cached in docker/.cache/)
+#  2. wheelhouse on the host (docker/wheelhouse, kept), image built from it alone (OFFLINE=1)
+#  3. compose stack router + server + bridge robot1 (project meshdmp-check), with
+#     docker/compose.rt.yaml when this host grants `rtprio`, else without it (said so)
+#  4. from the host, through the router's port on 127.0.0.1 only: the operator lists the
+#     meshes, fits, streams 10 s to robot1; is refused the admin warm-up and skill delete
+#  5. the bridge's report (its log) and its recording, read from its volume with the
+#     project's reader inside the image
+#  6. everything torn down (containers, network, volumes); the images stay as a cache
+# Every wait has a timeout; the script stops at the first failure, saying where.
+set -euo pipefail
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+cd "$ROOT"
+PY=${MESHDMP_PYTHON:-$ROOT/.venv/bin/python}
+PROJECT=meshdmp-check
+IMAGE=meshdmp:latest
+LOCAL_BASE=meshdmp-base:bookworm-py3.11
+BASE=${BASE_IMAGE:-python:3.11-slim}
+DURATION=${MESHDMP_CHECK_DURATION:-10}
+T0=$(date +%s)
+say() { printf '[docker-check %4ds] %s\n' "$(($(date +%s) - T0))" "$*"; }
+fail() { say "FAILED: $*"; exit 1; }
+
+if docker compose version >/dev/null 2>&1; then DC=(docker compose); else DC=(docker-compose); fi
+timeout 30 docker info >/dev/null 2>&1 \
+    || fail "no Docker engine answers (Debian: apt-get install docker.io docker-compose; dockerd &)"
+[ -x "$PY" ] || fail "$PY is missing: make setup"
+say "engine $(docker version --format '{{.Server.Version}}'), ${DC[*]}"
+
+# -- 1. base image
+if docker image inspect "$BASE" >/dev/null 2>&1; then
+    say "base $BASE: present"
+elif timeout 120 docker pull -q "$BASE" >/dev/null 2>&1; then
+    say "base $BASE: pulled"
+else
+    say "base $BASE: cannot be pulled; using $LOCAL_BASE (docker/base.sh)"
+    BASE=$LOCAL_BASE
+    timeout 1800 "$ROOT/docker/base.sh" "$BASE" || fail "docker/base.sh"
+fi
+
+# -- 2. wheelhouse + offline image build
+if [ -n "$(find docker/wheelhouse -name 'meshdmp-*.whl' -newer pyproject.toml 2>/dev/null)" ]; then
+    say "wheelhouse: $(ls docker/wheelhouse/*.whl | wc -l) wheels (newer than pyproject.toml)"
+else
+    say "wheelhouse: pip wheel . setuptools wheel -> docker/wheelhouse"
+    timeout 1200 "$PY" -m pip wheel -q . 'setuptools>=77' wheel -w docker/wheelhouse \
+        >/dev/null || fail "pip wheel"
+fi
+say "docker build (BASE_IMAGE=$BASE, OFFLINE=1)"
+BUILD_LOG=$(mktemp)
+timeout 1800 docker build -f docker/Dockerfile --build-arg BASE_IMAGE="$BASE" \
+    --build-arg OFFLINE=1 -t "$IMAGE" . >"$BUILD_LOG" 2>&1 \
+    || { tail -n 30 "$BUILD_LOG"; fail "docker build"; }
+rm -f "$BUILD_LOG"
+say "image $IMAGE: $(docker image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%.0f MB", $1/1e6}')"
+
+# -- 3. the stack
+FILES=(-f docker/compose.yaml)
+if RT=$(timeout 60 docker run --rm --network none --ulimit rtprio=95 --entrypoint true \
+        "$IMAGE" 2>&1); then
+    FILES+=(-f docker/compose.rt.yaml)
+    say "real-time limits: this host grants rtprio 95: with docker/compose.rt.yaml"
+else
+    RT=$(printf '%s\n' "$RT" | grep -o 'error setting rlimit type [0-9]*: [a-z ]*' | head -n 1) || true
+    say "real-time limits: this host refuses them (${RT:-see docker run --ulimit rtprio=95}):"\
+" without docker/compose.rt.yaml"
+fi
+MESHDMP_PORT=$("$PY" -c "from meshdmp.server.demo import free_port; print(free_port())")
+export MESHDMP_PORT
+DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
+cleanup() {
+    say "tear down"
+    timeout 120 "${DCP[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1 || true
+}
+trap cleanup EXIT
+timeout 180 "${DCP[@]}" up -d --no-build router server bridge >/dev/null 2>&1 \
+    || { "${DCP[@]}" logs --no-color --tail 20 || true; fail "compose up"; }
+say "stack up: router published on 127.0.0.1:$MESHDMP_PORT only"
+wait_log() {  # service, text, seconds
+    local end=$(($(date +%s) + $3))
+    until "${DCP[@]}" logs --no-color "$1" 2>/dev/null | grep -q -- "$2"; do
+        [ "$(date +%s)" -lt "$end" ] || { "${DCP[@]}" logs --no-color --tail 30 "$1"; fail "no '$2' from $1 in $3 s"; }
+        sleep 1
+    done
+}
+wait_log server "ready on" 300
+wait_log bridge "bridge: waiting" 120
+"${DCP[@]}" logs --no-color server | grep -o 'meshdmp serve: .*' | sed 's/^/  server | /'
+
+# -- 4. the operator, from the host
+say "operator: meshes, fit, stream ${DURATION} s to robot1; admin keys refused"
+timeout 300 "$PY" - "$MESHDMP_PORT" "$DURATION" <<'EOF' || fail "operator"
+import sys, time
+from meshdmp.client import Client
+from meshdmp.errors import NoServerError
+
+ep, duration = f"tcp/127.0.0.1:{sys.argv[1]}", float(sys.argv[2])
+with Client([ep], config_file="docker/zenoh/operator.json5", timeout=60) as op:
+    deadline = time.monotonic() + 60
+    while "planner-1" not in op.servers() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    print("  operator | meshes:", ", ".join(sorted(m["name"] for m in op.meshes())))
+    skill = op.fit("plane", amplitude=0.2, name="figure-8")["skill"]["id"]
+    print("  operator | fitted skill", skill)
+    rep = op.start_stream("plane", skill, stream_id="robot1", duration=duration)
+    print(f"  operator | stream {rep['stream_id']}: {rep['header']['n_setpoints']} set-points")
+    for what, call in (("admin warm-up", lambda: op.warmup("plane", [[0.0, 0.0, 0.0]])),
+                       ("admin skill delete", lambda: op.delete_skill(skill))):
+        try:
+            call()
+        except NoServerError as exc:
+            assert "access control" in str(exc), exc
+            print(f"  operator | {what}: refused (no reply)")
+        else:
+            sys.exit(f"{what} was NOT refused")
+    assert skill in [s["id"] for s in op.skills()], "the skill is gone"
+    deadline = time.monotonic() + duration + 60
+    while time.monotonic() < deadline:
+        done = [f for st in op.status() for f in st.get("finished", [])
+                if f["stream_id"] == "robot1"]
+        if done:
+            f = done[-1]
+            print(f"  operator | server: stream {f['reason']}, realtime {f['realtime']}")
+            assert f["reason"] == "completed", f
+            break
+        time.sleep(1)
+    else:
+        sys.exit("the stream did not finish in time")
+EOF
+
+# -- 5. the bridge: its report and its recording (from its volume)
+wait_log bridge "recording: " $((DURATION + 60))
+"${DCP[@]}" logs --no-color bridge | grep -E -o '(bridge: [a-z_]+ \(|  set-points|  loop|recording:).*' \
+    | head -n 4 | sed 's/^/  bridge | /'
+"${DCP[@]}" logs --no-color bridge | grep -q 'bridge: completed' || fail "the bridge did not complete"
+VOLUME=${PROJECT}_bridge-data
+say "bridge recording, read from volume $VOLUME"
+timeout 120 docker run --rm -i --network none -v "$VOLUME:/data:ro" --entrypoint python \
+    "$IMAGE" - "$DURATION" <<'EOF' || fail "the bridge's recording"
+import sys
+from pathlib import Path
+from meshdmp.recording import read_recording
+
+duration = float(sys.argv[1])
+paths = sorted(p for p in Path("/data/recordings").glob("robot1-*.mcap")
+               if read_recording(p).topics().get("/setpoints"))
+assert paths, sorted(Path("/data/recordings").iterdir())
+rec = read_recording(paths[-1])
+problems = rec.validate()
+assert rec.complete and not problems, (rec.error, problems)
+topics = rec.topics()
+n, span = topics["/setpoints"].count, (topics["/setpoints"].last_ns - topics["/setpoints"].first_ns) / 1e9
+logs = [m for _, m in rec.decoded("/log") if "bridge run ended" in m["message"]]
+print(f"  volume | {paths[-1].name}: complete, valid; {n} commanded set-points over {span:.2f} s;"
+      f" {logs[-1]['message'] if logs else 'no end log'}")
+assert n >= duration * 1000 and span >= duration, (n, span)
+assert logs and logs[-1]["message"].startswith("bridge run ended: completed"), logs
+EOF
+say "OK: image, stack, operator, refusals and the bridge's recording all check"
