@@ -700,6 +700,10 @@ class Playout:
         if self.mesh is not None:  # build the search tree and compile the walk now, not in a tick
             v0 = self.mesh.vertices[self.mesh.faces[0]].mean(axis=0)
             self.mesh.exp(v0, np.zeros(3))
+        # the quaternion kernels too: numba loads (or compiles) them on first use, holding
+        # the GIL for 0.4-1.5 s in a fresh container: the loop would overrun at play start
+        q1 = np.array([0.0, 0.0, 0.0, 1.0])
+        _quat_mul(_slerp(q1, q1, 0.5), q1)
         self.inbox = inbox
         self.ingest = ingest
         self.robot_pose = robot_pose

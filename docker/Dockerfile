@@ -42,8 +42,10 @@ RUN useradd --system --create-home --uid 10001 meshdmp \
 USER 10001:10001
 WORKDIR /var/lib/meshdmp
 # compile the numba kernels once at build time (cached in NUMBA_CACHE_DIR), so the first
-# request does not wait for the JIT (recompiled only if the CPU differs from the builder's)
-RUN python -c "from meshdmp import MeshDMP, surfaces; m = surfaces.builtin('plane'); t, X = surfaces.figure8_demo(m, period=1.0, dt=0.01); MeshDMP(n_basis=5).fit(m, t, X).rollout(m, duration=0.05)"
+# request, and a bridge's start, do not wait for the JIT (recompiled only if the CPU differs
+# from the builder's)
+RUN python -c "from meshdmp import MeshDMP, surfaces; m = surfaces.builtin('plane'); t, X = surfaces.figure8_demo(m, period=1.0, dt=0.01); MeshDMP(n_basis=5).fit(m, t, X).rollout(m, duration=0.05)" \
+    && python -c "from meshdmp import surfaces; from meshdmp.client.bridge import Bridge; from meshdmp.robot import SimulatedImpedanceRobot; Bridge(None, 'warm-up', SimulatedImpedanceRobot(), mesh=surfaces.builtin('plane')).close()"
 
 # zenoh: clients (or a router) connect here; skills (SQLite) and recordings in the volume
 EXPOSE 7447

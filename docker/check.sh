@@ -11,6 +11,11 @@
 #     project's reader inside the image
 #  6. everything torn down (containers, network, volumes); the images stay as a cache
 # Every wait has a timeout; the script stops at the first failure, saying where.
+#
+# MESHDMP_CHECK_CPU_SHARES=N (cgroup v1, root): for the run, give docker's cgroup this CPU
+# weight (1024 = one host task; restored after). Without real-time priority the bridge's
+# 1 kHz loop needs about a third of a core: on a host whose cores are busy with other work,
+# all the containers together get one task's share and the bridge ends `overrun` (safely).
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 cd "$ROOT"
@@ -71,11 +76,21 @@ fi
 MESHDMP_PORT=$("$PY" -c "from meshdmp.server.demo import free_port; print(free_port())")
 export MESHDMP_PORT
 DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
+SHARES=/sys/fs/cgroup/cpu/docker/cpu.shares
+OLD_SHARES=
 cleanup() {
     say "tear down"
     timeout 120 "${DCP[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1 || true
+    if [ -n "$OLD_SHARES" ]; then echo "$OLD_SHARES" >"$SHARES"; fi
 }
 trap cleanup EXIT
+if [ -n "${MESHDMP_CHECK_CPU_SHARES:-}" ]; then
+    [ -w "$SHARES" ] || fail "MESHDMP_CHECK_CPU_SHARES: $SHARES is not writable (cgroup v1, root)"
+    OLD_SHARES=$(cat "$SHARES")
+    echo "$MESHDMP_CHECK_CPU_SHARES" >"$SHARES"
+    say "docker's cgroup CPU weight $OLD_SHARES -> $MESHDMP_CHECK_CPU_SHARES for this run" \
+        "(load average $(cut -d' ' -f1 /proc/loadavg) on $(nproc) cores)"
+fi
 timeout 180 "${DCP[@]}" up -d --no-build router server bridge >/dev/null 2>&1 \
     || { "${DCP[@]}" logs --no-color --tail 20 || true; fail "compose up"; }
 say "stack up: router published on 127.0.0.1:$MESHDMP_PORT only"
@@ -131,11 +146,14 @@ with Client([ep], config_file="docker/zenoh/operator.json5", timeout=60) as op:
         sys.exit("the stream did not finish in time")
 EOF
 
-# -- 5. the bridge: its report and its recording (from its volume)
+# -- 5. the bridge: its report and its recording (from its volume). Its first run is the one
+# that followed this stream from its start (the container restarts for the next stream)
 wait_log bridge "recording: " $((DURATION + 60))
-"${DCP[@]}" logs --no-color bridge | grep -E -o '(bridge: [a-z_]+ \(|  set-points|  loop|recording:).*' \
-    | head -n 4 | sed 's/^/  bridge | /'
-"${DCP[@]}" logs --no-color bridge | grep -q 'bridge: completed' || fail "the bridge did not complete"
+REPORT=$("${DCP[@]}" logs --no-color bridge | grep -E -o '(bridge: [a-z_]+ \(|  set-points|  loop|  stop|  tracking|recording:).*' \
+    | sed -n '1,/^recording:/p')
+printf '%s\n' "$REPORT" | sed 's/^/  bridge | /'
+printf '%s\n' "$REPORT" | head -n 1 | grep -q '^bridge: completed' \
+    || fail "the bridge's run did not complete"
 VOLUME=${PROJECT}_bridge-data
 say "bridge recording, read from volume $VOLUME"
 timeout 120 docker run --rm -i --network none -v "$VOLUME:/data:ro" --entrypoint python \
@@ -145,16 +163,16 @@ from pathlib import Path
 from meshdmp.recording import read_recording
 
 duration = float(sys.argv[1])
-paths = sorted(p for p in Path("/data/recordings").glob("robot1-*.mcap")
+paths = sorted(p for p in Path("/data/recordings").glob("robot1-*.mcap")  # time-stamped names
                if read_recording(p).topics().get("/setpoints"))
 assert paths, sorted(Path("/data/recordings").iterdir())
-rec = read_recording(paths[-1])
+rec = read_recording(paths[0])
 problems = rec.validate()
 assert rec.complete and not problems, (rec.error, problems)
 topics = rec.topics()
 n, span = topics["/setpoints"].count, (topics["/setpoints"].last_ns - topics["/setpoints"].first_ns) / 1e9
 logs = [m for _, m in rec.decoded("/log") if "bridge run ended" in m["message"]]
-print(f"  volume | {paths[-1].name}: complete, valid; {n} commanded set-points over {span:.2f} s;"
+print(f"  volume | {paths[0].name}: complete, valid; {n} commanded set-points over {span:.2f} s;"
       f" {logs[-1]['message'] if logs else 'no end log'}")
 assert n >= duration * 1000 and span >= duration, (n, span)
 assert logs and logs[-1]["message"].startswith("bridge run ended: completed"), logs
