@@ -11,11 +11,6 @@
 #     project's reader inside the image
 #  6. everything torn down (containers, network, volumes); the images stay as a cache
 # Every wait has a timeout; the script stops at the first failure, saying where.
-#
-# MESHDMP_CHECK_CPU_SHARES=N (cgroup v1, root): for the run, give docker's cgroup this CPU
-# weight (1024 = one host task; restored after). Without real-time priority the bridge's
-# 1 kHz loop needs about a third of a core: on a host whose cores are busy with other work,
-# all the containers together get one task's share and the bridge ends `overrun` (safely).
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 cd "$ROOT"
@@ -76,24 +71,25 @@ fi
 MESHDMP_PORT=$("$PY" -c "from meshdmp.server.demo import free_port; print(free_port())")
 export MESHDMP_PORT
 DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
-SHARES=/sys/fs/cgroup/cpu/docker/cpu.shares
-OLD_SHARES=
 cleanup() {
     say "tear down"
     timeout 120 "${DCP[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1 || true
-    if [ -n "$OLD_SHARES" ]; then echo "$OLD_SHARES" >"$SHARES"; fi
 }
 trap cleanup EXIT
-if [ -n "${MESHDMP_CHECK_CPU_SHARES:-}" ]; then
-    [ -w "$SHARES" ] || fail "MESHDMP_CHECK_CPU_SHARES: $SHARES is not writable (cgroup v1, root)"
-    OLD_SHARES=$(cat "$SHARES")
-    echo "$MESHDMP_CHECK_CPU_SHARES" >"$SHARES"
-    say "docker's cgroup CPU weight $OLD_SHARES -> $MESHDMP_CHECK_CPU_SHARES for this run" \
-        "(load average $(cut -d' ' -f1 /proc/loadavg) on $(nproc) cores)"
-fi
 timeout 180 "${DCP[@]}" up -d --no-build router server bridge >/dev/null 2>&1 \
     || { "${DCP[@]}" logs --no-color --tail 20 || true; fail "compose up"; }
-say "stack up: router published on 127.0.0.1:$MESHDMP_PORT only"
+# only loopback ports published; server and bridge on the internal network alone
+PUBLISHED=$(docker ps --filter "label=com.docker.compose.project=$PROJECT" --format '{{.Ports}}' \
+    | tr ',' '\n' | grep -- '->' | sed 's/^ *//' || true)
+[ "$PUBLISHED" = "127.0.0.1:$MESHDMP_PORT->7447/tcp" ] || fail "published: $PUBLISHED"
+[ "$(docker network inspect -f '{{.Internal}}' "${PROJECT}_meshdmp")" = true ] \
+    || fail "network ${PROJECT}_meshdmp is not internal"
+for s in server bridge; do
+    NETS=$(docker inspect -f '{{range $k, $v := .NetworkSettings.Networks}}{{$k}} {{end}}' \
+        "$("${DCP[@]}" ps -q "$s")")
+    [ "$NETS" = "${PROJECT}_meshdmp " ] || fail "$s is on networks $NETS"
+done
+say "stack up: published only $PUBLISHED; server and bridge on internal ${PROJECT}_meshdmp only"
 wait_log() {  # service, text, seconds
     local end=$(($(date +%s) + $3))
     until "${DCP[@]}" logs --no-color "$1" 2>/dev/null | grep -q -- "$2"; do
