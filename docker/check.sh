@@ -11,6 +11,12 @@
 #     project's reader inside the image
 #  6. everything torn down (containers, network, volumes); the images stay as a cache
 # Every wait has a timeout; the script stops at the first failure, saying where.
+#
+# MESHDMP_CHECK_CPU_SHARES=N (cgroup v1, root): for this run, give docker's cgroup this CPU
+# weight (restored after). Under cgroup v1 all containers together weigh as much as one host
+# task (1024): on a host whose cores are busy with other work, and without real-time
+# priority, the streamer and the bridge's 1 kHz loop are starved and the bridge stops
+# safely (underrun/overrun). A robot cell gives the stack real-time priority instead.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 cd "$ROOT"
@@ -71,11 +77,21 @@ fi
 MESHDMP_PORT=$("$PY" -c "from meshdmp.server.demo import free_port; print(free_port())")
 export MESHDMP_PORT
 DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
+SHARES=/sys/fs/cgroup/cpu/docker/cpu.shares
+OLD_SHARES=
 cleanup() {
     say "tear down"
     timeout 120 "${DCP[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1 || true
+    if [ -n "$OLD_SHARES" ]; then echo "$OLD_SHARES" >"$SHARES"; fi
 }
 trap cleanup EXIT
+if [ -n "${MESHDMP_CHECK_CPU_SHARES:-}" ]; then
+    [ -w "$SHARES" ] || fail "MESHDMP_CHECK_CPU_SHARES: $SHARES is not writable (cgroup v1, root)"
+    OLD_SHARES=$(cat "$SHARES")
+    echo "$MESHDMP_CHECK_CPU_SHARES" >"$SHARES"
+fi
+say "load average $(cut -d' ' -f1 /proc/loadavg) on $(nproc) cores; docker's cgroup CPU weight" \
+    "$(cat "$SHARES" 2>/dev/null || echo '(not cgroup v1)')${OLD_SHARES:+ (was $OLD_SHARES)}"
 timeout 180 "${DCP[@]}" up -d --no-build router server bridge >/dev/null 2>&1 \
     || { "${DCP[@]}" logs --no-color --tail 20 || true; fail "compose up"; }
 # only loopback ports published; server and bridge on the internal network alone
@@ -134,7 +150,10 @@ with Client([ep], config_file="docker/zenoh/operator.json5", timeout=60) as op:
                 if f["stream_id"] == "robot1"]
         if done:
             f = done[-1]
-            print(f"  operator | server: stream {f['reason']}, realtime {f['realtime']}")
+            lat = f.get("lateness_ms") or {}
+            print(f"  operator | server: stream {f['reason']}, {f['chunks_sent']} chunks, realtime "
+                  f"{f['realtime']}, send lateness p99 {lat.get('p99', float('nan')):.3f} ms, "
+                  f"max {lat.get('max') or float('nan'):.3f} ms")
             assert f["reason"] == "completed", f
             break
         time.sleep(1)
