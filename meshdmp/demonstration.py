@@ -6,22 +6,23 @@ analyses it and returns the samples the fit inverts (eqs. 15-16), with a :class:
 saying what it found::
 
     recording t (n,), X (n, 3)
-      check_recording      shapes, finite, t strictly increasing; gaps (steps longer than
-                           GAP_STEPS median steps) split it into segments, reported
-      Mesh.project_many    foot points on the mesh; the hover (signed offset along the face
+      check_recording      shapes, finite, t strictly increasing
+      find_gaps            steps longer than GAP_STEPS median steps split it into parts (reported)
+      project_recording    foot points on the mesh; the hover (signed offset along the face
                            normal): median and spread; samples beyond Mesh.offset_tolerance refused
-      resample             a uniform grid at the median step, per segment (a cubic spline through
-                           the samples; never across a gap); a uniform recording is its own grid;
-                           across a gap each part's phase is re-aligned (align_parts: a pause)
       estimate_noise       per-coordinate noise from the recorded samples (4-neighbour residuals)
+      resample             a uniform grid at the median step, per part (a cubic spline through
+                           the samples; never across a gap); a uniform recording is its own grid
       find_period          the request's period, or the autocorrelation's best repeat (refined
                            by least squares over whole cycles, with a linear drift of the
                            frequency), or one closed cycle; else a refusal that says what it found
-      smooth               Savitzky-Golay (cubic, window by generalised cross-validation, i.e.
+      differentiate        Savitzky-Golay (cubic, window by generalised cross-validation, i.e.
                            fitted to the noise) of the foot points: positions and velocities;
                            a noise-free recording is differentiated as recorded (finite
                            differences, the paper's Cartesian samples), which keeps exact
                            demonstrations exactly as they were fitted before
+      align_parts          across a gap, each part's phase re-aligned by least squares (a pause)
+      mean_cycle_fit       explained variance, cycle-to-cycle spread, centre drift; refusals
     -> Demonstration: grid samples, their phase and Omega, which ones the fit uses
 
 **Resampled, not fitted on the given times**: the fit runs on the uniform grid (the median
