@@ -432,7 +432,7 @@ class Client:
 
     def fit(self, mesh: str, t: Any = None, positions: Any = None, *, n_basis: int | None = None,
             alpha: float | None = None, name: str | None = None, period: float | None = None,
-            dt: float = 0.001, amplitude: float | None = None,
+            dt: float = 0.001, amplitude: float | None = None, frame: str | None = None,
             timeout: float | None = None) -> dict[str, Any]:
         """Fit a skill on ``mesh`` from a recording ``(t (n,), positions (n, 3))`` of one or
         several cycles (``period`` s if known, else the server estimates it), or from the
@@ -440,6 +440,7 @@ class Client:
 
         Returns the reply: ``skill`` (summary with ``id``), ``rmse`` (m), ``period`` (s),
         ``demo`` (what the server found in the recording: cycles, noise, hover, ...).
+        ``frame``: the forcing term's frame, ``"centre"`` (default) or ``"velocity"``.
         """
         if t is None and positions is None:
             demo = msg.Demonstration(builtin="figure8", period=period, dt=dt,
@@ -448,7 +449,7 @@ class Client:
             demo = msg.Demonstration(t=np.asarray(t, float), positions=np.asarray(positions,
                                                                                  float),
                                      period=period)
-        req = msg.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name)
+        req = msg.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name, frame=frame)
         return self._one(keys.fit_key(mesh), req, timeout=timeout)
 
     def skills(self, timeout: float | None = None) -> list[dict[str, Any]]:

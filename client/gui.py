@@ -233,6 +233,7 @@ class OperatorPage:
             self.bt_refresh = gui.add_button("Refresh lists")
             self.num_fit_period = gui.add_number("Pattern period (s)", 2.0, min=0.05, max=60.0,
                                                  step=0.05)
+            self.dd_frame = gui.add_dropdown("Forcing frame (fit)", ("centre", "velocity"))
             self.bt_fit_builtin = gui.add_button("Fit the built-in figure-8")
             self.up_demo = gui.add_upload_button("Fit from a demonstration CSV",
                                                  mime_type="text/csv")
@@ -385,7 +386,7 @@ class OperatorPage:
         if self.state.mesh is None:
             raise MeshDMPError("choose a mesh first")
         rep = self.client.fit(self.state.mesh, period=float(self.num_fit_period.value),
-                              name="figure-8")
+                              name="figure-8", frame=self.dd_frame.value)
         self._fitted(rep)
 
     def _fit_csv(self, upload: Any) -> None:
@@ -402,7 +403,8 @@ class OperatorPage:
         finally:
             os.unlink(path)
         name = os.path.splitext(os.path.basename(upload.name or "demonstration"))[0][:64]
-        self._fitted(self.client.fit(self.state.mesh, t, X, name=name))
+        self._fitted(self.client.fit(self.state.mesh, t, X, name=name,
+                                     frame=self.dd_frame.value))
 
     def _fitted(self, rep: dict[str, Any]) -> None:
         sk = rep["skill"]

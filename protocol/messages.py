@@ -347,8 +347,9 @@ class FitRequest(Request):
     """Fit a skill on a mesh (key ``meshdmp/v1/fit/{mesh}``).
 
     Fields: ``demo`` (:class:`Demonstration`), optional ``n_basis`` (int, 1..500),
-    ``alpha`` (gain, > 0), ``name`` (label, <= 128 characters); absent numbers take the
-    library defaults.
+    ``alpha`` (gain, > 0), ``name`` (label, <= 128 characters), ``frame`` (the forcing
+    term's frame: ``"centre"`` or ``"velocity"``, see :mod:`meshdmp.dmp`); absent fields
+    take the library defaults.
     """
 
     KIND: ClassVar[str] = "fit"
@@ -357,10 +358,11 @@ class FitRequest(Request):
     n_basis: int | None = None
     alpha: float | None = None
     name: str | None = None
+    frame: str | None = None
 
     def fields(self) -> dict[str, Any]:
         return {"demo": self.demo.to_dict(), "n_basis": self.n_basis, "alpha": self.alpha,
-                "name": self.name}
+                "name": self.name, "frame": self.frame}
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> FitRequest:
@@ -372,7 +374,16 @@ class FitRequest(Request):
             alpha=_json.get(obj, "alpha", "number", what=what, default=None, minimum=1e-6,
                             maximum=1e4),
             name=_json.get(obj, "name", "str", what=what, default=None, max_len=MAX_NAME_LEN),
+            frame=_frame(_json.get(obj, "frame", "str", what=what, default=None, max_len=16),
+                         what),
         )
+
+
+def _frame(frame: str | None, what: str) -> str | None:
+    if frame not in (None, "centre", "velocity"):
+        raise ProtocolError(f"{what}: 'frame' must be \"centre\" or \"velocity\", got "
+                            f"{frame!r}")
+    return frame
 
 
 @dataclass(frozen=True, eq=False)

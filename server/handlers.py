@@ -154,7 +154,8 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
 
     entry = cat.mesh(mesh)
     t, X = demonstration(entry, req.demo)
-    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha)) if v is not None}
+    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
+                                ("frame", req.frame)) if v is not None}
     given = req.demo.period if req.demo.builtin is None else None  # a built-in is one period
     t0 = time.perf_counter()
     skill = MeshDMP(**kwargs).fit(entry.mesh, t, X, period=given)

@@ -526,10 +526,14 @@ def test_the_page_with_operator_credentials_cannot_warm_up(tmp_path, browser):
             t, X = surfaces.figure8_demo(surfaces.builtin(MESH), period=1.0, dt=0.005)
             csv = tmp_path / "wipe_demo.csv"
             np.savetxt(csv, np.c_[t, X], delimiter=",", header="t,x,y,z", comments="")
+            tab.page.get_by_label("Forcing frame (fit)", exact=True).click()
+            tab.page.get_by_role("option", name="velocity").click()
+            time.sleep(1.0)  # the choice reaches the page process
             tab.page.set_input_files("input[type=file]", str(csv))
             tab.text("fitted skill", timeout=60)
             (fitted,) = [s for s in admin.skills() if s["name"] == "wipe_demo"]
             assert fitted["period"] == pytest.approx(1.0, abs=0.01)
+            assert admin.skill(fitted["id"])["params"]["frame"] == "velocity"  # as chosen
             tab.page.get_by_text("Admin", exact=True).click()
             tab.button("Warm up the cache at the centre")
             tab.text("click the centre first")

@@ -29,7 +29,7 @@ REQUESTS = [
     msg.StreamStopRequest(),
     msg.FitRequest(),
     msg.FitRequest(demo=msg.Demonstration(t=T, positions=X), n_basis=15, alpha=10.0,
-                   name="wipe"),
+                   name="wipe", frame="velocity"),
     msg.FitRequest(demo=msg.Demonstration(t=T, positions=X, period=0.7)),  # a recording, period given
     msg.FitRequest(demo=msg.Demonstration(builtin="figure8", period=1.5, dt=0.002,
                                           amplitude=0.3, centre=np.array([0.0, 0.1, 0.2]))),
@@ -226,3 +226,10 @@ def test_keys_are_versioned_and_refuse_unsafe_names():
             keys.check_id(bad, what="stream id")
     with pytest.raises(ProtocolError, match="not a stream key"):
         keys.stream_id_of("meshdmp/v1/plan/x")
+
+
+def test_a_fit_frame_is_centre_or_velocity():
+    good = json.loads(msg.FitRequest(frame="centre").encode())
+    assert msg.FitRequest.decode(json.dumps(good)).frame == "centre"
+    with pytest.raises(ProtocolError, match="'frame' must be"):
+        msg.FitRequest.decode(json.dumps({**good, "frame": "world"}))
