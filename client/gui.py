@@ -19,8 +19,9 @@ What the operator does:
   the plan reports: boundary hits (red), tool gouging (magenta), speed against the bridge's
   limits (green at rest, yellow at the limit, orange beyond);
 * **Run** streams the motion to a bridge (the stream id is the robot's id, as the access
-  control names bridges) and moves a marker along the commanded pose; **Stop** stops it;
-  the stream's report (received, gaps, lateness) is shown at the end.
+  control names bridges) and moves a marker along the commanded pose (orange), and along
+  the followed pose (green) when the bridge publishes its state; **Stop** stops it; the
+  stream's report (received, gaps, lateness) is shown at the end.
 
 Errors of the service (refusals, no server, access control, timeouts) are shown in the
 page, never raised into the page server. A health thread watches the servers' liveliness
@@ -646,24 +647,38 @@ class OperatorPage:
         marker = scene.add_icosphere("/live/commanded", radius=r, color=(250, 80, 20),
                                      position=tuple(self.state.start if self.state.start
                                                     is not None else (0.0, 0.0, 0.0)))
+        followed = None
         last = 0.0
         try:
             for chunk in rx.chunks(timeout=5.0):
                 now = time.monotonic()
                 if now - last >= 1.0 / LIVE_RATE_HZ:
                     marker.position = tuple(float(x) for x in chunk.records["position"][-1])
+                    # the followed pose, if the bridge publishes its state (report.bridge)
+                    state = getattr(rx.report, "bridge", None)
+                    pos = getattr(state, "position", None)
+                    if pos is not None:
+                        if followed is None:
+                            followed = scene.add_icosphere("/live/followed", radius=r,
+                                                           color=(20, 160, 60),
+                                                           position=tuple(pos))
+                        followed.position = tuple(float(x) for x in pos)
                     last = now
             report = rx.report
             self.stream_report = report
             s = report.summary()
             lat = s["send_lateness_ms"]
+            state = getattr(report, "bridge", None)
             self.md_run.content = (
                 f"stream {s['stream_id']} ended **{s['end']}**"
                 f"{' (the server went away)' if s['server_gone'] else ''}: received "
                 f"{s['received']} of {s['expected']} set-points, gaps {s['gaps']}, out of "
                 f"order {s['out_of_order']}"
                 + (f"; send lateness p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, max "
-                   f"{lat['max']:.3f} ms" if lat else ""))
+                   f"{lat['max']:.3f} ms" if lat else "")
+                + (f"  \nbridge: {state.outcome or state.state} ({state.message}), "
+                   f"{state.played} set-points played" if state is not None
+                   and hasattr(state, "played") else ""))
         except Exception as exc:
             self.md_run.content = f"**Error:** stream {rx.stream_id}: {exc}"
         finally:
