@@ -69,6 +69,18 @@ def test_gaps_are_reported_not_interpolated(panel):
     gaps = skill.fit_report_.gaps
     assert [round(g.start, 2) for g in gaps] == [3.0, 7.0]
     assert gaps[0].duration == pytest.approx(0.05, abs=2e-3) and gaps[1].duration == pytest.approx(0.012, abs=2e-3)
+    assert max(abs(g.phase_jump) for g in gaps) < 2e-3  # samples lost, the motion went on
+    assert clean_rms(panel, skill, clean) <= 5e-4
+
+
+def test_a_pause_is_followed_across_its_gap(panel):
+    """The tool rests 2.3 s (no samples), then goes on where it was: 0.15 cycles behind running on."""
+    t, X, clean = surfaces.figure8_recording(panel, duration=12.0, jitter=0.2, noise=3e-4, seed=23)
+    paused = np.where(t > 4.0, t + 2.3, t)
+    skill = MeshDMP().fit(panel, paused, X)
+    (gap,) = skill.fit_report_.gaps
+    assert gap.duration == pytest.approx(2.3, abs=0.01) and abs(gap.phase_jump) == pytest.approx(0.15, abs=0.01)
+    assert skill.period_ == pytest.approx(2.0, rel=2e-3)
     assert clean_rms(panel, skill, clean) <= 5e-4
 
 
@@ -159,9 +171,13 @@ def test_a_tool_beyond_the_tolerance_is_refused(panel):
 
 
 # -------------------------------------------------------------------- today's demonstrations
-# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240)
-BEFORE = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
-          ("paper_surface", 0.001): 0.003938072089131175}
+# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240) ...
+F6AE240 = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
+           ("paper_surface", 0.001): 0.003938072089131175}
+# ... and again once the log map became the exact polyhedral geodesic inside faces (issue 12): the
+# geometry, not the demonstration handling, moved them (by 0.08-0.6 %)
+BEFORE = {("panel", 0.002): 0.0003739614492779353, ("panel", 0.001): 0.00035867452712321055,
+          ("paper_surface", 0.001): 0.0039134419458013315}
 
 
 @pytest.mark.parametrize("name, dt", sorted(BEFORE))
@@ -170,6 +186,7 @@ def test_one_period_demonstrations_fit_exactly_as_before(name, dt):
     t, X = surfaces.figure8_demo(mesh, dt=dt)
     skill = MeshDMP().fit(mesh, t, X)
     assert skill.rmse_ == pytest.approx(BEFORE[name, dt], rel=1e-9, abs=1e-9)
+    assert skill.rmse_ == pytest.approx(F6AE240[name, dt], rel=1e-2)
     r = skill.fit_report_
     assert r.period_source == "closed" and r.cycles == 1 and r.smoother == "none" and r.uniform
     assert skill.period_ == pytest.approx(len(t) * dt, rel=1e-12)  # n samples of one period
