@@ -171,13 +171,22 @@ def test_a_tool_beyond_the_tolerance_is_refused(panel):
 
 
 # -------------------------------------------------------------------- today's demonstrations
-@pytest.mark.parametrize("name, dt", [("panel", 0.002), ("panel", 0.001), ("paper_surface", 0.001)])
+# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240) ...
+F6AE240 = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
+           ("paper_surface", 0.001): 0.003938072089131175}
+# ... and again once the log map became the exact polyhedral geodesic inside faces (issue 12): the
+# geometry, not the demonstration handling, moved them (by 0.08-0.6 %)
+BEFORE = {("panel", 0.002): 0.0003739614492779353, ("panel", 0.001): 0.00035867452712321055,
+          ("paper_surface", 0.001): 0.0039134419458013315}
+
+
+@pytest.mark.parametrize("name, dt", sorted(BEFORE))
 def test_one_period_demonstrations_are_taken_exactly_as_before(name, dt):
     """One period of exact uniform samples reaches the fit bit for bit as before issue 15: the
     recording itself, periodic central differences, phase ``Omega (t - t0)``, ``T = n dt``, every
     sample used.  The rest of the fit is the same code, so its weights and RMSE are unchanged
-    (measured: the RMSE of the fit of commit f6ae240 and of this one on the same geometry are
-    equal to the last bit on these three and on the plane), and with them `meshdmp paper`."""
+    (measured: the fit of commit f6ae240 and this one give the same RMSE to the last bit on the
+    same geometry, on these three and on the plane), and with them `meshdmp paper`."""
     mesh = surfaces.builtin(name)
     t, X = surfaces.figure8_demo(mesh, dt=dt)
     demo = D.prepare_demonstration(mesh, t, X)
@@ -191,7 +200,8 @@ def test_one_period_demonstrations_are_taken_exactly_as_before(name, dt):
     r = demo.report
     assert r.period == len(t) * h and r.period_source == "closed" and r.cycles == 1 and r.smoother == "none"
     skill = MeshDMP().fit(mesh, t, X)
-    assert skill.rmse_ <= (5e-4 if name == "panel" else 5e-3)
+    assert skill.rmse_ == pytest.approx(BEFORE[name, dt], rel=1e-9, abs=1e-9)
+    assert skill.rmse_ == pytest.approx(F6AE240[name, dt], rel=1e-2)
 
 
 # -------------------------------------------------------------------- the pieces
