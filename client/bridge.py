@@ -171,6 +171,9 @@ class BridgeConfig:
     switch_interval : float or None
         ``sys.setswitchinterval`` while running (the GIL hand-over period; Python's
         5 ms default would let another thread delay a tick by 5 ms).  None: leave it.
+    state_rate_hz : float
+        Rate of the bridge's state publication on ``meshdmp/v1/stream/{id}/bridge``
+        (:class:`~meshdmp.protocol.setpoints.BridgeState`, from its own thread); 0: none.
     """
 
     rate_hz: float = 1000.0
@@ -196,6 +199,7 @@ class BridgeConfig:
     server_id: str | None = None
     record_every: int = 1
     switch_interval: float | None = 0.0005
+    state_rate_hz: float = 25.0
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "stop_time", "max_decel", "max_jump", "max_angle_jump",
@@ -204,6 +208,9 @@ class BridgeConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"bridge config: {name} must be a positive number, got {v!r}")
+        if not (isinstance(self.state_rate_hz, (int, float)) and 0 <= self.state_rate_hz <= 1000):
+            raise ValueError(f"bridge config: state_rate_hz must be 0..1000, got "
+                             f"{self.state_rate_hz!r}")
         if not (isinstance(self.seq_window, int) and self.seq_window >= 1):
             raise ValueError(f"bridge config: seq_window must be an int >= 1, got "
                              f"{self.seq_window!r}")
@@ -268,6 +275,10 @@ class SetpointValidator:
         self._header_period = False
         self._last: tuple[float, np.ndarray, np.ndarray] | None = None
         self._velocity = np.zeros(3)  # of the accepted path at the last accepted set-point
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
 
     def use_header(self, header: sp.StreamHeader) -> None:
         """Take the rate and the length of the (accepted) stream header."""
@@ -599,14 +610,15 @@ class _Buffer:
         return "ok", self.p[0] + a * (self.p[1] - self.p[0]), _slerp(self.q[0], self.q[1], a)
 
 
-WAIT, APPROACH, PLAY, STOP, HOLD, DONE = "wait", "approach", "play", "stop", "hold", "done"
+WAIT, APPROACH, PLAY, STOP, HOLD, DONE = sp.BRIDGE_STATES
 
 
 @dataclass
 class BridgeReport:
     """What a bridge run did.
 
-    ``outcome``: ``completed`` (played to the end), ``source_lost``, ``stall``,
+    ``outcome``: ``completed`` (played to the end), ``rejected`` (every set-point
+    rejected: the robot did not move), ``source_lost``, ``stall``,
     ``underrun``, ``overrun`` (the loop itself was starved), ``server_stopped``, ``server_error``, ``interrupted`` (operator
     stop), ``refused`` (first set-point too far from the robot), ``no_stream``.
     Times are bridge-clock seconds since the loop started; ``dry_at`` is when the
@@ -683,6 +695,9 @@ class Playout:
         last buffered set-point walks on the surface instead of a straight line.
     """
 
+    #: after a stream's end with nothing accepted, how long to wait for late chunks (s)
+    END_GRACE = 0.3
+
     def __init__(self, config: BridgeConfig, inbox: collections.deque, ingest: Ingest,
                  robot_pose: Pose | None, report: BridgeReport, mesh=None):
         self.c = config
@@ -703,6 +718,7 @@ class Playout:
         self.header: sp.StreamHeader | None = None
         self.end_seq: int | None = None
         self.end_reason: str | None = None
+        self.end_at: float | None = None
         self.lost: str | None = None
         self.interrupt = False
         self.overrun: float | None = None
@@ -747,7 +763,7 @@ class Playout:
                     self.end_seq = seq
             elif kind == "end":
                 msg = item[1]
-                self.end_reason = msg.reason
+                self.end_reason, self.end_at = msg.reason, T
                 if msg.reason == "completed":
                     self.end_seq = msg.last_seq if self.end_seq is None else self.end_seq
                 self.event(T, "end", f"stream end: {msg.reason} (last seq {msg.last_seq})"
@@ -837,6 +853,16 @@ class Playout:
             elif self.first is not None:
                 self._start(T)
                 st = self.state
+            elif self.ingest.validator.rejected_total and (
+                    T > self.c.start_timeout or (self.end_at is not None
+                                                 and T - self.end_at > self.END_GRACE)):
+                v = self.ingest.validator
+                self.r.outcome = "rejected"
+                self.r.message = (f"no set-point accepted: {v.rejected_total} rejected ("
+                                  + ", ".join(f"{k} {n}" for k, n in v.rejected.items() if n)
+                                  + "); the robot did not move")
+                self.event(T, "refused", self.r.message)
+                self.state = DONE
             elif T > self.c.start_timeout:
                 self.r.outcome = "no_stream"
                 self.r.message = (f"no set-point within {self.c.start_timeout:g} s: no "
@@ -1058,6 +1084,10 @@ class Bridge:
         self._lateness: list[float] = []
         self._old_switch: float | None = None
         self._error: BaseException | None = None
+        self._followed: Pose | None = state.pose
+        self._state_pub: Any = None
+        self._final_sent = False
+        self.limits = MotionLimits.from_dict(self.config.to_dict(), ignore_unknown=True)
 
     # -- inputs (called from zenoh callbacks: append only) ------------------------------
     def feed_chunk(self, payload: bytes) -> None:
@@ -1156,9 +1186,11 @@ class Bridge:
                     if rec is not None and k % c.record_every == 0:
                         wall = rec.now()
                         rec.record_setpoints(wall, pose.position, pose.orientation)
-                        st = self.backend.state().pose
+                        st = self._followed = self.backend.state().pose
                         if st is not None:
                             rec.record_robot_pose(wall, st.position, st.orientation)
+                    elif k % 20 == 0:  # for the state publication
+                        self._followed = self.backend.state().pose
                 self.report.ticks = k + 1
                 k += 1
                 if pl.state == DONE:
@@ -1170,15 +1202,71 @@ class Bridge:
         finally:
             self._done.set()
 
+    # -- state publication --------------------------------------------------------------
+    def state(self, final: bool = False) -> sp.BridgeState:
+        """What the bridge reports on its state key now (``final``: after :meth:`close`)."""
+        ing, pl, r = self.ingest, self.playout, self.report
+        done = final or pl.state == DONE
+        f = self._followed
+        return sp.BridgeState(
+            stream_id=self.stream_id, state=pl.state, outcome=r.outcome if done else "",
+            message=r.message if done else "", final=final, t=float(pl.T_prev or 0.0),
+            received=ing.received, accepted=ing.validator.accepted, played=r.played,
+            duplicates=ing.duplicates, missing=ing.missing,
+            control_refused=ing.control_refused,
+            rejected={k: n for k, n in dict(ing.validator.rejected).items() if n},
+            position=None if f is None else [float(x) for x in f.position],
+            orientation=None if f is None else [float(x) for x in f.orientation],
+            limits=self.limits.to_dict())
+
+    def _publish_state(self, final: bool = False, record: bool = False) -> None:
+        if self._final_sent:
+            return
+        self._final_sent = final
+        st = self.state(final)
+        if self._state_pub is not None:
+            try:
+                self._state_pub.put(st.encode())
+            except Exception:  # a closing session: the state is also in the report
+                log.debug("bridge state not published", exc_info=True)
+        if record and self.recorder is not None:
+            try:
+                self.recorder.record_log(None, "bridge state " + st.encode().decode(),
+                                         "info", name="bridge-state")
+            except MeshDMPError:
+                pass
+
+    def _state_loop(self) -> None:
+        period = 1.0 / self.config.state_rate_hz
+        last_state, last_recorded = None, -math.inf
+        while not (self._closing.is_set() or self._done.is_set()):
+            now = time.monotonic()
+            state = self.playout.state
+            record = state != last_state or now - last_recorded >= 1.0  # /log: 1 Hz + changes
+            self._publish_state(record=record)
+            if record:
+                last_state, last_recorded = state, now
+            self._closing.wait(period)
+        if self._done.is_set():  # the run has ended: say how, at once
+            self._publish_state(final=True, record=True)
+
     def start(self) -> "Bridge":
-        """Declare the subscriptions and start the ingest and control threads."""
+        """Declare the subscriptions and start the ingest, control and state threads."""
         if self.config.switch_interval is not None:
             self._old_switch = sys.getswitchinterval()
             sys.setswitchinterval(self.config.switch_interval)
         if self.session is not None:
             self._subscribe()
-        for target, name in ((self._ingest_loop, "bridge-ingest"),
-                             (self._control_loop, "bridge-1kHz")):
+            if self.config.state_rate_hz > 0:
+                import zenoh
+
+                self._state_pub = self.session.declare_publisher(
+                    keys.bridge_state_key(self.stream_id),
+                    encoding=zenoh.Encoding.APPLICATION_JSON)
+        loops = [(self._ingest_loop, "bridge-ingest"), (self._control_loop, "bridge-1kHz")]
+        if self.config.state_rate_hz > 0:
+            loops.append((self._state_loop, "bridge-state"))
+        for target, name in loops:
             th = threading.Thread(target=target, name=name, daemon=True)
             th.start()
             self._threads.append(th)
@@ -1208,6 +1296,13 @@ class Bridge:
             sys.setswitchinterval(self._old_switch)
             self._old_switch = None
         self._fill_report()
+        self._publish_state(final=True, record=True)
+        if self._state_pub is not None:
+            try:
+                self._state_pub.undeclare()
+            except Exception:
+                pass
+            self._state_pub = None
         if self.recorder is not None:
             r = self.report
             self.recorder.record_log(None, f"bridge run ended: {r.outcome} ({r.message}); "

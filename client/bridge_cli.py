@@ -57,7 +57,9 @@ def _main(args: argparse.Namespace) -> int:
                                             "start_timeout", "server_id")}
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
     mesh = _load_mesh(args.mesh) if args.mesh else None
-    conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
+    # a zenoh client of its server (or router): that node forwards the bridge's state
+    # (meshdmp/v1/stream/ID/bridge) to the operator's session too
+    conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
                        config_file=args.zenoh_config)
     recorder = None
     if args.record:

@@ -232,6 +232,15 @@ def print_stream_report(summary: dict[str, Any], out: Any = None) -> None:
     if one_way:
         print(f"  one-way latency: p50 {one_way['p50']:.3f} ms, p99 {one_way['p99']:.3f} ms, "
               f"max {one_way['max']:.3f} ms", file=out)
+    b = summary.get("bridge")
+    if b is not None:
+        rej = sum(b["rejected"].values())
+        print(f"  robot (bridge): {b['outcome'] or b['state']}; {b['accepted']} of "
+              f"{b['received']} set-points accepted, {rej} rejected "
+              f"{b['rejected'] or ''}, {b['played']} played, {b['missing']} missing, "
+              f"{b['control_refused']} control messages refused", file=out)
+    if summary.get("failure"):
+        print(f"  FAILED: {summary['failure']}", file=out)
 
 
 def cmd_stream(args: argparse.Namespace) -> int:
@@ -308,8 +317,15 @@ def remote_fit(args: argparse.Namespace) -> int:
     with _client(args) as c:
         if args.demo == "figure8":
             rep = c.fit(args.mesh, n_basis=getattr(args, "n_basis", None),
-                        alpha=getattr(args, "alpha", None))
+                        alpha=getattr(args, "alpha", None),
+                        amplitude=getattr(args, "amplitude", None),
+                        period=getattr(args, "period", None) or 2.0)
         else:
+            if getattr(args, "amplitude", None) is not None:
+                from meshdmp.errors import MeshDMPError
+
+                raise MeshDMPError("--amplitude / --period shape the built-in demonstration: "
+                                   "use them with --demo figure8")
             from meshdmp._cli import read_demo_csv
 
             t, X = read_demo_csv(args.demo)

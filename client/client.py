@@ -89,6 +89,9 @@ class StreamReport:
     ``out_of_order`` counts chunks that arrived with a seq already passed (duplicates
     or reordering); ``lateness_ms`` is the server's send lateness per chunk,
     ``latency_ms`` the one-way delay (meaningful on one machine or synchronised clocks).
+    ``bridge`` is the last state the robot-side bridge of this stream published (None:
+    no bridge reported); when one did, the stream is complete only if the bridge's run
+    completed, and :attr:`failure` says what the robot did instead.
     """
 
     header: sp.StreamHeader | None = None
@@ -100,13 +103,33 @@ class StreamReport:
     lateness_ms: list[float] = field(default_factory=list)
     latency_ms: list[float] = field(default_factory=list)
     server_gone: bool = False
+    bridge: sp.BridgeState | None = None
 
     @property
     def complete(self) -> bool:
-        """Every set-point arrived once, in order, and the end said ``completed``."""
+        """Every set-point arrived once, in order, the end said ``completed``, and the
+        bridge (if one reported) played it to the end."""
         return (self.header is not None and self.end is not None
                 and self.end.reason == "completed" and not self.gaps
-                and self.out_of_order == 0 and self.setpoints == self.header.n_setpoints)
+                and self.out_of_order == 0 and self.setpoints == self.header.n_setpoints
+                and self.failure is None)
+
+    @property
+    def failure(self) -> str | None:
+        """What the robot-side bridge did instead of completing the stream (None: it
+        completed, or no bridge reported)."""
+        b = self.bridge
+        if b is None:
+            return None
+        if not b.final:
+            return (f"bridge of {b.stream_id} sent no final state (last: {b.state}, "
+                    f"{b.played} played)")
+        if b.outcome == "completed" and not b.rejected_total:
+            return None
+        reasons = ", ".join(f"{k} {n}" for k, n in sorted(b.rejected.items()))
+        return (f"the robot's bridge ended {b.outcome!r} ({b.message}): {b.accepted} of "
+                f"{b.received} set-points accepted, {b.rejected_total} rejected"
+                + (f" ({reasons})" if reasons else "") + f", {b.played} played")
 
     def summary(self) -> dict[str, Any]:
         """JSON-able digest with lateness/latency percentiles (ms)."""
@@ -123,7 +146,10 @@ class StreamReport:
                 "out_of_order": self.out_of_order,
                 "end": self.end.reason if self.end else None, "complete": self.complete,
                 "server_gone": self.server_gone, "send_lateness_ms": pct(self.lateness_ms),
-                "latency_ms": pct(self.latency_ms)}
+                "latency_ms": pct(self.latency_ms),
+                "bridge": None if self.bridge is None else {
+                    k: v for k, v in self.bridge.to_dict().items() if k not in ("version", "type")},
+                "failure": self.failure}
 
 
 class StreamReceiver:
@@ -143,6 +169,7 @@ class StreamReceiver:
         self._q: queue.Queue = queue.Queue()
         self._session = session
         self._next_seq = 0
+        self._end_at = self._heard = 0.0
         self._alive: set[str] = set()  # server ids seen alive since subscribing
         self._gone: set[str] = set()   # ... and seen disappearing
         put = self._q.put
@@ -153,6 +180,9 @@ class StreamReceiver:
         def on_control(sample: Any) -> None:
             put(("control", sample.payload.to_bytes(), time.time_ns()))
 
+        def on_bridge(sample: Any) -> None:
+            put(("bridge", sample.payload.to_bytes(), time.time_ns()))
+
         import zenoh
 
         def on_live(sample: Any) -> None:
@@ -161,6 +191,7 @@ class StreamReceiver:
 
         self._subs = [session.declare_subscriber(keys.setpoints_key(stream_id), on_data),
                       session.declare_subscriber(keys.control_key(stream_id), on_control),
+                      session.declare_subscriber(keys.bridge_state_key(stream_id), on_bridge),
                       session.liveliness().declare_subscriber(keys.SERVERS_ALL, on_live,
                                                               history=True)]
 
@@ -185,12 +216,29 @@ class StreamReceiver:
 
     #: after the end message, how long to wait for chunks still in flight, s
     END_GRACE = 0.5
+    #: after the end message, how long to wait for a reporting bridge's final state, s
+    #: (it plays out behind the stream: lead, jitter buffer, stop ramp, hold)
+    BRIDGE_GRACE = 5.0
 
     def _finished(self) -> bool:
         r = self.report
         if not r.server_gone and r.end is None and self._server_gone():
             r.server_gone = True
-        return r.server_gone or (r.end is not None and self._next_seq > r.end.last_seq)
+        if r.server_gone:
+            return True
+        if r.end is None or self._next_seq <= r.end.last_seq:
+            return False
+        return (r.bridge is None or r.bridge.final
+                or time.monotonic() > self._end_at + self.BRIDGE_GRACE)
+
+    def _wait(self, timeout: float) -> float:
+        """How long to wait for the next message."""
+        r = self.report
+        if r.end is None:  # silence of the server (a bridge's states do not count)
+            return max(0.0, self._heard + timeout - time.monotonic())
+        if self._next_seq <= r.end.last_seq:
+            return self.END_GRACE  # chunks in flight
+        return max(0.0, self._end_at + self.BRIDGE_GRACE - time.monotonic())  # the bridge
 
     def chunks(self, timeout: float = 5.0) -> Iterator[sp.SetpointChunk]:
         """Yield set-point chunks until the end message (or silence for ``timeout`` s).
@@ -200,10 +248,14 @@ class StreamReceiver:
         awaited for :attr:`END_GRACE` seconds.
         """
         r = self.report
+        self._heard = time.monotonic()
         while not self._finished():
             try:
-                kind, payload, recv_ns = self._q.get(
-                    timeout=timeout if r.end is None else self.END_GRACE)
+                kind, payload, recv_ns = self._q.get(timeout=self._wait(timeout))
+                if kind in ("data", "control"):
+                    self._heard = time.monotonic()
+                elif r.end is None and time.monotonic() - self._heard > timeout:
+                    raise queue.Empty
             except queue.Empty:
                 if r.end is not None:
                     break  # the rest is lost: the report shows it (setpoints < expected)
@@ -213,12 +265,21 @@ class StreamReceiver:
             if kind == "live":
                 self._live(*payload)
                 continue
+            if kind == "bridge":
+                try:
+                    state = sp.decode_bridge_state(payload)
+                except ProtocolError:
+                    continue
+                if state.stream_id == self.stream_id and not (r.bridge and r.bridge.final):
+                    r.bridge = state
+                continue
             if kind == "control":
                 m = sp.decode_control(payload)
                 if isinstance(m, sp.StreamHeader):
                     r.header = m
                 else:
                     r.end = m
+                    self._end_at = time.monotonic()
                 continue
             chunk = sp.decode_chunk(payload)
             if chunk.first_seq < self._next_seq:

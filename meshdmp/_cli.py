@@ -75,7 +75,14 @@ def cmd_fit(args) -> int:
     if not args.out:
         raise SkillError("--out skill.json is required for a local fit (or pass --connect to fit on a server)")
     mesh = mesh_from_arg(args.mesh, args.repair)
-    t, X = read_demo_csv(args.demo)
+    if args.demo == "figure8":  # the planning service's built-in demonstration, made here
+        from . import surfaces
+
+        amp = args.amplitude if args.amplitude is not None else \
+            surfaces.builtin_demo_amplitude(mesh, args.period)
+        t, X = surfaces.figure8_demo(mesh, period=args.period, amplitude=amp)
+    else:
+        t, X = read_demo_csv(args.demo)
     skill = MeshDMP(n_basis=args.n_basis, alpha=args.alpha, beta=args.beta, frame=args.frame)
     skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"))
     skill.save(args.out)
@@ -198,7 +205,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(closest point); the centre defaults to the projection of their mean. Writes a versioned JSON skill.",
     )
     p.add_argument("--mesh", required=True, help="mesh file (STL/OBJ/PLY/OFF/GLB) or built-in name (paper_surface, plane, ...)")
-    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one period, uniform samples")
+    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one period, uniform "
+                   "samples; or 'figure8', the built-in demonstration (--amplitude, --period)")
     p.add_argument("--out", help="skill JSON to write")
     p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
     p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")
@@ -212,6 +220,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-config", metavar="JSON5",
                    help="with --connect: this client's zenoh configuration (credentials, TLS)")
     p.add_argument("--timeout", type=float, default=30.0, help="with --connect: seconds allowed (default 30)")
+    p.add_argument("--amplitude", type=float,
+                   help="with --demo figure8: its size, m (default: peaking at 0.25 m/s, at most "
+                   "15 %% of the mesh diagonal)")
+    p.add_argument("--period", type=float, default=2.0,
+                   help="with --demo figure8: its period, s (default 2)")
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser(

@@ -156,6 +156,27 @@ def lift(mesh: Mesh, centre, uv: np.ndarray, axis=None) -> np.ndarray:
     return mesh.project_many(X)[2]
 
 
+#: peak speed (m/s) of the planning service's built-in figure-8, well inside the bridge's
+#: default 1 m/s (a polishing speed; relief and the skill's reproduction add a little)
+BUILTIN_DEMO_SPEED = 0.25
+
+
+def builtin_demo_amplitude(mesh: Mesh, period: float = 2.0, *, centred: bool = False,
+                           speed: float = BUILTIN_DEMO_SPEED) -> float:
+    """Amplitude (m) of the service's built-in figure-8 on ``mesh``: :func:`figure8_demo`'s
+    default, capped so that the planar curve peaks at ``speed``.
+
+    The lemniscate ``(a cos wt, a/2 sin 2wt)`` moves at ``a w sqrt(sin^2 wt + cos^2 2wt)``,
+    at most ``sqrt(2) a w`` (``w = 2 pi / period``).  ``centred``: a centre is given (the
+    default is then 15 % of the diagonal on every mesh).
+    """
+    if mesh.name in ("paper_surface", "panel") and not centred:
+        default = 1.0 if mesh.name == "paper_surface" else PANEL_SCALE
+    else:
+        default = 0.15 * mesh.diagonal
+    return min(default, speed * period / (2 * np.pi * np.sqrt(2.0)))
+
+
 def figure8_demo(
     mesh: Mesh,
     centre=None,

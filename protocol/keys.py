@@ -104,6 +104,16 @@ def control_key(stream_id: str) -> str:
     return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/control"
 
 
+#: every bridge's state (``meshdmp/v1/stream/*/bridge``)
+BRIDGE_STATE_ALL = f"{PREFIX}/stream/*/bridge"
+
+
+def bridge_state_key(stream_id: str) -> str:
+    """JSON state of the robot-side bridge following a stream (published by the bridge):
+    ``meshdmp/v1/stream/{stream_id}/bridge``."""
+    return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/bridge"
+
+
 def stream_stop_key(stream_id: str) -> str:
     """Stop one stream: ``meshdmp/v1/stream/{stream_id}/stop``."""
     return f"{PREFIX}/stream/{check_id(stream_id, what='stream id')}/stop"

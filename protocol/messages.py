@@ -248,8 +248,9 @@ class Demonstration:
 
     Recorded: ``{"t": [...], "positions": [[x, y, z], ...]}`` (s, m; t strictly increasing,
     uniformly sampled is best). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
-    "amplitude": null, "centre": null}`` (one period; amplitude in m, default 15 % of the mesh
-    diagonal or 1.0 on ``paper_surface``; centre ``[x, y, z]`` or the mesh's middle).
+    "amplitude": null, "centre": null}`` (one period; amplitude in m, default
+    ``surfaces.builtin_demo_amplitude``: 15 % of the mesh diagonal, 1.0 on ``paper_surface``,
+    0.1 on ``panel``, capped to peak at 0.25 m/s; centre ``[x, y, z]`` or the mesh's middle).
     """
 
     t: np.ndarray | None = None

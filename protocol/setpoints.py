@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import struct
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -476,6 +476,122 @@ class StreamEnd:
                    server=_json.get(obj, "server", "str", what=what, default="", max_len=256))
 
 
+#: what a bridge is doing (``BridgeState.state``)
+BRIDGE_STATES = ("wait", "approach", "play", "stop", "hold", "done")
+
+
+@dataclass(frozen=True)
+class BridgeState:
+    """What the robot-side bridge following a stream reports on ``.../bridge`` (JSON).
+
+    Published a few tens of times per second from the bridge's start (so its
+    ``limits`` are known before the stream starts) and once more, ``final``, with the
+    outcome and the complete counts when its run has ended.
+
+    Attributes
+    ----------
+    stream_id : str
+    state : str
+        One of :data:`BRIDGE_STATES`.
+    outcome : str
+        The run's outcome once ``state`` is ``done`` (``completed``, ``rejected``,
+        ``underrun``, ``source_lost``, ...; see ``BridgeReport``), else ``""``.
+    message : str
+        What the outcome means.
+    final : bool
+        The last message of the run: counts are complete.
+    t : float
+        Bridge time (s since its loop started).
+    received, accepted, played, duplicates, missing, control_refused : int
+        Set-points received, accepted (validated), played out (ticks following the
+        stream), dropped as duplicates, missing between accepted ones; control messages
+        refused.
+    rejected : dict
+        Reason -> count of rejected set-points.
+    position, orientation : list of float or None
+        The followed pose (the robot's, ``world``; x y z w), None when unknown.
+    limits : dict
+        The bridge's set-point limits (``meshdmp.limits.MotionLimits`` fields, SI).
+    """
+
+    stream_id: str
+    state: str
+    outcome: str = ""
+    message: str = ""
+    final: bool = False
+    t: float = 0.0
+    received: int = 0
+    accepted: int = 0
+    played: int = 0
+    duplicates: int = 0
+    missing: int = 0
+    control_refused: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    position: list[float] | None = None
+    orientation: list[float] | None = None
+    limits: dict[str, float | None] = field(default_factory=dict)
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object (with ``"version"`` and ``"type": "bridge_state"``)."""
+        return {"version": _json.PROTOCOL_VERSION, "type": "bridge_state",
+                **{f: getattr(self, f) for f in self.__dataclass_fields__}}
+
+    def encode(self) -> bytes:
+        """UTF-8 JSON payload for ``.../bridge``."""
+        return _json.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, obj: dict[str, Any]) -> BridgeState:
+        """Validate a decoded JSON object (extra fields are ignored)."""
+        what = "bridge state"
+        _json.check_version(obj, what=what)
+        if obj.get("type") != "bridge_state":
+            raise ProtocolError(f"{what}: field 'type' must be 'bridge_state', got "
+                                f"{obj.get('type')!r}")
+        g = _json.get
+        state = g(obj, "state", "str", what=what)
+        if state not in BRIDGE_STATES:
+            raise ProtocolError(f"{what}: field 'state' is {state!r}, expected one of "
+                                f"{', '.join(BRIDGE_STATES)}")
+        counts = {k: g(obj, k, "int", what=what, default=0, minimum=0)
+                  for k in ("received", "accepted", "played", "duplicates", "missing",
+                            "control_refused")}
+        rejected = obj.get("rejected", {})
+        limits = obj.get("limits", {})
+        if not (isinstance(rejected, dict) and all(
+                isinstance(k, str) and type(v) is int and v >= 0 for k, v in rejected.items())):
+            raise ProtocolError(f"{what}: 'rejected' must map reasons to counts")
+        if not (isinstance(limits, dict) and all(
+                isinstance(k, str) and (v is None or (isinstance(v, (int, float))
+                                                      and not isinstance(v, bool)))
+                for k, v in limits.items())):
+            raise ProtocolError(f"{what}: 'limits' must map names to numbers or null")
+        pose = {}
+        for name, n in (("position", 3), ("orientation", 4)):
+            v = obj.get(name)
+            if v is not None and not (isinstance(v, list) and len(v) == n and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise ProtocolError(f"{what}: '{name}' must be null or {n} numbers")
+            pose[name] = None if v is None else [float(x) for x in v]
+        return cls(stream_id=check_id(g(obj, "stream_id", "str", what=what), what="stream id"),
+                   state=state, outcome=g(obj, "outcome", "str", what=what, default="",
+                                          max_len=64),
+                   message=g(obj, "message", "str", what=what, default="", max_len=4096),
+                   final=g(obj, "final", "bool", what=what, default=False),
+                   t=g(obj, "t", "number", what=what, default=0.0), rejected=dict(rejected),
+                   limits=dict(limits), **counts, **pose)
+
+
+def decode_bridge_state(payload: bytes | bytearray | memoryview | str) -> BridgeState:
+    """Decode a ``.../bridge`` payload into a :class:`BridgeState`."""
+    return BridgeState.from_dict(_json.loads(payload, what="bridge state",
+                                             max_bytes=MAX_CONTROL_BYTES))
+
+
 def decode_control(payload: bytes | bytearray | memoryview | str) -> StreamHeader | StreamEnd:
     """Decode a ``.../control`` payload into a :class:`StreamHeader` or :class:`StreamEnd`."""
     obj = _json.loads(payload, what="stream control message", max_bytes=MAX_CONTROL_BYTES)
@@ -489,6 +605,7 @@ def decode_control(payload: bytes | bytearray | memoryview | str) -> StreamHeade
 
 
 __all__ = [
+    "BRIDGE_STATES", "BridgeState", "decode_bridge_state",
     "CHUNK_END", "CHUNK_HEADER", "HEADER_SIZE", "HIT_BOUNDARY", "LAST_SETPOINT", "MAGIC",
     "MAX_CHUNK_RECORDS", "RECORD", "RECORD_SIZE", "SETPOINT_DTYPE", "SetpointChunk",
     "StreamEnd", "StreamHeader", "decode_chunk", "decode_control", "encode_chunk",

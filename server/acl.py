@@ -69,6 +69,8 @@ OPERATOR_QUERY_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKI
 ADMIN_QUERY_KEYS = (f"{keys.ADMIN}/**",)
 #: the two publication keys of every stream
 STREAM_KEYS = (f"{P}/stream/*/setpoints", f"{P}/stream/*/control")
+#: the state every bridge publishes about its own stream (the planner reads the limits)
+BRIDGE_STATE_KEYS = (keys.BRIDGE_STATE_ALL,)
 #: every key a server declares a queryable on (server/service.py ``Server.start``): the
 #: planner receives queries on these and replies, it never sends one
 SERVER_QUERYABLE_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
@@ -154,7 +156,14 @@ def _planner_rules() -> list[dict[str, Any]]:
         # may not subscribe itself
         _rule("planner-publish", ["put"], ["ingress"], STREAM_KEYS),
         _rule("planner-subscribers", ["declare_subscriber"], ["egress"], STREAM_KEYS),
+        *_bridge_state_watch_rules(),
     ]
+
+
+def _bridge_state_watch_rules() -> list[dict[str, Any]]:
+    """Reading the bridges' states (planner, operator, admin): subscriptions in, samples out."""
+    return [_rule("bridge-state-watch", ["declare_subscriber"], ["ingress"], BRIDGE_STATE_KEYS),
+            _rule("bridge-state-samples", ["put"], ["egress"], BRIDGE_STATE_KEYS)]
 
 
 def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
@@ -192,7 +201,8 @@ def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
             subjects.append({"id": name, "usernames": sorted(users)})
             policies.append({"id": name, "rules": rule_ids, "subjects": [name]})
 
-    client = ["servers-watch", "servers-tokens", "streams-watch", "streams-samples"]
+    client = ["servers-watch", "servers-tokens", "streams-watch", "streams-samples",
+              "bridge-state-watch", "bridge-state-samples"]
     role("planner", by_role["planner"], [r["id"] for r in _planner_rules()])
     role("admin", by_role["admin"], ["operator-query", "operator-reply", "admin-query",
                                      "admin-reply", *client])
@@ -201,13 +211,17 @@ def access_control(identities: Sequence[Identity]) -> dict[str, Any]:
         own = [keys.setpoints_key(ident.stream), keys.control_key(ident.stream)]
         stop = [keys.stream_stop_key(ident.stream)]
         rid = f"bridge-{ident.user}"
+        state = [keys.bridge_state_key(ident.stream)]
         rules += [_rule(f"{rid}-subscribe", ["declare_subscriber"], ["ingress"], own),
                   _rule(f"{rid}-samples", ["put"], ["egress"], own),
                   _rule(f"{rid}-stop", ["query"], ["ingress"], stop),
-                  _rule(f"{rid}-stop-reply", ["reply"], ["egress"], stop)]
+                  _rule(f"{rid}-stop-reply", ["reply"], ["egress"], stop),
+                  # it publishes its own state (and may learn who reads it)
+                  _rule(f"{rid}-state", ["put"], ["ingress"], state),
+                  _rule(f"{rid}-state-readers", ["declare_subscriber"], ["egress"], state)]
         role(rid, [ident.user], [f"{rid}-subscribe", f"{rid}-samples", f"{rid}-stop",
-                                 f"{rid}-stop-reply", "stop-declared", "servers-watch",
-                                 "servers-tokens"])
+                                 f"{rid}-stop-reply", f"{rid}-state", f"{rid}-state-readers",
+                                 "stop-declared", "servers-watch", "servers-tokens"])
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 

@@ -136,8 +136,8 @@ def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray
     from meshdmp import surfaces
 
     kwargs: dict[str, Any] = {"period": demo.period, "dt": demo.dt}
-    if demo.amplitude is not None:
-        kwargs["amplitude"] = demo.amplitude
+    kwargs["amplitude"] = demo.amplitude if demo.amplitude is not None else \
+        surfaces.builtin_demo_amplitude(entry.mesh, demo.period, centred=demo.centre is not None)
     if demo.centre is not None:
         kwargs["centre"] = entry.mesh.project(demo.centre)
     return surfaces.figure8_demo(entry.mesh, **kwargs)

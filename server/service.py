@@ -32,9 +32,11 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from meshdmp.client.zconfig import make_config, open_session
-from meshdmp.errors import NotFoundError
+from meshdmp.errors import LimitExceededError, NotFoundError, ProtocolError
+from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
+from meshdmp.protocol import setpoints as sp
 
 from . import handlers, workers
 from .config import ServerConfig
@@ -102,6 +104,9 @@ class Server:
         self._progress_thread: threading.Thread | None = None
         self.recordings: Any = None  # recorder.StreamRecordings when config.record_dir is set
         self.started_ns = 0
+        #: stream id -> (monotonic arrival, BridgeState): the bridges waiting for streams
+        self._bridges: collections.OrderedDict = collections.OrderedDict()
+        self._bridges_lock = threading.Lock()
 
     # -- life cycle ---------------------------------------------------------------------------
     def start(self) -> Server:
@@ -142,6 +147,8 @@ class Server:
             self._declare("skill_delete", keys.SKILLS_DELETE, None, False)
             self._declare("stream_stop", keys.STREAM_STOP_ALL, None, False)
             self._declare("status", keys.status_key(self.id), None, True)
+            self._entities.append(s.declare_subscriber(keys.BRIDGE_STATE_ALL,
+                                                       self._on_bridge_state))
             self._token = s.liveliness().declare_token(keys.server_token(self.id))
             self.started_ns = time.time_ns()
         except BaseException:
@@ -362,12 +369,59 @@ class Server:
                                                 workers_reporting=len(reply.progress)))],
                        final=False)
 
+    # -- bridges ------------------------------------------------------------------------------
+    #: a bridge state older than this is not an announcement any more (s; bridges publish
+    #: at ~25 Hz)
+    BRIDGE_FRESH_S = 2.0
+    MAX_BRIDGES = 1024
+
+    def _on_bridge_state(self, sample: Any) -> None:
+        try:
+            st = sp.decode_bridge_state(sample.payload.to_bytes())
+        except ProtocolError:
+            return
+        with self._bridges_lock:
+            self._bridges.pop(st.stream_id, None)
+            if not (st.final or st.state == "done"):
+                self._bridges[st.stream_id] = (time.monotonic(), st)
+                while len(self._bridges) > self.MAX_BRIDGES:
+                    self._bridges.popitem(last=False)
+
+    def bridge_limits(self, stream_id: str) -> MotionLimits | None:
+        """The limits a bridge waiting for ``stream_id`` announced (None: no bridge seen
+        in the last :attr:`BRIDGE_FRESH_S` seconds, or unreadable limits)."""
+        with self._bridges_lock:
+            seen = self._bridges.get(stream_id)
+        if seen is None or time.monotonic() - seen[0] > self.BRIDGE_FRESH_S:
+            return None
+        try:
+            return MotionLimits.from_dict(seen[1].limits, ignore_unknown=True)
+        except (TypeError, ValueError):
+            return None
+
+    def _check_bridge_limits(self, sid: str, records: Any) -> bytes | None:
+        """An error reply if the plan exceeds the announced limits of ``sid``'s bridge."""
+        limits = self.bridge_limits(sid)
+        if limits is None:
+            return None
+        peaks = motion_peaks(records["t_ns"] / 1e9, records["position"], records["orientation"],
+                             records["velocity"])
+        try:
+            limits.check(peaks, what=f"the plan for stream {sid!r} (the limits its bridge "
+                                     "announced)")
+        except LimitExceededError as exc:
+            return msg.encode(msg.error_reply_for(self.id, exc))
+        return None
+
     # -- streams ------------------------------------------------------------------------------
     def _start_stream(self, records: Any, meta: Any) -> bytes:
         if records is None:
             return meta  # an encoded error reply from the worker
         assert self.streams is not None
         sid = meta["stream_id"] or ("s" + uuid.uuid4().hex[:12])
+        refused = self._check_bridge_limits(sid, records)
+        if refused is not None:
+            return refused
         with self._streams_lock:
             if sid in self.streams.running():
                 return msg.encode(msg.error_reply(

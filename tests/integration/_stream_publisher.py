@@ -129,7 +129,7 @@ def main(opts: dict) -> None:
             end.update(stream_id=opts["stream_id"], server=opts.get("server_id") or "")
         ctl.put(sp.StreamEnd(**end).encode())
         print("done", flush=True)
-        time.sleep(0.3)
+        time.sleep(opts.get("linger", 0.3))  # (a node forwarding for others stays a while)
         if token is not None:
             token.undeclare()
     if rogue_session is not None:

@@ -231,7 +231,12 @@ def test_generated_rules_give_admin_keys_to_the_admin_only():
     planner = [rules[rid] for p in ac["policies"] if p["id"] == "planner"
                for rid in p["rules"]]
     ingress = {m for r in planner if "ingress" in r["flows"] for m in r["messages"]}
-    assert ingress == {"declare_queryable", "reply", "liveliness_token", "put"}  # no query
+    assert ingress == {"declare_queryable", "reply", "liveliness_token", "put",
+                       "declare_subscriber"}  # no query
+    # it subscribes to the bridges' states (their announced limits) and nothing else
+    subscribes = {k for r in planner if "ingress" in r["flows"]
+                  and "declare_subscriber" in r["messages"] for k in r["key_exprs"]}
+    assert subscribes == {keys.BRIDGE_STATE_ALL}
 
 
 def test_client_mode_without_valid_credentials_cannot_open(routed):

@@ -79,7 +79,7 @@ def _run(tmp_path, *, kill_after=None, mesh=None, config=None, connect=(), durin
     """Start publisher + bridge; optionally SIGKILL the publisher; return what happened.
 
     ``connect``: more endpoints for the bridge's session (an intruder's);
-    ``during(phase)`` is called with ``"before"`` (subscribed, stream not started) and
+    ``during(phase, pub)`` is called with ``"before"`` (subscribed, stream not started) and
     ``"streaming"`` (0.3 s into the stream).
     """
     pub = Publisher(stream_id="s1", record=str(tmp_path / "server.mcap"), **opts)
@@ -96,11 +96,11 @@ def _run(tmp_path, *, kill_after=None, mesh=None, config=None, connect=(), durin
                 time.sleep(0.005)
             assert bridge.ingest._alive, "the bridge never saw the server's liveliness token"
         if during is not None:
-            during("before")
+            during("before", pub)
         pub.go()
         if during is not None:
             time.sleep(0.3)
-            during("streaming")
+            during("streaming", pub)
         if kill_after is not None:
             time.sleep(kill_after)
             kill_ns = pub.kill()
@@ -309,7 +309,7 @@ def test_control_messages_of_another_stream_or_server_are_refused_and_change_not
                              "message": "forged", "stream_id": "intruder",
                              "server": "intruder-srv"}).encode()
 
-    def during(phase):
+    def during(phase, pub):
         deadline = time.monotonic() + 5
         while not ctl.matching_status.matching and time.monotonic() < deadline:
             time.sleep(0.005)
@@ -366,3 +366,158 @@ def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
     dist = np.array([surface.distance(p, 1.0) for p in P])
     assert dist.max() <= cfg.surface_tolerance, (dist.max(), int((dist > cfg.surface_tolerance).sum()))
     assert report.extrapolated > 20, report.extrapolated  # the ramp did leave the buffered path
+
+
+@pytest.mark.parametrize("case", ["completed", "refused"])
+def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_failed(tmp_path, case):
+    """The bridge publishes its state (~25 Hz, the followed pose, its limits; a final one with
+    the outcome and counts) on meshdmp/v1/stream/{id}/bridge; an operator's StreamReceiver on
+    another session shows it. A bridge whose speed limit the whole stream exceeds (0.1 m/s,
+    the circle runs at 0.157 m/s) rejects every set-point: the robot does not move, the bridge
+    says ``rejected`` at once after the end, and the operator's report is a failure with the
+    bridge's counts although every set-point was delivered."""
+    import threading
+
+    from meshdmp.client.client import StreamReceiver
+    from meshdmp.protocol import keys
+
+    got: dict = {}
+    cfg = BridgeConfig(prebuffer=0.06, **({"max_speed": 0.1} if case == "refused" else {}))
+
+    def during(phase, pub):
+        if phase != "before":
+            return
+        # a zenoh client of the publisher: the publisher's node forwards the bridge's state
+        import zenoh
+
+        from meshdmp.client.zconfig import make_config
+
+        got["session"] = s = zenoh.open(make_config(mode="client", connect=[pub.endpoint],
+                                                    listen=[], multicast=False))
+        states = []
+        s.declare_subscriber(keys.bridge_state_key("s1"), lambda smp: states.append(
+            (time.monotonic(), smp.payload.to_bytes())))
+        got["states"] = states
+        got["rx"] = rx = StreamReceiver(s, "s1")
+        th = got["thread"] = threading.Thread(
+            target=lambda: got.setdefault("report", rx.run(timeout=5.0)))
+        th.start()
+        time.sleep(0.2)
+
+    try:
+        report, robot, _ = _run(tmp_path, n=1500, lead=0.05, server_id="pub-s", config=cfg,
+                                during=during, linger=1.5)
+        got["thread"].join(10)
+    finally:
+        if "rx" in got:
+            got["rx"].close()
+        if "session" in got:
+            got["session"].close()
+    rx_report = got["report"]
+    assert rx_report.setpoints == 1500 and rx_report.end.reason == "completed"
+    b = rx_report.bridge
+    assert b is not None and b.final and b.stream_id == "s1"
+    assert (b.outcome, b.received, b.accepted, b.played) == (report.outcome, 1500,
+                                                             report.accepted, report.played)
+    assert b.limits["max_speed"] == cfg.max_speed and b.limits["max_angular_speed"] == 6.0
+    from meshdmp.protocol import setpoints as sp
+
+    states = [(t, sp.decode_bridge_state(p)) for t, p in got["states"]]
+    playing = [s for _, s in states if s.state == "play"]
+    span = states[-1][0] - states[0][0]
+    assert len(states) / span > 15, (len(states), span)  # a few tens of Hz
+    if case == "completed":
+        assert report.outcome == "completed" and rx_report.complete
+        assert rx_report.failure is None and b.rejected == {}
+        assert len(playing) > 20
+        r = np.array([np.linalg.norm(s.position[:2]) for s in playing])
+        assert np.abs(r - 0.05).max() < 0.005  # the followed pose, on the circle
+        assert [s.played for s in playing] == sorted(s.played for s in playing)
+    else:
+        assert report.outcome == "rejected" and report.commanded == 0 and not playing
+        assert b.rejected == {"speed": 1500} and b.accepted == 0 and b.played == 0
+        assert not rx_report.complete
+        assert "rejected" in rx_report.failure and "speed 1500" in rx_report.failure
+        assert rx_report.summary()["failure"] == rx_report.failure
+        assert report.ticks < 2500  # ended right after the stream, not at start_timeout
+    rb = read_recording(tmp_path / "bridge.mcap")
+    logged = [m["message"] for _, m in rb.decoded("/log") if m["name"] == "bridge-state"]
+    final = sp.decode_bridge_state(logged[-1].split(" ", 2)[2])
+    assert final.final and final.outcome == report.outcome and len(logged) >= 3
+
+
+def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_reports_a_refusing_robot(tmp_path):
+    """``meshdmp serve`` on the plane. (1) A bridge with the default limits (1 m/s) waits for
+    stream b-limits: a figure-8 of 0.85 m amplitude (the old built-in size) peaks at ~3.8 m/s,
+    so the stream start is refused before the first set-point, naming the limit and the
+    sample, and the bridge gets nothing. (2) A bridge with the wrong part loaded (the sphere)
+    rejects every set-point as off its surface: ``meshdmp stream`` reports the stream as
+    failed with the bridge's counts and exits 1. (3) ``meshdmp fit --demo figure8`` takes
+    ``--amplitude`` and ``--period``."""
+    import os
+    import signal as sig
+
+    import zenoh
+
+    from meshdmp import surfaces
+    from meshdmp.client.client import Client
+    from meshdmp.client.zconfig import make_config
+    from meshdmp.errors import RequestRefusedError
+    from meshdmp.server import demo
+
+    endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
+    with open(tmp_path / "server.log", "w") as log:
+        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", "lim-srv",
+                                         ["plane"], log=log)
+    bridge_session = None
+    try:
+        with Client([endpoint], timeout=60.0) as c:
+            demo.wait_for_server(c, "lim-srv", proc)
+            # a zenoh client of the server, as `meshdmp bridge` is: the server forwards its state
+            bridge_session = zenoh.open(make_config(mode="client", connect=[endpoint], listen=[],
+                                                    multicast=False))
+            skill = c.fit("plane", amplitude=0.85)["skill"]["id"]
+            bridge = Bridge(bridge_session, "b-limits", SimulatedImpedanceRobot(),
+                            config=BridgeConfig(start_timeout=30.0)).start()
+            time.sleep(0.3)  # its state (with its limits) has reached the server
+            with pytest.raises(RequestRefusedError) as err:
+                c.start_stream("plane", skill, stream_id="b-limits", duration=2.0)
+            text = str(err.value)
+            assert "max_speed = 1 m/s" in text and "at sample" in text, text
+            assert "b-limits" in text
+            time.sleep(0.3)
+            bridge.request_stop()
+            assert bridge.wait(5)
+            first = bridge.close()
+            assert first.received == 0 and first.outcome == "interrupted"
+
+            bridge = Bridge(bridge_session, "b-wrong-part", SimulatedImpedanceRobot(),
+                            config=BridgeConfig(max_speed=6.0),
+                            mesh=surfaces.builtin("sphere")).start()
+            time.sleep(0.3)
+            cli = subprocess.run(
+                [sys.executable, "-m", "meshdmp.cli", "stream", "--connect", endpoint, "--mesh",
+                 "plane", "--skill", skill, "--stream-id", "b-wrong-part", "--duration", "1"],
+                capture_output=True, text=True, timeout=60, cwd=ROOT)
+            assert bridge.wait(10)
+            second = bridge.close()
+            fit = subprocess.run(
+                [sys.executable, "-m", "meshdmp.cli", "fit", "--connect", endpoint, "--mesh",
+                 "plane", "--demo", "figure8", "--amplitude", "0.05", "--period", "3"],
+                capture_output=True, text=True, timeout=60, cwd=ROOT)
+            sk = fit.stdout.split()[2]
+            demo_rep = c.plan("plane", sk, duration=3.0)
+    finally:
+        if bridge_session is not None:
+            bridge_session.close()
+        if proc.poll() is None:
+            os.killpg(proc.pid, sig.SIGKILL)
+            proc.wait(10)
+    assert second.outcome == "rejected" and second.rejected == {"off_surface": 1001}
+    assert cli.returncode == 1, cli.stdout + cli.stderr
+    assert "1001 of 1001 set-points" in cli.stdout  # delivered ...
+    assert "robot (bridge): rejected; 0 of 1001 set-points accepted, 1001 rejected" in cli.stdout
+    assert "FAILED: the robot's bridge ended 'rejected'" in cli.stdout, cli.stdout
+    assert fit.returncode == 0 and "period 3.000 s" in fit.stdout, fit.stdout + fit.stderr
+    radius = np.linalg.norm(demo_rep.positions - demo_rep.positions.mean(axis=0), axis=1)
+    assert radius.max() == pytest.approx(0.05, rel=0.05)  # the figure-8's half-width

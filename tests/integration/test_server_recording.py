@@ -111,7 +111,8 @@ def test_a_fit_records_the_demonstration_and_the_mesh(server, skill):
     path = _wait_for(f"fit-{skill['id']}.mcap", rec_dir)
     rec = _check(path, {"/mesh": 1, "/demo": 1, "/demo/pose": None, "/log": 1})
     mesh = surfaces.builtin("panel")
-    t, X = surfaces.figure8_demo(mesh)  # what the server generated for the built-in demo
+    # what the server generated for the built-in demo
+    t, X = surfaces.figure8_demo(mesh, amplitude=surfaces.builtin_demo_amplitude(mesh))
     t_ns, P, Q = rec.poses("/demo/pose")
     np.testing.assert_array_equal(P, X)  # lossless
     np.testing.assert_array_equal(t_ns - t_ns[0], np.round((t - t[0]) * 1e9).astype(np.int64))
