@@ -58,6 +58,12 @@ server requires an end naming both), ``last_seq`` below ``n_setpoints``, and for
 ``completed`` the last one.  Refused messages change nothing; they are counted
 (``control_refused``), logged and recorded on ``/log``.
 
+**State.**  A third thread publishes :class:`~meshdmp.protocol.setpoints.BridgeState`
+on ``meshdmp/v1/stream/{id}/bridge`` at ``state_rate_hz`` (25 Hz) from the start —
+counts, the followed pose, the bridge's limits (so a server refuses a plan over
+them before streaming) — and a ``final`` one with the outcome as soon as the run
+has ended (``rejected`` when no set-point was accepted: the robot did not move).
+
 **Watchdog.**  Faults: the server's liveliness token disappears (``source_lost``;
 ~3 ms after a kill, ≤ the lease of a hung peer); no chunk for ``stall_timeout``
 (``stall``); the play-out clock reaches the end of the buffered data or a gap

@@ -46,6 +46,7 @@ def _load_mesh(spec: str):
 
 
 def _main(args: argparse.Namespace) -> int:
+    from meshdmp.protocol import keys
     from meshdmp.recording import Recorder
     from meshdmp.robot import SimulatedImpedanceRobot
 
@@ -68,7 +69,8 @@ def _main(args: argparse.Namespace) -> int:
         for s in recorder.salvaged:
             print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
     robot = SimulatedImpedanceRobot()
-    print(f"bridge: waiting for stream {args.stream_id!r} ...", flush=True)
+    print(f"bridge: waiting for stream {args.stream_id!r} (state on "
+          f"{keys.bridge_state_key(args.stream_id)}) ...", flush=True)
     t0 = time.monotonic()
     try:
         report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,

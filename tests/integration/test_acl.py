@@ -376,6 +376,47 @@ def test_matrix_publish_on_robot1s_stream(routed, sessions, skill):
     assert len(chunks) == len(headers) == 2  # the planner's two of each, nothing else
 
 
+def test_matrix_bridge_state_of_robot1(routed, sessions):
+    """Every identity publishes a bridge state on robot1's state key (its index in ``t``)
+    from a zenoh client session, as ``meshdmp bridge`` does (a router does not forward a
+    peer's publications to other peers), and every identity subscribes to it: only robot1's
+    own state goes through, and it reaches the operator, the admin and the planner (whose
+    server reads the bridges' limits), not robot2 nor a session without valid credentials
+    (which cannot open a client session at all: they publish from their peer sessions)."""
+    dep, ep = routed[0], routed[1]
+    got = {w: set() for w in IDENTITIES}
+
+    def on_state(who):
+        def cb(s):
+            got[who].add(IDENTITIES[int(sp.decode_bridge_state(s.payload.to_bytes()).t)])
+        return cb
+
+    publishers = {w: _client(dep, w, ep, mode="client") if w not in ("anonymous", "wrong_password")
+                  else sessions[w] for w in IDENTITIES}
+    subs = [sessions[w].session.declare_subscriber(keys.bridge_state_key("robot1"), on_state(w))
+            for w in IDENTITIES]
+    try:
+        time.sleep(0.5)
+        for _ in range(2):  # twice: the first puts may race the subscriptions' routing
+            for i, who in enumerate(IDENTITIES):
+                publishers[who].session.put(keys.bridge_state_key("robot1"), sp.BridgeState(
+                    "robot1", "wait", t=float(i)).encode())
+            time.sleep(0.3)
+        assert _wait_until(lambda: "robot1" in got["operator"], 5.0), repr(got)
+        time.sleep(0.3)
+    finally:
+        for s in subs:
+            s.undeclare()
+        for w, c in publishers.items():
+            if c is not sessions[w]:
+                c.close()
+    # (a session's own subscriber sees its own publications locally, whatever the ACL)
+    senders = {s for w in IDENTITIES for s in got[w] if s != w}
+    assert senders == {"robot1"}, repr(got)
+    receivers = {w for w in IDENTITIES if "robot1" in got[w]}
+    assert receivers == {"operator", "admin", "planner"}, repr(got)
+
+
 def test_matrix_streams_start_stop_and_subscribe(routed, sessions, skill):
     """Stream start and stop of robot1's stream by every identity, with every identity
     subscribed to robot1's keys; a real bridge follows the operator's stream as robot1, and
