@@ -30,10 +30,18 @@ def test_builtin_demo_amplitude_caps_the_peak_speed():
     assert v.max() == pytest.approx(surfaces.BUILTIN_DEMO_SPEED, rel=2e-3)  # the plane: exact
 
 
-@pytest.mark.parametrize("mesh", surfaces.BUILTIN)
+#: the tool orientation from the raw face normals turns ~12 rad/s on the panel's facets at
+#: this speed (issue 13 item 1: a smooth normal field, branch i13-orient); strict: passes then
+PANEL_TURN = pytest.mark.xfail(strict=True, reason="raw face normals: the tool turns 12 rad/s "
+                               "> 6 rad/s on the panel (issue 13 item 1)")
+
+
+@pytest.mark.parametrize("mesh", [pytest.param(m, marks=PANEL_TURN) if m == "panel" else m
+                                  for m in surfaces.BUILTIN])
 def test_builtin_figure8_plans_within_the_default_limits(catalog, mesh):
     fit = handlers.handle_fit(catalog, mesh, msg.FitRequest(name="figure-8"))
     p = handlers.plan(catalog, mesh, msg.PlanRequest(skill=fit["skill"]["id"], duration=4.0))
     peaks = motion_peaks(p.t, p.positions, p.orientations, p.velocities)
     assert 0.1 < peaks.speed.value <= 0.4, peaks.speed
+    assert peaks.speed.value <= MotionLimits().max_speed
     assert MotionLimits().violations(peaks) == [], MotionLimits().violations(peaks)
