@@ -78,16 +78,19 @@ def cmd_fit(args) -> int:
     if args.demo == "figure8":  # the planning service's built-in demonstration, made here
         from . import surfaces
 
+        period = args.period or 2.0
         amp = args.amplitude if args.amplitude is not None else \
-            surfaces.builtin_demo_amplitude(mesh, args.period)
-        t, X = surfaces.figure8_demo(mesh, period=args.period, amplitude=amp)
+            surfaces.builtin_demo_amplitude(mesh, period)
+        t, X = surfaces.figure8_demo(mesh, period=period, amplitude=amp)
     else:
         t, X = read_demo_csv(args.demo)
     skill = MeshDMP(n_basis=args.n_basis, alpha=args.alpha, beta=args.beta, frame=args.frame)
-    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"))
+    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"),
+              period=period if args.demo == "figure8" else args.period)
     skill.save(args.out)
-    print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.3f} s, "
+    print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.4f} s, "
           f"reproduction RMSE {skill.rmse_:.3g}, reference radius {skill.reference_radius_:.4g}")
+    print(skill.fit_report_.summary())
     print(f"wrote {args.out}")
     return 0
 
@@ -110,37 +113,11 @@ def cmd_rollout(args) -> int:
     print(f"{len(traj)} samples over {traj.t[-1]:.3f} s on {mesh.name}; scale {traj.info['scale']:.3g}; "
           f"{hits} boundary hits; wrote {args.out}")
     if args.plot:
-        plot_rollout(mesh, traj, args.plot)
+        from .plots import plot_rollout
+
+        plot_rollout(mesh, traj, args.plot, skill=skill)
         print(f"wrote {args.plot}")
     return 0
-
-
-def plot_rollout(mesh, traj, path, demo=None, title=None) -> None:
-    """3-D path on the mesh and x/y/z time series, one PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(11, 4.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    c = traj.centres.mean(axis=0)
-    near = np.linalg.norm(mesh.face_centroids - c, axis=1) < 1.5 * np.ptp(traj.positions, axis=0).max() + 1e-9
-    ax.plot_trisurf(*mesh.vertices.T, triangles=mesh.faces[near], color="0.85", alpha=0.5, linewidth=0)
-    if demo is not None:
-        ax.plot(*demo.T, "--", color="tab:orange", label="demonstration")
-    ax.plot(*traj.positions.T, color="tab:blue", lw=1, label="MeshDMP")
-    ax.legend(loc="upper left")
-    ax.set_title(title or f"MeshDMP on {mesh.name}")
-    ax2 = fig.add_subplot(1, 2, 2)
-    for k, lab in enumerate("xyz"):
-        ax2.plot(traj.t, traj.positions[:, k], label=lab)
-    ax2.set_xlabel("t [s]")
-    ax2.set_ylabel("position")
-    ax2.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def local_demo(args) -> int:
@@ -166,7 +143,10 @@ def local_demo(args) -> int:
     drift = np.sqrt(np.mean(np.sum((traj.positions[3 * n: 4 * n] - traj.positions[:n]) ** 2, axis=1)))
     print(f"rollout 4 cycles at 1 kHz: cycle 4 vs cycle 1 RMS {drift:.1e}")
     traj.to_csv(out / "demo_rollout.csv")
-    plot_rollout(mesh, traj, out / "demo_rollout.png", demo=X, title="figure-8 on the paper surface")
+    from .plots import plot_rollout
+
+    plot_rollout(mesh, traj, out / "demo_rollout.png", skill=skill, demo=X,
+                 title="figure-8 on the paper surface")
     print(f"wrote {out / 'demo_rollout.csv'} and {out / 'demo_rollout.png'}")
     return 0
 
@@ -196,17 +176,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--local", action="store_true", help="library demo only (no zenoh)")
     p.add_argument("--out", default="out", help="folder for the files the demo writes (default: out)")
     p.add_argument("--duration", type=float, default=15.0, help="seconds of motion to stream (default 15)")
+    p.add_argument("--robot", choices=("iiwa14", "point-mass"), default="iiwa14",
+                   help="simulated robot: the KUKA LBR iiwa 14 in pybullet (default) or a free "
+                        "6-DoF impedance mass")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(
         "fit",
         help="learn a skill from a demonstration CSV (t,x,y,z) on a mesh",
-        description="Fit a MeshDMP to one period of a demonstration. The samples are projected onto the mesh "
-        "(closest point); the centre defaults to the projection of their mean. Writes a versioned JSON skill.",
+        description="Fit a MeshDMP to a recording of one or several cycles (timestamps need not be uniform). "
+        "The period is estimated from the recording unless --period is given; noise is smoothed; a tool hovering "
+        "within the mesh's offset tolerance is projected onto the part. Prints what it found (period, cycles, "
+        "noise, hover, gaps). The centre defaults to the projection of the samples' mean. Writes a versioned "
+        "JSON skill that records how it was fitted.",
     )
     p.add_argument("--mesh", required=True, help="mesh file (STL/OBJ/PLY/OFF/GLB) or built-in name (paper_surface, plane, ...)")
-    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one period, uniform "
-                   "samples; or 'figure8', the built-in demonstration (--amplitude, --period)")
+    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one or several "
+                   "cycles; or 'figure8', the built-in demonstration (--amplitude, --period)")
+    p.add_argument("--period", type=float, default=None,
+                   help="cycle period in s, if known (default: estimated from the recording); "
+                   "with --demo figure8: its period (default 2)")
     p.add_argument("--out", help="skill JSON to write")
     p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
     p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")
@@ -223,8 +212,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--amplitude", type=float,
                    help="with --demo figure8: its size, m (default: peaking at 0.25 m/s, at most "
                    "15 %% of the mesh diagonal)")
-    p.add_argument("--period", type=float, default=2.0,
-                   help="with --demo figure8: its period, s (default 2)")
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser(

@@ -240,14 +240,17 @@ class StreamStopRequest(Request):
 
 
 BUILTIN_DEMOS = ("figure8",)
+#: period of a built-in demonstration when the request gives none, s
+BUILTIN_PERIOD = 2.0
 
 
 @dataclass(frozen=True, eq=False)
 class Demonstration:
     """A demonstration: recorded samples, or a built-in curve generated on the server's mesh.
 
-    Recorded: ``{"t": [...], "positions": [[x, y, z], ...]}`` (s, m; t strictly increasing,
-    uniformly sampled is best). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
+    Recorded: ``{"t": [...], "positions": [[x, y, z], ...], "period": null}`` (s, m; t strictly
+    increasing, not necessarily uniform; one or several cycles; ``period`` in s if known, else
+    the server estimates it). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
     "amplitude": null, "centre": null}`` (one period; amplitude in m, default
     ``surfaces.builtin_demo_amplitude``: 15 % of the mesh diagonal, 1.0 on ``paper_surface``,
     0.1 on ``panel``, capped to peak at 0.25 m/s; centre ``[x, y, z]`` or the mesh's middle).
@@ -256,21 +259,30 @@ class Demonstration:
     t: np.ndarray | None = None
     positions: np.ndarray | None = None
     builtin: str | None = None
-    period: float = 2.0
+    period: float | None = None
     dt: float = 0.001
     amplitude: float | None = None
     centre: np.ndarray | None = None
 
+    @property
+    def builtin_period(self) -> float:
+        """The period of a built-in demonstration (s)."""
+        return BUILTIN_PERIOD if self.period is None else float(self.period)
+
     def to_dict(self) -> dict[str, Any]:
         if self.builtin is not None:
-            d: dict[str, Any] = {"builtin": self.builtin, "period": self.period, "dt": self.dt}
+            d: dict[str, Any] = {"builtin": self.builtin, "period": self.builtin_period,
+                                 "dt": self.dt}
             if self.amplitude is not None:
                 d["amplitude"] = self.amplitude
             if self.centre is not None:
                 d["centre"] = np.asarray(self.centre, float).tolist()
             return d
-        return {"t": np.asarray(self.t, float).tolist(),
-                "positions": np.asarray(self.positions, float).tolist()}
+        d = {"t": np.asarray(self.t, float).tolist(),
+             "positions": np.asarray(self.positions, float).tolist()}
+        if self.period is not None:
+            d["period"] = self.period
+        return d
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> Demonstration:
@@ -282,7 +294,7 @@ class Demonstration:
             if name not in BUILTIN_DEMOS:
                 raise ProtocolError(f"{what}: field 'builtin' is {name!r}; built-in "
                                     f"demonstrations: {', '.join(BUILTIN_DEMOS)}")
-            period = _json.get(obj, "period", "number", what=what, default=2.0,
+            period = _json.get(obj, "period", "number", what=what, default=BUILTIN_PERIOD,
                                minimum=0.01, maximum=600.0)
             dt = _json.get(obj, "dt", "number", what=what, default=0.001, minimum=1e-4,
                            maximum=0.1)
@@ -296,7 +308,7 @@ class Demonstration:
                                   minimum=1e-9, maximum=1e6)
             centre = _json.point(obj, "centre", what=what, default=None)
             return cls(builtin=name, period=period, dt=dt, amplitude=amplitude, centre=centre)
-        _json.check_fields(obj, {"t", "positions"}, what=what)
+        _json.check_fields(obj, {"t", "positions", "period"}, what=what)
         t = _json.array(obj, "t", None, what=what, max_rows=MAX_DEMO_SAMPLES,
                         min_rows=MIN_DEMO_SAMPLES)
         positions = _json.array(obj, "positions", 3, what=what, max_rows=MAX_DEMO_SAMPLES,
@@ -309,7 +321,9 @@ class Demonstration:
             i = int(np.flatnonzero(steps <= 0)[0])
             raise ProtocolError(f"{what}: 't' must be strictly increasing; t[{i + 1}] = "
                                 f"{t[i + 1]} <= t[{i}] = {t[i]}")
-        return cls(t=t, positions=positions)
+        period = _json.get(obj, "period", "number", what=what, default=None, minimum=0.001,
+                           maximum=MAX_DURATION_S)
+        return cls(t=t, positions=positions, period=period)
 
 
 @dataclass(frozen=True, eq=False)
@@ -436,8 +450,8 @@ class PlanRequest(Request):
     Fields: ``skill`` (id), optional ``start`` ``[x, y, z]`` (m; default: the skill's
     demonstrated start), ``centre`` ``[x, y, z]`` or ``centre_path``
     (:class:`CentrePath`; default: the skill's centre), ``duration`` (s, default 15),
-    ``dt`` (s, default 0.001), ``orientation`` (bool, default true: include set-point
-    quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
+    ``dt`` (s, default 0.001), ``period`` (s, default the demonstration's: the cycle
+    period), ``orientation`` (bool, default true: include set-point quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
     (:class:`ToolSpec`: check the plan's tool clearance; default none, no check) and
     ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides is refused
     with the error code ``gouging``).
@@ -455,6 +469,7 @@ class PlanRequest(Request):
     orientation: bool = True
     cutoff_hz: float = 5.0
     tool: ToolSpec | None = None
+    period: float | None = None
     allow_gouge: bool = False
 
     def fields(self) -> dict[str, Any]:
@@ -464,7 +479,8 @@ class PlanRequest(Request):
                 "duration": self.duration, "dt": self.dt, "orientation": self.orientation,
                 "cutoff_hz": self.cutoff_hz,
                 "tool": None if self.tool is None else self.tool.to_dict(),
-                "allow_gouge": True if self.allow_gouge else None}  # sent only when set
+                "allow_gouge": True if self.allow_gouge else None,  # sent only when set
+                "period": self.period}
 
     @property
     def n_samples(self) -> int:
@@ -489,6 +505,8 @@ class PlanRequest(Request):
                         maximum=1e4),
             tool=None if obj.get("tool") is None else ToolSpec.from_dict(obj["tool"], what),
             allow_gouge=g(obj, "allow_gouge", "bool", what=what, default=False),
+            period=g(obj, "period", "number", what=what, default=None, minimum=1e-2,
+                     maximum=MAX_DURATION_S),
         )
 
     @classmethod
@@ -577,6 +595,12 @@ class StreamStartRequest(PlanRequest):
                             maximum=10.0))
         req._check_size(what)
         return req
+
+    def __post_init__(self) -> None:
+        if not self.orientation:
+            raise ProtocolError("stream start request: 'orientation' must be true (a "
+                                "set-point stream always carries orientations); drop the "
+                                "field")
 
 
 @dataclass(frozen=True, eq=False)

@@ -135,9 +135,10 @@ def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray
         return demo.t, demo.positions
     from meshdmp import surfaces
 
-    kwargs: dict[str, Any] = {"period": demo.period, "dt": demo.dt}
+    kwargs: dict[str, Any] = {"period": demo.builtin_period, "dt": demo.dt}
     kwargs["amplitude"] = demo.amplitude if demo.amplitude is not None else \
-        surfaces.builtin_demo_amplitude(entry.mesh, demo.period, centred=demo.centre is not None)
+        surfaces.builtin_demo_amplitude(entry.mesh, demo.builtin_period,
+                                        centred=demo.centre is not None)
     if demo.centre is not None:
         kwargs["centre"] = entry.mesh.project(demo.centre)
     return surfaces.figure8_demo(entry.mesh, **kwargs)
@@ -147,15 +148,17 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     """Fit a MeshDMP on ``mesh`` from the request's demonstration and store it.
 
     Reply: ``skill`` (summary with ``id``), ``rmse`` (m, reproduction error of the fit),
-    ``period`` (s), ``seconds`` (fit time).
+    ``period`` (s), ``seconds`` (fit time), ``demo`` (what the analysis of the recording
+    found: :class:`meshdmp.demonstration.FitReport` as a dict).
     """
     from meshdmp import MeshDMP
 
     entry = cat.mesh(mesh)
     t, X = demonstration(entry, req.demo)
     kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha)) if v is not None}
+    given = req.demo.period if req.demo.builtin is None else None  # a built-in is one period
     t0 = time.perf_counter()
-    skill = MeshDMP(**kwargs).fit(entry.mesh, t, X)
+    skill = MeshDMP(**kwargs).fit(entry.mesh, t, X, period=given)
     seconds = time.perf_counter() - t0
     rmse = _finite_or_none(getattr(skill, "rmse_", None))
     period = _finite_or_none(getattr(skill, "period_", None))
@@ -164,7 +167,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     if cat.recordings is not None:
         cat.recordings.fit(entry, t, X, record.to_dict())
     return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
-                        seconds=seconds)
+                        seconds=seconds, demo=skill.fit_report_.to_dict())
 
 
 def _finite_or_none(x: Any) -> float | None:
@@ -208,7 +211,8 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
     centre: Any = req.centre
     if req.centre_path is not None:
         centre = req.centre_path
-    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt}
+    kwargs = {"start": req.start, "centre": centre, "duration": req.duration, "dt": req.dt,
+              "period": req.period}
     t0 = time.perf_counter()
     traj = skill.rollout(entry.mesh, **kwargs)
     n = len(traj.t)
@@ -284,9 +288,6 @@ def stream_records(cat: Catalog, mesh: str,
     """Plan a stream: all its set-point records, and what the stream header needs."""
     if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
         req = req.with_defaults()
-    if not req.orientation:
-        raise SkillError("a set-point stream always carries orientations; "
-                         "drop 'orientation': false")
     p = plan(cat, mesh, req)
     n = len(p.t)
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)

@@ -518,6 +518,6 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
     assert "1001 of 1001 set-points" in cli.stdout  # delivered ...
     assert "robot (bridge): rejected; 0 of 1001 set-points accepted, 1001 rejected" in cli.stdout
     assert "FAILED: the robot's bridge ended 'rejected'" in cli.stdout, cli.stdout
-    assert fit.returncode == 0 and "period 3.000 s" in fit.stdout, fit.stdout + fit.stderr
+    assert fit.returncode == 0 and "period 3.000" in fit.stdout, fit.stdout + fit.stderr
     radius = np.linalg.norm(demo_rep.positions - demo_rep.positions.mean(axis=0), axis=1)
     assert radius.max() == pytest.approx(0.05, rel=0.05)  # the figure-8's half-width
