@@ -80,14 +80,16 @@ def main(opts: dict) -> None:
     if rogue:
         rogue_session = zenoh.open(make_config(mode="peer", listen=[opts["rogue_listen"]],
                                                connect=[], multicast=False))
-        rogue_pub = rogue_session.declare_publisher(keys.setpoints_key(opts["stream_id"]),
-                                                    express=True)
+        rogue_pub = rogue_session.declare_publisher(
+            keys.setpoints_key(opts["stream_id"]), express=True,
+            congestion_control=zenoh.CongestionControl.BLOCK)
     with zenoh.open(conf) as session:
         token = None
         if opts.get("server_id"):
             token = session.liveliness().declare_token(keys.server_token(opts["server_id"]))
         pub = session.declare_publisher(keys.setpoints_key(opts["stream_id"]),
-                                        express=True, priority=zenoh.Priority.REAL_TIME)
+                                        express=True, priority=zenoh.Priority.REAL_TIME,
+                                        congestion_control=zenoh.CongestionControl.BLOCK)
         ctl = session.declare_publisher(keys.control_key(opts["stream_id"]))
         print("ready", flush=True)
         sys.stdin.readline()

@@ -272,7 +272,7 @@ def test_rogue_records_on_the_live_stream_are_rejected_and_the_stream_completes_
     (NaN, 1 m jump, seq 100,000 ahead, a past seq, another stream's record): each is refused
     without moving the bridge's sequence or jump reference, and the stream completes with
     exactly those 5 seqs missing."""
-    cfg = BridgeConfig(prebuffer=0.06)  # a loaded 2-core machine: no underrun from jitter
+    cfg = BridgeConfig(prebuffer=0.2)  # a loaded 2-core machine: no underrun from jitter
     report, robot, _ = _run(tmp_path, n=1000, lead=0.05, server_id="pub-r", config=cfg,
                             rogue=[[s, k] for s, k in ROGUE.items()])
     assert report.outcome == "completed", (report.message, report.events)
@@ -319,7 +319,7 @@ def test_control_messages_of_another_stream_or_server_are_refused_and_change_not
         time.sleep(0.05)
 
     try:
-        cfg = BridgeConfig(prebuffer=0.06)  # a loaded 2-core machine: no underrun from jitter
+        cfg = BridgeConfig(prebuffer=0.2)  # a loaded 2-core machine: no underrun from jitter
         report, robot, _ = _run(tmp_path, kill_after=0.5, n=2500, lead=0.05, server_id="pub-c",
                                 config=cfg, connect=[intruder_at], during=during)
     finally:
@@ -341,7 +341,7 @@ def test_control_messages_of_another_stream_or_server_are_refused_and_change_not
 
 def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
     """SIGKILL ``meshdmp serve`` mid-stream on the curved ``panel``: the stop ramp runs past the
-    buffered set-points (a 0.3 s ramp covers 150 ms of stream time, the buffer holds < 80 ms),
+    buffered set-points (a 0.4 s ramp covers 200 ms of stream time, the buffer holds < 120 ms),
     and there it walks on the mesh: every commanded pose of the bridge's recording is within
     the bridge's surface tolerance (a straight line left the part by 10 mm here)."""
     from meshdmp import surfaces
@@ -350,8 +350,9 @@ def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
     mesh = surfaces.builtin("panel")
     # max_extrapolation 5 cm: most of the ramp is past the path; the angular limits are raised
     # because the built-in figure-8's tool turns faster than the default 6 rad/s on the panel
-    cfg = BridgeConfig(stop_time=0.3, max_extrapolation=0.05, max_angular_speed=40.0,
-                       max_angle_jump=1.0)
+    # (prebuffer 60 ms against jitter on a loaded machine; the 0.4 s ramp covers 200 ms)
+    cfg = BridgeConfig(stop_time=0.4, max_extrapolation=0.05, max_angular_speed=40.0,
+                       max_angle_jump=1.0, prebuffer=0.06)
     report, robot, _, _, _ = _kill_real_server_mid_stream(tmp_path, "panel", cfg, mesh=mesh,
                                                           after=1.0)
     assert report.outcome in ("source_lost", "underrun"), report.events
@@ -382,7 +383,8 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
     from meshdmp.protocol import keys
 
     got: dict = {}
-    cfg = BridgeConfig(prebuffer=0.06, **({"max_speed": 0.1} if case == "refused" else {}))
+    cfg = BridgeConfig(prebuffer=0.2,  # a loaded 2-core machine: no underrun from jitter
+                       **({"max_speed": 0.1} if case == "refused" else {}))
 
     def during(phase, pub):
         if phase != "before":
@@ -447,9 +449,9 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
 
 
 def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_reports_a_refusing_robot(tmp_path):
-    """``meshdmp serve`` on the plane. (1) A bridge with the default limits (1 m/s) waits for
-    stream b-limits: a figure-8 of 0.85 m amplitude (the old built-in size) peaks at ~3.8 m/s,
-    so the stream start is refused before the first set-point, naming the limit and the
+    """``meshdmp serve`` on the plane. (1) A bridge limited to 0.1 m/s waits for stream
+    b-limits: the built-in figure-8 peaks at ~0.25 m/s (within the default limits), so the
+    stream start is refused before the first set-point, naming the bridge's limit and the
     sample, and the bridge gets nothing. (2) A bridge with the wrong part loaded (the sphere)
     rejects every set-point as off its surface: ``meshdmp stream`` reports the stream as
     failed with the bridge's counts and exits 1. (3) ``meshdmp fit --demo figure8`` takes
@@ -476,15 +478,15 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
             # a zenoh client of the server, as `meshdmp bridge` is: the server forwards its state
             bridge_session = zenoh.open(make_config(mode="client", connect=[endpoint], listen=[],
                                                     multicast=False))
-            skill = c.fit("plane", amplitude=0.85)["skill"]["id"]
+            skill = c.fit("plane")["skill"]["id"]
             bridge = Bridge(bridge_session, "b-limits", SimulatedImpedanceRobot(),
-                            config=BridgeConfig(start_timeout=30.0)).start()
+                            config=BridgeConfig(start_timeout=30.0, max_speed=0.1)).start()
             time.sleep(0.3)  # its state (with its limits) has reached the server
             with pytest.raises(RequestRefusedError) as err:
                 c.start_stream("plane", skill, stream_id="b-limits", duration=2.0)
             text = str(err.value)
-            assert "max_speed = 1 m/s" in text and "at sample" in text, text
-            assert "b-limits" in text
+            assert "max_speed = 0.1 m/s" in text and "at sample" in text, text
+            assert "b-limits" in text and "announced" in text
             time.sleep(0.3)
             bridge.request_stop()
             assert bridge.wait(5)
@@ -492,7 +494,6 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
             assert first.received == 0 and first.outcome == "interrupted"
 
             bridge = Bridge(bridge_session, "b-wrong-part", SimulatedImpedanceRobot(),
-                            config=BridgeConfig(max_speed=6.0),
                             mesh=surfaces.builtin("sphere")).start()
             time.sleep(0.3)
             cli = subprocess.run(
