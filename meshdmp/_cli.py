@@ -210,7 +210,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --connect: this client's zenoh configuration (credentials, TLS)")
     p.add_argument("--timeout", type=float, default=30.0, help="with --connect: seconds allowed (default 30)")
     p.add_argument("--amplitude", type=float,
-                   help="with --demo figure8: its size, m (default: peaking at 0.25 m/s, at most "
+                   help="with --demo figure8: its size, m (default: peaking at 0.15 m/s, at most "
                    "15 %% of the mesh diagonal)")
     p.set_defaults(func=cmd_fit)
 

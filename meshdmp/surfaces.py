@@ -195,9 +195,10 @@ def lift(mesh: Mesh, centre, uv: np.ndarray, axis=None) -> np.ndarray:
     return mesh.project_many(X)[2]
 
 
-#: peak speed (m/s) of the planning service's built-in figure-8, well inside the bridge's
-#: default 1 m/s (a polishing speed; relief and the skill's reproduction add a little)
-BUILTIN_DEMO_SPEED = 0.25
+#: peak speed (m/s) of the planning service's built-in figure-8: a polishing speed, inside
+#: the bridge's default limits on every built-in mesh (1 m/s; and 6 rad/s of tool turn:
+#: 3.2 rad/s on the panel's tightest bump at this speed, 7.4 at 0.25 m/s)
+BUILTIN_DEMO_SPEED = 0.15
 
 
 def builtin_demo_amplitude(mesh: Mesh, period: float = 2.0, *, centred: bool = False,

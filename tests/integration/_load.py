@@ -16,11 +16,16 @@ from meshdmp.client.client import Client
 from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
+#: the unit-scale paper surface runs its figure-8 at ~4.5 m/s: plan for a robot with room to
+#: spare (the default bridge limits would refuse it; this measures the service, not limits)
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
+
 CLIENT = r"""
 import json, sys, time
 from meshdmp.client.client import Client
 from meshdmp.errors import MeshDMPError
 endpoint, skill, seconds, k = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+ROOMY = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02, "max_angle_jump": 0.2}
 stats = {"fit": [], "plan": [], "errors": []}
 with Client([endpoint], timeout=120.0) as c:
     c.meshes()
@@ -34,7 +39,7 @@ with Client([endpoint], timeout=120.0) as c:
                 c.fit("plane", period=1.0, dt=0.002)
                 stats["fit"].append(time.perf_counter() - t0)
             else:
-                c.plan("paper_surface", skill, duration=1.0)
+                c.plan("paper_surface", skill, duration=1.0, limits=ROOMY)
                 stats["plan"].append(time.perf_counter() - t0)
         except MeshDMPError as exc:
             stats["errors"].append(str(exc))
@@ -68,7 +73,7 @@ def stream_under_load(tmp: Path, stream_s: float, n_clients: int) -> dict[str, A
             for p in clients:
                 assert p.stdout.readline().strip() == "ready"
             report = c.stream("paper_surface", skill, duration=stream_s, timeout=120.0,
-                              silence_timeout=10.0)
+                              silence_timeout=10.0, limits=ROOMY)
             finished = c.status()[0]["finished"]
         results = [json.loads(p.communicate(timeout=180)[0].strip().splitlines()[-1])
                    for p in clients]

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
+from meshdmp.limits import MotionLimits
 from meshdmp.recording import Recorder, read_recording, salvage_leftovers
 from meshdmp.robot import SimulatedImpedanceRobot
 
@@ -188,7 +189,7 @@ def test_bad_setpoints_over_the_wire_are_rejected_and_never_reach_the_robot(tmp_
 
 
 def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(),
-                                 after=0.5):
+                                 after=0.5, amplitude=None):
     """``meshdmp serve`` on ``mesh_name`` -> fit the built-in figure-8 -> stream 5 s -> bridge
     -> simulated robot; SIGKILL the server (and its workers) ``after`` s into the play-out.
 
@@ -209,12 +210,14 @@ def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(
     try:
         with Client([endpoint], timeout=60.0) as c:
             demo.wait_for_server(c, server_id, proc)
-            skill = c.fit(mesh_name, name="figure-8")["skill"]["id"]
+            skill = c.fit(mesh_name, name="figure-8", amplitude=amplitude)["skill"]["id"]
             robot = SimulatedImpedanceRobot()
             stream_id = new_stream_id()
             with Recorder(tmp_path / "bridge.mcap", salvage=False) as rec:
                 bridge = Bridge(c.session, stream_id, robot, rec, config=cfg, mesh=mesh).start()
-                c.start_stream(mesh_name, skill, stream_id=stream_id, duration=5.0)
+                # planned for this bridge's limits (the server refuses a plan over them)
+                c.start_stream(mesh_name, skill, stream_id=stream_id, duration=5.0,
+                               limits=MotionLimits.from_dict(cfg.to_dict(), ignore_unknown=True))
                 deadline = time.monotonic() + 10
                 while bridge.report.play_started_at is None and bridge.playout.state != "done" \
                         and time.monotonic() < deadline:
@@ -353,8 +356,9 @@ def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
     # (prebuffer 60 ms against jitter on a loaded machine; the 0.4 s ramp covers 200 ms)
     cfg = BridgeConfig(stop_time=0.4, max_extrapolation=0.05, max_angular_speed=40.0,
                        max_angle_jump=1.0, prebuffer=0.06)
+    # the paper's size on the panel (0.1 m, ~0.47 m/s), not the service's gentler default
     report, robot, _, _, _ = _kill_real_server_mid_stream(tmp_path, "panel", cfg, mesh=mesh,
-                                                          after=1.0)
+                                                          after=1.0, amplitude=0.1)
     assert report.outcome in ("source_lost", "underrun"), report.events
     assert report.detect_delay <= 0.05            # the ramp starts within 50 ms of the underrun
     assert report.rejected_total == 0 and report.played > 500
@@ -450,7 +454,7 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
 
 def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_reports_a_refusing_robot(tmp_path):
     """``meshdmp serve`` on the plane. (1) A bridge limited to 0.1 m/s waits for stream
-    b-limits: the built-in figure-8 peaks at ~0.25 m/s (within the default limits), so the
+    b-limits: the built-in figure-8 peaks at ~0.15 m/s (within the default limits), so the
     stream start is refused before the first set-point, naming the bridge's limit and the
     sample, and the bridge gets nothing. (2) A bridge with the wrong part loaded (the sphere)
     rejects every set-point as off its surface: ``meshdmp stream`` reports the stream as

@@ -16,8 +16,8 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
                                  follow_plan, impedance_torque, moving_mean)
-from meshdmp.orientation import orientation_setpoints, quaternion_to_matrix
-from meshdmp.paper import face_centre_near, plane_skill, start_at_distance
+from meshdmp.orientation import quaternion_to_matrix
+from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.recording import Recorder, read_recording
 from meshdmp.robot import Pose
 
@@ -107,15 +107,20 @@ def test_free_space_tracking_with_the_acceleration_feedforward_is_sub_millimetre
         robot.close()
 
 
-def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptance(fender, ellipse_plan):
+@pytest.fixture(scope="module")
+def fender_run(fender, ellipse_plan):
     traj = ellipse_plan
     robot = Iiwa14Robot(fender)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)
         run = follow_plan(robot, traj.t, traj.positions, Q)
     finally:
         robot.close()
+    return robot, run
+
+
+def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptance(fender_run):
+    robot, run = fender_run
     tr = run.tracking
     assert run.completed and tr.violations == 0
     assert tr.position_rms <= 2e-3 and math.degrees(tr.orientation_rms) <= 0.5
@@ -134,8 +139,7 @@ def test_a_limit_violation_stops_the_arm_smoothly_and_is_recorded(fender, ellips
     slow = replace(IIWA14_LIMITS, speed=IIWA14_LIMITS.speed * 0.1)  # 7.5-13.5 deg/s
     robot = Iiwa14Robot(fender, limits=slow)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)
         run = follow_plan(robot, traj.t, traj.positions, Q)
         assert not run.completed and run.fault.startswith("joint limit: A")
         v = robot.violations
@@ -178,8 +182,7 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
     n = 500
     robot = Iiwa14Robot(fender)
     try:
-        Q = orientation_setpoints(traj.positions[:n], traj.normals[:n], 0.001,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(fender, traj, robot)[:n]
         with Recorder(tmp_path / "arm.mcap", mesh=fender, salvage=False) as rec:
             run = follow_plan(robot, traj.t[:n], traj.positions[:n], Q, recorder=rec)
     finally:
@@ -204,3 +207,21 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
     base = np.array([pts[0]["x"], pts[0]["y"], pts[0]["z"]])
     np.testing.assert_allclose(base, default_part_pose(fender).matrix()[:3, :3].T
                                @ -default_part_pose(fender).position, atol=1e-9)
+
+
+def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path):
+    """``meshdmp paper --only iiwa_fender``'s figures and table row, on the short run."""
+    from meshdmp.paper import _iiwa_row, plot_crest_poses, plot_iiwa_run
+
+    _, run = fender_run
+    row = _iiwa_row("ellipse", ellipse_plan, run, fender)
+    assert row["limit violations"] == 0 and row["completed"]
+    assert row["peak speed m/s"] == pytest.approx(0.126, abs=0.005)
+    # the crest is crossed: the TCP changes sides of the crest line y = 0.4 x^2
+    tcp = run.arm[:, -1]
+    d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
+    assert (d > 0.02).any() and (d < -0.02).any()
+    for fig in (plot_iiwa_run(run, tmp_path / "limits.png", title="t"),
+                plot_crest_poses(fender, run, tmp_path / "crest.png", title="t")):
+        data = fig.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
