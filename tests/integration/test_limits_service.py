@@ -28,9 +28,11 @@ def catalog(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fast_skill(catalog):
-    """The old demo's skill: the built-in figure-8 on the panel, 2 s period: 0.48 m/s peak,
-    over the ridges of the panel (a fast tool turn)."""
-    return handlers.handle_fit(catalog, MESH, msg.FitRequest(name="old demo"))["skill"]["id"]
+    """The old demo's skill: the built-in figure-8 on the panel at the paper's size (0.1 m; the
+    service's default is now smaller), 2 s period: 0.48 m/s peak, over the ridges of the panel
+    (a fast tool turn)."""
+    return handlers.handle_fit(catalog, MESH, msg.FitRequest(
+        name="old demo", demo=msg.Demonstration(builtin="figure8", amplitude=0.1)))["skill"]["id"]
 
 
 def _joined(parts, name):
@@ -160,7 +162,7 @@ def service(tmp_path_factory):
     try:
         with Client([endpoint], timeout=60.0) as c:
             wait_for_server(c, "lim-svc", proc)
-            sid = c.fit(MESH, name="old demo")["skill"]["id"]
+            sid = c.fit(MESH, name="old demo", amplitude=0.1)["skill"]["id"]
             yield c, sid
     finally:
         assert stop_server_process(proc) == 0, (tmp / "server.log").read_text()
