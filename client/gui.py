@@ -19,8 +19,9 @@ What the operator does:
   the plan reports: boundary hits (red), tool gouging (magenta), speed against the bridge's
   limits (green at rest, yellow at the limit, orange beyond);
 * **Run** streams the motion to a bridge (the stream id is the robot's id, as the access
-  control names bridges) and moves a marker along the commanded pose; **Stop** stops it;
-  the stream's report (received, gaps, lateness) is shown at the end.
+  control names bridges) and moves a marker along the commanded pose (orange), and along
+  the followed pose (green) when the bridge publishes its state; **Stop** stops it; the
+  stream's report (received, gaps, lateness) is shown at the end.
 
 Errors of the service (refusals, no server, access control, timeouts) are shown in the
 page, never raised into the page server. A health thread watches the servers' liveliness
@@ -233,6 +234,7 @@ class OperatorPage:
             self.bt_refresh = gui.add_button("Refresh lists")
             self.num_fit_period = gui.add_number("Pattern period (s)", 2.0, min=0.05, max=60.0,
                                                  step=0.05)
+            self.dd_frame = gui.add_dropdown("Forcing frame (fit)", ("centre", "velocity"))
             self.bt_fit_builtin = gui.add_button("Fit the built-in figure-8")
             self.up_demo = gui.add_upload_button("Fit from a demonstration CSV",
                                                  mime_type="text/csv")
@@ -246,6 +248,7 @@ class OperatorPage:
             self.cb_moving = gui.add_checkbox("Moving centre", False)
             self.num_centre_speed = gui.add_number("Centre speed (m/s)", 0.01, min=1e-4,
                                                    max=1.0, step=0.001)
+            self.cb_scale = gui.add_checkbox("Slow down to fit the limits", False)
             self.cb_tool = gui.add_checkbox("Check tool clearance", False)
             self.num_tool_radius = gui.add_number("Tool radius (m)", 0.02, min=1e-4, max=1.0,
                                                   step=0.001)
@@ -384,7 +387,7 @@ class OperatorPage:
         if self.state.mesh is None:
             raise MeshDMPError("choose a mesh first")
         rep = self.client.fit(self.state.mesh, period=float(self.num_fit_period.value),
-                              name="figure-8")
+                              name="figure-8", frame=self.dd_frame.value)
         self._fitted(rep)
 
     def _fit_csv(self, upload: Any) -> None:
@@ -401,7 +404,8 @@ class OperatorPage:
         finally:
             os.unlink(path)
         name = os.path.splitext(os.path.basename(upload.name or "demonstration"))[0][:64]
-        self._fitted(self.client.fit(self.state.mesh, t, X, name=name))
+        self._fitted(self.client.fit(self.state.mesh, t, X, name=name,
+                                     frame=self.dd_frame.value))
 
     def _fitted(self, rep: dict[str, Any]) -> None:
         sk = rep["skill"]
@@ -508,24 +512,48 @@ class OperatorPage:
         # the server checks the plan against the bridge's limits set on this page
         kw["limits"] = {"max_speed": float(self.num_max_speed.value),
                         "max_angular_speed": float(self.num_max_ang.value)}
+        if self.cb_scale.value:
+            kw["time_scaling"] = True
         return {"mesh": self.state.mesh, "skill": skill, **kw}
 
     def preview(self) -> Any:
-        """Plan through the service and draw the path; returns the plan (None if refused)."""
+        """Plan through the service and draw the path; returns the plan (raises if refused,
+        after drawing what was refused when it can)."""
+        try:
+            return self._preview()
+        except Exception as exc:
+            if self.md_preview.content == "planning ...":
+                self.md_preview.content = f"**Error:** {exc}"
+            raise
+
+    def _preview(self) -> Any:
+        from meshdmp.limits import MotionLimits
+
         m = self._motion()
         self.md_preview.content = "planning ..."
         dt = max(0.001, m["duration"] / 100_000)
+        d = MotionLimits()  # steps are limited per 1 kHz set-point; the preview may be coarser
+        m["limits"] = {**m["limits"], "max_jump": d.max_jump * dt / 0.001,
+                       "max_angle_jump": d.max_angle_jump * dt / 0.001}
+        mesh, skill = m.pop("mesh"), m.pop("skill")
         try:
-            traj = self.client.plan(m.pop("mesh"), m.pop("skill"), dt=dt, **m)
+            traj = self.client.plan(mesh, skill, dt=dt, **m)
             refused = None
         except RequestRefusedError as exc:
-            if exc.code != "gouging":
+            if exc.code not in ("gouging", "limits"):
                 self.viser.scene.remove_by_name("/plan")
                 self.md_preview.content = f"**Refused** ({exc.code}): {exc.server_message}"
                 raise
+            # draw what was refused: the same plan, neither gouging nor limits refused
             refused = exc
-            traj = self.client.plan(self.state.mesh, self.skill_id(), dt=dt, allow_gouge=True,
-                                    **m)
+            m["limits"] = {k: 1e6 for k in ("max_speed", "max_angular_speed", "max_jump",
+                                            "max_angle_jump")}  # the protocol's largest
+            try:
+                traj = self.client.plan(mesh, skill, dt=dt, **{**m, "allow_gouge": True})
+            except MeshDMPError as again:
+                self.md_preview.content = (f"**Refused** ({exc.code}): {exc.server_message} "
+                                           f"(and it cannot be drawn: {again})")
+                raise exc from None
         self.state.plan = traj
         self._draw_plan(traj, refused)
         return traj
@@ -556,9 +584,12 @@ class OperatorPage:
                          f"{clearance.get('n_collisions', 0)} colliding of "
                          f"{clearance.get('n_checked', 0)} checked samples")
         verdict = self._limits_verdict(traj, vmax, wmax)
+        scaled = (traj.report or {}).get("time_scaling")
+        if scaled:
+            lines.append(f"slowed down: {scaled.get('what') or scaled}")
         if refused is not None:
             lines.insert(0, f"**Refused** ({refused.code}): {refused.server_message} — drawn "
-                         "anyway, gouging in magenta")
+                         "anyway: gouging magenta, over the limits orange")
         elif verdict:
             lines.insert(0, "**The bridge would refuse this** (orange): " + verdict)
         else:
@@ -616,24 +647,38 @@ class OperatorPage:
         marker = scene.add_icosphere("/live/commanded", radius=r, color=(250, 80, 20),
                                      position=tuple(self.state.start if self.state.start
                                                     is not None else (0.0, 0.0, 0.0)))
+        followed = None
         last = 0.0
         try:
             for chunk in rx.chunks(timeout=5.0):
                 now = time.monotonic()
                 if now - last >= 1.0 / LIVE_RATE_HZ:
                     marker.position = tuple(float(x) for x in chunk.records["position"][-1])
+                    # the followed pose, if the bridge publishes its state (report.bridge)
+                    state = getattr(rx.report, "bridge", None)
+                    pos = getattr(state, "position", None)
+                    if pos is not None:
+                        if followed is None:
+                            followed = scene.add_icosphere("/live/followed", radius=r,
+                                                           color=(20, 160, 60),
+                                                           position=tuple(pos))
+                        followed.position = tuple(float(x) for x in pos)
                     last = now
             report = rx.report
             self.stream_report = report
             s = report.summary()
             lat = s["send_lateness_ms"]
+            state = getattr(report, "bridge", None)
             self.md_run.content = (
                 f"stream {s['stream_id']} ended **{s['end']}**"
                 f"{' (the server went away)' if s['server_gone'] else ''}: received "
                 f"{s['received']} of {s['expected']} set-points, gaps {s['gaps']}, out of "
                 f"order {s['out_of_order']}"
                 + (f"; send lateness p50 {lat['p50']:.3f} ms, p99 {lat['p99']:.3f} ms, max "
-                   f"{lat['max']:.3f} ms" if lat else ""))
+                   f"{lat['max']:.3f} ms" if lat else "")
+                + (f"  \nbridge: {state.outcome or state.state} ({state.message}), "
+                   f"{state.played} set-points played" if state is not None
+                   and hasattr(state, "played") else ""))
         except Exception as exc:
             self.md_run.content = f"**Error:** stream {rx.stream_id}: {exc}"
         finally:
