@@ -45,9 +45,11 @@ across edges, instead of the face normals that jump at every edge):
 
 Quaternions are ``(x, y, z, w)`` (Foxglove / ROS / scipy order), unit norm.
 
-:func:`orientation_setpoints` is the one-off function; :class:`OrientationFilter`
-keeps the state between chunks for a streaming producer (same results as one
-call on the concatenated input).  The loop is compiled with numba
+:func:`orientation_setpoints` is the one-off function, :func:`tool_orientation` the
+same with what it did (:class:`ToolOrientation`: limiter lag, axis error, tilt, a
+JSON summary); :class:`OrientationFilter` keeps the state between chunks for a
+streaming producer (same results as one call on the concatenated input, given the
+same reference frame).  The loop is compiled with numba
 (:func:`_setpoints_kernel`, cached on disk); :func:`_setpoints_reference` is the
 readable numpy version it is tested against.
 """

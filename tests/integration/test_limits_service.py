@@ -237,3 +237,46 @@ def test_service_time_scales_on_request_and_the_default_bridge_accepts_every_set
     assert received.complete
     assert report.outcome == "completed", report.message
     assert report.rejected_total == 0 and report.accepted == 3001
+
+
+def test_a_crease_is_turned_at_the_limited_rate_and_reported_in_the_plan(tmp_path):
+    """A 90 deg ridge (z = |x|, 5 mm triangles): the smooth normal field turns by 90 deg over
+    the two triangles beside the ridge (up to ~160 rad/m, ~100 along this path); a turn limiter
+    of 30 rad/m (``max_tool_curvature``) holds the tool's turn to 30 rad per metre travelled
+    there, and the plan says where and how far the tool fell behind."""
+    from meshdmp import Mesh, MeshDMP, surfaces
+    from meshdmp.server.store import SkillStore
+
+    u = np.linspace(-0.2, 0.2, 81)
+    Xg, Yg = np.meshgrid(u, u, indexing="ij")
+    V = np.column_stack([Xg.ravel(), Yg.ravel(), np.abs(Xg).ravel()])
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(80), np.arange(80), indexing="ij"))
+    a, b, c, d = i * 81 + j, (i + 1) * 81 + j, (i + 1) * 81 + j + 1, i * 81 + j + 1
+    roof = Mesh(V, np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])]),
+                name="roof")
+    cat = handlers.Catalog(meshes={"roof": handlers.MeshEntry("roof", roof, roof.cache,
+                                                              "test")},
+                           store=SkillStore(tmp_path / "s.sqlite"), server="roof")
+    t, X = surfaces.figure8_demo(roof, centre=[0.0, 0.0, 0.0], period=8.0, amplitude=0.06)
+    skill = MeshDMP().fit(roof, t, X)
+    rec = cat.store.add(skill.to_dict(), mesh="roof", name="across the ridge", rmse=0.0,
+                        period=8.0, n_basis=20)
+    lim = MotionLimits(max_angular_speed=30.0, max_angle_jump=0.5)
+    parts = handlers.handle_plan(cat, "roof", msg.PlanRequest(skill=rec.id, duration=8.0,
+                                                              limits=lim, cutoff_hz=1e4,
+                                                              max_tool_curvature=30.0))
+    rep = parts[0]["tool_orientation"]["turn_limiter"]
+    P, q = _joined(parts, "positions"), _joined(parts, "orientations")
+    ds = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    turn = quaternion_angle(q[1:], q[:-1])
+    print(f"\nroof: limiter held {rep['limited_samples']} samples ({rep['limited_seconds']:.3f} "
+          f"s), first at t = {rep['first']['t']:.3f} s, largest lag {rep['max_lag']['deg']:.1f} "
+          f"deg; tool turn per metre max {np.max(turn / np.maximum(ds, 1e-12)):.1f} rad/m")
+    assert rep["max_curvature"] == 30.0 and rep["limited_samples"] > 50
+    assert rep["max_lag"]["deg"] > 5.0 and rep["first"]["index"] >= 0
+    assert abs(P[rep["first"]["index"], 0]) < 0.01  # it starts at the ridge (x = 0)
+    # with the low-pass off (cut-off 10 kHz) the limiter alone sets the turn: <= 30 rad/m
+    moving = ds > 1e-6
+    assert (turn[moving] <= 30.0 * ds[moving] * 1.01 + 1e-9).all()
+    # and where it held the turn back, the tool's axis was that far behind the normal
+    assert parts[0]["tool_orientation"]["max_axis_error"]["deg"] >= rep["max_lag"]["deg"] - 1e-6
