@@ -247,9 +247,10 @@ def test_the_protocol_page_holds_against_the_server(client, skill):
     tol = plane["offset_tolerance"]
     assert tol == pytest.approx(0.05 * plane["diagonal"])
     circle = circle["skill"]["id"]
-    assert len(client.plan("plane", circle, start=[0.3, 0.0, 0.9 * tol], duration=0.1)) == 101
+    assert len(client.plan("plane", circle, start=[0.3, 0.0, 0.9 * tol], duration=0.1,
+                           limits=ROOMY)) == 101  # 1.9 m/s
     with pytest.raises(RequestRefusedError, match="invalid.*tolerance") as e:
-        client.plan("plane", circle, start=[0.3, 0.0, 1.1 * tol], duration=0.1)
+        client.plan("plane", circle, start=[0.3, 0.0, 1.1 * tol], duration=0.1, limits=ROOMY)
     assert e.value.code == "invalid"
 
 
@@ -305,7 +306,8 @@ def test_restart_keeps_skills_the_client_says_the_server_is_gone_and_sigterm_end
         assert len(traj) == 501
         # SIGTERM mid-stream: the stream ends "stopped", saying the server is shutting down
         with c.open_stream() as rx:
-            c.start_stream("plane", sid, stream_id=rx.stream_id, duration=20.0, delay_s=0.0)
+            c.start_stream("plane", sid, stream_id=rx.stream_id, duration=20.0, delay_s=0.0,
+                           limits=ROOMY)
             chunks = rx.chunks(timeout=10.0)
             for _ in range(10):
                 next(chunks)
