@@ -785,20 +785,29 @@ IIWA_CIRCLE = (0.03, 2.0)
 IIWA_MOVE = ((-0.12, -0.05), (0.12, 0.05))
 
 
+def tool_orientations(mesh: Mesh, traj, robot, dt: float = 0.001) -> np.ndarray:
+    """Orientation set-points (n, 4) of ``traj`` as the server plans them (the smooth normal
+    field, :func:`~meshdmp.orientation.orientation_setpoints`), started at the arm's tool
+    orientation carried onto the first normal (no turn at the start)."""
+    from .orientation import orientation_setpoints
+
+    normals = mesh.smooth_normals(traj.faces, traj.bary)
+    return orientation_setpoints(traj.positions, normals, dt,
+                                 initial=robot.tool_orientation_at(normals[0]))
+
+
 def iiwa_case(mesh: Mesh, skill, *, start, centre, duration: float, dt: float = 0.001,
               out: Path | None = None, label: str = "run", record: bool = True):
-    """One plan on the simulated iiwa14: rollout, orientation set-points started where the arm
-    is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
+    """One plan on the simulated iiwa14: rollout, orientation set-points (smooth normals) started
+    where the arm is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
     ``(traj, orientations, PlanRun)`` and writes ``out/<label>.mcap`` when ``record``."""
     from .client.iiwa import Iiwa14Robot, follow_plan
-    from .orientation import orientation_setpoints
     from .recording import Recorder
 
     traj = skill.rollout(mesh, start=start, centre=centre, duration=duration, dt=dt)
     robot = Iiwa14Robot(mesh, dt=dt)
     try:
-        Q = orientation_setpoints(traj.positions, traj.normals, dt,
-                                  initial=robot.tool_orientation_at(traj.normals[0]))
+        Q = tool_orientations(mesh, traj, robot, dt)
         rec = Recorder(Path(out) / f"{label}.mcap", mesh=mesh, salvage=False,
                        metadata={"experiment": "iiwa_fender", "case": label}) \
             if (record and out is not None) else None
@@ -913,7 +922,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     ax.set_zlim(c0[2] - r, c0[2] + r)
     ax.set_box_aspect((1, 1, 1))
     ax.set_title("the arm (base -> joints -> flange -> TCP)", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")
     ax2 = fig.add_subplot(1, 2, 2)
     x_mid = float(np.mean(tcp[idx, 0]))
     y = np.linspace(-0.15, 0.15, 300)
@@ -985,9 +994,12 @@ def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = Fals
                                            "commanded (dashed) vs followed (solid)"))
     res.figures.append(plot_iiwa_run(run2, out / "iiwa_fender_moving_force_limits.png",
                                      title="circle, moving centre: contact force and joint-limit margins"))
+    xs = np.linspace(-0.25, 0.25, 101)
+    crest = np.column_stack([xs, 0.4 * xs ** 2, np.zeros_like(xs)])
     res.figures.append(plot_top_view(
         mesh, {"followed": (h2["followed_position"], dict(color="tab:blue", lw=0.6)),
-               "centre g(t)": (traj2.centres, dict(color="tab:orange", lw=2.0))},
+               "centre g(t)": (traj2.centres, dict(color="tab:orange", lw=2.0)),
+               "crest (y = 0.4 x^2)": (crest, dict(color="tab:purple", lw=1.0, ls=":"))},
         out / "iiwa_fender_moving_top.png",
         title=f"Fig. 5(a): centre shifted from g_start to g_final in {t_moving:g} s (top view)"))
     speed = float(np.linalg.norm(gb - ga)) / t_moving
