@@ -224,7 +224,9 @@ def test_service_time_scales_on_request_and_the_default_bridge_accepts_every_set
     traj = c.plan(MESH, sid, duration=3.0, time_scaling=True)
     assert traj.report["time_scaling"]["factor"] > 1.5
     assert traj.report["peaks"]["angular_speed"]["value"] <= 6.0
-    bridge = _bridge(c, "lim-scaled")
+    # default limits; longer buffers and watchdogs than a robot PC's: this 2-core machine is
+    # shared and stalls delivery for 100-300 ms under load, which is not what this tests
+    bridge = _bridge(c, "lim-scaled", prebuffer=0.3, stall_timeout=1.5, max_lateness=1.5)
     with c.open_stream("lim-scaled") as rx:
         rep = c.start_stream(MESH, sid, stream_id="lim-scaled", duration=3.0, time_scaling=True)
         from meshdmp.protocol import setpoints as sp
