@@ -114,3 +114,13 @@ def test_bridge_cli_robot_choices_and_part_pose():
     assert isinstance(make_robot("point-mass"), SimulatedImpedanceRobot)
     with pytest.raises(ValueError, match="unknown robot"):
         make_robot("ur5")
+
+
+def test_meshdmp_bridge_robot_iiwa14_needs_its_workpiece(capsys):
+    from meshdmp.cli import main
+
+    assert main(["bridge", "robot1", "--robot", "iiwa14"]) == 1
+    assert "--robot iiwa14 needs --mesh" in capsys.readouterr().err
+    assert main(["bridge", "robot1", "--robot", "iiwa14", "--mesh", "fender",
+                 "--part-pose", "3,0,0.3"]) == 1  # 3 m away: out of reach, said before anything runs
+    assert "out of the arm's reach" in capsys.readouterr().err
