@@ -91,6 +91,7 @@ def make_robot(kind: str, mesh=None, part_pose=None):
 
 def _main(args: argparse.Namespace) -> int:
     from meshdmp.errors import MeshDMPError
+    from meshdmp.protocol import keys
     from meshdmp.recording import Recorder
 
     from .bridge import BridgeConfig, run_bridge
@@ -108,7 +109,9 @@ def _main(args: argparse.Namespace) -> int:
         raise MeshDMPError("--robot iiwa14 needs --mesh (the workpiece it presses on)")
     part_pose = parse_part_pose(args.part_pose) if args.part_pose else None
     robot = make_robot(args.robot, mesh, part_pose)
-    conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
+    # a zenoh client of its server (or router): that node forwards the bridge's state
+    # (meshdmp/v1/stream/ID/bridge) to the operator's session too
+    conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
                        config_file=args.zenoh_config)
     recorder = None
     if args.record:
@@ -116,7 +119,8 @@ def _main(args: argparse.Namespace) -> int:
                             metadata={"stream_id": args.stream_id, "role": "bridge"})
         for s in recorder.salvaged:
             print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
-    print(f"bridge: waiting for stream {args.stream_id!r} ...", flush=True)
+    print(f"bridge: waiting for stream {args.stream_id!r} (state on "
+          f"{keys.bridge_state_key(args.stream_id)}) ...", flush=True)
     t0 = time.monotonic()
     try:
         report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,

@@ -75,9 +75,18 @@ def cmd_fit(args) -> int:
     if not args.out:
         raise SkillError("--out skill.json is required for a local fit (or pass --connect to fit on a server)")
     mesh = mesh_from_arg(args.mesh, args.repair)
-    t, X = read_demo_csv(args.demo)
+    if args.demo == "figure8":  # the planning service's built-in demonstration, made here
+        from . import surfaces
+
+        period = args.period or 2.0
+        amp = args.amplitude if args.amplitude is not None else \
+            surfaces.builtin_demo_amplitude(mesh, period)
+        t, X = surfaces.figure8_demo(mesh, period=period, amplitude=amp)
+    else:
+        t, X = read_demo_csv(args.demo)
     skill = MeshDMP(n_basis=args.n_basis, alpha=args.alpha, beta=args.beta, frame=args.frame)
-    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"), period=args.period)
+    skill.fit(mesh, t, X, centre=parse_point(args.centre, "centre"),
+              period=period if args.demo == "figure8" else args.period)
     skill.save(args.out)
     print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.4f} s, "
           f"reproduction RMSE {skill.rmse_:.3g}, reference radius {skill.reference_radius_:.4g}")
@@ -182,9 +191,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "JSON skill that records how it was fitted.",
     )
     p.add_argument("--mesh", required=True, help="mesh file (STL/OBJ/PLY/OFF/GLB) or built-in name (paper_surface, plane, ...)")
-    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one or several cycles")
+    p.add_argument("--demo", required=True, help="CSV with header t,x,y,z: one or several "
+                   "cycles; or 'figure8', the built-in demonstration (--amplitude, --period)")
     p.add_argument("--period", type=float, default=None,
-                   help="cycle period in s, if known (default: estimated from the recording)")
+                   help="cycle period in s, if known (default: estimated from the recording); "
+                   "with --demo figure8: its period (default 2)")
     p.add_argument("--out", help="skill JSON to write")
     p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
     p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")
@@ -198,6 +209,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-config", metavar="JSON5",
                    help="with --connect: this client's zenoh configuration (credentials, TLS)")
     p.add_argument("--timeout", type=float, default=30.0, help="with --connect: seconds allowed (default 30)")
+    p.add_argument("--amplitude", type=float,
+                   help="with --demo figure8: its size, m (default: peaking at 0.15 m/s, at most "
+                   "15 %% of the mesh diagonal)")
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser(
