@@ -46,6 +46,9 @@ def register(subparsers) -> None:
                    help="s the 1 kHz loop may fall behind before it faults (default 0.2; 30 with "
                         "--robot iiwa14, whose physics runs inside the tick)")
     p.add_argument("--start-timeout", type=float, help="s (default 10)")
+    p.add_argument("--realtime-priority", type=int,
+                   help="ask SCHED_FIFO at this priority for the 1 kHz loop (default 0: don't); "
+                        "the report says whether it was granted")
     p.add_argument("--timeout", type=float, help="stop (smoothly) after this many seconds")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_main)
@@ -88,6 +91,7 @@ def make_robot(kind: str, mesh=None, part_pose=None):
 
 def _main(args: argparse.Namespace) -> int:
     from meshdmp.errors import MeshDMPError
+    from meshdmp.protocol import keys
     from meshdmp.recording import Recorder
 
     from .bridge import BridgeConfig, run_bridge
@@ -95,7 +99,8 @@ def _main(args: argparse.Namespace) -> int:
 
     given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
-                                            "start_timeout", "server_id", "max_lateness")}
+                                            "start_timeout", "server_id", "max_lateness",
+                                            "realtime_priority")}
     if args.robot == "iiwa14" and given["max_lateness"] is None:
         given["max_lateness"] = 30.0
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
@@ -104,7 +109,9 @@ def _main(args: argparse.Namespace) -> int:
         raise MeshDMPError("--robot iiwa14 needs --mesh (the workpiece it presses on)")
     part_pose = parse_part_pose(args.part_pose) if args.part_pose else None
     robot = make_robot(args.robot, mesh, part_pose)
-    conf = make_config(mode="peer", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
+    # a zenoh client of its server (or router): that node forwards the bridge's state
+    # (meshdmp/v1/stream/ID/bridge) to the operator's session too
+    conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
                        config_file=args.zenoh_config)
     recorder = None
     if args.record:
@@ -112,7 +119,8 @@ def _main(args: argparse.Namespace) -> int:
                             metadata={"stream_id": args.stream_id, "role": "bridge"})
         for s in recorder.salvaged:
             print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
-    print(f"bridge: waiting for stream {args.stream_id!r} ...", flush=True)
+    print(f"bridge: waiting for stream {args.stream_id!r} (state on "
+          f"{keys.bridge_state_key(args.stream_id)}) ...", flush=True)
     t0 = time.monotonic()
     try:
         report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,
@@ -129,7 +137,8 @@ def _main(args: argparse.Namespace) -> int:
               f"{report.rejected_total} rejected {report.rejected or ''}, "
               f"{report.duplicates} duplicates, {report.missing} missing in {report.gaps} gaps")
         print(f"  loop: {report.ticks} ticks, p99 lateness {report.p99_lateness * 1e3:.3f} ms, "
-              f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm")
+              f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm; "
+              f"at {report.realtime}")
         if report.stop_duration is not None:
             print(f"  stop: {report.stop_duration:.3f} s over {report.stop_distance * 1e3:.2f} mm"
                   + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "

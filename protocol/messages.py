@@ -268,8 +268,9 @@ class Demonstration:
     Recorded: ``{"t": [...], "positions": [[x, y, z], ...], "period": null}`` (s, m; t strictly
     increasing, not necessarily uniform; one or several cycles; ``period`` in s if known, else
     the server estimates it). Built-in: ``{"builtin": "figure8", "period": 2.0, "dt": 0.001,
-    "amplitude": null, "centre": null}`` (one period; amplitude in m, default 15 % of the mesh
-    diagonal or 1.0 on ``paper_surface``; centre ``[x, y, z]`` or the mesh's middle).
+    "amplitude": null, "centre": null}`` (one period; amplitude in m, default
+    ``surfaces.builtin_demo_amplitude``: 15 % of the mesh diagonal, 1.0 on ``paper_surface``,
+    0.1 on ``panel``, capped to peak at 0.15 m/s; centre ``[x, y, z]`` or the mesh's middle).
     """
 
     t: np.ndarray | None = None
@@ -347,8 +348,9 @@ class FitRequest(Request):
     """Fit a skill on a mesh (key ``meshdmp/v1/fit/{mesh}``).
 
     Fields: ``demo`` (:class:`Demonstration`), optional ``n_basis`` (int, 1..500),
-    ``alpha`` (gain, > 0), ``name`` (label, <= 128 characters); absent numbers take the
-    library defaults.
+    ``alpha`` (gain, > 0), ``name`` (label, <= 128 characters), ``frame`` (the forcing
+    term's frame: ``"centre"`` or ``"velocity"``, see :mod:`meshdmp.dmp`); absent fields
+    take the library defaults.
     """
 
     KIND: ClassVar[str] = "fit"
@@ -357,10 +359,11 @@ class FitRequest(Request):
     n_basis: int | None = None
     alpha: float | None = None
     name: str | None = None
+    frame: str | None = None
 
     def fields(self) -> dict[str, Any]:
         return {"demo": self.demo.to_dict(), "n_basis": self.n_basis, "alpha": self.alpha,
-                "name": self.name}
+                "name": self.name, "frame": self.frame}
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> FitRequest:
@@ -372,7 +375,16 @@ class FitRequest(Request):
             alpha=_json.get(obj, "alpha", "number", what=what, default=None, minimum=1e-6,
                             maximum=1e4),
             name=_json.get(obj, "name", "str", what=what, default=None, max_len=MAX_NAME_LEN),
+            frame=_frame(_json.get(obj, "frame", "str", what=what, default=None, max_len=16),
+                         what),
         )
+
+
+def _frame(frame: str | None, what: str) -> str | None:
+    if frame not in (None, "centre", "velocity"):
+        raise ProtocolError(f"{what}: 'frame' must be \"centre\" or \"velocity\", got "
+                            f"{frame!r}")
+    return frame
 
 
 @dataclass(frozen=True, eq=False)

@@ -136,8 +136,9 @@ def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray
     from meshdmp import surfaces
 
     kwargs: dict[str, Any] = {"period": demo.builtin_period, "dt": demo.dt}
-    if demo.amplitude is not None:
-        kwargs["amplitude"] = demo.amplitude
+    kwargs["amplitude"] = demo.amplitude if demo.amplitude is not None else \
+        surfaces.builtin_demo_amplitude(entry.mesh, demo.builtin_period,
+                                        centred=demo.centre is not None)
     if demo.centre is not None:
         kwargs["centre"] = entry.mesh.project(demo.centre)
     return surfaces.figure8_demo(entry.mesh, **kwargs)
@@ -154,7 +155,8 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
 
     entry = cat.mesh(mesh)
     t, X = demonstration(entry, req.demo)
-    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha)) if v is not None}
+    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
+                                ("frame", req.frame)) if v is not None}
     given = req.demo.period if req.demo.builtin is None else None  # a built-in is one period
     t0 = time.perf_counter()
     skill = MeshDMP(**kwargs).fit(entry.mesh, t, X, period=given)
