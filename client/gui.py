@@ -659,7 +659,7 @@ class OperatorPage:
                     pos = getattr(state, "position", None)
                     if pos is not None:
                         if followed is None:
-                            followed = scene.add_icosphere("/live/followed", radius=r,
+                            followed = scene.add_icosphere("/live/followed", radius=0.8 * r,
                                                            color=(20, 160, 60),
                                                            position=tuple(pos))
                         followed.position = tuple(float(x) for x in pos)

@@ -253,8 +253,10 @@ from meshdmp.client.zconfig import client_config
 endpoint, robot, mesh, cfg = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
 def ready():
     print("ready", flush=True)
-report = run_bridge(client_config([endpoint]), robot, config=BridgeConfig(**cfg),
-                    mesh=surfaces.builtin(mesh), ready=ready)
+# client mode, as a bridge joins a deployment: its state publications are then forwarded to
+# the page's session (a peer does not forward one peer's publications to another)
+report = run_bridge(client_config([endpoint], mode="client"), robot,
+                    config=BridgeConfig(**cfg), mesh=surfaces.builtin(mesh), ready=ready)
 print(json.dumps(report.to_dict(), default=str), flush=True)
 """
 #: the bridge's limits and buffers in this test: the panel's relief turns the tool at up to
@@ -427,6 +429,9 @@ def test_click_centre_and_start_preview_run_and_stop(tmp_path, browser):
             assert report["received"] == 3001 and report["accepted"] == 3001
             assert report["missing"] == 0
             tab.text("ended completed", timeout=20)
+            # the bridge publishes its state: the page shows its followed pose and outcome
+            _wait(lambda: "bridge: completed" in tab.page.content(), 20,
+                  "the bridge's own report in the page")
             _lap("run done")
             (done,) = _finished(client, ROBOT)
             assert done["reason"] == "completed" and done["last_seq"] == 3000
