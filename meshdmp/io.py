@@ -36,6 +36,32 @@ __all__ = ["SUPPORTED_FORMATS", "load_mesh", "read_mesh_arrays"]
 SUPPORTED_FORMATS = {"stl": "stl", "obj": "obj", "ply": "ply", "off": "off", "glb": "glb"}
 
 
+_REEXPORT = "re-export it from the modelling tool"
+
+
+def _check_text_encoding(p: Path, ext: str) -> None:
+    """Refuse an OBJ, or an STL that is not well-formed binary, that is not UTF-8 text.
+
+    Checked here, not left to trimesh: whether trimesh then guesses an encoding
+    depends on which optional packages happen to be installed, and garbage would
+    come out as "no triangles" instead of "not a valid file".
+    """
+    if ext not in ("obj", "stl"):
+        return
+    data = p.read_bytes()
+    if ext == "stl" and len(data) >= 84:
+        n_faces = int.from_bytes(data[80:84], "little")
+        if len(data) == 84 + 50 * n_faces:
+            return  # well-formed binary STL
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MeshFileError(
+            f"{p}: not a valid {ext.upper()} file (neither well-formed binary data nor UTF-8 "
+            f"text: byte {exc.start} is 0x{data[exc.start]:02x}); {_REEXPORT}"
+        ) from None
+
+
 def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """Raw vertex and face arrays of a mesh file, without any cleaning.
 
@@ -70,6 +96,7 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise MeshFileError(f"{p}: no such file; check the path (relative to {Path.cwd()})")
     if not p.is_file():
         raise MeshFileError(f"{p}: not a regular file; give the path of a mesh file")
+    _check_text_encoding(p, ext)
     import trimesh  # heavy import, only when a file is read
 
     options = {"skip_materials": True} if ext == "obj" else {}
@@ -80,11 +107,8 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
                 str(p), file_type=SUPPORTED_FORMATS[ext], force="mesh", process=False, **options
             )
     except ModuleNotFoundError as exc:
-        # trimesh asks charset_normalizer to guess the encoding of non-UTF-8 text
-        raise MeshFileError(
-            f"{p}: not a valid {ext.upper()} file (neither well-formed binary data nor UTF-8 "
-            f"text; {exc}); re-export it from the modelling tool"
-        ) from None
+        # trimesh asks charset_normalizer (when absent) to guess a text file's encoding
+        raise MeshFileError(f"{p}: not a valid {ext.upper()} file ({exc}); {_REEXPORT}") from None
     except Exception as exc:  # noqa: BLE001 - any parser failure is a bad file here
         raise MeshFileError(
             f"{p}: could not read it as {ext.upper()} ({type(exc).__name__}: {exc}); the file is "
