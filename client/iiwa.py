@@ -71,7 +71,14 @@ import numpy as np
 
 from meshdmp.errors import MeshDMPError
 from meshdmp.orientation import _jit, matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
-from meshdmp.robot import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError
+from meshdmp.robot import (
+    PAPER_STIFFNESS,
+    Pose,
+    RobotBackend,
+    RobotState,
+    TrackingError,
+    pose_arrays,
+)
 
 __all__ = [
     "IIWA14_LIMITS",
@@ -727,11 +734,7 @@ class Iiwa14Robot(RobotBackend):
         ValueError
             ``t`` earlier than the previous command, or a non-finite pose.
         """
-        p = np.array(pose.position, dtype=np.float64)
-        q = np.array(pose.orientation, dtype=np.float64)
-        if not (np.isfinite(p).all() and np.isfinite(q).all()):
-            raise ValueError(f"refusing a non-finite pose {p}, {q}")
-        q /= math.sqrt(float(q @ q))
+        p, q = pose_arrays(pose)
         w0 = time.perf_counter()
         with self._lock:
             if self._t_first is None:

@@ -45,6 +45,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from meshdmp._kernels import hinge_rotation_into
+
 #: pseudo-source kinds stored in ``WI[:, 2]`` besides a vertex index
 CENTRE = -1  #: a window lit by the centre g
 DIRECT = -2  #: the centre itself, on the face (no visibility test)
@@ -114,29 +116,14 @@ def _cross2(ax, ay, bx, by):
 
 @njit(cache=True)
 def _hinge_into(V, F, FN, f, g, R):
-    """Rotation taking face ``f``'s plane onto its neighbour ``g``'s about their shared edge."""
-    # the shared edge: the two vertices of f also in g
-    ia = -1
-    ib = -1
-    for k in range(3):
+    """Rotation taking face ``f``'s plane onto its neighbour ``g``'s about their shared edge
+    (:func:`meshdmp._kernels.hinge_rotation_into`, the edge found from the two faces)."""
+    j = 0
+    for k in range(3):  # the vertex of f opposite the shared edge: the one not in g
         v = F[f, k]
-        if v == F[g, 0] or v == F[g, 1] or v == F[g, 2]:
-            if ia < 0:
-                ia = v
-            else:
-                ib = v
-    ex = V[ib, 0] - V[ia, 0]
-    ey = V[ib, 1] - V[ia, 1]
-    ez = V[ib, 2] - V[ia, 2]
-    en = np.sqrt(ex * ex + ey * ey + ez * ez)
-    e = (ex / en, ey / en, ez / en)
-    nf = (FN[f, 0], FN[f, 1], FN[f, 2])
-    ng = (FN[g, 0], FN[g, 1], FN[g, 2])
-    mf = (nf[1] * e[2] - nf[2] * e[1], nf[2] * e[0] - nf[0] * e[2], nf[0] * e[1] - nf[1] * e[0])
-    mg = (ng[1] * e[2] - ng[2] * e[1], ng[2] * e[0] - ng[0] * e[2], ng[0] * e[1] - ng[1] * e[0])
-    for r in range(3):
-        for c in range(3):
-            R[r, c] = e[r] * e[c] + mg[r] * mf[c] + ng[r] * nf[c]
+        if v != F[g, 0] and v != F[g, 1] and v != F[g, 2]:
+            j = k
+    hinge_rotation_into(V, F, FN, f, j, g, R)
 
 
 @njit(cache=True)

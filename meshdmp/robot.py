@@ -156,6 +156,22 @@ class TrackingError:
                 ("n", "position_rms", "position_max", "orientation_rms", "orientation_max")}
 
 
+def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """A commanded pose as fresh arrays: position (3,) and unit quaternion (4,) ``x, y, z, w``.
+
+    Raises
+    ------
+    ValueError
+        A non-finite position or orientation (a backend never takes one).
+    """
+    p = np.array(pose.position, dtype=np.float64)
+    q = np.array(pose.orientation, dtype=np.float64)
+    if not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise ValueError(f"refusing a non-finite pose {p}, {q}")
+    q /= math.sqrt(float(q @ q))
+    return p, q
+
+
 class RobotBackend(abc.ABC):
     """What the bridge drives.  See the module docstring for real drivers.
 
@@ -329,11 +345,7 @@ class SimulatedImpedanceRobot(RobotBackend):
         ValueError
             ``t`` earlier than the previous command, or a non-finite pose.
         """
-        p = np.array(pose.position, dtype=np.float64)
-        q = np.array(pose.orientation, dtype=np.float64)
-        if not (np.isfinite(p).all() and np.isfinite(q).all()):
-            raise ValueError(f"refusing a non-finite pose {p}, {q}")
-        q /= math.sqrt(float(q @ q))
+        p, q = pose_arrays(pose)
         with self._lock:
             if self._x is None:  # spawn at the first command
                 self._x, self._q, self._t = p.copy(), q.copy(), float(t)
