@@ -40,6 +40,9 @@ if TYPE_CHECKING:  # pragma: no cover
 _ON_EDGE = 1e-9
 #: bound on the windows of one structure, per face of the mesh (a propagation never runs away)
 MAX_WINDOWS_PER_FACE = 64
+#: the structure's reach beyond its working radius, in longest edges: a point of a covered
+#: face (all its vertices closer than the radius) is less than one edge farther
+REACH_EDGES = 1.0
 #: the 26 grid cells around a cache key
 _NEIGHBOUR_CELLS = tuple(
     (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
@@ -221,8 +224,8 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     """Build the exact geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
 
     Exact vertex distances (:func:`_vertex_distances`) up to a reach of ``radius``
-    plus two of the mesh's longest edges (so every point of a covered face is
-    within reach), then the windows (:func:`meshdmp._windows.propagate`) seeded at
+    plus one of the mesh's longest edges (:data:`REACH_EDGES`: every point of a
+    covered face is within reach), then the windows (:func:`meshdmp._windows.propagate`) seeded at
     the centre and at the saddle/boundary vertices within reach, then each
     pseudo-source vertex's own outgoing frame (:func:`meshdmp._windows.vertex_frames`).
 
@@ -237,7 +240,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
 
     t0 = time.perf_counter()
     F = mesh.faces
-    reach = float(radius) + 2.0 * mesh.max_edge_length if np.isfinite(radius) else np.inf
+    reach = float(radius) + REACH_EDGES * mesh.max_edge_length if np.isfinite(radius) else np.inf
     D = _vertex_distances(mesh, centre, reach)
     P2 = mesh.face_coords
     ps = mesh.pseudo_source_vertices & np.isfinite(D)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from meshdmp import GeodesicCache, Mesh, SurfacePoint, load_mesh, surfaces
+from meshdmp.geodesic import REACH_EDGES
 
 
 @pytest.fixture(scope="module")
@@ -224,8 +225,8 @@ def _log_length_errors(mesh, rng, n_centres=3):
         c = _at_vertex(mesh, int(v))
         d = _exact_distances(mesh, int(v))
         s = GeodesicCache(mesh).get(c, R)
-        reach = s.windows.reach[0]  # the radius plus two of the longest edges
-        assert reach == pytest.approx(R + 2 * mesh.max_edge_length)
+        reach = s.windows.reach[0]  # the radius plus REACH_EDGES of the longest edges
+        assert reach == pytest.approx(R + REACH_EDGES * mesh.max_edge_length)
         inside = d < reach * (1 - 1e-9)
         assert np.array_equal(np.isfinite(s.vertex_distance), inside), "finite exactly within the reach"
         vertex_err.append(np.abs(s.vertex_distance[inside] - d[inside]).max() / R)
