@@ -549,6 +549,36 @@ def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_w
     return wf[keep_rows, :7].copy(), wr[keep_rows].copy(), wi_out, True
 
 
+@njit(cache=True)
+def by_face(wf, wr, wi, n_faces):
+    """The windows reordered by the face they enter (stable: a face keeps their order),
+    parents renumbered: ``(wf, wr, wi, face_start)`` with face ``f``'s windows at rows
+    ``face_start[f]:face_start[f + 1]`` (a counting sort, O(w + m))."""
+    n = wi.shape[0]
+    face_start = np.zeros(n_faces + 1, dtype=np.int64)
+    for w in range(n):
+        face_start[wi[w, 0] + 1] += 1
+    for f in range(n_faces):
+        face_start[f + 1] += face_start[f]
+    fill = face_start[:-1].copy()
+    rank = np.empty(n, dtype=np.int64)
+    for w in range(n):
+        h = wi[w, 0]
+        rank[w] = fill[h]
+        fill[h] += 1
+    wf2 = np.empty_like(wf)
+    wr2 = np.empty_like(wr)
+    wi2 = np.empty_like(wi)
+    for w in range(n):
+        r = rank[w]
+        wf2[r] = wf[w]
+        wr2[r] = wr[w]
+        wi2[r] = wi[w]
+        p = wi[w, 4]
+        wi2[r, 4] = rank[p] if p >= 0 else -1
+    return wf2, wr2, wi2, face_start
+
+
 # ----------------------------------------------------------------------- query
 @njit(cache=True)
 def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex, slack=1.0):

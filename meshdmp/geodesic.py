@@ -291,19 +291,12 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     wr = np.concatenate([np.array(direct_r), wr])
     wi = np.concatenate([np.array(direct_i, dtype=np.int64), wi])
     wi[nd:, 4] = np.where(wi[nd:, 4] >= 0, wi[nd:, 4] + nd, -1)
-    order = np.argsort(wi[:, 0], kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    wf, wr, wi = wf[order], wr[order], wi[order]
-    wi[:, 4] = np.where(wi[:, 4] >= 0, rank[np.maximum(wi[:, 4], 0)], -1)
-    face_start = np.zeros(len(F) + 1, dtype=np.int64)
-    np.cumsum(np.bincount(wi[:, 0], minlength=len(F)), out=face_start[1:])
+    wf, wr, wi, face_start = Wn.by_face(wf, wr, wi, len(F))
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
     W = Wn.Windows(
-        face_start=face_start[None, :], wf=np.ascontiguousarray(wf), wr=np.ascontiguousarray(wr),
-        wi=np.ascontiguousarray(wi), vq=vq[None, :], q=np.zeros((int(ps.sum()), 3, 3)), d=D[None, :],
-        reach=np.array([reach]),
+        face_start=face_start[None, :], wf=wf, wr=wr, wi=wi, vq=vq[None, :], q=np.zeros((int(ps.sum()), 3, 3)),
+        d=D[None, :], reach=np.array([reach]),
     )
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
