@@ -374,10 +374,12 @@ class Client:
         return sorted(set(out))
 
     def _no_server(self, key: str) -> NoServerError:
-        try:
-            alive = self.servers(timeout=1.0)
-        except Exception:
-            alive = []
+        alive = self._alive_servers()
+        if alive:
+            # a server killed a moment ago may still be listed until zenoh notices its link
+            # close (a few ms when idle, longer on a busy machine): ask once more
+            time.sleep(0.5)
+            alive = self._alive_servers()
         where = ", ".join(self.endpoints) if self._own else "this session's endpoints"
         mesh = keys.mesh_of(key)
         served = self._served_meshes() if alive and mesh not in (None, "*") else []
@@ -397,6 +399,12 @@ class Client:
             f"token under {keys.SERVERS_ALL}), or access control refuses this session — zenoh "
             "cannot tell these apart. Start one with `meshdmp serve`, check --connect, and "
             "check this session's credentials")
+
+    def _alive_servers(self) -> list[str]:
+        try:
+            return self.servers(timeout=1.0)
+        except Exception:
+            return []
 
     def _served_meshes(self, timeout: float = 1.0) -> list[str]:
         """Names of the meshes the visible servers serve ([] if none answers in time)."""

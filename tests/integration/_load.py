@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,11 @@ def stream_under_load(tmp: Path, stream_s: float, n_clients: int) -> dict[str, A
                 assert p.stdout.readline().strip() == "ready"
             report = c.stream("paper_surface", skill, duration=stream_s, timeout=120.0,
                               silence_timeout=10.0, limits=ROOMY)
-            finished = c.status()[0]["finished"]
+            # the server files the stream under "finished" just after its end message
+            deadline = time.monotonic() + 10.0
+            while not (finished := c.status()[0]["finished"]) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert finished, "the server never filed the finished stream in its status"
         results = [json.loads(p.communicate(timeout=180)[0].strip().splitlines()[-1])
                    for p in clients]
     finally:
