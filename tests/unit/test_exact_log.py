@@ -178,15 +178,17 @@ def _load(name, root):
     return dict(MESHES)[name](root)
 
 
-@pytest.fixture(scope="module")
-def shared_root(shared_meshes):
-    return shared_meshes
+#: the meshes built in code (the others are files in ../shared/meshes)
+BUILT_IN = ("torus 48x24", "icosphere")
 
 
-@pytest.mark.shared_meshes
-@pytest.mark.parametrize("name", [m[0] for m in MESHES])
-def test_log_is_the_exact_shortest_geodesic_inside_faces(name, shared_root):
-    mesh = _load(name, shared_root)
+@pytest.mark.parametrize("name", [
+    m[0] if m[0] in BUILT_IN else pytest.param(m[0], marks=pytest.mark.shared_meshes)
+    for m in MESHES])
+def test_log_is_the_exact_shortest_geodesic_inside_faces(name, request):
+    # the built-in surfaces run on a clone without ../shared; the files skip with the reason
+    root = None if name in BUILT_IN else request.getfixturevalue("shared_meshes")
+    mesh = _load(name, root)
     r = measure(mesh, np.random.default_rng(2235))
     n = len(r["rel"]) + r["flagged"]
     assert n >= N_CENTRES * N_POINTS
