@@ -43,6 +43,8 @@ MAX_WINDOWS_PER_FACE = 64
 #: the structure's reach beyond its working radius, in longest edges: a point of a covered
 #: face (all its vertices closer than the radius) is less than one edge farther
 REACH_EDGES = 1.0
+#: the window arrays' first capacity per vertex within reach (they grow beyond it)
+WINDOWS_PER_VERTEX = 24
 #: the 26 grid cells around a cache key
 _NEIGHBOUR_CELLS = tuple(
     (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
@@ -278,9 +280,14 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     seeds_f = np.concatenate([np.array(seeds_f, dtype=float).reshape(-1, 7), sf])
     seeds_r = np.ascontiguousarray(np.concatenate([np.array(seeds_r, dtype=float).reshape(-1, 3, 3), sr]))
     seeds_i = np.concatenate([np.array(seeds_i, dtype=np.int64).reshape(-1, 5), si])
+    max_windows = MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i)
+    # room for the windows from the start (growing copies them): about ten per face within
+    # reach on a saddle-rich mesh (23k on the 24k torus at 0.12 of the diagonal), twice
+    # as many faces as vertices
+    cap = min(max(4 * len(seeds_i), 1024, WINDOWS_PER_VERTEX * int(np.isfinite(D).sum())), max_windows)
     wf, wr, wi, complete = Wn.propagate(
         mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, reach, seeds_f, seeds_r, seeds_i,
-        max(4 * len(seeds_i), 1024), MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i),
+        cap, max_windows,
     )
     if not complete:
         raise GeodesicError(
