@@ -384,7 +384,9 @@ class Ingest:
         Control messages refused (another stream's or server's, an end that does not
         match the header); ``refusals`` holds the first few reasons.
     last_arrival : float or None
-        Clock time of the last chunk.
+        Clock time of the newest chunk received, processed or still queued for
+        :meth:`chunk` (see :meth:`arrived`): the stall watchdog asks whether the
+        source went silent, not whether this thread has caught up.
     processed_seq : int
         Highest ``seq`` accepted, -1 before any (a rejected record moves nothing).
     """
@@ -408,6 +410,9 @@ class Ingest:
         self.control_refused = 0
         self.refusals: list[str] = []
         self.last_arrival: float | None = None
+        #: whether received payloads still wait for :meth:`chunk` (set by the bridge that
+        #: feeds this ingest; data waiting is not a stall)
+        self.backlog: Callable[[], bool] = lambda: False
         self.header: sp.StreamHeader | None = None
         self.end: sp.StreamEnd | None = None
         self._alive: set[str] = set()
@@ -437,10 +442,16 @@ class Ingest:
             log.warning("dropped an unreadable set-point chunk: %s", exc)
             return None
 
+    def arrived(self, arrival: float) -> None:
+        """A chunk was received at clock time ``arrival`` (called on receipt, before
+        it is queued; a plain float store, safe from the receiving thread)."""
+        la = self.last_arrival
+        self.last_arrival = arrival if la is None or arrival > la else la
+
     def chunk(self, payload: bytes, arrival: float) -> None:
         """Handle one payload from ``.../setpoints`` received at clock time ``arrival``."""
         self.chunks += 1
-        self.last_arrival = arrival
+        self.arrived(arrival)
         rec = self._parse(payload)
         if rec is None:
             return
@@ -841,7 +852,8 @@ class Playout:
             return ("server_stopped" if self.end_reason == "stopped" else "server_error",
                     f"the server ended the stream ({self.end_reason})")
         la = self.ingest.last_arrival
-        if self.end_seq is None and la is not None and T - self._to_bridge(la) > self.c.stall_timeout:
+        if self.end_seq is None and la is not None and \
+                T - self._to_bridge(la) > self.c.stall_timeout and not self.ingest.backlog():
             return "stall", f"no set-point chunk for {T - self._to_bridge(la):.3f} s"
         return None
 
@@ -1096,6 +1108,7 @@ class Bridge:
         self._accepted: collections.deque = collections.deque()
         self.ingest = Ingest(self.config, self._accepted, mesh, on_reject=self._on_reject,
                              stream_id=stream_id, on_refuse=self._on_refuse)
+        self.ingest.backlog = lambda: bool(self._raw)
         state = backend.state()
         self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report,
                                mesh=mesh)
@@ -1114,7 +1127,9 @@ class Bridge:
     # -- inputs (called from zenoh callbacks: append only) ------------------------------
     def feed_chunk(self, payload: bytes) -> None:
         """A ``.../setpoints`` payload (thread-safe, non-blocking)."""
-        self._raw.append(("chunk", bytes(payload), self.clock()))
+        now = self.clock()
+        self._raw.append(("chunk", bytes(payload), now))
+        self.ingest.arrived(now)  # data is coming in even while the ingest thread lags
         self._wake.set()
 
     def feed_control(self, payload: bytes) -> None:
