@@ -1108,7 +1108,10 @@ class Bridge:
         self._accepted: collections.deque = collections.deque()
         self.ingest = Ingest(self.config, self._accepted, mesh, on_reject=self._on_reject,
                              stream_id=stream_id, on_refuse=self._on_refuse)
-        self.ingest.backlog = lambda: bool(self._raw)
+        # payloads received vs handled: one writer each (the receiving thread, the ingest
+        # thread), so the counts are exact; a payload being handled is still backlog
+        self._fed = self._handled = 0
+        self.ingest.backlog = lambda: self._fed > self._handled
         state = backend.state()
         self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report,
                                mesh=mesh)
@@ -1128,6 +1131,7 @@ class Bridge:
     def feed_chunk(self, payload: bytes) -> None:
         """A ``.../setpoints`` payload (thread-safe, non-blocking)."""
         now = self.clock()
+        self._fed += 1
         self._raw.append(("chunk", bytes(payload), now))
         self.ingest.arrived(now)  # data is coming in even while the ingest thread lags
         self._wake.set()
@@ -1193,6 +1197,8 @@ class Bridge:
                         ing.liveliness(data[0], data[1], arrival)
                 except Exception:  # a bug here must not kill the robot's loop
                     log.exception("bridge ingest failed on a %s message", kind)
+                if kind == "chunk":
+                    self._handled += 1
 
     def _control_loop(self) -> None:
         c = self.config
