@@ -279,8 +279,13 @@ def test_rogue_records_on_the_live_stream_are_rejected_and_the_stream_completes_
     report, robot, _ = _run(tmp_path, n=1000, lead=0.05, server_id="pub-r", config=cfg,
                             rogue=[[s, k] for s, k in ROGUE.items()])
     assert report.outcome == "completed", (report.message, report.events)
-    assert report.rejected == {"non_finite": 1, "jump": 2, "seq_window": 1}, report.rejected
-    assert report.duplicates == 1                                  # the past seq
+    # the rogue's session is a second path: a rogue record delivered after the stream's next
+    # records has a past seq and is refused as a duplicate instead of by its own check (either
+    # way refused, no state moved); the past-seq record itself is always a duplicate
+    expected = {"non_finite": 1, "jump": 2, "seq_window": 1}
+    late = report.duplicates - 1
+    assert late >= 0 and sum(report.rejected.values()) + late == 4, (report.rejected, late)
+    assert all(0 < n <= expected[k] for k, n in report.rejected.items()), report.rejected
     assert report.accepted == 995 and report.received == 1000
     assert report.missing == 5 and report.gap_ranges == [(s, s) for s in sorted(ROGUE)]
     h = _assert_smooth(robot, cfg, report)
@@ -290,7 +295,7 @@ def test_rogue_records_on_the_live_stream_are_rejected_and_the_stream_completes_
     rb = read_recording(tmp_path / "bridge.mcap")
     rejected = sorted(int(m["message"].split()[3].rstrip(":")) for _, m in rb.decoded("/log")
                       if m["message"].startswith("rejected set-point seq"))
-    assert rejected == [150, 300, 750, 100_450]
+    assert set(rejected) <= {150, 300, 750, 100_450} and len(rejected) == 4 - late
 
 
 def test_control_messages_of_another_stream_or_server_are_refused_and_change_nothing(tmp_path):
