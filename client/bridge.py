@@ -712,7 +712,7 @@ class Playout:
     inbox : deque
         Filled by :class:`Ingest`.
     ingest : Ingest
-        Read for ``last_arrival`` and ``processed_seq`` (plain attributes).
+        Read for ``last_arrival``, ``processed_seq`` (plain attributes) and ``backlog()``.
     robot_pose : Pose or None
         Where the robot is now (None: unknown; no approach then).
     report : BridgeReport
