@@ -15,9 +15,10 @@ recorder's writer thread does the file I/O.
 **Play-out.**  The loop runs at ``rate_hz`` (1 kHz) by sleeping until
 ``spin`` before each deadline, then spinning (``time.sleep`` alone is ~100 us
 late; a pure busy loop starves a 2-core machine).  The first accepted set-point
-starts the play-out clock ``s`` (stream time, s) after ``prebuffer`` (jitter
-buffer), or after a minimum-jerk *approach* from the robot's current pose when
-that pose is farther than ``max_jump``/``max_angle_jump`` from it (peak speed
+starts the play-out clock ``s`` (stream time, s) after the jitter buffer
+(``max(prebuffer, the header's lead)``: chunks sent further ahead buy a deeper
+buffer), or after a minimum-jerk *approach* from the robot's current pose when that
+pose is farther than ``max_jump``/``max_angle_jump`` from it (peak speed
 ``approach_speed``; refused beyond ``max_approach_distance``).  Each tick plays
 the stream at ``s`` by linear interpolation of position and slerp of
 orientation between the bracketing set-points (so a stream slower than 1 kHz is
@@ -132,7 +133,10 @@ class BridgeConfig:
     rate_hz : float
         Control loop rate (1 kHz).
     prebuffer : float
-        Jitter buffer before play-out starts (s).
+        Jitter buffer before play-out starts (s): the play-out starts this long after the
+        first set-point arrives, or the header's ``lead_ns`` when that is longer (a server
+        sending further ahead buys the bridge a deeper buffer; without this the lead would
+        only shift the stream and tolerate no more jitter).
     max_gap : float
         Longest hole in the set-point times bridged by interpolation (s).
     stall_timeout : float
@@ -960,7 +964,7 @@ class Playout:
         t0, p0, q0 = self.first
         rp = self.robot_pose
         self.approach_start = T
-        self.approach_T = self.c.prebuffer
+        self.approach_T = self._jitter_buffer()
         self.approach_from = rp
         if rp is not None:
             d = float(np.linalg.norm(p0 - rp.position))
@@ -974,11 +978,17 @@ class Playout:
                 self.state = DONE
                 return
             if d > self.c.max_jump or ang > self.c.max_angle_jump:
-                self.approach_T = max(self.c.prebuffer, 1.875 * d / self.c.approach_speed,
+                self.approach_T = max(self.approach_T, 1.875 * d / self.c.approach_speed,
                                       1.875 * ang / self.c.approach_angular_speed)
                 self.event(T, "approach", f"moving {d:.4f} m / {ang:.3f} rad to the first "
                            f"set-point over {self.approach_T:.2f} s")
         self.state = APPROACH
+
+    def _jitter_buffer(self) -> float:
+        """Seconds between the first set-point's arrival and its play-out:
+        ``max(prebuffer, header lead)``."""
+        lead = self.header.lead_ns / 1e9 if self.header is not None else 0.0
+        return max(self.c.prebuffer, lead)
 
     def _start_play(self, T: float) -> None:
         t0 = self.first[0]

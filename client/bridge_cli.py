@@ -41,7 +41,8 @@ def register(subparsers) -> None:
     p.add_argument("--surface-tolerance", type=float, help="m from the mesh (default 0.002)")
     p.add_argument("--stop-time", type=float, help="minimum stop ramp, s (default 0.1)")
     p.add_argument("--max-decel", type=float, help="m/s^2 (default 2.0)")
-    p.add_argument("--prebuffer", type=float, help="s (default 0.02)")
+    p.add_argument("--prebuffer", type=float,
+                   help="s of jitter buffer, or the stream's lead when longer (default 0.02)")
     p.add_argument("--max-lateness", type=float,
                    help="s the 1 kHz loop may fall behind before it faults (default 0.2; 30 with "
                         "--robot iiwa14, whose physics runs inside the tick)")

@@ -177,7 +177,12 @@ def test_compose_commands_run_here(compose, tmp_path):
                 assert time.monotonic() < deadline and bridge.poll() is None
                 time.sleep(0.1)
             time.sleep(1.0)  # it subscribes right after saying so
-            rep = op.start_stream("plane", skill, stream_id="robot1", duration=1.0)
+            # router, server, bridge and pytest share 2 cores here: a 0.3 s lead is the
+            # bridge's jitter buffer (max(prebuffer, lead)), so a scheduling hiccup of the kind
+            # CI once met (780 of 1001 set-points in before an underrun at the default 50 ms)
+            # is not what this test is about
+            rep = op.start_stream("plane", skill, stream_id="robot1", duration=1.0,
+                                  lead_s=0.3)
             assert rep["stream_id"] == "robot1"
             assert bridge.wait(60) == 0, (tmp_path / "compose.log").read_text()[-3000:]
             with pytest.raises(NoServerError, match="access control"):

@@ -31,9 +31,12 @@ def circle(n, rate=1000.0, radius=0.05, freq=0.5, z=0.0):
 
 
 def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=None, mesh=None,
-          events=(), max_ticks=20000, duplicate_chunks=(), drop_chunks=(), raw_chunks=None):
+          events=(), max_ticks=20000, duplicate_chunks=(), drop_chunks=(), raw_chunks=None,
+          pause=None):
     """Feed ``records`` as chunks arriving ``lead`` s before their play-out time; tick at 1 kHz.
 
+    ``pause=(T0, T1)``: chunks due between bridge times T0 and T1 arrive together at T1
+    (a sender or network hiccup).
     ``stop_after``: no chunk whose first record is at or after this stream time is sent
     (a killed server). ``events``: (T, callable(bridge)) run at bridge time T.
     Returns (bridge, robot, commanded positions (k, 3), commanded quaternions (k, 4), times).
@@ -50,6 +53,8 @@ def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=No
     for k in range(max_ticks):
         T = k * DT
         while ci < len(chunks) and t_first[ci] - lead <= T + 1e-12:
+            if pause is not None and pause[0] <= T < pause[1]:
+                break
             if stop_after is None or t_first[ci] < stop_after:
                 if ci not in drop_chunks:
                     b.ingest.chunk(chunks[ci], T)
@@ -74,9 +79,26 @@ def speeds(P):
     return np.linalg.norm(np.diff(P, axis=0), axis=1) / DT
 
 
-def header(n, rate=1000.0):
+def header(n, rate=1000.0, lead=0.0):
     return sp.StreamHeader(stream_id="test", rate_hz=rate, chunk_size=10, n_setpoints=n,
-                           start_time_ns=0, mesh="plane", skill="s")
+                           start_time_ns=0, mesh="plane", skill="s", lead_ns=int(lead * 1e9))
+
+
+@pytest.mark.parametrize("lead", [0.0, 0.15])
+def test_the_streams_lead_is_the_jitter_buffer(lead):
+    # chunks sent `lead` ahead: the play-out starts max(prebuffer, lead) after the first one
+    # arrives, so a 100 ms delivery pause mid-stream is absorbed by a 150 ms lead and is an
+    # underrun with none (the prebuffer alone, 20 ms)
+    rec = circle(1500)
+    ev = [(0.0, lambda b: b.ingest.control(header(1500, lead=lead).encode(), 0.0))]
+    b, robot, P, Q, T = drive(rec, lead=lead, events=ev, pause=(0.6, 0.7))
+    cfg = b.config
+    assert T[0] == pytest.approx(max(cfg.prebuffer, lead))
+    if lead > 0.1 + cfg.prebuffer:
+        assert b.report.outcome == "completed", b.report.message
+        assert b.report.accepted == 1500 and b.report.gaps == 0
+    else:
+        assert b.report.outcome == "underrun"
 
 
 @pytest.mark.parametrize("lead, with_header", [(0.0, True), (0.06, False)])
