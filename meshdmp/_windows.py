@@ -6,23 +6,25 @@ crosses unfolded into one plane, a straight segment from ``y`` to its *pseudo-so
 sum > 2 pi) or a boundary vertex (shortest paths never pass through other
 vertices).  Then ``d(y) = sigma + |y - s|`` with ``s`` the pseudo-source unfolded and
 ``sigma`` its own distance (0 for ``g``).  This is the structure of Mitchell-Mount-
-Papadimitriou's and Chen-Han's algorithms; here it is built *after* the exact vertex
-distances ``D`` are known (Kirsanov's MMP on the cropped mesh, ``tvb-gdist``), which
-makes the propagation simple and order-free:
+Papadimitriou's and Chen-Han's algorithms, and the propagation is theirs: one heap,
+nearest first, which also yields the exact vertex distances ``D``:
 
 * a **window** is an interval ``[p, q]`` of an edge lit by a pseudo-source ``s``
   through a strip of faces; it is stored in the face it *enters*, in that face's 2-D
   frame (:attr:`Mesh.face_frames`), with ``sigma`` and the transport along the strip;
 * windows start at ``g`` (into the edges of the faces holding it) and at every
-  saddle/boundary vertex within the radius (into the edges opposite it), and are
-  pushed through faces: the part of each further edge inside the window's wedge
-  becomes a child window;
+  saddle/boundary vertex within the radius (into the edges opposite it, once the
+  heap reaches the vertex: its distance is then exact, as every shorter window has
+  been pushed on), and are pushed through faces: the part of each further edge
+  inside the window's wedge becomes a child window, and a face's far corner inside
+  the wedge gets the window's length there (a real path: ``D`` keeps the shortest);
 * a window is **trimmed** to the part of its edge where it is not longer than a
-  route through one of the edge's end vertices, ``D(a) + |x - a|``: a route longer
-  than that at ``x`` is longer than a real path at every point behind ``x`` too, so it
-  is never the shortest; the shortest path's own window is never trimmed (its length
-  at ``x`` is ``d(x) <= D(a) + |x - a|``).  Only exact numbers enter the test, so the
-  order of propagation does not matter and no window needed is lost;
+  route through one of the edge's end vertices, ``D(a) + |x - a|`` with ``D(a)`` the
+  distance found so far, and than the other windows on the edge: a route longer
+  than a real path at ``x`` is longer at every point behind ``x`` too, so it is
+  never the shortest; the shortest path's own window is never trimmed (its length
+  at ``x`` is ``d(x) <= D(a) + |x - a|``).  Only real path lengths enter a trim, so
+  no window needed is lost;
 * a query ``y`` in face ``f`` takes the minimum over the windows stored in ``f`` that
   see ``y`` through their interval, the saddle/boundary vertices of ``f``
   (``D(v) + |y - v|``) and ``g`` if it lies on ``f``.  The direction is towards the
@@ -347,23 +349,49 @@ def _trim_by(wf, a, b, P2, h, j, tol):
     return True
 
 
-@njit(cache=True)
-def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_windows, envelope=True):
-    """Propagate the seed windows through the faces (see the module docstring).
+@njit(cache=True, inline="always")
+def _relax(D, ps, heap, v, val, reach):
+    """Vertex ``v`` is reached by a real path of length ``val``: keep the shorter, and
+    queue a pseudo-source vertex to light its own windows at that distance."""
+    if val < D[v]:
+        D[v] = val
+        if ps[v] and val < reach:
+            heapq.heappush(heap, (val, -1 - np.int64(v)))
 
-    Windows are pushed nearest first (a heap on their least distance, as in MMP);
-    a new window on an edge and the windows already there trim each other (a
-    window longer than another real path at a point of the edge is longer behind it
-    too), and a window left with nothing is not pushed on.
+
+@njit(cache=True)
+def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex_local, reach, seeds_f, seeds_r,
+              seeds_i, cap, max_windows, envelope=True):
+    """Propagate the wavefront from the centre's seed windows (see the module docstring),
+    computing the exact vertex distances ``D`` on the way.
+
+    One heap, nearest first (as in MMP / Chen-Han), holds the windows (keyed on their
+    least distance) and the pseudo-source vertices (keyed on their distance so far).
+    A window pushed through its face offers its length at the face's far corner when
+    the corner is inside its wedge (a real path), as a seed offers its length at the
+    ends of the edge it lights; a pseudo-source vertex popped has its exact distance
+    (every shorter window was pushed before it) and lights the edges opposite it.
+    A new window on an edge and the windows already there trim each other (a window
+    longer than another real path at a point of the edge is longer behind it too),
+    and so does the route through either end of the edge at its distance so far (an
+    upper bound: a real path); a window left with nothing is not pushed on.
 
     Parameters
     ----------
+    D : array, shape (n,)
+        Filled in: exact distances of the vertices closer than ``reach`` (``inf``
+        beyond). Give it all ``inf``.
+    ps : array, shape (n,) bool
+        The pseudo-source vertices (saddle, boundary), the centre excluded.
+    vertex_faces_start, vertex_faces, vertex_local : arrays
+        :attr:`Mesh.vertex_faces`.
     seeds_f, seeds_r, seeds_i : arrays, shapes (k, 7), (k, 3, 3), (k, 5)
-        Seeds *emitted from* a face: ``seeds_i[i, 0]`` the face, ``[i, 1]`` the edge to
-        light (local index of its opposite vertex, the whole edge, from a source
-        inside or at a corner of the face), ``[i, 2]`` the pseudo-source, ``[i, 3]``
-        the face it lit first; ``seeds_f[i, :3]`` source and sigma in the face frame;
-        ``seeds_r[i]`` the transport from the face to the pseudo-source's first face.
+        The centre's seeds, each *emitted from* a face: ``seeds_i[i, 0]`` the face,
+        ``[i, 1]`` the edge to light (local index of its opposite vertex, the whole
+        edge, from a source inside or at a corner of the face), ``[i, 2]`` the
+        pseudo-source, ``[i, 3]`` the face it lit first; ``seeds_f[i, :3]`` source
+        and sigma in the face frame; ``seeds_r[i]`` the transport from the face to
+        the pseudo-source's first face.
     cap : int
         Initial capacity (grown as needed).
     max_windows : int
@@ -386,29 +414,57 @@ def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_w
     H = np.empty((3, 3))
     heap = [(0.0, np.int64(0))]
     heap.pop()
+    I3 = np.eye(3)
     total = seeds_i.shape[0]
     i = 0
+    fan = 0  # rows vertex_faces[fan:fan_end] of the pseudo-source vertex lighting now
+    fan_end = 0
+    fan_v = -1
     while True:
-        # phase 0 emits the seeds (each lights one edge of its face entirely), then
-        # every window popped is pushed through the face it enters
-        if i < total:
-            h = seeds_i[i, 0]
-            sx = seeds_f[i, 0]
-            sy = seeds_f[i, 1]
-            sigma = seeds_f[i, 2]
-            src = seeds_i[i, 2]
-            first = seeds_i[i, 3]
+        # the centre's seeds first, then a popped pseudo-source vertex's fan (each seed
+        # lights one edge of its face entirely), else a popped window is pushed through
+        # the face it enters
+        if i < total or fan < fan_end:
+            if i < total:
+                h = seeds_i[i, 0]
+                sx = seeds_f[i, 0]
+                sy = seeds_f[i, 1]
+                sigma = seeds_f[i, 2]
+                src = seeds_i[i, 2]
+                first = seeds_i[i, 3]
+                edges0 = seeds_i[i, 1]
+                Rp = seeds_r[i]
+                i += 1
+            else:
+                h = vertex_faces[fan]
+                edges0 = vertex_local[fan]
+                sx = P2[h, edges0, 0]
+                sy = P2[h, edges0, 1]
+                sigma = D[fan_v]
+                src = fan_v
+                first = h
+                Rp = I3
+                fan += 1
             parent = -1
-            edges0 = seeds_i[i, 1]
             edges1 = -1
-            Rp = seeds_r[i]
             whole = True
             px = py = qx = qy = 0.0
-            i += 1
+            for kc in range(3):  # the face's corners (the ends of the edge lit, and the centre's face)
+                _relax(D, ps, heap, F[h, kc], sigma + np.sqrt((P2[h, kc, 0] - sx) ** 2 + (P2[h, kc, 1] - sy) ** 2),
+                       reach)
         else:
             if len(heap) == 0:
                 break
             _key, w = heapq.heappop(heap)
+            if w < 0:  # a pseudo-source vertex at its exact distance
+                v = -1 - w
+                if _key > D[v]:
+                    continue  # an older, longer entry
+                fan = vertex_faces_start[v]
+                fan_end = vertex_faces_start[v + 1]
+                fan_v = v
+                ps[v] = False  # lit once
+                continue
             if not alive[w]:
                 continue
             h = wi[w, 0]
@@ -431,9 +487,6 @@ def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_w
             k = edges0 if ek == 0 else edges1
             if k < 0:
                 continue
-            hn = ADJ[h, k]
-            if hn < 0:
-                continue
             a = (k + 1) % 3
             b = (k + 2) % 3
             e0x = P2[h, a, 0]
@@ -447,6 +500,11 @@ def propagate(V, F, FN, ADJ, P2, D, reach, seeds_f, seeds_r, seeds_i, cap, max_w
                 ta, tb = _lit_interval(sx, sy, px, py, qx, qy, e0x, e0y, e1x, e1y)
                 if ta > tb:
                     continue
+                if ek == 0 and tb == 1.0:  # the far corner is inside the wedge: a real path
+                    _relax(D, ps, heap, F[h, b], sigma + np.sqrt((e1x - sx) ** 2 + (e1y - sy) ** 2), reach)
+            hn = ADJ[h, k]
+            if hn < 0:
+                continue
             ta = _trim_at(sx, sy, sigma, e0x, e0y, e1x, e1y, D[F[h, a]], ta, tb, tol)
             if ta > tb:
                 continue

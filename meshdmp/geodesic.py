@@ -3,18 +3,15 @@
 A :class:`GeodesicStructure` answers, for every surface point ``y`` of a face
 within its working radius, the logarithmic map towards its centre ``g`` (paper
 eq. 6) as the **exact polyhedral shortest geodesic**: its length, its direction at
-``y`` and the parallel transport along it.  It is built in three steps:
+``y`` and the parallel transport along it.  It is built in two steps:
 
-1. **exact distances** from ``g`` to the vertices within reach: Kirsanov's exact
-   MMP window propagation (``tvb-gdist``), run on the sub-mesh of faces that meet
-   the Euclidean ball of the reach around ``g`` (a geodesic shorter than the reach
-   never leaves that ball, so distances below it are exact), with ``g`` inserted as
-   a vertex (face or edge split) so any surface point can be a centre;
-2. **windows**: the wavefront from ``g`` and from every saddle/boundary vertex
-   (the pseudo-sources a shortest path may bend at) pushed through the faces and
-   trimmed against the exact vertex distances and each other
-   (:mod:`meshdmp._windows`);
-3. each pseudo-source vertex's own outgoing direction and transport, in order of
+1. **windows** and **exact vertex distances**: the wavefront from ``g`` and from every
+   saddle/boundary vertex (the pseudo-sources a shortest path may bend at) pushed
+   through the faces nearest first and trimmed against each other and the vertex
+   distances found on the way, Mitchell-Mount-Papadimitriou's / Chen-Han's exact
+   propagation (:mod:`meshdmp._windows`), stopped at the reach (the working radius
+   plus one longest edge); any surface point can be the centre;
+2. each pseudo-source vertex's own outgoing direction and transport, in order of
    distance.
 
 A query is a minimum over the few windows stored in ``y``'s face (O(1), no
@@ -118,77 +115,6 @@ def pack(structures) -> "Windows":
     )
 
 
-def _submesh_faces(mesh: "Mesh", centre: np.ndarray, radius: float) -> np.ndarray:
-    """Indices of the faces whose bounding sphere meets the ball (centre, radius)."""
-    if not np.isfinite(radius):
-        return np.arange(len(mesh.faces))
-    d = np.linalg.norm(mesh.face_centroids - centre, axis=1) - mesh.face_circumradii
-    return np.flatnonzero(d < radius)
-
-
-def _vertex_distances(mesh: "Mesh", centre: "SurfacePoint", reach: float) -> np.ndarray:
-    """Exact geodesic distances from ``centre`` to the vertices closer than ``reach``
-    (``inf`` beyond): Kirsanov's MMP (``tvb-gdist``) on the faces that meet the
-    Euclidean ball of radius ``reach`` around the centre, the centre inserted as a
-    vertex (face or edge split)."""
-    import gdist
-
-    V, F = mesh.vertices, mesh.faces
-    g = centre.position
-    f0 = int(centre.face)
-    sub = _submesh_faces(mesh, g, reach)
-    if not np.isin(f0, sub):
-        sub = np.union1d(sub, [f0])
-    SF = F[sub]
-    used, inv = np.unique(SF, return_inverse=True)
-    SF = inv.reshape(-1, 3).astype(np.int32)
-    SV = V[used]
-    local_f0 = int(np.searchsorted(sub, f0))
-    b = np.asarray(centre.bary, dtype=float)
-    small = b < _ON_EDGE
-    if small.sum() >= 2:  # at a vertex
-        src = int(np.searchsorted(used, F[f0, int(np.argmax(b))]))
-        faces_all = SF
-        verts_all = SV
-    else:
-        src = len(SV)
-        verts_all = np.vstack([SV, g[None, :]])
-        a_, b_, c_ = SF[local_f0]
-        if small.sum() == 1:  # on the edge opposite local vertex j: split both faces
-            j = int(np.argmin(b))
-            ring = (a_, b_, c_)
-            ea, eb, opp = ring[(j + 1) % 3], ring[(j + 2) % 3], ring[j]
-            new = [(ea, src, opp), (src, eb, opp)]
-            keep = np.ones(len(SF), bool)
-            keep[local_f0] = False
-            nb = int(mesh.adjacency[f0, j])
-            if nb >= 0 and np.isin(nb, sub):
-                ln = int(np.searchsorted(sub, nb))
-                keep[ln] = False
-                rn = SF[ln]
-                far = [v for v in rn if v != ea and v != eb][0]
-                new += [(eb, src, far), (src, ea, far)]
-            faces_all = np.vstack([SF[keep], np.array(new, dtype=np.int32)])
-        else:
-            keep = np.ones(len(SF), bool)
-            keep[local_f0] = False
-            new = np.array([(a_, b_, src), (b_, c_, src), (c_, a_, src)], dtype=np.int32)
-            faces_all = np.vstack([SF[keep], new])
-    d = gdist.compute_gdist(
-        np.ascontiguousarray(verts_all, dtype=np.float64),
-        np.ascontiguousarray(faces_all, dtype=np.int32),
-        source_indices=np.array([src], dtype=np.int32),
-        max_distance=float(reach) if np.isfinite(reach) else np.finfo(np.float64).max,
-    )
-    d = np.asarray(d, dtype=float)[: len(SV)]
-    d[d > 1e30] = np.inf
-    if np.isfinite(reach):
-        d[d >= reach] = np.inf
-    D = np.full(len(V), np.inf)
-    D[used] = d
-    return D
-
-
 def _centre_faces(mesh: "Mesh", centre: "SurfacePoint"):
     """The faces holding the centre (one inside a face, two on an edge, the fan at a
     vertex), each with the centre's barycentric coordinates in it and the transport
@@ -225,11 +151,10 @@ def _local_opposite(F: np.ndarray, f: int, g: int) -> int:
 def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf) -> GeodesicStructure:
     """Build the exact geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
 
-    Exact vertex distances (:func:`_vertex_distances`) up to a reach of ``radius``
-    plus one of the mesh's longest edges (:data:`REACH_EDGES`: every point of a
-    covered face is within reach), then the windows (:func:`meshdmp._windows.propagate`) seeded at
-    the centre and at the saddle/boundary vertices within reach, then each
-    pseudo-source vertex's own outgoing frame (:func:`meshdmp._windows.vertex_frames`).
+    The windows and the exact vertex distances (:func:`meshdmp._windows.propagate`),
+    seeded at the centre, up to a reach of ``radius`` plus one of the mesh's longest
+    edges (:data:`REACH_EDGES`: every point of a covered face is within reach), then
+    each pseudo-source vertex's own outgoing frame (:func:`meshdmp._windows.vertex_frames`).
 
     Parameters
     ----------
@@ -243,11 +168,9 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     t0 = time.perf_counter()
     F = mesh.faces
     reach = float(radius) + REACH_EDGES * mesh.max_edge_length if np.isfinite(radius) else np.inf
-    D = _vertex_distances(mesh, centre, reach)
     P2 = mesh.face_coords
-    ps = mesh.pseudo_source_vertices & np.isfinite(D)
-    # seeds: the centre into the edges of its faces, each pseudo-source vertex into the
-    # edges opposite it
+    # seeds: the centre into the edges of its faces (the pseudo-source vertices light
+    # the edges opposite them when the propagation reaches them)
     direct_f, direct_r, direct_i = [], [], []
     seeds_f, seeds_r, seeds_i = [], [], []
     centre_vertex = -1
@@ -264,35 +187,33 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
                 seeds_i.append((h, k, Wn.CENTRE, h, -1))
         if (b >= _ON_EDGE).sum() == 1:
             centre_vertex = int(F[h, int(np.argmax(b))])
+    ps = mesh.pseudo_source_vertices.copy()
     if centre_vertex >= 0:
         ps[centre_vertex] = False  # the centre itself, not a pseudo-source
     start, vf, vl = mesh.vertex_faces
-    psv = np.flatnonzero(ps)
-    counts = start[psv + 1] - start[psv]
-    rows = np.repeat(start[psv], counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
-    hs, js = vf[rows], vl[rows]
-    vs = np.repeat(psv, counts)
-    sf = np.zeros((len(rows), 7))
-    sf[:, :2] = P2[hs, js]
-    sf[:, 2] = D[vs]
-    si = np.column_stack([hs, js, vs, hs, np.full(len(rows), -1)]).astype(np.int64)
-    sr = np.broadcast_to(np.eye(3), (len(rows), 3, 3))
-    seeds_f = np.concatenate([np.array(seeds_f, dtype=float).reshape(-1, 7), sf])
-    seeds_r = np.ascontiguousarray(np.concatenate([np.array(seeds_r, dtype=float).reshape(-1, 3, 3), sr]))
-    seeds_i = np.concatenate([np.array(seeds_i, dtype=np.int64).reshape(-1, 5), si])
+    seeds_f = np.array(seeds_f, dtype=float).reshape(-1, 7)
+    seeds_r = np.ascontiguousarray(np.array(seeds_r, dtype=float).reshape(-1, 3, 3))
+    seeds_i = np.array(seeds_i, dtype=np.int64).reshape(-1, 5)
     max_windows = MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i)
     # room for the windows from the start (growing copies them): about ten per face within
     # reach on a saddle-rich mesh (23k on the 24k torus at 0.12 of the diagonal), twice
-    # as many faces as vertices
-    cap = min(max(4 * len(seeds_i), 1024, WINDOWS_PER_VERTEX * int(np.isfinite(D).sum())), max_windows)
+    # as many faces as vertices; the vertices within reach estimated by area
+    n_near = len(mesh.vertices) if not np.isfinite(reach) else min(
+        len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
+    cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
+    D = np.full(len(mesh.vertices), np.inf)
     wf, wr, wi, complete = Wn.propagate(
-        mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, reach, seeds_f, seeds_r, seeds_i,
-        cap, max_windows,
+        mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
+        seeds_f, seeds_r, seeds_i, cap, max_windows,
     )
     if not complete:
         raise GeodesicError(
             f"the wavefront towards {centre} needed more than {MAX_WINDOWS_PER_FACE} windows per face of the mesh"
         )
+    if np.isfinite(reach):
+        D[D >= reach] = np.inf
+    ps &= np.isfinite(D)
+    psv = np.flatnonzero(ps)
     nd = len(direct_i)
     wf = np.concatenate([np.array(direct_f), wf])
     wr = np.concatenate([np.array(direct_r), wr])
