@@ -253,7 +253,8 @@ def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol)
     (squared twice); each piece between them is tested at its middle."""
     ex = e1x - e0x
     ey = e1y - e0y
-    if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t0) <= tol:
+    h0 = _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t0)
+    if h0 <= tol:
         return t0
     dl = sg2 + tol - sg1
     p1x = e0x - s1x
@@ -291,15 +292,25 @@ def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol)
                 _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, r) <= tol):
             return r
     # no crossing found: make sure (round-off in the quadratic must not drop a window
-    # where it is the shorter one), refining the first sample that is not beaten
+    # where it is the shorter one).  h changes by at most 2 L per unit of t, so the
+    # values at both ends can prove it above tol throughout; else refine the first of
+    # 16 samples that is not beaten
+    span = 2.0 * np.sqrt(L2) * (t1 - t0)
+    if h0 - tol > span:
+        return t1 + 1.0
+    h1 = _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t1)
+    if h1 > tol and h0 + h1 - 2.0 * tol > span:
+        return t1 + 1.0
     prev = t0
     for k in range(1, 17):
-        t = t0 + (t1 - t0) * k / 16.0
-        if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t) <= tol:
+        t = t0 + (t1 - t0) * k / 16.0 if k < 16 else t1
+        if (h1 if k == 16 else _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t)) <= tol:
             lo = prev
             hi = t
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
+                if mid <= lo or mid >= hi:
+                    break
                 if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, mid) <= tol:
                     hi = mid
                 else:
@@ -361,7 +372,7 @@ def _relax(D, ps, heap, v, val, reach):
 
 @njit(cache=True)
 def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex_local, reach, seeds_f, seeds_r,
-              seeds_i, cap, max_windows, envelope=True):
+              seeds_i, direct_f, direct_r, direct_i, cap, max_windows, envelope=True):
     """Propagate the wavefront from the centre's seed windows (see the module docstring),
     computing the exact vertex distances ``D`` on the way.
 
@@ -392,6 +403,8 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
         pseudo-source, ``[i, 3]`` the face it lit first; ``seeds_f[i, :3]`` source
         and sigma in the face frame; ``seeds_r[i]`` the transport from the face to
         the pseudo-source's first face.
+    direct_f, direct_r, direct_i : arrays, shapes (d, 7), (d, 3, 3), (d, 5)
+        The centre itself on each face holding it (kind ``DIRECT``), put first.
     cap : int
         Initial capacity (grown as needed).
     max_windows : int
@@ -400,7 +413,9 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
 
     Returns
     -------
-    wf (w, 7), wr (w, 3, 3), wi (w, 5): the live windows; ok
+    wf (w, 7), wr (w, 3, 3), wi (w, 5), face_start (m + 1,)
+        The direct windows and the live ones, by face (:func:`by_face`).
+    ok : bool
     """
     tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
     margin = MARGIN * reach if np.isfinite(reach) else MARGIN
@@ -523,7 +538,8 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
             if dmin > reach:
                 continue
             if n == max_windows:
-                return wf[:n, :7].copy(), wr[:n].copy(), wi[:n].copy(), False
+                alive[:n] = False
+                return by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, 0, F.shape[0]) + (False,)
             if n == wf.shape[0]:
                 m2 = 2 * n
                 wf2 = np.empty((m2, 9))
@@ -597,43 +613,56 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
             head[slot] = n
             heapq.heappush(heap, (dmin, n))
             n += 1
-    keep_rows = np.flatnonzero(alive[:n])
-    new_index = np.full(n, -1, dtype=np.int64)
-    new_index[keep_rows] = np.arange(keep_rows.shape[0])
-    wi_out = wi[keep_rows].copy()
-    for r in range(wi_out.shape[0]):
-        p = wi_out[r, 4]
-        wi_out[r, 4] = new_index[p] if p >= 0 else -1
-    return wf[keep_rows, :7].copy(), wr[keep_rows].copy(), wi_out, True
+    return by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, n, F.shape[0]) + (True,)
 
 
 @njit(cache=True)
-def by_face(wf, wr, wi, n_faces):
-    """The windows reordered by the face they enter (stable: a face keeps their order),
-    parents renumbered: ``(wf, wr, wi, face_start)`` with face ``f``'s windows at rows
-    ``face_start[f]:face_start[f + 1]`` (a counting sort, O(w + m))."""
-    n = wi.shape[0]
+def by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, n, n_faces):
+    """The direct windows, then the live ones of the first ``n`` rows, reordered by the
+    face they enter (stable: a face keeps their order), parents renumbered (-1 for a
+    window whose parent died): ``(wf (w, 7), wr (w, 3, 3), wi (w, 5), face_start
+    (m + 1,))`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
+    (a counting sort, O(w + m))."""
+    nd = direct_i.shape[0]
     face_start = np.zeros(n_faces + 1, dtype=np.int64)
+    for r in range(nd):
+        face_start[direct_i[r, 0] + 1] += 1
     for w in range(n):
-        face_start[wi[w, 0] + 1] += 1
+        if alive[w]:
+            face_start[wi[w, 0] + 1] += 1
     for f in range(n_faces):
         face_start[f + 1] += face_start[f]
     fill = face_start[:-1].copy()
-    rank = np.empty(n, dtype=np.int64)
+    total = face_start[n_faces]
+    wf2 = np.empty((total, WF_COLUMNS))
+    wr2 = np.empty((total, 3, 3))
+    wi2 = np.empty((total, WI_COLUMNS), dtype=np.int64)
+    for r in range(nd):
+        o = fill[direct_i[r, 0]]
+        fill[direct_i[r, 0]] += 1
+        wf2[o] = direct_f[r]
+        wr2[o] = direct_r[r]
+        wi2[o] = direct_i[r]
+        wi2[o, 4] = -1
+    rank = np.full(n, -1, dtype=np.int64)
     for w in range(n):
-        h = wi[w, 0]
-        rank[w] = fill[h]
-        fill[h] += 1
-    wf2 = np.empty_like(wf)
-    wr2 = np.empty_like(wr)
-    wi2 = np.empty_like(wi)
+        if alive[w]:
+            h = wi[w, 0]
+            rank[w] = fill[h]
+            fill[h] += 1
     for w in range(n):
-        r = rank[w]
-        wf2[r] = wf[w]
-        wr2[r] = wr[w]
-        wi2[r] = wi[w]
+        o = rank[w]
+        if o < 0:
+            continue
+        for c in range(WF_COLUMNS):
+            wf2[o, c] = wf[w, c]
+        for r in range(3):
+            for c in range(3):
+                wr2[o, r, c] = wr[w, r, c]
+        for c in range(WI_COLUMNS - 1):
+            wi2[o, c] = wi[w, c]
         p = wi[w, 4]
-        wi2[r, 4] = rank[p] if p >= 0 else -1
+        wi2[o, 4] = rank[p] if p >= 0 else -1
     return wf2, wr2, wi2, face_start
 
 

@@ -202,9 +202,10 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
-    wf, wr, wi, complete = Wn.propagate(
+    wf, wr, wi, face_start, complete = Wn.propagate(
         mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
-        seeds_f, seeds_r, seeds_i, cap, max_windows,
+        seeds_f, seeds_r, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
+        np.array(direct_i, dtype=np.int64), cap, max_windows,
     )
     if not complete:
         raise GeodesicError(
@@ -214,12 +215,6 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         D[D >= reach] = np.inf
     ps &= np.isfinite(D)
     psv = np.flatnonzero(ps)
-    nd = len(direct_i)
-    wf = np.concatenate([np.array(direct_f), wf])
-    wr = np.concatenate([np.array(direct_r), wr])
-    wi = np.concatenate([np.array(direct_i, dtype=np.int64), wi])
-    wi[nd:, 4] = np.where(wi[nd:, 4] >= 0, wi[nd:, 4] + nd, -1)
-    wf, wr, wi, face_start = Wn.by_face(wf, wr, wi, len(F))
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
     W = Wn.Windows(
