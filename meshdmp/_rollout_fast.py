@@ -24,7 +24,9 @@ BOUNDARY_MARGIN = 1e-9
 
 
 @njit(cache=True)
-def _basis_forcing(phi, centres, width, W):
+def basis_forcing(phi, centres, width, W):
+    """The forcing term ``f(phi)`` (eq. 14) as two floats: ``sum Psi_i W_i / sum Psi_i`` for the
+    basis ``centres`` (N,), ``width`` ``h`` and weights ``W`` (N, 2)."""
     s = 0.0
     f0 = 0.0
     f1 = 0.0
@@ -109,7 +111,7 @@ def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, 
         o2 = offsets[k, 2]
         for c in range(3):
             L[c] = L[c] + (R[0, c] * o0 + R[1, c] * o1 + R[2, c] * o2)
-        f0, f1 = _basis_forcing(phase0 + omega * k * dt, centres, width, W)
+        f0, f1 = basis_forcing(phase0 + omega * k * dt, centres, width, W)
         n = FN[face]
         if velocity_frame:
             zn = np.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])

@@ -21,14 +21,10 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .errors import InvalidMeshError, MeshFileError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .mesh import Mesh
+from .mesh import Mesh
 
 __all__ = ["SUPPORTED_FORMATS", "load_mesh", "read_mesh_arrays"]
 
@@ -152,8 +148,6 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, **kwargs) -> "Me
         A subclass saying what is wrong with the mesh itself; the message names
         the file.
     """
-    from .mesh import Mesh  # lazy: meshdmp.mesh imports this module's package
-
     vertices, faces = read_mesh_arrays(path)
     kwargs.setdefault("name", Path(path).stem)
     try:

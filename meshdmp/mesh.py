@@ -15,6 +15,8 @@ then answers the operators MeshDMP needs:
                        hinge rotation); stops *on* the boundary with
                        ``hit_boundary=True`` instead of leaving the mesh
 ``transport(p, q, v)`` discrete Levi-Civita transport along the geodesic p -> q
+``log_and_transport``  ``Log_p(q)`` and ``P_{p->q}`` as a rotation (3, 3), along the
+                       geodesic or, for nearby points, the chord's straightest walk
 ``geodesic(p, q)``     the geodesic polyline (eq. 2)
 =====================  ==========================================================
 
@@ -29,8 +31,12 @@ from functools import cached_property
 
 import numpy as np
 
+from . import _bvh as BVH
 from . import _kernels as K
+from . import _windows as Wn
+from ._validate import clean_mesh
 from .errors import GeodesicError, OffSurfaceError
+from .geodesic import GeodesicCache
 
 
 @dataclass(frozen=True)
@@ -94,8 +100,6 @@ class Mesh:
     ) -> None:
         self.report = None
         if validate:
-            from ._validate import clean_mesh
-
             V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
         else:
             V = np.asarray(vertices, dtype=np.float64)
@@ -108,8 +112,6 @@ class Mesh:
         self.faces = F
         self.name = name
         self.offset_tolerance = 0.05 * self.diagonal if offset_tolerance is None else float(offset_tolerance)
-        from .geodesic import GeodesicCache
-
         self.cache = GeodesicCache(self)
 
     # ------------------------------------------------------------------ derived
@@ -286,9 +288,7 @@ class Mesh:
     # ---------------------------------------------------------------- points
     @cached_property
     def _bvh(self):
-        from . import _bvh
-
-        return _bvh.build(self.vertices, self.faces)
+        return BVH.build(self.vertices, self.faces)
 
     def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact closest surface points of ``points`` (k, 3), by an AABB tree over
@@ -298,8 +298,6 @@ class Mesh:
         -------
         faces (k,), bary (k, 3), positions (k, 3), distances (k,)
         """
-        from . import _bvh
-
         X = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         if not np.isfinite(X).all():
             bad = np.flatnonzero(~np.isfinite(X).all(axis=1))[:5].tolist()
@@ -309,7 +307,7 @@ class Mesh:
         bary = np.empty((n, 3))
         P = np.empty((n, 3))
         dist = np.empty(n)
-        _bvh.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
+        BVH.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
         return tri, bary, P, dist
 
     def project(self, x) -> SurfacePoint:
@@ -356,15 +354,6 @@ class Mesh:
         out = K.walk(self.vertices, self.faces, self.face_normals, self.adjacency, p.face, p.bary, v, path, record)
         return out, path
 
-    def _chord_transport(self, p: SurfacePoint, q: SurfacePoint) -> np.ndarray:
-        """Transport rotation (3, 3) from ``p``'s plane to a nearby ``q``'s along the walk
-        that follows the chord (for points a few faces apart: consecutive samples,
-        neighbouring anchors); the identity on one face."""
-        if p.face == q.face:
-            return np.eye(3)
-        d = K.project_to_face_plane(self.face_normals, p.face, q.position - p.position)
-        return self._walk(p, d)[0][5]
-
     def exp(self, p, v) -> SurfacePoint:
         """``Exp_p(v)``: walk the straightest geodesic from ``p`` along ``v``.
 
@@ -387,19 +376,58 @@ class Mesh:
         candidate in a fixed order wins (windows of ``p``'s face in the structure's
         order, then its corners): the same inputs give the same path every time.
         """
+        return self.log_and_transport(p, q)[0]
+
+    def log_and_transport(self, p, q, *, path: str = "geodesic") -> tuple[np.ndarray, np.ndarray]:
+        """``Log_p(q)`` and the parallel transport ``P_{p->q}`` as its rotation matrix (paper
+        §III-A: ``P_{p->q}(v) = R v``, ``R`` the rotation taking the path's tangent at ``p``
+        to its tangent at ``q``).
+
+        Parameters
+        ----------
+        p, q : SurfacePoint or array, shape (3,)
+            Surface points (3-D points are projected first).
+        path : {"geodesic", "chord"}
+            ``"geodesic"``: along the exact shortest geodesic (the structure keyed by ``q``
+            from ``self.cache``; ``v`` is ``Log_p(q)``, eq. 6).  ``"chord"``: along the
+            straightest walk from ``p`` in the direction of the chord ``q - p`` (its
+            norm-preserving projection onto ``T_p``, which is ``v``): for points a few
+            faces apart (consecutive samples, neighbouring anchors of a moving centre),
+            with no geodesic structure built (the hinges of the edges that walk crosses,
+            which for such points are those of the geodesic but for round-off or a
+            face corner cut differently).
+
+        Returns
+        -------
+        v : array, shape (3,)
+            Tangent at ``p``: ``Log_p(q)`` (``"geodesic"``) or the chord's walk vector.
+        R : array, shape (3, 3)
+            Rotation taking ``T_p`` to ``T_q`` (the composition of the hinge rotations about
+            the edges crossed; ``R @ n_p = n_q``); the identity when ``p`` and ``q`` share
+            a face, where ``v = q - p`` exactly.
+
+        Raises
+        ------
+        GeodesicError
+            ``"geodesic"``: ``p`` is not reached by ``q``'s structure even once grown.
+        """
         p = self.surface_point(p)
         q = self.surface_point(q)
         if p.face == q.face:
-            return q.position - p.position
-        return self._log_exact(p, q)[0]
+            return q.position - p.position, np.eye(3)
+        if path == "chord":
+            d = K.project_to_face_plane(self.face_normals, p.face, q.position - p.position)
+            return d, self._walk(p, d)[0][5]
+        if path != "geodesic":
+            raise ValueError(f"path must be 'geodesic' or 'chord', got {path!r}")
+        v, R, _ = self._log_exact(p, q)
+        return v, R
 
-    def _log_exact(self, p: SurfacePoint, q: SurfacePoint):
+    def _log_exact(self, p: SurfacePoint, q: SurfacePoint) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(Log_p(q), R, d)``: the log, the transport ``R`` (3, 3) from ``p``'s face
         plane to ``q``'s along the path, and the path's unit direction ``d`` on arrival."""
-        from . import _windows
-
         s = self.cache.for_point(p, q)
-        v, R, d, ok = _windows.log(
+        v, R, d, ok = Wn.log(
             self.faces, self.face_normals, self.face_frames, self.face_coords, s.windows, 0, p.face, p.bary
         )
         if not ok:  # a covered face always has a candidate within reach: never silently wrong
@@ -429,8 +457,7 @@ class Mesh:
         v = self.to_tangent(p, v)
         if p.face == q.face:
             return v
-        _, R, _ = self._log_exact(p, q)
-        w = R @ v
+        w = self.log_and_transport(p, q)[1] @ v
         # the walk may end a hair short of q's face (round-off): land in q's plane
         return K.project_to_face_plane(self.face_normals, q.face, w)
 

@@ -16,10 +16,12 @@ along the centre's path, so the pattern does not spin as the centre travels.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Callable, Protocol, Union
 
 import numpy as np
 
 from . import _kernels as K
+from . import _rollout_fast as RF
 from .errors import GeodesicError, SkillError
 from .geodesic import pack
 from .mesh import Mesh, SurfacePoint
@@ -30,8 +32,24 @@ INTO_FACE = 1e-4
 #: default anchor spacing of a moving centre, as a fraction of the pattern radius as run
 ANCHOR_SPACING = 0.25
 
+__all__ = ["ANCHOR_SPACING", "INTO_FACE", "CentreTrack", "FittedPattern", "into_face", "pattern_radius"]
 
-def pattern_radius(skill, centre, start=None, scale: float | None = None) -> float:
+
+class FittedPattern(Protocol):
+    """What the centre of a rollout reads of a fitted skill (a :class:`meshdmp.dmp.MeshDMP`)."""
+
+    centre_: np.ndarray  # (3,) the demonstration's centre
+    start_: np.ndarray  # (3,) the demonstration's first sample
+    extent_: float  # largest centre distance of the demonstration / its reference radius
+    reference_radius_: float
+    reference_phase_: float
+
+
+#: a fixed centre (a point or a SurfacePoint) or a moving one (``g(t)``, seconds -> (3,))
+Centre = Union[SurfacePoint, np.ndarray, Any, Callable[..., Any]]
+
+
+def pattern_radius(skill: FittedPattern, centre, start=None, scale: float | None = None) -> float:
     """The pattern radius ``r`` a rollout will run at (mesh units), before it starts.
 
     ``scale x`` the skill's reference radius when ``scale`` is given; else the
@@ -45,8 +63,8 @@ def pattern_radius(skill, centre, start=None, scale: float | None = None) -> flo
 
     Parameters
     ----------
-    skill : MeshDMP
-        A fitted skill.
+    skill : FittedPattern
+        A fitted skill (:class:`meshdmp.dmp.MeshDMP`).
     centre : array, shape (3,)
         The (first) centre's position.
     start : point or SurfacePoint, optional
@@ -102,7 +120,7 @@ class CentreTrack:
     spacing: float | None = None  # anchor spacing along the path (None for a fixed centre)
 
     @classmethod
-    def create(cls, mesh: Mesh, skill, centre, n_steps: int, dt: float, spacing: float | None = None,
+    def create(cls, mesh: Mesh, skill: FittedPattern, centre: Centre, n_steps: int, dt: float, spacing: float | None = None,
                start=None, scale: float | None = None) -> "CentreTrack":
         """The centre of a rollout and the geodesic structures it needs.
 
@@ -140,8 +158,6 @@ class CentreTrack:
         ai = np.asarray(anchor_idx)
         mid = (s[ai[:-1]] + s[ai[1:]]) / 2 if len(ai) > 1 else np.array([])
         anchor_of_step = np.searchsorted(mid, s, side="right")
-        from . import _rollout_fast as RF
-
         structs = [mesh.cache.get(a, radius) for a in anchors]
         offsets = np.zeros((n_steps, 3))
         missed = RF.centre_offsets(
@@ -154,7 +170,7 @@ class CentreTrack:
         frames_R = [np.eye(3)]
         for i in range(1, len(anchors)):
             p, q = anchors[i - 1], anchors[i]
-            frames_R.append(mesh._chord_transport(p, q) @ frames_R[-1])
+            frames_R.append(mesh.log_and_transport(p, q, path="chord")[1] @ frames_R[-1])
         return cls(mesh, anchors, anchor_of_step, offsets, (faces, bary, P), frames_R, radius, spacing)
 
     # ---------------------------------------------------------------- queries
@@ -166,11 +182,9 @@ class CentreTrack:
 
     def log(self, k: int, y: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:
         """``Log_y(g_k)`` and the transport ``T_y -> T_anchor`` (3, 3)."""
-        from .dmp import MeshDMP
-
         i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
         a = self.centres[i]
-        L, R = MeshDMP._log_to_centre(self.mesh, y, a)
+        L, R = self.mesh.log_and_transport(y, a)
         if self.anchor_of_step is not None:
             L = L + K.mtv3(R, self.offsets[k])
         return L, R

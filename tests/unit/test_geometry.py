@@ -230,3 +230,56 @@ def test_projection_is_exact_against_brute_force():
             best = min(best, np.linalg.norm(x - (u * V[F[j, 0]] + v * V[F[j, 1]] + w * V[F[j, 2]])))
         assert abs(d[i] - best) <= 1e-12
         assert np.allclose(b[i] @ V[F[f[i]]], P[i])
+
+
+# ------------------------------------------------ log_and_transport: Log_p(q) and P_{p->q}
+def test_log_and_transport_on_a_plane_is_the_chord_and_the_identity(plane):
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        P = plane.project(np.r_[rng.uniform(-1.6, 1.6, 2), 0.0])
+        Q = plane.project(np.r_[rng.uniform(-1.6, 1.6, 2), 0.0])
+        for path in ("geodesic", "chord"):
+            v, R = plane.log_and_transport(P, Q, path=path)
+            assert v.shape == (3,) and R.shape == (3, 3)
+            assert np.abs(v - (Q.position - P.position)).max() <= 1e-9
+            assert np.abs(R - np.eye(3)).max() <= 1e-9
+    with pytest.raises(ValueError, match="geodesic' or 'chord"):
+        plane.log_and_transport([0.1, 0.0, 0.0], [1.0, 0.5, 0.0], path="straight")
+
+
+def test_log_and_transport_on_a_sphere_is_the_great_circle_rotation(sphere):
+    """``R`` against the smooth sphere's transport along the great circle p -> q: the rotation
+    by ``th`` about ``p x q``; ``R`` takes the face normal at p exactly to the one at q."""
+    rng = np.random.default_rng(2235)
+    err_deg, rel = [], []
+    for p, q, a, th in _sphere_pairs(rng, 20):
+        P, Q = sphere.project(p), sphere.project(q)
+        v, R = sphere.log_and_transport(P, Q)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(R), 1.0)
+        assert np.abs(R @ sphere.normal(P) - sphere.normal(Q)).max() <= 1e-9
+        assert np.abs(v - sphere.log(P, Q)).max() == 0.0  # the same operator as log
+        axis = np.cross(p, a)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R_true = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K  # Rodrigues
+        err_deg.append(np.degrees(np.arccos(np.clip((np.trace(R_true.T @ R) - 1) / 2, -1, 1))))
+        rel.append(abs(np.linalg.norm(v) - th) / th)
+    assert np.percentile(err_deg, 95) <= 1.5  # measured 1.3 (subdivision 5: ~1.9 deg edges)
+    assert np.median(rel) <= 1e-3  # measured 1.5e-4
+
+
+def test_chord_transport_of_nearby_points_matches_the_geodesic(sphere):
+    """For points a few faces apart the chord's walk crosses the geodesic's edges: the same
+    rotation to round-off in most cases, within 1e-3 degree always (measured 3e-6)."""
+    rng = np.random.default_rng(7)
+    h = sphere.mean_edge_length
+    worst = 0.0
+    for p, _, a, _ in _sphere_pairs(rng, 30):
+        P = sphere.project(p)
+        Q = sphere.project(np.cos(3 * h) * p + np.sin(3 * h) * a)
+        assert P.face != Q.face
+        d, Rc = sphere.log_and_transport(P, Q, path="chord")
+        v, Rg = sphere.log_and_transport(P, Q, path="geodesic")
+        assert np.abs(Rc @ sphere.normal(P) - sphere.normal(Q)).max() <= 1e-9
+        assert np.isclose(np.linalg.norm(d), np.linalg.norm(Q.position - P.position), rtol=1e-12)
+        worst = max(worst, np.degrees(np.arccos(np.clip((np.trace(Rg.T @ Rc) - 1) / 2, -1, 1))))
+    assert worst <= 1e-3
