@@ -12,15 +12,99 @@ structure's radius and resumes from that step.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from . import _kernels as K
 from . import _windows as Wn
 
+__all__ = [
+    "BOUNDARY_MARGIN",
+    "CentreArrays",
+    "LoopConstants",
+    "LoopState",
+    "MeshArrays",
+    "RolloutBuffers",
+    "basis_forcing",
+    "centre_offsets",
+    "integrate",
+    "mesh_arrays",
+    "velocity_forcing",
+    "velocity_forcing_into",
+]
+
 #: inward share of the velocity kept by a step that starts on the boundary (see
 #: ``_kernels.keep_inside``): without it round-off can pin the point to the edge
 BOUNDARY_MARGIN = 1e-9
+
+
+class MeshArrays(NamedTuple):
+    """The mesh as the compiled loop reads it (:class:`meshdmp.mesh.Mesh` attributes)."""
+
+    V: np.ndarray  # (n, 3) vertices
+    F: np.ndarray  # (m, 3) faces
+    FN: np.ndarray  # (m, 3) face normals
+    ADJ: np.ndarray  # (m, 3) adjacency
+    FX: np.ndarray  # (m, 2, 3) face frames
+    P2: np.ndarray  # (m, 3, 2) face corner coordinates in their frames
+
+
+def mesh_arrays(mesh) -> MeshArrays:
+    """:class:`MeshArrays` of a :class:`meshdmp.mesh.Mesh`."""
+    return MeshArrays(mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, mesh.face_frames,
+                      mesh.face_coords)
+
+
+class CentreArrays(NamedTuple):
+    """The centre of a rollout: ``a`` anchors and their structures, for ``n`` steps."""
+
+    windows: Wn.Windows  # the anchors' structures packed (:func:`meshdmp.geodesic.pack`)
+    covered: np.ndarray  # (a, m) bool: faces each structure covers
+    anchor_face: np.ndarray  # (a,) int64
+    anchor_pos: np.ndarray  # (a, 3)
+    anchor_of_step: np.ndarray  # (n,) int64
+    offsets: np.ndarray  # (n, 3): Log_anchor(g_k) in T_anchor (zeros for a fixed centre)
+    frames: np.ndarray  # (a, 3, 2): the forcing frame E at each anchor
+
+
+class LoopConstants(NamedTuple):
+    """The transformation system's constants and the integration's."""
+
+    W: np.ndarray  # (N, 2) forcing weights
+    centres: np.ndarray  # (N,) basis phases
+    width: float
+    alpha: float
+    beta: float
+    omega: float
+    dt: float
+    r: float  # amplitude
+    phase0: float
+    velocity_frame: bool
+
+
+class LoopState(NamedTuple):
+    """Where the loop is: step ``k``, the point (``face``, ``bary`` (3,), ``pos`` (3,)), ``z``
+    (3,), the velocity frame's last direction ``zdir`` (3,) and ``hit`` (on the boundary)."""
+
+    k: int
+    face: int
+    bary: np.ndarray
+    pos: np.ndarray
+    z: np.ndarray
+    zdir: np.ndarray
+    hit: bool
+
+
+class RolloutBuffers(NamedTuple):
+    """The output arrays, one row per step, written by the loop."""
+
+    positions: np.ndarray  # (n, 3)
+    velocities: np.ndarray  # (n, 3)
+    faces: np.ndarray  # (n,) int64
+    bary: np.ndarray  # (n, 3)
+    hit: np.ndarray  # (n,) bool
 
 
 @njit(cache=True)
@@ -66,16 +150,19 @@ def velocity_forcing(n, zdir, f0, f1, r):
 
 
 @njit(cache=True)
-def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets,
-              frames, W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame,
-              k0, face, bary, pos, z, zdir, hit,
-              out_p, out_v, out_f, out_b, out_hit):
-    """Integrate from step ``k0``; returns ``(k, face, bary, pos, z, zdir, hit)`` where
-    ``k == n_steps`` when done, else the step whose face the anchor does not cover
-    (``windows``: the anchors' structures packed, :func:`meshdmp.geodesic.pack`).
+def integrate(mesh, track, consts, state, out):
+    """Integrate from ``state.k``; returns the :class:`LoopState` reached: ``k == n_steps`` when
+    done, else the step whose face the anchor does not cover.
 
-    ``bary``, ``pos``, ``z`` and ``zdir`` are updated in place.  Every buffer is
-    allocated once before the loop: a step allocates nothing."""
+    ``mesh`` :class:`MeshArrays`, ``track`` :class:`CentreArrays`, ``consts``
+    :class:`LoopConstants`, ``out`` :class:`RolloutBuffers` (written).  ``state``'s ``bary``,
+    ``pos``, ``z`` and ``zdir`` are updated in place.  Every buffer is allocated once before
+    the loop: a step allocates nothing."""
+    V, F, FN, ADJ, FX, P2 = mesh
+    windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames = track
+    W, centres, width, alpha, beta, omega, dt, r, phase0, velocity_frame = consts
+    k0, face, bary, pos, z, zdir, hit = state
+    out_p, out_v, out_f, out_b, out_hit = out
     n_steps = out_p.shape[0]
     path = np.empty((2, 3))
     L = np.empty(3)
@@ -94,7 +181,7 @@ def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, 
         out_f[k] = face
         out_hit[k] = hit
         if k == n_steps - 1:
-            return n_steps, face, bary, pos, z, zdir, hit
+            return LoopState(n_steps, face, bary, pos, z, zdir, hit)
         a = anchor_of_step[k]
         if face == anchor_face[a]:
             for c in range(3):
@@ -103,9 +190,9 @@ def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, 
                     R[c, c2] = 1.0 if c == c2 else 0.0
         else:
             if not covered[a, face]:
-                return k, face, bary, pos, z, zdir, hit
+                return LoopState(k, face, bary, pos, z, zdir, hit)
             if not Wn.log_into(F, FN, FX, P2, windows, a, face, bary, L, R, d):
-                return k, face, bary, pos, z, zdir, hit
+                return LoopState(k, face, bary, pos, z, zdir, hit)
         o0 = offsets[k, 0]
         o1 = offsets[k, 1]
         o2 = offsets[k, 2]
@@ -144,14 +231,17 @@ def integrate(V, F, FN, ADJ, FX, P2, windows, covered, anchor_face, anchor_pos, 
             z[c] = z[c] - dn * n[c]
         if hit:
             K.keep_inside_into(V, F, FN, ADJ, face, bary, z, 0.0)
-    return n_steps, face, bary, pos, z, zdir, hit
+    return LoopState(n_steps, face, bary, pos, z, zdir, hit)
 
 
 @njit(cache=True)
-def centre_offsets(F, FN, FX, P2, windows, anchor_face, anchor_pos, anchor_of_step, faces, barys, points, out):
+def centre_offsets(mesh, windows, anchor_face, anchor_pos, anchor_of_step, faces, barys, points, out):
     """``Log_a(g_k)`` for every step ``k`` of a moving centre, in its anchor's tangent plane:
-    the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor.
-    Returns the number of steps the anchors' structures do not answer (NaN rows)."""
+    the reverse of the arrival direction of the geodesic from ``g_k`` to the anchor
+    (``mesh`` :class:`MeshArrays`; ``faces`` (n,), ``barys`` (n, 3), ``points`` (n, 3) the
+    centre's steps; ``out`` (n, 3) written).  Returns the number of steps the anchors'
+    structures do not answer (NaN rows)."""
+    F, FN, FX, P2 = mesh.F, mesh.FN, mesh.FX, mesh.P2
     missed = 0
     for k in range(faces.shape[0]):
         a = anchor_of_step[k]

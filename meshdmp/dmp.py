@@ -614,25 +614,20 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         offsets = track.offsets
     first_step = np.searchsorted(anchor_of_step, np.arange(A))  # anchors are in path order
     frames = np.stack([track.frame(int(k), E0) for k in first_step])
-    out_p = np.empty((n_steps, 3))
-    out_v = np.empty((n_steps, 3))
-    out_f = np.empty(n_steps, dtype=np.int64)
-    out_b = np.empty((n_steps, 3))
-    out_hit = np.zeros(n_steps, dtype=bool)
+    out = RF.RolloutBuffers(np.empty((n_steps, 3)), np.empty((n_steps, 3)), np.empty(n_steps, dtype=np.int64),
+                            np.empty((n_steps, 3)), np.zeros(n_steps, dtype=bool))
+    geometry = RF.mesh_arrays(mesh)
+    consts = RF.LoopConstants(dyn.weights, dyn.centres, float(dyn.width), float(dyn.alpha), float(dyn.beta),
+                              float(omega), float(dt), float(r), float(phase0), dyn.frame == "velocity")
     nz = np.linalg.norm(z)
-    state = (0, y.face, y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
+    state = RF.LoopState(0, int(y.face), y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
     while True:
-        state = RF.integrate(
-            mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency, mesh.face_frames, mesh.face_coords,
-            windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames, dyn.weights,
-            dyn.centres, dyn.width, dyn.alpha, dyn.beta, omega, dt, r, phase0,
-            dyn.frame == "velocity", *state, out_p, out_v, out_f, out_b, out_hit,
-        )
-        k = state[0]
-        if k >= n_steps:
+        arrays = RF.CentreArrays(windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames)
+        state = RF.integrate(geometry, arrays, consts, state, out)
+        if state.k >= n_steps:
             break
-        a = int(anchor_of_step[k])  # left the covered area: grow that anchor's radius, resume
-        here = SurfacePoint(int(state[1]), state[2], state[3])
+        a = int(anchor_of_step[state.k])  # left the covered area: grow that anchor's radius, resume
+        here = SurfacePoint(int(state.face), state.bary, state.pos)
         if covered[a, here.face]:  # covered, yet no answer: a defect, reported (never guessed)
             mesh.log_and_transport(here, track.centres[a])
         structs[a] = mesh.cache.for_point(here, track.centres[a])
@@ -643,7 +638,7 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         centres = np.broadcast_to(track.centres[0].position, (n_steps, 3)).copy()
     else:
         centres = track.step_points[2].copy()
-    return _trajectory(mesh, t, out_p, out_v, out_f, out_b, out_hit, centres, init, period, dt, dyn)
+    return _trajectory(mesh, t, *out, centres, init, period, dt, dyn)
 
 
 class MeshDMP:

@@ -161,9 +161,9 @@ class CentreTrack:
         structs = [mesh.cache.get(a, radius) for a in anchors]
         offsets = np.zeros((n_steps, 3))
         missed = RF.centre_offsets(
-            mesh.faces, mesh.face_normals, mesh.face_frames, mesh.face_coords, pack(structs),
-            np.array([a.face for a in anchors], dtype=np.int64), np.array([a.position for a in anchors]),
-            np.asarray(anchor_of_step, dtype=np.int64), np.asarray(faces, dtype=np.int64), bary, P, offsets,
+            RF.mesh_arrays(mesh), pack(structs), np.array([a.face for a in anchors], dtype=np.int64),
+            np.array([a.position for a in anchors]), np.asarray(anchor_of_step, dtype=np.int64),
+            np.asarray(faces, dtype=np.int64), bary, P, offsets,
         )
         if missed:
             raise GeodesicError(f"{missed} steps of the moving centre lie beyond their anchor's geodesic structure")
