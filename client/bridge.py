@@ -105,9 +105,9 @@ import numpy as np
 from meshdmp.errors import MeshDMPError, OffSurfaceError, ProtocolError
 from meshdmp.limits import MotionLimits
 from meshdmp.realtime import sched_fifo
-from meshdmp.orientation import _slerp
 from meshdmp.robot import Pose, RobotBackend
-from meshdmp.robot import _qmul as _quat_mul
+from meshdmp.rotations import angular_velocity, quat_angle, quat_from_rotvec, quat_multiply, \
+    quat_normalize, quat_slerp
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
 
@@ -348,7 +348,7 @@ class SetpointValidator:
             # from the accepted path: its last point, or that point moved on by the
             # path's last velocity over the elapsed time (after a hole of k seqs)
             off = min(d, float(np.linalg.norm(p - (p0 + self._velocity * dt))))
-            ang = 2.0 * math.acos(min(1.0, abs(float(q @ q0))))
+            ang = quat_angle(q, q0)
             if off > c.max_jump or ang > c.max_angle_jump * k:
                 return "jump"
             if d > c.max_speed * dt * (1 + 1e-9):
@@ -573,24 +573,6 @@ class Ingest:
 # play-out (loop thread)
 
 
-def _quat_exp(w: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(w))
-    if th < 1e-15:
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    return np.concatenate([w / th * math.sin(th / 2), [math.cos(th / 2)]])
-
-
-def _angular_velocity(q0: np.ndarray, q1: np.ndarray, dt: float) -> np.ndarray:
-    """World-frame angular velocity taking q0 to q1 in dt."""
-    qe = _quat_mul(q1, np.array([-q0[0], -q0[1], -q0[2], q0[3]]))
-    if qe[3] < 0:
-        qe = -qe
-    s = float(np.linalg.norm(qe[:3]))
-    if s < 1e-15:
-        return np.zeros(3)
-    return qe[:3] / s * (2.0 * math.atan2(s, qe[3])) / dt
-
-
 def _minjerk(tau: float) -> float:
     tau = min(max(tau, 0.0), 1.0)
     return tau ** 3 * (10 - 15 * tau + 6 * tau * tau)
@@ -634,7 +616,7 @@ class _Buffer:
         if t1 - t0 > self.max_gap + 1e-9:
             return "gap", None, None
         a = (s - t0) / (t1 - t0)
-        return "ok", self.p[0] + a * (self.p[1] - self.p[0]), _slerp(self.q[0], self.q[1], a)
+        return "ok", self.p[0] + a * (self.p[1] - self.p[0]), quat_slerp(self.q[0], self.q[1], a)
 
 
 WAIT, APPROACH, PLAY, STOP, HOLD, DONE = sp.BRIDGE_STATES
@@ -740,7 +722,8 @@ class Playout:
         # the quaternion kernels too: numba loads (or compiles) them on first use, holding
         # the GIL for 0.4-1.5 s in a fresh container: the loop would overrun at play start
         q1 = np.array([0.0, 0.0, 0.0, 1.0])
-        _quat_mul(_slerp(q1, q1, 0.5), q1)
+        quat_multiply(quat_slerp(q1, q1, 0.5), q1)
+        quat_angle(q1, q1), angular_velocity(q1, q1, 1.0), quat_from_rotvec(np.zeros(3))
         self.inbox = inbox
         self.ingest = ingest
         self.robot_pose = robot_pose
@@ -815,7 +798,7 @@ class Playout:
         if self.p_prev is None or self.p is None:
             return np.zeros(3), np.zeros(3)
         dt = self.dt_prev
-        return (self.p - self.p_prev) / dt, _angular_velocity(self.q_prev, self.q, dt)
+        return (self.p - self.p_prev) / dt, angular_velocity(self.q_prev, self.q, dt)
 
     def _stop_T(self) -> float:
         v, _ = self._velocity()
@@ -926,7 +909,7 @@ class Playout:
                     if self.approach_from is None:
                         return None  # prebuffer with an unknown robot pose: command nothing
                     p = self.approach_from.position + a * (p0 - self.approach_from.position)
-                    q = _slerp(self.approach_from.orientation, q0, a)
+                    q = quat_slerp(self.approach_from.orientation, q0, a)
         if self.state == PLAY:
             f = self._faults(T)
             if f is not None:
@@ -968,7 +951,7 @@ class Playout:
         self.approach_from = rp
         if rp is not None:
             d = float(np.linalg.norm(p0 - rp.position))
-            ang = 2.0 * math.acos(min(1.0, abs(float(q0 @ rp.orientation))))
+            ang = quat_angle(q0, rp.orientation)
             if d > self.c.max_approach_distance:
                 self.r.outcome = "refused"
                 self.r.message = (f"the first set-point is {d:.3f} m from the robot, more than "
@@ -1027,8 +1010,7 @@ class Playout:
             step = self.rate * dt
             p = self._extrapolate(step)
             self.r.extrapolated += 1
-            q = _quat_mul(_quat_exp(self.w_unit * step), self.q)
-            q /= math.sqrt(float(q @ q))
+            q = quat_normalize(quat_multiply(quat_from_rotvec(self.w_unit * step), self.q))
         if self.rate <= 0.0:
             self._commanded(p, q, dt)
             self._finish(T)
@@ -1063,7 +1045,7 @@ class Playout:
             if q is not self.q and float(q @ self.q) < 0:
                 q = -q
             self.r.max_step = max(self.r.max_step, float(np.linalg.norm(p - self.p)))
-            ang = 2.0 * math.acos(min(1.0, abs(float(q @ self.q))))
+            ang = quat_angle(q, self.q)
             self.r.max_angle_step = max(self.r.max_angle_step, ang)
         self.p_prev, self.q_prev = self.p, self.q
         self.p, self.q = np.array(p, dtype=np.float64), np.array(q, dtype=np.float64)

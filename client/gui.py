@@ -146,7 +146,7 @@ def path_colours(speed: np.ndarray, angular_speed: np.ndarray, hit_boundary: np.
 def plan_speeds(traj: Any) -> tuple[np.ndarray, np.ndarray]:
     """Linear (m/s, from the velocities) and angular speed (rad/s, from the set-point
     quaternions; zeros without them) per sample of a plan, shapes (n,)."""
-    from meshdmp.orientation import quaternion_angle
+    from meshdmp.rotations import quaternion_angle
 
     speed = np.linalg.norm(traj.velocities, axis=1)
     ang = np.zeros(len(speed))

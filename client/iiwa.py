@@ -68,9 +68,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from meshdmp.errors import MeshDMPError
-from meshdmp.orientation import _jit, matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
+from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_rotvec, \
+    quat_to_matrix, quaternion_angle, quaternion_to_matrix
 from meshdmp.robot import (
     PAPER_STIFFNESS,
     Pose,
@@ -93,6 +95,8 @@ __all__ = [
     "follow_plan",
     "impedance_torque",
 ]
+
+_jit = njit(cache=True, nogil=True)
 
 N_JOINTS = 7
 
@@ -252,28 +256,6 @@ def _urdf_with_tool(tool: Tool) -> str:
 
 
 @_jit
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    """Rotation vector of a rotation matrix (axis * angle), shape (3,)."""
-    c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
-    w = np.empty(3)
-    w[0], w[1], w[2] = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
-    ang = math.acos(c)
-    s = math.sin(ang)
-    if s > 1e-6:
-        return w * (0.5 * ang / s)
-    if c > 0:  # small angle
-        return 0.5 * w
-    # near pi: axis from the symmetric part
-    B = 0.5 * (R + np.eye(3))
-    k = 0
-    for i in range(1, 3):
-        if B[i, i] > B[k, k]:
-            k = i
-    axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
-    return axis * ang
-
-
-@_jit
 def _sym_sqrt(A: np.ndarray) -> np.ndarray:
     """Square root of a symmetric positive semi-definite matrix."""
     w, U = np.linalg.eigh(A)
@@ -343,7 +325,7 @@ def impedance_torque(J, J_prev, M, n, q, qd, x, R, xd, Rd, vd, ad, K, k0, q0, dt
     """
     e = np.empty(6)
     e[:3] = xd - x
-    e[3:] = _rotvec(Rd @ R.T)
+    e[3:] = matrix_to_rotvec(Rd @ R.T)
     v = J @ qd
     Minv_Jt = np.linalg.solve(M, np.ascontiguousarray(J.T))
     Lam = np.linalg.inv(J @ Minv_Jt)
@@ -424,9 +406,9 @@ class _Arm:
         return np.asarray(ls[0]) + R @ self.tcp_in_com, R
 
     def matrix(self, q) -> np.ndarray:
-        """Rotation matrix (3, 3) of one quaternion ``(x, y, z, w)`` (pybullet's C routine: the
-        numpy one costs ~100 us per call)."""
-        return np.array(self.pb.getMatrixFromQuaternion(q)).reshape(3, 3)
+        """Rotation matrix (3, 3) of one quaternion ``(x, y, z, w)`` (the compiled kernel,
+        about a microsecond per call)."""
+        return quat_to_matrix(np.asarray(q, dtype=np.float64))
 
     def close(self) -> None:
         try:
@@ -630,7 +612,7 @@ class Iiwa14Robot(RobotBackend):
         for _ in range(iterations):
             kin.set_q(q)
             p, Rc = kin.tcp()
-            e = np.concatenate([x - p, _rotvec(R @ Rc.T)])
+            e = np.concatenate([x - p, matrix_to_rotvec(R @ Rc.T)])
             err, ang = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
             if err < 1e-5 and ang < 1e-4:
                 break
@@ -763,7 +745,7 @@ class Iiwa14Robot(RobotBackend):
         x, R = self._to_base(p + self.press_depth * R_cmd[:, 2], R_cmd)
         if self._xd_full is not None:
             h = self.dt
-            v = np.concatenate([(x - self._xd_full) / h, _rotvec(R @ self._Rd.T) / h])
+            v = np.concatenate([(x - self._xd_full) / h, matrix_to_rotvec(R @ self._Rd.T) / h])
             if self._n_cmd > 1:  # low-passed: the path turns at every mesh edge
                 self._ad += self._ff_alpha * ((v - self._vd) / h - self._ad)
             self._vd = v
@@ -796,7 +778,7 @@ class Iiwa14Robot(RobotBackend):
                 a = max(0.0, self._stop_left - self.dt) / self.stop_time
                 vd = self._stop_v * a
                 self._xd = self._xd + vd[:3] * self.dt
-                self._Rd = self._arm.matrix(_quat_exp(vd[3:] * self.dt)) @ self._Rd
+                self._Rd = self._arm.matrix(quat_from_rotvec(vd[3:] * self.dt)) @ self._Rd
                 self._stop_left -= self.dt
             else:
                 vd = np.zeros(6)
@@ -1053,13 +1035,6 @@ def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     k = np.arange(1, len(x) + 1)
     lo = np.maximum(0, k - n)
     return (c[k] - c[lo]) / (k - lo)
-
-
-def _quat_exp(w: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(w))
-    if th < 1e-15:
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    return np.concatenate([w / th * math.sin(th / 2), [math.cos(th / 2)]])
 
 
 def _import_pybullet():

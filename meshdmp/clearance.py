@@ -32,7 +32,9 @@ from typing import Any
 import numpy as np
 
 from .errors import ToolClearanceError
-from .orientation import _jit
+from numba import njit
+
+_jit = njit(cache=True, nogil=True)
 
 __all__ = [
     "ClearanceReport",
@@ -263,7 +265,7 @@ def _bvh(mesh):
 def _frames(normals, orientations) -> np.ndarray:
     """Rotation matrices whose z axis is the tool axis (into the surface)."""
     if orientations is not None:
-        from .orientation import quaternion_to_matrix
+        from .rotations import quaternion_to_matrix
 
         return quaternion_to_matrix(np.asarray(orientations, dtype=np.float64))
     z = -np.asarray(normals, dtype=np.float64)

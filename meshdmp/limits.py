@@ -238,7 +238,7 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
     MotionPeaks
         Each quantity's peak with its sample index and time.
     """
-    from .orientation import relative_rotvec
+    from .rotations import relative_rotvec
 
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     P = np.asarray(positions, dtype=np.float64)

@@ -43,7 +43,8 @@ across edges, instead of the face normals that jump at every edge):
    previous one (``q_k . q_{k-1} >= 0``), so consumers that interpolate
    component-wise never take the long way round.
 
-Quaternions are ``(x, y, z, w)`` (Foxglove / ROS / scipy order), unit norm.
+Quaternions are ``(x, y, z, w)`` (Foxglove / ROS / scipy order), unit norm; their maths is
+:mod:`meshdmp.rotations`.
 
 :func:`orientation_setpoints` is the one-off function, :func:`tool_orientation` the
 same with what it did (:class:`ToolOrientation`: limiter lag, axis error, tilt, a
@@ -60,119 +61,20 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
+from .rotations import matrix_to_quaternion, quat_angle, quat_from_matrix, quat_slerp, \
+    quaternion_to_matrix
 
 __all__ = [
     "OrientationFilter",
     "ToolOrientation",
     "filter_alpha",
-    "matrix_to_quaternion",
     "orientation_setpoints",
-    "quaternion_angle",
-    "quaternion_to_matrix",
-    "relative_rotvec",
     "tool_orientation",
 ]
 
-
-# --------------------------------------------------------------------------------------
-# small quaternion helpers (x, y, z, w)
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices from unit quaternions.
-
-    Parameters
-    ----------
-    q : array, shape (4,) or (n, 4)
-        Quaternions ``(x, y, z, w)``; normalised here.
-
-    Returns
-    -------
-    R : array, shape (3, 3) or (n, 3, 3)
-    """
-    q = np.asarray(q, dtype=np.float64)
-    single = q.ndim == 1
-    q = np.atleast_2d(q)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    x, y, z, w = q.T
-    R = np.empty((len(q), 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - z * w)
-    R[:, 0, 2] = 2 * (x * z + y * w)
-    R[:, 1, 0] = 2 * (x * y + z * w)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - x * w)
-    R[:, 2, 0] = 2 * (x * z - y * w)
-    R[:, 2, 1] = 2 * (y * z + x * w)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R[0] if single else R
-
-
-def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(x, y, z, w)`` from rotation matrices (Shepperd's method).
-
-    Parameters
-    ----------
-    R : array, shape (3, 3) or (n, 3, 3)
-
-    Returns
-    -------
-    q : array, shape (4,) or (n, 4), with ``w >= 0``
-    """
-    R = np.asarray(R, dtype=np.float64)
-    single = R.ndim == 2
-    R = R.reshape(-1, 3, 3)
-    out = np.empty((len(R), 4))
-    for i, m in enumerate(R):
-        out[i] = _mat_to_quat(m)
-    return out[0] if single else out
-
-
-def quaternion_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Rotation angle (rad) between unit quaternions, in ``[0, pi]``.
-
-    Parameters
-    ----------
-    q1, q2 : array, shape (..., 4)
-
-    Returns
-    -------
-    angle : array, shape (...)
-    """
-    q1 = np.asarray(q1, dtype=np.float64)
-    q2 = np.asarray(q2, dtype=np.float64)
-    sign = np.where(np.sum(q1 * q2, axis=-1) < 0, -1.0, 1.0)[..., None]
-    q2 = q2 * sign
-    # 4 atan2(|q1 - q2|, |q1 + q2|): accurate for small angles, unlike 2 arccos(q1.q2)
-    return 4.0 * np.arctan2(np.linalg.norm(q1 - q2, axis=-1), np.linalg.norm(q1 + q2, axis=-1))
-
-
-def relative_rotvec(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Rotation vector (rad, world frame) of ``q2 q1^-1``: the turn from q1 to q2.
-
-    Its norm is :func:`quaternion_angle` (``[0, pi]``, either quaternion sign).
-
-    Parameters
-    ----------
-    q1, q2 : array, shape (..., 4)
-        Unit quaternions ``(x, y, z, w)``.
-
-    Returns
-    -------
-    rotvec : array, shape (..., 3)
-    """
-    a = np.asarray(q2, dtype=np.float64)
-    b = np.asarray(q1, dtype=np.float64)
-    av, aw = a[..., :3], a[..., 3:]
-    bv, bw = -b[..., :3], b[..., 3:]  # the conjugate of q1
-    w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
-    v = aw * bv + bw * av + np.cross(av, bv)
-    sign = np.where(w < 0, -1.0, 1.0)
-    w, v = w * sign, v * sign
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, w)
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / np.maximum(w, 1e-300))
-    return v * scale
+_jit = njit(cache=True, nogil=True)
 
 
 def filter_alpha(dt: float, cutoff_hz: float | None) -> float:
@@ -201,51 +103,7 @@ def filter_alpha(dt: float, cutoff_hz: float | None) -> float:
 
 
 # --------------------------------------------------------------------------------------
-# numba kernel (and the scalar helpers it uses; plain Python when numba is absent)
-
-try:  # pragma: no cover - exercised implicitly
-    from numba import njit as _njit
-
-    def _jit(f):
-        return _njit(cache=True, nogil=True)(f)
-
-except ImportError:  # pragma: no cover
-    def _jit(f):
-        return f
-
-
-@_jit
-def _mat_to_quat(m):
-    q = np.empty(4)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q[3] = 0.25 * s
-        q[0] = (m[2, 1] - m[1, 2]) / s
-        q[1] = (m[0, 2] - m[2, 0]) / s
-        q[2] = (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q[3] = (m[2, 1] - m[1, 2]) / s
-        q[0] = 0.25 * s
-        q[1] = (m[0, 1] + m[1, 0]) / s
-        q[2] = (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q[3] = (m[0, 2] - m[2, 0]) / s
-        q[0] = (m[0, 1] + m[1, 0]) / s
-        q[1] = 0.25 * s
-        q[2] = (m[1, 2] + m[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q[3] = (m[1, 0] - m[0, 1]) / s
-        q[0] = (m[0, 2] + m[2, 0]) / s
-        q[1] = (m[1, 2] + m[2, 1]) / s
-        q[2] = 0.25 * s
-    if q[3] < 0.0:
-        q = -q
-    nq = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return q / nq
+# numba kernel
 
 
 @_jit
@@ -267,22 +125,6 @@ def _transport_x(x, z_prev, z):
 
 
 @_jit
-def _slerp(q0, q1, a):
-    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
-    if d < 0.0:
-        q1 = -q1
-        d = -d
-    if d > 1.0 - 1e-12:
-        q = q0 + a * (q1 - q0)
-    else:
-        th = math.acos(min(d, 1.0))
-        s = math.sin(th)
-        q = (math.sin((1.0 - a) * th) / s) * q0 + (math.sin(a * th) / s) * q1
-    nq = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return q / nq
-
-
-@_jit
 def _target_quat(x_ref, z_ref, z, m):
     """Target frame for tool axis z: the reference frame turned minimally onto z."""
     x = _transport_x(x_ref, z_ref, z)
@@ -291,7 +133,7 @@ def _target_quat(x_ref, z_ref, z, m):
         m[r, 0] = x[r]
         m[r, 1] = y[r]
         m[r, 2] = z[r]
-    return _mat_to_quat(m)
+    return quat_from_matrix(m)
 
 
 @_jit
@@ -306,19 +148,17 @@ def _setpoints_kernel(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_c
     for k in range(n):
         q_raw = _target_quat(x_ref, z_ref, z_axes[k], m)
         if max_curvature > 0.0:
-            d = abs(q_lim[0] * q_raw[0] + q_lim[1] * q_raw[1] + q_lim[2] * q_raw[2]
-                    + q_lim[3] * q_raw[3])
-            ang = 2.0 * math.acos(min(d, 1.0))
+            ang = quat_angle(q_lim, q_raw)
             allow = max_curvature * steps[k]
             if ang > allow + 1e-12:
-                q_lim = _slerp(q_lim, q_raw, allow / ang)
+                q_lim = quat_slerp(q_lim, q_raw, allow / ang)
                 limited[k] = True
                 lag[k] = ang - allow
             else:
-                q_lim = _slerp(q_lim, q_raw, 1.0)
+                q_lim = quat_slerp(q_lim, q_raw, 1.0)
         else:
             q_lim = q_raw
-        q = _slerp(q, q_lim, alpha)
+        q = quat_slerp(q, q_lim, alpha)
         out[k] = q
     return out, lag, limited, q_lim, q
 

@@ -57,7 +57,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .orientation import _jit, quaternion_angle, quaternion_to_matrix
+from numba import njit
+
+from .rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_normalize, \
+    quat_rotate, quat_to_rotvec, quaternion_angle, quaternion_to_matrix
 
 __all__ = [
     "PAPER_STIFFNESS",
@@ -67,6 +70,8 @@ __all__ = [
     "SimulatedImpedanceRobot",
     "TrackingError",
 ]
+
+_jit = njit(cache=True, nogil=True)
 
 #: the paper's Cartesian stiffness (N/m, N/m, N/m, Nm/rad, Nm/rad, Nm/rad), §IV-B
 PAPER_STIFFNESS = (2500.0, 2500.0, 1200.0, 180.0, 180.0, 180.0)
@@ -212,72 +217,29 @@ class RobotBackend(abc.ABC):
 
 
 @_jit
-def _qmul(a, b):
-    """Hamilton product of quaternions (x, y, z, w)."""
-    ax, ay, az, aw = a[0], a[1], a[2], a[3]
-    bx, by, bz, bw = b[0], b[1], b[2], b[3]
-    out = np.empty(4)
-    out[0] = aw * bx + ax * bw + ay * bz - az * by
-    out[1] = aw * by - ax * bz + ay * bw + az * bx
-    out[2] = aw * bz + ax * by - ay * bx + az * bw
-    out[3] = aw * bw - ax * bx - ay * by - az * bz
-    return out
-
-
-@_jit
-def _qrot(q, v):
-    """Rotate vector v by unit quaternion q."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
-    cx = y * v[2] - z * v[1]
-    cy = z * v[0] - x * v[2]
-    cz = x * v[1] - y * v[0]
-    out = np.empty(3)
-    out[0] = v[0] + 2.0 * (w * cx + y * cz - z * cy)
-    out[1] = v[1] + 2.0 * (w * cy + z * cx - x * cz)
-    out[2] = v[2] + 2.0 * (w * cz + x * cy - y * cx)
-    return out
-
-
-@_jit
 def _impedance_steps(x, v, q, w, pd, qd, K, D, M, h, n):
     """``n`` semi-implicit Euler steps of length ``h`` of the impedance law (module docstring).
 
     State: position x (3,), velocity v (3,), orientation q (4,) xyzw, angular velocity w (3,),
     all world frame; command pd (3,), qd (4,).  Returns the new state and the last wrench (6,).
     """
-    qd_conj = np.array([-qd[0], -qd[1], -qd[2], qd[3]])
+    qd_conj = quat_conjugate(qd)
     wrench = np.zeros(6)
     for _ in range(n):
         # errors in the tool frame of the command
-        e_p = _qrot(qd_conj, pd - x)
-        v_t = _qrot(qd_conj, v)
-        qe = _qmul(qd, np.array([-q[0], -q[1], -q[2], q[3]]))  # R_d R^T
-        if qe[3] < 0.0:
-            qe = -qe
-        s = math.sqrt(qe[0] ** 2 + qe[1] ** 2 + qe[2] ** 2)
-        rv = np.zeros(3)
-        if s > 1e-15:
-            ang = 2.0 * math.atan2(s, qe[3])
-            rv = qe[:3] * (ang / s)
-        e_r = _qrot(qd_conj, rv)
-        w_t = _qrot(qd_conj, w)
+        e_p = quat_rotate(qd_conj, pd - x)
+        v_t = quat_rotate(qd_conj, v)
+        e_r = quat_rotate(qd_conj, quat_to_rotvec(quat_multiply(qd, quat_conjugate(q))))  # R_d R^T
+        w_t = quat_rotate(qd_conj, w)
         f_t = K[:3] * e_p - D[:3] * v_t
         t_t = K[3:] * e_r - D[3:] * w_t
-        f = _qrot(qd, f_t)
-        tau = _qrot(qd, t_t)
+        f = quat_rotate(qd, f_t)
+        tau = quat_rotate(qd, t_t)
         v = v + h * f / M[0]
         w = w + h * tau / M[3]
         x = x + h * v
         # q <- exp(h w) q  (world-frame angular velocity)
-        th = h * math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
-        if th > 0.0:
-            ax = w * (h / th)
-            dq = np.empty(4)
-            dq[:3] = ax * math.sin(0.5 * th)
-            dq[3] = math.cos(0.5 * th)
-            q = _qmul(dq, q)
-            q = q / math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+        q = quat_normalize(quat_multiply(quat_from_rotvec(h * w), q))
         wrench[:3] = f
         wrench[3:] = tau
     return x, v, q, w, wrench

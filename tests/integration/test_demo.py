@@ -10,7 +10,7 @@ import numpy as np
 
 from meshdmp import surfaces
 from meshdmp.clearance import SurfaceDistance
-from meshdmp.orientation import quaternion_angle
+from meshdmp.rotations import quaternion_angle
 from meshdmp.recording import read_recording
 from meshdmp.server import demo
 

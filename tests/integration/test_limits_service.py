@@ -11,7 +11,7 @@ import pytest
 
 from meshdmp.errors import LimitExceededError, RequestRefusedError
 from meshdmp.limits import MotionLimits, motion_peaks
-from meshdmp.orientation import quaternion_angle
+from meshdmp.rotations import quaternion_angle
 from meshdmp.protocol import messages as msg
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec

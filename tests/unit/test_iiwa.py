@@ -16,7 +16,7 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
                                  follow_plan, impedance_torque, moving_mean)
-from meshdmp.orientation import quaternion_to_matrix
+from meshdmp.rotations import quaternion_to_matrix
 from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.recording import Recorder, read_recording
 from meshdmp.robot import Pose

@@ -11,12 +11,10 @@ from scipy.spatial.transform import Rotation
 from meshdmp.orientation import (
     OrientationFilter,
     filter_alpha,
-    matrix_to_quaternion,
     orientation_setpoints,
-    quaternion_angle,
-    quaternion_to_matrix,
     tool_orientation,
 )
+from meshdmp.rotations import matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
 
 DT = 1e-3
 
@@ -200,20 +198,3 @@ def test_matrix_quaternion_round_trip():
 def test_bad_input_says_what_is_wrong(positions, normals, match):
     with pytest.raises(ValueError, match=match):
         orientation_setpoints(positions, normals, DT)
-
-
-def test_relative_rotvec_agrees_with_scipy():
-    from meshdmp.orientation import relative_rotvec
-
-    rng = np.random.default_rng(5)
-    q1 = Rotation.random(200, random_state=rng).as_quat()
-    q2 = Rotation.random(200, random_state=rng).as_quat()
-    q2[::3] *= -1  # either sign
-    expect = (Rotation.from_quat(q2) * Rotation.from_quat(q1).inv()).as_rotvec()
-    np.testing.assert_allclose(relative_rotvec(q1, q2), expect, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(relative_rotvec(q1, q2), axis=1),
-                               quaternion_angle(q1, q2), atol=1e-12)
-    tiny = Rotation.from_rotvec([1e-9, -2e-9, 3e-10]).as_quat()
-    np.testing.assert_allclose(relative_rotvec(np.array([0, 0, 0, 1.0]), tiny),
-                               [1e-9, -2e-9, 3e-10], rtol=1e-6)
-    assert relative_rotvec(q1[0], q1[0]) == pytest.approx(np.zeros(3), abs=1e-15)

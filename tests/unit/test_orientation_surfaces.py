@@ -10,11 +10,8 @@ import pytest
 
 from meshdmp import MeshDMP, surfaces
 from meshdmp.limits import motion_peaks
-from meshdmp.orientation import (
-    quaternion_angle,
-    quaternion_to_matrix,
-    tool_orientation,
-)
+from meshdmp.orientation import tool_orientation
+from meshdmp.rotations import quaternion_angle, quaternion_to_matrix
 from meshdmp.protocol.messages import DEFAULT_MAX_TOOL_CURVATURE
 
 DT = 1e-3

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from meshdmp.orientation import quaternion_angle
+from meshdmp.rotations import quaternion_angle
 from meshdmp.robot import (
     PAPER_STIFFNESS,
     Pose,
