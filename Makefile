@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: setup demo test bench chromium docker-check
+.PHONY: setup demo test bench typecheck chromium docker-check
 setup: $(STAMP) chromium
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -27,6 +27,16 @@ demo: $(STAMP)
 
 test: $(STAMP) chromium
 	$(VENV)/bin/python -m pytest -q
+
+# mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server
+# ([tool.mypy] in pyproject.toml). mypy cannot follow the package-dir mapping of the editable
+# install (meshdmp.protocol is protocol/, ...), so the package is laid out as installed, as
+# symlinks under .typecheck/ (rebuilt each run: new files are seen).
+typecheck: $(STAMP)
+	rm -rf .typecheck && mkdir -p .typecheck/meshdmp
+	for f in meshdmp/*; do ln -s ../../$$f .typecheck/meshdmp/; done
+	for p in protocol server client; do ln -s ../../$$p .typecheck/meshdmp/$$p; done
+	$(VENV)/bin/mypy
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks
