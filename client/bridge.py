@@ -257,7 +257,8 @@ class SetpointValidator:
     config : BridgeConfig
     mesh : Mesh, optional
         Enables the surface check: exact distance by
-        :class:`~meshdmp.clearance.SurfaceDistance` (~25 us per set-point) when it has
+        :class:`~meshdmp.clearance.SurfaceDistance` (the faces' bounding-box tree, a few us
+        per set-point: ``tests/benchmarks/bench_surface_check.py``) when it has
         ``vertices``/``faces``, else its ``project(x)`` (``.distance``, raising
         :class:`~meshdmp.errors.OffSurfaceError` when far).
 

@@ -105,48 +105,75 @@ def _box_d2(x, lo, hi, node):
     return d2
 
 
+@njit(cache=True, inline="always")
+def _nearest(V, F, lo, hi, left, right, start, count, order, x, bound, stack):
+    """Closest point of the surface to ``x`` (3,) nearer than ``bound`` (best-first descent,
+    pruning boxes at the best distance so far).
+
+    Returns ``(face, u, v, w, q0, q1, q2, d)``: the face (-1 when nothing is nearer than
+    ``bound``), barycentric coordinates, position and distance (``bound`` when none).
+    """
+    best = bound
+    face = -1
+    bu = bv = bw = q0 = q1 = q2 = 0.0
+    sp = 0
+    stack[sp] = 0
+    sp += 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if _box_d2(x, lo, hi, node) >= best * best:
+            continue
+        if left[node] < 0:
+            for j in range(start[node], start[node] + count[node]):
+                f = order[j]
+                a = V[F[f, 0]]
+                b = V[F[f, 1]]
+                c = V[F[f, 2]]
+                u, v, w = closest_on_triangle(x, a, b, c)
+                p0 = u * a[0] + v * b[0] + w * c[0]
+                p1 = u * a[1] + v * b[1] + w * c[1]
+                p2 = u * a[2] + v * b[2] + w * c[2]
+                d = np.sqrt((x[0] - p0) ** 2 + (x[1] - p1) ** 2 + (x[2] - p2) ** 2)
+                if d < best:
+                    best = d
+                    face = f
+                    bu, bv, bw = u, v, w
+                    q0, q1, q2 = p0, p1, p2
+        else:
+            l = left[node]
+            r = right[node]
+            if _box_d2(x, lo, hi, l) < _box_d2(x, lo, hi, r):
+                l, r = r, l
+            stack[sp] = l  # farther first, nearer on top
+            sp += 1
+            stack[sp] = r
+            sp += 1
+    return face, bu, bv, bw, q0, q1, q2, best
+
+
 @njit(cache=True)
 def closest(V, F, lo, hi, left, right, start, count, order, X, out_face, out_bary, out_pos, out_dist):
     """Exact closest surface point for every row of ``X`` (k, 3)."""
     stack = np.empty(128, dtype=np.int64)
     for i in range(X.shape[0]):
-        x = X[i]
-        best = np.inf
-        sp = 0
-        stack[sp] = 0
-        sp += 1
-        while sp > 0:
-            sp -= 1
-            node = stack[sp]
-            if _box_d2(x, lo, hi, node) >= best * best:
-                continue
-            if left[node] < 0:
-                for j in range(start[node], start[node] + count[node]):
-                    f = order[j]
-                    a = V[F[f, 0]]
-                    b = V[F[f, 1]]
-                    c = V[F[f, 2]]
-                    u, v, w = closest_on_triangle(x, a, b, c)
-                    q0 = u * a[0] + v * b[0] + w * c[0]
-                    q1 = u * a[1] + v * b[1] + w * c[1]
-                    q2 = u * a[2] + v * b[2] + w * c[2]
-                    d = np.sqrt((x[0] - q0) ** 2 + (x[1] - q1) ** 2 + (x[2] - q2) ** 2)
-                    if d < best:
-                        best = d
-                        out_face[i] = f
-                        out_bary[i, 0] = u
-                        out_bary[i, 1] = v
-                        out_bary[i, 2] = w
-                        out_pos[i, 0] = q0
-                        out_pos[i, 1] = q1
-                        out_pos[i, 2] = q2
-                        out_dist[i] = d
-            else:
-                l = left[node]
-                r = right[node]
-                if _box_d2(x, lo, hi, l) < _box_d2(x, lo, hi, r):
-                    l, r = r, l
-                stack[sp] = l  # farther first, nearer on top
-                sp += 1
-                stack[sp] = r
-                sp += 1
+        f, u, v, w, q0, q1, q2, d = _nearest(V, F, lo, hi, left, right, start, count, order,
+                                             X[i], np.inf, stack)
+        out_face[i] = f
+        out_bary[i, 0] = u
+        out_bary[i, 1] = v
+        out_bary[i, 2] = w
+        out_pos[i, 0] = q0
+        out_pos[i, 1] = q1
+        out_pos[i, 2] = q2
+        out_dist[i] = d
+
+
+@njit(cache=True)
+def distance_within(V, F, lo, hi, left, right, start, count, order, x, within):
+    """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``
+    (the descent prunes at ``within`` from the start: a far point costs a few boxes)."""
+    stack = np.empty(128, dtype=np.int64)
+    d = _nearest(V, F, lo, hi, left, right, start, count, order, x,
+                 np.nextafter(within, np.inf), stack)[7]
+    return d if d <= within else np.inf

@@ -19,9 +19,10 @@ that far above the set-point for the queries).  :func:`check_plan` returns a
 :class:`ClearanceReport` and raises :class:`~meshdmp.errors.ToolClearanceError`
 when the plan gouges or collides, unless the caller allows it.
 
-:class:`SurfaceDistance` is the exact unsigned distance from points to the mesh
-(k-d tree on face centroids + a compiled point-triangle distance loop), tens
-of microseconds per point: fast enough for checking every 1 kHz set-point.
+:class:`SurfaceDistance` is the exact unsigned distance from points to the mesh within a
+radius, by the faces' bounding-box tree (:mod:`meshdmp._bvh`, the package's one
+closest-point routine): a few microseconds per point, for checking every 1 kHz set-point.
+python-fcl serves the tool body only.
 """
 
 from __future__ import annotations
@@ -31,17 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from . import _bvh
 from .errors import ToolClearanceError
-from numba import njit
-
-_jit = njit(cache=True, nogil=True)
 
 __all__ = [
     "ClearanceReport",
     "SurfaceDistance",
     "ToolBody",
     "check_plan",
-    "point_triangle_distance",
 ]
 
 
@@ -49,123 +47,29 @@ __all__ = [
 # point-to-surface distance
 
 
-def point_triangle_distance(p: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Unsigned distances from one point to many triangles.
-
-    Parameters
-    ----------
-    p : array, shape (3,)
-    A, B, C : array, shape (k, 3)
-        Triangle corners.
-
-    Returns
-    -------
-    array, shape (k,)
-    """
-    AB, AC = B - A, C - A
-    n = np.cross(AB, AC)
-    nn = np.einsum("ij,ij->i", n, n)
-    AP = p - A
-    # barycentric coordinates of the projection onto the plane
-    d00 = np.einsum("ij,ij->i", AB, AB)
-    d01 = np.einsum("ij,ij->i", AB, AC)
-    d11 = np.einsum("ij,ij->i", AC, AC)
-    d20 = np.einsum("ij,ij->i", AP, AB)
-    d21 = np.einsum("ij,ij->i", AP, AC)
-    den = np.where(nn > 0, d00 * d11 - d01 * d01, 1.0)
-    v = (d11 * d20 - d01 * d21) / den
-    w = (d00 * d21 - d01 * d20) / den
-    inside = (v >= 0) & (w >= 0) & (v + w <= 1) & (nn > 0)
-    plane = np.abs(np.einsum("ij,ij->i", AP, n)) / np.sqrt(np.where(nn > 0, nn, 1.0))
-
-    def seg(P0, P1):
-        d = P1 - P0
-        dd = np.einsum("ij,ij->i", d, d)
-        t = np.clip(np.einsum("ij,ij->i", p - P0, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-        q = P0 + t[:, None] * d
-        return np.linalg.norm(p - q, axis=1)
-
-    edge = np.minimum(np.minimum(seg(A, B), seg(B, C)), seg(C, A))
-    return np.where(inside, plane, edge)
-
-
-@_jit
-def _min_distance(x, A, B, C, idx):
-    """Smallest point-triangle distance over triangles ``idx`` (compiled loop)."""
-    best = np.inf
-    for j in idx:
-        a, b, c = A[j], B[j], C[j]
-        # Ericson, Real-Time Collision Detection, 5.1.5: closest point on triangle
-        ab, ac, ap = b - a, c - a, x - a
-        d1, d2 = ab @ ap, ac @ ap
-        if d1 <= 0.0 and d2 <= 0.0:
-            q = a
-        else:
-            bp = x - b
-            d3, d4 = ab @ bp, ac @ bp
-            if d3 >= 0.0 and d4 <= d3:
-                q = b
-            else:
-                vc = d1 * d4 - d3 * d2
-                if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-                    q = a + (d1 / (d1 - d3)) * ab
-                else:
-                    cp = x - c
-                    d5, d6 = ab @ cp, ac @ cp
-                    if d6 >= 0.0 and d5 <= d6:
-                        q = c
-                    else:
-                        vb = d5 * d2 - d1 * d6
-                        if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-                            q = a + (d2 / (d2 - d6)) * ac
-                        else:
-                            va = d3 * d6 - d5 * d4
-                            if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-                                q = b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)
-                            else:
-                                den = va + vb + vc
-                                q = a + ab * (vb / den) + ac * (vc / den)
-        d = np.sqrt(((x - q) ** 2).sum())
-        if d < best:
-            best = d
-    return best
-
-
 class SurfaceDistance:
     """Exact unsigned distance from points to a triangle mesh, for a bounded radius.
+
+    A thin wrapper over the faces' bounding-box tree (:mod:`meshdmp._bvh`, the one
+    closest-point routine of the package, also behind :meth:`meshdmp.Mesh.project`),
+    built once here.
 
     Parameters
     ----------
     vertices : array, shape (n, 3)
     faces : array, shape (m, 3)
-
-    Notes
-    -----
-    A face within distance ``r`` of ``x`` has its centroid within ``r + R`` of
-    ``x``, ``R`` the largest centroid-to-corner distance; those candidates come
-    from a k-d tree, then exact point-triangle distances decide.
     """
 
     def __init__(self, vertices, faces):
-        from scipy.spatial import cKDTree
-
-        V = np.asarray(vertices, dtype=np.float64)
-        F = np.asarray(faces, dtype=np.int64)
-        self.A, self.B, self.C = (np.ascontiguousarray(V[F[:, i]]) for i in range(3))
-        cen = (self.A + self.B + self.C) / 3.0
-        self.reach = float(np.max([np.linalg.norm(X - cen, axis=1).max()
-                                   for X in (self.A, self.B, self.C)]))
-        self.tree = cKDTree(cen)
-        _min_distance(cen[0], self.A, self.B, self.C, np.zeros(1, dtype=np.int64))  # load the JIT now
+        self.V = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.F = np.ascontiguousarray(faces, dtype=np.int64)
+        self.tree = _bvh.build(self.V, self.F)
+        self.distance(self.V[0], 0.0)  # load the compiled query now, not in the first check
 
     def distance(self, x, within: float) -> float:
         """Distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``."""
         x = np.asarray(x, dtype=np.float64)
-        idx = self.tree.query_ball_point(x, within + self.reach)
-        if not idx:
-            return float("inf")
-        d = float(_min_distance(x, self.A, self.B, self.C, np.asarray(idx, dtype=np.int64)))
-        return d if d <= within else float("inf")
+        return float(_bvh.distance_within(self.V, self.F, *self.tree, x, float(within)))
 
 
 # --------------------------------------------------------------------------------------
@@ -250,7 +154,7 @@ class ClearanceReport:
                 "first_collisions": self.collisions[:10].tolist(), "ok": self.ok}
 
 
-def _bvh(mesh):
+def _fcl_mesh(mesh):
     import fcl
 
     V = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
@@ -369,7 +273,7 @@ def check_plan(mesh, plan=None, *, positions=None, normals=None, orientations=No
     idx = np.arange(0, len(P), every)
     if len(P) and idx[-1] != len(P) - 1:
         idx = np.append(idx, len(P) - 1)
-    mesh_obj = _bvh(mesh)
+    mesh_obj = _fcl_mesh(mesh)
     checker = _Tool(tool)
     depth = np.zeros(len(idx))
     coll = np.zeros(len(idx), dtype=bool)

@@ -117,7 +117,7 @@ def test_bench_surface_check():
     print_table(f"surface check per set-point ({mesh.name}, {len(mesh.faces)} faces)",
                 ["method", "per set-point", "set-points per 1 ms tick"],
                 [["Mesh.project (trimesh closest point, baseline)", fmt_time(t_pr), f"{1e-3 / t_pr:.2f}"],
-                 ["SurfaceDistance (k-d tree + compiled loop)", fmt_time(t_sd), f"{1e-3 / t_sd:.1f}"]])
+                 ["SurfaceDistance (bounding-box tree, compiled)", fmt_time(t_sd), f"{1e-3 / t_sd:.1f}"]])
 
 
 def test_bench_recorder(tmp_path):

@@ -10,11 +10,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from meshdmp import surfaces
+from meshdmp._kernels import closest_on_triangle
 from meshdmp.clearance import (
     SurfaceDistance,
     ToolBody,
     check_plan,
-    point_triangle_distance,
 )
 from meshdmp.errors import MeshDMPError, ToolClearanceError
 
@@ -27,17 +27,25 @@ def plane():
 
 
 def _brute(x, V, F):
-    return point_triangle_distance(x, V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]).min()
+    """Smallest distance over every face, no tree (checks the tree's pruning)."""
+    best = math.inf
+    for f in F:
+        a, b, c = V[f[0]], V[f[1]], V[f[2]]
+        u, v, w = closest_on_triangle(x, a, b, c)
+        best = min(best, float(np.linalg.norm(x - (u * a + v * b + w * c))))
+    return best
 
 
 def test_point_triangle_distance_regions():
-    A, B, C = np.array([[0, 0, 0.0]]), np.array([[1, 0, 0.0]]), np.array([[0, 1, 0.0]])
+    sd = SurfaceDistance(np.array([[0, 0, 0.0], [1, 0, 0.0], [0, 1, 0.0]]), np.array([[0, 1, 2]]))
     cases = {(0.2, 0.2, 0.5): 0.5,              # above the face
              (-1.0, -1.0, 0.0): math.sqrt(2),   # vertex region
              (0.5, -2.0, 0.0): 2.0,             # edge region
              (1.0, 1.0, 0.0): math.sqrt(0.5)}   # hypotenuse
     for x, d in cases.items():
-        assert point_triangle_distance(np.array(x), A, B, C)[0] == pytest.approx(d)
+        assert sd.distance(np.array(x), within=10.0) == pytest.approx(d, abs=1e-15)
+        assert sd.distance(np.array(x), within=d) == pytest.approx(d, abs=1e-15)  # bound included
+        assert sd.distance(np.array(x), within=0.99 * d) == math.inf
 
 
 @pytest.mark.parametrize("name", ["plane", "sphere"])
@@ -54,6 +62,9 @@ def test_surface_distance_is_exact_within_its_radius(name):
             assert d == pytest.approx(ref, abs=1e-12)
         else:
             assert d == math.inf
+        # the same routine as Mesh.project
+        assert sd.distance(x, within=math.inf) == pytest.approx(mesh.project_many(x)[3][0],
+                                                                abs=1e-15)
     assert sd.distance(V[0] + [0, 0, 1.0], within=0.01) == math.inf
 
 

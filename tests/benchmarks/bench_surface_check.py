@@ -1,0 +1,123 @@
+"""The bridge's off-surface check, this tree vs a baseline tree, in the same run.
+
+What is timed (the same script in each tree's own interpreter):
+
+* **distance**: :class:`~meshdmp.clearance.SurfaceDistance` ``.distance(x, tol)`` per
+  point, 2,000 points scattered about the Stanford bunny (``../shared/meshes/bench``;
+  the built-in sphere without it), ``tol`` = 0.2 % of the diagonal as the bridge uses it;
+* **chunk**: the bridge's ingest (:class:`~meshdmp.client.bridge.Ingest` ``.chunk``:
+  decode + every set-point check, the surface check included) per chunk of 10
+  set-points of a 1 kHz circle on the built-in unit sphere, with the mesh and without
+  it (the checks without the surface one: the share of the surface check).
+
+The baseline is another checkout with its own ``.venv`` named by ``MESHDMP_BASELINE``
+(e.g. the commit before a change: ``git worktree add /tmp/base <commit> && make -C /tmp/base
+setup``); without it only this tree is measured.  The distances of both trees are
+compared, so the table also says whether the results stayed equal.
+
+Run: ``MESHDMP_BASELINE=/path/to/base .venv/bin/python -m pytest -q -s
+tests/benchmarks/bench_surface_check.py``
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+BUNNY = HERE.parents[2].parent / "shared" / "meshes" / "bench" / "c3d_stanford-bunny.obj"
+
+
+def _measure(out_dir: Path) -> dict:
+    """The measurement, run inside one tree's interpreter (its own meshdmp)."""
+    from meshdmp import load_mesh, surfaces
+    from meshdmp.clearance import SurfaceDistance
+    from meshdmp.client.bridge import BridgeConfig, Ingest
+    from meshdmp.protocol import setpoints as sp
+
+    res: dict = {"meshdmp": str(Path(sys.modules["meshdmp"].__file__).parent)}
+    mesh = load_mesh(BUNNY) if BUNNY.is_file() else surfaces.builtin("sphere")
+    rng = np.random.default_rng(2235)
+    X = np.asarray(mesh.vertices)[rng.integers(0, len(mesh.vertices), 2000)]
+    X = X + rng.normal(scale=1.5e-3 * mesh.diagonal, size=X.shape)
+    tol = 2e-3 * mesh.diagonal
+    t0 = time.perf_counter()
+    sd = SurfaceDistance(mesh.vertices, mesh.faces)
+    res["build_s"] = time.perf_counter() - t0
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        d = np.array([sd.distance(x, tol) for x in X])
+        times.append((time.perf_counter() - t0) / len(X))
+    res.update(mesh=f"{mesh.name}, {len(mesh.faces)} faces", distance_s=float(np.median(times)),
+               n_within=int(np.isfinite(d).sum()), n_points=len(X))
+    np.save(out_dir / "distances.npy", d)
+
+    sphere = surfaces.builtin("sphere")
+    n, w = 3000, 0.5
+    t = np.arange(n) * 1e-3
+    P = np.stack([np.cos(w * t), np.sin(w * t), 0 * t], 1)
+    V = np.stack([-w * np.sin(w * t), w * np.cos(w * t), 0 * t], 1)
+    rec = sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P,
+                              np.tile([0.0, 0, 0, 1.0], (n, 1)), -P, V, last=True)
+    chunks = [sp.encode_chunk(rec[s:s + 10]) for s in range(0, n, 10)]
+    for name, m in (("chunk_mesh_s", sphere), ("chunk_none_s", None)):
+        best = []
+        for _ in range(3):
+            ing = Ingest(BridgeConfig(), __import__("collections").deque(), m)
+            t0 = time.perf_counter()
+            for c in chunks:
+                ing.chunk(c, 0.0)
+            best.append((time.perf_counter() - t0) / len(chunks))
+        res[name] = float(np.median(best))
+        res[name.replace("_s", "_accepted")] = ing.validator.accepted
+    return res
+
+
+def _run(python: str, cwd: str, out_dir: Path) -> dict:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run([python, str(HERE), str(out_dir)], cwd=cwd, capture_output=True,
+                       text=True, timeout=900)
+    if r.returncode != 0:
+        raise RuntimeError(f"{python} failed:\n{r.stdout}\n{r.stderr}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_bench_surface_check(tmp_path):
+    from benchutil import fmt_ratio, fmt_time, print_table
+
+    trees = [("this tree", sys.executable, str(HERE.parents[2]))]
+    base = os.environ.get("MESHDMP_BASELINE")
+    if base:
+        trees.insert(0, ("baseline " + base, str(Path(base) / ".venv" / "bin" / "python"), base))
+    results = [(name, _run(py, cwd, tmp_path / str(i)), tmp_path / str(i))
+               for i, (name, py, cwd) in enumerate(trees)]
+    rows = []
+    for name, r, _ in results:
+        rows.append([name, r["mesh"], fmt_time(r["build_s"]), fmt_time(r["distance_s"]),
+                     fmt_time(r["chunk_mesh_s"]), fmt_time(r["chunk_none_s"]),
+                     f"{r['chunk_mesh_accepted']}/{r['chunk_none_accepted']}"])
+    notes = [f"{results[0][1]['n_within']} of {results[0][1]['n_points']} points within tol"]
+    if len(results) == 2:
+        (_, b, bdir), (_, c, cdir) = results
+        db, dc = np.load(bdir / "distances.npy"), np.load(cdir / "distances.npy")
+        same_inf = bool((np.isinf(db) == np.isinf(dc)).all())
+        fin = np.isfinite(db) & np.isfinite(dc)
+        diff = float(np.abs(db[fin] - dc[fin]).max()) if fin.any() else 0.0
+        notes += [f"this tree / baseline: distance {fmt_ratio(c['distance_s'] / b['distance_s'])}, "
+                  f"chunk with mesh {fmt_ratio(c['chunk_mesh_s'] / b['chunk_mesh_s'])}",
+                  f"results: same points beyond tol {same_inf}, largest distance difference "
+                  f"{diff:.2e} m"]
+    print_table("bridge off-surface check: SurfaceDistance per point, ingest per 10-set-point "
+                "chunk", ["tree", "mesh", "build", "distance / point", "chunk (sphere mesh)",
+                          "chunk (no mesh)", "accepted"], rows, notes)
+
+
+if __name__ == "__main__":
+    print(json.dumps(_measure(Path(sys.argv[1]))))
