@@ -1092,7 +1092,7 @@ class Bridge:
         None: no subscriptions (feed :meth:`feed_chunk` / :meth:`feed_control` yourself).
     stream_id : str
     backend : RobotBackend
-    recorder : meshdmp.recording.Recorder, optional
+    recorder : meshdmp.protocol.recording.Recorder, optional
         Gets the commanded pose (``/setpoints``), the followed pose (``/robot/pose``)
         and the events (``/log``).
     config : BridgeConfig, optional
@@ -1427,10 +1427,10 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
 
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
-                         "(meshdmp.client.zconfig.client_config([endpoint]))")
+                         "(meshdmp.protocol.zconfig.client_config([endpoint]))")
     own = not isinstance(session_or_config, zenoh.Session)
     if own:
-        from .zconfig import open_session
+        from meshdmp.protocol.zconfig import open_session
 
         session = open_session(session_or_config)
     else:

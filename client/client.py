@@ -42,7 +42,7 @@ from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
-from .zconfig import DEFAULT_ENDPOINT, client_config, open_session
+from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
 #: plan reply fields that describe the whole plan (PlannedTrajectory.report)
 PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")

@@ -392,7 +392,7 @@ class OperatorPage:
 
     def _fit_csv(self, upload: Any) -> None:
         """Fit from an uploaded ``t,x,y,z`` CSV (one period on the chosen mesh)."""
-        from meshdmp._cli import read_demo_csv
+        from meshdmp.demonstration import read_demo_csv
 
         if self.state.mesh is None:
             raise MeshDMPError("choose a mesh first")

@@ -74,7 +74,7 @@ else
     say "real-time limits: this host refuses them (${RT:-see docker run --ulimit rtprio=95}):"\
 " without docker/compose.rt.yaml"
 fi
-MESHDMP_PORT=$("$PY" -c "from meshdmp.server.demo import free_port; print(free_port())")
+MESHDMP_PORT=$("$PY" -c "from meshdmp.apps.demo import free_port; print(free_port())")
 export MESHDMP_PORT
 DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
 SHARES=/sys/fs/cgroup/cpu/docker/cpu.shares
@@ -175,7 +175,7 @@ timeout 120 docker run --rm -i --network none -v "$VOLUME:/data:ro" --entrypoint
     "$IMAGE" - "$DURATION" <<'EOF' || fail "the bridge's recording"
 import sys
 from pathlib import Path
-from meshdmp.recording import read_recording
+from meshdmp.protocol.recording import read_recording
 
 duration = float(sys.argv[1])
 paths = sorted(p for p in Path("/data/recordings").glob("robot1-*.mcap")  # time-stamped names

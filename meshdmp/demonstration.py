@@ -45,6 +45,7 @@ noise-free recording's when it hovers (its offset's median is over ``HOVERING`` 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -724,7 +725,58 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
                          next=nxt, used=used, step=h, report=report)
 
 
+def read_demo_csv(path) -> tuple[np.ndarray, np.ndarray]:
+    """A demonstration from a CSV file: ``t,x,y,z`` rows under a header line.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; its header must start with ``t,x,y,z`` (further columns are ignored).
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+        Timestamps, s, as written (need not be uniform; :func:`prepare_demonstration` checks).
+    X : ndarray, shape (n, 3)
+        Tool positions.
+
+    Raises
+    ------
+    SkillError
+        Unreadable or empty file, a bad header, a short or non-numeric row, a non-finite value
+        (naming the line), or fewer than 8 samples.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise SkillError(f"cannot read demonstration {path}: {exc.strerror or exc}") from None
+    if not lines:
+        raise SkillError(f"{path}: the file is empty; expected a header 't,x,y,z' and one row per sample")
+    header = [h.strip().lower() for h in lines[0].split(",")]
+    if header[:4] != ["t", "x", "y", "z"]:
+        raise SkillError(f"{path}:1: the header must start with t,x,y,z, got {lines[0]!r}")
+    rows = []
+    for i, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) < 4:
+            raise SkillError(f"{path}:{i}: expected 4 values t,x,y,z, got {len(cells)}: {line!r}")
+        try:
+            vals = [float(c) for c in cells[:4]]
+        except ValueError:
+            raise SkillError(f"{path}:{i}: not a number in {line!r}") from None
+        if not np.isfinite(vals).all():
+            raise SkillError(f"{path}:{i}: non-finite value in {line!r}")
+        rows.append(vals)
+    if len(rows) < 8:
+        raise SkillError(f"{path}: {len(rows)} samples; a demonstration needs at least 8 samples of one period")
+    a = np.array(rows)
+    return a[:, 0], a[:, 1:4]
+
+
 __all__ = ["Demonstration", "FitReport", "Gap", "autocorrelation_period", "check_recording",
            "differentiate", "estimate_noise", "find_gaps", "find_period", "mean_cycle_fit", "neighbours",
            "one_period_grid", "phase_of", "phase_offsets", "align_parts", "prepare_demonstration", "project_recording", "refine_period",
-           "resample", "returns_to_start", "savgol_window", "velocity_decorrelation"]
+           "read_demo_csv", "resample", "returns_to_start", "savgol_window", "velocity_decorrelation"]

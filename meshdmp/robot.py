@@ -193,7 +193,7 @@ class RobotBackend(abc.ABC):
         return None
 
     def record(self, recorder, t: float) -> None:
-        """Add the backend's own channels to a :class:`~meshdmp.recording.Recorder` at recorder
+        """Add the backend's own channels to a :class:`~meshdmp.protocol.recording.Recorder` at recorder
         time ``t`` (s); called by the bridge on each recorded tick (default: nothing)."""
 
     def fault(self) -> str | None:

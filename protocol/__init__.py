@@ -1,3 +1,4 @@
 """meshdmp.protocol: key expressions (``keys``), JSON requests and replies (``messages``),
-binary set-point chunks and stream control messages (``setpoints``). No session code;
-the documentation for clients in any language is ``protocol/README.md``."""
+binary set-point chunks and stream control messages (``setpoints``), MCAP recordings
+(``recording``) and the zenoh session settings both sides use (``zconfig``). The
+documentation for clients in any language is ``protocol/README.md``."""

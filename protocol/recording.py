@@ -59,7 +59,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .errors import RecordingError
+from meshdmp.errors import RecordingError
 
 __all__ = [
     "DEFAULT_TOPICS",

@@ -2,6 +2,7 @@
 
 ``service.Server`` wires zenoh queryables to the request handlers (``handlers``), runs
 numerics in worker processes (``workers``) and streams in a streamer process
-(``streaming``); skills live in SQLite (``store``); configuration in TOML (``config``);
-``demo.main`` is ``meshdmp demo``. The wire protocol is in ``meshdmp.protocol``.
+(``streaming``); skills live in SQLite (``store``); configuration in TOML (``config``).
+The command (``meshdmp serve``) is :mod:`meshdmp.apps.serve`; the wire protocol is in
+``meshdmp.protocol``.
 """

@@ -33,7 +33,7 @@ server, or access control refuses this session" (:class:`~meshdmp.errors.NoServe
 
 zenoh's user/password authentication is one-way (the connecting side proves who
 it is), so the ACL is enforced on the accepting node; a session in ``client``
-mode has no ACL of its own (:func:`meshdmp.client.zconfig.make_config` disables it
+mode has no ACL of its own (:func:`meshdmp.protocol.zconfig.make_config` disables it
 there: it would refuse the traffic of its own, unauthenticated, router).
 
 ``python -m meshdmp.server.acl OUT_DIR`` writes a complete set of configuration

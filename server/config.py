@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from meshdmp.client.zconfig import DEFAULT_ENDPOINT
+from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT
 from meshdmp.errors import ConfigError
 from meshdmp.protocol.keys import check_id, check_mesh_name
 

@@ -1,7 +1,7 @@
 """Server-side recordings: demonstrations, plans and streamed set-points as MCAP files.
 
 Off unless configured (``[recording] dir = "..."`` in the TOML file, or
-``meshdmp serve --record-dir DIR``). Every file is a :class:`meshdmp.recording.Recorder`
+``meshdmp serve --record-dir DIR``). Every file is a :class:`meshdmp.protocol.recording.Recorder`
 recording (Foxglove well-known schemas, the mesh as a ``SceneUpdate`` plus the source
 mesh as an attachment, crash-safe ``*.mcap.part`` renamed on finish) and opens on its own:
 
@@ -35,7 +35,7 @@ stream's ``last_seq`` when the streamer reports the end (so a stopped stream's f
 holds exactly what was sent). A killed server leaves ``*.mcap.part`` files that
 hold everything up to a few tenths of a second before the kill (chunk flushes every
 0.2 s); the next server start with the same folder salvages them
-(:func:`meshdmp.recording.salvage_leftovers`).
+(:func:`meshdmp.protocol.recording.salvage_leftovers`).
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ class WorkerRecordings:
 
     def _write(self, stem: str, entry: Any, fill: Callable[[Any], None],
                **meta: Any) -> Path | None:
-        from meshdmp.recording import Recorder
+        from meshdmp.protocol.recording import Recorder
 
         source = None if str(entry.source).startswith("builtin:") else entry.source
         try:
@@ -234,7 +234,7 @@ class StreamRecordings:
     """
 
     def __init__(self, directory: str | Path, meshes: list[Any], server: str = "") -> None:
-        from meshdmp.recording import salvage_leftovers
+        from meshdmp.protocol.recording import salvage_leftovers
 
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -290,7 +290,7 @@ class StreamRecordings:
         return self._meshes[name]
 
     def _open(self, header: Any, records: np.ndarray, meta: dict[str, Any]) -> None:
-        from meshdmp.recording import Recorder
+        from meshdmp.protocol.recording import Recorder
 
         sid = header.stream_id
         mesh, source = self._mesh(header.mesh)

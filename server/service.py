@@ -31,7 +31,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from meshdmp.client.zconfig import make_config, open_session
+from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import LimitExceededError, NotFoundError, ProtocolError
 from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.protocol import keys

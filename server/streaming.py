@@ -222,7 +222,7 @@ def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) 
     watch_parent()
     if switch_interval_s:
         sys.setswitchinterval(switch_interval_s)
-    from meshdmp.client.zconfig import make_config, open_session
+    from meshdmp.protocol.zconfig import make_config, open_session
 
     send_lock = threading.Lock()
 
@@ -286,7 +286,7 @@ class StreamHost:
     Parameters
     ----------
     zenoh_conf : dict
-        Keyword arguments of :func:`meshdmp.client.zconfig.make_config` for the streamer's
+        Keyword arguments of :func:`meshdmp.protocol.zconfig.make_config` for the streamer's
         session (see :func:`streamer_zenoh_conf`).
     spin_ns, realtime_priority : int
         Pacing settings passed to every :class:`Streamer`.

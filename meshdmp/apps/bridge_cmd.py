@@ -80,7 +80,7 @@ def parse_part_pose(text: str):
 def make_robot(kind: str, mesh=None, part_pose=None):
     """The simulated backend ``kind`` (``"iiwa14"`` or ``"point-mass"``)."""
     if kind == "iiwa14":
-        from .iiwa import Iiwa14Robot
+        from meshdmp.client.iiwa import Iiwa14Robot
 
         return Iiwa14Robot(mesh, part_pose=part_pose)
     if kind == "point-mass":
@@ -93,10 +93,10 @@ def make_robot(kind: str, mesh=None, part_pose=None):
 def _main(args: argparse.Namespace) -> int:
     from meshdmp.errors import MeshDMPError
     from meshdmp.protocol import keys
-    from meshdmp.recording import Recorder
+    from meshdmp.protocol.recording import Recorder
 
-    from .bridge import BridgeConfig, run_bridge
-    from .zconfig import DEFAULT_ENDPOINT, make_config
+    from meshdmp.client.bridge import BridgeConfig, run_bridge
+    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, make_config
 
     given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
@@ -159,7 +159,7 @@ def _main(args: argparse.Namespace) -> int:
     if path is not None:
         print(f"recording: {path}")
         if args.plot:
-            from meshdmp.plots import plot_recording
+            from meshdmp.apps.plots import plot_recording
 
             for w in plot_recording(path, Path(args.plot)):
                 print(f"wrote {w}")

@@ -13,13 +13,13 @@ import sys
 
 #: modules that add sub-commands, in the order they appear in ``--help``
 COMMAND_MODULES = (
-    "meshdmp._cli",             # demo, fit, rollout (library; local files)
-    "meshdmp.recording_cli",    # inspect
-    "meshdmp.server.cli",       # serve
-    "meshdmp.client.cli",       # meshes, skills, plan, stream, warmup
-    "meshdmp.client.bridge_cli",  # bridge (robot side)
-    "meshdmp.client.gui_cli",   # gui (the operator's page; viser imported when it runs)
-    "meshdmp.paper_cli",        # paper (reproduce the experiments)
+    "meshdmp.apps.library_cmds",             # demo, fit, rollout (library; local files)
+    "meshdmp.apps.inspect_cmd",    # inspect
+    "meshdmp.apps.serve",       # serve
+    "meshdmp.apps.client_cmds",       # meshes, skills, plan, stream, warmup
+    "meshdmp.apps.bridge_cmd",  # bridge (robot side)
+    "meshdmp.apps.gui_cmd",   # gui (the operator's page; viser imported when it runs)
+    "meshdmp.apps.paper_cmd",        # paper (reproduce the experiments)
 )
 
 
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from .errors import MeshDMPError
+    from meshdmp.errors import MeshDMPError
 
     try:
         return int(args.func(args) or 0)

@@ -107,7 +107,7 @@ def register(subparsers: Any) -> None:
 # -- helpers ------------------------------------------------------------------------------------
 
 def _client(args: argparse.Namespace) -> Any:
-    from .client import Client
+    from meshdmp.client.client import Client
 
     connect = args.connect
     if isinstance(connect, str):  # `meshdmp fit --connect ENDPOINT` passes one string
@@ -336,7 +336,7 @@ def remote_fit(args: argparse.Namespace) -> int:
 
                 raise MeshDMPError("--amplitude sizes the built-in demonstration: use it "
                                    "with --demo figure8")
-            from meshdmp._cli import read_demo_csv
+            from meshdmp.demonstration import read_demo_csv
 
             t, X = read_demo_csv(args.demo)
             rep = c.fit(args.mesh, t, X, n_basis=getattr(args, "n_basis", None),

@@ -72,7 +72,7 @@ def start_server_process(endpoint: str | None, db: Path, server_id: str, meshes:
     ``endpoint`` is where it listens (None: pass ``--listen`` in ``extra``, e.g.
     ``["--listen", "none", "--mode", "client", "--connect", router]``).
     """
-    cmd = [sys.executable, "-m", "meshdmp.cli", "serve", "--db", str(db), "--id", server_id]
+    cmd = [sys.executable, "-m", "meshdmp.apps.cli", "serve", "--db", str(db), "--id", server_id]
     if endpoint is not None:
         cmd += ["--listen", endpoint]
     for m in meshes:
@@ -221,7 +221,7 @@ SERVER_FILES = {"fit": "server recording of the demonstration (/demo, /mesh)",
 
 
 def _print_files(out: Path, server_files: list[Path]) -> None:
-    from meshdmp.recording import summarize
+    from meshdmp.protocol.recording import summarize
 
     print(f"  files in {out}/:")
     for name, what in FILES:
@@ -242,11 +242,11 @@ def main(args: argparse.Namespace | None = None) -> int:
     """Run the demo; 0 if the stream arrived complete and the bridge played all of it."""
     from meshdmp import surfaces
     from meshdmp.client.bridge import BridgeConfig
-    from meshdmp.client.bridge_cli import make_robot
-    from meshdmp.client.cli import print_stream_report
+    from meshdmp.apps.bridge_cmd import make_robot
+    from meshdmp.apps.client_cmds import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
-    from meshdmp.plots import plot_recording
-    from meshdmp.recording import Recorder
+    from meshdmp.apps.plots import plot_recording
+    from meshdmp.protocol.recording import Recorder
     from meshdmp.robot import Pose
 
     duration = float(getattr(args, "duration", None) or 15.0)
@@ -307,7 +307,7 @@ def main(args: argparse.Namespace | None = None) -> int:
                   f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
                   f"{cfg.prebuffer * 1e3:g} ms"
                   + (f"; the loop may run up to {cfg.max_lateness:g} s late (the arm's physics "
-                     "runs inside the tick: see server/demo.py)" if sim else ""))
+                     "runs inside the tick: see meshdmp/apps/demo.py)" if sim else ""))
             robot = make_robot(robot_kind, mesh)
             if robot_kind == "iiwa14":
                 t0 = time.monotonic()

@@ -37,8 +37,8 @@ def register(subparsers) -> None:
 def _main(args: argparse.Namespace) -> int:
     from meshdmp.errors import MeshDMPError
 
-    from .gui import main
-    from .zconfig import DEFAULT_ENDPOINT
+    from meshdmp.client.gui import main
+    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT
 
     files = {}
     for item in args.mesh_file:

@@ -35,7 +35,7 @@ def _fmt_ns(ns) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from .recording import read_recording, salvage, summarize
+    from meshdmp.protocol.recording import read_recording, salvage, summarize
 
     path = Path(args.file)
     if args.salvage:

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SkillError
+from meshdmp.demonstration import read_demo_csv
+from meshdmp.errors import SkillError
 
 
 def mesh_from_arg(spec: str, repair: bool = False):
     """A mesh from a file path, or a built-in surface name (``paper_surface``, ``plane``, ...)."""
-    from . import load_mesh, surfaces
+    from meshdmp import load_mesh, surfaces
 
     name = spec[len("builtin:"):] if spec.startswith("builtin:") else spec
     if name in surfaces.BUILTIN and not Path(spec).exists():
@@ -32,51 +33,19 @@ def parse_point(text: str | None, what: str):
     return p
 
 
-def read_demo_csv(path) -> tuple[np.ndarray, np.ndarray]:
-    """Read ``t,x,y,z`` rows (a header line is required); errors name the line."""
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise SkillError(f"cannot read demonstration {path}: {exc.strerror or exc}") from None
-    if not lines:
-        raise SkillError(f"{path}: the file is empty; expected a header 't,x,y,z' and one row per sample")
-    header = [h.strip().lower() for h in lines[0].split(",")]
-    if header[:4] != ["t", "x", "y", "z"]:
-        raise SkillError(f"{path}:1: the header must start with t,x,y,z, got {lines[0]!r}")
-    rows = []
-    for i, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        cells = line.split(",")
-        if len(cells) < 4:
-            raise SkillError(f"{path}:{i}: expected 4 values t,x,y,z, got {len(cells)}: {line!r}")
-        try:
-            vals = [float(c) for c in cells[:4]]
-        except ValueError:
-            raise SkillError(f"{path}:{i}: not a number in {line!r}") from None
-        if not np.isfinite(vals).all():
-            raise SkillError(f"{path}:{i}: non-finite value in {line!r}")
-        rows.append(vals)
-    if len(rows) < 8:
-        raise SkillError(f"{path}: {len(rows)} samples; a demonstration needs at least 8 samples of one period")
-    a = np.array(rows)
-    return a[:, 0], a[:, 1:4]
-
-
 # ----------------------------------------------------------------- commands
 def cmd_fit(args) -> int:
     if getattr(args, "connect", None):
-        from .client.cli import remote_fit
+        from .client_cmds import remote_fit
 
         return remote_fit(args)
-    from .dmp import MeshDMP
+    from meshdmp.dmp import MeshDMP
 
     if not args.out:
         raise SkillError("--out skill.json is required for a local fit (or pass --connect to fit on a server)")
     mesh = mesh_from_arg(args.mesh, args.repair)
     if args.demo == "figure8":  # the planning service's built-in demonstration, made here
-        from . import surfaces
+        from meshdmp import surfaces
 
         period = args.period or 2.0
         amp = args.amplitude if args.amplitude is not None else \
@@ -96,7 +65,7 @@ def cmd_fit(args) -> int:
 
 
 def cmd_rollout(args) -> int:
-    from .dmp import MeshDMP
+    from meshdmp.dmp import MeshDMP
 
     skill = MeshDMP.load(args.skill)
     mesh = mesh_from_arg(args.mesh, args.repair)
@@ -122,8 +91,8 @@ def cmd_rollout(args) -> int:
 
 def local_demo(args) -> int:
     """The library demo: operators and a skill on the built-in paper surface."""
-    from . import surfaces
-    from .dmp import MeshDMP
+    from meshdmp import surfaces
+    from meshdmp.dmp import MeshDMP
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -153,13 +122,9 @@ def local_demo(args) -> int:
 
 def cmd_demo(args) -> int:
     if not args.local:
-        try:
-            from .server.demo import main as service_demo
-        except ModuleNotFoundError as exc:
-            if exc.name not in ("meshdmp.server.demo",):
-                raise
-        else:
-            return int(service_demo(args) or 0)
+        from .demo import main as service_demo
+
+        return int(service_demo(args) or 0)
     return local_demo(args)
 
 

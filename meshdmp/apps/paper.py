@@ -52,7 +52,7 @@ from typing import Callable
 
 import numpy as np
 
-from .mesh import Mesh, SurfacePoint
+from meshdmp.mesh import Mesh, SurfacePoint
 
 __all__ = [
     "EXPERIMENTS",
@@ -424,8 +424,8 @@ def plane_skill(shape: str = "figure8", alpha: float = 22.0, frame: str = "centr
     plane : Mesh
     t : (n,) s, X : (n, 3) the demonstration
     """
-    from . import surfaces
-    from .dmp import MeshDMP
+    from meshdmp import surfaces
+    from meshdmp.dmp import MeshDMP
 
     plane = surfaces.plane()
     t = np.arange(0.0, period, dt)
@@ -443,8 +443,8 @@ def plane_skill(shape: str = "figure8", alpha: float = 22.0, frame: str = "centr
 # ------------------------------------------------------------------ §IV-A
 def run_paper_surface(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
     """§IV-A: figure-8 on the generated surface; RMSE and Fig. 1(a)/(b)."""
-    from . import surfaces
-    from .dmp import MeshDMP
+    from meshdmp import surfaces
+    from meshdmp.dmp import MeshDMP
 
     t0 = time.perf_counter()
     res = ExperimentResult("paper_surface", "§IV-A: figure-8 on the generated surface (alpha 22, beta alpha/4, N 20)")
@@ -598,7 +598,7 @@ def generalise(skill, mesh: Mesh, centre: SurfacePoint, direction, distances, n_
 
 def run_fig2(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
     """Fig. 2: a plane-learned figure-8 on tori and the bunny."""
-    from . import load_mesh, surfaces
+    from meshdmp import load_mesh, surfaces
 
     t0 = time.perf_counter()
     res = ExperimentResult("fig2", "Fig. 2: figure-8 learned on a plane (amplitude 1, alpha 22), run on other meshes")
@@ -676,7 +676,7 @@ def fender_point(mesh: Mesh, xy) -> SurfacePoint:
 
 def run_fender(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
     """§IV-B stand-in: an ellipse (ratio 4, alpha 10) on the scanned car panel."""
-    from . import load_mesh
+    from meshdmp import load_mesh
 
     t0 = time.perf_counter()
     res = ExperimentResult("fender", "§IV-B stand-in: ellipse (ratio 4, alpha 10, N 20) on the scanned car panel")
@@ -789,7 +789,7 @@ def tool_orientations(mesh: Mesh, traj, robot, dt: float = 0.001) -> np.ndarray:
     """Orientation set-points (n, 4) of ``traj`` as the server plans them (the smooth normal
     field, :func:`~meshdmp.orientation.orientation_setpoints`), started at the arm's tool
     orientation carried onto the first normal (no turn at the start)."""
-    from .orientation import orientation_setpoints
+    from meshdmp.orientation import orientation_setpoints
 
     normals = mesh.smooth_normals(traj.faces, traj.bary)
     return orientation_setpoints(traj.positions, normals, dt,
@@ -801,8 +801,8 @@ def iiwa_case(mesh: Mesh, skill, *, start, centre, duration: float, dt: float = 
     """One plan on the simulated iiwa14: rollout, orientation set-points (smooth normals) started
     where the arm is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
     ``(traj, orientations, PlanRun)`` and writes ``out/<label>.mcap`` when ``record``."""
-    from .client.iiwa import Iiwa14Robot, follow_plan
-    from .recording import Recorder
+    from meshdmp.client.iiwa import Iiwa14Robot, follow_plan
+    from meshdmp.protocol.recording import Recorder
 
     traj = skill.rollout(mesh, start=start, centre=centre, duration=duration, dt=dt)
     robot = Iiwa14Robot(mesh, dt=dt)
@@ -851,7 +851,7 @@ def _iiwa_row(label: str, traj, run, mesh: Mesh) -> dict:
 def plot_iiwa_run(run, out, *, title: str) -> Path:
     """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
     time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
-    from .client.iiwa import IIWA14_LIMITS, moving_mean
+    from meshdmp.client.iiwa import IIWA14_LIMITS, moving_mean
 
     plt = _plt()
     h = run.history
@@ -890,7 +890,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     tool (TCP to flange) over the surface's cross-section."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from .surfaces import fender_function
+    from meshdmp.surfaces import fender_function
 
     plt = _plt()
     A = run.arm
@@ -944,7 +944,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
 
 def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
     """§IV-B/C on the simulated iiwa14: the ellipse at a fixed centre, the circle with a moving centre."""
-    from . import surfaces
+    from meshdmp import surfaces
     from .plots import plot_tracking
 
     t0 = time.perf_counter()

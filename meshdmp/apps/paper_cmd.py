@@ -1,4 +1,4 @@
-"""The ``meshdmp paper`` command: reproduce the paper's experiments (see :mod:`meshdmp.paper`)."""
+"""The ``meshdmp paper`` command: reproduce the paper's experiments (see :mod:`meshdmp.apps.paper`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import argparse
 
 def cmd_paper(args: argparse.Namespace) -> int:
     from . import paper
-    from .errors import SkillError
+    from meshdmp.errors import SkillError
 
     try:
         results = paper.run(args.out, args.only, shared=args.shared, quick=args.quick,

@@ -275,7 +275,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
 
     uv, E = centre_coordinates(mesh, g, thin(P))
     if skill is not None:
-        from . import surfaces
+        from meshdmp import surfaces
 
         d = float(np.linalg.norm(uv[0]))
         plane = surfaces.plane(size=max(8 * d, 1e-3), n=9, jitter=0.0)
@@ -301,7 +301,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
 
 
 def plot_recording(path, out) -> list[Path]:
-    """Pictures of an MCAP recording (see :mod:`meshdmp.recording`).
+    """Pictures of an MCAP recording (see :mod:`meshdmp.protocol.recording`).
 
     Writes ``out`` (commanded ``/setpoints`` vs followed ``/robot/pose`` over time)
     when both topics are present, and ``<out stem>-3d.png`` (the ``/mesh`` scene
@@ -313,7 +313,7 @@ def plot_recording(path, out) -> list[Path]:
     list of Path
         The files written.
     """
-    from .recording import read_recording
+    from meshdmp.protocol.recording import read_recording
 
     rec = read_recording(path)
     topics = rec.topics()

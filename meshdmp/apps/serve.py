@@ -159,7 +159,7 @@ def check_access_control(conf: Any, command: str, insecure: bool) -> str | None:
 
 
 def _warm_specs(config: Any, warm: list[str] | None) -> None:
-    from .config import ConfigError
+    from meshdmp.server.config import ConfigError
 
     by_name = {m.name: m for m in config.meshes}
     for item in warm or []:
@@ -178,7 +178,7 @@ def _warm_specs(config: Any, warm: list[str] | None) -> None:
 
 def build_config(args: argparse.Namespace) -> Any:
     """The ServerConfig for parsed ``serve`` arguments."""
-    from .config import load_config, mesh_spec
+    from meshdmp.server.config import load_config, mesh_spec
 
     meshes = None
     if args.mesh:
@@ -209,10 +209,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from meshdmp.realtime import probe
 
-    from .service import Server
+    from meshdmp.server.service import Server
 
     config = build_config(args)
-    from .service import zenoh_config
+    from meshdmp.server.service import zenoh_config
 
     notice = check_access_control(zenoh_config(config), "serve", args.insecure)
     if notice:
@@ -247,7 +247,7 @@ ROUTER_ENDPOINT = "tcp/127.0.0.1:7446"
 
 
 def cmd_router(args: argparse.Namespace) -> int:
-    from meshdmp.client.zconfig import make_config, open_session
+    from meshdmp.protocol.zconfig import make_config, open_session
 
     listen = args.listen or [ROUTER_ENDPOINT]
     conf = make_config(mode="router", listen=listen, connect=args.connect or [],

@@ -56,7 +56,7 @@ def _circle(n):
 def test_bench_loop_timing(tmp_path):
     from meshdmp.client.bridge import Bridge, BridgeConfig
     from meshdmp.protocol import setpoints as sp
-    from meshdmp.recording import Recorder
+    from meshdmp.protocol.recording import Recorder
     from meshdmp.robot import SimulatedImpedanceRobot
 
     n = 3000
@@ -121,7 +121,7 @@ def test_bench_surface_check():
 
 
 def test_bench_recorder(tmp_path):
-    from meshdmp.recording import Recorder, pose_in_frame
+    from meshdmp.protocol.recording import Recorder, pose_in_frame
 
     n = 20000
     rec = Recorder(tmp_path / "r.mcap")

@@ -2,7 +2,7 @@
 
 It speaks the wire protocol (:mod:`meshdmp.protocol.setpoints`) on a real zenoh
 peer session listening on loopback, optionally declares a server liveliness
-token, records what it sends with a :class:`~meshdmp.recording.Recorder` (like
+token, records what it sends with a :class:`~meshdmp.protocol.recording.Recorder` (like
 the server does), and streams a circle of set-points in real time:
 
     python _stream_publisher.py '{"listen": "tcp/127.0.0.1:PORT", "stream_id": "s1", ...}'
@@ -62,10 +62,10 @@ def records(n: int, rate: float, radius: float = 0.05, freq: float = 0.5):
 def main(opts: dict) -> None:
     import zenoh
 
-    from meshdmp.client.zconfig import make_config
+    from meshdmp.protocol.zconfig import make_config
     from meshdmp.protocol import keys
     from meshdmp.protocol import setpoints as sp
-    from meshdmp.recording import Recorder
+    from meshdmp.protocol.recording import Recorder
 
     n, rate, chunk = opts["n"], opts.get("rate", 1000.0), opts.get("chunk", 10)
     lead = opts.get("lead", 0.05)

@@ -31,13 +31,13 @@ import pytest
 
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client
-from meshdmp.client.zconfig import make_config, open_session
+from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import MeshDMPError, NoServerError
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
 from meshdmp.robot import SimulatedImpedanceRobot
 from meshdmp.server import acl
-from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -113,7 +113,7 @@ def routed(tmp_path_factory):
     dep = _deployment(tmp)
     ep = f"tcp/127.0.0.1:{free_port()}"
     log = open(tmp / "cluster.log", "w")
-    router = subprocess.Popen([sys.executable, "-m", "meshdmp.cli", "router", "--listen", ep,
+    router = subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "router", "--listen", ep,
                                "--zenoh-config", str(dep / "router.json5")], stdout=log,
                               stderr=log, start_new_session=True)
     server = start_server_process(None, tmp / "skills.sqlite", "acl-srv", [MESH], log=log,

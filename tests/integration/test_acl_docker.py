@@ -21,8 +21,8 @@ import pytest
 
 from meshdmp.client.client import Client
 from meshdmp.errors import NoServerError
-from meshdmp.recording import read_recording
-from meshdmp.server.demo import free_port, stop_server_process, wait_for_server
+from meshdmp.protocol.recording import read_recording
+from meshdmp.apps.demo import free_port, stop_server_process, wait_for_server
 
 yaml = pytest.importorskip("yaml", reason="PyYAML (a dev dependency) reads compose.yaml")
 

@@ -12,11 +12,11 @@ import pytest
 
 from meshdmp import surfaces
 from meshdmp.client.bridge import Bridge, BridgeConfig
-from meshdmp.client.bridge_cli import make_robot, parse_part_pose
+from meshdmp.apps.bridge_cmd import make_robot, parse_part_pose
 from meshdmp.client.iiwa import IIWA14_LIMITS, Iiwa14Robot
-from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
+from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol import setpoints as sp
-from meshdmp.recording import Recorder, read_recording
+from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import Pose, SimulatedImpedanceRobot
 
 
@@ -117,7 +117,7 @@ def test_bridge_cli_robot_choices_and_part_pose():
 
 
 def test_meshdmp_bridge_robot_iiwa14_needs_its_workpiece(capsys):
-    from meshdmp.cli import main
+    from meshdmp.apps.cli import main
 
     assert main(["bridge", "robot1", "--robot", "iiwa14"]) == 1
     assert "--robot iiwa14 needs --mesh" in capsys.readouterr().err

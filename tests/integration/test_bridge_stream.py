@@ -16,7 +16,7 @@ import pytest
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.limits import MotionLimits
-from meshdmp.recording import Recorder, read_recording, salvage_leftovers
+from meshdmp.protocol.recording import Recorder, read_recording, salvage_leftovers
 from meshdmp.robot import SimulatedImpedanceRobot
 
 PUBLISHER = Path(__file__).with_name("_stream_publisher.py")
@@ -70,7 +70,7 @@ class Publisher:
 def _session(*endpoints, listen=()):
     import zenoh
 
-    from meshdmp.client.zconfig import make_config
+    from meshdmp.protocol.zconfig import make_config
 
     return zenoh.open(make_config(mode="peer", connect=list(endpoints), listen=list(listen),
                                   multicast=False, extra={"transport/link/tx/lease": 1000}))
@@ -199,7 +199,7 @@ def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(
     import os
     import signal as sig
 
-    demo = pytest.importorskip("meshdmp.server.demo")
+    demo = pytest.importorskip("meshdmp.apps.demo")
     from meshdmp.client.client import Client, new_stream_id
 
     endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
@@ -401,7 +401,7 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
         # a zenoh client of the publisher: the publisher's node forwards the bridge's state
         import zenoh
 
-        from meshdmp.client.zconfig import make_config
+        from meshdmp.protocol.zconfig import make_config
 
         got["session"] = s = zenoh.open(make_config(mode="client", connect=[pub.endpoint],
                                                     listen=[], multicast=False))
@@ -472,9 +472,9 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
 
     from meshdmp import surfaces
     from meshdmp.client.client import Client
-    from meshdmp.client.zconfig import make_config
+    from meshdmp.protocol.zconfig import make_config
     from meshdmp.errors import RequestRefusedError
-    from meshdmp.server import demo
+    from meshdmp.apps import demo
 
     endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
     with open(tmp_path / "server.log", "w") as log:
@@ -506,13 +506,13 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
                             mesh=surfaces.builtin("sphere")).start()
             time.sleep(0.3)
             cli = subprocess.run(
-                [sys.executable, "-m", "meshdmp.cli", "stream", "--connect", endpoint, "--mesh",
+                [sys.executable, "-m", "meshdmp.apps.cli", "stream", "--connect", endpoint, "--mesh",
                  "plane", "--skill", skill, "--stream-id", "b-wrong-part", "--duration", "1"],
                 capture_output=True, text=True, timeout=60, cwd=ROOT)
             assert bridge.wait(10)
             second = bridge.close()
             fit = subprocess.run(
-                [sys.executable, "-m", "meshdmp.cli", "fit", "--connect", endpoint, "--mesh",
+                [sys.executable, "-m", "meshdmp.apps.cli", "fit", "--connect", endpoint, "--mesh",
                  "plane", "--demo", "figure8", "--amplitude", "0.05", "--period", "3"],
                 capture_output=True, text=True, timeout=60, cwd=ROOT)
             sk = fit.stdout.split()[2]

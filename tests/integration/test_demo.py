@@ -11,8 +11,8 @@ import numpy as np
 from meshdmp import surfaces
 from meshdmp.clearance import SurfaceDistance
 from meshdmp.orientation import quaternion_angle
-from meshdmp.recording import read_recording
-from meshdmp.server import demo
+from meshdmp.protocol.recording import read_recording
+from meshdmp.apps import demo
 
 
 def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictures(

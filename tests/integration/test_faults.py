@@ -25,9 +25,9 @@ from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client, new_stream_id
 from meshdmp.errors import MeshDMPError
 from meshdmp.protocol import setpoints as sp
-from meshdmp.recording import Recorder, read_recording
+from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import SimulatedImpedanceRobot
-from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 MESH = "plane"
@@ -189,7 +189,7 @@ def test_router_restarted_under_a_stream(tmp_path):
     log = open(tmp_path / "cluster.log", "a")
 
     def router() -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-m", "meshdmp.cli", "router", "--listen", ep],
+        return subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "router", "--listen", ep],
                                 stdout=log, stderr=log, start_new_session=True)
 
     rt = router()
@@ -249,7 +249,7 @@ def test_router_restarted_under_a_stream(tmp_path):
 
 def _bridge_process(ep: str, sid: str, record: Path, log) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "meshdmp.cli", "bridge", sid, "--connect", ep, "--record",
+        [sys.executable, "-m", "meshdmp.apps.cli", "bridge", sid, "--connect", ep, "--record",
          str(record), "--max-speed", "6", "--start-timeout", "30", "--json"],
         stdout=subprocess.PIPE, stderr=log, text=True, start_new_session=True)
 

@@ -23,13 +23,13 @@ import pytest
 import zenoh
 
 from meshdmp.client.client import Client
-from meshdmp.client.zconfig import client_config, open_session
+from meshdmp.protocol.zconfig import client_config, open_session
 from meshdmp.errors import InvalidMeshError, MeshDMPError
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.server import workers
 from meshdmp.server.config import MeshSpec
-from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 N_CASES = 300

@@ -31,8 +31,8 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.client import Client
 from meshdmp.picking import first_hit
-from meshdmp.recording import read_recording
-from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.protocol.recording import read_recording
+from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -249,7 +249,7 @@ BRIDGE = """
 import json, sys
 from meshdmp import surfaces
 from meshdmp.client.bridge import BridgeConfig, run_bridge
-from meshdmp.client.zconfig import client_config
+from meshdmp.protocol.zconfig import client_config
 endpoint, robot, mesh, cfg = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
 def ready():
     print("ready", flush=True)
@@ -514,7 +514,7 @@ def test_the_page_with_operator_credentials_cannot_warm_up(tmp_path, browser):
         svc.start(admin)
         admin.fit(MESH, name="acl")
         log = open(tmp_path / "gui.log", "w")
-        gui = subprocess.Popen([sys.executable, "-m", "meshdmp.cli", "gui", "--connect",
+        gui = subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "gui", "--connect",
                                 svc.endpoint, "--zenoh-config", str(dep / "operator.json5"),
                                 "--port", str(port)], stdout=log, stderr=log,
                                start_new_session=True, cwd=ROOT)

@@ -1,6 +1,6 @@
 """`meshdmp serve` and `meshdmp router` without access control: they refuse to listen
 beyond loopback unless ``--insecure``, before opening anything, and say on loopback that
-access control is off (server/cli.py ``check_access_control``).
+access control is off (meshdmp/apps/serve.py ``check_access_control``).
 
 Nothing here listens on a non-loopback interface: the refused endpoints are checked from
 the zenoh configuration alone, and the end-to-end refusals use 192.0.2.1 (TEST-NET-1,
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from meshdmp.client.zconfig import make_config
+from meshdmp.protocol.zconfig import make_config
 from meshdmp.errors import ConfigError
-from meshdmp.server.cli import check_access_control, is_loopback
-from meshdmp.server.demo import free_port
+from meshdmp.apps.serve import check_access_control, is_loopback
+from meshdmp.apps.demo import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 STANDALONE = ROOT / "docker" / "zenoh" / "server-standalone.json5"
@@ -67,7 +67,7 @@ def test_loopback_access_control_on_or_listening_nowhere():
 
 
 def _run(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "meshdmp.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "meshdmp.apps.cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -87,7 +87,7 @@ def test_router_on_loopback_says_access_control_is_off(tmp_path):
     ep = f"tcp/127.0.0.1:{free_port()}"
     log_path = tmp_path / "router.log"
     with open(log_path, "w") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "meshdmp.cli", "router", "--listen", ep],
+        proc = subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "router", "--listen", ep],
                                 stderr=log, start_new_session=True)
     try:
         deadline = time.monotonic() + 60.0

@@ -13,7 +13,7 @@ import pytest
 
 from meshdmp.client.client import Client
 from meshdmp.errors import NoServerError
-from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 
@@ -22,7 +22,7 @@ def cluster(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("router")
     router_ep = f"tcp/127.0.0.1:{free_port()}"
     logs = open(tmp / "cluster.log", "w")
-    router = subprocess.Popen([sys.executable, "-m", "meshdmp.cli", "router", "--listen",
+    router = subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "router", "--listen",
                                router_ep], stdout=logs, stderr=logs, start_new_session=True)
     db = tmp / "shared.sqlite"
     behind = ["--mode", "client", "--listen", "none", "--connect", router_ep]

@@ -21,8 +21,8 @@ from meshdmp import surfaces
 from meshdmp.client.client import Client
 from meshdmp.errors import ConfigError, RequestRefusedError
 from meshdmp.protocol import messages as msg
-from meshdmp.recording import Recorder, read_recording
-from meshdmp.server import demo
+from meshdmp.protocol.recording import Recorder, read_recording
+from meshdmp.apps import demo
 from meshdmp.server.config import load_config
 
 FOXGLOVE = {"/mesh": "foxglove.SceneUpdate", "/demo": "foxglove.SceneUpdate",

@@ -20,7 +20,7 @@ from meshdmp.errors import (
 )
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
-from meshdmp.server.demo import (
+from meshdmp.apps.demo import (
     free_port,
     start_server_process,
     stop_server_process,
@@ -137,7 +137,7 @@ def test_fit_query_learns_an_uneven_multi_cycle_recording(client, server, tmp_pa
         client.fit("paper_surface", t[short], X[short])
     assert client.fit("paper_surface", t, X, period=2.0)["demo"]["period_source"] == "given"
     # and from the command line, which prints what the server found
-    from meshdmp.cli import main
+    from meshdmp.apps.cli import main
 
     csv = tmp_path / "recording.csv"
     csv.write_text("t,x,y,z\n" + "\n".join(f"{a:.6f},{x:.6f},{y:.6f},{z:.6f}" for a, (x, y, z) in zip(t, X)))
@@ -329,7 +329,7 @@ def test_restart_keeps_skills_the_client_says_the_server_is_gone_and_sigterm_end
 
 
 def test_command_line_clients(client, server, skill, tmp_path, capsys):
-    from meshdmp.cli import main
+    from meshdmp.apps.cli import main
 
     ep = ["--connect", server.endpoint]
     assert main(["meshes", *ep]) == 0
@@ -351,7 +351,7 @@ def test_command_line_clients(client, server, skill, tmp_path, capsys):
     assert main(["skills", *ep, "--get", skill["skill"]["id"], "--out", str(skill_json)]) == 0
     assert skill_json.exists()
     # the lead's `meshdmp fit` routes --connect here
-    from meshdmp.client.cli import remote_fit
+    from meshdmp.apps.client_cmds import remote_fit
     import argparse
 
     assert remote_fit(argparse.Namespace(connect=server.endpoint, mesh="plane", demo="figure8",

@@ -1,10 +1,10 @@
-"""`meshdmp demo --robot point-mass` (server.demo.main) end to end on a short stream."""
+"""`meshdmp demo --robot point-mass` (apps.demo.main) end to end on a short stream."""
 
 from __future__ import annotations
 
 import argparse
 
-from meshdmp.server import demo
+from meshdmp.apps import demo
 
 
 def test_demo_runs_and_reports(tmp_path, capsys):

@@ -149,7 +149,7 @@ def test_a_client_from_the_docs_alone_can_do_everything(tmp_path):
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     with open(tmp_path / "server.log", "w") as log:
         server = subprocess.Popen(
-            [sys.executable, "-m", "meshdmp.cli", "serve", "--mesh", "plane", "--listen",
+            [sys.executable, "-m", "meshdmp.apps.cli", "serve", "--mesh", "plane", "--listen",
              endpoint, "--db", str(tmp_path / "skills.sqlite"), "--id", "raw-test"],
             stdout=log, stderr=log, start_new_session=True)
     try:

@@ -13,7 +13,7 @@ import pytest
 
 from meshdmp import MeshDMP, SkillError, surfaces
 from meshdmp import demonstration as D
-from meshdmp.cli import main
+from meshdmp.apps.cli import main
 
 
 @pytest.fixture(scope="module")

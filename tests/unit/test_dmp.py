@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from meshdmp import MeshDMP, SkillError, surfaces
-from meshdmp.cli import main
+from meshdmp.apps.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from meshdmp import Mesh, MeshDMP, load_mesh, surfaces
-from meshdmp.paper import (
+from meshdmp.apps.paper import (
     cycle_rms,
     cycles,
     face_centre_near,
@@ -387,7 +387,7 @@ def test_measuring_helpers_on_known_curves(plane):
 
 
 def test_paper_command_writes_figures(tmp_path):
-    from meshdmp.cli import main
+    from meshdmp.apps.cli import main
 
     assert main(["paper", "--only", "paper_surface", "--quick", "--out", str(tmp_path)]) == 0
     res = json.loads((tmp_path / "results.json").read_text())

@@ -17,8 +17,8 @@ from meshdmp import surfaces
 from meshdmp.client.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
                                  follow_plan, impedance_torque, moving_mean)
 from meshdmp.orientation import quaternion_to_matrix
-from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
-from meshdmp.recording import Recorder, read_recording
+from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
+from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import Pose
 
 
@@ -216,7 +216,7 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
 
 def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path):
     """``meshdmp paper --only iiwa_fender``'s figures and table row, on the short run."""
-    from meshdmp.paper import _iiwa_row, plot_crest_poses, plot_iiwa_run
+    from meshdmp.apps.paper import _iiwa_row, plot_crest_poses, plot_iiwa_run
 
     _, run = fender_run
     row = _iiwa_row("ellipse", ellipse_plan, run, fender)

@@ -6,7 +6,7 @@ import matplotlib.image
 import numpy as np
 
 from meshdmp import MeshDMP, surfaces
-from meshdmp.plots import centre_coordinates, pattern_frame, plot_rollout
+from meshdmp.apps.plots import centre_coordinates, pattern_frame, plot_rollout
 
 
 def test_centre_coordinates_on_a_plane_are_the_offsets_in_the_tangent_frame():

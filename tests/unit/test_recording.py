@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from meshdmp.recording import (
+from meshdmp.protocol.recording import (
     SCHEMAS,
     Recorder,
     RecordingError,
@@ -192,7 +192,7 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path):
 
 _WRITER = textwrap.dedent("""
     import sys, time
-    from meshdmp.recording import Recorder
+    from meshdmp.protocol.recording import Recorder
     rec = Recorder(sys.argv[1], t0_ns=0)
     t0 = time.monotonic()
     k = 0
@@ -294,7 +294,7 @@ def _bridge_like_recording(path):
 def test_plot_recording_writes_both_pictures(tmp_path):
     import matplotlib.image as mpimg
 
-    from meshdmp.plots import plot_recording
+    from meshdmp.apps.plots import plot_recording
 
     path = _bridge_like_recording(tmp_path / "run.mcap")
     written = plot_recording(path, tmp_path / "fig.png")
@@ -307,7 +307,7 @@ def test_plot_recording_writes_both_pictures(tmp_path):
 
 
 def test_inspect_cli_summarises_validates_salvages_and_plots(tmp_path, capsys):
-    from meshdmp.cli import main
+    from meshdmp.apps.cli import main
 
     path = _bridge_like_recording(tmp_path / "run.mcap")
     assert main(["inspect", str(path), "--validate", "--json"]) == 0

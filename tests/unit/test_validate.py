@@ -510,7 +510,7 @@ def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes):
     """``meshdmp paper``'s fender stand-in, fixed centre across the crest: the scan's slits made the
     ellipse hit a hole 1,479 times and shrink to ratio 3.38; with them filled it keeps ratio 4."""
     from meshdmp import load_mesh
-    from meshdmp.paper import FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill, start_at_distance
+    from meshdmp.apps.paper import FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill, start_at_distance
 
     mesh = load_mesh(shared_meshes / "bench" / "noether_raw_mesh.ply", repair=True)
     skill = plane_skill("ellipse", alpha=10.0)[0]
