@@ -47,7 +47,6 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from meshdmp._kernels import hinge_rotation_into
 
 #: pseudo-source kinds stored in ``WI[:, 2]`` besides a vertex index
 CENTRE = -1  #: a window lit by the centre g
@@ -114,18 +113,6 @@ class Windows(NamedTuple):
 @njit(cache=True, inline="always")
 def _cross2(ax, ay, bx, by):
     return ax * by - ay * bx
-
-
-@njit(cache=True)
-def _hinge_into(V, F, FN, f, g, R):
-    """Rotation taking face ``f``'s plane onto its neighbour ``g``'s about their shared edge
-    (:func:`meshdmp._kernels.hinge_rotation_into`, the edge found from the two faces)."""
-    j = 0
-    for k in range(3):  # the vertex of f opposite the shared edge: the one not in g
-        v = F[f, k]
-        if v != F[g, 0] and v != F[g, 1] and v != F[g, 2]:
-            j = k
-    hinge_rotation_into(V, F, FN, f, j, g, R)
 
 
 @njit(cache=True)
@@ -211,7 +198,8 @@ def _seg_min_dist(sx, sy, ax, ay, bx, by):
 @njit(cache=True)
 def _to_neighbour(P2, F, h, k, hn, x, y):
     """2-D point ``(x, y)`` of face ``h``'s frame in the frame of ``hn``, its neighbour
-    across the edge opposite local vertex ``k`` (rigid: the unfolding)."""
+    across the edge opposite local vertex ``k`` (rigid: the unfolding), and the
+    unfolding's rotation ``(c, s)`` (vectors: ``(c dx - s dy, s dx + c dy)``)."""
     va = F[h, (k + 1) % 3]
     vb = F[h, (k + 2) % 3]
     ka = 0
@@ -234,7 +222,7 @@ def _to_neighbour(P2, F, h, k, hn, x, y):
     s = (ux * wy - uy * wx) / ll
     dx = x - pax
     dy = y - pay
-    return qax + c * dx - s * dy, qay + s * dx + c * dy
+    return qax + c * dx - s * dy, qay + s * dx + c * dy, c, s
 
 
 @njit(cache=True)
@@ -292,25 +280,36 @@ def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol)
                 _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, r) <= tol):
             return r
     # no crossing found: make sure (round-off in the quadratic must not drop a window
-    # where it is the shorter one).  h changes by at most 2 L per unit of t, so the
-    # values at both ends can prove it above tol throughout; else refine the first of
-    # 16 samples that is not beaten
-    span = 2.0 * np.sqrt(L2) * (t1 - t0)
-    if h0 - tol > span:
+    # where it is the shorter one).  Bounds on h's derivatives over the interval can
+    # prove it above tol throughout from its values at the ends: |h'| <= L |u1 - u2|
+    # <= L min(2, 2 |s1 - s2| / r1) (u the unit vectors from the sources, r the least
+    # distances from them to the interval) and h'' >= -L^2 / r2; else refine the first
+    # of 16 samples that is not beaten
+    L = np.sqrt(L2)
+    dt = t1 - t0
+    x0 = e0x + t0 * ex
+    y0 = e0y + t0 * ey
+    x1 = e0x + t1 * ex
+    y1 = e0y + t1 * ey
+    r1 = _seg_min_dist(s1x, s1y, x0, y0, x1, y1)
+    slope = L * min(2.0, 2.0 * np.sqrt((s1x - s2x) ** 2 + (s1y - s2y) ** 2) / r1) if r1 > 0.0 else 2.0 * L
+    if h0 - tol > slope * dt:
         return t1 + 1.0
     h1 = _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t1)
-    if h1 > tol and h0 + h1 - 2.0 * tol > span:
-        return t1 + 1.0
+    if h1 > tol:
+        if 0.5 * (h0 + h1) - tol > 0.5 * slope * dt:
+            return t1 + 1.0
+        r2 = _seg_min_dist(s2x, s2y, x0, y0, x1, y1)
+        if r2 > 0.0 and min(h0, h1) - tol > L2 / r2 * dt * dt / 8.0:
+            return t1 + 1.0
     prev = t0
     for k in range(1, 17):
         t = t0 + (t1 - t0) * k / 16.0 if k < 16 else t1
         if (h1 if k == 16 else _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t)) <= tol:
             lo = prev
             hi = t
-            for _ in range(60):
+            while hi - lo > 1e-12:  # of the edge: far below MIN_WIDTH
                 mid = 0.5 * (lo + hi)
-                if mid <= lo or mid >= hi:
-                    break
                 if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, mid) <= tol:
                     hi = mid
                 else:
@@ -371,8 +370,8 @@ def _relax(D, ps, heap, v, val, reach):
 
 
 @njit(cache=True)
-def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex_local, reach, seeds_f, seeds_r,
-              seeds_i, direct_f, direct_r, direct_i, cap, max_windows, envelope=True):
+def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex_local, reach, seeds_f, seeds_i,
+              direct_f, direct_r, direct_i, cap, max_windows, envelope=True):
     """Propagate the wavefront from the centre's seed windows (see the module docstring),
     computing the exact vertex distances ``D`` on the way.
 
@@ -396,15 +395,15 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
         The pseudo-source vertices (saddle, boundary), the centre excluded.
     vertex_faces_start, vertex_faces, vertex_local : arrays
         :attr:`Mesh.vertex_faces`.
-    seeds_f, seeds_r, seeds_i : arrays, shapes (k, 7), (k, 3, 3), (k, 5)
-        The centre's seeds, each *emitted from* a face: ``seeds_i[i, 0]`` the face,
-        ``[i, 1]`` the edge to light (local index of its opposite vertex, the whole
-        edge, from a source inside or at a corner of the face), ``[i, 2]`` the
-        pseudo-source, ``[i, 3]`` the face it lit first; ``seeds_f[i, :3]`` source
-        and sigma in the face frame; ``seeds_r[i]`` the transport from the face to
-        the pseudo-source's first face.
+    seeds_f, seeds_i : arrays, shapes (k, 7), (k, 5)
+        The centre's seeds, each *emitted from* a face: ``seeds_i[i, 0]`` the face
+        (one holding the centre), ``[i, 1]`` the edge to light (local index of its
+        opposite vertex, the whole edge, from a source inside or at a corner of the
+        face), ``[i, 2]`` the pseudo-source (``CENTRE``), ``[i, 3]`` the same face;
+        ``seeds_f[i, :3]`` source and sigma in the face frame.
     direct_f, direct_r, direct_i : arrays, shapes (d, 7), (d, 3, 3), (d, 5)
-        The centre itself on each face holding it (kind ``DIRECT``), put first.
+        The centre itself on each face holding it (kind ``DIRECT``), put first;
+        ``direct_r`` the transport from that face to the centre's.
     cap : int
         Initial capacity (grown as needed).
     max_windows : int
@@ -419,17 +418,16 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
     """
     tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
     margin = MARGIN * reach if np.isfinite(reach) else MARGIN
-    wf = np.empty((cap, 9))
-    wr = np.empty((cap, 3, 3))
-    wi = np.empty((cap, 5), dtype=np.int64)
+    # WF_COLUMNS, then t at the interval's ends along the edge, and the unfolding's
+    # rotation (c, s) from the first lit face's frame to this face's (the transport)
+    wf = np.empty((cap, WF_COLUMNS + 4))
+    wi = np.empty((cap, WI_COLUMNS), dtype=np.int64)
     nxt = np.empty(cap, dtype=np.int64)
     alive = np.zeros(cap, dtype=np.bool_)
     head = np.full(F.shape[0] * 3, -1, dtype=np.int64)
     n = 0
-    H = np.empty((3, 3))
     heap = [(0.0, np.int64(0))]
     heap.pop()
-    I3 = np.eye(3)
     total = seeds_i.shape[0]
     i = 0
     fan = 0  # rows vertex_faces[fan:fan_end] of the pseudo-source vertex lighting now
@@ -448,7 +446,6 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
                 src = seeds_i[i, 2]
                 first = seeds_i[i, 3]
                 edges0 = seeds_i[i, 1]
-                Rp = seeds_r[i]
                 i += 1
             else:
                 h = vertex_faces[fan]
@@ -458,11 +455,12 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
                 sigma = D[fan_v]
                 src = fan_v
                 first = h
-                Rp = I3
                 fan += 1
             parent = -1
             edges1 = -1
             whole = True
+            pc = 1.0
+            ps_ = 0.0
             px = py = qx = qy = 0.0
             for kc in range(3):  # the face's corners (the ends of the edge lit, and the centre's face)
                 _relax(D, ps, heap, F[h, kc], sigma + np.sqrt((P2[h, kc, 0] - sx) ** 2 + (P2[h, kc, 1] - sy) ** 2),
@@ -496,7 +494,8 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
             parent = w
             edges0 = (jent + 1) % 3
             edges1 = (jent + 2) % 3
-            Rp = wr[w]
+            pc = wf[w, 9]
+            ps_ = wf[w, 10]
             whole = False
         for ek in range(2):
             k = edges0 if ek == 0 else edges1
@@ -538,33 +537,27 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
             if dmin > reach:
                 continue
             if n == max_windows:
-                alive[:n] = False
-                return by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, 0, F.shape[0]) + (False,)
+                return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, 0) + (False,)
             if n == wf.shape[0]:
                 m2 = 2 * n
-                wf2 = np.empty((m2, 9))
-                wr2 = np.empty((m2, 3, 3))
-                wi2 = np.empty((m2, 5), dtype=np.int64)
+                wf2 = np.empty((m2, wf.shape[1]))
+                wi2 = np.empty((m2, WI_COLUMNS), dtype=np.int64)
                 nx2 = np.empty(m2, dtype=np.int64)
                 al2 = np.zeros(m2, dtype=np.bool_)
                 wf2[:n] = wf[:n]
-                wr2[:n] = wr[:n]
                 wi2[:n] = wi[:n]
                 nx2[:n] = nxt[:n]
                 al2[:n] = alive[:n]
                 wf = wf2
-                wr = wr2
                 wi = wi2
                 nxt = nx2
                 alive = al2
-                if parent >= 0:
-                    Rp = wr[parent]
             # into the neighbour's frame, t along its edge jn (corner jn+1 -> jn+2)
             jn = 0
             for i2 in range(3):
                 if F[hn, i2] != F[h, a] and F[hn, i2] != F[h, b]:
                     jn = i2
-            nsx, nsy = _to_neighbour(P2, F, h, k, hn, sx, sy)
+            nsx, nsy, uc, us = _to_neighbour(P2, F, h, k, hn, sx, sy)
             wf[n, 0] = nsx
             wf[n, 1] = nsy
             wf[n, 2] = sigma
@@ -599,10 +592,8 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
                 o = nxt[o]
             if not keep:
                 continue
-            _hinge_into(V, F, FN, hn, h, H)
-            for r in range(3):
-                for c in range(3):
-                    wr[n, r, c] = Rp[r, 0] * H[0, c] + Rp[r, 1] * H[1, c] + Rp[r, 2] * H[2, c]
+            wf[n, 9] = uc * pc - us * ps_
+            wf[n, 10] = us * pc + uc * ps_
             wi[n, 0] = hn
             wi[n, 1] = jn
             wi[n, 2] = src
@@ -613,57 +604,85 @@ def propagate(V, F, FN, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex
             head[slot] = n
             heapq.heappush(heap, (dmin, n))
             n += 1
-    return by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, n, F.shape[0]) + (True,)
+    return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, n) + (True,)
 
 
 @njit(cache=True)
-def by_face(direct_f, direct_r, direct_i, wf, wr, wi, alive, n, n_faces):
-    """The direct windows, then the live ones of the first ``n`` rows, reordered by the
-    face they enter (stable: a face keeps their order), parents renumbered (-1 for a
-    window whose parent died): ``(wf (w, 7), wr (w, 3, 3), wi (w, 5), face_start
-    (m + 1,))`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
-    (a counting sort, O(w + m))."""
+def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
+    """The direct windows, then the live ones of the first ``n`` rows of ``propagate``'s
+    arrays, reordered by the face they enter (stable: a face keeps their order),
+    parents renumbered (-1 for a window whose parent died), each window's transport
+    built from its unfolding's rotation: ``(wf (w, 7), wr (w, 3, 3), wi (w, 5),
+    face_start (m + 1,))`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
+    (a counting sort, O(w + m)).  ``rank`` (n,) is scratch."""
+    n_faces = FN.shape[0]
     nd = direct_i.shape[0]
-    face_start = np.zeros(n_faces + 1, dtype=np.int64)
+    # counts at f + 2, running sums, then each row placed at face_start[f + 1]++: that
+    # leaves face_start[f] at the start of face f
+    face_start = np.zeros(n_faces + 2, dtype=np.int64)
     for r in range(nd):
-        face_start[direct_i[r, 0] + 1] += 1
+        face_start[direct_i[r, 0] + 2] += 1
     for w in range(n):
         if alive[w]:
-            face_start[wi[w, 0] + 1] += 1
+            face_start[wi[w, 0] + 2] += 1
     for f in range(n_faces):
-        face_start[f + 1] += face_start[f]
-    fill = face_start[:-1].copy()
-    total = face_start[n_faces]
+        face_start[f + 2] += face_start[f + 1]
+    total = face_start[n_faces + 1]
     wf2 = np.empty((total, WF_COLUMNS))
     wr2 = np.empty((total, 3, 3))
     wi2 = np.empty((total, WI_COLUMNS), dtype=np.int64)
     for r in range(nd):
-        o = fill[direct_i[r, 0]]
-        fill[direct_i[r, 0]] += 1
+        o = face_start[direct_i[r, 0] + 1]
+        face_start[direct_i[r, 0] + 1] += 1
         wf2[o] = direct_f[r]
         wr2[o] = direct_r[r]
         wi2[o] = direct_i[r]
         wi2[o, 4] = -1
-    rank = np.full(n, -1, dtype=np.int64)
     for w in range(n):
+        rank[w] = -1
         if alive[w]:
             h = wi[w, 0]
-            rank[w] = fill[h]
-            fill[h] += 1
+            rank[w] = face_start[h + 1]
+            face_start[h + 1] += 1
     for w in range(n):
         o = rank[w]
         if o < 0:
             continue
         for c in range(WF_COLUMNS):
             wf2[o, c] = wf[w, c]
-        for r in range(3):
-            for c in range(3):
-                wr2[o, r, c] = wr[w, r, c]
         for c in range(WI_COLUMNS - 1):
             wi2[o, c] = wi[w, c]
         p = wi[w, 4]
         wi2[o, 4] = rank[p] if p >= 0 else -1
-    return wf2, wr2, wi2, face_start
+        # transport from face h's plane to the first lit face f1's: the unfolding takes
+        # f1's 2-D vectors to h's by the rotation (c, s), so R = x1 (c x + s y)^T +
+        # y1 (-s x + c y)^T + n1 n^T; for the centre, then on to the centre's face
+        h = wi[w, 0]
+        f1 = wi[w, 3]
+        c = wf[w, 9]
+        s = wf[w, 10]
+        k = 1.0 / np.sqrt(c * c + s * s)
+        c *= k
+        s *= k
+        t = 0
+        if wi[w, 2] == CENTRE:
+            for r in range(nd):
+                if direct_i[r, 0] == f1:
+                    t = r
+        for r in range(3):
+            for j in range(3):
+                a = c * FX[h, 0, j] + s * FX[h, 1, j]
+                b = c * FX[h, 1, j] - s * FX[h, 0, j]
+                wr2[o, r, j] = FX[f1, 0, r] * a + FX[f1, 1, r] * b + FN[f1, r] * FN[h, j]
+        if wi[w, 2] == CENTRE:
+            T = direct_r[t]
+            for j in range(3):
+                x0 = wr2[o, 0, j]
+                x1 = wr2[o, 1, j]
+                x2 = wr2[o, 2, j]
+                for r in range(3):
+                    wr2[o, r, j] = T[r, 0] * x0 + T[r, 1] * x1 + T[r, 2] * x2
+    return wf2, wr2, wi2, face_start[:-1]
 
 
 # ----------------------------------------------------------------------- query

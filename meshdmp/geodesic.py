@@ -172,7 +172,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     # seeds: the centre into the edges of its faces (the pseudo-source vertices light
     # the edges opposite them when the propagation reaches them)
     direct_f, direct_r, direct_i = [], [], []
-    seeds_f, seeds_r, seeds_i = [], [], []
+    seeds_f, seeds_i = [], []
     centre_vertex = -1
     holding = _centre_faces(mesh, centre)
     for h, (b, T) in holding.items():
@@ -183,7 +183,6 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         for k in range(3):
             if b[k] >= _ON_EDGE:
                 seeds_f.append((gx, gy, 0.0, 0, 0, 0, 0))
-                seeds_r.append(T)
                 seeds_i.append((h, k, Wn.CENTRE, h, -1))
         if (b >= _ON_EDGE).sum() == 1:
             centre_vertex = int(F[h, int(np.argmax(b))])
@@ -192,7 +191,6 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         ps[centre_vertex] = False  # the centre itself, not a pseudo-source
     start, vf, vl = mesh.vertex_faces
     seeds_f = np.array(seeds_f, dtype=float).reshape(-1, 7)
-    seeds_r = np.ascontiguousarray(np.array(seeds_r, dtype=float).reshape(-1, 3, 3))
     seeds_i = np.array(seeds_i, dtype=np.int64).reshape(-1, 5)
     max_windows = MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i)
     # room for the windows from the start (growing copies them): about ten per face within
@@ -203,8 +201,8 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
     wf, wr, wi, face_start, complete = Wn.propagate(
-        mesh.vertices, F, mesh.face_normals, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
-        seeds_f, seeds_r, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
+        F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
+        seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
         np.array(direct_i, dtype=np.int64), cap, max_windows,
     )
     if not complete:
