@@ -40,13 +40,15 @@ def status_key(server_id: str) -> str:
 SERVERS = f"{PREFIX}/servers"                    # liveliness tokens: {SERVERS}/{server_id}
 SERVERS_ALL = f"{SERVERS}/*"
 
-_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+#: a stream, server or skill id (also a msgspec ``Meta(pattern=...)``: anchored, no newline)
+ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
+_ID = re.compile(ID_PATTERN)
 _MESH = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
 def check_id(value: object, *, what: str) -> str:
     """Return ``value`` if it is a valid stream/server/skill id, else raise ProtocolError."""
-    if not isinstance(value, str) or not _ID.fullmatch(value):
+    if not isinstance(value, str) or not _ID.match(value):
         raise ProtocolError(f"{what} {value!r} is not valid: use 1 to 64 characters from "
                             "A-Z a-z 0-9 _ -")
     return value

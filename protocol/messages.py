@@ -9,14 +9,23 @@ every reply is a JSON object with ``"version": 1`` and ``"ok"``:
 Request decoders are strict (unknown fields are refused, so ``"duraton"`` is caught);
 reply decoders ignore unknown fields. Units are SI (metres, seconds, m/s), frame
 ``"world"`` (the mesh's own coordinates). The schemas are in ``protocol/README.md``.
+
+Each request is a :class:`msgspec.Struct`: its annotations are the wire schema (JSON types,
+defaults, :class:`msgspec.Meta` limits), decoded and checked by msgspec in one pass
+(:func:`meshdmp.protocol.codec.decode`); what a type cannot state (one field against another,
+sample counts, whose refusal is ``too_large``) is checked by the request's ``check``.
+Arrays and points arrive as JSON arrays and are held as float64 numpy arrays.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from functools import cache
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar
 
+import msgspec
 import numpy as np
+from msgspec import Meta
+from numpy.typing import NDArray
 
 from meshdmp.errors import (
     LimitExceededError,
@@ -27,14 +36,14 @@ from meshdmp.errors import (
     ToolClearanceError,
     UnsupportedVersionError,
 )
-
 from meshdmp.limits import MotionLimits
 
-from . import _json
-from .keys import check_id
+from . import codec
+from .codec import XYZ, Coord
+from .keys import ID_PATTERN
 from .setpoints import MAX_CHUNK_RECORDS
 
-PROTOCOL_VERSION = _json.PROTOCOL_VERSION
+PROTOCOL_VERSION = codec.PROTOCOL_VERSION
 
 # -- limits (documented in README.md; enforced by the decoders) ---------------------------------
 #: payload limit of requests without arrays (list/get/delete/stop), bytes
@@ -123,7 +132,7 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
     report = getattr(exc, "report", None)
     if code == GOUGING and report is not None:
         reply["error"]["clearance"] = report.to_dict()
-    if code == LIMITS:
+    if code == LIMITS and isinstance(exc, LimitExceededError):
         reply["error"]["limits"] = limits_details(exc)
     return reply
 
@@ -136,10 +145,29 @@ def limits_details(exc: LimitExceededError) -> dict[str, Any]:
             "limits": None if exc.limits is None else exc.limits.to_dict()}
 
 
-encode = _json.dumps
+encode = codec.dumps
 
 
-def decode_reply(payload: bytes | bytearray | memoryview | str) -> dict[str, Any]:
+class ErrorDetail(msgspec.Struct, frozen=True):
+    """``error`` of an error reply (more fields, e.g. ``clearance``, may follow)."""
+
+    code: str
+    message: str
+
+
+class ReplyEnvelope(msgspec.Struct, frozen=True):
+    """What every reply carries besides ``version``; unknown fields are ignored (later
+    servers may add fields within version 1)."""
+
+    ok: bool
+    server: str = ""
+    error: ErrorDetail | None = None
+
+
+_ANY: msgspec.json.Decoder[Any] = msgspec.json.Decoder()
+
+
+def decode_reply(payload: codec.Payload) -> dict[str, Any]:
     """Decode a reply and check its envelope (``version``, ``ok``, ``error``).
 
     Raises
@@ -147,110 +175,179 @@ def decode_reply(payload: bytes | bytearray | memoryview | str) -> dict[str, Any
     ProtocolError
         The reply is not a version-1 reply object (a server of another version, or garbage).
     """
-    obj = _json.loads(payload, what="reply", max_bytes=_json.MAX_JSON_BYTES)
-    ok = obj.get("ok")
-    if not isinstance(ok, bool):
-        raise ProtocolError("reply: field 'ok' must be true or false")
-    if not ok:
-        err = _json.get(obj, "error", "dict", what="error reply")
-        _json.get(err, "code", "str", what="error reply 'error'")
-        _json.get(err, "message", "str", what="error reply 'error'")
+    obj: dict[str, Any] = codec.decode(payload, _ANY, what="reply",
+                                       max_bytes=codec.MAX_JSON_BYTES)
+    env = codec.convert(obj, ReplyEnvelope, what="reply")
+    if not env.ok and env.error is None:
+        raise ProtocolError("reply: an error reply carries `error` {\"code\", \"message\"} "
+                            "- at `$`")
     return obj
+
+
+# -- field types ----------------------------------------------------------------------------------
+
+#: a skill or stream id: ``[A-Za-z0-9_-]{1,64}`` (safe in a key expression)
+Id = Annotated[str, Meta(pattern=ID_PATTERN)]
+#: a strictly positive limit (m, s, rad and their rates)
+Bound = Annotated[float, Meta(ge=1e-9, le=1e6)]
+
+#: ``limits`` of a plan / stream request on the wire: any field of MotionLimits (SI; absent
+#: or null: MotionLimits' default), each in 1e-9..1e6; unknown fields refused
+Limits = msgspec.defstruct(
+    "Limits", [(f, Bound | None, None) for f in MotionLimits.__dataclass_fields__],
+    forbid_unknown_fields=True, frozen=True, kw_only=True)
+
+if TYPE_CHECKING:  # what a message holds: float64 numpy arrays (see _hold), MotionLimits ...
+    Times = NDArray[np.float64]    # (n,)
+    Points = NDArray[np.float64]   # (n, 3)
+    Point = NDArray[np.float64]    # (3,)
+    LimitsField = MotionLimits
+else:  # ... decoded (and checked by msgspec) from these wire shapes: JSON arrays of numbers
+    Times = list[Coord]
+    Points = list[XYZ]
+    Point = XYZ
+    LimitsField = Limits
+
+
+def _hold(obj: msgspec.Struct, name: str, width: int = 0) -> None:
+    """Hold an array field of ``obj`` as a float64 numpy array (``(n, width)`` rows if
+    ``width``); it arrives as JSON lists from the decoder or as arrays from Python code."""
+    value = getattr(obj, name)
+    if value is not None:
+        arr = np.asarray(value, dtype=np.float64)
+        if width and arr.size == 0:
+            arr = arr.reshape(0, width)
+        msgspec.structs.force_setattr(obj, name, arr)
+
+
+def _refuse(what: str, path: str, text: str, error: type[ProtocolError] = ProtocolError) -> None:
+    raise error(f"{what}: {text} - at `{path}`")
+
+
+def _count(what: str, path: str, n: int, *, maximum: int, minimum: int = 1) -> None:
+    """An array's entry count: over ``maximum`` is ``too_large``, under ``minimum`` bad."""
+    if n > maximum:
+        _refuse(what, path, f"{n} entries, over the limit of {maximum}", MessageTooLargeError)
+    if n < minimum:
+        _refuse(what, path, f"{n} entries, at least {minimum} needed")
+
+
+def _increasing(what: str, path: str, t: NDArray[np.float64]) -> None:
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        _refuse(what, path, f"times must be strictly increasing; t[{i + 1}] = {t[i + 1]} <= "
+                            f"t[{i}] = {t[i]}")
 
 
 # -- requests ---------------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class Request:
-    """Base of every request: ``decode`` (strict) and ``encode``."""
+R = TypeVar("R", bound="Request")
+_DECODERS: dict[type, msgspec.json.Decoder[Any]] = {}
+
+
+class Request(msgspec.Struct, tag_field="version", tag=PROTOCOL_VERSION,
+              forbid_unknown_fields=True, frozen=True, kw_only=True, omit_defaults=True,
+              eq=False):
+    """Base of every request: ``decode`` (strict) and ``encode``.
+
+    ``version`` is the struct's tag: always encoded, and checked first on decoding
+    (:func:`meshdmp.protocol.codec.decode`). Fields equal to their default are not sent.
+    """
 
     KIND: ClassVar[str] = "request"
     MAX_BYTES: ClassVar[int] = MAX_SMALL_REQUEST_BYTES
+    #: fields the wire requires although Python code may leave them to a default
+    WIRE_REQUIRED: ClassVar[tuple[str, ...]] = ()
 
-    def fields(self) -> dict[str, Any]:
-        """Request fields without ``"version"`` (None values omitted)."""
-        return {}
+    def check(self) -> None:
+        """What the field types cannot state (one field against another, sample counts).
+
+        Raises
+        ------
+        ProtocolError, MessageTooLargeError
+        """
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of this request."""
-        return {"version": PROTOCOL_VERSION,
-                **{k: v for k, v in self.fields().items() if v is not None}}
+        return codec.to_builtins(self)
 
     def encode(self) -> bytes:
         """UTF-8 JSON query payload."""
-        return _json.dumps(self.to_dict())
+        return codec.encode(self)
 
     @classmethod
     def allowed(cls) -> frozenset[str]:
-        """Field names a request of this kind may carry (``version`` + :meth:`fields`)."""
-        return frozenset({"version", *cls().fields()})
+        """Field names a request of this kind may carry (``version`` and its fields)."""
+        return frozenset({"version", *cls.__struct_fields__})
 
     @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> Request:
-        return cls()
+    def from_dict(cls: type[R], obj: dict[str, Any]) -> R:
+        """Validate an already decoded JSON object (``version`` optional here)."""
+        req = codec.convert(obj, cls, what=f"{cls.KIND} request")
+        req.check()
+        return req
 
     @classmethod
-    def decode(cls, payload: bytes | bytearray | memoryview | str | None) -> Request:
+    def decode(cls: type[R], payload: codec.Payload | None) -> R:
         """Decode and validate a query payload.
 
         Raises
         ------
         ProtocolError
-            (or its subclasses UnsupportedVersionError, MessageTooLargeError), naming the field.
+            (or its subclasses UnsupportedVersionError, MessageTooLargeError), naming the
+            field's JSON path.
         """
         what = f"{cls.KIND} request"
         if payload is None or len(payload) == 0:
             raise ProtocolError(f"{what}: the query has no payload; send a JSON object with "
                                 f'at least {{"version": {PROTOCOL_VERSION}}}')
-        obj = _json.loads(payload, what=what, max_bytes=cls.MAX_BYTES)
-        _json.check_fields(obj, cls.allowed(), what=what)
-        return cls.from_dict(obj)
+        decoder = _DECODERS.get(cls)
+        if decoder is None:
+            decoder = _DECODERS[cls] = msgspec.json.Decoder(cls)
+        req: R = codec.decode(payload, decoder, what=what, max_bytes=cls.MAX_BYTES,
+                              first=_envelope(cls.WIRE_REQUIRED))
+        req.check()
+        return req
 
 
-@dataclass(frozen=True)
-class MeshesRequest(Request):
+@cache
+def _envelope(required: tuple[str, ...]) -> msgspec.json.Decoder[Any]:
+    return codec.envelope(required)
+
+
+class MeshesRequest(Request, frozen=True):
     """List meshes (key ``meshdmp/v1/meshes/{mesh}`` or ``.../*``). No fields."""
 
     KIND: ClassVar[str] = "meshes"
 
 
-@dataclass(frozen=True)
-class SkillsListRequest(Request):
+class SkillsListRequest(Request, frozen=True):
     """List stored skills (key ``meshdmp/v1/skills/list``). No fields."""
 
     KIND: ClassVar[str] = "skills list"
 
 
-@dataclass(frozen=True)
-class SkillRequest(Request):
+class SkillRequest(Request, frozen=True):
     """Get or delete one skill: ``{"version": 1, "skill": "sk_..."}``."""
 
     KIND: ClassVar[str] = "skill"
-    skill: str = ""
-
-    def fields(self) -> dict[str, Any]:
-        return {"skill": self.skill}
-
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> SkillRequest:
-        what = f"{cls.KIND} request"
-        return cls(skill=check_id(_json.get(obj, "skill", "str", what=what), what="skill id"))
+    skill: Id
 
 
-class SkillGetRequest(SkillRequest):
+class SkillGetRequest(SkillRequest, frozen=True):
     """Get one skill (key ``meshdmp/v1/skills/get``)."""
 
     KIND: ClassVar[str] = "skill get"
 
 
-class SkillDeleteRequest(SkillRequest):
+class SkillDeleteRequest(SkillRequest, frozen=True):
     """Delete one skill (key ``meshdmp/v1/admin/skills/delete``)."""
 
     KIND: ClassVar[str] = "skill delete"
 
 
-@dataclass(frozen=True)
-class StreamStopRequest(Request):
+class StreamStopRequest(Request, frozen=True):
     """Stop a stream (key ``meshdmp/v1/stream/{stream_id}/stop``). No fields."""
 
     KIND: ClassVar[str] = "stream stop"
@@ -261,8 +358,8 @@ BUILTIN_DEMOS = ("figure8",)
 BUILTIN_PERIOD = 2.0
 
 
-@dataclass(frozen=True, eq=False)
-class Demonstration:
+class Demonstration(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True,
+                    omit_defaults=True, eq=False):
     """A demonstration: recorded samples, or a built-in curve generated on the server's mesh.
 
     Recorded: ``{"t": [...], "positions": [[x, y, z], ...], "period": null}`` (s, m; t strictly
@@ -271,15 +368,21 @@ class Demonstration:
     "amplitude": null, "centre": null}`` (one period; amplitude in m, default
     ``surfaces.builtin_demo_amplitude``: 15 % of the mesh diagonal, 1.0 on ``paper_surface``,
     0.1 on ``panel``, capped to peak at 0.15 m/s; centre ``[x, y, z]`` or the mesh's middle).
+    ``t`` (n,), ``positions`` (n, 3) and ``centre`` (3,) are held as float64 arrays.
     """
 
-    t: np.ndarray | None = None
-    positions: np.ndarray | None = None
-    builtin: str | None = None
-    period: float | None = None
-    dt: float = 0.001
-    amplitude: float | None = None
-    centre: np.ndarray | None = None
+    t: Times | None = None
+    positions: Points | None = None
+    builtin: Literal["figure8"] | None = None
+    period: Annotated[float, Meta(ge=1e-3, le=MAX_DURATION_S)] | None = None
+    dt: Annotated[float, Meta(ge=1e-4, le=0.1)] = 0.001
+    amplitude: Annotated[float, Meta(ge=1e-9, le=1e6)] | None = None
+    centre: Point | None = None
+
+    def __post_init__(self) -> None:
+        _hold(self, "t")
+        _hold(self, "positions", 3)
+        _hold(self, "centre")
 
     @property
     def builtin_period(self) -> float:
@@ -287,147 +390,106 @@ class Demonstration:
         return BUILTIN_PERIOD if self.period is None else float(self.period)
 
     def to_dict(self) -> dict[str, Any]:
+        return codec.to_builtins(self)
+
+    def check(self, what: str, path: str = "$.demo") -> None:
+        """Recorded or built-in, not both; sample counts; one time per position."""
         if self.builtin is not None:
-            d: dict[str, Any] = {"builtin": self.builtin, "period": self.builtin_period,
-                                 "dt": self.dt}
-            if self.amplitude is not None:
-                d["amplitude"] = self.amplitude
-            if self.centre is not None:
-                d["centre"] = np.asarray(self.centre, float).tolist()
-            return d
-        d = {"t": np.asarray(self.t, float).tolist(),
-             "positions": np.asarray(self.positions, float).tolist()}
-        if self.period is not None:
-            d["period"] = self.period
-        return d
-
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> Demonstration:
-        what = "fit request 'demo'"
-        if "builtin" in obj:
-            _json.check_fields(obj, {"builtin", "period", "dt", "amplitude", "centre"},
-                               what=what)
-            name = _json.get(obj, "builtin", "str", what=what)
-            if name not in BUILTIN_DEMOS:
-                raise ProtocolError(f"{what}: field 'builtin' is {name!r}; built-in "
-                                    f"demonstrations: {', '.join(BUILTIN_DEMOS)}")
-            period = _json.get(obj, "period", "number", what=what, default=BUILTIN_PERIOD,
-                               minimum=0.01, maximum=600.0)
-            dt = _json.get(obj, "dt", "number", what=what, default=0.001, minimum=1e-4,
-                           maximum=0.1)
-            if period / dt > MAX_DEMO_SAMPLES:
-                raise MessageTooLargeError(f"{what}: period / dt = {period / dt:.0f} samples, "
-                                           f"over the limit of {MAX_DEMO_SAMPLES}")
-            if period / dt < MIN_DEMO_SAMPLES:
-                raise ProtocolError(f"{what}: period / dt = {period / dt:.1f} samples, at "
-                                    f"least {MIN_DEMO_SAMPLES} needed")
-            amplitude = _json.get(obj, "amplitude", "number", what=what, default=None,
-                                  minimum=1e-9, maximum=1e6)
-            centre = _json.point(obj, "centre", what=what, default=None)
-            return cls(builtin=name, period=period, dt=dt, amplitude=amplitude, centre=centre)
-        _json.check_fields(obj, {"t", "positions", "period"}, what=what)
-        t = _json.array(obj, "t", None, what=what, max_rows=MAX_DEMO_SAMPLES,
-                        min_rows=MIN_DEMO_SAMPLES)
-        positions = _json.array(obj, "positions", 3, what=what, max_rows=MAX_DEMO_SAMPLES,
-                                min_rows=MIN_DEMO_SAMPLES)
-        if len(t) != len(positions):
-            raise ProtocolError(f"{what}: 't' has {len(t)} samples but 'positions' has "
-                                f"{len(positions)}; give one time per position")
-        steps = np.diff(t)
-        if np.any(steps <= 0):
-            i = int(np.flatnonzero(steps <= 0)[0])
-            raise ProtocolError(f"{what}: 't' must be strictly increasing; t[{i + 1}] = "
-                                f"{t[i + 1]} <= t[{i}] = {t[i]}")
-        period = _json.get(obj, "period", "number", what=what, default=None, minimum=0.001,
-                           maximum=MAX_DURATION_S)
-        return cls(t=t, positions=positions, period=period)
+            for name in ("t", "positions"):
+                if getattr(self, name) is not None:
+                    _refuse(what, path, f"field `{name}` is for a recorded demonstration, "
+                                        f"not with `builtin`")
+            if self.builtin_period < 0.01:
+                _refuse(what, f"{path}.period", f"a built-in period is at least 0.01 s, got "
+                                                f"{self.builtin_period:g}")
+            n = self.builtin_period / self.dt
+            if n > MAX_DEMO_SAMPLES:
+                _refuse(what, path, f"period / dt = {n:.0f} samples, over the limit of "
+                                    f"{MAX_DEMO_SAMPLES}", MessageTooLargeError)
+            if n < MIN_DEMO_SAMPLES:
+                _refuse(what, path, f"period / dt = {n:.1f} samples, at least "
+                                    f"{MIN_DEMO_SAMPLES} needed")
+            return
+        given = [n for n, v in (("dt", self.dt != 0.001), ("amplitude", self.amplitude),
+                                ("centre", self.centre)) if v is not None and v is not False]
+        if given:
+            _refuse(what, path, f"field `{given[0]}` is for a built-in demonstration "
+                                "(`builtin`), not a recorded one")
+        if self.t is None or self.positions is None:
+            missing = "t" if self.t is None else "positions"
+            _refuse(what, path, f"Object missing required field `{missing}` (a recorded "
+                                "demonstration: `t` and `positions`; or `builtin`)")
+            return
+        _count(what, f"{path}.t", len(self.t), maximum=MAX_DEMO_SAMPLES,
+               minimum=MIN_DEMO_SAMPLES)
+        _count(what, f"{path}.positions", len(self.positions), maximum=MAX_DEMO_SAMPLES,
+               minimum=MIN_DEMO_SAMPLES)
+        if len(self.t) != len(self.positions):
+            _refuse(what, path, f"`t` has {len(self.t)} samples but `positions` has "
+                                f"{len(self.positions)}; give one time per position")
+        _increasing(what, f"{path}.t", self.t)
 
 
-@dataclass(frozen=True, eq=False)
-class FitRequest(Request):
+def _builtin_demo() -> Demonstration:
+    return Demonstration(builtin="figure8")
+
+
+class FitRequest(Request, frozen=True):
     """Fit a skill on a mesh (key ``meshdmp/v1/fit/{mesh}``).
 
-    Fields: ``demo`` (:class:`Demonstration`), optional ``n_basis`` (int, 1..500),
-    ``alpha`` (gain, > 0), ``name`` (label, <= 128 characters), ``frame`` (the forcing
-    term's frame: ``"centre"`` or ``"velocity"``, see :mod:`meshdmp.dmp`); absent fields
-    take the library defaults.
+    Fields: ``demo`` (:class:`Demonstration`; required on the wire, the built-in figure-8
+    when Python code leaves it out), optional ``n_basis`` (int, 1..500), ``alpha`` (gain,
+    > 0), ``name`` (label, <= 128 characters), ``frame`` (the forcing term's frame:
+    ``"centre"`` or ``"velocity"``, see :mod:`meshdmp.dmp`); absent fields take the library
+    defaults.
     """
 
     KIND: ClassVar[str] = "fit"
     MAX_BYTES: ClassVar[int] = MAX_FIT_REQUEST_BYTES
-    demo: Demonstration = field(default_factory=lambda: Demonstration(builtin="figure8"))
-    n_basis: int | None = None
-    alpha: float | None = None
-    name: str | None = None
-    frame: str | None = None
+    WIRE_REQUIRED: ClassVar[tuple[str, ...]] = ("demo",)
+    demo: Demonstration = msgspec.field(default_factory=_builtin_demo)
+    n_basis: Annotated[int, Meta(ge=1, le=500)] | None = None
+    alpha: Annotated[float, Meta(ge=1e-6, le=1e4)] | None = None
+    name: Annotated[str, Meta(max_length=MAX_NAME_LEN)] | None = None
+    frame: Literal["centre", "velocity"] | None = None
 
-    def fields(self) -> dict[str, Any]:
-        return {"demo": self.demo.to_dict(), "n_basis": self.n_basis, "alpha": self.alpha,
-                "name": self.name, "frame": self.frame}
-
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> FitRequest:
-        what = "fit request"
-        return cls(
-            demo=Demonstration.from_dict(_json.get(obj, "demo", "dict", what=what)),
-            n_basis=_json.get(obj, "n_basis", "int", what=what, default=None, minimum=1,
-                              maximum=500),
-            alpha=_json.get(obj, "alpha", "number", what=what, default=None, minimum=1e-6,
-                            maximum=1e4),
-            name=_json.get(obj, "name", "str", what=what, default=None, max_len=MAX_NAME_LEN),
-            frame=_frame(_json.get(obj, "frame", "str", what=what, default=None, max_len=16),
-                         what),
-        )
+    def check(self) -> None:
+        self.demo.check(f"{self.KIND} request")
 
 
-def _frame(frame: str | None, what: str) -> str | None:
-    if frame not in (None, "centre", "velocity"):
-        raise ProtocolError(f"{what}: 'frame' must be \"centre\" or \"velocity\", got "
-                            f"{frame!r}")
-    return frame
-
-
-@dataclass(frozen=True, eq=False)
-class CentrePath:
+class CentrePath(msgspec.Struct, forbid_unknown_fields=True, frozen=True, eq=False):
     """A moving centre: ``{"t": [...], "points": [[x, y, z], ...]}``.
 
     The centre at time ``t`` (s since the start of the rollout) is the piecewise-linear
     interpolation of ``points`` (m), held at the first/last point outside ``t``'s range.
+    ``t`` (k,) and ``points`` (k, 3) are held as float64 arrays.
     """
 
-    t: np.ndarray
-    points: np.ndarray
+    t: Times
+    points: Points
+
+    def __post_init__(self) -> None:
+        _hold(self, "t")
+        _hold(self, "points", 3)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"t": np.asarray(self.t, float).tolist(),
-                "points": np.asarray(self.points, float).tolist()}
+        return codec.to_builtins(self)
 
-    def __call__(self, time: float) -> np.ndarray:
+    def __call__(self, time: float) -> NDArray[np.float64]:
         """Centre position (3,) at ``time`` seconds."""
         return np.array([np.interp(time, self.t, self.points[:, k]) for k in range(3)])
 
-    @classmethod
-    def from_dict(cls, obj: Any, what: str) -> CentrePath:
-        what = f"{what} 'centre_path'"
-        if not isinstance(obj, dict):
-            raise ProtocolError(f"{what} must be an object {{\"t\": [...], \"points\": [...]}}")
-        _json.check_fields(obj, {"t", "points"}, what=what)
-        t = _json.array(obj, "t", None, what=what, max_rows=MAX_PATH_POINTS)
-        points = _json.array(obj, "points", 3, what=what, max_rows=MAX_PATH_POINTS)
-        if len(t) != len(points):
-            raise ProtocolError(f"{what}: 't' has {len(t)} entries but 'points' has "
-                                f"{len(points)}")
-        if np.any(np.diff(t) <= 0):
-            raise ProtocolError(f"{what}: 't' must be strictly increasing")
-        return cls(t=t, points=points)
+    def check(self, what: str, path: str = "$.centre_path") -> None:
+        """At most MAX_PATH_POINTS points, one time each, times strictly increasing."""
+        _count(what, f"{path}.t", len(self.t), maximum=MAX_PATH_POINTS)
+        _count(what, f"{path}.points", len(self.points), maximum=MAX_PATH_POINTS)
+        if len(self.t) != len(self.points):
+            _refuse(what, path, f"`t` has {len(self.t)} entries but `points` has "
+                                f"{len(self.points)}")
+        _increasing(what, f"{path}.t", self.t)
 
 
-def _opt_point(v: np.ndarray | None) -> list[float] | None:
-    return None if v is None else np.asarray(v, float).tolist()
-
-
-@dataclass(frozen=True)
-class ToolSpec:
+class ToolSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """A tool body for the clearance check of a plan (``"tool"`` of plan / stream requests).
 
     ``{"radius": 0.02, "length": 0.15, "tip_length": 0.01, "tolerance": 0.0002, "every": 10}``,
@@ -438,36 +500,26 @@ class ToolSpec:
     Lengths in metres.
     """
 
-    radius: float = 0.02
-    length: float = 0.15
-    tip_length: float = 0.01
-    tolerance: float = 2e-4
-    every: int = 10
+    radius: Annotated[float, Meta(ge=1e-4, le=1.0)] = 0.02
+    length: Annotated[float, Meta(ge=1e-4, le=10.0)] = 0.15
+    tip_length: Annotated[float, Meta(ge=1e-5, le=10.0)] = 0.01
+    tolerance: Annotated[float, Meta(ge=0.0, le=0.1)] = 2e-4
+    every: Annotated[int, Meta(ge=1, le=10_000)] = 10
 
     def to_dict(self) -> dict[str, Any]:
-        return {"radius": self.radius, "length": self.length, "tip_length": self.tip_length,
-                "tolerance": self.tolerance, "every": self.every}
+        return codec.to_builtins(self)
+
+    def check(self, what: str, path: str = "$.tool") -> None:
+        """``tip_length`` within ``length``."""
+        if self.tip_length > self.length:
+            _refuse(what, path, f"`tip_length` ({self.tip_length:g} m) must not exceed "
+                                f"`length` ({self.length:g} m)")
 
     @classmethod
     def from_dict(cls, obj: Any, what: str) -> ToolSpec:
-        what = f"{what} 'tool'"
-        if not isinstance(obj, dict):
-            raise ProtocolError(f"{what} must be an object such as {{\"radius\": 0.02}}")
-        _json.check_fields(obj, set(cls().to_dict()), what=what)
-        g = _json.get
-        tool = cls(radius=g(obj, "radius", "number", what=what, default=0.02, minimum=1e-4,
-                            maximum=1.0),
-                   length=g(obj, "length", "number", what=what, default=0.15, minimum=1e-4,
-                            maximum=10.0),
-                   tip_length=g(obj, "tip_length", "number", what=what, default=0.01,
-                                minimum=1e-5, maximum=10.0),
-                   tolerance=g(obj, "tolerance", "number", what=what, default=2e-4,
-                               minimum=0.0, maximum=0.1),
-                   every=g(obj, "every", "int", what=what, default=10, minimum=1,
-                           maximum=10_000))
-        if tool.tip_length > tool.length:
-            raise ProtocolError(f"{what}: 'tip_length' ({tool.tip_length:g} m) must not exceed "
-                                f"'length' ({tool.length:g} m)")
+        """Validate a tool given as a dict (e.g. to :meth:`Client.plan`)."""
+        tool = codec.convert(obj, cls, what=f"{what} 'tool'")
+        tool.check(what, "$")
         return tool
 
 
@@ -475,124 +527,89 @@ class ToolSpec:
 DEFAULT_MAX_TOOL_CURVATURE = 100.0
 
 
-def _limits(obj: Any, what: str) -> MotionLimits | None:
-    """The ``limits`` object of a plan / stream request (absent fields: the defaults)."""
-    if obj is None:
-        return None
-    what = f"{what} 'limits'"
-    if not isinstance(obj, dict):
-        raise ProtocolError(f"{what} must be an object such as {{\"max_speed\": 0.5}}")
-    names = set(MotionLimits().to_dict())
-    _json.check_fields(obj, names, what=what)
-    values = {k: _json.get(obj, k, "number", what=what, default=None, minimum=1e-9,
-                           maximum=1e6) for k in names}
-    return MotionLimits(**{k: v for k, v in values.items() if v is not None})
+class PlanBase(Request, frozen=True):
+    """The fields :class:`PlanRequest` and :class:`StreamStartRequest` share.
 
-
-@dataclass(frozen=True, eq=False)
-class PlanRequest(Request):
-    """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``).
-
-    Fields: ``skill`` (id), optional ``start`` ``[x, y, z]`` (m; default: the skill's
+    ``skill`` (id), optional ``start`` ``[x, y, z]`` (m; default: the skill's
     demonstrated start), ``centre`` ``[x, y, z]`` or ``centre_path``
     (:class:`CentrePath`; default: the skill's centre), ``duration`` (s, default 15),
-    ``dt`` (s, default 0.001), ``period`` (s, default the demonstration's: the cycle
-    period), ``orientation`` (bool, default true: include set-point quaternions), ``cutoff_hz`` (orientation low-pass, default 5), ``tool``
-    (:class:`ToolSpec`: check the plan's tool clearance; default none, no check) and
-    ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides is refused
-    with the error code ``gouging``), ``limits`` (:class:`~meshdmp.limits.MotionLimits`
-    fields; default: the bridge's default limits), ``time_scaling`` (bool, default false:
-    a plan over the limits is refused with the code ``limits``; true: its phase is slowed
-    until it fits) and ``max_tool_curvature`` (rad of tool turn per metre travelled, the
-    crease turn limiter; default :data:`DEFAULT_MAX_TOOL_CURVATURE`).
+    ``period`` (s, default the demonstration's: the cycle period), ``orientation`` (bool,
+    default true: include set-point quaternions), ``cutoff_hz`` (orientation low-pass,
+    default 5), ``tool`` (:class:`ToolSpec`: check the plan's tool clearance; default none,
+    no check) and ``allow_gouge`` (bool, default false: a plan whose tool gouges or collides
+    is refused with the error code ``gouging``), ``limits``
+    (:class:`~meshdmp.limits.MotionLimits` fields; default: the bridge's default limits),
+    ``time_scaling`` (bool, default false: a plan over the limits is refused with the code
+    ``limits``; true: its phase is slowed until it fits) and ``max_tool_curvature`` (rad of
+    tool turn per metre travelled, the crease turn limiter; default
+    :data:`DEFAULT_MAX_TOOL_CURVATURE`). ``start`` and ``centre`` are held as (3,) arrays.
     """
 
-    KIND: ClassVar[str] = "plan"
     MAX_BYTES: ClassVar[int] = MAX_PLAN_REQUEST_BYTES
-    MAX_SAMPLES: ClassVar[int] = MAX_PLAN_SAMPLES
-    skill: str = ""
-    start: np.ndarray | None = None
-    centre: np.ndarray | None = None
+    skill: Id
+    start: Point | None = None
+    centre: Point | None = None
     centre_path: CentrePath | None = None
-    duration: float = 15.0
-    dt: float = 0.001
+    duration: Annotated[float, Meta(ge=1e-3, le=MAX_DURATION_S)] = 15.0
     orientation: bool = True
-    cutoff_hz: float = 5.0
+    cutoff_hz: Annotated[float, Meta(ge=1e-3, le=1e4)] = 5.0
     tool: ToolSpec | None = None
-    period: float | None = None
+    period: Annotated[float, Meta(ge=1e-2, le=MAX_DURATION_S)] | None = None
     allow_gouge: bool = False
-    limits: MotionLimits | None = None
+    limits: LimitsField | None = None
     time_scaling: bool = False
-    max_tool_curvature: float = DEFAULT_MAX_TOOL_CURVATURE
+    max_tool_curvature: Annotated[float, Meta(ge=1e-3, le=1e6)] = DEFAULT_MAX_TOOL_CURVATURE
 
-    def fields(self) -> dict[str, Any]:
-        return {"skill": self.skill, "start": _opt_point(self.start),
-                "centre": _opt_point(self.centre),
-                "centre_path": None if self.centre_path is None else self.centre_path.to_dict(),
-                "duration": self.duration, "dt": self.dt, "orientation": self.orientation,
-                "cutoff_hz": self.cutoff_hz,
-                "tool": None if self.tool is None else self.tool.to_dict(),
-                "allow_gouge": True if self.allow_gouge else None,  # sent only when set
-                "period": self.period,
-                "limits": None if self.limits is None else self.limits.to_dict(),
-                "time_scaling": True if self.time_scaling else None,  # sent only when set
-                "max_tool_curvature": self.max_tool_curvature}
+    def __post_init__(self) -> None:
+        _hold(self, "start")
+        _hold(self, "centre")
+        if self.limits is not None and not isinstance(self.limits, MotionLimits):
+            given = msgspec.structs.asdict(self.limits)
+            msgspec.structs.force_setattr(self, "limits", MotionLimits(
+                **{k: v for k, v in given.items() if v is not None}))
+
+    def check(self) -> None:
+        what = f"{self.KIND} request"
+        if self.centre is not None and self.centre_path is not None:
+            _refuse(what, "$", "give `centre` or `centre_path`, not both")
+        if self.centre_path is not None:
+            self.centre_path.check(what)
+        if self.tool is not None:
+            self.tool.check(what)
+
+
+class PlanRequest(PlanBase, frozen=True):
+    """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``): the fields of :class:`PlanBase`
+    and ``dt`` (s, default 0.001); ``duration / dt + 1`` samples, at most
+    :data:`MAX_PLAN_SAMPLES`."""
+
+    KIND: ClassVar[str] = "plan"
+    MAX_SAMPLES: ClassVar[int] = MAX_PLAN_SAMPLES
+    dt: Annotated[float, Meta(ge=1e-4, le=0.1)] = 0.001
 
     @property
     def n_samples(self) -> int:
         """Number of trajectory samples the request asks for."""
         return int(round(self.duration / self.dt)) + 1
 
-    @classmethod
-    def _common(cls, obj: dict[str, Any], what: str) -> dict[str, Any]:
-        g = _json.get
-        if obj.get("centre") is not None and obj.get("centre_path") is not None:
-            raise ProtocolError(f"{what}: give 'centre' or 'centre_path', not both")
-        path = obj.get("centre_path")
-        return dict(
-            skill=check_id(g(obj, "skill", "str", what=what), what="skill id"),
-            start=_json.point(obj, "start", what=what, default=None),
-            centre=_json.point(obj, "centre", what=what, default=None),
-            centre_path=None if path is None else CentrePath.from_dict(path, what),
-            duration=g(obj, "duration", "number", what=what, default=15.0, minimum=1e-3,
-                       maximum=MAX_DURATION_S),
-            orientation=g(obj, "orientation", "bool", what=what, default=True),
-            cutoff_hz=g(obj, "cutoff_hz", "number", what=what, default=5.0, minimum=1e-3,
-                        maximum=1e4),
-            tool=None if obj.get("tool") is None else ToolSpec.from_dict(obj["tool"], what),
-            allow_gouge=g(obj, "allow_gouge", "bool", what=what, default=False),
-            period=g(obj, "period", "number", what=what, default=None, minimum=1e-2,
-                     maximum=MAX_DURATION_S),
-            limits=_limits(obj.get("limits"), what),
-            time_scaling=g(obj, "time_scaling", "bool", what=what, default=False),
-            max_tool_curvature=g(obj, "max_tool_curvature", "number", what=what,
-                                 default=DEFAULT_MAX_TOOL_CURVATURE, minimum=1e-3,
-                                 maximum=1e6),
-        )
-
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> PlanRequest:
-        what = "plan request"
-        req = cls(**cls._common(obj, what),
-                  dt=_json.get(obj, "dt", "number", what=what, default=0.001, minimum=1e-4,
-                               maximum=0.1))
-        if req.n_samples > cls.MAX_SAMPLES:
+    def check(self) -> None:
+        super().check()
+        if self.n_samples > self.MAX_SAMPLES:
             raise MessageTooLargeError(
-                f"{what}: duration / dt = {req.n_samples} samples, over the limit of "
-                f"{cls.MAX_SAMPLES}; plan a shorter duration or a larger dt (or use a stream)")
-        return req
+                f"plan request: duration / dt = {self.n_samples} samples, over the limit of "
+                f"{self.MAX_SAMPLES}; plan a shorter duration or a larger dt (or use a stream)")
 
 
-@dataclass(frozen=True, eq=False)
-class StreamStartRequest(PlanRequest):
+class StreamStartRequest(PlanBase, frozen=True):
     """Start a set-point stream (key ``meshdmp/v1/streams/start/{mesh}``).
 
-    The plan fields of :class:`PlanRequest` except ``dt`` (``1 / rate_hz``), plus:
-    ``stream_id`` (``[A-Za-z0-9_-]{1,64}``; default: chosen by the server; choose it
-    yourself to subscribe before starting), ``rate_hz`` (set-points per second, default
-    1000), ``chunk_size`` (set-points per message, default 10), ``lead_s`` (how far ahead of
-    play-out chunks are sent, default 0.05 s), ``delay_s`` (time between the reply and the
-    first chunk, for late subscribers, default 0.2 s).
+    The fields of :class:`PlanBase` (``dt`` is ``1 / rate_hz``; ``orientation`` must stay
+    true), plus: ``stream_id`` (``[A-Za-z0-9_-]{1,64}``; default: chosen by the server;
+    choose it yourself to subscribe before starting), ``rate_hz`` (set-points per second,
+    default 1000), ``chunk_size`` (set-points per message, default 10), ``lead_s`` (how far
+    ahead of play-out chunks are sent, default 0.05 s), ``delay_s`` (time between the reply
+    and the first chunk, for late subscribers, default 0.2 s). Absent stream fields stay
+    None until :meth:`with_defaults` (a server may configure its own defaults).
     """
 
     KIND: ClassVar[str] = "stream start"
@@ -600,36 +617,16 @@ class StreamStartRequest(PlanRequest):
     #: defaults of the stream fields (a server may configure its own)
     DEFAULTS: ClassVar[dict[str, float]] = {"rate_hz": 1000.0, "chunk_size": 10,
                                              "lead_s": 0.05, "delay_s": 0.2}
-    stream_id: str | None = None
-    rate_hz: float | None = None
-    chunk_size: int | None = None
-    lead_s: float | None = None
-    delay_s: float | None = None
+    stream_id: Id | None = None
+    rate_hz: Annotated[float, Meta(ge=1.0, le=10_000.0)] | None = None
+    chunk_size: Annotated[int, Meta(ge=1, le=MAX_CHUNK_RECORDS)] | None = None
+    lead_s: Annotated[float, Meta(ge=0.0, le=10.0)] | None = None
+    delay_s: Annotated[float, Meta(ge=0.0, le=10.0)] | None = None
 
-    def with_defaults(self, defaults: dict[str, Any] | None = None) -> StreamStartRequest:
-        """A copy with absent stream fields set (``defaults`` over :attr:`DEFAULTS`)."""
-        from dataclasses import replace
-
-        values = {**self.DEFAULTS, **(defaults or {})}
-        changes = {k: values[k] for k in self.DEFAULTS if getattr(self, k) is None}
-        if "rate_hz" in changes:
-            changes["dt"] = 1.0 / changes["rate_hz"]
-        req = replace(self, **changes)
-        req._check_size("stream start request")
-        return req
-
-    def _check_size(self, what: str) -> None:
-        if self.n_samples > self.MAX_SAMPLES:
-            raise MessageTooLargeError(
-                f"{what}: duration * rate_hz = {self.n_samples} set-points, over the limit "
-                f"of {self.MAX_SAMPLES}; stream a shorter duration or at a lower rate")
-
-    def fields(self) -> dict[str, Any]:
-        d = super().fields()
-        del d["dt"]
-        d.update(stream_id=self.stream_id, rate_hz=self.rate_hz, chunk_size=self.chunk_size,
-                 lead_s=self.lead_s, delay_s=self.delay_s)
-        return d
+    @property
+    def dt(self) -> float:
+        """Set-point period, s (``1 / rate_hz``; the default rate if unset)."""
+        return 1.0 / (self.rate_hz if self.rate_hz is not None else self.DEFAULTS["rate_hz"])
 
     @property
     def n_samples(self) -> int:
@@ -637,76 +634,66 @@ class StreamStartRequest(PlanRequest):
         rate = self.rate_hz if self.rate_hz is not None else self.DEFAULTS["rate_hz"]
         return int(round(self.duration * rate)) + 1
 
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> StreamStartRequest:
-        what = "stream start request"
-        g = _json.get
-        sid = g(obj, "stream_id", "str", what=what, default=None)
-        rate = g(obj, "rate_hz", "number", what=what, default=None, minimum=1.0,
-                 maximum=10_000.0)
-        req = cls(**cls._common(obj, what),
-                  dt=1.0 / (rate or cls.DEFAULTS["rate_hz"]),
-                  stream_id=None if sid is None else check_id(sid, what="stream id"),
-                  rate_hz=rate,
-                  chunk_size=g(obj, "chunk_size", "int", what=what, default=None, minimum=1,
-                               maximum=MAX_CHUNK_RECORDS),
-                  lead_s=g(obj, "lead_s", "number", what=what, default=None, minimum=0.0,
-                           maximum=10.0),
-                  delay_s=g(obj, "delay_s", "number", what=what, default=None, minimum=0.0,
-                            maximum=10.0))
-        req._check_size(what)
+    def with_defaults(self, defaults: dict[str, Any] | None = None) -> StreamStartRequest:
+        """A copy with absent stream fields set (``defaults`` over :attr:`DEFAULTS`)."""
+        values = {**self.DEFAULTS, **(defaults or {})}
+        changes = {k: values[k] for k in self.DEFAULTS if getattr(self, k) is None}
+        req = msgspec.structs.replace(self, **changes)
+        req._check_size()
         return req
 
-    def __post_init__(self) -> None:
+    def _check_size(self) -> None:
+        if self.n_samples > self.MAX_SAMPLES:
+            raise MessageTooLargeError(
+                f"stream start request: duration * rate_hz = {self.n_samples} set-points, over "
+                f"the limit of {self.MAX_SAMPLES}; stream a shorter duration or at a lower rate")
+
+    def check(self) -> None:
+        super().check()
         if not self.orientation:
-            raise ProtocolError("stream start request: 'orientation' must be true (a "
-                                "set-point stream always carries orientations); drop the "
-                                "field")
+            _refuse("stream start request", "$.orientation", "must be true (a set-point "
+                    "stream always carries orientations); drop the field")
+        self._check_size()
 
 
-@dataclass(frozen=True, eq=False)
-class WarmupRequest(Request):
+class WarmupRequest(Request, frozen=True):
     """Admin: warm the geodesic cache (key ``meshdmp/v1/admin/warmup/{mesh}``).
 
     Fields: ``centres`` ``[[x, y, z], ...]`` and/or ``path`` ``[[x, y, z], ...]`` (a polyline
     warmed every ``spacing`` metres, default 2 % of the mesh diagonal); optional ``radius``
-    (m, default: the cache's). At least one of ``centres`` or ``path``.
+    (m, default: the cache's). At least one of ``centres`` or ``path``; each held as an
+    (n, 3) array.
     """
 
     KIND: ClassVar[str] = "warm-up"
     MAX_BYTES: ClassVar[int] = MAX_PLAN_REQUEST_BYTES
-    centres: np.ndarray | None = None
-    path: np.ndarray | None = None
-    spacing: float | None = None
-    radius: float | None = None
+    centres: Points | None = None
+    path: Points | None = None
+    spacing: Annotated[float, Meta(ge=1e-9)] | None = None
+    radius: Annotated[float, Meta(ge=1e-9)] | None = None
 
-    def fields(self) -> dict[str, Any]:
-        return {"centres": _opt_point(self.centres), "path": _opt_point(self.path),
-                "spacing": self.spacing, "radius": self.radius}
+    def __post_init__(self) -> None:
+        _hold(self, "centres", 3)
+        _hold(self, "path", 3)
 
-    @classmethod
-    def from_dict(cls, obj: dict[str, Any]) -> WarmupRequest:
+    def check(self) -> None:
         what = "warm-up request"
-        centres = _json.array(obj, "centres", 3, what=what, max_rows=MAX_WARM_CENTRES,
-                              default=None)
-        path = _json.array(obj, "path", 3, what=what, max_rows=MAX_PATH_POINTS, default=None)
-        if centres is None and path is None:
-            raise ProtocolError(f"{what}: give 'centres' (a list of [x, y, z]) or 'path' "
-                                "(a polyline of [x, y, z])")
-        return cls(centres=centres, path=path,
-                   spacing=_json.get(obj, "spacing", "number", what=what, default=None,
-                                     minimum=1e-9),
-                   radius=_json.get(obj, "radius", "number", what=what, default=None,
-                                    minimum=1e-9))
+        if self.centres is None and self.path is None:
+            _refuse(what, "$", "give `centres` (a list of [x, y, z]) or `path` (a polyline "
+                               "of [x, y, z])")
+        if self.centres is not None:
+            _count(what, "$.centres", len(self.centres), maximum=MAX_WARM_CENTRES)
+        if self.path is not None:
+            _count(what, "$.path", len(self.path), maximum=MAX_PATH_POINTS)
 
 
 __all__ = [
     "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "CentrePath",
-    "DEFAULT_MAX_TOOL_CURVATURE", "Demonstration", "ERROR_CODES", "FitRequest", "GOUGING",
-    "INTERNAL", "INVALID", "LIMITS",
-    "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanRequest", "Request",
-    "SkillDeleteRequest", "SkillGetRequest", "SkillRequest", "SkillsListRequest",
-    "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec", "UNSUPPORTED_VERSION",
-    "WarmupRequest", "decode_reply", "encode", "error_code", "error_reply", "error_reply_for",
-    "limits_details", "ok_reply",
+    "DEFAULT_MAX_TOOL_CURVATURE", "Demonstration", "ERROR_CODES", "ErrorDetail", "FitRequest",
+    "GOUGING", "INTERNAL", "INVALID", "LIMITS", "Limits",
+    "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanBase", "PlanRequest",
+    "ReplyEnvelope", "Request", "SkillDeleteRequest", "SkillGetRequest", "SkillRequest",
+    "SkillsListRequest", "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec",
+    "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
+    "error_reply", "error_reply_for", "limits_details", "ok_reply",
 ]

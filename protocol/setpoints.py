@@ -34,15 +34,17 @@ from __future__ import annotations
 
 import struct
 import time
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
 
+import msgspec
 import numpy as np
+from msgspec import Meta
 
 from meshdmp.errors import MessageTooLargeError, ProtocolError, UnsupportedVersionError
 
-from . import _json
-from .keys import check_id
+from . import codec
+from .keys import ID_PATTERN
 
 MAGIC = b"MDSP"
 #: version of the binary chunk layout (same number as the JSON protocol version)
@@ -340,11 +342,18 @@ def _check_records(rec: np.ndarray, first_seq: int, prefix: str = "") -> None:
 MAX_CONTROL_BYTES = 64 * 1024
 
 END_REASONS = ("completed", "stopped", "error")
+#: why a stream ended (``StreamEnd.reason``)
+EndReason = Literal["completed", "stopped", "error"]
+
+#: a name carried in a control message (mesh, skill, server, frame)
+_Name = Annotated[str, Meta(max_length=256)]
+_Count = Annotated[int, Meta(ge=0)]
 
 
-@dataclass(frozen=True)
-class StreamHeader:
+class StreamHeader(msgspec.Struct, tag_field="type", tag="header", frozen=True):
     """First message on ``.../control``: what the stream is and how it is timed.
+
+    Decoding ignores fields it does not know (later servers may add some).
 
     Attributes
     ----------
@@ -370,57 +379,37 @@ class StreamHeader:
     server : str
         Id of the server sending the stream (its liveliness token is
         ``meshdmp/v1/servers/{server}``: watch it to notice the server going away).
+    version : int
+        The protocol version (checked on decoding before anything else).
     """
 
-    stream_id: str
-    rate_hz: float
-    chunk_size: int
-    n_setpoints: int
-    start_time_ns: int
-    mesh: str
-    skill: str
-    frame_id: str = "world"
-    lead_ns: int = 0
-    server: str = ""
+    stream_id: Annotated[str, Meta(pattern=ID_PATTERN)]
+    rate_hz: Annotated[float, Meta(ge=1e-3, le=1e5)]
+    chunk_size: Annotated[int, Meta(ge=1, le=MAX_CHUNK_RECORDS)]
+    n_setpoints: _Count
+    start_time_ns: _Count
+    mesh: _Name
+    skill: _Name
+    frame_id: _Name = "world"
+    lead_ns: _Count = 0
+    server: _Name = ""
+    version: int = codec.PROTOCOL_VERSION
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (with ``"version"`` and ``"type": "header"``)."""
-        return {"version": _json.PROTOCOL_VERSION, "type": "header",
-                "stream_id": self.stream_id, "rate_hz": self.rate_hz,
-                "chunk_size": self.chunk_size, "n_setpoints": self.n_setpoints,
-                "start_time_ns": self.start_time_ns, "mesh": self.mesh, "skill": self.skill,
-                "frame_id": self.frame_id, "lead_ns": self.lead_ns, "server": self.server}
+        return codec.to_builtins(self)
 
     def encode(self) -> bytes:
         """UTF-8 JSON payload for ``.../control``."""
-        return _json.dumps(self.to_dict())
+        return codec.encode(self)
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> StreamHeader:
         """Validate a decoded JSON object (extra fields are ignored)."""
-        what = "stream header"
-        _json.check_version(obj, what=what)
-        if obj.get("type") != "header":
-            raise ProtocolError(f"{what}: field 'type' must be 'header', got {obj.get('type')!r}")
-        g = _json.get
-        header = cls(
-            stream_id=check_id(g(obj, "stream_id", "str", what=what), what="stream id"),
-            rate_hz=g(obj, "rate_hz", "number", what=what, minimum=1e-3, maximum=1e5),
-            chunk_size=g(obj, "chunk_size", "int", what=what, minimum=1,
-                         maximum=MAX_CHUNK_RECORDS),
-            n_setpoints=g(obj, "n_setpoints", "int", what=what, minimum=0),
-            start_time_ns=g(obj, "start_time_ns", "int", what=what, minimum=0),
-            mesh=g(obj, "mesh", "str", what=what, max_len=256),
-            skill=g(obj, "skill", "str", what=what, max_len=256),
-            frame_id=g(obj, "frame_id", "str", what=what, default="world", max_len=256),
-            lead_ns=g(obj, "lead_ns", "int", what=what, default=0, minimum=0),
-            server=g(obj, "server", "str", what=what, default="", max_len=256),
-        )
-        return header
+        return codec.convert(obj, cls, what="stream header")
 
 
-@dataclass(frozen=True)
-class StreamEnd:
+class StreamEnd(msgspec.Struct, tag_field="type", tag="end", frozen=True):
     """Last message on ``.../control``.
 
     Attributes
@@ -434,59 +423,46 @@ class StreamEnd:
     stream_id, server : str
         The stream and its server, as in the header (empty: not given; a receiver
         refuses an end naming another stream or server).
+    version : int
+        The protocol version.
     """
 
-    last_seq: int
-    reason: str = "completed"
-    message: str = ""
-    stream_id: str = ""
-    server: str = ""
+    last_seq: Annotated[int, Meta(ge=-1)]
+    reason: EndReason = "completed"
+    message: Annotated[str, Meta(max_length=4096)] = ""
+    stream_id: _Name = ""
+    server: _Name = ""
+    version: int = codec.PROTOCOL_VERSION
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (with ``"version"`` and ``"type": "end"``)."""
-        d = {"version": _json.PROTOCOL_VERSION, "type": "end", "last_seq": self.last_seq,
-             "reason": self.reason, "message": self.message}
-        if self.stream_id:
-            d["stream_id"] = self.stream_id
-        if self.server:
-            d["server"] = self.server
-        return d
+        return codec.to_builtins(self)
 
     def encode(self) -> bytes:
         """UTF-8 JSON payload for ``.../control``."""
-        return _json.dumps(self.to_dict())
+        return codec.encode(self)
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> StreamEnd:
         """Validate a decoded JSON object (extra fields are ignored)."""
-        what = "stream end"
-        _json.check_version(obj, what=what)
-        if obj.get("type") != "end":
-            raise ProtocolError(f"{what}: field 'type' must be 'end', got {obj.get('type')!r}")
-        reason = _json.get(obj, "reason", "str", what=what)
-        if reason not in END_REASONS:
-            raise ProtocolError(f"{what}: field 'reason' is {reason!r}, expected one of "
-                                f"{', '.join(END_REASONS)}")
-        return cls(last_seq=_json.get(obj, "last_seq", "int", what=what, minimum=-1),
-                   reason=reason,
-                   message=_json.get(obj, "message", "str", what=what, default="",
-                                     max_len=4096),
-                   stream_id=_json.get(obj, "stream_id", "str", what=what, default="",
-                                       max_len=256),
-                   server=_json.get(obj, "server", "str", what=what, default="", max_len=256))
+        return codec.convert(obj, cls, what="stream end")
 
 
 #: what a bridge is doing (``BridgeState.state``)
 BRIDGE_STATES = ("wait", "approach", "play", "stop", "hold", "done")
 
+_Vector = Annotated[list[float], Meta(min_length=3, max_length=3)]
+_Quaternion = Annotated[list[float], Meta(min_length=4, max_length=4)]
 
-@dataclass(frozen=True)
-class BridgeState:
+
+class BridgeState(msgspec.Struct, tag_field="type", tag="bridge_state", frozen=True,
+                  kw_only=True):
     """What the robot-side bridge following a stream reports on ``.../bridge`` (JSON).
 
     Published a few tens of times per second from the bridge's start (so its
     ``limits`` are known before the stream starts) and once more, ``final``, with the
-    outcome and the complete counts when its run has ended.
+    outcome and the complete counts when its run has ended. Decoding ignores fields it
+    does not know.
 
     Attributes
     ----------
@@ -512,24 +488,27 @@ class BridgeState:
         The followed pose (the robot's, ``world``; x y z w), None when unknown.
     limits : dict
         The bridge's set-point limits (``meshdmp.limits.MotionLimits`` fields, SI).
+    version : int
+        The protocol version.
     """
 
-    stream_id: str
-    state: str
-    outcome: str = ""
-    message: str = ""
+    stream_id: Annotated[str, Meta(pattern=ID_PATTERN)]
+    state: Literal["wait", "approach", "play", "stop", "hold", "done"]
+    outcome: Annotated[str, Meta(max_length=64)] = ""
+    message: Annotated[str, Meta(max_length=4096)] = ""
     final: bool = False
     t: float = 0.0
-    received: int = 0
-    accepted: int = 0
-    played: int = 0
-    duplicates: int = 0
-    missing: int = 0
-    control_refused: int = 0
-    rejected: dict[str, int] = field(default_factory=dict)
-    position: list[float] | None = None
-    orientation: list[float] | None = None
-    limits: dict[str, float | None] = field(default_factory=dict)
+    received: _Count = 0
+    accepted: _Count = 0
+    played: _Count = 0
+    duplicates: _Count = 0
+    missing: _Count = 0
+    control_refused: _Count = 0
+    rejected: dict[str, _Count] = msgspec.field(default_factory=dict)
+    position: _Vector | None = None
+    orientation: _Quaternion | None = None
+    limits: dict[str, float | None] = msgspec.field(default_factory=dict)
+    version: int = codec.PROTOCOL_VERSION
 
     @property
     def rejected_total(self) -> int:
@@ -537,75 +516,38 @@ class BridgeState:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object (with ``"version"`` and ``"type": "bridge_state"``)."""
-        return {"version": _json.PROTOCOL_VERSION, "type": "bridge_state",
-                **{f: getattr(self, f) for f in self.__dataclass_fields__}}
+        return codec.to_builtins(self)
 
     def encode(self) -> bytes:
         """UTF-8 JSON payload for ``.../bridge``."""
-        return _json.dumps(self.to_dict())
+        return codec.encode(self)
 
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> BridgeState:
         """Validate a decoded JSON object (extra fields are ignored)."""
-        what = "bridge state"
-        _json.check_version(obj, what=what)
-        if obj.get("type") != "bridge_state":
-            raise ProtocolError(f"{what}: field 'type' must be 'bridge_state', got "
-                                f"{obj.get('type')!r}")
-        g = _json.get
-        state = g(obj, "state", "str", what=what)
-        if state not in BRIDGE_STATES:
-            raise ProtocolError(f"{what}: field 'state' is {state!r}, expected one of "
-                                f"{', '.join(BRIDGE_STATES)}")
-        counts = {k: g(obj, k, "int", what=what, default=0, minimum=0)
-                  for k in ("received", "accepted", "played", "duplicates", "missing",
-                            "control_refused")}
-        rejected = obj.get("rejected", {})
-        limits = obj.get("limits", {})
-        if not (isinstance(rejected, dict) and all(
-                isinstance(k, str) and type(v) is int and v >= 0 for k, v in rejected.items())):
-            raise ProtocolError(f"{what}: 'rejected' must map reasons to counts")
-        if not (isinstance(limits, dict) and all(
-                isinstance(k, str) and (v is None or (isinstance(v, (int, float))
-                                                      and not isinstance(v, bool)))
-                for k, v in limits.items())):
-            raise ProtocolError(f"{what}: 'limits' must map names to numbers or null")
-        pose = {}
-        for name, n in (("position", 3), ("orientation", 4)):
-            v = obj.get(name)
-            if v is not None and not (isinstance(v, list) and len(v) == n and all(
-                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-                raise ProtocolError(f"{what}: '{name}' must be null or {n} numbers")
-            pose[name] = None if v is None else [float(x) for x in v]
-        return cls(stream_id=check_id(g(obj, "stream_id", "str", what=what), what="stream id"),
-                   state=state, outcome=g(obj, "outcome", "str", what=what, default="",
-                                          max_len=64),
-                   message=g(obj, "message", "str", what=what, default="", max_len=4096),
-                   final=g(obj, "final", "bool", what=what, default=False),
-                   t=g(obj, "t", "number", what=what, default=0.0), rejected=dict(rejected),
-                   limits=dict(limits), **counts, **pose)
+        return codec.convert(obj, cls, what="bridge state")
 
 
-def decode_bridge_state(payload: bytes | bytearray | memoryview | str) -> BridgeState:
+_BRIDGE_STATE = msgspec.json.Decoder(BridgeState)
+_CONTROL = msgspec.json.Decoder(StreamHeader | StreamEnd)
+
+
+def decode_bridge_state(payload: codec.Payload) -> BridgeState:
     """Decode a ``.../bridge`` payload into a :class:`BridgeState`."""
-    return BridgeState.from_dict(_json.loads(payload, what="bridge state",
-                                             max_bytes=MAX_CONTROL_BYTES))
+    return codec.decode(payload, _BRIDGE_STATE, what="bridge state",
+                        max_bytes=MAX_CONTROL_BYTES)
 
 
-def decode_control(payload: bytes | bytearray | memoryview | str) -> StreamHeader | StreamEnd:
-    """Decode a ``.../control`` payload into a :class:`StreamHeader` or :class:`StreamEnd`."""
-    obj = _json.loads(payload, what="stream control message", max_bytes=MAX_CONTROL_BYTES)
-    kind = obj.get("type")
-    if kind == "header":
-        return StreamHeader.from_dict(obj)
-    if kind == "end":
-        return StreamEnd.from_dict(obj)
-    raise ProtocolError(f"stream control message: field 'type' is {kind!r}, expected "
-                        "'header' or 'end'")
+def decode_control(payload: codec.Payload) -> StreamHeader | StreamEnd:
+    """Decode a ``.../control`` payload into a :class:`StreamHeader` or :class:`StreamEnd`
+    (by its ``"type"``: ``"header"`` or ``"end"``)."""
+    return codec.decode(payload, _CONTROL, what="stream control message",
+                        max_bytes=MAX_CONTROL_BYTES)
 
 
 __all__ = [
-    "BRIDGE_STATES", "BridgeState", "decode_bridge_state",
+    "BRIDGE_STATES", "BridgeState", "END_REASONS", "EndReason", "MAX_CONTROL_BYTES",
+    "decode_bridge_state",
     "CHUNK_END", "CHUNK_HEADER", "HEADER_SIZE", "HIT_BOUNDARY", "LAST_SETPOINT", "MAGIC",
     "MAX_CHUNK_RECORDS", "RECORD", "RECORD_SIZE", "SETPOINT_DTYPE", "SetpointChunk",
     "StreamEnd", "StreamHeader", "decode_chunk", "decode_control", "encode_chunk",

@@ -290,7 +290,7 @@ def default_identities(*, bridges: Sequence[str] = ("robot1",), example: bool = 
     return out
 
 
-def read_dictionary(path: str | os.PathLike) -> dict[str, str]:
+def read_dictionary(path: str | os.PathLike[str]) -> dict[str, str]:
     """``user -> password`` of an existing dictionary file."""
     out = {}
     for n, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1):
@@ -303,7 +303,7 @@ def read_dictionary(path: str | os.PathLike) -> dict[str, str]:
     return out
 
 
-def write_deployment(out_dir: str | os.PathLike, identities: Sequence[Identity], *,
+def write_deployment(out_dir: str | os.PathLike[str], identities: Sequence[Identity], *,
                      dictionary_path: str | None = None, example: bool = False) -> list[Path]:
     """Write the dictionary and every zenoh config file of a deployment to ``out_dir``.
 

@@ -40,7 +40,10 @@ Example (every key optional)::
     warm = [[0.0, 0.0, 0.0]]      # centres warmed at start-up
     cache_mb = 512                # geodesic cache size limit
 
-Relative paths in the file are relative to the file's directory.
+Relative paths in the file are relative to the file's directory. The file is checked against
+its schema (msgspec Structs below: each key's type and range); an unknown section or key, or
+a value of the wrong type, is a ConfigError naming its path (``$.server.workerz``) and what
+is allowed there.
 """
 
 from __future__ import annotations
@@ -52,11 +55,17 @@ import tomllib
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
+
+import msgspec
+from msgspec import UNSET, Meta, UnsetType
 
 from meshdmp.client.zconfig import DEFAULT_ENDPOINT
 from meshdmp.errors import ConfigError
-from meshdmp.protocol.keys import check_id, check_mesh_name
+from meshdmp.protocol import codec
+from meshdmp.protocol.codec import XYZ
+from meshdmp.protocol.keys import ID_PATTERN, check_id, check_mesh_name
+from meshdmp.protocol.setpoints import MAX_CHUNK_RECORDS
 
 __all__ = ["ConfigError", "MeshSpec", "ServerConfig", "default_meshes", "load_config",
            "mesh_spec"]
@@ -156,28 +165,76 @@ def mesh_spec(value: str, *, base: Path | None = None) -> MeshSpec:
     return MeshSpec(name=check_mesh_name(name or stem), file=str(path))
 
 
-_SECTIONS = {
-    "server": {"id": "server_id", "workers": "workers", "skills_db": "skills_db",
-               "max_pending": "max_pending", "switch_interval_ms": "switch_interval_ms",
-               "worker_nice": "worker_nice"},
-    "zenoh": {"mode": "mode", "listen": "listen", "connect": "connect",
-              "multicast": "multicast", "config": "zenoh_config",
-              "settings": "zenoh_settings"},
-    "stream": {"rate_hz": "rate_hz", "chunk_size": "chunk_size", "lead_s": "lead_s",
-               "delay_s": "delay_s", "spin_us": "spin_us",
-               "realtime_priority": "realtime_priority", "streamer_mode": "streamer_mode"},
-    "recording": {"dir": "record_dir"},
-}
-_MESH_KEYS = {"name", "builtin", "file", "repair", "warm", "cache_mb"}
+# -- the TOML file's schema (msgspec): types and limits per key; unknown sections and keys
+# are refused, naming their path (e.g. ``$.server``) and what is allowed there. UNSET: the
+# key is absent, so ServerConfig's default applies.
 
 
-def load_config(path: str | os.PathLike | None = None, **overrides: Any) -> ServerConfig:
+class _Table(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    def given(self) -> dict[str, Any]:
+        """The keys the file gives, by ServerConfig field name."""
+        return {k: v for k, v in msgspec.structs.asdict(self).items() if v is not UNSET}
+
+
+class _ServerTable(_Table, kw_only=True):
+    server_id: Annotated[str, Meta(pattern=ID_PATTERN)] | UnsetType = msgspec.field(
+        default=UNSET, name="id")
+    workers: Annotated[int, Meta(ge=1, le=64)] | UnsetType = UNSET
+    skills_db: str | UnsetType = UNSET
+    max_pending: Annotated[int, Meta(ge=1)] | UnsetType = UNSET
+    switch_interval_ms: Annotated[float, Meta(gt=0)] | UnsetType = UNSET
+    worker_nice: int | UnsetType = UNSET
+
+
+class _ZenohTable(_Table, kw_only=True):
+    mode: Literal["peer", "client", "router"] | UnsetType = UNSET
+    listen: list[str] | UnsetType = UNSET
+    connect: list[str] | UnsetType = UNSET
+    multicast: bool | UnsetType = UNSET
+    zenoh_config: str | UnsetType = msgspec.field(default=UNSET, name="config")
+    zenoh_settings: dict[str, Any] | UnsetType = msgspec.field(default=UNSET, name="settings")
+
+
+class _StreamTable(_Table, kw_only=True):
+    # the ranges of the stream-start request fields these are defaults for
+    rate_hz: Annotated[float, Meta(ge=1.0, le=10_000.0)] | UnsetType = UNSET
+    chunk_size: Annotated[int, Meta(ge=1, le=MAX_CHUNK_RECORDS)] | UnsetType = UNSET
+    lead_s: Annotated[float, Meta(ge=0.0, le=10.0)] | UnsetType = UNSET
+    delay_s: Annotated[float, Meta(ge=0.0, le=10.0)] | UnsetType = UNSET
+    spin_us: Annotated[int, Meta(ge=0)] | UnsetType = UNSET
+    realtime_priority: Annotated[int, Meta(ge=0, le=99)] | UnsetType = UNSET
+    streamer_mode: Literal["client", "peer"] | UnsetType = UNSET
+
+
+class _RecordingTable(_Table, kw_only=True):
+    record_dir: str | UnsetType = msgspec.field(default=UNSET, name="dir")
+
+
+class _MeshTable(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    name: str | None = None
+    builtin: str | None = None
+    file: str | None = None
+    repair: bool = False
+    warm: list[XYZ] = msgspec.field(default_factory=list)
+    cache_mb: Annotated[float, Meta(gt=0)] = 512.0
+
+
+class _ConfigFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
+    server: _ServerTable = msgspec.field(default_factory=_ServerTable)
+    zenoh: _ZenohTable = msgspec.field(default_factory=_ZenohTable)
+    stream: _StreamTable = msgspec.field(default_factory=_StreamTable)
+    recording: _RecordingTable = msgspec.field(default_factory=_RecordingTable)
+    mesh: list[_MeshTable] | _MeshTable = msgspec.field(default_factory=list)
+
+
+def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) -> ServerConfig:
     """Read a TOML configuration and apply ``overrides`` (None values are ignored).
 
     Raises
     ------
     ConfigError
-        Unreadable file, bad TOML, unknown section or key, a mesh without a source.
+        Unreadable file, bad TOML, unknown section or key, a value of the wrong type or
+        out of range (naming its path, e.g. ``$.stream.chunk_size``), a mesh without a source.
     """
     values: dict[str, Any] = {}
     meshes: list[MeshSpec] = []
@@ -189,19 +246,16 @@ def load_config(path: str | os.PathLike | None = None, **overrides: Any) -> Serv
             raise ConfigError(f"cannot read server config {path}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"server config {path} is not valid TOML: {exc}") from None
+        try:
+            conf = msgspec.convert(data, _ConfigFile)
+        except msgspec.ValidationError as exc:
+            raise ConfigError(f"server config {path}: {codec.describe(exc, _ConfigFile)}") \
+                from None
         base = path.parent
-        for section, table in data.items():
-            if section == "mesh":
-                meshes.extend(_mesh_from_toml(m, base, path) for m in _as_tables(table, path))
-                continue
-            if section not in _SECTIONS or not isinstance(table, dict):
-                raise ConfigError(f"{path}: unknown section [{section}]; known: "
-                                  f"{', '.join([*_SECTIONS, 'mesh'])}")
-            for key, value in table.items():
-                if key not in _SECTIONS[section]:
-                    raise ConfigError(f"{path}: unknown key {key!r} in [{section}]; known: "
-                                      f"{', '.join(_SECTIONS[section])}")
-                values[_SECTIONS[section][key]] = value
+        for table in (conf.server, conf.zenoh, conf.stream, conf.recording):
+            values.update(table.given())
+        tables = conf.mesh if isinstance(conf.mesh, list) else [conf.mesh]
+        meshes = [_mesh_from_toml(m, i, base, path) for i, m in enumerate(tables)]
         for key in ("skills_db", "zenoh_config", "record_dir"):
             if isinstance(values.get(key), str) and not Path(values[key]).is_absolute():
                 values[key] = str(base / values[key])
@@ -223,27 +277,13 @@ def default_meshes() -> list[MeshSpec]:
     return [MeshSpec(name=n, builtin=n) for n in surfaces.BUILTIN]
 
 
-def _as_tables(table: Any, path: Path) -> list[dict[str, Any]]:
-    if isinstance(table, dict):
-        return [table]
-    if isinstance(table, list) and all(isinstance(t, dict) for t in table):
-        return table
-    raise ConfigError(f"{path}: [[mesh]] entries must be tables")
-
-
-def _mesh_from_toml(m: dict[str, Any], base: Path, path: Path) -> MeshSpec:
-    unknown = sorted(set(m) - _MESH_KEYS)
-    if unknown:
-        raise ConfigError(f"{path}: unknown key(s) {', '.join(unknown)} in [[mesh]]; known: "
-                          f"{', '.join(sorted(_MESH_KEYS))}")
-    if bool(m.get("builtin")) == bool(m.get("file")):
-        raise ConfigError(f"{path}: each [[mesh]] needs exactly one of 'builtin' or 'file' "
-                          f"(got {m})")
-    spec = mesh_spec(m.get("builtin") or m["file"], base=base)
-    spec.name = check_mesh_name(m.get("name", spec.name))
-    spec.repair = bool(m.get("repair", False))
-    spec.warm = [list(map(float, c)) for c in m.get("warm", [])]
-    spec.cache_mb = float(m.get("cache_mb", 512.0))
-    if any(len(c) != 3 for c in spec.warm):
-        raise ConfigError(f"{path}: mesh {spec.name!r}: 'warm' must be a list of [x, y, z]")
+def _mesh_from_toml(m: _MeshTable, i: int, base: Path, path: Path) -> MeshSpec:
+    if bool(m.builtin) == bool(m.file):
+        raise ConfigError(f"server config {path}: each [[mesh]] needs exactly one of 'builtin' "
+                          f"or 'file' - at `$.mesh[{i}]`")
+    spec = mesh_spec(m.builtin or m.file or "", base=base)
+    spec.name = check_mesh_name(spec.name if m.name is None else m.name)
+    spec.repair = m.repair
+    spec.warm = [list(c) for c in m.warm]
+    spec.cache_mb = m.cache_mb
     return spec

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
 from meshdmp.protocol import messages as msg
@@ -64,7 +65,7 @@ class Catalog:
     store: SkillStore
     server: str = "meshdmp"
     recordings: Any = None
-    _skills: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    _skills: OrderedDict[str, tuple[Any, Any]] = field(default_factory=OrderedDict, repr=False)
 
     def mesh(self, name: str) -> MeshEntry:
         """The entry of a served mesh (NotFoundError names the served ones)."""
@@ -129,9 +130,11 @@ def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
 
 # -- worker-process handlers (numerics) ----------------------------------------------------------
 
-def demonstration(entry: MeshEntry, demo: msg.Demonstration) -> tuple[np.ndarray, np.ndarray]:
+def demonstration(entry: MeshEntry,
+                  demo: msg.Demonstration) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(t (n,), positions (n, 3))`` of a demonstration (built-ins generated on the mesh)."""
     if demo.builtin is None:
+        assert demo.t is not None and demo.positions is not None  # FitRequest.check
         return demo.t, demo.positions
     from meshdmp import surfaces
 
@@ -155,8 +158,8 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
 
     entry = cat.mesh(mesh)
     t, X = demonstration(entry, req.demo)
-    kwargs = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
-                                ("frame", req.frame)) if v is not None}
+    kwargs: dict[str, Any] = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
+                                                ("frame", req.frame)) if v is not None}
     given = req.demo.period if req.demo.builtin is None else None  # a built-in is one period
     t0 = time.perf_counter()
     skill = MeshDMP(**kwargs).fit(entry.mesh, t, X, period=given)
@@ -207,7 +210,8 @@ _SCALING_MARGIN = 1.01
 _SCALING_ROUNDS = 4
 
 
-def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest, period: float) -> tuple:
+def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest | msg.StreamStartRequest,
+          period: float) -> tuple[Any, Any, Any, Any]:
     """One rollout at ``period`` with its tool orientation and motion peaks."""
     from meshdmp.limits import motion_peaks
     from meshdmp.orientation import tool_orientation
@@ -228,7 +232,7 @@ def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest, period: float) -> 
     return traj, normals, tool, peaks
 
 
-def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
+def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest) -> Plan:
     """Roll the skill out on ``mesh`` as the request says (shared by plan and stream).
 
     With ``req.tool``, the tool body is checked against the mesh along the plan
@@ -292,11 +296,12 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest) -> Plan:
 
 
 def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarray | None,
-               req: msg.PlanRequest) -> dict[str, Any]:
+               req: msg.PlanRequest | msg.StreamStartRequest) -> dict[str, Any]:
     """The request's tool checked along the plan: the report summary (raises if refused)."""
     from meshdmp.clearance import ToolBody, check_plan
 
     spec = req.tool
+    assert spec is not None  # called only for a request with a tool
     tool = ToolBody(radius=spec.radius, length=spec.length, tip_length=spec.tip_length,
                     tolerance=spec.tolerance)
     t0 = time.perf_counter()
@@ -343,6 +348,7 @@ def stream_records(cat: Catalog, mesh: str,
     """Plan a stream: all its set-point records, and what the stream header needs."""
     if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
         req = req.with_defaults()
+    assert req.rate_hz is not None and req.lead_s is not None  # with_defaults sets them
     p = plan(cat, mesh, req)
     n = len(p.t)
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)

@@ -245,7 +245,7 @@ class StreamRecordings:
         self.server = server
         self._specs = {m.name: m for m in meshes}
         self._meshes: dict[str, Any] = {}
-        self._inbox: collections.deque = collections.deque()
+        self._inbox: collections.deque[Any] = collections.deque()
         self._active: dict[str, _StreamFile] = {}
         self._early_end: dict[str, dict[str, Any]] = {}
         self.files: list[Path] = []
@@ -320,7 +320,7 @@ class StreamRecordings:
             self._end(early)
 
     def _end(self, summary: dict[str, Any], *, closing: bool = False) -> None:
-        sid = summary.get("stream_id")
+        sid = str(summary.get("stream_id"))
         st = self._active.pop(sid, None)
         if st is None:
             if not closing:

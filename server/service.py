@@ -94,7 +94,7 @@ class Server:
         self._entities: list[Any] = []
         self._token: Any = None
         self.streams: StreamHost | None = None
-        self._finished: collections.deque = collections.deque(maxlen=32)
+        self._finished: collections.deque[dict[str, Any]] = collections.deque(maxlen=32)
         self._streams_lock = threading.Lock()
         self._pending = 0
         self._pending_lock = threading.Lock()
@@ -105,7 +105,8 @@ class Server:
         self.recordings: Any = None  # recorder.StreamRecordings when config.record_dir is set
         self.started_ns = 0
         #: stream id -> (monotonic arrival, BridgeState): the bridges waiting for streams
-        self._bridges: collections.OrderedDict = collections.OrderedDict()
+        self._bridges: collections.OrderedDict[str, tuple[float, sp.BridgeState]] = \
+            collections.OrderedDict()
         self._bridges_lock = threading.Lock()
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -154,7 +155,8 @@ class Server:
         return self
 
     def _declare(self, kind: str, key: str, mesh: str | None, complete: bool) -> None:
-        def callback(query: Any, kind: str = kind, key: str = key, mesh: str | None = mesh):
+        def callback(query: Any, kind: str = kind, key: str = key,
+                     mesh: str | None = mesh) -> None:
             self._on_query(kind, key, mesh, query)
 
         self._entities.append(self.session.declare_queryable(key, callback, complete=complete))
@@ -280,7 +282,7 @@ class Server:
             remaining = [len(futures)]
             lock = threading.Lock()
 
-            def one_done(_f: Future) -> None:
+            def one_done(_f: Future[Any]) -> None:
                 with lock:
                     remaining[0] -= 1
                     last = remaining[0] == 0
@@ -306,7 +308,7 @@ class Server:
         except RuntimeError:  # shutting down: answer from here, briefly
             fn()
 
-    def _result(self, future: Future) -> Any:
+    def _result(self, future: Future[Any]) -> Any:
         try:
             return future.result()
         except BrokenProcessPool:
@@ -314,7 +316,7 @@ class Server:
             raise RuntimeError("a planning worker died while handling this request; the "
                                "server restarted its workers, retry") from None
 
-    def _finish(self, kind: str, future: Future, reply: _Reply) -> None:
+    def _finish(self, kind: str, future: Future[Any], reply: _Reply) -> None:
         with self._pending_lock:
             self._pending -= 1
         try:
@@ -327,7 +329,7 @@ class Server:
             payloads = [msg.encode(msg.error_reply_for(self.id, exc))]
         reply.send(payloads)
 
-    def _finish_warmup(self, token: int, futures: list[Future], reply: _Reply) -> None:
+    def _finish_warmup(self, token: int, futures: list[Future[Any]], reply: _Reply) -> None:
         with self._pending_lock:
             self._pending -= 1
         self._warmups.pop(token, None)
@@ -415,7 +417,7 @@ class Server:
     # -- streams ------------------------------------------------------------------------------
     def _start_stream(self, records: Any, meta: Any) -> bytes:
         if records is None:
-            return meta  # an encoded error reply from the worker
+            return bytes(meta)  # an encoded error reply from the worker
         assert self.streams is not None
         sid = meta["stream_id"] or ("s" + uuid.uuid4().hex[:12])
         refused = self._check_bridge_limits(sid, records)

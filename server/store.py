@@ -63,7 +63,7 @@ class SkillStore:
         Database file; created with its parent directory if missing.
     """
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         if str(path) == ":memory:":
             raise ValueError("SkillStore needs a file path (skills must survive a restart)")

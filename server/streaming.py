@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -180,7 +180,8 @@ class Streamer:
             stats.reason, stats.message = "error", f"{type(exc).__name__}: {exc}"
         finally:
             try:
-                self._ctl.put(sp.StreamEnd(stats.last_seq, stats.reason, stats.message,
+                reason = cast(sp.EndReason, stats.reason)  # set just above: one of END_REASONS
+                self._ctl.put(sp.StreamEnd(stats.last_seq, reason, stats.message,
                                            stream_id=h.stream_id, server=h.server).encode())
             except Exception:
                 pass
@@ -226,7 +227,7 @@ def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) 
 
     send_lock = threading.Lock()
 
-    def send(msg: tuple) -> None:
+    def send(msg: tuple[Any, ...]) -> None:
         with send_lock:
             try:
                 conn.send(msg)
@@ -267,9 +268,9 @@ def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) 
                 streams[h.stream_id] = st
                 st.start()
             elif msg[0] == "stop":
-                st = streams.get(msg[1])
-                if st is not None:
-                    st.stop()
+                running = streams.get(msg[1])
+                if running is not None:
+                    running.stop()
             elif msg[0] == "close":
                 break
     finally:  # the server closes (SIGTERM, Ctrl-C) or went away

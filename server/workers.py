@@ -195,7 +195,7 @@ class WorkerPool:
         self.mesh_infos = results[0]["meshes"]
         return self.mesh_infos
 
-    def submit(self, fn: Any, *args: Any) -> Future:
+    def submit(self, fn: Any, *args: Any) -> Future[Any]:
         """Submit a task (restarting the pool first if a worker had died)."""
         with self._lock:
             if self._pool is None:
@@ -206,7 +206,7 @@ class WorkerPool:
                 self._restart()
                 return self._pool.submit(fn, *args)
 
-    def broadcast(self, fn: Any, *args: Any) -> list[Future]:
+    def broadcast(self, fn: Any, *args: Any) -> list[Future[Any]]:
         """Run ``fn(*args, n_workers)`` once on every worker (fn waits at the barrier)."""
         with self._broadcast:  # two broadcasts must not share the barrier
             return [self.submit(fn, *args, self.n) for _ in range(self.n)]

@@ -100,9 +100,8 @@ def main(opts: dict) -> None:
             time.sleep(0.005)
         start_wall = time.time_ns()
         hdr = dict(stream_id=opts["stream_id"], rate_hz=rate, chunk_size=chunk, n_setpoints=n,
-                   start_time_ns=start_wall, mesh="plane", skill="test", lead_ns=int(lead * 1e9))
-        if "server" in sp.StreamHeader.__dataclass_fields__:
-            hdr["server"] = opts.get("server_id") or ""
+                   start_time_ns=start_wall, mesh="plane", skill="test", lead_ns=int(lead * 1e9),
+                   server=opts.get("server_id") or "")
         ctl.put(sp.StreamHeader(**hdr).encode())
         print("streaming", flush=True)
         t0 = time.perf_counter() + lead  # stream time 0
@@ -126,10 +125,8 @@ def main(opts: dict) -> None:
                 now = recorder.now()
                 recorder.record_setpoints(now + (part["t_ns"] - part["t_ns"][0]) / 1e9,
                                           part["position"], part["orientation"])
-        end = dict(last_seq=n - 1)
-        if "server" in sp.StreamEnd.__dataclass_fields__:
-            end.update(stream_id=opts["stream_id"], server=opts.get("server_id") or "")
-        ctl.put(sp.StreamEnd(**end).encode())
+        ctl.put(sp.StreamEnd(last_seq=n - 1, stream_id=opts["stream_id"],
+                             server=opts.get("server_id") or "").encode())
         print("done", flush=True)
         time.sleep(opts.get("linger", 0.3))  # (a node forwarding for others stays a while)
         if token is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -173,10 +174,7 @@ def test_lost_liveliness_stops_along_the_buffered_path():
 def test_unrelated_server_leaving_is_ignored_when_the_stream_names_its_server():
     rec = circle(600)
     header = sp.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
-                             start_time_ns=0, mesh="plane", skill="s", server="mine") \
-        if "server" in sp.StreamHeader.__dataclass_fields__ else None
-    if header is None:
-        pytest.skip("this protocol version's StreamHeader has no 'server' field")
+                             start_time_ns=0, mesh="plane", skill="s", server="mine")
     live = "meshdmp/v1/servers/"
     b, _, _, _, _ = drive(rec, events=[
         (0.0, lambda b: b.ingest.control(header.encode(), 0.0)),
@@ -369,9 +367,9 @@ def test_control_messages_that_do_not_match_the_stream_are_refused():
     rec = circle(600)
     h = sp.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
                         start_time_ns=0, mesh="plane", skill="s", server="mine")
-    bad = [sp.StreamHeader(**{**h.__dict__, "stream_id": "intruder"}),      # another stream
-           sp.StreamHeader(**{**h.__dict__, "server": "other"}),            # another server
-           sp.StreamHeader(**{**h.__dict__, "n_setpoints": 3600}),          # a second header
+    bad = [msgspec.structs.replace(h, stream_id="intruder"),               # another stream
+           msgspec.structs.replace(h, server="other"),                      # another server
+           msgspec.structs.replace(h, n_setpoints=3600),                    # a second header
            sp.StreamEnd(last_seq=100, reason="stopped", stream_id="test", server="other"),
            sp.StreamEnd(last_seq=100, reason="stopped"),                    # names no server
            sp.StreamEnd(last_seq=700, reason="completed", stream_id="test", server="mine"),

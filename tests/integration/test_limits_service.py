@@ -134,10 +134,10 @@ def test_named_limits_are_used_and_the_reply_reports_the_peaks(catalog, fast_ski
 
 
 @pytest.mark.parametrize("limits, match", [
-    ({"max_sped": 1.0}, "unknown field"),
-    ({"max_speed": -1.0}, "below the minimum"),
-    ({"max_speed": "fast"}, "must be a number"),
-    ([1.0], "must be an object"),
+    ({"max_sped": 1.0}, r"unknown field `max_sped` - at `\$.limits`; allowed: max_acceleration"),
+    ({"max_speed": -1.0}, r"Expected `float` >= 1e-09 - at `\$.limits.max_speed`"),
+    ({"max_speed": "fast"}, r"got `str` - at `\$.limits.max_speed`"),
+    ([1.0], r"Expected `object \| null`, got `array` - at `\$.limits`"),
 ])
 def test_bad_limits_in_a_request_say_what_is_wrong(limits, match):
     from meshdmp.errors import ProtocolError

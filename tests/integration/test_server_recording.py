@@ -239,5 +239,5 @@ def test_the_recording_folder_comes_from_the_toml_file_or_the_flag(tmp_path):
     assert load_config(tmp_path / "srv.toml", record_dir="/data/x").record_dir == "/data/x"
     assert load_config(None).record_dir is None  # off by default
     (tmp_path / "bad.toml").write_text('[recording]\nfolder = "recs"\n')
-    with pytest.raises(ConfigError, match="unknown key 'folder' in \\[recording\\]"):
+    with pytest.raises(ConfigError, match=r"unknown field `folder` - at `\$.recording`; allowed: dir"):
         load_config(tmp_path / "bad.toml")

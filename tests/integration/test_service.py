@@ -243,7 +243,7 @@ def test_the_protocol_page_holds_against_the_server(client, skill):
     # stream start: orientation false is a bad request that names the field
     [rep] = _raw(client, keys.stream_start_key("plane"),
                  {"skill": sid, "duration": 0.1, "orientation": False})
-    assert rep["error"]["code"] == "bad_request" and "'orientation'" in rep["error"]["message"]
+    assert rep["error"]["code"] == "bad_request" and "`$.orientation`" in rep["error"]["message"]
     # "one period", with or without the closing sample (one equal to the first is dropped)
     t = np.arange(0.0, 1.0 + 5e-4, 0.001)  # 1001 samples, the last one closes the loop
     X = np.column_stack([0.3 * np.cos(2 * np.pi * t), 0.3 * np.sin(2 * np.pi * t), 0 * t])

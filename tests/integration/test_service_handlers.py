@@ -217,8 +217,13 @@ builtin = "plane"
 
 
 @pytest.mark.parametrize("text, match", [
-    ("[server]\nworkerz = 2\n", "unknown key 'workerz'"),
-    ("[serve]\n", "unknown section"),
+    ("[server]\nworkerz = 2\n", r"unknown field `workerz` - at `\$.server`; allowed: id, "),
+    ("[serve]\n", "unknown field `serve`; allowed: mesh, recording, server, stream, zenoh"),
+    ("[[mesh]]\nbuiltin = 'plane'\nwarm = [[0, 0]]\n", r"length 3, got 2 - at `\$.mesh\[0\].warm\[0\]`"),
+    ("[[mesh]]\nbuiltin = 'plane'\ncolour = 1\n", r"`colour` - at `\$.mesh\[0\]`; allowed: builtin, cache_mb"),
+    ("[stream]\nchunk_size = 0\n", r"`int` >= 1 - at `\$.stream.chunk_size`"),
+    ("[zenoh]\nmode = 'p2p'\n", "expected one of: client, peer, router"),
+    ("[server]\nworkers = '2'\n", r"Expected `int`, got `str` - at `\$.server.workers`"),
     ("[[mesh]]\nname = 'a'\n", "exactly one of 'builtin' or 'file'"),
     ("[[mesh]]\nbuiltin = 'plane'\n[[mesh]]\nbuiltin = 'plane'\n", "configured twice"),
     ("[[mesh]]\nfile = 'missing.stl'\n", "neither a built-in"),

@@ -60,9 +60,9 @@ def test_every_request_refuses_versions_garbage_and_unknown_fields(cls):
     good = json.loads([r for r in REQUESTS if type(r) is cls][0].encode())
     with pytest.raises(UnsupportedVersionError, match="version 2"):
         cls.decode(json.dumps({**good, "version": 2}))
-    with pytest.raises(ProtocolError, match="'version' is missing"):
+    with pytest.raises(ProtocolError, match="missing required field `version`"):
         cls.decode(json.dumps({k: v for k, v in good.items() if k != "version"}))
-    with pytest.raises(ProtocolError, match="unknown field.*'bogus'"):
+    with pytest.raises(ProtocolError, match="unknown field `bogus`"):
         cls.decode(json.dumps({**good, "bogus": 1}))
     with pytest.raises(ProtocolError, match="no payload"):
         cls.decode(b"")
@@ -70,7 +70,7 @@ def test_every_request_refuses_versions_garbage_and_unknown_fields(cls):
         cls.decode(b"{\"version\": 1,")
     with pytest.raises(ProtocolError, match="UTF-8"):
         cls.decode(b"\x80\x81")
-    with pytest.raises(ProtocolError, match="JSON object"):
+    with pytest.raises(ProtocolError, match="Expected `object`, got `array`"):
         cls.decode(b"[1]")
     with pytest.raises(MessageTooLargeError, match="limit"):
         cls.decode(b" " * (cls.MAX_BYTES + 1))
@@ -81,28 +81,39 @@ def _plan(**fields):
 
 
 @pytest.mark.parametrize("payload, error, match", [
-    (_plan(duration="long"), ProtocolError, "'duration' must be a number"),
-    (_plan(duration=True), ProtocolError, "'duration' must be a number"),
-    (_plan(duration=-1), ProtocolError, "'duration'.*below"),
-    (_plan(duration=1e6), ProtocolError, "'duration'.*above"),
-    (_plan(dt=0), ProtocolError, "'dt'.*below"),
+    (_plan(duration="long"), ProtocolError, r"Expected `float`, got `str` - at `\$.duration`"),
+    (_plan(duration=True), ProtocolError, r"Expected `float`, got `bool` - at `\$.duration`"),
+    (_plan(duration=-1), ProtocolError, r"Expected `float` >= 0.001 - at `\$.duration`"),
+    (_plan(duration=1e6), ProtocolError, r"Expected `float` <= 600.0 - at `\$.duration`"),
+    (_plan(dt=0), ProtocolError, r"`float` >= 0.0001 - at `\$.dt`"),
     (_plan(duration=600, dt=0.001), MessageTooLargeError, "samples, over the limit"),
     ('{"version": 1, "skill": "sk_1", "duration": NaN}', ProtocolError, "NaN"),
     ('{"version": 1, "skill": "sk_1", "duration": Infinity}', ProtocolError, "Infinity"),
-    (_plan(start=[1, 2]), ProtocolError, "'start'.*3 numbers"),
-    (_plan(start=[1, "a", 2]), ProtocolError, "'start'.*expected numbers"),
-    (_plan(start=[1, True, 2]), ProtocolError, "'start'.*expected numbers"),
+    (_plan(start=[1, 2]), ProtocolError, r"`array` of length 3 - at `\$.start`"),
+    (_plan(start=[1, "a", 2]), ProtocolError, r"Expected `float`, got `str` - at `\$.start\[1\]`"),
+    (_plan(start=[1, True, 2]), ProtocolError, r"got `bool` - at `\$.start\[1\]`"),
     (_plan(centre=[0, 0, 0], centre_path={"t": [0], "points": [[0, 0, 0]]}), ProtocolError,
      "not both"),
     (_plan(centre_path={"t": [0, 0], "points": [[0, 0, 0], [1, 1, 1]]}), ProtocolError,
      "strictly increasing"),
-    (_plan(centre_path={"t": [0, 1], "points": [[0, 0, 0]]}), ProtocolError, "'points' has 1"),
+    (_plan(centre_path={"t": [0, 1], "points": [[0, 0, 0]]}), ProtocolError,
+     r"`points` has 1 - at `\$.centre_path`"),
+    (_plan(centre_path={"t": list(range(10_001)), "points": [[0, 0, 0]] * 10_001}),
+     MessageTooLargeError, r"10001 entries, over the limit of 10000 - at `\$.centre_path.t`"),
+    (_plan(tool={"radus": 0.1}), ProtocolError,
+     r"unknown field `radus` - at `\$.tool`; allowed: every, length, radius, tip_length"),
+    (_plan(tool={"radius": 0.01, "length": 0.01, "tip_length": 0.02}), ProtocolError,
+     "`tip_length` .* must not exceed `length`"),
     (_plan(centre_path=[1, 2]), ProtocolError, "centre_path"),
-    (_plan(orientation=1), ProtocolError, "'orientation' must be true or false"),
-    (json.dumps({"version": 1, "skill": "a/b"}), ProtocolError, "skill id"),
-    (json.dumps({"version": 1, "skill": 7}), ProtocolError, "'skill' must be a string"),
-    (json.dumps({"version": 1}), ProtocolError, "'skill' is missing"),
-    (_plan(start=[10**400, 0, 0]), ProtocolError, "too large"),
+    (_plan(orientation=1), ProtocolError, r"Expected `bool`, got `int` - at `\$.orientation`"),
+    (json.dumps({"version": 1, "skill": "a/b"}), ProtocolError,
+     r"1 to 64 characters from A-Z a-z 0-9 _ - \(an id\) - at `\$.skill`"),
+    (json.dumps({"version": 1, "skill": "sk\n"}), ProtocolError, r"an id\) - at `\$.skill`"),
+    (json.dumps({"version": 1, "skill": 7}), ProtocolError, r"got `int` - at `\$.skill`"),
+    (json.dumps({"version": 1}), ProtocolError, "missing required field `skill`"),
+    (_plan(start=[10**400, 0, 0]), ProtocolError, r"out of range - at `\$.start\[0\]`"),
+    (_plan(start=[2e6, 0, 0]), ProtocolError, r"<= 1000000.0 - at `\$.start\[0\]`"),
+    (_plan(limits={"max_speed": 0}), ProtocolError, r">= 1e-09 - at `\$.limits.max_speed`"),
 ])
 def test_plan_request_bad_fields_name_the_field(payload, error, match):
     with pytest.raises(error, match=match):
@@ -116,24 +127,31 @@ def _fit(demo, **fields):
 @pytest.mark.parametrize("payload, error, match", [
     (_fit({"t": [0, 1], "positions": [[0, 0, 0]] * 2}), ProtocolError, "at least 10"),
     (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 11}), ProtocolError,
-     "'t' has 12 samples but 'positions' has 11"),
+     r"`t` has 12 samples but `positions` has 11; .* - at `\$.demo`"),
     (_fit({"t": [0] * 12, "positions": [[0, 0, 0]] * 12}), ProtocolError, "strictly"),
-    (_fit({"t": list(range(12)), "positions": [[0, 0]] * 12}), ProtocolError, "3 numbers"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0]] * 12}), ProtocolError,
+     r"`array` of length 3 - at `\$.demo.positions\[0\]`"),
     (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 11 + [[0, 0, None]]}),
-     ProtocolError, "entry 11"),
-    (_fit({"t": list(range(12))}), ProtocolError, "'positions' is missing"),
-    (_fit({"builtin": "circle"}), ProtocolError, "built-in demonstrations: figure8"),
+     ProtocolError, r"got `null` - at `\$.demo.positions\[11\]\[2\]`"),
+    (_fit({"t": list(range(12))}), ProtocolError, r"missing required field `positions`.* - at `\$.demo`"),
+    (_fit({"builtin": "circle"}), ProtocolError, r"at `\$.demo.builtin`; expected one of: figure8"),
+    (_fit({"builtin": "figure8", "t": list(range(12))}), ProtocolError, "`t` is for a recorded"),
+    (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 12, "amplitude": 1}), ProtocolError,
+     "`amplitude` is for a built-in"),
     (_fit({"builtin": "figure8", "period": 100, "dt": 0.0001}), MessageTooLargeError,
      "over the limit"),
-    (_fit({"builtin": "figure8", "colour": "red"}), ProtocolError, "'colour'"),
+    (_fit({"builtin": "figure8", "colour": "red"}), ProtocolError,
+     r"unknown field `colour` - at `\$.demo`; allowed: amplitude, builtin, centre, dt, period"),
     (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 12, "period": -1}), ProtocolError,
-     "'period'.*below"),
+     r">= 0.001 - at `\$.demo.period`"),
     (_fit({"t": list(range(12)), "positions": [[0, 0, 0]] * 12, "period": "2 s"}), ProtocolError,
-     "'period' must be a number"),
-    (_fit([1, 2]), ProtocolError, "'demo' must be an object"),
-    (_fit({"builtin": "figure8"}, n_basis=0), ProtocolError, "'n_basis'.*below"),
-    (_fit({"builtin": "figure8"}, n_basis=2.5), ProtocolError, "'n_basis' must be an integer"),
-    (_fit({"builtin": "figure8"}, name="x" * 200), ProtocolError, "'name' has length 200"),
+     r"got `str` - at `\$.demo.period`"),
+    (_fit([1, 2]), ProtocolError, r"Expected `object`, got `array` - at `\$.demo`"),
+    (json.dumps({"version": 1}), ProtocolError, "missing required field `demo`"),
+    (_fit({"builtin": "figure8"}, n_basis=0), ProtocolError, r"`int` >= 1 - at `\$.n_basis`"),
+    (_fit({"builtin": "figure8"}, n_basis=2.5), ProtocolError, r"got `float` - at `\$.n_basis`"),
+    (_fit({"builtin": "figure8"}, name="x" * 200), ProtocolError,
+     r"`str` of length <= 128 - at `\$.name`"),
 ])
 def test_fit_request_bad_fields(payload, error, match):
     with pytest.raises(error, match=match):
@@ -143,7 +161,7 @@ def test_fit_request_bad_fields(payload, error, match):
 def test_demo_sample_limit_is_enforced():
     n = msg.MAX_DEMO_SAMPLES + 1
     payload = _fit({"t": [0.0] * n, "positions": [[0, 0, 0]] * n})
-    with pytest.raises(MessageTooLargeError, match="entries, over the limit"):
+    with pytest.raises(MessageTooLargeError, match=r"100001 entries, over the limit of 100000 - at `\$.demo.t`"):
         msg.FitRequest.decode(payload)
 
 
@@ -153,21 +171,21 @@ def test_stream_request_defaults_and_limits():
     full = req.with_defaults({"chunk_size": 20})
     assert (full.rate_hz, full.chunk_size, full.lead_s, full.delay_s) == (1000.0, 20, 0.05, 0.2)
     assert full.dt == pytest.approx(0.001) and full.n_samples == 15001
-    with pytest.raises(ProtocolError, match="'dt'"):
+    with pytest.raises(ProtocolError, match="unknown field `dt`"):
         msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s", "dt": 0.01}))
     with pytest.raises(MessageTooLargeError, match="set-points"):
         msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "duration": 600, "rate_hz": 5000}))
-    with pytest.raises(ProtocolError, match="stream id"):
+    with pytest.raises(ProtocolError, match=r"\(an id\) - at `\$.stream_id`"):
         msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "stream_id": "a*"}))
-    with pytest.raises(ProtocolError, match="chunk_size"):
+    with pytest.raises(ProtocolError, match=r"<= 1000 - at `\$.chunk_size`"):
         msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "chunk_size": 1001}))
 
 
 def test_warmup_request_needs_centres_or_path():
-    with pytest.raises(ProtocolError, match="give 'centres'"):
+    with pytest.raises(ProtocolError, match="give `centres`"):
         msg.WarmupRequest.decode(json.dumps({"version": 1}))
     with pytest.raises(MessageTooLargeError):
         msg.WarmupRequest.decode(json.dumps({"version": 1, "centres": [[0, 0, 0]] * 10_001}))
@@ -186,9 +204,9 @@ def test_reply_envelopes():
     err = msg.error_reply_for("srv", NotFoundError("no skill 'x'"))
     assert err["error"] == {"code": "not_found", "message": "no skill 'x'"}
     assert msg.decode_reply(msg.encode(err))["ok"] is False
-    with pytest.raises(ProtocolError, match="'ok'"):
+    with pytest.raises(ProtocolError, match="missing required field `ok`"):
         msg.decode_reply(b'{"version": 1}')
-    with pytest.raises(ProtocolError, match="'error'"):
+    with pytest.raises(ProtocolError, match="carries `error`"):
         msg.decode_reply(b'{"version": 1, "ok": false}')
     with pytest.raises(UnsupportedVersionError):
         msg.decode_reply(b'{"version": 3, "ok": true}')
@@ -231,5 +249,5 @@ def test_keys_are_versioned_and_refuse_unsafe_names():
 def test_a_fit_frame_is_centre_or_velocity():
     good = json.loads(msg.FitRequest(frame="centre").encode())
     assert msg.FitRequest.decode(json.dumps(good)).frame == "centre"
-    with pytest.raises(ProtocolError, match="'frame' must be"):
+    with pytest.raises(ProtocolError, match="expected one of: centre, velocity"):
         msg.FitRequest.decode(json.dumps({**good, "frame": "world"}))

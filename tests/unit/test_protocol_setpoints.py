@@ -163,7 +163,7 @@ def test_control_messages_ignore_extra_fields():
     (b'{"version": 1, "type": "end", "last_seq": 1.5, "reason": "completed"}', "last_seq"),
     (b'{"version": 1, "type": "end", "last_seq": 1, "reason": "bored"}', "reason"),
     (b'{"version": 1, "type": "header", "stream_id": "a/b", "rate_hz": 1000, "chunk_size": 10,'
-     b' "n_setpoints": 1, "start_time_ns": 0, "mesh": "m", "skill": "s"}', "stream id"),
+     b' "n_setpoints": 1, "start_time_ns": 0, "mesh": "m", "skill": "s"}', r"an id\) - at `\$.stream_id`"),
     (b'{"version": 1, "type": "header", "stream_id": "a", "rate_hz": NaN, "chunk_size": 10,'
      b' "n_setpoints": 1, "start_time_ns": 0, "mesh": "m", "skill": "s"}', "NaN"),
     (b'{"version": 1, "type": "header", "stream_id": "a", "rate_hz": 1000, "chunk_size": 0,'
