@@ -146,7 +146,7 @@ def path_colours(speed: np.ndarray, angular_speed: np.ndarray, hit_boundary: np.
 def plan_speeds(traj: Any) -> tuple[np.ndarray, np.ndarray]:
     """Linear (m/s, from the velocities) and angular speed (rad/s, from the set-point
     quaternions; zeros without them) per sample of a plan, shapes (n,)."""
-    from meshdmp.orientation import quaternion_angle
+    from meshdmp.rotations import quaternion_angle
 
     speed = np.linalg.norm(traj.velocities, axis=1)
     ang = np.zeros(len(speed))
@@ -392,7 +392,7 @@ class OperatorPage:
 
     def _fit_csv(self, upload: Any) -> None:
         """Fit from an uploaded ``t,x,y,z`` CSV (one period on the chosen mesh)."""
-        from meshdmp._cli import read_demo_csv
+        from meshdmp.demonstration import read_demo_csv
 
         if self.state.mesh is None:
             raise MeshDMPError("choose a mesh first")

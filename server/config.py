@@ -60,7 +60,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 from msgspec import UNSET, Meta, UnsetType
 
-from meshdmp.client.zconfig import DEFAULT_ENDPOINT
+from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT
 from meshdmp.errors import ConfigError
 from meshdmp.protocol import codec
 from meshdmp.protocol.codec import XYZ

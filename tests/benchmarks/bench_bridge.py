@@ -56,7 +56,7 @@ def _circle(n):
 def test_bench_loop_timing(tmp_path):
     from meshdmp.client.bridge import Bridge, BridgeConfig
     from meshdmp.protocol import setpoints as sp
-    from meshdmp.recording import Recorder
+    from meshdmp.protocol.recording import Recorder
     from meshdmp.robot import SimulatedImpedanceRobot
 
     n = 3000
@@ -117,11 +117,11 @@ def test_bench_surface_check():
     print_table(f"surface check per set-point ({mesh.name}, {len(mesh.faces)} faces)",
                 ["method", "per set-point", "set-points per 1 ms tick"],
                 [["Mesh.project (trimesh closest point, baseline)", fmt_time(t_pr), f"{1e-3 / t_pr:.2f}"],
-                 ["SurfaceDistance (k-d tree + compiled loop)", fmt_time(t_sd), f"{1e-3 / t_sd:.1f}"]])
+                 ["SurfaceDistance (bounding-box tree, compiled)", fmt_time(t_sd), f"{1e-3 / t_sd:.1f}"]])
 
 
 def test_bench_recorder(tmp_path):
-    from meshdmp.recording import Recorder, pose_in_frame
+    from meshdmp.protocol.recording import Recorder, pose_in_frame
 
     n = 20000
     rec = Recorder(tmp_path / "r.mcap")

@@ -11,7 +11,7 @@ import pytest
 
 from meshdmp.errors import LimitExceededError, RequestRefusedError
 from meshdmp.limits import MotionLimits, motion_peaks
-from meshdmp.orientation import quaternion_angle
+from meshdmp.rotations import quaternion_angle
 from meshdmp.protocol import messages as msg
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
@@ -152,7 +152,7 @@ def test_bad_limits_in_a_request_say_what_is_wrong(limits, match):
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     from meshdmp.client.client import Client
-    from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
+    from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
         wait_for_server
 
     tmp = tmp_path_factory.mktemp("limits-service")
