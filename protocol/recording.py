@@ -45,7 +45,6 @@ values read back equal the values recorded.
 from __future__ import annotations
 
 import base64
-import binascii
 import dataclasses
 import fcntl
 import json
@@ -55,9 +54,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from meshdmp.errors import RecordingError
 
@@ -73,9 +73,11 @@ __all__ = [
     "salvage",
     "salvage_leftovers",
     "summarize",
-    "validate_json",
 ]
 
+
+#: primitives or entities (JSON-able dicts) for a message builder
+_Items = Iterable[dict[str, Any]]
 
 DEFAULT_TOPICS = {
     "mesh": "/mesh",
@@ -91,9 +93,11 @@ DEFAULT_TOPICS = {
 }
 
 # --------------------------------------------------------------------------------------
-# JSON Schemas of the Foxglove well-known messages used here.  Written from the
-# published definitions (foxglove-sdk schemas/jsonschema/*.json): same field names,
-# types and ``required`` lists; descriptions omitted.
+# JSON Schemas of the Foxglove well-known messages used here, written into each file
+# (Foxglove reads JSON messages by them). Written from the published definitions: same
+# field names, types and ``required`` lists; descriptions omitted. The tests check them,
+# and every message written, against Foxglove's official definitions
+# (meshdmp.apps.recording_check, ``meshdmp inspect --validate``).
 
 _NUM = {"type": "number"}
 _STR = {"type": "string"}
@@ -185,63 +189,6 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 _LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 
 
-def validate_json(obj: Any, schema: dict[str, Any], path: str = "$") -> list[str]:
-    """Check a decoded JSON message against a JSON Schema (the subset Foxglove's use).
-
-    Supports ``type``, ``properties``, ``required``, ``items``, ``minimum``,
-    ``maximum``, ``const``, ``oneOf`` and ``contentEncoding: base64``.
-
-    Returns
-    -------
-    list of str
-        One line per violation, with the JSON path; empty if valid.
-    """
-    errors: list[str] = []
-    if "oneOf" in schema:
-        hits = sum(not validate_json(obj, s, path) for s in schema["oneOf"])
-        if hits != 1:
-            errors.append(f"{path}: matches {hits} of the {len(schema['oneOf'])} oneOf "
-                          f"alternatives (value {obj!r})")
-        return errors
-    if "const" in schema:
-        same = type(obj) is type(schema["const"]) and obj == schema["const"]
-        return [] if same else [f"{path}: expected {schema['const']!r}, got {obj!r}"]
-    kind = schema.get("type")
-    checks: dict[str, Callable[[Any], bool]] = {
-        "object": lambda v: isinstance(v, dict),
-        "array": lambda v: isinstance(v, list),
-        "string": lambda v: isinstance(v, str),
-        "boolean": lambda v: isinstance(v, bool),
-        "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-        "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
-    }
-    if kind is not None and not checks[kind](obj):
-        return [f"{path}: expected {kind}, got {type(obj).__name__}"]
-    if kind in ("integer", "number"):
-        if "minimum" in schema and obj < schema["minimum"]:
-            errors.append(f"{path}: {obj} < minimum {schema['minimum']}")
-        if "maximum" in schema and obj > schema["maximum"]:
-            errors.append(f"{path}: {obj} > maximum {schema['maximum']}")
-    if kind == "string" and schema.get("contentEncoding") == "base64":
-        try:
-            base64.b64decode(obj, validate=True)
-        except (binascii.Error, ValueError):
-            errors.append(f"{path}: not valid base64")
-    if kind == "object":
-        for name in schema.get("required", ()):
-            if name not in obj:
-                errors.append(f"{path}: missing required field {name!r}")
-        for name, sub in schema.get("properties", {}).items():
-            if name in obj:
-                errors.extend(validate_json(obj[name], sub, f"{path}.{name}"))
-    if kind == "array" and "items" in schema:
-        for i, item in enumerate(obj):
-            errors.extend(validate_json(item, schema["items"], f"{path}[{i}]"))
-            if len(errors) > 20:
-                break
-    return errors
-
-
 # --------------------------------------------------------------------------------------
 # message builders (plain dicts; JSON-encoded by the writer thread)
 
@@ -250,15 +197,17 @@ def _time(ns: int) -> dict[str, int]:
     return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
 
 
-def _v3(p) -> dict[str, float]:
+def _v3(p: ArrayLike) -> dict[str, float]:
+    p = np.asarray(p, dtype=np.float64)
     return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
 
 
-def _q(q) -> dict[str, float]:
+def _q(q: ArrayLike) -> dict[str, float]:
+    q = np.asarray(q, dtype=np.float64)
     return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
 
 
-def _color(rgba) -> dict[str, float]:
+def _color(rgba: Sequence[float]) -> dict[str, float]:
     return {"r": float(rgba[0]), "g": float(rgba[1]), "b": float(rgba[2]), "a": float(rgba[3])}
 
 
@@ -270,21 +219,23 @@ _MODEL_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
                                "w": float(np.sqrt(0.5))}}
 
 
-def pose_in_frame(ns: int, position, orientation, frame_id: str = "world") -> dict[str, Any]:
+def pose_in_frame(ns: int, position: ArrayLike, orientation: ArrayLike,
+                  frame_id: str = "world") -> dict[str, Any]:
     """A ``foxglove.PoseInFrame`` message."""
     return {"timestamp": _time(ns), "frame_id": frame_id,
             "pose": {"position": _v3(position), "orientation": _q(orientation)}}
 
 
-def frame_transform(ns: int, position, orientation, parent: str = "world",
+def frame_transform(ns: int, position: ArrayLike, orientation: ArrayLike, parent: str = "world",
                     child: str = "tool") -> dict[str, Any]:
     """A ``foxglove.FrameTransform`` message (pose of ``child`` in ``parent``)."""
     return {"timestamp": _time(ns), "parent_frame_id": parent, "child_frame_id": child,
             "translation": _v3(position), "rotation": _q(orientation)}
 
 
-def scene_entity(ns: int, entity_id: str, *, frame_id: str = "world", lines=(), triangles=(),
-                 models=(), spheres=(), metadata: dict[str, str] | None = None) -> dict[str, Any]:
+def scene_entity(ns: int, entity_id: str, *, frame_id: str = "world", lines: _Items = (),
+                 triangles: _Items = (), models: _Items = (), spheres: _Items = (),
+                 metadata: dict[str, str] | None = None) -> dict[str, Any]:
     """A ``foxglove.SceneEntity`` (no lifetime: stays until replaced)."""
     return {"timestamp": _time(ns), "frame_id": frame_id, "id": entity_id,
             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
@@ -293,7 +244,8 @@ def scene_entity(ns: int, entity_id: str, *, frame_id: str = "world", lines=(), 
             "triangles": list(triangles), "texts": [], "models": list(models)}
 
 
-def line_primitive(points, color=(0.1, 0.4, 1.0, 1.0), thickness: float = 2.0,
+def line_primitive(points: ArrayLike, color: Sequence[float] = (0.1, 0.4, 1.0, 1.0),
+                   thickness: float = 2.0,
                    loop: bool = False) -> dict[str, Any]:
     """A ``foxglove.LinePrimitive`` (LINE_STRIP, thickness in screen pixels)."""
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -302,15 +254,17 @@ def line_primitive(points, color=(0.1, 0.4, 1.0, 1.0), thickness: float = 2.0,
             "colors": [], "indices": []}
 
 
-def sphere_primitive(position, diameter: float, color=(1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
+def sphere_primitive(position: ArrayLike, diameter: float,
+                     color: Sequence[float] = (1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
     """A ``foxglove.SpherePrimitive`` of ``diameter`` (m) at ``position``."""
     d = float(diameter)
     return {"pose": {"position": _v3(position), "orientation": _IDENTITY_POSE["orientation"]},
             "size": {"x": d, "y": d, "z": d}, "color": _color(color)}
 
 
-def arm_entity(ns: int, points, *, frame_id: str = "world", entity_id: str = "arm",
-               thickness: float = 0.1, color=(1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
+def arm_entity(ns: int, points: ArrayLike, *, frame_id: str = "world", entity_id: str = "arm",
+               thickness: float = 0.1,
+               color: Sequence[float] = (1.0, 0.45, 0.05, 1.0)) -> dict[str, Any]:
     """An arm drawn as a ``foxglove.SceneEntity``: a thick line (``thickness`` m, not
     screen pixels) through the joint origins ``points`` (k, 3), a sphere at each."""
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -321,7 +275,8 @@ def arm_entity(ns: int, points, *, frame_id: str = "world", entity_id: str = "ar
                         spheres=[sphere_primitive(p, 1.15 * thickness, grey) for p in P])
 
 
-def triangle_list(vertices, faces, color=(0.7, 0.72, 0.75, 0.85)) -> dict[str, Any]:
+def triangle_list(vertices: ArrayLike, faces: ArrayLike,
+                  color: Sequence[float] = (0.7, 0.72, 0.75, 0.85)) -> dict[str, Any]:
     """A ``foxglove.TriangleListPrimitive`` with indices (exact vertex coordinates)."""
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -329,14 +284,15 @@ def triangle_list(vertices, faces, color=(0.7, 0.72, 0.75, 0.85)) -> dict[str, A
             "colors": [], "indices": [int(i) for i in F.reshape(-1)]}
 
 
-def model_primitive(stl_bytes: bytes, color=(0.7, 0.72, 0.75, 1.0)) -> dict[str, Any]:
+def model_primitive(stl_bytes: bytes,
+                    color: Sequence[float] = (0.7, 0.72, 0.75, 1.0)) -> dict[str, Any]:
     """A ``foxglove.ModelPrimitive`` carrying binary STL bytes (base64 in JSON)."""
     return {"pose": _MODEL_POSE, "scale": {"x": 1.0, "y": 1.0, "z": 1.0}, "color": _color(color),
             "override_color": False, "url": "", "media_type": "model/stl",
             "data": base64.b64encode(stl_bytes).decode("ascii")}
 
 
-def scene_update(entities) -> dict[str, Any]:
+def scene_update(entities: _Items) -> dict[str, Any]:
     """A ``foxglove.SceneUpdate`` adding/replacing ``entities``."""
     return {"deletions": [], "entities": list(entities)}
 
@@ -347,7 +303,7 @@ def log_message(ns: int, message: str, level: str = "info", name: str = "meshdmp
             "name": name, "file": "", "line": 0}
 
 
-def stl_bytes(vertices, faces) -> bytes:
+def stl_bytes(vertices: ArrayLike, faces: ArrayLike) -> bytes:
     """Binary STL of a triangle mesh (float32 coordinates)."""
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -360,7 +316,7 @@ def stl_bytes(vertices, faces) -> bytes:
     return header + np.uint32(len(F)).tobytes() + rec.tobytes()
 
 
-def obj_text(vertices, faces, name: str = "mesh") -> bytes:
+def obj_text(vertices: ArrayLike, faces: ArrayLike, name: str = "mesh") -> bytes:
     """Wavefront OBJ with full float precision (lossless)."""
     lines = [f"# meshdmp export of {name}", f"o {name}"]
     lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(vertices, dtype=float).tolist()]
@@ -458,31 +414,6 @@ class Recording:
             Q[i] = (q["x"], q["y"], q["z"], q["w"])
         return t, P, Q
 
-    def validate(self, max_errors: int = 20) -> list[str]:
-        """Validate every JSON message against the JSON Schema stored in its channel's schema.
-
-        Also checks that schemas named ``foxglove.*`` carry the field lists of
-        :data:`SCHEMAS` (the published definitions).
-        """
-        errors: list[str] = []
-        parsed: dict[int, dict] = {}
-        for sid, (name, enc, data) in self.schemas.items():
-            if enc != "jsonschema":
-                errors.append(f"schema {name!r}: encoding {enc!r}, expected 'jsonschema'")
-                continue
-            parsed[sid] = json.loads(data)
-            if name in SCHEMAS and parsed[sid].get("required") != SCHEMAS[name]["required"]:
-                errors.append(f"schema {name!r}: required fields differ from Foxglove's")
-        for cid, _log, _pub, data in self.messages:
-            topic, enc, sid = self.channels[cid]
-            if enc != "json" or sid not in parsed:
-                continue
-            for e in validate_json(json.loads(data), parsed[sid]):
-                errors.append(f"{topic}: {e}")
-                if len(errors) >= max_errors:
-                    return errors
-        return errors
-
 
 def _read_linear(path: Path) -> Recording:
     from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
@@ -521,7 +452,7 @@ def _read_linear(path: Path) -> Recording:
     return rec
 
 
-def read_recording(path) -> Recording:
+def read_recording(path: str | os.PathLike[str]) -> Recording:
     """Read an MCAP recording, finished or truncated (a linear read; see :class:`Recording`).
 
     Raises
@@ -537,7 +468,7 @@ def read_recording(path) -> Recording:
     return rec
 
 
-def summarize(path) -> dict[str, Any]:
+def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
     """JSON-able summary: topics (schema, count, first/last s), span, attachments, metadata."""
     rec = read_recording(path)
     topics = rec.topics()
@@ -585,7 +516,8 @@ def _final_name(part: Path) -> Path:
     return out
 
 
-def salvage(part, output=None, *, remove: bool = True) -> SalvageResult:
+def salvage(part: str | os.PathLike[str], output: str | os.PathLike[str] | None = None, *,
+            remove: bool = True) -> SalvageResult:
     """Recover every complete chunk of a truncated MCAP file into a valid, indexed file.
 
     Parameters
@@ -608,7 +540,7 @@ def salvage(part, output=None, *, remove: bool = True) -> SalvageResult:
     out = Path(output) if output is not None else _final_name(part)
     tmp = out.with_name(out.name + ".salvage-tmp")
     with open(tmp, "wb") as f:
-        w = Writer(f, chunk_size=256 * 1024, compression=CompressionType.NONE)
+        w: Any = Writer(f, chunk_size=256 * 1024, compression=CompressionType.NONE)  # untyped
         w.start(profile="", library="meshdmp salvage")
         sid_map = {sid: w.register_schema(n, e, d) for sid, (n, e, d) in rec.schemas.items()}
         cid_map = {}
@@ -616,8 +548,8 @@ def salvage(part, output=None, *, remove: bool = True) -> SalvageResult:
             cid_map[cid] = w.register_channel(topic, enc, sid_map.get(sid, 0))
         for n, m, d in rec.attachments:
             w.add_attachment(0, 0, n, m, d)
-        for n, d in rec.metadata:
-            w.add_metadata(n, d)
+        for n, meta in rec.metadata:
+            w.add_metadata(n, meta)
         for seq, (cid, log, pub, data) in enumerate(rec.messages):
             if cid in cid_map:
                 w.add_message(cid_map[cid], log, data, pub, seq)
@@ -651,14 +583,15 @@ def _is_locked(path: Path) -> bool:
     return False
 
 
-def salvage_leftovers(directory, pattern: str = "*.mcap.part") -> list[SalvageResult]:
+def salvage_leftovers(directory: str | os.PathLike[str],
+                      pattern: str = "*.mcap.part") -> list[SalvageResult]:
     """Salvage every ``*.mcap.part`` in ``directory`` that no live writer holds.
 
     A writer holds an exclusive ``flock`` on its ``.part`` file; the kernel drops
     it when the process dies (even by SIGKILL), so a file that can be locked is a
     leftover.
     """
-    out = []
+    out: list[SalvageResult] = []
     d = Path(directory)
     if not d.is_dir():
         return out
@@ -714,10 +647,11 @@ class Recorder:
     #: seconds the writer thread sleeps when its queue is empty
     _POLL = 0.01
 
-    def __init__(self, path, mesh=None, *, mesh_source=None, mesh_as: str = "triangles",
+    def __init__(self, path: str | os.PathLike[str], mesh: Any = None, *,
+                 mesh_source: str | os.PathLike[str] | None = None, mesh_as: str = "triangles",
                  t0_ns: int | None = None, chunk_size: int = 32 * 1024,
                  flush_interval: float = 0.2, queue_size: int = 200_000,
-                 metadata: dict[str, Any] | None = None, salvage: bool = True):
+                 metadata: dict[str, Any] | None = None, salvage: bool = True) -> None:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
@@ -743,13 +677,13 @@ class Recorder:
                                  "choose another recording name") from None
         os.ftruncate(fd, 0)
         self._file = os.fdopen(fd, "wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size,
+        self._writer: Any = Writer(self._file, chunk_size=chunk_size,  # mcap's is untyped
                               compression=CompressionType.NONE)
         self._writer.start(profile="", library="meshdmp")
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
         self._seq = 0
-        self._queue: collections.deque = collections.deque()
+        self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
         self._queue_size = int(queue_size)
         self._stop = threading.Event()
         self._closed = False
@@ -771,11 +705,11 @@ class Recorder:
         """Unix ns of recorder time ``t`` (s)."""
         return self.t0_ns + int(round(float(t) * 1e9))
 
-    def _t(self, t) -> float:
+    def _t(self, t: float | None) -> float:
         return self.now() if t is None else float(t)
 
     # -- queue --------------------------------------------------------------------------
-    def _put(self, item) -> bool:
+    def _put(self, item: tuple[Any, ...]) -> bool:
         if self._closed:
             raise RecordingError(f"recorder {self.path} is closed")
         if len(self._queue) >= self._queue_size:
@@ -786,7 +720,8 @@ class Recorder:
         return True
 
     # -- public record API (cheap: enqueue only) ----------------------------------------
-    def record_mesh(self, mesh, *, source=None, mesh_as: str = "triangles", t: float | None = 0.0,
+    def record_mesh(self, mesh: Any, *, source: str | os.PathLike[str] | None = None,
+                    mesh_as: str = "triangles", t: float | None = 0.0,
                     topic: str = DEFAULT_TOPICS["mesh"]) -> None:
         """The workpiece: scene entity ``mesh`` on ``topic``, an attachment and metadata."""
         V = np.array(mesh.vertices, dtype=np.float64)
@@ -795,7 +730,8 @@ class Recorder:
         info = mesh.info() if hasattr(mesh, "info") else {"name": name}
         self._put(("mesh", topic, self.stamp_ns(self._t(t)), (V, F, name, mesh_as, source, info)))
 
-    def record_demo(self, t, positions, *, orientations=None, name: str = "demonstration",
+    def record_demo(self, t: ArrayLike, positions: ArrayLike, *,
+                    orientations: ArrayLike | None = None, name: str = "demonstration",
                     t_offset: float = 0.0, topic: str = DEFAULT_TOPICS["demo"],
                     pose_topic: str = DEFAULT_TOPICS["demo_pose"]) -> None:
         """A demonstration: a line entity on ``topic`` and one ``PoseInFrame`` per sample.
@@ -819,7 +755,7 @@ class Recorder:
                    (name, P, (1.0, 0.55, 0.1, 1.0), None)))
         self._put(("poses_ns", pose_topic, ns, (P, Q, "world")))
 
-    def record_plan(self, traj, *, t: float | None = None, name: str = "plan",
+    def record_plan(self, traj: Any, *, t: float | None = None, name: str = "plan",
                     topic: str = DEFAULT_TOPICS["plan"]) -> None:
         """A planned path as a line entity (plus the centre path if the centre moves).
 
@@ -833,7 +769,8 @@ class Recorder:
             C = None
         self._put(("line", topic, self.stamp_ns(self._t(t)), (name, P, (0.1, 0.4, 1.0, 1.0), C)))
 
-    def record_setpoints(self, t, positions, orientations, *, frame_id: str = "world",
+    def record_setpoints(self, t: ArrayLike, positions: ArrayLike, orientations: ArrayLike, *,
+                         frame_id: str = "world",
                          topic: str = DEFAULT_TOPICS["setpoints"]) -> None:
         """Commanded set-points as ``PoseInFrame``: one sample or arrays.
 
@@ -845,12 +782,15 @@ class Recorder:
         """
         self._put(("poses", topic, t, (positions, orientations, frame_id)))
 
-    def record_robot_pose(self, t, position, orientation, *, parent: str = "world",
+    def record_robot_pose(self, t: ArrayLike, position: ArrayLike, orientation: ArrayLike, *,
+                          parent: str = "world",
                           child: str = "tool", topic: str = DEFAULT_TOPICS["robot_pose"]) -> None:
         """Followed pose as ``FrameTransform`` ``parent`` -> ``child``: one sample or arrays."""
         self._put(("tf", topic, t, (position, orientation, parent, child)))
 
-    def record_frames(self, t, frames, *, topic: str = DEFAULT_TOPICS["robot_links"]) -> None:
+    def record_frames(self, t: float | None,
+                      frames: Iterable[tuple[str, str, ArrayLike, ArrayLike]], *,
+                      topic: str = DEFAULT_TOPICS["robot_links"]) -> None:
         """Several frames at one time as ``foxglove.FrameTransforms``.
 
         ``frames``: iterable of ``(parent, child, position (3,), quaternion (4,))``.
@@ -859,20 +799,22 @@ class Recorder:
                 for a, b, p, q in frames]
         self._put(("tfs", topic, self.stamp_ns(self._t(t)), rows))
 
-    def record_arm(self, t, points, *, frame_id: str = "world",
+    def record_arm(self, t: float | None, points: ArrayLike, *, frame_id: str = "world",
                    topic: str = DEFAULT_TOPICS["robot_arm"], thickness: float = 0.1) -> None:
         """The arm's joint origins (k, 3) in ``frame_id`` as a scene (:func:`arm_entity`)."""
         self._put(("arm", topic, self.stamp_ns(self._t(t)),
                    (np.array(points, dtype=np.float64), frame_id, float(thickness))))
 
-    def record_joint_state(self, t, names, position, velocity=(), effort=(), *,
+    def record_joint_state(self, t: float | None, names: Iterable[str], position: ArrayLike,
+                           velocity: ArrayLike = (), effort: ArrayLike = (), *,
                            topic: str = DEFAULT_TOPICS["joint_states"]) -> None:
         """Joint positions (rad), velocities (rad/s) and efforts (Nm) as ``meshdmp.JointState``."""
         self._put(("joints", topic, self.stamp_ns(self._t(t)),
                    (list(map(str, names)), np.array(position, dtype=np.float64),
                     np.array(velocity, dtype=np.float64), np.array(effort, dtype=np.float64))))
 
-    def record_log(self, t, message: str, level: str = "info", *, name: str = "meshdmp",
+    def record_log(self, t: float | None, message: str, level: str = "info", *,
+                   name: str = "meshdmp",
                    topic: str = DEFAULT_TOPICS["log"]) -> None:
         """An event as ``foxglove.Log`` (``level``: debug, info, warning, error, fatal)."""
         self._put(("log", topic, self.stamp_ns(self._t(t)), (message, level, name)))
@@ -890,7 +832,7 @@ class Recorder:
             self._channel_ids[topic] = cid
         return cid
 
-    def _emit(self, topic: str, schema: str, ns: int, obj: dict) -> None:
+    def _emit(self, topic: str, schema: str, ns: int, obj: dict[str, Any]) -> None:
         try:
             data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
         except ValueError:
@@ -900,16 +842,16 @@ class Recorder:
         self._writer.add_message(self._channel(topic, schema), int(ns), data, int(ns), self._seq)
         self.stats.written += 1
 
-    def _series(self, t, a, b):
-        t = np.asarray(t, dtype=np.float64)
-        if t.ndim == 0:
-            return [self.stamp_ns(float(t))], [a], [b]
+    def _series(self, t: ArrayLike, a: ArrayLike, b: ArrayLike) -> tuple[Any, Any, Any]:
+        tt = np.asarray(t, dtype=np.float64)
+        if tt.ndim == 0:
+            return [self.stamp_ns(float(tt))], [a], [b]
         A = np.asarray(a, dtype=np.float64)
         B = np.asarray(b, dtype=np.float64)
-        ns = (self.t0_ns + np.round(t * 1e9).astype(np.int64)).tolist()
+        ns = (self.t0_ns + np.round(tt * 1e9).astype(np.int64)).tolist()
         return ns, A, B
 
-    def _write(self, item) -> None:
+    def _write(self, item: tuple[Any, ...]) -> None:
         kind = item[0]
         if kind == "metadata":
             self._writer.add_metadata(item[1], item[2])
@@ -957,7 +899,8 @@ class Recorder:
                 prim = {"models": [model_primitive(stl_bytes(V, F))]}
             else:
                 prim = {"triangles": [triangle_list(V, F)]}
-            ent = scene_entity(when, "mesh", metadata={"name": name}, **prim)
+            ent = scene_entity(when, "mesh", metadata={"name": name},
+                               models=prim.get("models", ()), triangles=prim.get("triangles", ()))
             self._emit(topic, "foxglove.SceneUpdate", when, scene_update([ent]))
             src = Path(source) if source is not None else None
             if src is not None and src.is_file():
@@ -1025,5 +968,5 @@ class Recorder:
     def __enter__(self) -> "Recorder":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

@@ -23,7 +23,7 @@ MODES = ("peer", "client", "router")
 
 def make_config(*, mode: str | None = "peer", connect: Sequence[str] | None = None,
                 listen: Sequence[str] | None = None, multicast: bool | None = False,
-                config_file: str | os.PathLike | None = None,
+                config_file: str | os.PathLike[str] | None = None,
                 extra: dict[str, Any] | None = None) -> Any:
     """Build a ``zenoh.Config``.
 
@@ -84,7 +84,7 @@ def make_config(*, mode: str | None = "peer", connect: Sequence[str] | None = No
 
 
 def client_config(connect: Sequence[str] | None = None, *, mode: str = "peer",
-                  config_file: str | os.PathLike | None = None,
+                  config_file: str | os.PathLike[str] | None = None,
                   multicast: bool = False) -> Any:
     """Config of a client session: connect to ``connect`` (default :data:`DEFAULT_ENDPOINT`),
     listen nowhere."""

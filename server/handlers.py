@@ -170,8 +170,10 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
                            n_basis=getattr(skill, "n_basis", kwargs.get("n_basis")))
     if cat.recordings is not None:
         cat.recordings.fit(entry, t, X, record.to_dict())
+    report = skill.fit_report_
+    assert report is not None  # set by fit
     return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
-                        seconds=seconds, demo=skill.fit_report_.to_dict())
+                        seconds=seconds, demo=report.to_dict())
 
 
 def _finite_or_none(x: Any) -> float | None:

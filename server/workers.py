@@ -45,6 +45,7 @@ def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
     if spec.builtin:
         mesh = surfaces.builtin(spec.builtin)
     else:
+        assert spec.file is not None  # a MeshSpec names a built-in or a file (mesh_spec)
         mesh = meshdmp.load_mesh(spec.file, repair=spec.repair)
     cache = mesh.cache  # the mesh's own GeodesicCache: fit and rollout use it
     cache.max_bytes = int(spec.cache_mb * 2**20)

@@ -19,7 +19,8 @@ def register(subparsers) -> None:
                    help="write commanded vs followed pose over time to OUT.png and the path on "
                         "the mesh to OUT-3d.png")
     p.add_argument("--validate", action="store_true",
-                   help="check every message against the JSON schema its channel claims")
+                   help="check every message against the official Foxglove schemas (and the "
+                        "JSON schema its channel claims)")
     p.add_argument("--salvage", action="store_true",
                    help="for a .mcap.part: write the recoverable data to a valid .mcap first")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -35,6 +36,7 @@ def _fmt_ns(ns) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from meshdmp.apps.recording_check import foxglove_errors
     from meshdmp.protocol.recording import read_recording, salvage, summarize
 
     path = Path(args.file)
@@ -50,7 +52,7 @@ def _main(args: argparse.Namespace) -> int:
                   + (f" (the tail was cut: {res.error})" if res.error else ""))
             path = res.output
     s = summarize(path)
-    errors = read_recording(path).validate() if args.validate else None
+    errors = foxglove_errors(read_recording(path)) if args.validate else None
     if args.json:
         if errors is not None:
             s["validation_errors"] = errors
@@ -75,7 +77,7 @@ def _main(args: argparse.Namespace) -> int:
                 for e in errors[:10]:
                     print(f"    {e}")
             else:
-                print("  every message validates against its schema")
+                print("  every message validates against the official Foxglove schemas")
     if args.plot:
         from .plots import plot_recording
 

@@ -23,6 +23,7 @@ from meshdmp.client.client import Client
 from meshdmp.errors import NoServerError
 from meshdmp.protocol.recording import read_recording
 from meshdmp.apps.demo import free_port, stop_server_process, wait_for_server
+from meshdmp.apps.recording_check import foxglove_errors
 
 yaml = pytest.importorskip("yaml", reason="PyYAML (a dev dependency) reads compose.yaml")
 
@@ -199,4 +200,4 @@ def test_compose_commands_run_here(compose, tmp_path):
     assert any(n.startswith("stream-robot1-") for n in names), names  # the server's copy
     for r in recordings:
         rec = read_recording(r)
-        assert rec.complete and rec.validate() == [], r
+        assert rec.complete and foxglove_errors(rec) == [], r

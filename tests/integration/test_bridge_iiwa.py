@@ -18,6 +18,7 @@ from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance,
 from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import Pose, SimulatedImpedanceRobot
+from meshdmp.apps.recording_check import foxglove_errors
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,7 @@ def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
     tr = r.tracking
     assert tr["violations"] == 0 and tr["position_rms"] < 2e-3 and tr["force_mean"] > 5.0
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.validate() == []
+    assert foxglove_errors(rb) == []
     assert rb.topics()["/robot/joint_states"].count >= 1500 // 20
 
 

@@ -18,6 +18,7 @@ from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.limits import MotionLimits
 from meshdmp.protocol.recording import Recorder, read_recording, salvage_leftovers
 from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.apps.recording_check import foxglove_errors
 
 PUBLISHER = Path(__file__).with_name("_stream_publisher.py")
 ROOT = Path(__file__).resolve().parents[2]
@@ -144,7 +145,7 @@ def test_killed_server_is_noticed_the_bridge_stops_smoothly_and_recordings_survi
     assert (-np.diff(v_stop) * cfg.rate_hz).max() <= max(cfg.max_decel, v_stop[0] / cfg.stop_time) * 1.05
     # the bridge's recording is complete, valid, and equals what was commanded
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.complete and rb.validate() == []
+    assert rb.complete and foxglove_errors(rb) == []
     _, P_rec, Q_rec = rb.poses("/setpoints")
     np.testing.assert_array_equal(P_rec, h["commanded_position"])
     np.testing.assert_array_equal(Q_rec, h["commanded_orientation"])
@@ -156,7 +157,7 @@ def test_killed_server_is_noticed_the_bridge_stops_smoothly_and_recordings_survi
     assert (tmp_path / "server.mcap.part").exists()
     (res,) = salvage_leftovers(tmp_path)
     rs = read_recording(res.output)
-    assert rs.complete and rs.validate() == []
+    assert rs.complete and foxglove_errors(rs) == []
     t_ns, P_srv, _ = rs.poses("/setpoints")
     assert kill_ns - int(t_ns.max()) < 0.5e9
     assert np.isfinite(P_srv).all() and len(P_srv) > 300
@@ -181,7 +182,7 @@ def test_bad_setpoints_over_the_wire_are_rejected_and_never_reach_the_robot(tmp_
     assert np.abs(P[:, 2]).max() == 0.0
     assert np.abs(np.linalg.norm(P[:, :2], axis=1) - 0.05).max() < 1e-4
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.validate() == []
+    assert foxglove_errors(rb) == []
     rejected = [m["message"] for _, m in rb.decoded("/log") if "rejected set-point" in m["message"]]
     assert len(rejected) == 3
     (_, mesh_msg), = rb.decoded("/mesh")
@@ -248,17 +249,17 @@ def test_real_server_killed_mid_stream(tmp_path):
     assert report.rejected_total == 0 and report.played > 400
     _assert_smooth(robot, cfg, report)
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.complete and rb.validate() == []
+    assert rb.complete and foxglove_errors(rb) == []
     # the server's recordings: the fit was finished before the kill; the stream's is a
     # leftover .part that salvages into a valid file holding what was sent up to within
     # 0.5 s of the kill, and nothing that was not sent yet (at most the 50 ms lead ahead)
     rf = read_recording(srv_dir / f"fit-{skill}.mcap")
-    assert rf.complete and rf.validate() == []
+    assert rf.complete and foxglove_errors(rf) == []
     (part,) = srv_dir.glob(f"stream-{stream_id}-*.mcap.part")
     (res,) = salvage_leftovers(srv_dir)
     assert res.part == part and not part.exists()
     rs = read_recording(res.output)
-    assert rs.complete and rs.validate() == []
+    assert rs.complete and foxglove_errors(rs) == []
     assert {"/mesh", "/plan", "/setpoints", "/log"} <= set(rs.topics())
     t_ns, P_srv, _ = rs.poses("/setpoints")
     assert -0.05e9 <= kill_ns - int(t_ns.max()) < 0.5e9, (kill_ns - int(t_ns.max())) / 1e9
@@ -369,7 +370,7 @@ def test_stop_after_a_server_kill_stays_on_the_panel(tmp_path):
     assert report.rejected_total == 0 and report.played > 500
     _assert_smooth(robot, cfg, report)
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.complete and rb.validate() == []
+    assert rb.complete and foxglove_errors(rb) == []
     _, P, _ = rb.poses("/setpoints")
     np.testing.assert_array_equal(P, robot.history()["commanded_position"])
     surface = SurfaceDistance(mesh.vertices, mesh.faces)

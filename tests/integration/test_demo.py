@@ -13,6 +13,7 @@ from meshdmp.clearance import SurfaceDistance
 from meshdmp.rotations import quaternion_angle
 from meshdmp.protocol.recording import read_recording
 from meshdmp.apps import demo
+from meshdmp.apps.recording_check import foxglove_errors
 
 
 def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictures(
@@ -42,7 +43,7 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
 
     # the bridge's recording: complete, valid, commanded and followed at the same ticks, the arm
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.complete and rb.validate() == []
+    assert rb.complete and foxglove_errors(rb) == []
     assert set(rb.topics()) == {"/mesh", "/setpoints", "/robot/pose", "/log", "/robot/joint_states",
                                 "/robot/links", "/robot/arm"}
     tc, Pc, Qc = rb.poses("/setpoints")
@@ -71,7 +72,7 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert [p.name.split("-", 1)[0] for p in server] == ["fit", "plan", "stream"], server
     for p in server:
         rec = read_recording(p)
-        assert rec.complete and rec.validate() == [], p
+        assert rec.complete and foxglove_errors(rec) == [], p
         assert str(p.relative_to(tmp_path)) in out
     _, P_srv, Q_srv = read_recording(server[2]).poses("/setpoints")
     csv = np.loadtxt(tmp_path / "service_stream.csv", delimiter=",", skiprows=1)

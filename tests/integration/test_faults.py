@@ -29,6 +29,7 @@ from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import SimulatedImpedanceRobot
 from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
+from meshdmp.apps.recording_check import foxglove_errors
 
 MESH = "plane"
 #: the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: the bridge's speed limit is raised
@@ -103,7 +104,7 @@ def assert_recordings_readable(directory: Path) -> dict[str, int]:
     kinds: dict[str, int] = {}
     for f in files:
         rec = read_recording(f)
-        assert rec.error is None and rec.validate() == [], (f, rec.error)
+        assert rec.error is None and foxglove_errors(rec) == [], (f, rec.error)
         kinds[f.name.split("-")[0]] = kinds.get(f.name.split("-")[0], 0) + 1
     return kinds
 
@@ -241,7 +242,7 @@ def test_router_restarted_under_a_stream(tmp_path):
                                                                     bridge.events)
     assert bridge.rejected_total == 0 and bridge.played > 500
     rb = read_recording(tmp_path / "bridge.mcap")
-    assert rb.complete and rb.validate() == []
+    assert rb.complete and foxglove_errors(rb) == []
     print(f"\nrouter SIGKILL mid-stream: bridge {bridge.outcome} ({bridge.message}), stop "
           f"{bridge.stop_duration:.3f} s; queries answered again {back:.2f} s after the router "
           "restart, same server, skills kept")
@@ -300,7 +301,7 @@ def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path)
     assert len(salvaged) == 2 and not list(tmp_path.glob("*.part")), salvaged
     for f in salvaged:
         rec = read_recording(f)
-        assert rec.error is None and rec.validate() == [] and rec.topics()["/setpoints"].count
+        assert rec.error is None and foxglove_errors(rec) == [] and rec.topics()["/setpoints"].count
     print(f"\nbridge SIGKILL: leftover held {killed.topics()['/setpoints'].count} set-points, "
           f"salvaged on the next start; the server's stream completed "
           f"({done['chunks_sent']} chunks); the next bridge run completed")

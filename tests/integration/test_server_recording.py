@@ -24,6 +24,7 @@ from meshdmp.protocol import messages as msg
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.apps import demo
 from meshdmp.server.config import load_config
+from meshdmp.apps.recording_check import foxglove_errors
 
 FOXGLOVE = {"/mesh": "foxglove.SceneUpdate", "/demo": "foxglove.SceneUpdate",
             "/demo/pose": "foxglove.PoseInFrame", "/plan": "foxglove.SceneUpdate",
@@ -47,7 +48,7 @@ def _check(path: Path, topics: dict[str, int | None]) -> object:
     """Complete, valid, Foxglove schemas, the expected topics (count or None = any)."""
     rec = read_recording(path)
     assert rec.complete and rec.error is None
-    assert rec.validate() == []
+    assert foxglove_errors(rec) == []
     found = rec.topics()
     assert set(found) == set(topics), sorted(found)
     for topic, count in topics.items():

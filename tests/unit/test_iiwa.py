@@ -20,6 +20,7 @@ from meshdmp.rotations import quaternion_to_matrix
 from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.robot import Pose
+from meshdmp.apps.recording_check import foxglove_errors
 
 
 @pytest.fixture(scope="module")
@@ -193,7 +194,7 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
     finally:
         robot.close()
     r = read_recording(tmp_path / "arm.mcap")
-    assert r.complete and r.validate() == []
+    assert r.complete and foxglove_errors(r) == []
     topics = r.topics()
     assert {"/robot/joint_states", "/robot/links", "/robot/arm", "/setpoints", "/robot/pose"} <= set(topics)
     assert topics["/robot/links"].schema == "foxglove.FrameTransforms"

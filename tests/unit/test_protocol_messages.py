@@ -251,3 +251,25 @@ def test_a_fit_frame_is_centre_or_velocity():
     assert msg.FitRequest.decode(json.dumps(good)).frame == "centre"
     with pytest.raises(ProtocolError, match="expected one of: centre, velocity"):
         msg.FitRequest.decode(json.dumps({**good, "frame": "world"}))
+
+
+def test_another_version_is_refused_as_such_whatever_else_it_carries():
+    # the version is checked before the fields: a version-2 request with fields this side
+    # does not know (or of other types) is unsupported_version, not bad_request
+    for cls in (msg.PlanRequest, msg.FitRequest, msg.MeshesRequest):
+        with pytest.raises(UnsupportedVersionError, match="version 2; this side speaks version 1"):
+            cls.decode(json.dumps({"version": 2, "skill": 7, "demo": "x", "v2_field": [1]}))
+    with pytest.raises(ProtocolError, match=r"Expected `int`, got `str` - at `\$.version`"):
+        msg.PlanRequest.decode(json.dumps({"version": "1", "skill": "sk_1"}))
+
+
+def test_arrays_are_held_as_float64_numpy_and_defaults_are_not_sent():
+    req = msg.FitRequest.decode(json.dumps({"version": 1, "demo": {
+        "t": list(range(12)), "positions": [[i, 0, 1] for i in range(12)]}}))
+    assert req.demo.t.dtype == np.float64 and req.demo.t.shape == (12,)
+    assert req.demo.positions.shape == (12, 3) and req.demo.positions[3, 0] == 3.0
+    plan = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "start": [1, 2, 3],
+                                              "limits": {"max_speed": 0.5}}))
+    assert plan.start.tolist() == [1.0, 2.0, 3.0] and plan.limits.max_speed == 0.5
+    assert plan.limits.max_jump == 0.005  # absent limits: MotionLimits' defaults
+    assert json.loads(msg.PlanRequest(skill="sk_1").encode()) == {"version": 1, "skill": "sk_1"}

@@ -23,28 +23,8 @@ from meshdmp.protocol.recording import (
     read_recording,
     salvage_leftovers,
     summarize,
-    validate_json,
 )
-
-# ``required`` lists of the published Foxglove JSON schemas (foxglove-sdk, schemas/jsonschema)
-PUBLISHED_REQUIRED = {
-    "foxglove.PoseInFrame": ["timestamp", "frame_id", "pose"],
-    "foxglove.FrameTransform": ["timestamp", "parent_frame_id", "child_frame_id", "translation",
-                                "rotation"],
-    "foxglove.SceneUpdate": ["deletions", "entities"],
-    "foxglove.Log": ["timestamp", "level", "message", "name", "file", "line"],
-}
-PUBLISHED_NESTED = {
-    "SceneEntity": ["timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows",
-                    "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"],
-    "LinePrimitive": ["type", "pose", "thickness", "scale_invariant", "points", "color", "colors",
-                      "indices"],
-    "TriangleListPrimitive": ["pose", "points", "color", "colors", "indices"],
-    "ModelPrimitive": ["pose", "scale", "color", "override_color", "url", "media_type", "data"],
-    "Pose": ["position", "orientation"],
-    "Quaternion": ["x", "y", "z", "w"],
-}
-
+from meshdmp.apps.recording_check import foxglove_errors, message_errors, official, schema_errors
 
 def _small_mesh():
     # a 2x2 grid of quads (exact binary fractions are not needed: floats must round-trip)
@@ -61,35 +41,44 @@ def _small_mesh():
                            info=lambda: {"name": "grid", "n_vertices": 9, "n_faces": 8})
 
 
-def test_schemas_carry_the_published_required_fields():
-    for name, req in PUBLISHED_REQUIRED.items():
-        assert SCHEMAS[name]["required"] == req
-    ent = SCHEMAS["foxglove.SceneUpdate"]["properties"]["entities"]["items"]
-    assert ent["required"] == PUBLISHED_NESTED["SceneEntity"]
-    props = ent["properties"]
-    assert props["lines"]["items"]["required"] == PUBLISHED_NESTED["LinePrimitive"]
-    assert props["triangles"]["items"]["required"] == PUBLISHED_NESTED["TriangleListPrimitive"]
-    assert props["models"]["items"]["required"] == PUBLISHED_NESTED["ModelPrimitive"]
-    pose = SCHEMAS["foxglove.PoseInFrame"]["properties"]["pose"]
-    assert pose["required"] == PUBLISHED_NESTED["Pose"]
-    assert pose["properties"]["orientation"]["required"] == PUBLISHED_NESTED["Quaternion"]
+def test_the_declared_schemas_are_the_official_definitions():
+    # every foxglove.* JSON Schema written into the files has, at every level, the fields of
+    # Foxglove's official definition (foxglove-schemas-protobuf), all required
+    foxglove = [name for name in SCHEMAS if name.startswith("foxglove.")]
+    assert len(foxglove) == 5
+    for name in foxglove:
+        assert schema_errors(SCHEMAS[name], official(name).DESCRIPTOR) == [], name
+    # and the check can fail: a field missing two levels down, a renamed field, one not required
+    broken = json.loads(json.dumps(SCHEMAS["foxglove.PoseInFrame"]))
+    del broken["properties"]["pose"]["properties"]["orientation"]["properties"]["w"]
+    assert "$.pose.orientation: declares fields ['x', 'y', 'z']" in \
+        schema_errors(broken, official("foxglove.PoseInFrame").DESCRIPTOR)[0]
+    broken = json.loads(json.dumps(SCHEMAS["foxglove.Log"]))
+    broken["required"].remove("line")
+    assert "requires" in schema_errors(broken, official("foxglove.Log").DESCRIPTOR)[0]
+    assert official("meshdmp.JointState") is None and official("foxglove.NoSuch") is None
 
 
-def test_validator_catches_missing_fields_wrong_types_and_bad_enums():
-    schema = SCHEMAS["foxglove.PoseInFrame"]
+def test_official_check_catches_missing_fields_wrong_types_bad_times_and_enums():
     good = {"timestamp": {"sec": 1, "nsec": 2}, "frame_id": "world",
             "pose": {"position": {"x": 0, "y": 0.5, "z": 1}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
-    assert validate_json(good, schema) == []
+    assert message_errors("foxglove.PoseInFrame", good) == []
     bad = json.loads(json.dumps(good))
     del bad["pose"]["orientation"]["w"]
-    bad["frame_id"] = 3
     bad["timestamp"]["nsec"] = 10**9
-    errs = validate_json(bad, schema)
-    assert any("missing required field 'w'" in e for e in errs)
-    assert any("frame_id: expected string" in e for e in errs)
-    assert any("maximum" in e for e in errs)
+    errs = message_errors("foxglove.PoseInFrame", bad)
+    assert any("$.pose.orientation: missing field 'w'" in e for e in errs), errs
+    assert any("$.timestamp" in e and "out of range" in e for e in errs), errs
+    bad = {**good, "frame_id": 3}
+    assert "frame_id" in message_errors("foxglove.PoseInFrame", bad)[0]
+    bad = {**good, "colour": "red"}
+    assert "no field named \"colour\"" in message_errors("foxglove.PoseInFrame", bad)[0]
     log = {"timestamp": {"sec": 0, "nsec": 0}, "level": 9, "message": "", "name": "", "file": "", "line": 0}
-    assert any("oneOf" in e for e in validate_json(log, SCHEMAS["foxglove.Log"]))
+    assert "9 is not a value of foxglove.Log.Level" in message_errors("foxglove.Log", log)[0]
+    assert "Value out of range" in message_errors("foxglove.Log", {**log, "level": 2, "line": -1})[0]
+    model = {"pose": good["pose"], "scale": {"x": 1, "y": 1, "z": 1}, "color": {"r": 1, "g": 1, "b": 1, "a": 1},
+             "override_color": False, "url": "", "media_type": "model/stl", "data": "not base64!"}
+    assert message_errors("foxglove.ModelPrimitive", model)  # the STL bytes must be base64
 
 
 def test_round_trip_is_lossless_and_valid(tmp_path):
@@ -114,7 +103,7 @@ def test_round_trip_is_lossless_and_valid(tmp_path):
     assert path.exists() and not (tmp_path / "run.mcap.part").exists()
     r = read_recording(path)
     assert r.complete and r.error is None
-    assert r.validate() == []
+    assert foxglove_errors(r) == []
     ts, P2, Q2 = r.poses("/setpoints")
     np.testing.assert_array_equal(P2, P)
     np.testing.assert_array_equal(Q2, Q)
@@ -170,7 +159,7 @@ def test_model_primitive_carries_stl_bytes(tmp_path):
     with Recorder(path, mesh=mesh, mesh_as="model"):
         pass
     r = read_recording(path)
-    assert r.validate() == []
+    assert foxglove_errors(r) == []
     (_, msg), = r.decoded("/mesh")
     model = msg["entities"][0]["models"][0]
     stl = base64.b64decode(model["data"])
@@ -229,7 +218,7 @@ def test_killed_writer_leaves_a_part_that_salvages_to_within_half_a_second(tmp_p
     results = salvage_leftovers(tmp_path)
     assert len(results) == 1 and results[0].output == path and not part.exists()
     r = read_recording(path)
-    assert r.complete and r.validate() == []
+    assert r.complete and foxglove_errors(r) == []
     _, P2, _ = r.poses("/setpoints")
     np.testing.assert_array_equal(P2, P)
     assert P2[-1, 0] > 1.5 - 0.5  # the child's clock reached >= 1.5 s: at most 0.5 s is lost
