@@ -12,7 +12,7 @@ from pathlib import Path
 def register(subparsers) -> None:
     """Add the ``bridge`` sub-command."""
     p = subparsers.add_parser(
-        "bridge", help="robot side: play a set-point stream out at 1 kHz to a robot backend",
+        "bridge",
         description="Subscribe to meshdmp/v1/stream/STREAM_ID/*, play the set-points out at "
                     "1 kHz to a simulated robot under Cartesian impedance (K = blkdiag(2500, "
                     "2500, 1200, 180, 180, 180)): the KUKA LBR iiwa 14 in pybullet pressing on "

@@ -1,8 +1,10 @@
-"""The ``meshdmp`` command.
+"""The ``meshdmp`` command: a dispatcher that imports a command's module only when it runs.
 
-Sub-commands live beside the code they drive; each module below exposes
-``register(subparsers)`` and must be cheap to import (no zenoh at module top),
-so ``meshdmp --help`` stays fast and lists everything.
+:data:`COMMANDS` names every command, the module that implements it and its one-line help;
+``meshdmp --help`` is printed from that table alone. ``meshdmp CMD ...`` imports the one
+module of ``CMD`` and lets its ``register(subparsers)`` add the command's parser (with its
+description and arguments; a module may register several commands, e.g. ``demo``, ``fit``
+and ``rollout``); the one-line help stays in the table only.
 """
 
 from __future__ import annotations
@@ -10,46 +12,89 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import Any, NamedTuple
 
-#: modules that add sub-commands, in the order they appear in ``--help``
-COMMAND_MODULES = (
-    "meshdmp.apps.library_cmds",             # demo, fit, rollout (library; local files)
-    "meshdmp.apps.inspect_cmd",    # inspect
-    "meshdmp.apps.serve",       # serve
-    "meshdmp.apps.client_cmds",       # meshes, skills, plan, stream, warmup
-    "meshdmp.apps.bridge_cmd",  # bridge (robot side)
-    "meshdmp.apps.gui_cmd",   # gui (the operator's page; viser imported when it runs)
-    "meshdmp.apps.paper_cmd",        # paper (reproduce the experiments)
+
+class Command(NamedTuple):
+    """One row of the command table."""
+
+    module: str
+    help: str
+
+
+#: every command, in the order ``meshdmp --help`` lists them: name -> (module, one-line help)
+COMMANDS: dict[str, Command] = {
+    "demo": Command("meshdmp.apps.library_cmds",
+                    "run the main job on built-in defaults (service demo; --local for the "
+                    "library demo)"),
+    "fit": Command("meshdmp.apps.library_cmds",
+                   "learn a skill from a demonstration CSV (t,x,y,z) on a mesh"),
+    "rollout": Command("meshdmp.apps.library_cmds",
+                       "run a skill on a mesh and write the trajectory CSV (and a plot)"),
+    "inspect": Command("meshdmp.apps.inspect_cmd",
+                       "summarise an MCAP recording (topics, counts, time span) and plot it"),
+    "serve": Command("meshdmp.apps.serve",
+                     "run the planning server (zenoh): meshes, skills, plans, 1 kHz set-point "
+                     "streams"),
+    "router": Command("meshdmp.apps.serve",
+                      "run a zenoh router (scale-out: several servers behind one endpoint)"),
+    "meshes": Command("meshdmp.apps.client_cmds", "list the meshes the servers serve"),
+    "skills": Command("meshdmp.apps.client_cmds", "list, show or delete stored skills"),
+    "plan": Command("meshdmp.apps.client_cmds", "plan a trajectory on a server"),
+    "stream": Command("meshdmp.apps.client_cmds",
+                      "stream 1 kHz set-points from a server and report"),
+    "warmup": Command("meshdmp.apps.client_cmds", "admin: warm a server's geodesic cache"),
+    "bridge": Command("meshdmp.apps.bridge_cmd",
+                      "robot side: play a set-point stream out at 1 kHz to a robot backend"),
+    "gui": Command("meshdmp.apps.gui_cmd",
+                   "the operator's page: pick centre and start on the part, preview, run"),
+    "paper": Command("meshdmp.apps.paper_cmd",
+                     "reproduce the paper's experiments (numbers + PNG figures)"),
+}
+
+DESCRIPTION = (
+    "MeshDMP: learn rhythmic motions (polishing, grinding, cleaning) from one "
+    "demonstration and run them on any triangle mesh; plan them through a Zenoh "
+    "service and stream 1 kHz set-points to a robot."
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="meshdmp",
-        description=(
-            "MeshDMP: learn rhythmic motions (polishing, grinding, cleaning) from one "
-            "demonstration and run them on any triangle mesh; plan them through a Zenoh "
-            "service and stream 1 kHz set-points to a robot."
-        ),
-    )
+def _parser() -> tuple[argparse.ArgumentParser, Any]:
+    parser = argparse.ArgumentParser(prog="meshdmp", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a part not built yet
-            if exc.name != name:
-                raise
-            continue
-        module.register(sub)
+    return parser, sub
+
+
+def table_parser() -> argparse.ArgumentParser:
+    """The parser of ``meshdmp --help``: every command with its help, no module imported."""
+    parser, sub = _parser()
+    for name, command in COMMANDS.items():
+        p = sub.add_parser(name, help=command.help, add_help=False)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def command_parser(name: str) -> argparse.ArgumentParser:
+    """The full parser of command ``name``: imports its module and lets it register.
+
+    Raises
+    ------
+    KeyError
+        ``name`` is not in :data:`COMMANDS`.
+    """
+    parser, sub = _parser()
+    importlib.import_module(COMMANDS[name].module).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:  # --help, no command, or an unknown one
+        table = table_parser()
+        table.parse_args(argv)  # exits on --help or an unknown command
+        table.print_help()
         return 2
+    args = command_parser(argv[0]).parse_args(argv)
     from meshdmp.errors import MeshDMPError
 
     try:

@@ -32,8 +32,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the raw JSON replies")
 
 
-def _parser(sub: Any, name: str, help: str, description: str) -> argparse.ArgumentParser:
-    p = sub.add_parser(name, help=help, description=description, epilog=COMMON_EPILOG,
+def _parser(sub: Any, name: str, description: str) -> argparse.ArgumentParser:
+    p = sub.add_parser(name, description=description, epilog=COMMON_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p)
     return p
@@ -55,11 +55,11 @@ def _plan_args(p: argparse.ArgumentParser, required: bool = True) -> None:
 
 
 def register(subparsers: Any) -> None:
-    p = _parser(subparsers, "meshes", "list the meshes the servers serve",
+    p = _parser(subparsers, "meshes",
                 "List every mesh served by every reachable server, with its size and extent.")
     p.set_defaults(func=cmd_meshes)
 
-    p = _parser(subparsers, "skills", "list, show or delete stored skills",
+    p = _parser(subparsers, "skills",
                 "List the skills stored on the servers (fit them with `meshdmp fit --connect`). "
                 "--get prints or saves one skill's parameters; --delete removes it (admin key).")
     g = p.add_mutually_exclusive_group()
@@ -69,7 +69,7 @@ def register(subparsers: Any) -> None:
                    "usable by `meshdmp rollout --skill`")
     p.set_defaults(func=cmd_skills)
 
-    p = _parser(subparsers, "plan", "plan a trajectory on a server",
+    p = _parser(subparsers, "plan",
                 "Ask a server to roll a stored skill out on a mesh; prints a summary and "
                 "optionally writes the trajectory CSV (t, position, velocity, normal, "
                 "quaternion xyzw, hit_boundary).")
@@ -78,7 +78,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", metavar="CSV", help="write the trajectory here")
     p.set_defaults(func=cmd_plan)
 
-    p = _parser(subparsers, "stream", "stream 1 kHz set-points from a server and report",
+    p = _parser(subparsers, "stream",
                 "Subscribe to a new stream, ask a server to plan and stream it, receive every "
                 "chunk and report counts, gaps, send lateness and latency. --stop ID stops a "
                 "running stream instead ('*' stops all).")
@@ -92,7 +92,7 @@ def register(subparsers: Any) -> None:
                    "('*': every stream of every server)")
     p.set_defaults(func=cmd_stream)
 
-    p = _parser(subparsers, "warmup", "admin: warm a server's geodesic cache",
+    p = _parser(subparsers, "warmup",
                 "Build the geodesic structures of centres (or along a path) ahead of planning, "
                 "on every server serving the mesh; prints progress and cache statistics.")
     p.add_argument("--mesh", required=True, help="mesh name on the server")

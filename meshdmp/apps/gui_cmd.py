@@ -9,7 +9,7 @@ import argparse
 def register(subparsers) -> None:
     """Add the ``gui`` sub-command."""
     p = subparsers.add_parser(
-        "gui", help="the operator's page: pick centre and start on the part, preview, run",
+        "gui",
         description="Serve a web page (viser) that is a client of the planning service: choose "
                     "a mesh and a skill (or fit one), click the centre and the start on the "
                     "part, preview the plan coloured by boundary hits, tool clearance and "

@@ -10,7 +10,7 @@ from pathlib import Path
 def register(subparsers) -> None:
     """Add the ``inspect`` sub-command."""
     p = subparsers.add_parser(
-        "inspect", help="summarise an MCAP recording (topics, counts, time span) and plot it",
+        "inspect",
         description="Print what an MCAP recording holds: topics with their schemas and message "
                     "counts, the time span, attachments and metadata. A truncated file (a "
                     "'.mcap.part' left by a crash) is read up to its last complete chunk.")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -59,7 +60,8 @@ def cmd_fit(args) -> int:
     skill.save(args.out)
     print(f"fitted {len(t)} samples on {mesh.name} ({len(mesh.vertices)} vertices): period {skill.period_:.4f} s, "
           f"reproduction RMSE {skill.rmse_:.3g}, reference radius {skill.reference_radius_:.4g}")
-    print(skill.fit_report_.summary())
+    if skill.fit_report_ is not None:  # fit() sets it
+        print(skill.fit_report_.summary())
     print(f"wrote {args.out}")
     return 0
 
@@ -128,10 +130,9 @@ def cmd_demo(args) -> int:
     return local_demo(args)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     p = sub.add_parser(
         "demo",
-        help="run the main job on built-in defaults (service demo; --local for the library demo)",
         description="Run MeshDMP end to end on the built-in 0.4 m panel: start a planning server on loopback, "
         "fit the built-in figure-8 through a query, plan, and stream 15 s of 1 kHz set-points to the "
         "robot-side bridge driving a simulated impedance robot; record MCAP files and draw PNG pictures "
@@ -148,7 +149,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "fit",
-        help="learn a skill from a demonstration CSV (t,x,y,z) on a mesh",
         description="Fit a MeshDMP to a recording of one or several cycles (timestamps need not be uniform). "
         "The period is estimated from the recording unless --period is given; noise is smoothed; a tool hovering "
         "within the mesh's offset tolerance is projected onto the part. Prints what it found (period, cycles, "
@@ -181,7 +181,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "rollout",
-        help="run a skill on a mesh and write the trajectory CSV (and a plot)",
         description="Integrate a fitted skill on any mesh. The pattern is scaled by the start's geodesic "
         "distance to the centre relative to the demonstration's.",
     )

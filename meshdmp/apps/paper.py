@@ -942,10 +942,24 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     return _save(plt, fig, out)
 
 
+def plot_iiwa_tracking_and_limits(run, out: Path, label: str, *, tracking_title: str,
+                                  limits_title: str) -> list[Path]:
+    """The two figures of one iiwa14 run: ``out/<label>_tracking.png`` (commanded vs followed
+    pose over time, :func:`meshdmp.apps.plots.plot_tracking`) and
+    ``out/<label>_force_limits.png`` (:func:`plot_iiwa_run`)."""
+    from .plots import plot_tracking
+
+    h = run.history
+    return [plot_tracking(h["t"], h["commanded_position"], h["followed_position"],
+                          out / f"{label}_tracking.png",
+                          commanded_orientation=h["commanded_orientation"],
+                          followed_orientation=h["followed_orientation"], title=tracking_title),
+            plot_iiwa_run(run, out / f"{label}_force_limits.png", title=limits_title)]
+
+
 def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = False) -> ExperimentResult:
     """§IV-B/C on the simulated iiwa14: the ellipse at a fixed centre, the circle with a moving centre."""
     from meshdmp import surfaces
-    from .plots import plot_tracking
 
     t0 = time.perf_counter()
     res = ExperimentResult("iiwa_fender", "§IV-B/C on the paper's robot: a simulated KUKA LBR iiwa 14 "
@@ -961,15 +975,10 @@ def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = Fals
     traj, Q, run = iiwa_case(mesh, skill, start=start, centre=g, duration=t_fixed, out=out,
                              label="iiwa_fender_ellipse")
     res.rows.append(_iiwa_row(f"ellipse, fixed centre, {t_fixed:g} s", traj, run, mesh))
-    h = run.history
-    res.figures.append(plot_tracking(h["t"], h["commanded_position"], h["followed_position"],
-                                     out / "iiwa_fender_ellipse_tracking.png",
-                                     commanded_orientation=h["commanded_orientation"],
-                                     followed_orientation=h["followed_orientation"],
-                                     title="Fig. 3(b): ellipse on the fender, iiwa14: commanded "
-                                           "(dashed) vs followed (solid)"))
-    res.figures.append(plot_iiwa_run(run, out / "iiwa_fender_ellipse_force_limits.png",
-                                     title="ellipse, fixed centre: contact force and joint-limit margins"))
+    res.figures += plot_iiwa_tracking_and_limits(
+        run, out, "iiwa_fender_ellipse",
+        tracking_title="Fig. 3(b): ellipse on the fender, iiwa14: commanded (dashed) vs followed (solid)",
+        limits_title="ellipse, fixed centre: contact force and joint-limit margins")
     res.figures.append(plot_crest_poses(mesh, run, out / "iiwa_fender_crest_poses.png",
                                         title="Fig. 4: end-effector poses crossing the crest"))
     # circle, centre moving at constant speed (Fig. 5)
@@ -985,15 +994,12 @@ def run_iiwa_fender(out: Path, *, shared: Path | None = None, quick: bool = Fals
     traj2, Q2, run2 = iiwa_case(mesh, circle, start=start, centre=centre, duration=t_moving,
                                 out=out, label="iiwa_fender_circle_moving")
     res.rows.append(_iiwa_row(f"circle, centre moving, {t_moving:g} s", traj2, run2, mesh))
+    res.figures += plot_iiwa_tracking_and_limits(
+        run2, out, "iiwa_fender_moving",
+        tracking_title="Fig. 5(b): circle with a moving centre, iiwa14: commanded (dashed) vs "
+                       "followed (solid)",
+        limits_title="circle, moving centre: contact force and joint-limit margins")
     h2 = run2.history
-    res.figures.append(plot_tracking(h2["t"], h2["commanded_position"], h2["followed_position"],
-                                     out / "iiwa_fender_moving_tracking.png",
-                                     commanded_orientation=h2["commanded_orientation"],
-                                     followed_orientation=h2["followed_orientation"],
-                                     title="Fig. 5(b): circle with a moving centre, iiwa14: "
-                                           "commanded (dashed) vs followed (solid)"))
-    res.figures.append(plot_iiwa_run(run2, out / "iiwa_fender_moving_force_limits.png",
-                                     title="circle, moving centre: contact force and joint-limit margins"))
     xs = np.linspace(-0.25, 0.25, 101)
     crest = np.column_stack([xs, 0.4 * xs ** 2, np.zeros_like(xs)])
     res.figures.append(plot_top_view(

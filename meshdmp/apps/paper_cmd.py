@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
@@ -18,11 +19,10 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: Any) -> None:
     from_names = "paper_surface, frames, fig2, fender, iiwa_fender"
     p = sub.add_parser(
         "paper",
-        help="reproduce the paper's experiments (numbers + PNG figures)",
         description="Run the paper's experiments and print a table of numbers for each: §IV-A (the generated "
         "surface, Fig. 1), the forcing frames' stability, Fig. 2 (a plane-learned figure-8 on tori and the "
         "bunny), the fender stand-in (ellipse on a scanned car panel, fixed and moving centre) and the fender "

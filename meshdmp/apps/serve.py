@@ -31,7 +31,6 @@ Keys and messages: protocol/README.md. Stop with Ctrl-C (streams end with reason
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "serve",
-        help="run the planning server (zenoh): meshes, skills, plans, 1 kHz set-point streams",
         description="Run a MeshDMP planning server. It preloads meshes, warms geodesic caches, "
         "answers zenoh queries for fitting and planning (in worker processes) and streams "
         "set-points. Skills are kept in SQLite and survive restarts.",
@@ -67,7 +66,7 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=cmd_serve)
 
     p = subparsers.add_parser(
-        "router", help="run a zenoh router (scale-out: several servers behind one endpoint)",
+        "router",
         description="Run a zenoh router: a Python zenoh session in router mode (no zenohd "
         "binary needed). Start servers with `meshdmp serve --mode client --listen none "
         "--connect ENDPOINT` and point clients at the router; zenoh routes each query to a "
@@ -198,7 +197,7 @@ def build_config(args: argparse.Namespace) -> Any:
 def _stop_on_signals(stop: threading.Event) -> dict[int, Any]:
     """SIGINT/SIGTERM set ``stop`` (no KeyboardInterrupt: a second Ctrl-C cannot break the
     orderly shutdown); returns the previous handlers."""
-    previous = {}
+    previous: dict[int, Any] = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, lambda *_: stop.set())
     return previous

@@ -216,7 +216,7 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
 
 def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path):
     """``meshdmp paper --only iiwa_fender``'s figures and table row, on the short run."""
-    from meshdmp.apps.paper import _iiwa_row, plot_crest_poses, plot_iiwa_run
+    from meshdmp.apps.paper import _iiwa_row, plot_crest_poses, plot_iiwa_tracking_and_limits
 
     _, run = fender_run
     row = _iiwa_row("ellipse", ellipse_plan, run, fender)
@@ -226,7 +226,11 @@ def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path)
     tcp = run.arm[:, -1]
     d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
     assert (d > 0.02).any() and (d < -0.02).any()
-    for fig in (plot_iiwa_run(run, tmp_path / "limits.png", title="t"),
-                plot_crest_poses(fender, run, tmp_path / "crest.png", title="t")):
+    figures = [*plot_iiwa_tracking_and_limits(run, tmp_path, "ellipse", tracking_title="t",
+                                              limits_title="t"),
+               plot_crest_poses(fender, run, tmp_path / "crest.png", title="t")]
+    assert [f.name for f in figures] == ["ellipse_tracking.png", "ellipse_force_limits.png",
+                                         "crest.png"]
+    for fig in figures:
         data = fig.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
