@@ -33,6 +33,11 @@ Always done (``repair=False``), in this order:
    positive (normals point outward); an open mesh keeps the winding that most
    of its area (in the file) already had.
 
+Each step is a function of this module, run in the order of :data:`CLEANING_STEPS`
+(``unreferenced``, ``weld``, ``degenerate``, ``edge-manifold``, ``vertex-manifold``,
+``components``, ``orient``, ``fill-holes``, ``outward``) on one :class:`_Cleaning` state;
+:attr:`MeshReport.steps` pairs each change with the step that made it.
+
 ``repair=True`` adds, each reported in :attr:`MeshReport.repairs`:
 
 * remove slivers: faces with area below ``sliver_ratio`` x the median face area
@@ -102,7 +107,7 @@ other small/ and bench/ files  load unchanged              same
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -118,7 +123,7 @@ from .errors import (
     NonOrientableError,
 )
 
-__all__ = ["CREASE_NOTE", "MeshReport", "clean_mesh"]
+__all__ = ["CLEANING_STEPS", "CREASE_NOTE", "MeshReport", "clean_mesh"]
 
 #: welding distance, as a fraction of the bounding-box diagonal
 WELD_TOLERANCE = 1e-9
@@ -194,6 +199,9 @@ class MeshReport:
         Length of the bounding-box diagonal (mesh units).
     weld_tolerance : float
         Absolute welding distance used (mesh units).
+    steps : tuple of (str, str)
+        ``repairs`` with the pipeline step that made each change (a name of
+        :data:`CLEANING_STEPS`): ``("weld", "welded 26100 -> 4350 vertices ...")``.
     """
 
     repairs: tuple[str, ...]
@@ -210,6 +218,7 @@ class MeshReport:
     euler_characteristic: int
     bbox_diagonal: float
     weld_tolerance: float
+    steps: tuple[tuple[str, str], ...] = ()
 
     @property
     def closed(self) -> bool:
@@ -240,6 +249,7 @@ class MeshReport:
             "creases_first": self.creases[:N_LISTED].tolist(),
             "bbox_diagonal": float(self.bbox_diagonal),
             "weld_tolerance": float(self.weld_tolerance),
+            "steps": [list(s) for s in self.steps],
         }
 
     def summary(self) -> str:
@@ -785,6 +795,351 @@ def _signed_volume(V: np.ndarray, F: np.ndarray) -> float:
 # the pipeline
 
 
+# --------------------------------------------------------------------------------------
+# the pipeline: one function per step, each reading and updating a _Cleaning
+
+
+@dataclass
+class _Cleaning:
+    """The mesh between two steps of :func:`clean_mesh`, and what the steps did so far.
+
+    ``V`` (n, 3), ``F`` (m, 3) the current arrays; ``vsrc`` (n,) / ``fsrc`` (m,) each
+    vertex's / face's index in the input (for messages); ``F_file`` (m_in, 3) the input's
+    faces in the file's vertex numbering; ``E`` the current edge topology (kept up to date by
+    the steps that change ``F``); ``notes`` the ``(step, line)`` pairs of the report.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    source: str
+    repair: bool
+    n_in: int
+    m_in: int
+    vsrc: np.ndarray
+    fsrc: np.ndarray
+    diag: float = 0.0
+    tol: float = 0.0
+    F_file: np.ndarray | None = None
+    E: _Edges | None = None
+    notes: list[list[str]] = field(default_factory=list)
+    unused: int = 0
+    n_unwelded: int = 0  # vertices before welding
+    n_welded: int = 0  # vertices after welding
+    weld_note: int = -1  # index of the weld's note in ``notes``
+    n_components: int = 1
+    labels: np.ndarray | None = None
+    n_flipped: int = 0
+
+    def note(self, step: str, line: str) -> None:
+        self.notes.append([step, line])
+
+    def drop_faces(self, step: str, mask: np.ndarray, what: str) -> None:
+        """Drop the faces ``mask`` (m,) marks, noted as ``what``; nothing left is an error."""
+        if mask.any():
+            self.note(step, f"{what}: dropped {int(mask.sum())} faces, first {_listed(self.fsrc[mask])}")
+            self.F, self.fsrc = self.F[~mask], self.fsrc[~mask]
+        if len(self.F) == 0:
+            raise DegenerateMeshError(
+                f"{self.source}: nothing is left after cleaning ({'; '.join(n[1] for n in self.notes)}); "
+                "the file holds no usable surface"
+            )
+
+    def compact(self) -> int:
+        """Drop the vertices no face uses; returns how many."""
+        self.V, self.F, self.vsrc, k = _compact(self.V, self.F, self.vsrc)
+        return k
+
+    def topology(self) -> _Edges:
+        self.E = _edge_topology(self.F, len(self.V))
+        return self.E
+
+
+@dataclass(frozen=True)
+class _Limits:
+    max_vertices: int
+    max_faces: int
+    weld_tolerance: float
+    sliver_ratio: float
+    hole_perimeter: float | None
+
+
+def _step_unreferenced(c: _Cleaning, lim: _Limits) -> None:
+    """Step 2: drop the vertices no face uses, then refuse non-finite (or absurdly large)
+    coordinates among the others."""
+    k = c.compact()
+    if k:
+        c.note("unreferenced", f"dropped {k} unreferenced vertices")
+    _check_finite(c.V, c.vsrc, c.source)
+
+
+def _step_weld(c: _Cleaning, lim: _Limits) -> None:
+    """Step 3: weld vertices closer than ``weld_tolerance`` x the bounding-box diagonal (a
+    pinch the weld makes is undone by :func:`_step_vertex_manifold`)."""
+    c.diag = float(np.linalg.norm(np.ptp(c.V, axis=0)))
+    c.tol = lim.weld_tolerance * c.diag
+    c.n_unwelded = len(c.V)
+    c.F_file = c.vsrc[c.F]  # the faces in the file's numbering (rows follow fsrc)
+    c.V, c.F, c.vsrc = _weld(c.V, c.F, c.vsrc, c.tol)
+    c.n_welded, c.weld_note = len(c.V), len(c.notes)
+    if len(c.V) < c.n_unwelded:
+        c.note("weld", f"welded {c.n_unwelded} -> {len(c.V)} vertices (closer than {c.tol:.3g})")
+
+
+def _step_degenerate(c: _Cleaning, lim: _Limits) -> None:
+    """Step 4: drop faces with a repeated vertex, of zero area, duplicated (any winding) and,
+    with ``repair``, slivers; then the vertices left unused, and check the size limit."""
+    repeated, flat = _degenerate(c.V, c.F)
+    c.drop_faces("degenerate", repeated, "degenerate faces (a repeated vertex)")
+    c.drop_faces("degenerate", flat[~repeated], "degenerate faces (zero area)")
+    c.drop_faces("degenerate", _duplicates(c.F), "duplicate faces (same three vertices)")
+    if c.repair:
+        area = _areas(c.V, c.F)
+        sliver = area < lim.sliver_ratio * np.median(area)
+        c.drop_faces("slivers", sliver, f"slivers (area < {lim.sliver_ratio:g} x median)")
+    c.unused += c.compact()
+    if len(c.V) > lim.max_vertices:
+        raise MeshTooLargeError(
+            f"{c.source}: {len(c.V)} vertices after welding exceed max_vertices={lim.max_vertices}; "
+            "decimate the mesh or raise the limit"
+        )
+    if len(c.F) > lim.max_faces:  # pragma: no cover - guarded above already
+        raise MeshTooLargeError(f"{c.source}: {len(c.F)} faces exceed max_faces={lim.max_faces}")
+
+
+def _step_edge_manifold(c: _Cleaning, lim: _Limits) -> None:
+    """Step 5a: no edge in more than two faces; with ``repair`` keep the two faces that
+    continue the surface most smoothly on each such edge."""
+    E = c.topology()
+    if not (E.counts > 2).any():
+        return
+    bad = np.flatnonzero(E.counts > 2)
+    if not c.repair:
+        pairs = c.vsrc[E.edges[bad[:N_LISTED]]].tolist()
+        faces_on = np.unique(c.fsrc[E.order[E.starts[bad[0]] + np.arange(E.counts[bad[0]])] // 3])
+        raise NonManifoldError(
+            f"{c.source}: {len(bad)} edge(s) are shared by more than two faces (up to "
+            f"{int(E.counts.max())}), first edges (vertex pairs) {pairs}, the first one in "
+            "faces "
+            f"{_listed(faces_on)}; a surface has at most two faces per edge (paper §II). "
+            f"Fix the model, or {REPAIR_HINT} to keep the two faces that continue the "
+            "surface best on each such edge and drop the others"
+        )
+    dropped, n_edges = _nonmanifold_drop(c.V, c.F, E)
+    mask = np.zeros(len(c.F), dtype=bool)
+    mask[dropped] = True
+    what = f"resolved {n_edges} non-manifold edges (kept the two smoothest faces on each)"
+    c.drop_faces("edge-manifold", mask, what)
+    c.unused += c.compact()
+    c.topology()
+
+
+def _step_vertex_manifold(c: _Cleaning, lim: _Limits) -> None:
+    """Step 5b: the faces around every vertex form one fan.  Fans the weld joined that the file
+    held apart are kept apart (the weld's note says so); with ``repair`` a pinched vertex is
+    split into one copy per fan, moved ``SPLIT_OFFSET`` of the diagonal into its fan."""
+    assert c.E is not None and c.F_file is not None
+    n_fans, fan_vertex, corner_fan = _fans(c.F, c.E, len(c.V))
+    corner_vertex, copied, file_vertex = _weld_pinches(c.F, c.F_file[c.fsrc], len(c.V), n_fans, fan_vertex,
+                                                       corner_fan)
+    if corner_vertex is not None:  # the weld pinched fans the file held apart: keep them apart
+        note = (f"kept {_count(len(copied), 'vertex', 'vertices')} apart that coincide with "
+                f"{_listed(c.vsrc[copied])} (welding would pinch the surface: their faces form "
+                f"separate fans), first {_listed(file_vertex)}")
+        welded = c.n_welded + len(copied)
+        if welded < c.n_unwelded:
+            c.notes[c.weld_note] = ["weld", f"welded {c.n_unwelded} -> {welded} vertices (closer than "
+                                            f"{c.tol:.3g}); {note}"]
+        else:  # nothing welded in the end: nothing changed
+            del c.notes[c.weld_note]
+        c.V, c.F, c.vsrc = np.vstack([c.V, c.V[copied]]), corner_vertex.reshape(-1, 3), np.r_[c.vsrc, file_vertex]
+        E = c.topology()
+        n_fans, fan_vertex, corner_fan = _fans(c.F, E, len(c.V))
+    pinched = np.flatnonzero(n_fans > 1)
+    if not len(pinched):
+        return
+    if not c.repair:
+        raise NonManifoldError(
+            f"{c.source}: {_count(len(pinched), 'pinched vertex', 'pinched vertices')} (the "
+            "faces around each form "
+            f"{int(n_fans[pinched].sum())} separate fans instead of one), first vertices "
+            f"{_listed(c.vsrc[pinched])} at {np.round(c.V[pinched[0]], 6).tolist()}; the surface "
+            f"must be a manifold at every vertex (paper §II). {REPAIR_HINT} to split each "
+            "pinched vertex into one copy per fan"
+        )
+    step = SPLIT_OFFSET * c.diag
+    c.V, c.F, c.vsrc, extra = _split_pinched(c.V, c.F, c.vsrc, fan_vertex, corner_fan, step)
+    c.note("vertex-manifold",
+           f"split {_count(len(pinched), 'pinched vertex', 'pinched vertices')} into "
+           f"{len(pinched) + extra} (one per fan; "
+           f"copies moved by <= {step:.3g} into their fans), first {_listed(c.vsrc[pinched])}")
+    c.topology()
+
+
+def _step_components(c: _Cleaning, lim: _Limits) -> None:
+    """Step 7 (counted here, refused after orienting): the connected components; with
+    ``repair`` keep the largest by area when it holds at least ``MIN_KEPT_AREA`` of it."""
+    assert c.E is not None
+    c.n_components, c.labels = _components(len(c.F), c.E.h1 // 3, c.E.h2 // 3)
+    if not (c.repair and c.n_components > 1):
+        return
+    area = np.bincount(c.labels, weights=_areas(c.V, c.F), minlength=c.n_components)
+    keep = int(np.argmax(area))
+    share = area[keep] / area.sum()
+    if share < MIN_KEPT_AREA:
+        sizes = np.sort(np.bincount(c.labels))[::-1]
+        raise DisconnectedMeshError(
+            f"{c.source}: {c.n_components} connected components and the largest holds only "
+            f"{100 * share:.1f} % of the area (faces per component, largest first: "
+            f"{_listed(sizes)}); this is a collection of pieces, not one surface with debris, "
+            f"so repair=True does not pick one. Split the file into its parts"
+        )
+    mask = c.labels != keep
+    c.note("components", f"kept the largest of {c.n_components} connected components "
+                         f"({100 * share:.1f} % of the area)")
+    c.drop_faces("components", mask, "other components")
+    c.unused += c.compact()
+    c.topology()
+    c.labels = np.zeros(len(c.F), dtype=np.int64)
+
+
+def _step_orient(c: _Cleaning, lim: _Limits) -> None:
+    """Steps 6-7: flip faces to agree with their neighbours (refusing a non-orientable
+    surface), refuse more than one component without ``repair``, and keep the winding most
+    of the area had."""
+    assert c.E is not None and c.labels is not None
+    flip, bad = _orientation_flips(c.F, c.E, c.labels)
+    if bad.any():
+        where = np.flatnonzero(bad)
+        also = (
+            f" (the mesh has {c.n_components} components; {REPAIR_HINT} keeps only the largest)"
+            if c.n_components > 1 and not c.repair
+            else ""
+        )
+        raise NonOrientableError(
+            f"{c.source}: the surface is not orientable (like a Moebius strip): no choice of "
+            f"face windings makes all {len(where)} faces of the affected part agree, first "
+            f"faces {_listed(c.fsrc[where])}{also}; MeshDMP needs a consistent normal field "
+            "(paper §II). Use an orientable surface (cut the strip open)"
+        )
+    if c.n_components > 1 and not c.repair:
+        sizes = np.sort(np.bincount(c.labels))[::-1]
+        raise DisconnectedMeshError(
+            f"{c.source}: {c.n_components} connected components (faces per component, largest "
+            f"first: {_listed(sizes)}); geodesics need one connected surface. Split the file, "
+            f"or {REPAIR_HINT} to keep the largest component"
+        )
+    area = _areas(c.V, c.F)
+    if area[flip].sum() > area[~flip].sum():  # keep the winding most of the area had
+        flip = ~flip
+    if flip.any():
+        c.F[flip] = c.F[flip][:, ::-1]
+        c.note("orient", f"flipped {int(flip.sum())} faces to agree with their neighbours, first "
+                         f"{_listed(c.fsrc[flip])}")
+        c.topology()
+    c.n_flipped = int(flip.sum())
+
+
+def _step_fill_holes(c: _Cleaning, lim: _Limits) -> None:
+    """With ``repair``: fill the boundary loops shorter than ``hole_perimeter`` (default
+    ``HOLE_EDGES`` mean edges, at most ``HOLE_DIAGONAL`` of the diagonal) by their
+    least-area triangulation (:func:`_fill_holes`)."""
+    if not (c.repair and (lim.hole_perimeter is None or lim.hole_perimeter > 0)):
+        return
+    assert c.E is not None
+    mean_edge = float(np.linalg.norm(c.V[c.F] - c.V[np.roll(c.F, -1, axis=1)], axis=2).mean())
+    bound = (min(HOLE_EDGES * mean_edge, HOLE_DIAGONAL * c.diag) if lim.hole_perimeter is None
+             else float(lim.hole_perimeter))
+    added, line = _fill_holes(c.V, c.F, c.E, bound)
+    if len(added):
+        c.F = np.vstack([c.F, added])
+        c.topology()
+    if line:
+        how = (f"{HOLE_EDGES:g} mean edge lengths, at most {HOLE_DIAGONAL:g} of the diagonal"
+               if lim.hole_perimeter is None else "hole_perimeter")
+        c.note("fill-holes", line.replace("{bound}", f"{bound:.3g}: {how}"))
+
+
+def _step_outward(c: _Cleaning, lim: _Limits) -> None:
+    """Step 8: a closed mesh's normals point outward (signed volume > 0)."""
+    assert c.E is not None
+    if int((c.E.counts == 1).sum()) == 0 and _signed_volume(c.V, c.F) < 0:
+        c.F = c.F[:, ::-1].copy()
+        c.n_flipped = len(c.F) - c.n_flipped
+        c.note("outward", "reversed all faces so that normals point outward (signed volume > 0)")
+        c.topology()
+    if c.unused:
+        c.note("unreferenced", f"dropped {c.unused} vertices no longer used by any face")
+
+
+#: the steps of :func:`clean_mesh`, in order (the names the report's ``steps`` uses; the
+#: input checks come first, the diagnostics last)
+CLEANING_STEPS = (
+    ("unreferenced", _step_unreferenced),
+    ("weld", _step_weld),
+    ("degenerate", _step_degenerate),
+    ("edge-manifold", _step_edge_manifold),
+    ("vertex-manifold", _step_vertex_manifold),
+    ("components", _step_components),
+    ("orient", _step_orient),
+    ("fill-holes", _step_fill_holes),
+    ("outward", _step_outward),
+)
+
+
+def _check_input(vertices, faces, source: str, lim: _Limits) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1: shapes, dtypes and indices (:func:`_as_arrays`), the options, the raw size
+    limits, at least one face."""
+    V, F = _as_arrays(vertices, faces, source)
+    hp = lim.hole_perimeter
+    if hp is not None and not (np.isfinite(hp) and hp >= 0):
+        raise ValueError(f"hole_perimeter must be a number >= 0 (mesh units), got {hp!r}")
+    n_in, m_in = len(V), len(F)
+    if m_in > lim.max_faces or n_in > max(lim.max_vertices, 3 * lim.max_faces):
+        raise MeshTooLargeError(
+            f"{source}: {n_in} vertices and {m_in} faces exceed the limit of {lim.max_faces} faces "
+            f"({max(lim.max_vertices, 3 * lim.max_faces)} raw vertices); decimate the mesh (e.g. quadric "
+            "edge collapse in MeshLab or Open3D) or raise max_faces/max_vertices"
+        )
+    if m_in == 0:
+        raise DegenerateMeshError(f"{source}: the mesh has no faces; a triangle mesh is needed")
+    return V, F
+
+
+def _diagnose(c: _Cleaning) -> MeshReport:
+    """Last: what the result is (boundary loops, creases, sizes) and what the steps did."""
+    assert c.E is not None
+    E = c.E
+    rim = E.edges[E.counts == 1]
+    n_loops = 0
+    if len(rim):
+        on_rim = np.unique(rim)
+        idx = np.searchsorted(on_rim, rim)
+        n_loops, _ = _components(len(on_rim), idx[:, 0], idx[:, 1])
+    normals = _face_geometry(c.V, c.F)[0]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    f1, f2 = E.h1 // 3, E.h2 // 3
+    crease = np.einsum("ij,ij->i", normals[f1], normals[f2]) <= 0
+    creases = np.stack([f1[crease], f2[crease]], axis=1).astype(np.int64)
+    creases.setflags(write=False)
+    return MeshReport(
+        repairs=tuple(line for _, line in c.notes),
+        n_boundary_loops=int(n_loops),
+        n_components=int(c.n_components),
+        creases=creases,
+        source=c.source,
+        n_vertices_in=c.n_in,
+        n_faces_in=c.m_in,
+        n_vertices=len(c.V),
+        n_faces=len(c.F),
+        n_boundary_edges=int((E.counts == 1).sum()),
+        n_flipped=c.n_flipped,
+        euler_characteristic=int(len(c.V) - len(E.edges) + len(c.F)),
+        bbox_diagonal=c.diag,
+        weld_tolerance=c.tol,
+        steps=tuple((step, line) for step, line in c.notes),
+    )
+
+
 def clean_mesh(
     vertices,
     faces,
@@ -845,229 +1200,10 @@ def clean_mesh(
     MeshTooLargeError
         Over ``max_vertices`` / ``max_faces``.
     """
-    V, F = _as_arrays(vertices, faces, source)
-    if hole_perimeter is not None and not (np.isfinite(hole_perimeter) and hole_perimeter >= 0):
-        raise ValueError(f"hole_perimeter must be a number >= 0 (mesh units), got {hole_perimeter!r}")
-    n_in, m_in = len(V), len(F)
-    if m_in > max_faces or n_in > max(max_vertices, 3 * max_faces):
-        raise MeshTooLargeError(
-            f"{source}: {n_in} vertices and {m_in} faces exceed the limit of {max_faces} faces "
-            f"({max(max_vertices, 3 * max_faces)} raw vertices); decimate the mesh (e.g. quadric "
-            "edge collapse in MeshLab or Open3D) or raise max_faces/max_vertices"
-        )
-    if m_in == 0:
-        raise DegenerateMeshError(f"{source}: the mesh has no faces; a triangle mesh is needed")
-    repairs: list[str] = []
-    V, F, vsrc, k = _compact(V, F, np.arange(n_in))
-    if k:
-        repairs.append(f"dropped {k} unreferenced vertices")
-    _check_finite(V, vsrc, source)
-
-    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
-    tol = weld_tolerance * diag
-    n0 = len(V)
-    F_file = vsrc[F]  # the faces in the file's numbering (rows follow fsrc below)
-    V, F, vsrc = _weld(V, F, vsrc, tol)
-    n_weld, weld_line = len(V), len(repairs)
-    if len(V) < n0:
-        repairs.append(f"welded {n0} -> {len(V)} vertices (closer than {tol:.3g})")
-
-    fsrc = np.arange(m_in)
-
-    def drop_faces(mask: np.ndarray, what: str) -> None:
-        nonlocal F, fsrc
-        if mask.any():
-            repairs.append(f"{what}: dropped {int(mask.sum())} faces, first {_listed(fsrc[mask])}")
-            F, fsrc = F[~mask], fsrc[~mask]
-        if len(F) == 0:
-            raise DegenerateMeshError(
-                f"{source}: nothing is left after cleaning ({'; '.join(repairs)}); "
-                "the file holds no usable surface"
-            )
-
-    repeated, flat = _degenerate(V, F)
-    drop_faces(repeated, "degenerate faces (a repeated vertex)")
-    drop_faces(flat[~repeated], "degenerate faces (zero area)")
-    drop_faces(_duplicates(F), "duplicate faces (same three vertices)")
-    if repair:
-        area = _areas(V, F)
-        sliver = area < sliver_ratio * np.median(area)
-        drop_faces(sliver, f"slivers (area < {sliver_ratio:g} x median)")
-    V, F, vsrc, unused = _compact(V, F, vsrc)
-    if len(V) > max_vertices:
-        raise MeshTooLargeError(
-            f"{source}: {len(V)} vertices after welding exceed max_vertices={max_vertices}; "
-            "decimate the mesh or raise the limit"
-        )
-    if len(F) > max_faces:  # pragma: no cover - guarded above already
-        raise MeshTooLargeError(f"{source}: {len(F)} faces exceed max_faces={max_faces}")
-
-    # -- edge-manifold ----------------------------------------------------------------
-    E = _edge_topology(F, len(V))
-    if (E.counts > 2).any():
-        bad = np.flatnonzero(E.counts > 2)
-        if not repair:
-            pairs = vsrc[E.edges[bad[:N_LISTED]]].tolist()
-            faces_on = np.unique(fsrc[E.order[E.starts[bad[0]] + np.arange(E.counts[bad[0]])] // 3])
-            raise NonManifoldError(
-                f"{source}: {len(bad)} edge(s) are shared by more than two faces (up to "
-                f"{int(E.counts.max())}), first edges (vertex pairs) {pairs}, the first one in "
-                "faces "
-                f"{_listed(faces_on)}; a surface has at most two faces per edge (paper §II). "
-                f"Fix the model, or {REPAIR_HINT} to keep the two faces that continue the "
-                "surface best on each such edge and drop the others"
-            )
-        dropped, n_edges = _nonmanifold_drop(V, F, E)
-        mask = np.zeros(len(F), dtype=bool)
-        mask[dropped] = True
-        what = f"resolved {n_edges} non-manifold edges (kept the two smoothest faces on each)"
-        drop_faces(mask, what)
-        V, F, vsrc, k = _compact(V, F, vsrc)
-        unused += k
-        E = _edge_topology(F, len(V))
-
-    # -- vertex-manifold ------------------------------------------------------------
-    n_fans, fan_vertex, corner_fan = _fans(F, E, len(V))
-    corner_vertex, copied, file_vertex = _weld_pinches(F, F_file[fsrc], len(V), n_fans, fan_vertex, corner_fan)
-    if corner_vertex is not None:  # the weld pinched fans the file held apart: keep them apart
-        note = (f"kept {_count(len(copied), 'vertex', 'vertices')} apart that coincide with "
-                f"{_listed(vsrc[copied])} (welding would pinch the surface: their faces form "
-                f"separate fans), first {_listed(file_vertex)}")
-        welded = n_weld + len(copied)
-        if welded < n0:
-            repairs[weld_line] = f"welded {n0} -> {welded} vertices (closer than {tol:.3g}); {note}"
-        else:  # nothing welded in the end: nothing changed
-            del repairs[weld_line]
-        V, F, vsrc = np.vstack([V, V[copied]]), corner_vertex.reshape(-1, 3), np.r_[vsrc, file_vertex]
-        E = _edge_topology(F, len(V))
-        n_fans, fan_vertex, corner_fan = _fans(F, E, len(V))
-    pinched = np.flatnonzero(n_fans > 1)
-    if len(pinched):
-        if not repair:
-            raise NonManifoldError(
-                f"{source}: {_count(len(pinched), 'pinched vertex', 'pinched vertices')} (the "
-                "faces around each form "
-                f"{int(n_fans[pinched].sum())} separate fans instead of one), first vertices "
-                f"{_listed(vsrc[pinched])} at {np.round(V[pinched[0]], 6).tolist()}; the surface "
-                f"must be a manifold at every vertex (paper §II). {REPAIR_HINT} to split each "
-                "pinched vertex into one copy per fan"
-            )
-        step = SPLIT_OFFSET * diag
-        V, F, vsrc, extra = _split_pinched(V, F, vsrc, fan_vertex, corner_fan, step)
-        repairs.append(
-            f"split {_count(len(pinched), 'pinched vertex', 'pinched vertices')} into "
-            f"{len(pinched) + extra} (one per fan; "
-            f"copies moved by <= {step:.3g} into their fans), first {_listed(vsrc[pinched])}"
-        )
-        E = _edge_topology(F, len(V))
-
-    # -- connected components ---------------------------------------------------------
-    n_components, labels = _components(len(F), E.h1 // 3, E.h2 // 3)
-    if repair and n_components > 1:
-        area = np.bincount(labels, weights=_areas(V, F), minlength=n_components)
-        keep = int(np.argmax(area))
-        share = area[keep] / area.sum()
-        if share < MIN_KEPT_AREA:
-            sizes = np.sort(np.bincount(labels))[::-1]
-            raise DisconnectedMeshError(
-                f"{source}: {n_components} connected components and the largest holds only "
-                f"{100 * share:.1f} % of the area (faces per component, largest first: "
-                f"{_listed(sizes)}); this is a collection of pieces, not one surface with debris, "
-                f"so repair=True does not pick one. Split the file into its parts"
-            )
-        mask = labels != keep
-        repairs.append(
-            f"kept the largest of {n_components} connected components "
-            f"({100 * share:.1f} % of the area)"
-        )
-        drop_faces(mask, "other components")
-        V, F, vsrc, k = _compact(V, F, vsrc)
-        unused += k
-        E = _edge_topology(F, len(V))
-        labels = np.zeros(len(F), dtype=np.int64)
-
-    # -- orientation ----------------------------------------------------------------
-    flip, bad = _orientation_flips(F, E, labels)
-    if bad.any():
-        where = np.flatnonzero(bad)
-        also = (
-            f" (the mesh has {n_components} components; {REPAIR_HINT} keeps only the largest)"
-            if n_components > 1 and not repair
-            else ""
-        )
-        raise NonOrientableError(
-            f"{source}: the surface is not orientable (like a Moebius strip): no choice of "
-            f"face windings makes all {len(where)} faces of the affected part agree, first "
-            f"faces {_listed(fsrc[where])}{also}; MeshDMP needs a consistent normal field "
-            "(paper §II). Use an orientable surface (cut the strip open)"
-        )
-    if n_components > 1 and not repair:
-        sizes = np.sort(np.bincount(labels))[::-1]
-        raise DisconnectedMeshError(
-            f"{source}: {n_components} connected components (faces per component, largest "
-            f"first: {_listed(sizes)}); geodesics need one connected surface. Split the file, "
-            f"or {REPAIR_HINT} to keep the largest component"
-        )
-    area = _areas(V, F)
-    if area[flip].sum() > area[~flip].sum():  # keep the winding most of the area had
-        flip = ~flip
-    if flip.any():
-        F[flip] = F[flip][:, ::-1]
-        repairs.append(
-            f"flipped {int(flip.sum())} faces to agree with their neighbours, first "
-            f"{_listed(fsrc[flip])}"
-        )
-        E = _edge_topology(F, len(V))
-    n_flipped = int(flip.sum())
-    if repair and (hole_perimeter is None or hole_perimeter > 0):
-        mean_edge = float(np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2).mean())
-        bound = (min(HOLE_EDGES * mean_edge, HOLE_DIAGONAL * diag) if hole_perimeter is None
-                 else float(hole_perimeter))
-        added, line = _fill_holes(V, F, E, bound)
-        if len(added):
-            F = np.vstack([F, added])
-            E = _edge_topology(F, len(V))
-        if line:
-            how = (f"{HOLE_EDGES:g} mean edge lengths, at most {HOLE_DIAGONAL:g} of the diagonal"
-                   if hole_perimeter is None else "hole_perimeter")
-            repairs.append(line.replace("{bound}", f"{bound:.3g}: {how}"))
-    n_boundary_edges = int((E.counts == 1).sum())
-    if n_boundary_edges == 0 and _signed_volume(V, F) < 0:
-        F = F[:, ::-1].copy()
-        n_flipped = len(F) - n_flipped
-        repairs.append("reversed all faces so that normals point outward (signed volume > 0)")
-        E = _edge_topology(F, len(V))
-    if unused:
-        repairs.append(f"dropped {unused} vertices no longer used by any face")
-
-    # -- diagnostics -----------------------------------------------------------------
-    rim = E.edges[E.counts == 1]
-    n_loops = 0
-    if len(rim):
-        on_rim = np.unique(rim)
-        idx = np.searchsorted(on_rim, rim)
-        n_loops, _ = _components(len(on_rim), idx[:, 0], idx[:, 1])
-    normals = _face_geometry(V, F)[0]
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    f1, f2 = E.h1 // 3, E.h2 // 3
-    crease = np.einsum("ij,ij->i", normals[f1], normals[f2]) <= 0
-    creases = np.stack([f1[crease], f2[crease]], axis=1).astype(np.int64)
-    creases.setflags(write=False)
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    report = MeshReport(
-        repairs=tuple(repairs),
-        n_boundary_loops=int(n_loops),
-        n_components=int(n_components),
-        creases=creases,
-        source=source,
-        n_vertices_in=n_in,
-        n_faces_in=m_in,
-        n_vertices=len(V),
-        n_faces=len(F),
-        n_boundary_edges=n_boundary_edges,
-        n_flipped=n_flipped,
-        euler_characteristic=int(len(V) - len(E.edges) + len(F)),
-        bbox_diagonal=diag,
-        weld_tolerance=tol,
-    )
-    return np.ascontiguousarray(V, dtype=np.float64), F, report
+    lim = _Limits(max_vertices, max_faces, weld_tolerance, sliver_ratio, hole_perimeter)
+    V, F = _check_input(vertices, faces, source, lim)
+    c = _Cleaning(V, F, source, repair, len(V), len(F), np.arange(len(V)), np.arange(len(F)))
+    for _, step in CLEANING_STEPS:
+        step(c, lim)
+    report = _diagnose(c)
+    return np.ascontiguousarray(c.V, dtype=np.float64), np.ascontiguousarray(c.F, dtype=np.int64), report

@@ -50,6 +50,10 @@ import numpy as np
 
 from .errors import SkillError
 
+# scipy.signal (~0.8 s), scipy.interpolate and scipy.optimize (~0.2 s) are imported inside the
+# functions that use them: `import meshdmp` (0.8 s with numba) is paid by every client and the
+# bridge, which never prepare a recording; only a fit does.
+
 #: a step longer than this many median steps is a gap (reported; never interpolated across)
 GAP_STEPS = 5.0
 #: a recording is uniform when no step differs from the median by more than this fraction
@@ -264,7 +268,7 @@ def resample(t: np.ndarray, arrays, segments, h: float, uniform: bool):
         for i, (a, b) in enumerate(segments):
             seg[a:b] = i
         return t, list(arrays), seg
-    from scipy.interpolate import make_interp_spline
+    from scipy.interpolate import make_interp_spline  # lazy: see the note on scipy imports above
 
     tg, outs, seg = [], [[] for _ in arrays], []
     for i, (a, b) in enumerate(segments):
@@ -364,7 +368,7 @@ def refine_period(s, P, period0, span, drift=True, harmonics=HARMONICS):
     Nelder-Mead from ``period0``).
 
     Returns ``(period, drift)``."""
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # lazy: see the note on scipy imports above
 
     step = max(1, len(s) // _REFINE_SAMPLES)
     ss, PP = s[::step], P[::step]
@@ -452,7 +456,7 @@ def velocity_decorrelation(V: np.ndarray, h: float) -> float | None:
 
 def _refuse_not_periodic(P, valid, h, explained, size, duration):
     """The teaching refusal for a recording that neither repeats nor closes."""
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_filter  # lazy: see the note on scipy imports above
 
     Pv = P[valid]
     win = savgol_window(Pv, [(0, len(Pv))], h, max_window=int(duration / (8 * h)) | 1)
@@ -485,7 +489,7 @@ def savgol_window(P: np.ndarray, valid_runs, h: float, max_window: int) -> int:
     """Savitzky-Golay window (odd, samples) minimising generalised cross-validation
     ``RSS / (1 - c0)^2`` (``c0`` the filter's centre weight, the hat matrix's diagonal), on up to
     20,000 samples of the longest segment."""
-    from scipy.signal import savgol_coeffs, savgol_filter
+    from scipy.signal import savgol_coeffs, savgol_filter  # lazy: see the note above
 
     a, b = max(valid_runs, key=lambda r: r[1] - r[0])
     b = min(b, a + 20_000)
@@ -588,7 +592,7 @@ def find_period(tg, Yg, h, duration, uniform, gapped, size, period=None):
 def one_period_grid(t, arrays, period: float):
     """Arrays (n, c) of one closed cycle on a grid of exactly one period (cubic spline through
     the samples extended periodically): ``(step, grid times, [arrays])``."""
-    from scipy.interpolate import make_interp_spline
+    from scipy.interpolate import make_interp_spline  # lazy: see the note on scipy imports above
 
     n = max(8, int(round(period / np.median(np.diff(t)))))
     h = period / n
@@ -606,7 +610,7 @@ def differentiate(Xg, Yg, runs, h, period, closed, noise, size, hovering=False):
     of the recording ``Xg`` as recorded, or of its foot points when the tool is ``hovering``
     (the tip's speed is ``1 + h * curvature`` times the contact point's).  ``trim``: samples to
     leave out at each segment end."""
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_filter  # lazy: see the note on scipy imports above
 
     smooth = noise * np.sqrt(6.0) / h**2 > NOISE_FREE * size * (2 * np.pi / period) ** 2
     P, V = (np.empty_like(Yg) if smooth else Yg if hovering else Xg), np.empty_like(Yg)

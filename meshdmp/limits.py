@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from .errors import LimitExceededError
+from .rotations import relative_rotvec
 
 __all__ = [
     "LimitViolation",
@@ -238,8 +239,6 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
     MotionPeaks
         Each quantity's peak with its sample index and time.
     """
-    from .rotations import relative_rotvec
-
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     P = np.asarray(positions, dtype=np.float64)
     Q = np.asarray(quaternions, dtype=np.float64)

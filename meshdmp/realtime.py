@@ -62,7 +62,7 @@ def probe(priority: int) -> tuple[bool, str]:
 
 def _why(exc: Exception, priority: int) -> str:
     try:
-        import resource
+        import resource  # POSIX only: elsewhere the plain message
 
         soft = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
     except (ImportError, AttributeError, OSError):

@@ -17,7 +17,9 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import Delaunay
 
+from .errors import InvalidMeshError
 from .mesh import Mesh
 
 BUILTIN = ("paper_surface", "panel", "fender", "plane", "cylinder", "sphere", "torus")
@@ -96,7 +98,6 @@ def fender(length: float = 0.5, width: float = 0.3, spacing: float = 0.005) -> M
 
 def plane(size: float = 4.0, n: int = 25, jitter: float = 0.35, seed: int = 2235) -> Mesh:
     """Flat square ``[-size/2, size/2]^2`` at z = 0, irregularly triangulated."""
-    from scipy.spatial import Delaunay
 
     rng = np.random.default_rng(seed)
     u = np.linspace(-size / 2, size / 2, n)
@@ -121,7 +122,7 @@ def cylinder(radius: float = 1.0, height: float = 4.0, n_around: int = 96, n_alo
 
 def sphere(subdivisions: int = 5, radius: float = 1.0) -> Mesh:
     """Icosphere (subdivision 5: 10242 vertices)."""
-    import trimesh
+    import trimesh  # ~0.2 s to import: only for the sphere (import meshdmp does not need it)
 
     s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
     return Mesh(s.vertices, s.faces, name="sphere")
@@ -154,8 +155,6 @@ def builtin(name: str, **kwargs) -> Mesh:
     try:
         factory = _FACTORIES[name]
     except KeyError:
-        from .errors import InvalidMeshError
-
         raise InvalidMeshError(f"unknown built-in surface {name!r}; choose one of {', '.join(BUILTIN)}") from None
     return factory(**kwargs)
 

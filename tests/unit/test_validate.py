@@ -733,3 +733,23 @@ def test_a_shell_file_touching_itself_loads_without_repair(tmp_path, ext):
         assert line.startswith(f"welded {3 * len(F)} -> {len(V)} vertices") and "kept 1 vertex apart" in line
     else:
         assert mesh.report.repairs == ()
+
+
+@pytest.mark.shared_meshes
+def test_report_names_the_step_of_every_change(raw_arrays):
+    """``MeshReport.steps`` pairs each repair line with its pipeline step, in pipeline order
+    (the unused vertices are counted by the last step that drops faces and noted at the end)."""
+    from meshdmp._validate import CLEANING_STEPS
+
+    order = [name for name, _ in CLEANING_STEPS]
+    V, F = raw_arrays("broken/trimesh_wallhole.obj")
+    _, _, rep = clean_mesh(V, F, repair=True)
+    assert [line for _, line in rep.steps] == list(rep.repairs)
+    names = [step for step, _ in rep.steps]
+    assert names == ["weld", "degenerate", "vertex-manifold", "components", "components", "unreferenced"]
+    assert all(order.index(a) <= order.index(b) for a, b in zip(names[:-2], names[1:-1]))
+    assert rep.to_dict()["steps"] == [list(s) for s in rep.steps]
+    json.dumps(rep.to_dict())
+    V, F = raw_arrays("small/trimesh_torus.STL")
+    _, _, rep = clean_mesh(V, F)
+    assert [s for s, _ in rep.steps] == ["weld"] and rep.steps[0][1].startswith("welded 26100 -> 4350 vertices")
