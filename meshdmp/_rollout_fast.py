@@ -1,4 +1,4 @@
-"""Compiled MeshDMP integrator: the loop of :meth:`MeshDMP._integrate` in one numba call.
+"""Compiled MeshDMP integrator: the loop of :func:`meshdmp.dmp.integrate_reference` in one numba call.
 
 It performs exactly the reference integrator's arithmetic (the same operations
 in the same order, through the allocation-free ``*_into`` forms of the kernels

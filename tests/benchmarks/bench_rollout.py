@@ -202,7 +202,7 @@ def test_rollouts(torus, skill):
         parts,
         notes=["CentreTrack.create (meshdmp.moving) evaluates the callable at every step, projects every sample "
                "(Mesh.project_many), builds one structure per anchor and one offset per step; the rest is "
-               "MeshDMP._integrate_fast."],
+               "meshdmp.dmp.integrate_compiled."],
     )
     print_table("Acceptance, rollouts (issue 4)", ["criterion", "measured", "bound", "verdict"], acc)
 
