@@ -752,8 +752,7 @@ def _fill_holes(V: np.ndarray, F: np.ndarray, E: _Edges, bound: float) -> tuple[
         line += (f"; left {unfilled} small one(s) open (every triangulation would fold over the faces "
                  "around, be degenerate or repeat an edge of the mesh)")
     line += f"; kept {_count(kept, 'larger opening', 'larger openings')}"
-    added = np.vstack(added) if added else np.empty((0, 3), dtype=np.int64)
-    return added, line
+    return (np.vstack(added) if added else np.empty((0, 3), dtype=np.int64)), line
 
 
 def _orientation_flips(F: np.ndarray, E: _Edges, labels: np.ndarray):

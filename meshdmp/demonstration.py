@@ -271,17 +271,19 @@ def resample(t: np.ndarray, arrays, segments, h: float, uniform: bool):
         return t, list(arrays), seg
     from scipy.interpolate import make_interp_spline  # lazy: see the note on scipy imports above
 
-    tg, outs, seg = [], [[] for _ in arrays], []
+    tg: list[np.ndarray] = []
+    outs: list[list[np.ndarray]] = [[] for _ in arrays]
+    segs: list[np.ndarray] = []
     for i, (a, b) in enumerate(segments):
         ts = t[a:b]
         m = int(np.floor((ts[-1] - ts[0]) / h + 1e-9)) + 1
         grid = ts[0] + h * np.arange(m)
         tg.append(grid)
-        seg.append(np.full(m, i, dtype=np.int64))
+        segs.append(np.full(m, i, dtype=np.int64))
         for o, A in zip(outs, arrays):
             k = min(3, b - a - 1)
             o.append(make_interp_spline(ts, A[a:b], k=k, axis=0)(grid) if k >= 1 else A[a:b])
-    return np.concatenate(tg), [np.concatenate(o) for o in outs], np.concatenate(seg)
+    return np.concatenate(tg), [np.concatenate(o) for o in outs], np.concatenate(segs)
 
 
 # ------------------------------------------------------------------ period

@@ -610,6 +610,7 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         anchor_of_step = np.zeros(n_steps, dtype=np.int64)
         offsets = np.zeros((n_steps, 3))
     else:
+        assert track.offsets is not None and track.step_points is not None  # a moving centre has them
         anchor_of_step = np.asarray(track.anchor_of_step, dtype=np.int64)
         offsets = track.offsets
     first_step = np.searchsorted(anchor_of_step, np.arange(A))  # anchors are in path order
@@ -634,7 +635,7 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         windows = pack(structs)
         covered[a] = structs[a].covered
     t = np.arange(n_steps) * dt
-    if track.anchor_of_step is None:
+    if track.step_points is None:
         centres = np.broadcast_to(track.centres[0].position, (n_steps, 3)).copy()
     else:
         centres = track.step_points[2].copy()
@@ -685,15 +686,17 @@ class MeshDMP:
         self.fit_report_: FitReport | None = None
 
     # ------------------------------------------------------------- learning
-    def _check_fitted(self) -> None:
+    def _check_fitted(self) -> np.ndarray:
+        """The weights, or a :class:`SkillError` when the skill has not been fitted."""
         if self.weights_ is None:
             raise SkillError("this MeshDMP has not been fitted: call fit() or MeshDMP.load()")
+        return self.weights_
 
     @property
     def dynamics(self) -> SkillDynamics:
         """The fitted transformation system's constants (:class:`SkillDynamics`)."""
-        self._check_fitted()
-        return SkillDynamics(self.alpha, self.beta, self.weights_, self.centres_phase, self.width, self.frame,
+        W = self._check_fitted()
+        return SkillDynamics(self.alpha, self.beta, W, self.centres_phase, self.width, self.frame,
                              self.reference_radius_)
 
     def fit(self, mesh: Mesh, t, positions, centre=None, period: float | None = None) -> "MeshDMP":
@@ -750,8 +753,7 @@ class MeshDMP:
     # ------------------------------------------------------------- execution
     def forcing(self, phi) -> np.ndarray:
         """The learned local forcing ``f(phi)`` (2-D, per unit radius), shape (n, 2)."""
-        self._check_fitted()
-        return forcing(phi, self.weights_, self.centres_phase, self.width)
+        return forcing(phi, self._check_fitted(), self.centres_phase, self.width)
 
     def rollout(
         self,
@@ -825,7 +827,7 @@ class MeshDMP:
     # ------------------------------------------------------------- storage
     def to_dict(self) -> dict:
         """A JSON-able, versioned description holding every convention needed to run it."""
-        self._check_fitted()
+        W = self._check_fitted()
         return {
             "format": SKILL_FORMAT,
             "version": SKILL_VERSION,
@@ -838,7 +840,7 @@ class MeshDMP:
             "canonical_system": "phi_dot = Omega = 2 pi / period",
             "period": self.period_,
             "dt": self.dt_,
-            "weights": self.weights_.tolist(),
+            "weights": W.tolist(),
             "reference_radius": self.reference_radius_,
             "reference_phase": self.reference_phase_,
             "extent": self.extent_,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
+from typing import Any
 import numpy as np
 
 from .errors import InvalidMeshError, MeshFileError
@@ -95,7 +96,7 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     _check_text_encoding(p, ext)
     import trimesh  # heavy import, only when a file is read
 
-    options = {"skip_materials": True} if ext == "obj" else {}
+    options: dict[str, Any] = {"skip_materials": True} if ext == "obj" else {}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # parser chatter is not the caller's problem

@@ -287,8 +287,11 @@ class Mesh:
 
     # ---------------------------------------------------------------- points
     @cached_property
-    def _bvh(self):
-        return BVH.build(self.vertices, self.faces)
+    def _bvh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The AABB tree over the faces (:func:`meshdmp._bvh.build`): ``(lo, hi, left, right,
+        start, count, order)``."""
+        lo, hi, left, right, start, count, order = BVH.build(self.vertices, self.faces)
+        return lo, hi, left, right, start, count, order
 
     def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact closest surface points of ``points`` (k, 3), by an AABB tree over

@@ -177,6 +177,7 @@ class CentreTrack:
     def point(self, k: int) -> SurfacePoint:
         if self.anchor_of_step is None:
             return self.centres[0]
+        assert self.step_points is not None  # a moving centre has them
         f, b, P = self.step_points
         return SurfacePoint(int(f[k]), b[k], P[k])
 
@@ -185,7 +186,7 @@ class CentreTrack:
         i = 0 if self.anchor_of_step is None else int(self.anchor_of_step[k])
         a = self.centres[i]
         L, R = self.mesh.log_and_transport(y, a)
-        if self.anchor_of_step is not None:
+        if self.offsets is not None:  # a moving centre: the step's offset from its anchor
             L = L + K.mtv3(R, self.offsets[k])
         return L, R
 

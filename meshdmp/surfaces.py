@@ -16,6 +16,9 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any, Callable
+
 import numpy as np
 from scipy.spatial import Delaunay
 
@@ -31,8 +34,8 @@ def _grid_faces(nu: int, nv: int, wrap_u: bool = False, wrap_v: bool = False) ->
     """Two triangles per cell of an (nu x nv) vertex grid, index = i * nv + j."""
     iu = np.arange(nu if wrap_u else nu - 1)
     jv = np.arange(nv if wrap_v else nv - 1)
-    i, j = np.meshgrid(iu, jv, indexing="ij")
-    i, j = i.ravel(), j.ravel()
+    gi, gj = np.meshgrid(iu, jv, indexing="ij")
+    i, j = gi.ravel(), gj.ravel()
     i1, j1 = (i + 1) % nu, (j + 1) % nv
     a, b, c, d = i * nv + j, i1 * nv + j, i1 * nv + j1, i * nv + j1
     return np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
@@ -139,7 +142,7 @@ def torus(R: float = 2.0, r: float = 1.0, n_major: int = 96, n_minor: int = 48) 
     return Mesh(V, _grid_faces(n_major, n_minor, wrap_u=True, wrap_v=True), name="torus")
 
 
-_FACTORIES = {
+_FACTORIES: dict[str, Callable[..., Mesh]] = {
     "paper_surface": paper_surface,
     "panel": panel,
     "fender": fender,
@@ -295,11 +298,20 @@ def figure8_recording(
 
     X = surface(phase_at(t), hover) + rng.normal(0.0, noise, (len(t), 3)) if noise else surface(phase_at(t), hover)
 
-    def clean(phase):
-        return surface(np.atleast_1d(phase))
+    return t, X, CleanCurve(surface, phase_at)
 
-    clean.phase_at = phase_at
-    return t, X, clean
+
+@dataclass(frozen=True)
+class CleanCurve:
+    """The noise-free curve of a synthetic recording (:func:`figure8_recording`):
+    ``curve(phase)`` (n, 3) at canonical phases (rad); ``phase_at(t)`` maps the recording's
+    times (s) to those phases."""
+
+    surface: Callable[[np.ndarray], np.ndarray]
+    phase_at: Callable[[Any], np.ndarray]
+
+    def __call__(self, phase) -> np.ndarray:
+        return self.surface(np.atleast_1d(phase))
 
 
 #: the fender experiments' ellipse (paper §IV-B: diameter ratio 4): semi-major axis (m) across
