@@ -54,6 +54,8 @@ import numpy as np
 
 from meshdmp.mesh import Mesh, SurfacePoint
 
+from .plots import draw_faces, frame_cube, plot_tracking, pyplot, save_png
+
 __all__ = [
     "EXPERIMENTS",
     "ExperimentResult",
@@ -257,25 +259,6 @@ def _stuck_steps(traj) -> int:
 
 
 # ------------------------------------------------------------------ pictures
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, out) -> Path:
-    """Write ``fig`` as a PNG at ``out`` (creating its folder) and close it."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
-
-
 _DEMO = dict(color="tab:orange", lw=2.0, ls="--")
 _ROLL = dict(color="tab:blue", lw=1.1)
 
@@ -292,25 +275,15 @@ def _faces_near(mesh: Mesh, centre: np.ndarray, radius: float | None, max_faces:
 
 def _draw_surface(ax, mesh: Mesh, centre=None, radius=None, view_normal=None, max_faces: int = 30_000):
     """Shaded translucent faces (all, or those within ``radius`` of ``centre``); view along ``view_normal``."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     V = mesh.vertices
     c = 0.5 * (V.min(axis=0) + V.max(axis=0)) if centre is None else np.asarray(centre, dtype=float)
     idx = _faces_near(mesh, c, radius, max_faces)
-    tri = V[mesh.faces[idx]]
-    n = mesh.face_normals[idx]
     light = np.array([0.3, 0.4, 0.87]) if view_normal is None else 0.6 * np.asarray(view_normal) + [0.2, 0.2, 0.3]
-    light = light / np.linalg.norm(light)
-    shade = 0.5 + 0.4 * np.abs(n @ light)
-    ax.add_collection3d(
-        Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade, np.full(len(idx), 0.55)], edgecolors="none")
-    )
+    draw_faces(ax, V[mesh.faces[idx]], light=light / np.linalg.norm(light), shade=(0.5, 0.4), alpha=0.55)
     half = (V.max(axis=0) - V.min(axis=0)).max() / 2 if radius is None else radius
     if radius is None:
         c = 0.5 * (V.min(axis=0) + V.max(axis=0))
-    for set_lim, ci in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), c):
-        set_lim(ci - half, ci + half)
-    ax.set_box_aspect((1, 1, 1))
+    frame_cube(ax, c, half)
     if view_normal is not None:
         vn = np.asarray(view_normal, dtype=float)
         ax.view_init(elev=float(np.degrees(np.arcsin(np.clip(vn[2], -1, 1)))),
@@ -347,7 +320,7 @@ def plot_paths_3d(mesh: Mesh, paths: dict, out, *, title: str, centre=None, radi
     paths : dict of label -> (array (k, 3), style dict)
     centre, radius : close-up region (metres); omitted: only the overview
     """
-    plt = _plt()
+    plt = pyplot()
     panels = ([("whole mesh", None, None)] if overview else []) + (
         [("close-up", centre, radius)] if centre is not None else []
     )
@@ -364,13 +337,13 @@ def plot_paths_3d(mesh: Mesh, paths: dict, out, *, title: str, centre=None, radi
             ax.scatter(*g, color="k", s=14, label="centre")
         ax.set_title(f"{title}\n({sub})", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
-    return _save(plt, fig, out)
+    return save_png(fig, out)
 
 
 def plot_time_series(t: np.ndarray, rollout: np.ndarray, out, *, title: str, demo: np.ndarray | None = None,
                      centres: np.ndarray | None = None) -> Path:
     """x, y, z over time: MeshDMP solid, demonstration dashed (paper Fig. 1(b))."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     for c, name, col in zip(range(3), "xyz", ("tab:red", "tab:green", "tab:blue")):
         ax.plot(t, rollout[:, c], color=col, lw=1.2, label=f"{name} MeshDMP")
@@ -383,13 +356,13 @@ def plot_time_series(t: np.ndarray, rollout: np.ndarray, out, *, title: str, dem
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, ncol=3)
     ax.grid(True, alpha=0.3)
-    return _save(plt, fig, out)
+    return save_png(fig, out)
 
 
 def plot_top_view(mesh: Mesh, paths: dict, out, *, title: str, hits: np.ndarray | None = None,
                   window: tuple | None = None) -> Path:
     """The mesh seen from +z (shaded by the normal's x component), its boundary in red, paths on top."""
-    plt = _plt()
+    plt = pyplot()
     V, F = mesh.vertices, mesh.faces
     fig, ax = plt.subplots(figsize=(11, 5.5))
     ax.tripcolor(V[:, 0], V[:, 1], F, facecolors=mesh.face_normals[:, 0], cmap="gray", shading="flat")
@@ -409,7 +382,7 @@ def plot_top_view(mesh: Mesh, paths: dict, out, *, title: str, hits: np.ndarray 
     ax.set_ylabel("y (m)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
-    return _save(plt, fig, out)
+    return save_png(fig, out)
 
 
 # ------------------------------------------------------------------ skills used by several experiments
@@ -522,7 +495,7 @@ def run_frames(out: Path, *, shared: Path | None = None, quick: bool = False) ->
                 f"cycle {n_cyc} vs {n_cyc - 1}": cycle_rms(traj.positions, skill.period_, dt, n_cyc, n_cyc - 1),
                 "us/step": 1e6 * t_roll / len(traj),
             })
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     for (alpha, frame), (tt, e) in series.items():
         ax.semilogy(tt, np.maximum(e, 1e-16), lw=1, ls="-" if frame == "centre" else "--",
@@ -532,7 +505,7 @@ def run_frames(out: Path, *, shared: Path | None = None, quick: bool = False) ->
     ax.set_title("figure-8 (amplitude 1 m) on a flat plane: error growth per frame", fontsize=9)
     ax.legend(fontsize=7, ncol=3)
     ax.grid(True, alpha=0.3)
-    res.figures.append(_save(plt, fig, out / "frames_error_growth.png"))
+    res.figures.append(save_png(fig, out / "frames_error_growth.png"))
     res.notes.append(
         "the velocity frame T(y, z) = [z/|z|, n x z/|z|] makes the figure-8 an unstable orbit of the closed loop "
         "at alpha = 22 (DESIGN-NOTES §4); the centre frame is exactly a Euclidean DMP on a plane"
@@ -853,7 +826,7 @@ def plot_iiwa_run(run, out, *, title: str) -> Path:
     time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
     from meshdmp.client.iiwa import IIWA14_LIMITS, moving_mean
 
-    plt = _plt()
+    plt = pyplot()
     h = run.history
     t = h["t"]
     lim = IIWA14_LIMITS
@@ -881,7 +854,7 @@ def plot_iiwa_run(run, out, *, title: str) -> Path:
     ax[3].set_ylabel("to position limit (deg)")
     ax[3].set_xlabel("time (s)")
     ax[0].set_title(title, fontsize=9)
-    return _save(plt, fig, out)
+    return save_png(fig, out)
 
 
 def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> Path:
@@ -892,7 +865,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
 
     from meshdmp.surfaces import fender_function
 
-    plt = _plt()
+    plt = pyplot()
     A = run.arm
     tcp = A[:, -1]
     d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
@@ -916,11 +889,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
         ax.plot(*A[i].T, "-o", color=c, lw=3, ms=3, label=f"t = {run.arm_t[i]:.2f} s")
     ax.plot(*tcp[max(0, k0 - 60):k0 + 60].T, color="tab:blue", lw=1.0)
     allp = np.vstack([V, A[idx].reshape(-1, 3)])
-    c0, r = 0.5 * (allp.min(0) + allp.max(0)), 0.5 * (allp.max(0) - allp.min(0)).max()
-    ax.set_xlim(c0[0] - r, c0[0] + r)
-    ax.set_ylim(c0[1] - r, c0[1] + r)
-    ax.set_zlim(c0[2] - r, c0[2] + r)
-    ax.set_box_aspect((1, 1, 1))
+    frame_cube(ax, 0.5 * (allp.min(0) + allp.max(0)), 0.5 * (allp.max(0) - allp.min(0)).max())
     ax.set_title("the arm (base -> joints -> flange -> TCP)", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     ax2 = fig.add_subplot(1, 2, 2)
@@ -939,7 +908,7 @@ def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> P
     ax2.set_title("the tool (flange -> TCP) following the surface normal over the crest", fontsize=9)
     ax2.legend(fontsize=7, loc="upper right")
     fig.suptitle(title, fontsize=10)
-    return _save(plt, fig, out)
+    return save_png(fig, out)
 
 
 def plot_iiwa_tracking_and_limits(run, out: Path, label: str, *, tracking_title: str,
@@ -947,8 +916,6 @@ def plot_iiwa_tracking_and_limits(run, out: Path, label: str, *, tracking_title:
     """The two figures of one iiwa14 run: ``out/<label>_tracking.png`` (commanded vs followed
     pose over time, :func:`meshdmp.apps.plots.plot_tracking`) and
     ``out/<label>_force_limits.png`` (:func:`plot_iiwa_run`)."""
-    from .plots import plot_tracking
-
     h = run.history
     return [plot_tracking(h["t"], h["commanded_position"], h["followed_position"],
                           out / f"{label}_tracking.png",

@@ -11,19 +11,65 @@ from typing import Mapping
 import numpy as np
 
 __all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
-           "pattern_frame"]
+           "pattern_frame", "pyplot", "save_png", "draw_faces", "frame_cube"]
 
 _AXES = ("x", "y", "z")
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the ``Agg`` backend (files only, no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_png(fig, out, *, tight: bool = True) -> Path:
+    """Write ``fig`` as a PNG at ``out`` (creating its folder; after ``tight_layout`` when
+    ``tight``) and close it; returns ``Path(out)``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if tight:
+        fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    pyplot().close(fig)
+    return out
+
+
+def draw_faces(ax, tri: np.ndarray, *, light, shade: tuple[float, float] = (0.45, 0.45),
+               alpha: float = 0.35, blue: float = 1.0) -> None:
+    """Triangles as shaded translucent faces on a 3-D axis.
+
+    Parameters
+    ----------
+    tri : array, shape (k, 3, 3)
+        The triangles' corners.
+    light : array, shape (3,)
+        Each face's grey level is ``shade[0] + shade[1] * |n . light|`` (n its unit normal).
+    alpha : float
+        Opacity.
+    blue : float
+        The blue channel is the grey level times this (a slight tint when > 1).
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    grey = shade[0] + shade[1] * np.abs(n @ np.asarray(light, dtype=float))
+    ax.add_collection3d(Poly3DCollection(
+        tri, facecolors=np.c_[grey, grey, grey * blue, np.full(len(tri), alpha)], edgecolors="none"))
+
+
+def frame_cube(ax, centre, half: float) -> None:
+    """Equal axes on a 3-D axis: the cube of half size ``half`` around ``centre`` (3,)."""
+    c = np.asarray(centre, dtype=float)
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+    ax.set_zlim(c[2] - half, c[2] + half)
+    ax.set_box_aspect((1, 1, 1))
 
 
 def _relative_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -55,7 +101,7 @@ def plot_tracking(t, commanded_position, followed_position, out, *, commanded_or
     Path
         ``out``.
     """
-    plt = _plt()
+    plt = pyplot()
     t = np.asarray(t, dtype=float)
     cp = np.asarray(commanded_position, dtype=float)
     fp = np.asarray(followed_position, dtype=float)
@@ -83,12 +129,7 @@ def plot_tracking(t, commanded_position, followed_position, out, *, commanded_or
     ax[-1].set_xlabel("time (s)")
     if title:
         ax[0].set_title(title)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_png(fig, out)
 
 
 def _draw_mesh(ax, V: np.ndarray, F: np.ndarray, paths: Mapping[str, np.ndarray], *,
@@ -98,8 +139,6 @@ def _draw_mesh(ax, V: np.ndarray, F: np.ndarray, paths: Mapping[str, np.ndarray]
     ``around = (centre (3,), half_size)`` frames the cube of that half size (only the faces
     that reach into it are drawn); None frames the whole mesh.
     """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     if around is not None:
         c, r = np.asarray(around[0], dtype=float), float(around[1])
         tri = V[F]
@@ -110,34 +149,18 @@ def _draw_mesh(ax, V: np.ndarray, F: np.ndarray, paths: Mapping[str, np.ndarray]
         c, r = (lo + hi) / 2, (hi - lo).max() / 2
     if len(F) > max_faces:
         F = F[:: int(np.ceil(len(F) / max_faces))]
-    tri = V[F]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    shade = 0.45 + 0.45 * np.abs(n @ np.array([0.3, 0.4, 0.87]))
-    coll = Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade * 1.02, np.full(len(F), 0.35)],
-                            edgecolors="none")
-    ax.add_collection3d(coll)
+    draw_faces(ax, V[F], light=[0.3, 0.4, 0.87], blue=1.02)
     palette = ("tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red")
     for i, (name, P) in enumerate(paths.items()):
         P = np.asarray(P, dtype=float).reshape(-1, 3)
         if len(P):
             ax.plot(P[:, 0], P[:, 1], P[:, 2], color=palette[i % len(palette)], lw=1.3, label=name)
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
-    ax.set_box_aspect((1, 1, 1))
+    frame_cube(ax, c, r)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     if paths:
         ax.legend(fontsize=8, loc="upper left")  # "best" is slow (and warns) on big meshes
-
-
-def _save(fig, out) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    return out
 
 
 def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
@@ -158,7 +181,7 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
         Arm poses to draw (joint origins from base to tool tip, e.g. ``/robot/arm``); the
         view then takes in the arm.
     """
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     V = np.asarray(vertices, dtype=float)
@@ -171,16 +194,11 @@ def plot_path_on_mesh(vertices, faces, paths: Mapping[str, np.ndarray], out, *,
             ax.plot(A[:, 0], A[:, 1], A[:, 2], "-o", color=(0.3 + 0.5 * shade, 0.3, 0.3),
                     lw=4, ms=4, alpha=0.8, label="arm" if k == 0 else None)
             lo, hi = np.minimum(lo, A.min(axis=0)), np.maximum(hi, A.max(axis=0))
-        c, r = (lo + hi) / 2, (hi - lo).max() / 2
-        ax.set_xlim(c[0] - r, c[0] + r)
-        ax.set_ylim(c[1] - r, c[1] + r)
-        ax.set_zlim(c[2] - r, c[2] + r)
+        frame_cube(ax, (lo + hi) / 2, (hi - lo).max() / 2)
         ax.legend(fontsize=8, loc="upper left")
     if title:
         ax.set_title(title)
-    out = _save(fig, out)
-    plt.close(fig)
-    return out
+    return save_png(fig, out, tight=False)
 
 
 def centre_coordinates(mesh, centre, points, e1=None) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +265,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
     max_points : int
         At most this many samples per path go into the ``Log_g`` picture.
     """
-    plt = _plt()
+    plt = pyplot()
     P = np.asarray(traj.positions, dtype=float)
     g = np.asarray(traj.centres[0], dtype=float)
     fig = plt.figure(figsize=(12, 5.4))
@@ -294,10 +312,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
     ax2.set_title("in the centre's geodesic coordinates")
     ax2.legend(fontsize=8, loc="upper right")
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    out = _save(fig, out)
-    plt.close(fig)
-    return out
+    return save_png(fig, out)
 
 
 def plot_recording(path, out) -> list[Path]:
