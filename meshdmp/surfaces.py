@@ -16,8 +16,13 @@
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
+from typing import Any, Callable
 
+import numpy as np
+from scipy.spatial import Delaunay
+
+from .errors import InvalidMeshError
 from .mesh import Mesh
 
 BUILTIN = ("paper_surface", "panel", "fender", "plane", "cylinder", "sphere", "torus")
@@ -29,8 +34,8 @@ def _grid_faces(nu: int, nv: int, wrap_u: bool = False, wrap_v: bool = False) ->
     """Two triangles per cell of an (nu x nv) vertex grid, index = i * nv + j."""
     iu = np.arange(nu if wrap_u else nu - 1)
     jv = np.arange(nv if wrap_v else nv - 1)
-    i, j = np.meshgrid(iu, jv, indexing="ij")
-    i, j = i.ravel(), j.ravel()
+    gi, gj = np.meshgrid(iu, jv, indexing="ij")
+    i, j = gi.ravel(), gj.ravel()
     i1, j1 = (i + 1) % nu, (j + 1) % nv
     a, b, c, d = i * nv + j, i1 * nv + j, i1 * nv + j1, i * nv + j1
     return np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
@@ -96,7 +101,6 @@ def fender(length: float = 0.5, width: float = 0.3, spacing: float = 0.005) -> M
 
 def plane(size: float = 4.0, n: int = 25, jitter: float = 0.35, seed: int = 2235) -> Mesh:
     """Flat square ``[-size/2, size/2]^2`` at z = 0, irregularly triangulated."""
-    from scipy.spatial import Delaunay
 
     rng = np.random.default_rng(seed)
     u = np.linspace(-size / 2, size / 2, n)
@@ -121,7 +125,7 @@ def cylinder(radius: float = 1.0, height: float = 4.0, n_around: int = 96, n_alo
 
 def sphere(subdivisions: int = 5, radius: float = 1.0) -> Mesh:
     """Icosphere (subdivision 5: 10242 vertices)."""
-    import trimesh
+    import trimesh  # ~0.2 s to import: only for the sphere (import meshdmp does not need it)
 
     s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
     return Mesh(s.vertices, s.faces, name="sphere")
@@ -138,7 +142,7 @@ def torus(R: float = 2.0, r: float = 1.0, n_major: int = 96, n_minor: int = 48) 
     return Mesh(V, _grid_faces(n_major, n_minor, wrap_u=True, wrap_v=True), name="torus")
 
 
-_FACTORIES = {
+_FACTORIES: dict[str, Callable[..., Mesh]] = {
     "paper_surface": paper_surface,
     "panel": panel,
     "fender": fender,
@@ -154,8 +158,6 @@ def builtin(name: str, **kwargs) -> Mesh:
     try:
         factory = _FACTORIES[name]
     except KeyError:
-        from .errors import InvalidMeshError
-
         raise InvalidMeshError(f"unknown built-in surface {name!r}; choose one of {', '.join(BUILTIN)}") from None
     return factory(**kwargs)
 
@@ -296,11 +298,20 @@ def figure8_recording(
 
     X = surface(phase_at(t), hover) + rng.normal(0.0, noise, (len(t), 3)) if noise else surface(phase_at(t), hover)
 
-    def clean(phase):
-        return surface(np.atleast_1d(phase))
+    return t, X, CleanCurve(surface, phase_at)
 
-    clean.phase_at = phase_at
-    return t, X, clean
+
+@dataclass(frozen=True)
+class CleanCurve:
+    """The noise-free curve of a synthetic recording (:func:`figure8_recording`):
+    ``curve(phase)`` (n, 3) at canonical phases (rad); ``phase_at(t)`` maps the recording's
+    times (s) to those phases."""
+
+    surface: Callable[[np.ndarray], np.ndarray]
+    phase_at: Callable[[Any], np.ndarray]
+
+    def __call__(self, phase) -> np.ndarray:
+        return self.surface(np.atleast_1d(phase))
 
 
 #: the fender experiments' ellipse (paper §IV-B: diameter ratio 4): semi-major axis (m) across

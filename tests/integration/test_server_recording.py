@@ -24,6 +24,7 @@ from meshdmp.protocol import messages as msg
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.apps import demo
 from meshdmp.server.config import load_config
+from meshdmp.apps.recording_check import foxglove_errors
 
 FOXGLOVE = {"/mesh": "foxglove.SceneUpdate", "/demo": "foxglove.SceneUpdate",
             "/demo/pose": "foxglove.PoseInFrame", "/plan": "foxglove.SceneUpdate",
@@ -47,7 +48,7 @@ def _check(path: Path, topics: dict[str, int | None]) -> object:
     """Complete, valid, Foxglove schemas, the expected topics (count or None = any)."""
     rec = read_recording(path)
     assert rec.complete and rec.error is None
-    assert rec.validate() == []
+    assert foxglove_errors(rec) == []
     found = rec.topics()
     assert set(found) == set(topics), sorted(found)
     for topic, count in topics.items():
@@ -239,5 +240,5 @@ def test_the_recording_folder_comes_from_the_toml_file_or_the_flag(tmp_path):
     assert load_config(tmp_path / "srv.toml", record_dir="/data/x").record_dir == "/data/x"
     assert load_config(None).record_dir is None  # off by default
     (tmp_path / "bad.toml").write_text('[recording]\nfolder = "recs"\n')
-    with pytest.raises(ConfigError, match="unknown key 'folder' in \\[recording\\]"):
+    with pytest.raises(ConfigError, match=r"unknown field `folder` - at `\$.recording`; allowed: dir"):
         load_config(tmp_path / "bad.toml")
