@@ -276,8 +276,10 @@ def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol)
         nxt = t1
         if k == 0 and r2 > r and r2 < t1:
             nxt = r2
+        # (a crossing at the end of the interval shows only there, if round-off moves h(r))
         if _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, 0.5 * (r + nxt)) <= tol or (
-                _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, r) <= tol):
+                _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, r) <= tol) or (
+                nxt == t1 and _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t1) <= tol):
             return r
     # no crossing found: make sure (round-off in the quadratic must not drop a window
     # where it is the shorter one).  Bounds on h's derivatives over the interval can
@@ -578,6 +580,10 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
             o = head[slot]
             prev = -1
             while o >= 0 and envelope:
+                if wf[o, 8] <= wf[n, 7] or wf[n, 8] <= wf[o, 7]:  # disjoint: nothing to trim
+                    prev = o
+                    o = nxt[o]
+                    continue
                 if not _trim_by(wf, n, o, P2, hn, jn, -margin):
                     keep = False
                     break
