@@ -637,6 +637,18 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
     wf2 = np.empty((total, WF_COLUMNS))
     wr2 = np.empty((total, 3, 3))
     wi2 = np.empty((total, WI_COLUMNS), dtype=np.int64)
+    # the frame [x, y, n] of each face holding the centre, carried to the centre's face
+    TF = np.zeros((nd, 3, 3))
+    for r in range(nd):
+        f = direct_i[r, 0]
+        for i in range(3):
+            for j in range(3):
+                T = direct_r[r, i, j]
+                TF[r, 0, i] += T * FX[f, 0, j]
+                TF[r, 1, i] += T * FX[f, 1, j]
+                TF[r, 2, i] += T * FN[f, j]
+    a = np.empty(3)
+    b = np.empty(3)
     for r in range(nd):
         o = face_start[direct_i[r, 0] + 1]
         face_start[direct_i[r, 0] + 1] += 1
@@ -662,7 +674,8 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
         wi2[o, 4] = rank[p] if p >= 0 else -1
         # transport from face h's plane to the first lit face f1's: the unfolding takes
         # f1's 2-D vectors to h's by the rotation (c, s), so R = x1 (c x + s y)^T +
-        # y1 (-s x + c y)^T + n1 n^T; for the centre, then on to the centre's face
+        # y1 (-s x + c y)^T + n1 n^T; for the centre, x1, y1, n1 carried on to the
+        # centre's face (TF)
         h = wi[w, 0]
         f1 = wi[w, 3]
         c = wf[w, 9]
@@ -670,25 +683,32 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
         k = 1.0 / np.sqrt(c * c + s * s)
         c *= k
         s *= k
-        t = 0
+        for j in range(3):
+            a[j] = c * FX[h, 0, j] + s * FX[h, 1, j]
+            b[j] = c * FX[h, 1, j] - s * FX[h, 0, j]
         if wi[w, 2] == CENTRE:
+            t = 0
             for r in range(nd):
                 if direct_i[r, 0] == f1:
                     t = r
-        for r in range(3):
-            for j in range(3):
-                a = c * FX[h, 0, j] + s * FX[h, 1, j]
-                b = c * FX[h, 1, j] - s * FX[h, 0, j]
-                wr2[o, r, j] = FX[f1, 0, r] * a + FX[f1, 1, r] * b + FN[f1, r] * FN[h, j]
-        if wi[w, 2] == CENTRE:
-            T = direct_r[t]
-            for j in range(3):
-                x0 = wr2[o, 0, j]
-                x1 = wr2[o, 1, j]
-                x2 = wr2[o, 2, j]
-                for r in range(3):
-                    wr2[o, r, j] = T[r, 0] * x0 + T[r, 1] * x1 + T[r, 2] * x2
+            for r in range(3):
+                for j in range(3):
+                    wr2[o, r, j] = TF[t, 0, r] * a[j] + TF[t, 1, r] * b[j] + TF[t, 2, r] * FN[h, j]
+        else:
+            for r in range(3):
+                for j in range(3):
+                    wr2[o, r, j] = FX[f1, 0, r] * a[j] + FX[f1, 1, r] * b[j] + FN[f1, r] * FN[h, j]
     return wf2, wr2, wi2, face_start[:-1]
+
+
+@njit(cache=True)
+def covered_faces(F, D, radius):
+    """(m,) bool: the faces whose three vertices are closer than ``radius`` (``D`` the
+    vertex distances)."""
+    out = np.empty(F.shape[0], dtype=np.bool_)
+    for f in range(F.shape[0]):
+        out[f] = D[F[f, 0]] < radius and D[F[f, 1]] < radius and D[F[f, 2]] < radius
+    return out
 
 
 # ----------------------------------------------------------------------- query

@@ -221,10 +221,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     )
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
-    if np.isfinite(radius):
-        covered = (D[F] < radius).all(axis=1)
-    else:
-        covered = np.isfinite(D[F]).all(axis=1)
+    covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
     return GeodesicStructure(
         centre=centre,
