@@ -7,7 +7,9 @@ dependencies), alternating them, and prints one table:
 
 * **first log to a new centre** on the paper's 24k torus: ``mesh.log(y, g)`` for a
   centre never seen (cache miss: build at the default working radius + one query),
-  ``y`` 2-5 % of the diagonal away; median of 5 centres;
+  ``y`` 2-5 % of the diagonal away; median of 5 centres, as CPU time of the process
+  (the build is single-threaded on both sides; on a shared machine the wall time of
+  one child swings with the others' load) and as wall time;
 * **warm log**: ``mesh.log(y, g)`` from Python, median over 400 points inside faces
   within 8 % of the diagonal of one centre, after a first pass; on every mesh of
   the accuracy table;
@@ -84,14 +86,16 @@ def measure() -> dict:
     # compile / load the kernels outside the timings
     g0 = _centre(torus, rng)
     torus.log(_points_near(torus, g0, 0.02, 0.05, 1, rng)[0], g0)
-    first = []
+    first, first_cpu = [], []
     for _ in range(5):
         g = _centre(torus, rng)
         y = _points_near(torus, g, 0.02, 0.05, 1, rng)[0]
-        t = time.perf_counter()
+        c, t = time.process_time(), time.perf_counter()
         torus.log(y, g)
         first.append(time.perf_counter() - t)
+        first_cpu.append(time.process_time() - c)
     out["first_log_torus"] = float(np.median(first))
+    out["first_log_torus_cpu"] = float(np.median(first_cpu))
     for label, spec, repair in WARM_MESHES:
         mesh = torus if spec == "bench/paper_torus.off" else _load(spec, repair)
         g = _centre(mesh, rng)
@@ -152,10 +156,10 @@ def _us(x):
 
 
 def _ms(x):
-    return f"{x * 1e3:.0f} ms" if x < 10 else f"{x:.1f} s"
+    return f"{x * 1e3:.1f} ms" if x < 0.1 else f"{x * 1e3:.0f} ms" if x < 10 else f"{x:.1f} s"
 
 
-def main(baseline: Path, rounds: int = 2) -> None:
+def main(baseline: Path, rounds: int = 3) -> None:
     runs = {"new": [], "old": []}
     for _ in range(rounds):  # alternate: the machine's drift hits both alike
         runs["old"].append(_run(baseline))
@@ -167,8 +171,9 @@ def main(baseline: Path, rounds: int = 2) -> None:
         return float(np.median(vals))
 
     rows = [
-        ("first `mesh.log` to a new centre, 24k torus (build at the working radius + 1 query)", "first_log_torus", None,
-         _ms, "<= 1.5x"),
+        ("first `mesh.log` to a new centre, 24k torus (build at the working radius + 1 query), CPU time",
+         "first_log_torus_cpu", None, _ms, "<= 1.5x"),
+        ("the same, wall time", "first_log_torus", None, _ms, ""),
         ("15,001-step fixed-centre rollout, 24k torus (compiled, warm)", "rollout_15k", None, _ms, "<= 1x"),
         ("whole-mesh build, 24k torus: this structure over the whole mesh", "whole_build_torus", None, _ms, ""),
     ]
@@ -183,7 +188,8 @@ def main(baseline: Path, rounds: int = 2) -> None:
     a = med("new", "pygeodesic_whole_torus")
     print(f"| pygeodesic exact MMP, one vertex source, whole 24k torus (Table I baseline) | "
           f"{_ms(med('old', 'pygeodesic_whole_torus'))} | {_ms(a)} | | |")
-    print(f"\nmedian of {rounds} alternating runs per side; first log: median of 5 centres; warm: median of 400 "
+    print(f"\nmedian of {rounds} alternating runs per side; first log: median of 5 centres (the same on both sides), "
+          "CPU time of the process (single-threaded build) and wall time; warm: median of 400 "
           "points within 8 % of the diagonal; local builds (first log) use the default working radius "
           "(0.1 x diagonal), the whole-mesh rows cover every face.")
 
