@@ -105,7 +105,7 @@ import numpy as np
 from meshdmp.errors import MeshDMPError, OffSurfaceError, ProtocolError
 from meshdmp.limits import MotionLimits
 from meshdmp.realtime import sched_fifo
-from meshdmp.robot import Pose, RobotBackend
+from meshdmp.client.robot import Pose, RobotBackend
 from meshdmp.rotations import angular_velocity, quat_angle, quat_from_rotvec, quat_multiply, \
     quat_normalize, quat_slerp
 from meshdmp.protocol import keys
@@ -1393,7 +1393,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     stream_id : str
         The stream to follow (subscribe *before* starting the stream on the server).
     backend : RobotBackend, optional
-        Default: :class:`~meshdmp.robot.SimulatedImpedanceRobot` spawning at the first set-point.
+        Default: :class:`~meshdmp.client.robot.SimulatedImpedanceRobot` spawning at the first set-point.
     recorder : Recorder, optional
         Records commanded/followed poses and events (not closed here).
     config : BridgeConfig, optional
@@ -1406,7 +1406,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     """
     import zenoh
 
-    from meshdmp.robot import SimulatedImpedanceRobot
+    from meshdmp.client.robot import SimulatedImpedanceRobot
 
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "

@@ -62,10 +62,10 @@ def _load_mesh(spec: str):
 
 
 def parse_part_pose(text: str):
-    """``"x,y,z[,roll,pitch,yaw]"`` (m, degrees; extrinsic x-y-z) -> :class:`~meshdmp.robot.Pose`."""
+    """``"x,y,z[,roll,pitch,yaw]"`` (m, degrees; extrinsic x-y-z) -> :class:`~meshdmp.client.robot.Pose`."""
     from scipy.spatial.transform import Rotation
 
-    from meshdmp.robot import Pose
+    from meshdmp.client.robot import Pose
 
     try:
         v = [float(x) for x in text.split(",")]
@@ -80,11 +80,11 @@ def parse_part_pose(text: str):
 def make_robot(kind: str, mesh=None, part_pose=None):
     """The simulated backend ``kind`` (``"iiwa14"`` or ``"point-mass"``)."""
     if kind == "iiwa14":
-        from .iiwa import Iiwa14Robot
+        from .robot import Iiwa14Robot
 
         return Iiwa14Robot(mesh, part_pose=part_pose)
     if kind == "point-mass":
-        from meshdmp.robot import SimulatedImpedanceRobot
+        from meshdmp.client.robot import SimulatedImpedanceRobot
 
         return SimulatedImpedanceRobot()
     raise ValueError(f"unknown robot {kind!r}: iiwa14 or point-mass")

@@ -45,7 +45,7 @@ WORKDIR /var/lib/meshdmp
 # request, and a bridge's start, do not wait for the JIT (recompiled only if the CPU differs
 # from the builder's)
 RUN python -c "from meshdmp import MeshDMP, surfaces; m = surfaces.builtin('plane'); t, X = surfaces.figure8_demo(m, period=1.0, dt=0.01); MeshDMP(n_basis=5).fit(m, t, X).rollout(m, duration=0.05)" \
-    && python -c "from meshdmp import surfaces; from meshdmp.client.bridge import Bridge; from meshdmp.robot import SimulatedImpedanceRobot; Bridge(None, 'warm-up', SimulatedImpedanceRobot(), mesh=surfaces.builtin('plane')).close()"
+    && python -c "from meshdmp import surfaces; from meshdmp.client.bridge import Bridge; from meshdmp.client.robot import SimulatedImpedanceRobot; Bridge(None, 'warm-up', SimulatedImpedanceRobot(), mesh=surfaces.builtin('plane')).close()"
 
 # zenoh: clients (or a router) connect here; skills (SQLite) and recordings in the volume
 EXPOSE 7447

@@ -799,9 +799,9 @@ def tool_orientations(mesh: Mesh, traj, robot, dt: float = 0.001) -> np.ndarray:
 def iiwa_case(mesh: Mesh, skill, *, start, centre, duration: float, dt: float = 0.001,
               out: Path | None = None, label: str = "run", record: bool = True):
     """One plan on the simulated iiwa14: rollout, orientation set-points (smooth normals) started
-    where the arm is, reach check, the run itself (:func:`meshdmp.client.iiwa.follow_plan`); returns
+    where the arm is, reach check, the run itself (:func:`meshdmp.client.robot.follow_plan`); returns
     ``(traj, orientations, PlanRun)`` and writes ``out/<label>.mcap`` when ``record``."""
-    from .client.iiwa import Iiwa14Robot, follow_plan
+    from .client.robot.iiwa import Iiwa14Robot, follow_plan
     from .recording import Recorder
 
     traj = skill.rollout(mesh, start=start, centre=centre, duration=duration, dt=dt)
@@ -851,7 +851,7 @@ def _iiwa_row(label: str, traj, run, mesh: Mesh) -> dict:
 def plot_iiwa_run(run, out, *, title: str) -> Path:
     """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
     time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
-    from .client.iiwa import IIWA14_LIMITS, moving_mean
+    from .client.robot.iiwa import IIWA14_LIMITS, moving_mean
 
     plt = _plt()
     h = run.history

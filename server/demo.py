@@ -247,7 +247,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.plots import plot_recording
     from meshdmp.recording import Recorder
-    from meshdmp.robot import Pose
+    from meshdmp.client.robot import Pose
 
     duration = float(getattr(args, "duration", None) or 15.0)
     robot_kind = getattr(args, "robot", None) or "iiwa14"

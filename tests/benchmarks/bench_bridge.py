@@ -57,7 +57,7 @@ def test_bench_loop_timing(tmp_path):
     from meshdmp.client.bridge import Bridge, BridgeConfig
     from meshdmp.protocol import setpoints as sp
     from meshdmp.recording import Recorder
-    from meshdmp.robot import SimulatedImpedanceRobot
+    from meshdmp.client.robot import SimulatedImpedanceRobot
 
     n = 3000
     rec = _circle(n)

@@ -1,10 +1,10 @@
 """The simulated KUKA LBR iiwa 14 on the fender: the acceptance run and the simulation speed.
 
 The fender ellipse (ratio 4, alpha = 10, N = 20, learned on the plane) 15 s across the crest at
-0.126 m/s peak, driven through :func:`meshdmp.client.iiwa.follow_plan` as fast as the machine
+0.126 m/s peak, driven through :func:`meshdmp.client.robot.follow_plan` as fast as the machine
 allows. Printed: tangential / orientation tracking, contact force, joint-limit margins, and the
 speed as simulated seconds per compute second. Baselines measured in the same run: the free
-6-DoF impedance mass (:class:`~meshdmp.robot.SimulatedImpedanceRobot`) on the same plan, and
+6-DoF impedance mass (:class:`~meshdmp.client.robot.SimulatedImpedanceRobot`) on the same plan, and
 pybullet's ``stepSimulation`` alone on the same scene (what the physics costs without the
 controller). The machine is shared: compare the rows, not the absolute times.
 
@@ -21,11 +21,11 @@ import numpy as np
 
 from benchutil import print_table
 from meshdmp import surfaces
-from meshdmp.client.iiwa import Iiwa14Robot, follow_plan
+from meshdmp.client.robot import Iiwa14Robot, follow_plan
 from meshdmp.orientation import orientation_setpoints
 from meshdmp.paper import (IIWA_CIRCLE, IIWA_MOVE, face_centre_near, plane_skill, start_at_distance,
                            tool_orientations)
-from meshdmp.robot import Pose, SimulatedImpedanceRobot
+from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 
 
 def _ellipse(mesh, duration):

@@ -35,7 +35,7 @@ from meshdmp.client.zconfig import make_config, open_session
 from meshdmp.errors import MeshDMPError, NoServerError
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
-from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server import acl
 from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server

@@ -13,11 +13,11 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.client.bridge_cli import make_robot, parse_part_pose
-from meshdmp.client.iiwa import IIWA14_LIMITS, Iiwa14Robot
+from meshdmp.client.robot import IIWA14_LIMITS, Iiwa14Robot
 from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol import setpoints as sp
 from meshdmp.recording import Recorder, read_recording
-from meshdmp.robot import Pose, SimulatedImpedanceRobot
+from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 
 
 @pytest.fixture(scope="module")

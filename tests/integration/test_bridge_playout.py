@@ -14,7 +14,7 @@ import pytest
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.protocol import setpoints as sp
-from meshdmp.robot import Pose, SimulatedImpedanceRobot
+from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 
 DT = 1e-3
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # tool z axis = -world z: into a surface z = 0

@@ -17,7 +17,7 @@ import pytest
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.limits import MotionLimits
 from meshdmp.recording import Recorder, read_recording, salvage_leftovers
-from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.client.robot import SimulatedImpedanceRobot
 
 PUBLISHER = Path(__file__).with_name("_stream_publisher.py")
 ROOT = Path(__file__).resolve().parents[2]

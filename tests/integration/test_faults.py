@@ -26,7 +26,7 @@ from meshdmp.client.client import Client, new_stream_id
 from meshdmp.errors import MeshDMPError
 from meshdmp.protocol import setpoints as sp
 from meshdmp.recording import Recorder, read_recording
-from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server.demo import free_port, start_server_process, stop_server_process, \
     wait_for_server
 

@@ -176,7 +176,7 @@ class _Bridge:
 
         from meshdmp import surfaces
         from meshdmp.client.bridge import BridgeConfig, run_bridge
-        from meshdmp.robot import SimulatedImpedanceRobot
+        from meshdmp.client.robot import SimulatedImpedanceRobot
 
         self.ready, self.report, self.error = threading.Event(), None, None
 

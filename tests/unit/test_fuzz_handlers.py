@@ -39,7 +39,7 @@ from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.errors import ProtocolError
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
-from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server import workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 from meshdmp.server.service import Server

@@ -1,4 +1,4 @@
-"""The simulated KUKA LBR iiwa 14 (client/iiwa.py): model facts, the impedance kernel, tracking in
+"""The simulated KUKA LBR iiwa 14 (client/robot/iiwa.py): model facts, the impedance kernel, tracking in
 free space and on the fender, the limit monitor's smooth stop, the reach check, the recording.
 
 Short runs (1-3 s of simulated time); the 15 s / 65 s fender runs are in
@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 
 from meshdmp import surfaces
-from meshdmp.client.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
-                                 follow_plan, impedance_torque, moving_mean)
+from meshdmp.client.robot.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError,
+                                      default_part_pose,
+                                      follow_plan, impedance_torque, moving_mean)
 from meshdmp.rotations import quaternion_to_matrix
 from meshdmp.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.recording import Recorder, read_recording
-from meshdmp.robot import Pose
+from meshdmp.client.robot import Pose
 
 
 @pytest.fixture(scope="module")

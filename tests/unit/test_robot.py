@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from meshdmp.rotations import quaternion_angle
-from meshdmp.robot import (
+from meshdmp.client.robot import (
     PAPER_STIFFNESS,
     Pose,
     RobotBackend,

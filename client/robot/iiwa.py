@@ -1,6 +1,6 @@
 """The paper's robot, simulated: a KUKA LBR iiwa 14 R820 in pybullet under Cartesian impedance.
 
-:class:`Iiwa14Robot` is a :class:`~meshdmp.robot.RobotBackend`: the bridge calls
+:class:`Iiwa14Robot` is a :class:`~meshdmp.client.robot.base.RobotBackend`: the bridge calls
 ``command(t, pose)`` once per 1 kHz tick and the simulation advances to ``t`` in
 1 ms steps.  Every step runs, in Python, the controller a torque-controlled arm
 runs on its real-time side (paper §IV-B)::
@@ -73,14 +73,8 @@ from numba import njit
 from meshdmp.errors import MeshDMPError
 from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_rotvec, \
     quat_to_matrix, quaternion_angle, quaternion_to_matrix
-from meshdmp.robot import (
-    PAPER_STIFFNESS,
-    Pose,
-    RobotBackend,
-    RobotState,
-    TrackingError,
-    pose_arrays,
-)
+
+from .base import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError, pose_arrays
 
 __all__ = [
     "IIWA14_LIMITS",
@@ -183,7 +177,7 @@ class JointLimitViolation:
 
 @dataclass(frozen=True)
 class IiwaTracking(TrackingError):
-    """:class:`~meshdmp.robot.TrackingError` of the simulated iiwa, plus contact and limits.
+    """:class:`~meshdmp.client.robot.base.TrackingError` of the simulated iiwa, plus contact and limits.
 
     ``position_*`` is the **tangential** error: the followed TCP's offset from the
     commanded surface point in the commanded tool's x-y plane (along the tool z axis
