@@ -1413,7 +1413,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
                          "(meshdmp.client.zconfig.client_config([endpoint]))")
     own = not isinstance(session_or_config, zenoh.Session)
     if own:
-        from .zconfig import open_session
+        from ..zconfig import open_session
 
         session = open_session(session_or_config)
     else:
