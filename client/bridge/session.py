@@ -28,9 +28,9 @@ from meshdmp.errors import MeshDMPError
 from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol.zconfig import open_session
 from meshdmp.realtime import sched_fifo
 
-from ..zconfig import open_session
 from .config import BridgeConfig
 from .ingest import Ingest
 from .playout import Playout
@@ -51,7 +51,7 @@ class Bridge:
         None: no subscriptions (feed :meth:`feed_chunk` / :meth:`feed_control` yourself).
     stream_id : str
     backend : RobotBackend
-    recorder : meshdmp.recording.Recorder, optional
+    recorder : meshdmp.protocol.recording.Recorder, optional
         Gets the commanded pose (``/setpoints``), the followed pose (``/robot/pose``)
         and the events (``/log``).
     config : BridgeConfig, optional
@@ -378,7 +378,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     """
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
-                         "(meshdmp.client.zconfig.client_config([endpoint]))")
+                         "(meshdmp.protocol.zconfig.client_config([endpoint]))")
     own = not isinstance(session_or_config, zenoh.Session)
     if own:
         session = open_session(session_or_config)

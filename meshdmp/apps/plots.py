@@ -10,6 +10,8 @@ from typing import Mapping
 
 import numpy as np
 
+from meshdmp.rotations import quaternion_conjugate, quaternion_multiply, quaternion_to_rotvec
+
 __all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
            "pattern_frame"]
 
@@ -27,9 +29,8 @@ def _plt():
 
 
 def _relative_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return (Rotation.from_quat(ref).inv() * Rotation.from_quat(q)).as_rotvec()
+    """Rotation vectors (n, 3) of ``ref^-1 q``: the turn from ``ref`` in ``ref``'s frame."""
+    return quaternion_to_rotvec(quaternion_multiply(quaternion_conjugate(ref), q))
 
 
 def plot_tracking(t, commanded_position, followed_position, out, *, commanded_orientation=None,
@@ -275,7 +276,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
 
     uv, E = centre_coordinates(mesh, g, thin(P))
     if skill is not None:
-        from . import surfaces
+        from meshdmp import surfaces
 
         d = float(np.linalg.norm(uv[0]))
         plane = surfaces.plane(size=max(8 * d, 1e-3), n=9, jitter=0.0)
@@ -301,7 +302,7 @@ def plot_rollout(mesh, traj, out, *, skill=None, demo=None, title: str | None = 
 
 
 def plot_recording(path, out) -> list[Path]:
-    """Pictures of an MCAP recording (see :mod:`meshdmp.recording`).
+    """Pictures of an MCAP recording (see :mod:`meshdmp.protocol.recording`).
 
     Writes ``out`` (commanded ``/setpoints`` vs followed ``/robot/pose`` over time)
     when both topics are present, and ``<out stem>-3d.png`` (the ``/mesh`` scene
@@ -313,7 +314,7 @@ def plot_recording(path, out) -> list[Path]:
     list of Path
         The files written.
     """
-    from .recording import read_recording
+    from meshdmp.protocol.recording import read_recording
 
     rec = read_recording(path)
     topics = rec.topics()
