@@ -38,6 +38,7 @@ from meshdmp.errors import (
     ServiceError,
     ServiceTimeoutError,
 )
+from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
@@ -585,10 +586,16 @@ class Client:
                                 for p in ordered])
             return a
 
+        def need(name: str, width: int | None) -> np.ndarray:
+            a = cat(name, width)
+            if a is None:
+                raise ProtocolError(f"a plan reply part without {name!r}")
+            return a
+
         first = ordered[0]
         traj = PlannedTrajectory(
-            t=cat("t", None), positions=cat("positions", 3), velocities=cat("velocities", 3),
-            normals=cat("normals", 3), orientations=cat("orientations", 4),
+            t=need("t", None), positions=need("positions", 3), velocities=need("velocities", 3),
+            normals=need("normals", 3), orientations=cat("orientations", 4),
             hit_boundary=np.concatenate([np.asarray(p["hit_boundary"], bool) for p in ordered]),
             centres=cat("centres", 3), server=first["server"], mesh=first["mesh"],
             skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"),
@@ -694,8 +701,6 @@ def _tool(tool: msg.ToolSpec | dict[str, Any] | None) -> msg.ToolSpec | None:
 
 def _limits(limits: Any) -> Any:
     """A MotionLimits (or None) from a MotionLimits or a dict of its fields."""
-    from meshdmp.limits import MotionLimits
-
     if limits is None or isinstance(limits, MotionLimits):
         return limits
     return MotionLimits.from_dict(dict(limits))

@@ -46,7 +46,16 @@ from typing import Any
 
 import numpy as np
 
+from meshdmp import load_mesh, surfaces
+from meshdmp.demonstration import read_demo_csv
 from meshdmp.errors import MeshDMPError, NoServerError, RequestRefusedError
+from meshdmp.limits import MotionLimits, motion_peaks
+from meshdmp.picking import first_hit
+from meshdmp.protocol import setpoints as sp
+from meshdmp.rotations import quaternion_angle
+
+from .bridge import BridgeConfig
+from .client import Client
 
 #: how often the health thread looks for the servers' liveliness tokens (s)
 HEALTH_PERIOD_S = 1.0
@@ -96,8 +105,6 @@ def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = No
     MeshDMPError
         When the source cannot be read here or the copy differs from the server's.
     """
-    from meshdmp import load_mesh, surfaces
-
     name, source = info["name"], str(info.get("source", ""))
     path = (mesh_files or {}).get(name)
     if path is None and source.startswith("builtin:"):
@@ -146,8 +153,6 @@ def path_colours(speed: np.ndarray, angular_speed: np.ndarray, hit_boundary: np.
 def plan_speeds(traj: Any) -> tuple[np.ndarray, np.ndarray]:
     """Linear (m/s, from the velocities) and angular speed (rad/s, from the set-point
     quaternions; zeros without them) per sample of a plan, shapes (n,)."""
-    from meshdmp.rotations import quaternion_angle
-
     speed = np.linalg.norm(traj.velocities, axis=1)
     ang = np.zeros(len(speed))
     if traj.orientations is not None and len(speed) > 1:
@@ -179,8 +184,6 @@ class OperatorPage:
                  mesh_files: Mapping[str, str] | None = None, robot: str = "robot1",
                  health_period: float = HEALTH_PERIOD_S) -> None:
         import viser
-
-        from .bridge import BridgeConfig
 
         self.client = client
         self.mesh_files = dict(mesh_files or {})
@@ -347,7 +350,7 @@ class OperatorPage:
             self.md_service.content = (
                 "**Service:** gone — no planning server is reachable since "
                 f"{time.strftime('%H:%M:%S', time.localtime(self.gone_since))} "
-                f"({now - self.gone_since:.0f} s); the page reconnects by itself when one is "
+                f"({now - (self.gone_since or now):.0f} s); the page reconnects by itself when one is "
                 "back")
 
     # -- lists --------------------------------------------------------------------------------
@@ -358,9 +361,9 @@ class OperatorPage:
         names = tuple(sorted(self.infos)) or ("(none)",)
         self.dd_mesh.options = names
         if self.state.mesh in self.infos:
-            self.dd_mesh.value = self.state.mesh
+            self.dd_mesh.value = self.state.mesh  # type: ignore[misc]  # viser: settable
         elif self.infos:
-            self.dd_mesh.value = names[0]
+            self.dd_mesh.value = names[0]  # type: ignore[misc]  # viser: settable
             self._select_mesh(names[0])
         self._refresh_skills()
 
@@ -373,11 +376,11 @@ class OperatorPage:
         want = select or current
         for label, sid in labels.items():
             if sid == want:
-                self.dd_skill.value = label
+                self.dd_skill.value = label  # type: ignore[misc]  # viser: settable
                 break
         else:
             if labels:
-                self.dd_skill.value = list(labels)[-1]  # the newest
+                self.dd_skill.value = list(labels)[-1]  # type: ignore[misc]  # the newest
 
     def skill_id(self) -> str | None:
         """Id of the chosen skill (None if none)."""
@@ -392,8 +395,6 @@ class OperatorPage:
 
     def _fit_csv(self, upload: Any) -> None:
         """Fit from an uploaded ``t,x,y,z`` CSV (one period on the chosen mesh)."""
-        from meshdmp.demonstration import read_demo_csv
-
         if self.state.mesh is None:
             raise MeshDMPError("choose a mesh first")
         path = _demo_csv_tempfile(upload.content)
@@ -448,8 +449,6 @@ class OperatorPage:
     def _on_click(self, event: Any) -> None:
         if self.mesh is None:
             return
-        from meshdmp.picking import first_hit
-
         hit = first_hit(self.mesh, event.ray_origin, event.ray_direction)
         if hit is None:
             self.say("that click missed the part; click on the surface")
@@ -466,7 +465,7 @@ class OperatorPage:
         else:
             self.state.centre_end = p
             nxt = "centre"
-        self.bg_next.value = nxt
+        self.bg_next.value = nxt  # type: ignore[misc]  # viser: settable
         self._show_points()
 
     def _show_points(self) -> None:
@@ -527,8 +526,6 @@ class OperatorPage:
             raise
 
     def _preview(self) -> Any:
-        from meshdmp.limits import MotionLimits
-
         m = self._motion()
         self.md_preview.content = "planning ..."
         dt = max(0.001, m["duration"] / 100_000)
@@ -601,8 +598,6 @@ class OperatorPage:
         """What the bridge's limits (:class:`meshdmp.limits.MotionLimits`, the bridge's own
         check) say of a plan at 1 kHz: "" if it fits, else the limits it exceeds and the
         slow-down that would fit."""
-        from meshdmp.limits import MotionLimits, motion_peaks
-
         if traj.orientations is None or len(traj) < 2:
             return ""
         d = MotionLimits()
@@ -619,8 +614,6 @@ class OperatorPage:
     def run(self) -> None:
         """Stream the motion to the robot id's bridge (returns once started; a thread
         follows the stream and shows its report)."""
-        from meshdmp.protocol import setpoints as sp
-
         m = self._motion()
         robot = self.tx_robot.value.strip()
         if self._running_stream is not None:
@@ -653,7 +646,8 @@ class OperatorPage:
             for chunk in rx.chunks(timeout=5.0):
                 now = time.monotonic()
                 if now - last >= 1.0 / LIVE_RATE_HZ:
-                    marker.position = tuple(float(x) for x in chunk.records["position"][-1])
+                    x, y, z = (float(v) for v in chunk.records["position"][-1])
+                    marker.position = (x, y, z)
                     # the followed pose, if the bridge publishes its state (report.bridge)
                     state = getattr(rx.report, "bridge", None)
                     pos = getattr(state, "position", None)
@@ -662,7 +656,8 @@ class OperatorPage:
                             followed = scene.add_icosphere("/live/followed", radius=0.8 * r,
                                                            color=(20, 160, 60),
                                                            position=tuple(pos))
-                        followed.position = tuple(float(x) for x in pos)
+                        fx, fy, fz = (float(v) for v in pos)
+                        followed.position = (fx, fy, fz)
                     last = now
             report = rx.report
             self.stream_report = report
@@ -708,8 +703,6 @@ def main(connect: Sequence[str], *, zenoh_config: str | None = None, host: str =
          port: int = 8080, mesh_files: Mapping[str, str] | None = None,
          robot: str = "robot1", timeout: float = 60.0) -> int:
     """``meshdmp gui``: serve the page until interrupted."""
-    from .client import Client
-
     with Client(list(connect), timeout=timeout, config_file=zenoh_config) as client:
         page = OperatorPage(client, host=host, port=port, mesh_files=mesh_files, robot=robot)
         print(f"meshdmp gui: the operator's page is at {page.url} (service at "

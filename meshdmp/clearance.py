@@ -34,6 +34,7 @@ import numpy as np
 
 from . import _bvh
 from .errors import ToolClearanceError
+from .rotations import quaternion_to_matrix
 
 __all__ = [
     "ClearanceReport",
@@ -63,7 +64,9 @@ class SurfaceDistance:
     def __init__(self, vertices, faces):
         self.V = np.ascontiguousarray(vertices, dtype=np.float64)
         self.F = np.ascontiguousarray(faces, dtype=np.int64)
-        self.tree = _bvh.build(self.V, self.F)
+        #: the tree: (lo, hi, left, right, start, count, order), see :func:`meshdmp._bvh.build`
+        self.tree: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray] = _bvh.build(self.V, self.F)
         self.distance(self.V[0], 0.0)  # load the compiled query now, not in the first check
 
     def distance(self, x, within: float) -> float:
@@ -169,8 +172,6 @@ def _fcl_mesh(mesh):
 def _frames(normals, orientations) -> np.ndarray:
     """Rotation matrices whose z axis is the tool axis (into the surface)."""
     if orientations is not None:
-        from .rotations import quaternion_to_matrix
-
         return quaternion_to_matrix(np.asarray(orientations, dtype=np.float64))
     z = -np.asarray(normals, dtype=np.float64)
     z /= np.linalg.norm(z, axis=1, keepdims=True)

@@ -100,7 +100,6 @@ class Ingest:
         self.end: sp.StreamEnd | None = None
         self._alive: set[str] = set()
         self._lost = False
-        self._logged = collections.Counter()
 
     @property
     def processed_seq(self) -> int:
@@ -210,7 +209,7 @@ class Ingest:
         if mine and theirs and theirs != mine:
             return f"{kind} from server {theirs!r}, the stream's server is {mine!r}"
         h = self.header
-        if kind == "header":
+        if isinstance(msg, sp.StreamHeader):
             if h is not None and msg != h:
                 return (f"a second, different header ({msg.n_setpoints} set-points at "
                         f"{msg.rate_hz:g} Hz) after the accepted one ({h.n_setpoints} at "

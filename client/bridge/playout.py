@@ -94,7 +94,7 @@ class Playout(StopRamp):
         self.approach_from: Pose | None = None
         self.approach_start = 0.0
         self.approach_T = 0.0
-        self.t_start = None
+        self.t_start: float | None = None  # clock time of bridge time 0 (set by the loop)
 
     # -- events -------------------------------------------------------------------------
     def _drain(self, T: float) -> None:
@@ -152,7 +152,8 @@ class Playout(StopRamp):
                 and self.buf.last_t is not None:
             return self.buf.last_t
         h = self.header
-        if h is not None and h.n_setpoints > 0 and self.first_seq is not None:
+        if h is not None and h.n_setpoints > 0 and self.first is not None \
+                and self.first_seq is not None:
             return self.first[0] + (h.n_setpoints - 1 - self.first_seq) / h.rate_hz
         return None
 
@@ -204,6 +205,7 @@ class Playout(StopRamp):
                     st = PLAY
                 else:
                     a = _minjerk(tau)
+                    assert self.first is not None  # APPROACH starts at the first set-point
                     t0, p0, q0 = self.first
                     if self.approach_from is None:
                         return None  # prebuffer with an unknown robot pose: command nothing
@@ -232,10 +234,9 @@ class Playout(StopRamp):
             if self.state == HOLD and T >= self.hold_until:
                 self.state = DONE
             p, q = self.p, self.q
-        if p is None:
+        if p is None or q is None:  # (set together)
             return None
-        self._commanded(p, q, dt)
-        return Pose(self.p, self.q)
+        return Pose(*self._commanded(p, q, dt))
 
     def _hold_robot(self) -> Pose | None:
         if self.robot_pose is None:
@@ -243,6 +244,7 @@ class Playout(StopRamp):
         return Pose(self.robot_pose.position, self.robot_pose.orientation)
 
     def _start(self, T: float) -> None:
+        assert self.first is not None  # called on the first set-point
         t0, p0, q0 = self.first
         rp = self.robot_pose
         self.approach_start = T
@@ -273,6 +275,7 @@ class Playout(StopRamp):
         return max(self.c.prebuffer, lead)
 
     def _start_play(self, T: float) -> None:
+        assert self.first is not None  # after the approach to the first set-point
         t0 = self.first[0]
         self.state = PLAY
         self.s = t0 - (1.0 / self.c.rate_hz)  # the first PLAY tick lands exactly on t0

@@ -92,7 +92,7 @@ class StopRamp:
                                                                      kind, T, message)
 
     def _velocity(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.p_prev is None or self.p is None:
+        if self.p_prev is None or self.p is None or self.q_prev is None or self.q is None:
             return np.zeros(3), np.zeros(3)
         dt = self.dt_prev
         return (self.p - self.p_prev) / dt, angular_velocity(self.q_prev, self.q, dt)
@@ -124,7 +124,7 @@ class StopRamp:
             self.r.stop_distance = float(np.linalg.norm(self.p - self.stop_from))
 
     def _stop_step(self, T: float, dt: float) -> tuple[np.ndarray | None, np.ndarray | None]:
-        if self.p is None:
+        if self.p is None or self.q is None:  # (set together)
             self._finish(T)
             return None, None
         r_prev = self.rate
@@ -155,6 +155,7 @@ class StopRamp:
             self.r.extrapolated += 1
             q = quat_normalize(quat_multiply(quat_from_rotvec(self.w_unit * step), self.q))
         if self.rate <= 0.0:
+            assert p is not None and q is not None  # a sample on the path, or extrapolated
             self._commanded(p, q, dt)
             self._finish(T)
             return self.p, self.q
@@ -176,6 +177,7 @@ class StopRamp:
         """The next position past the path: ``step`` s along the last velocity, on the
         surface (exp map from the last point, at the commanded pose's height above it)
         when the mesh is known, else on a straight line."""
+        assert self.p is not None  # the ramp extrapolates from a commanded pose
         if self.on_mesh is None:
             return self.p + self.v_unit * step
         m = self.mesh
@@ -183,13 +185,17 @@ class StopRamp:
         self.on_mesh = m.exp(self.on_mesh, self.v_unit * step)
         return self.on_mesh.position + self.height * m.face_normals[self.on_mesh.face]
 
-    def _commanded(self, p: np.ndarray, q: np.ndarray, dt: float) -> None:
-        if self.p is not None:
+    def _commanded(self, p: np.ndarray, q: np.ndarray,
+                   dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Take ``(p, q)`` as the commanded pose (copies, in the previous one's hemisphere);
+        returns the copies."""
+        if self.p is not None and self.q is not None:
             if q is not self.q and float(q @ self.q) < 0:
                 q = -q
             self.r.max_step = max(self.r.max_step, float(np.linalg.norm(p - self.p)))
             ang = quat_angle(q, self.q)
             self.r.max_angle_step = max(self.r.max_angle_step, ang)
         self.p_prev, self.q_prev = self.p, self.q
-        self.p, self.q = np.array(p, dtype=np.float64), np.array(q, dtype=np.float64)
+        self.p, self.q = p_new, q_new = np.array(p, dtype=np.float64), np.array(q, dtype=np.float64)
         self.dt_prev = dt
+        return p_new, q_new

@@ -376,14 +376,15 @@ class _Arm:
         xm = self.tcp()[0]
         fd = (xp - xm) / (2 * h)
         zeros = [0.0] * N_JOINTS
-        best, err = None, np.inf
+        best: list[float] | None = None
+        err = np.inf
         for lp in (self.tcp_in_link, self.tcp_in_com):
             lin, _ = self.pb.calculateJacobian(self.body, self.tool_link, lp.tolist(), q.tolist(),
                                                zeros, zeros, physicsClientId=self.cid)
             e = float(np.linalg.norm(np.asarray(lin) @ qd - fd))
             if e < err:
                 best, err = lp.tolist(), e
-        if err > 1e-6:
+        if best is None or err > 1e-6:
             raise MeshDMPError(f"pybullet's Jacobian does not match its kinematics ({err:.2e} m/s)")
         self.set_q(np.zeros(N_JOINTS))
         return best
@@ -737,14 +738,15 @@ class Iiwa14Robot(RobotBackend):
         # v_d, a_d from the fully pressed target; the press depth ramps in (smoothstep) as an
         # offset outside them, so the ramp adds no damping or feed-forward force against the part
         x, R = self._to_base(p + self.press_depth * R_cmd[:, 2], R_cmd)
-        if self._xd_full is not None:
+        if self._xd_full is not None and self._Rd is not None:  # set together, below
             h = self.dt
             v = np.concatenate([(x - self._xd_full) / h, matrix_to_rotvec(R @ self._Rd.T) / h])
             if self._n_cmd > 1:  # low-passed: the path turns at every mesh edge
                 self._ad += self._ff_alpha * ((v - self._vd) / h - self._ad)
             self._vd = v
         self._xd_full = x
-        s = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - self._t_first) / self.press_ramp)
+        t_first = self._t if self._t_first is None else self._t_first  # set by command()
+        s = 1.0 if self.press_ramp <= 0 else min(1.0, (self._t - t_first) / self.press_ramp)
         lag = (1.0 - s * s * (3.0 - 2.0 * s)) * self.press_depth
         self._xd, self._Rd = x - lag * (self._Rp @ R_cmd[:, 2]), R
         self._n_cmd += 1
@@ -771,6 +773,7 @@ class Iiwa14Robot(RobotBackend):
             if self._stop_left > 0:
                 a = max(0.0, self._stop_left - self.dt) / self.stop_time
                 vd = self._stop_v * a
+                assert self._xd is not None and self._Rd is not None  # a fault needs a command
                 self._xd = self._xd + vd[:3] * self.dt
                 self._Rd = self._arm.matrix(quat_from_rotvec(vd[3:] * self.dt)) @ self._Rd
                 self._stop_left -= self.dt
@@ -950,7 +953,8 @@ class PlanRun:
 
     Attributes
     ----------
-    tracking : IiwaTracking
+    tracking : IiwaTracking or None
+        None for an empty plan.
     history : dict
         :meth:`Iiwa14Robot.history`.
     arm_t : array, shape (m,)
@@ -964,7 +968,7 @@ class PlanRun:
         Wall time of the whole run (physics, control, recording).
     """
 
-    tracking: IiwaTracking
+    tracking: IiwaTracking | None
     history: dict
     arm_t: np.ndarray
     arm: np.ndarray
@@ -1014,7 +1018,8 @@ def follow_plan(robot: Iiwa14Robot, t, positions, orientations, *, recorder=None
         if recorder is not None and i % record_every == 0:
             st = robot.state().pose
             recorder.record_setpoints(float(t[i]), P[i], Q[i])
-            recorder.record_robot_pose(float(t[i]), st.position, st.orientation)
+            if st is not None:
+                recorder.record_robot_pose(float(t[i]), st.position, st.orientation)
         if robot.fault() is not None and robot._stop_left <= 0:
             break
     tr = robot.tracking_error()

@@ -140,13 +140,14 @@ class SimulatedImpedanceRobot(RobotBackend):
                     self.K, self.D, self.M, remaining / n, n)
             self._t = float(t)
             self._cmd = Pose(p, q)
-            if self.keep_history:
+            if self.keep_history and self._x is not None and self._q is not None:  # set above
                 self._hist.append((self._t, p, q, self._x.copy(), self._q.copy()))
 
     def state(self) -> RobotState:
         """Followed pose, last command, velocity and impedance wrench at the last command time."""
         with self._lock:
-            pose = None if self._x is None else Pose(self._x.copy(), self._q.copy())
+            x, qf = self._x, self._q
+            pose = None if x is None or qf is None else Pose(x.copy(), qf.copy())
             return RobotState(self._t, pose, self._cmd, np.concatenate([self._v, self._w]),
                               self._wrench.copy())
 
