@@ -2,7 +2,8 @@
 
 Built once per mesh (median split on the longest axis, leaves of at most
 ``LEAF`` faces) and queried best-first with a stack, compiled with numba.  It
-returns the exact closest point (Ericson's point-triangle routine); trimesh's
+returns the exact closest point (Ericson's point-triangle routine,
+:func:`closest_on_triangle`, the package's one); trimesh's
 ``proximity.closest_point`` was measured up to 3e-5 off on the shared meshes.
 """
 
@@ -11,9 +12,51 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernels import closest_on_triangle
-
 LEAF = 4
+
+
+@njit(cache=True, inline="always")
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def closest_on_triangle(p, a, b, c):
+    """Closest point to ``p`` on triangle ``abc`` and its barycentric coordinates
+    (Ericson, *Real-Time Collision Detection*, §5.1.5)."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = _dot3(ab, ap)
+    d2 = _dot3(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return 1.0, 0.0, 0.0
+    bp = p - b
+    d3 = _dot3(ab, bp)
+    d4 = _dot3(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return 0.0, 1.0, 0.0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return 1.0 - v, v, 0.0
+    cp = p - c
+    d5 = _dot3(ab, cp)
+    d6 = _dot3(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return 0.0, 0.0, 1.0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return 1.0 - w, 0.0, w
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1.0 - w, w
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return 1.0 - v - w, v, w
 
 
 @njit(cache=True)

@@ -376,45 +376,6 @@ def walk_into(V, F, FN, ADJ, face, bary, vec, path, record, lam, R, direction, p
 
 
 @njit(cache=True)
-def closest_on_triangle(p, a, b, c):
-    """Closest point to ``p`` on triangle ``abc`` and its barycentric coordinates
-    (Ericson, *Real-Time Collision Detection*, §5.1.5)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = _dot(ab, ap)
-    d2 = _dot(ac, ap)
-    if d1 <= 0.0 and d2 <= 0.0:
-        return 1.0, 0.0, 0.0
-    bp = p - b
-    d3 = _dot(ab, bp)
-    d4 = _dot(ac, bp)
-    if d3 >= 0.0 and d4 <= d3:
-        return 0.0, 1.0, 0.0
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
-        return 1.0 - v, v, 0.0
-    cp = p - c
-    d5 = _dot(ab, cp)
-    d6 = _dot(ac, cp)
-    if d6 >= 0.0 and d5 <= d6:
-        return 0.0, 0.0, 1.0
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
-        return 1.0 - w, 0.0, w
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return 0.0, 1.0 - w, w
-    denom = 1.0 / (va + vb + vc)
-    v = vb * denom
-    w = vc * denom
-    return 1.0 - v - w, v, w
-
-
-@njit(cache=True)
 def keep_inside_into(V, F, FN, ADJ, face, bary, v, margin):
     """In place: ``v`` loses its outward component through each boundary edge the
     point ``(face, bary)`` lies on, and gains ``margin * |v|`` inward (so that

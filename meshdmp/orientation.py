@@ -125,7 +125,7 @@ def _transport_x(x, z_prev, z):
 
 
 @_jit
-def _target_quat(x_ref, z_ref, z, m):
+def _target_orientation(x_ref, z_ref, z, m):
     """Target frame for tool axis z: the reference frame turned minimally onto z."""
     x = _transport_x(x_ref, z_ref, z)
     y = np.cross(z, x)
@@ -146,7 +146,7 @@ def _setpoints_kernel(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_c
     q = q_state.copy()
     m = np.empty((3, 3))
     for k in range(n):
-        q_raw = _target_quat(x_ref, z_ref, z_axes[k], m)
+        q_raw = _target_orientation(x_ref, z_ref, z_axes[k], m)
         if max_curvature > 0.0:
             ang = quat_angle(q_lim, q_raw)
             allow = max_curvature * steps[k]
@@ -167,7 +167,7 @@ def _setpoints_reference(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, ma
     """Readable numpy/scipy version of :func:`_setpoints_kernel` (for tests)."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    def slerp(q0, q1, a):
+    def interpolate(q0, q1, a):
         if a >= 1.0:
             r = Rotation.from_quat(q1)
         else:
@@ -194,13 +194,13 @@ def _setpoints_reference(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, ma
             ang = (Rotation.from_quat(q_lim).inv() * Rotation.from_quat(raw)).magnitude()
             allow = max_curvature * steps[k]
             if ang > allow + 1e-12:
-                q_lim = slerp(q_lim, raw, allow / ang)
+                q_lim = interpolate(q_lim, raw, allow / ang)
                 limited[k], lag[k] = True, ang - allow
             else:
                 q_lim = raw
         else:
             q_lim = raw
-        q = slerp(q, q_lim, alpha)
+        q = interpolate(q, q_lim, alpha)
         out[k] = q
     return out, lag, limited, q_lim, q
 
@@ -229,7 +229,7 @@ def _seed_x(z: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
-def _unit_quaternion(q, name: str) -> np.ndarray:
+def _check_orientation(q, name: str) -> np.ndarray:
     a = np.asarray(q, dtype=np.float64).reshape(-1)
     if a.shape != (4,) or not np.isfinite(a).all() or np.linalg.norm(a) < 1e-9:
         raise ValueError(f"{name} must be a finite non-zero quaternion (x, y, z, w), got {q!r}")
@@ -302,11 +302,11 @@ class OrientationFilter:
         self._lim: np.ndarray | None = None
         self._p: np.ndarray | None = None
         if initial is not None:
-            self.state_ = _unit_quaternion(initial, "initial")
+            self.state_ = _check_orientation(initial, "initial")
             self._lim = self.state_.copy()
             self.reference_ = self.state_.copy()
         if reference is not None:
-            self.reference_ = _unit_quaternion(reference, "reference")
+            self.reference_ = _check_orientation(reference, "reference")
 
     def update(self, normals, positions=None, *, reference: bool = False) -> np.ndarray:
         """Orientation set-points for the next samples.
@@ -347,7 +347,7 @@ class OrientationFilter:
         x_ref, z_ref = np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2])
         if self.state_ is None:
             m = np.empty((3, 3))
-            self.state_ = np.asarray(_target_quat(x_ref, z_ref, z_axes[0], m))
+            self.state_ = np.asarray(_target_orientation(x_ref, z_ref, z_axes[0], m))
             self._lim = self.state_.copy()
         steps = np.zeros(n)
         if positions is not None:

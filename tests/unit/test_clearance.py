@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from meshdmp import surfaces
-from meshdmp._kernels import closest_on_triangle
+from meshdmp._bvh import closest_on_triangle
 from meshdmp.clearance import (
     SurfaceDistance,
     ToolBody,

@@ -216,7 +216,7 @@ def test_tetra_closed_mesh_has_no_boundary():
 
 
 def test_projection_is_exact_against_brute_force():
-    from meshdmp import _kernels as K
+    from meshdmp._bvh import closest_on_triangle
 
     m = surfaces.torus(n_major=24, n_minor=12)
     rng = np.random.default_rng(5)
@@ -226,7 +226,7 @@ def test_projection_is_exact_against_brute_force():
     for i, x in enumerate(X):
         best = np.inf
         for j in range(len(F)):
-            u, v, w = K.closest_on_triangle(x, V[F[j, 0]], V[F[j, 1]], V[F[j, 2]])
+            u, v, w = closest_on_triangle(x, V[F[j, 0]], V[F[j, 1]], V[F[j, 2]])
             best = min(best, np.linalg.norm(x - (u * V[F[j, 0]] + v * V[F[j, 1]] + w * V[F[j, 2]])))
         assert abs(d[i] - best) <= 1e-12
         assert np.allclose(b[i] @ V[F[f[i]]], P[i])
