@@ -26,7 +26,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -502,7 +502,8 @@ class Client:
 
     def fit(self, mesh: str, t: Any = None, positions: Any = None, *, n_basis: int | None = None,
             alpha: float | None = None, name: str | None = None, period: float | None = None,
-            dt: float = 0.001, amplitude: float | None = None, frame: str | None = None,
+            dt: float = 0.001, amplitude: float | None = None,
+            frame: Literal["centre", "velocity"] | None = None,
             timeout: float | None = None) -> dict[str, Any]:
         """Fit a skill on ``mesh`` from a recording ``(t (n,), positions (n, 3))`` of one or
         several cycles (``period`` s if known, else the server estimates it), or from the

@@ -20,6 +20,7 @@ Then the last pose is held for ``hold_time`` and the run ends.
 from __future__ import annotations
 
 import logging
+from typing import Literal, cast
 
 import numpy as np
 
@@ -36,7 +37,10 @@ __all__ = ["StopRamp"]
 
 log = logging.getLogger("meshdmp.bridge")
 
-WAIT, APPROACH, PLAY, STOP, HOLD, DONE = sp.BRIDGE_STATES
+#: a state of the play-out, one of :data:`meshdmp.protocol.setpoints.BRIDGE_STATES`
+State = Literal["wait", "approach", "play", "stop", "hold", "done"]
+WAIT, APPROACH, PLAY, STOP, HOLD, DONE = cast(tuple[State, State, State, State, State, State],
+                                              sp.BRIDGE_STATES)
 
 
 class StopRamp:
@@ -53,7 +57,7 @@ class StopRamp:
     """
 
     # set by the play-out, read by the ramp
-    state: str
+    state: State
     buf: SetpointBuffer
     first: tuple[float, np.ndarray, np.ndarray] | None
     s: float
