@@ -1,4 +1,5 @@
-"""meshdmp.protocol: key expressions (``keys``), JSON requests and replies (``messages``),
-binary set-point chunks and stream control messages (``setpoints``), MCAP recordings
+"""meshdmp.protocol: key expressions (``keys``), JSON requests and replies (``messages``,
+msgspec Structs decoded and checked by ``codec``), binary set-point chunks and stream
+control messages (``setpoints``), MCAP recordings
 (``recording``) and the zenoh session settings both sides use (``zconfig``). The
 documentation for clients in any language is ``protocol/README.md``."""

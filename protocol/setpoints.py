@@ -455,8 +455,7 @@ _Vector = Annotated[list[float], Meta(min_length=3, max_length=3)]
 _Quaternion = Annotated[list[float], Meta(min_length=4, max_length=4)]
 
 
-class BridgeState(msgspec.Struct, tag_field="type", tag="bridge_state", frozen=True,
-                  kw_only=True):
+class BridgeState(msgspec.Struct, tag_field="type", tag="bridge_state", frozen=True):
     """What the robot-side bridge following a stream reports on ``.../bridge`` (JSON).
 
     Published a few tens of times per second from the bridge's start (so its
