@@ -14,7 +14,9 @@ Without one, only this tree is measured (and said so).  Each tree runs this file
 default 4) so that drift of the shared machine hits both.  A child first runs every case once
 (numba compilation, geodesic structures built and cached), then times it
 ``MESHDMP_BENCH_REPEAT`` times (default 5) and keeps the fastest run, the one least disturbed
-by the other processes of a shared machine (the work is deterministic).  The table gives the
+by the other processes of a shared machine (the work is deterministic).  The figures are the
+process's CPU time (``time.process_time``; every case runs on one thread), which a loaded
+machine disturbs far less than the wall clock.  The table gives the
 median over rounds per tree and the ratio this / base per round (median, min-max).
 
 Cases (public API only, so that both trees run them):
@@ -110,9 +112,9 @@ def child() -> None:
         fn()  # compile, build and cache the structures
         times = []
         for _ in range(REPEAT):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            times.append(time.perf_counter() - t0)
+            times.append(time.process_time() - t0)
         out[name] = min(times)
     print("RESULT " + json.dumps(out), flush=True)
 
@@ -158,8 +160,9 @@ def compare(base: Path | None) -> list[list[str]]:
         ["case", f"this tree ({ROOT.name})", f"base ({base.name if base else 'none given'})",
          "ratio this / base, median (min-max over rounds)"],
         rows,
-        notes=[f"{ROUNDS} rounds, trees alternating; each figure the fastest of {REPEAT} runs after a warm-up "
-               "run (compilation, structures cached), median over rounds. Ratio < 1: this tree is faster.",
+        notes=[f"{ROUNDS} rounds, trees alternating; each figure the CPU time of the fastest of {REPEAT} runs "
+               "after a warm-up run (compilation, structures cached), median over rounds. Ratio < 1: this tree "
+               "is faster.",
                "base: MESHDMP_BENCH_BASE=" + (str(base) if base else "(unset: only this tree measured)")],
     )
     return rows
