@@ -16,7 +16,7 @@ along the centre's path, so the pattern does not spin as the centre travels.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, Union
+from typing import Protocol
 
 import numpy as np
 
@@ -44,9 +44,6 @@ class FittedPattern(Protocol):
     reference_radius_: float
     reference_phase_: float
 
-
-#: a fixed centre (a point or a SurfacePoint) or a moving one (``g(t)``, seconds -> (3,))
-Centre = Union[SurfacePoint, np.ndarray, Any, Callable[..., Any]]
 
 
 def pattern_radius(skill: FittedPattern, centre, start=None, scale: float | None = None) -> float:
@@ -110,6 +107,12 @@ def into_face(mesh: Mesh, p: SurfacePoint) -> SurfacePoint:
 
 @dataclass
 class CentreTrack:
+    """The centre ``g`` of a rollout: one anchor for a fixed centre, anchors along the path of
+    a moving one (module docstring), with the geodesic structures they need in the mesh's
+    cache.  Made by :meth:`create`; ``point(k)``, ``log(k, y)`` and ``frame(k, E0)`` answer
+    step ``k``.
+    """
+
     mesh: Mesh
     centres: list  # SurfacePoint per anchor
     anchor_of_step: np.ndarray | None  # (n_steps,) anchor index, None for a fixed centre
@@ -120,9 +123,12 @@ class CentreTrack:
     spacing: float | None = None  # anchor spacing along the path (None for a fixed centre)
 
     @classmethod
-    def create(cls, mesh: Mesh, skill: FittedPattern, centre: Centre, n_steps: int, dt: float, spacing: float | None = None,
-               start=None, scale: float | None = None) -> "CentreTrack":
+    def create(cls, mesh: Mesh, skill: FittedPattern, centre, n_steps: int, dt: float,
+               spacing: float | None = None, start=None, scale: float | None = None) -> "CentreTrack":
         """The centre of a rollout and the geodesic structures it needs.
+
+        ``centre``: a point or :class:`SurfacePoint` (fixed; default the skill's), or a
+        callable ``g(t)`` (seconds -> (3,), or an array of times (n,) -> (n, 3)): moving.
 
         The working radius (``1.5 x`` the pattern's extent plus four mean edges; a
         query farther out grows the structure) and the anchor ``spacing`` (default
