@@ -47,6 +47,26 @@ Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
   the velocity component along the boundary (or inwards); the next step leaves
   along the edge or inwards, never out, so the path slides along a hole's rim
   instead of sticking to it.  Such samples are flagged in ``hit_boundary``.
+
+The mathematics is in free functions; :class:`MeshDMP` is a thin class holding a fitted
+skill's values and calling them:
+
+=================================  ========================================================
+canonical system                   :func:`angular_frequency`, :func:`canonical_phase`
+forcing term (eq. 14)              :func:`basis_centres`, :func:`basis`, :func:`forcing`
+learning (eqs. 15-18)              :func:`learn_forcing` = :func:`samples_on_mesh` (closest
+                                   points, tangent velocities, covariant accelerations),
+                                   :func:`logs_to_centre`, :func:`reference_sample`,
+                                   :func:`target_forcing` (eq. 17, world frame),
+                                   :func:`tangent_frame`, :func:`local_forcing`,
+                                   :func:`fit_weights` (least squares)
+transformation system (eq. 13)     :func:`transformation_step` (one step),
+                                   :func:`centre_frame_forcing`
+rollout                            :func:`initial_state`, :func:`settled_state`,
+                                   :func:`integrate_reference` (readable loop),
+                                   :func:`integrate_compiled` (the same steps, compiled);
+                                   the constants in a :class:`SkillDynamics`
+=================================  ========================================================
 """
 
 from __future__ import annotations
