@@ -46,7 +46,6 @@ def _minjerk(tau: float) -> float:
     return tau ** 3 * (10 - 15 * tau + 6 * tau * tau)
 
 
-
 class Playout(StopRamp):
     """The play-out state machine: one :meth:`tick` per control period, no threads, no I/O.
 
