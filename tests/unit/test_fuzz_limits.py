@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from meshdmp.errors import ProtocolError
-from meshdmp.protocol import _json
+from meshdmp.protocol import codec
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
@@ -170,8 +170,8 @@ def check_names(limit: str, code: str) -> None:
 
 
 def check_coordinates(limit: str, code: str) -> None:
-    assert limit == "magnitude ≤ 1e6 (m, s)" and _json.MAX_ABS_VALUE == 1e6
-    for x, expected in ((_json.MAX_ABS_VALUE, None), (_json.MAX_ABS_VALUE * 1.0001, code),
+    assert limit == "magnitude ≤ 1e6 (m, s)" and codec.MAX_ABS_VALUE == 1e6
+    for x, expected in ((codec.MAX_ABS_VALUE, None), (codec.MAX_ABS_VALUE * 1.0001, code),
                         (-1e308, code), (10**400, code)):
         p = [0.0, x, 0.0]
         for obj, cls in (({"skill": "sk_1", "start": p}, msg.PlanRequest),
