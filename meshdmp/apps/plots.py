@@ -10,6 +10,8 @@ from typing import Mapping
 
 import numpy as np
 
+from meshdmp.rotations import quaternion_conjugate, quaternion_multiply, quaternion_to_rotvec
+
 __all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
            "pattern_frame", "pyplot", "save_png", "draw_faces", "frame_cube"]
 
@@ -73,9 +75,8 @@ def frame_cube(ax, centre, half: float) -> None:
 
 
 def _relative_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return (Rotation.from_quat(ref).inv() * Rotation.from_quat(q)).as_rotvec()
+    """Rotation vectors (n, 3) of ``ref^-1 q``: the turn from ``ref`` in ``ref``'s frame."""
+    return quaternion_to_rotvec(quaternion_multiply(quaternion_conjugate(ref), q))
 
 
 def plot_tracking(t, commanded_position, followed_position, out, *, commanded_orientation=None,
