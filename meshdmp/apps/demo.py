@@ -246,8 +246,9 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.apps.client_cmds import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.apps.plots import plot_recording
+    from meshdmp.client.robot import Pose
+    from meshdmp.rotations import quaternion_angle
     from meshdmp.protocol.recording import Recorder
-    from meshdmp.robot import Pose
 
     duration = float(getattr(args, "duration", None) or 15.0)
     robot_kind = getattr(args, "robot", None) or "iiwa14"
@@ -293,7 +294,7 @@ def main(args: argparse.Namespace | None = None) -> int:
 
             speed = float(np.linalg.norm(traj.velocities, axis=1).max())
             q = traj.orientations
-            turn = 2 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0, 1))
+            turn = quaternion_angle(q[1:], q[:-1])
             rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "

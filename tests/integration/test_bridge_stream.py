@@ -17,7 +17,7 @@ import pytest
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.limits import MotionLimits
 from meshdmp.protocol.recording import Recorder, read_recording, salvage_leftovers
-from meshdmp.robot import SimulatedImpedanceRobot
+from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.apps.recording_check import foxglove_errors
 
 PUBLISHER = Path(__file__).with_name("_stream_publisher.py")
