@@ -175,6 +175,7 @@ timeout 120 docker run --rm -i --network none -v "$VOLUME:/data:ro" --entrypoint
     "$IMAGE" - "$DURATION" <<'EOF' || fail "the bridge's recording"
 import sys
 from pathlib import Path
+from meshdmp.apps.recording_check import foxglove_errors
 from meshdmp.protocol.recording import read_recording
 
 duration = float(sys.argv[1])
@@ -182,7 +183,7 @@ paths = sorted(p for p in Path("/data/recordings").glob("robot1-*.mcap")  # time
                if read_recording(p).topics().get("/setpoints"))
 assert paths, sorted(Path("/data/recordings").iterdir())
 rec = read_recording(paths[0])
-problems = rec.validate()
+problems = foxglove_errors(rec)  # the official Foxglove schemas
 assert rec.complete and not problems, (rec.error, problems)
 topics = rec.topics()
 n, span = topics["/setpoints"].count, (topics["/setpoints"].last_ns - topics["/setpoints"].first_ns) / 1e9
