@@ -247,6 +247,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.apps.plots import plot_recording
     from meshdmp.client.robot import Pose
+    from meshdmp.errors import MeshDMPError
     from meshdmp.rotations import quaternion_angle
     from meshdmp.protocol.recording import Recorder
 
@@ -294,6 +295,8 @@ def main(args: argparse.Namespace | None = None) -> int:
 
             speed = float(np.linalg.norm(traj.velocities, axis=1).max())
             q = traj.orientations
+            if q is None:  # the service plans the tool's orientation with every plan
+                raise MeshDMPError(f"the plan from {server_id} carries no tool orientations")
             turn = quaternion_angle(q[1:], q[:-1])
             rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
@@ -312,8 +315,8 @@ def main(args: argparse.Namespace | None = None) -> int:
             robot = make_robot(robot_kind, mesh)
             if robot_kind == "iiwa14":
                 t0 = time.monotonic()
-                qs = robot.check_reach(traj.positions, traj.orientations, every=10)
-                first = Pose.of(traj.positions[0], traj.orientations[0])
+                qs = robot.check_reach(traj.positions, q, every=10)
+                first = Pose.of(traj.positions[0], q[0])
                 robot.start_at(first)
                 b = robot.part_pose.position
                 print(f"      iiwa14: the part's frame at ({b[0]:.3f}, {b[1]:.3f}, {b[2]:.3f}) m "
