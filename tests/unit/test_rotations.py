@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
 from meshdmp import rotations as rot
@@ -158,3 +160,21 @@ def test_bad_shapes_are_refused():
         rot.quaternion_to_matrix(np.zeros((5, 3)))
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 3, 3\)"):
         rot.matrix_to_quaternion(np.zeros(3))
+
+
+_component = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(_component, _component, _component, _component).filter(
+    lambda c: sum(x * x for x in c) > 1e-6), st.tuples(_component, _component, _component))
+def test_any_quaternion_round_trips(components, vector):
+    q = np.array(components) / np.linalg.norm(components)
+    v = np.array(vector)
+    R = rot.quat_to_matrix(q)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(rot.quat_rotate(q, v), R @ v, atol=1e-12)
+    np.testing.assert_allclose(R, Rotation.from_quat(q).as_matrix(), atol=1e-12)
+    _same_rotation(rot.quat_from_matrix(R), q, atol=1e-12)
+    _same_rotation(rot.quat_from_rotvec(rot.quat_to_rotvec(q)), q, atol=1e-12)
+    assert rot.quat_angle(q, -q) == 0.0
