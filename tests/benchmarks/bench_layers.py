@@ -11,13 +11,15 @@ when this file is run as a script::
 Without one, only this tree is measured (and said so).  Each tree runs this file as a child
 (``--child``) with its own interpreter and working directory, so it imports its own
 ``meshdmp``; the children alternate (base, this, base, this, ...: ``MESHDMP_BENCH_ROUNDS``,
-default 4) so that drift of the shared machine hits both.  A child first runs every case once
+default 6) so that drift of the shared machine hits both.  A child first runs every case once
 (numba compilation, geodesic structures built and cached), then times it
 ``MESHDMP_BENCH_REPEAT`` times (default 5) and keeps the fastest run, the one least disturbed
 by the other processes of a shared machine (the work is deterministic).  The figures are the
 process's CPU time (``time.process_time``; every case runs on one thread), which a loaded
-machine disturbs far less than the wall clock.  The table gives the
-median over rounds per tree and the ratio this / base per round (median, min-max).
+machine disturbs far less than the wall clock; what remains is mostly per process (a process
+that shares its core with a busy neighbour runs slower throughout: up to 2x on this machine),
+hence several rounds and medians.  The table gives the
+median over rounds per tree, their ratio, and the spread of the ratio round by round.
 
 Cases (public API only, so that both trees run them):
 
@@ -48,7 +50,7 @@ import numpy as np
 HERE = Path(__file__).resolve()
 ROOT = HERE.parents[2]
 REPEAT = max(1, int(os.environ.get("MESHDMP_BENCH_REPEAT", "5")))
-ROUNDS = max(1, int(os.environ.get("MESHDMP_BENCH_ROUNDS", "4")))
+ROUNDS = max(1, int(os.environ.get("MESHDMP_BENCH_ROUNDS", "6")))
 SHARED = Path(os.environ.get("MESHDMP_SHARED_MESHES", ROOT.parent / "shared" / "meshes"))
 DT = 0.001
 
@@ -119,6 +121,81 @@ def child() -> None:
     print("RESULT " + json.dumps(out), flush=True)
 
 
+# ------------------------------------------------------------------ the compiled loop, one process
+def loop_ab(base: Path, n_pairs: int = 20) -> tuple[float, float] | None:
+    """The compiled loop of this tree against the base tree's ``meshdmp/_rollout_fast.py``
+    (loaded beside it in this process, on this tree's kernels) on the same 15,001 steps
+    (fixed centre on the paper's torus or the built-in one): ``(this, base)`` median CPU
+    seconds over ``n_pairs`` alternating pairs; ``None`` when the base's loop does not take
+    the 35 positional arguments it took before issue 11 (the trajectories must be equal)."""
+    import importlib.util
+
+    from meshdmp import MeshDMP, load_mesh, surfaces
+    from meshdmp import _rollout_fast as RF
+    from meshdmp import dmp as D
+    from meshdmp.geodesic import pack
+    from meshdmp.moving import CentreTrack
+
+    spec = importlib.util.spec_from_file_location("meshdmp._rollout_base", base / "meshdmp" / "_rollout_fast.py")
+    if spec is None or spec.loader is None:
+        return None
+    old = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = old
+    spec.loader.exec_module(old)
+    path = SHARED / "bench" / "paper_torus.off"
+    M = load_mesh(path) if path.is_file() else surfaces.torus(R=2.0, r=1.0)
+    plane = surfaces.plane()
+    skill = MeshDMP(n_basis=20, alpha=22.0).fit(plane, *surfaces.figure8_demo(plane, amplitude=0.5, dt=0.004))
+    p = M.project([3.0, 0.0, 0.0])
+    g = M.point(p.face, [0.3, 0.45, 0.25])
+    y0 = M.exp(g, [0.0, 0.3, 0.3])
+    n = 15_001
+    track = CentreTrack.create(M, skill, g, n, DT, start=y0)
+    init = D.initial_state(M, track, y0, None, demo_start=skill.start_, start_velocity=skill.start_velocity_,
+                           reference_phase=skill.reference_phase_, initial_velocity=skill.initial_velocity_,
+                           axis=skill.axis_, reference_radius=skill.reference_radius_)
+    dyn, omega = skill.dynamics, 2 * np.pi / skill.period_
+    structs = [M.cache.get(c, track.radius) for c in track.centres]
+    W, cov = pack(structs), np.stack([x.covered for x in structs])
+    af, ap = np.array([g.face], dtype=np.int64), np.array([g.position])
+    aos, off, frames = np.zeros(n, dtype=np.int64), np.zeros((n, 3)), np.stack([init.E])
+    consts = (dyn.weights, dyn.centres, float(dyn.width), dyn.alpha, dyn.beta, omega, DT, float(init.r),
+              float(init.phase), False)
+
+    def state():
+        z = init.z.copy()
+        return (0, int(init.y.face), init.y.bary.copy(), init.y.position.copy(), z, z / np.linalg.norm(z), False)
+
+    def buffers():
+        return (np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=np.int64), np.empty((n, 3)),
+                np.zeros(n, dtype=bool))
+
+    def this():
+        out = RF.RolloutBuffers(*buffers())
+        RF.integrate(RF.mesh_arrays(M), RF.CentreArrays(W, cov, af, ap, aos, off, frames), RF.LoopConstants(*consts),
+                     RF.LoopState(*state()), out)
+        return out.positions
+
+    def before():
+        out = buffers()
+        old.integrate(M.vertices, M.faces, M.face_normals, M.adjacency, M.face_frames, M.face_coords, W, cov, af,
+                      ap, aos, off, frames, *consts, *state(), *out)
+        return out[0]
+
+    try:
+        if not np.array_equal(this(), before()):
+            return None
+    except Exception:  # another signature: not the loop this comparison is for
+        return None
+    times: dict[str, list[float]] = {"this": [], "base": []}
+    for i in range(n_pairs):
+        for name, fn in ((("this", this), ("base", before)) if i % 2 else (("base", before), ("this", this))):
+            t0 = time.process_time()
+            fn()
+            times[name].append(time.process_time() - t0)
+    return statistics.median(times["this"]), statistics.median(times["base"])
+
+
 # ------------------------------------------------------------------ parent: both trees
 def _run_tree(root: Path) -> dict[str, float]:
     py = root / ".venv" / "bin" / "python"
@@ -150,21 +227,30 @@ def compare(base: Path | None) -> list[list[str]]:
     for name in this[0]:
         a = statistics.median(r[name] for r in this)
         if base is None:
-            rows.append([name, _fmt(a), "-", "-"])
+            rows.append([name, _fmt(a), "-", "-", "-"])
             continue
         b = statistics.median(r[name] for r in other)
         ratios = [x[name] / y[name] for x, y in zip(this, other)]
-        rows.append([name, _fmt(a), _fmt(b), f"{statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})"])
+        rows.append([name, _fmt(a), _fmt(b), f"{a / b:.3f}", f"{min(ratios):.3f}-{max(ratios):.3f}"])
     print_table(
         "core speed, this tree vs the base tree (each in its own process)",
         ["case", f"this tree ({ROOT.name})", f"base ({base.name if base else 'none given'})",
-         "ratio this / base, median (min-max over rounds)"],
+         "ratio this / base (medians)", "ratio, round by round (min-max)"],
         rows,
         notes=[f"{ROUNDS} rounds, trees alternating; each figure the CPU time of the fastest of {REPEAT} runs "
                "after a warm-up run (compilation, structures cached), median over rounds. Ratio < 1: this tree "
                "is faster.",
                "base: MESHDMP_BENCH_BASE=" + (str(base) if base else "(unset: only this tree measured)")],
     )
+    if base is not None:
+        ab = loop_ab(base)
+        if ab is None:
+            print("compiled loop, one process: the base tree's loop is not the 35-argument one (not compared)")
+        else:
+            print_table("the compiled loop alone, both in this process (15,001 steps, same inputs, equal output)",
+                        ["loop", "CPU time (median of 20)", "ratio"],
+                        [["this tree: 5 structured arguments", _fmt(ab[0]), f"{ab[0] / ab[1]:.3f}"],
+                         ["base tree: 35 positional arguments", _fmt(ab[1]), "1.000"]])
     return rows
 
 
