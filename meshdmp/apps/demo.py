@@ -246,8 +246,10 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.apps.client_cmds import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.apps.plots import plot_recording
+    from meshdmp.client.robot import Pose
+    from meshdmp.errors import MeshDMPError
+    from meshdmp.rotations import quaternion_angle
     from meshdmp.protocol.recording import Recorder
-    from meshdmp.robot import Pose
 
     duration = float(getattr(args, "duration", None) or 15.0)
     robot_kind = getattr(args, "robot", None) or "iiwa14"
@@ -293,7 +295,9 @@ def main(args: argparse.Namespace | None = None) -> int:
 
             speed = float(np.linalg.norm(traj.velocities, axis=1).max())
             q = traj.orientations
-            turn = 2 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0, 1))
+            if q is None:  # the service plans the tool's orientation with every plan
+                raise MeshDMPError(f"the plan from {server_id} carries no tool orientations")
+            turn = quaternion_angle(q[1:], q[:-1])
             rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "
@@ -311,8 +315,8 @@ def main(args: argparse.Namespace | None = None) -> int:
             robot = make_robot(robot_kind, mesh)
             if robot_kind == "iiwa14":
                 t0 = time.monotonic()
-                qs = robot.check_reach(traj.positions, traj.orientations, every=10)
-                first = Pose.of(traj.positions[0], traj.orientations[0])
+                qs = robot.check_reach(traj.positions, q, every=10)
+                first = Pose.of(traj.positions[0], q[0])
                 robot.start_at(first)
                 b = robot.part_pose.position
                 print(f"      iiwa14: the part's frame at ({b[0]:.3f}, {b[1]:.3f}, {b[2]:.3f}) m "
