@@ -42,8 +42,17 @@ from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
-
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
+
+__all__ = [
+    "DEFAULT_TIMEOUT",
+    "PLAN_REPORT_FIELDS",
+    "Client",
+    "PlannedTrajectory",
+    "StreamReceiver",
+    "StreamReport",
+    "new_stream_id",
+]
 
 #: plan reply fields that describe the whole plan (PlannedTrajectory.report)
 PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")

@@ -57,6 +57,18 @@ from meshdmp.rotations import quaternion_angle
 from .bridge import BridgeConfig
 from .client import Client
 
+__all__ = [
+    "HEALTH_PERIOD_S",
+    "LIVE_RATE_HZ",
+    "MAX_SEGMENTS",
+    "OperatorPage",
+    "PageState",
+    "load_part",
+    "main",
+    "path_colours",
+    "plan_speeds",
+]
+
 #: how often the health thread looks for the servers' liveliness tokens (s)
 HEALTH_PERIOD_S = 1.0
 #: the commanded-pose marker moves at most this often (Hz)

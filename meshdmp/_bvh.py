@@ -12,6 +12,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+__all__ = [
+    "LEAF",
+    "build",
+    "closest",
+    "closest_on_triangle",
+    "distance_within",
+]
+
 LEAF = 4
 
 
