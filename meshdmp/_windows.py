@@ -298,6 +298,15 @@ def _beaten_until(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, e1x, e1y, t0, t1, tol)
     if h0 - tol > slope * dt:
         return t1 + 1.0
     h1 = _h(s1x, s1y, sg1, s2x, s2y, sg2, e0x, e0y, ex, ey, t1)
+    if abs(h1 - tol) <= 1e-3 * abs(tol):
+        # a tie at t1 (where the other window was trimmed before: round-off in the
+        # quadratic, badly conditioned for near sigmas, hides that root), h falling into
+        # it: h - tol has at most two roots, so none before t1 (h would rise into t1)
+        a1 = np.sqrt((x1 - s1x) ** 2 + (y1 - s1y) ** 2)
+        a2 = np.sqrt((x1 - s2x) ** 2 + (y1 - s2y) ** 2)
+        if a1 > 0.0 and a2 > 0.0 and (ex * (x1 - s1x) + ey * (y1 - s1y)) / a1 < (
+                ex * (x1 - s2x) + ey * (y1 - s2y)) / a2:
+            return t1 + 1.0
     if h1 > tol:
         if 0.5 * (h0 + h1) - tol > 0.5 * slope * dt:
             return t1 + 1.0
