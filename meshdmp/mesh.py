@@ -34,7 +34,6 @@ import numpy as np
 from . import _bvh as BVH
 from . import _kernels as K
 from . import _windows as Wn
-from ._validate import clean_mesh
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
 
@@ -100,6 +99,10 @@ class Mesh:
     ) -> None:
         self.report = None
         if validate:
+            # lazy: cleaning needs scipy.sparse and scipy.spatial (~0.6 s to import, as long as
+            # the rest of `import meshdmp`), which a client or `meshdmp --help` never uses
+            from ._validate import clean_mesh
+
             V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
         else:
             V = np.asarray(vertices, dtype=np.float64)

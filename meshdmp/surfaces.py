@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
-from scipy.spatial import Delaunay
 
 from .errors import InvalidMeshError
 from .mesh import Mesh
@@ -101,6 +100,7 @@ def fender(length: float = 0.5, width: float = 0.3, spacing: float = 0.005) -> M
 
 def plane(size: float = 4.0, n: int = 25, jitter: float = 0.35, seed: int = 2235) -> Mesh:
     """Flat square ``[-size/2, size/2]^2`` at z = 0, irregularly triangulated."""
+    from scipy.spatial import Delaunay  # lazy: ~0.6 s to import, only the plane needs it
 
     rng = np.random.default_rng(seed)
     u = np.linspace(-size / 2, size / 2, n)
