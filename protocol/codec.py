@@ -90,9 +90,31 @@ def decode(payload: Payload, decoder: msgspec.json.Decoder[T], *, what: str,
         if version != PROTOCOL_VERSION:
             raise UnsupportedVersionError(f"{what}: unsupported protocol version {version}; "
                                           f"this side speaks version {PROTOCOL_VERSION}")
-        return decoder.decode(data)
     except (msgspec.ValidationError, msgspec.DecodeError, RecursionError) as exc:
         raise refusal(exc, data, what, decoder.type) from None
+    try:
+        return decoder.decode(data)
+    except msgspec.ValidationError as exc:
+        if "got `null`" not in str(exc):
+            raise refusal(exc, data, what, decoder.type) from None
+        try:  # `null` for a member: absent, i.e. its default, as version 1 always read it
+            value: T = msgspec.convert(_without_nulls(msgspec.json.decode(data)), decoder.type)
+            return value
+        except (msgspec.ValidationError, RecursionError) as again:
+            raise refusal(again, data, what, decoder.type) from None
+    except (msgspec.DecodeError, RecursionError) as exc:
+        raise refusal(exc, data, what, decoder.type) from None
+
+
+def _without_nulls(obj: Any) -> Any:
+    """``obj`` with every object member whose value is ``null`` left out (at any depth;
+    array entries are kept, so a ``null`` coordinate is still refused): version 1 has always
+    read a ``null`` field as an absent one, i.e. its default."""
+    if isinstance(obj, dict):
+        return {k: _without_nulls(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, list):
+        return [_without_nulls(v) for v in obj]
+    return obj
 
 
 def convert(obj: Any, tp: type[T], *, what: str) -> T:

@@ -273,3 +273,19 @@ def test_arrays_are_held_as_float64_numpy_and_defaults_are_not_sent():
     assert plan.start.tolist() == [1.0, 2.0, 3.0] and plan.limits.max_speed == 0.5
     assert plan.limits.max_jump == 0.005  # absent limits: MotionLimits' defaults
     assert json.loads(msg.PlanRequest(skill="sk_1").encode()) == {"version": 1, "skill": "sk_1"}
+
+
+def test_a_null_member_is_an_absent_one_as_version_1_always_read_it():
+    # a client may send `null` for a field it leaves to the server; a null coordinate is refused
+    req = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "duration": None,
+                                             "cutoff_hz": None, "tool": None,
+                                             "limits": {"max_speed": None}}))
+    plain = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "limits": {}}))
+    assert req.encode() == plain.encode()
+    fit = msg.FitRequest.decode(_fit({"builtin": "figure8", "period": None, "amplitude": None},
+                                     n_basis=None))
+    assert fit.encode() == msg.FitRequest.decode(_fit({"builtin": "figure8"})).encode()
+    with pytest.raises(ProtocolError, match=r"missing required field `skill`"):
+        msg.PlanRequest.decode(json.dumps({"version": 1, "skill": None}))
+    with pytest.raises(ProtocolError, match=r"got `null` - at `\$.start\[1\]`"):
+        msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "s", "start": [0, None, 0]}))
