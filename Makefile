@@ -25,7 +25,8 @@ chromium:
 demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
 
-test: $(STAMP) chromium
+# the type check first (about 30 s), then the suite
+test: $(STAMP) chromium typecheck
 	$(VENV)/bin/python -m pytest -q
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server

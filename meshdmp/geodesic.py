@@ -24,13 +24,14 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
 from .errors import GeodesicError, OffSurfaceError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ._windows import Windows
     from .mesh import Mesh, SurfacePoint
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
@@ -172,7 +173,8 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     # seeds: the centre into the edges of its faces (the pseudo-source vertices light
     # the edges opposite them when the propagation reaches them)
     direct_f, direct_r, direct_i = [], [], []
-    seeds_f, seeds_i = [], []
+    seed_rows_f: list[tuple[float, ...]] = []
+    seed_rows_i: list[tuple[int, ...]] = []
     centre_vertex = -1
     holding = _centre_faces(mesh, centre)
     for h, (b, T) in holding.items():
@@ -182,16 +184,16 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         direct_i.append((h, -1, Wn.DIRECT, h, -1))
         for k in range(3):
             if b[k] >= _ON_EDGE:
-                seeds_f.append((gx, gy, 0.0, 0, 0, 0, 0))
-                seeds_i.append((h, k, Wn.CENTRE, h, -1))
+                seed_rows_f.append((gx, gy, 0.0, 0, 0, 0, 0))
+                seed_rows_i.append((h, k, Wn.CENTRE, h, -1))
         if (b >= _ON_EDGE).sum() == 1:
             centre_vertex = int(F[h, int(np.argmax(b))])
     ps = mesh.pseudo_source_vertices.copy()
     if centre_vertex >= 0:
         ps[centre_vertex] = False  # the centre itself, not a pseudo-source
     start, vf, vl = mesh.vertex_faces
-    seeds_f = np.array(seeds_f, dtype=float).reshape(-1, 7)
-    seeds_i = np.array(seeds_i, dtype=np.int64).reshape(-1, 5)
+    seeds_f = np.array(seed_rows_f, dtype=float).reshape(-1, 7)
+    seeds_i = np.array(seed_rows_i, dtype=np.int64).reshape(-1, 5)
     max_windows = MAX_WINDOWS_PER_FACE * len(F) + len(seeds_i)
     # room for the windows from the start (growing copies them): about ten per face within
     # reach on a saddle-rich mesh (23k on the 24k torus at 0.12 of the diagonal), twice
@@ -284,6 +286,16 @@ class GeodesicCache:
         if self.default_radius is None:
             self.default_radius = 0.1 * self.mesh.diagonal
 
+    def _radius0(self) -> float:
+        """``default_radius`` (set by ``__post_init__``)."""
+        assert self.default_radius is not None
+        return float(self.default_radius)
+
+    def _cell(self) -> float:
+        """``tolerance`` (set by ``__post_init__``)."""
+        assert self.tolerance is not None
+        return float(self.tolerance)
+
     def key(self, centre: "SurfacePoint") -> tuple:
         """The grid cell of ``centre``'s position (cells of size ``tolerance``)."""
         x, y, z = centre.position.tolist()
@@ -293,7 +305,7 @@ class GeodesicCache:
     def get(self, centre, radius: float | None = None) -> GeodesicStructure:
         """The structure for ``centre`` covering at least ``radius`` (built on a miss)."""
         c = self.mesh.surface_point(centre)
-        radius = float(self.default_radius if radius is None else radius)
+        radius = self._radius0() if radius is None else float(radius)
         k = self.key(c)
         with self._lock:
             k, s = self._lookup(k, c)
@@ -316,7 +328,7 @@ class GeodesicCache:
         for dk in _NEIGHBOUR_CELLS:
             k2 = (k[0] + dk[0], k[1] + dk[1], k[2] + dk[2])
             s = self._entries.get(k2)
-            if s is not None and np.linalg.norm(s.centre.position - c.position) <= self.tolerance:
+            if s is not None and np.linalg.norm(s.centre.position - c.position) <= self._cell():
                 return k2, s
         return k, None
 
@@ -331,7 +343,7 @@ class GeodesicCache:
                 self._stats.hits += 1
                 return s
         chord = float(np.linalg.norm(y.position - c.position))
-        radius = max(float(self.default_radius), 2.0 * chord + 4.0 * self.mesh.mean_edge_length)
+        radius = max(self._radius0(), 2.0 * chord + 4.0 * self.mesh.mean_edge_length)
         while True:
             s = self.get(c, radius)
             if s.covers(y.face):
@@ -360,7 +372,7 @@ class GeodesicCache:
     def warm(self, centres: Iterable, radius: float | None = None, progress: bool = False) -> CacheStats:
         """Build (or refresh) the structures for ``centres`` ahead of use."""
         centres = list(centres)
-        it = centres
+        it: Iterable[Any] = centres
         if progress:
             from tqdm import tqdm
 
