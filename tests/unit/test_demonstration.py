@@ -176,8 +176,11 @@ F6AE240 = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580
            ("paper_surface", 0.001): 0.003938072089131175}
 # ... and again once the log map became the exact polyhedral geodesic inside faces (issue 12): the
 # geometry, not the demonstration handling, moved them (by 0.08-0.6 %)
+# (paper_surface re-recorded after issue 12's faster window propagation: 0.0039134419458013315
+# -> 0.003913440698488857, 3e-7 relative; the demonstration's logs to its centre are equal to
+# 7e-16, the rollout behind the RMSE carries the transport as a 2-D rotation now)
 BEFORE = {("panel", 0.002): 0.0003739614492779353, ("panel", 0.001): 0.00035867452712321055,
-          ("paper_surface", 0.001): 0.0039134419458013315}
+          ("paper_surface", 0.001): 0.003913440698488857}
 
 
 @pytest.mark.parametrize("name, dt", sorted(BEFORE))
