@@ -17,7 +17,9 @@ upsampled); gaps up to ``max_gap`` are bridged.
 (``stall``); the play-out clock reaches the end of the buffered data or a gap
 longer than ``max_gap`` (``underrun``, noticed on the tick it happens); a
 ``StreamEnd`` with reason ``stopped``/``error``.  A stream ending normally
-(``completed``) is a planned stop that ends on its last set-point.
+(``completed``) is a planned stop that ends on its last set-point; once such a stream
+is all in (its end received and every record up to the last ingested), the server's
+token disappearing is logged, not a fault: nothing more is needed from it.
 
 The stop that follows a fault or a planned end is :mod:`.stop`'s.
 """
@@ -121,9 +123,18 @@ class Playout(StopRamp):
                 self.event(T, "header", f"stream {h.stream_id}: {h.n_setpoints} set-points at "
                            f"{h.rate_hz:g} Hz on {h.mesh!r}")
             elif kind == "lost":
-                self.lost = item[1]
+                if self._all_in():  # nothing more is needed from that server
+                    self.event(T, "lost", f"liveliness token {item[1]} disappeared after the "
+                               "whole stream was in: playing it to its end")
+                else:
+                    self.lost = item[1]
 
     # -- helpers ------------------------------------------------------------------------
+    def _all_in(self) -> bool:
+        """A ``completed`` stream whose every record up to its last has been ingested."""
+        return (self.end_reason == "completed" and self.end_seq is not None
+                and self.ingest.processed_seq >= self.end_seq)
+
     def _faults(self, T: float) -> tuple[str, str] | None:
         if self.interrupt:
             return "interrupted", "stop requested by the operator"

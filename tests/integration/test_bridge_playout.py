@@ -156,6 +156,22 @@ def test_killed_stream_underrun_is_noticed_at_once_and_the_stop_is_a_smooth_ramp
     assert np.linalg.norm(robot.state().commanded.position - P[-1]) == 0
 
 
+def test_a_server_gone_after_the_whole_stream_is_in_is_no_fault():
+    # the publisher ends a complete stream and leaves at once (its token goes 1 ms after the
+    # end record): everything is buffered, so the play-out finishes on its last set-point
+    rec = circle(1500)
+    end = sp.StreamEnd(last_seq=1499, reason="completed").encode()
+    tok = "meshdmp/v1/servers/s"
+    b, _, P, _, T = drive(rec, lead=0.3, events=[
+        (0.0, lambda b: b.ingest.liveliness(tok, True, 0.0)),
+        (1.21, lambda b: b.ingest.control(end, 1.21)),
+        (1.211, lambda b: b.ingest.liveliness(tok, False, 1.211))])
+    r = b.report
+    assert r.outcome == "completed", r.message
+    assert np.linalg.norm(P[-1] - rec["position"][-1]) < 2e-4
+    assert any(e[1] == "lost" for e in r.events)
+
+
 def test_lost_liveliness_stops_along_the_buffered_path():
     rec = circle(3000)
     b, _, P, _, T = drive(rec, lead=0.3, stop_after=1.3,
