@@ -28,13 +28,6 @@ MAX_CROSSINGS = 1_000_000
 
 
 @njit(cache=True, inline="always")
-def _cross(a, b):
-    return np.array(
-        (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-    )
-
-
-@njit(cache=True, inline="always")
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
@@ -54,16 +47,6 @@ def mtv3(R, v):
     out = np.empty(3)
     for i in range(3):
         out[i] = R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2]
-    return out
-
-
-@njit(cache=True, inline="always")
-def mm3(A, B):
-    """``A @ B`` for 3x3 matrices."""
-    out = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
     return out
 
 
@@ -103,12 +86,6 @@ def bary_direction(V, F, f, r):
     out[1] = d1
     out[2] = d2
     return out
-
-
-@njit(cache=True)
-def bary_position(V, F, f, bary):
-    """Cartesian position of the surface point ``(f, bary)``."""
-    return bary[0] * V[F[f, 0]] + bary[1] * V[F[f, 1]] + bary[2] * V[F[f, 2]]
 
 
 @njit(cache=True)
