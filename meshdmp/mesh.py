@@ -316,6 +316,13 @@ class Mesh:
         BVH.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
         return tri, bary, P, dist
 
+    def distance_within(self, x, within: float) -> float:
+        """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else
+        ``inf``: the same AABB tree as :meth:`project_many`, whose descent skips every box
+        farther than ``within`` (a few us per point; the bridge's off-surface check)."""
+        x = np.asarray(x, dtype=np.float64)
+        return float(BVH.distance_within(self.vertices, self.faces, *self._bvh, x, float(within)))
+
     def project(self, x) -> SurfacePoint:
         """Closest point on the surface to ``x`` (3,).
 

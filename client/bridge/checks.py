@@ -19,10 +19,10 @@ changes nothing here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from meshdmp.clearance import SurfaceDistance
 from meshdmp.errors import OffSurfaceError
 from meshdmp.protocol import setpoints as sp
 from meshdmp.rotations import quat_angle
@@ -46,10 +46,10 @@ class SetpointValidator:
     ----------
     config : BridgeConfig
     mesh : Mesh, optional
-        Enables the surface check: exact distance by
-        :class:`~meshdmp.clearance.SurfaceDistance` (the faces' bounding-box tree, a few us
-        per set-point: ``tests/benchmarks/bench_surface_check.py``) when it has
-        ``vertices``/``faces``, else its ``project(x)`` (``.distance``, raising
+        Enables the surface check: exact distance by the mesh's own bounding-box tree
+        (:meth:`~meshdmp.mesh.Mesh.distance_within`, a few us per set-point:
+        ``tests/benchmarks/bench_surface_check.py``; the same tree serves the stop ramp's
+        projections), else its ``project(x)`` (``.distance``, raising
         :class:`~meshdmp.errors.OffSurfaceError` when far).
 
     Attributes
@@ -69,9 +69,10 @@ class SetpointValidator:
     def __init__(self, config: BridgeConfig, mesh=None):
         self.config = config
         self.mesh = mesh
-        self._surface = None
-        if mesh is not None and hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
-            self._surface = SurfaceDistance(mesh.vertices, mesh.faces)
+        self._surface: Callable[[np.ndarray, float], float] | None = getattr(
+            mesh, "distance_within", None)
+        if self._surface is not None:  # build the tree and load the compiled query now
+            self._surface(np.zeros(3), 0.0)
         self.rejected = {r: 0 for r in REJECT_REASONS}
         self.accepted = 0
         self.last_seq = -1
@@ -145,7 +146,7 @@ class SetpointValidator:
             if ang > c.max_angular_speed * dt * (1 + 1e-6) + 1e-9:
                 return "angular_speed"
         if self._surface is not None:
-            if self._surface.distance(p, c.surface_tolerance) > c.surface_tolerance:
+            if self._surface(p, c.surface_tolerance) > c.surface_tolerance:
                 return "off_surface"
         elif self.mesh is not None:
             try:
