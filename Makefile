@@ -4,14 +4,33 @@
 PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
+# requirements.lock pins the exact version of every runtime and dev dependency (and of pip,
+# setuptools and wheel); pyproject.toml keeps the compatible ranges for people who install
+# meshdmp into an environment of their own. The install takes the lock as it is (--no-deps:
+# nothing is resolved, so a fresh clone gets what CI tested), builds meshdmp with the locked
+# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency.
+LOCK := requirements.lock
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
+	$(VENV)/bin/python -m pip install --quiet --no-deps -r $(LOCK)
+	$(VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(VENV)/bin/python -m pip check
 	touch $(STAMP)
 
-.PHONY: setup demo test bench typecheck chromium docker-check
+# Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write
+# them to requirements.lock. Then check the result: `git diff requirements.lock`, and
+# `make test` (the stamp depends on the lock, so it reinstalls from the new pins).
+lock:
+	rm -rf .lock-venv && $(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/python -m pip install --quiet --upgrade pip setuptools wheel
+	.lock-venv/bin/python -m pip install --quiet '.[dev]'
+	{ sed -n '/^#/p' $(LOCK); .lock-venv/bin/python -m pip freeze --all --exclude meshdmp \
+	  | LC_ALL=C sort -f; } > $(LOCK).new && mv $(LOCK).new $(LOCK)
+	rm -rf .lock-venv build
+	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
+
+.PHONY: setup demo test bench typecheck chromium docker-check lock
 setup: $(STAMP) chromium
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)

@@ -650,8 +650,9 @@ class OperatorPage:
         scene = self.viser.scene
         r = 1.3 * self._marker_radius()
         marker = scene.add_icosphere("/live/commanded", radius=r, color=(250, 80, 20),
-                                     position=tuple(self.state.start if self.state.start
-                                                    is not None else (0.0, 0.0, 0.0)))
+                                     position=np.asarray(self.state.start if self.state.start
+                                                         is not None else (0.0, 0.0, 0.0),
+                                                         dtype=float))
         followed = None
         last = 0.0
         try:

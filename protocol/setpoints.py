@@ -143,7 +143,8 @@ class SetpointChunk:
     @property
     def hit_boundary(self) -> np.ndarray:
         """Per set-point: the walk on the surface was stopped by a mesh boundary."""
-        return (self.records["flags"] & HIT_BOUNDARY).astype(bool)
+        hit: np.ndarray = (self.records["flags"] & HIT_BOUNDARY).astype(bool)
+        return hit
 
 
 def setpoint_records(first_seq: int, t_ns: Any, positions: Any, orientations: Any,

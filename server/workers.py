@@ -193,7 +193,7 @@ class WorkerPool:
             pool.shutdown(wait=True, cancel_futures=True)
             raise MeshDMPError(f"server start-up failed in a worker: {errors[0]}")
         self._pool = pool
-        self.mesh_infos = results[0]["meshes"]
+        self.mesh_infos = dict(results[0]["meshes"])
         return self.mesh_infos
 
     def submit(self, fn: Any, *args: Any) -> Future[Any]:
