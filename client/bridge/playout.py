@@ -27,10 +27,13 @@ The stop that follows a fault or a planned end is :mod:`.stop`'s.
 from __future__ import annotations
 
 import collections
+import time
+from typing import Callable
 
 import numpy as np
 
 from meshdmp.client.robot import Pose
+from meshdmp.errors import MeshDMPError
 from meshdmp.protocol import setpoints as sp
 from meshdmp.rotations import quat_angle, quat_slerp
 
@@ -96,6 +99,12 @@ class Playout(StopRamp):
         self.approach_start = 0.0
         self.approach_T = 0.0
         self.t_start: float | None = None  # clock time of bridge time 0 (set by the loop)
+        #: checks the buffered set-points before the arm moves (the bridge's pre-flight):
+        #: ``preflight(positions (n, 3), orientations (n, 4))`` raises MeshDMPError / ValueError
+        #: to refuse, else returns the robot's pose then (None: unchanged)
+        self.preflight: Callable[[np.ndarray, np.ndarray], Pose | None] | None = None
+        self.preparing = False     # holding still while the jitter buffer fills, before the check
+        self.paused = 0.0          # seconds the last tick spent in the pre-flight (the loop re-anchors)
 
     # -- events -------------------------------------------------------------------------
     def _drain(self, T: float) -> None:
@@ -210,6 +219,12 @@ class Playout(StopRamp):
                 self._begin_stop(T, *f, fault=f[0] != "interrupted")
             else:
                 tau = (T - self.approach_start) / self.approach_T if self.approach_T > 0 else 1.0
+                if self.preparing:  # hold still until the buffer is full, then check it
+                    if tau >= 1.0:
+                        self._run_preflight(T)
+                    if self.state == DONE or self.preparing or self.approach_T > 0:
+                        return self._hold_robot()
+                    tau = 1.0
                 if tau >= 1.0:
                     self._start_play(T)
                     st = PLAY
@@ -254,11 +269,48 @@ class Playout(StopRamp):
         return Pose(self.robot_pose.position, self.robot_pose.orientation)
 
     def _start(self, T: float) -> None:
+        self.approach_start = T
+        self.approach_T = self._jitter_buffer()
+        if self.preflight is not None:  # the arm holds while the buffer fills, then the check
+            self.preparing = True
+            self.approach_from = self.robot_pose
+            self.state = APPROACH
+            return
+        self._plan_approach(T)
+
+    def _run_preflight(self, T: float) -> None:
+        """The pre-flight on every buffered set-point; refuse (DONE) or plan the approach."""
+        assert self.preflight is not None
+        self.preparing = False
+        P = np.array(self.buf.p, dtype=np.float64).reshape(-1, 3)
+        Q = np.array(self.buf.q, dtype=np.float64).reshape(-1, 4)
+        w0 = time.perf_counter()
+        try:
+            pose = self.preflight(P, Q)
+        except (MeshDMPError, ValueError) as exc:
+            self.r.outcome = "refused"
+            self.r.message = f"pre-flight on the {len(P)} buffered set-points: {exc}; the robot did not move"
+            self.event(T, "refused", self.r.message)
+            self.state = DONE
+            return
+        finally:
+            self.paused = time.perf_counter() - w0
+        self.event(T, "preflight", f"{len(P)} buffered set-points checked in "
+                   f"{self.paused:.2f} s before the arm moved")
+        if pose is not None:  # the robot was placed (a simulated arm waits above the start)
+            self.robot_pose = pose
+            self.p = self.q = self.p_prev = self.q_prev = None
+        self._plan_approach(T, buffered=True)
+        if self.state == APPROACH and self.approach_T > 0:
+            self.approach_start = T
+
+    def _plan_approach(self, T: float, buffered: bool = False) -> None:
+        """The approach from the robot's pose to the first set-point (or a refusal)."""
         assert self.first is not None  # called on the first set-point
         t0, p0, q0 = self.first
         rp = self.robot_pose
-        self.approach_start = T
-        self.approach_T = self._jitter_buffer()
+        if buffered:  # the buffer is full already: the approach takes its motion time only
+            self.approach_T = 0.0
         self.approach_from = rp
         if rp is not None:
             d = float(np.linalg.norm(p0 - rp.position))

@@ -84,6 +84,11 @@ class Bridge:
         state = backend.state()
         self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report,
                                mesh=mesh)
+        #: extra checks of the buffered set-points before the arm moves (``check(P, Q)`` raises
+        #: to refuse): the cell's pre-flight (:mod:`.cell_check`)
+        self.checks: list[Callable[[np.ndarray, np.ndarray], None]] = []
+        if type(backend).prepare is not RobotBackend.prepare:
+            self.playout.preflight = self._preflight
         self._subs: list[Any] = []
         self._threads: list[threading.Thread] = []
         self._done = threading.Event()
@@ -95,6 +100,17 @@ class Bridge:
         self._state_pub: Any = None
         self._final_sent = False
         self.limits = MotionLimits.from_dict(self.config.to_dict(), ignore_unknown=True)
+
+    def add_check(self, check: Callable[[np.ndarray, np.ndarray], None]) -> None:
+        """Check the buffered set-points (mesh frame) with ``check`` before the arm moves."""
+        self.checks.append(check)
+        self.playout.preflight = self._preflight
+
+    def _preflight(self, P: np.ndarray, Q: np.ndarray) -> Pose | None:
+        """The bridge's own checks, then the backend's :meth:`~RobotBackend.prepare`."""
+        for check in self.checks:
+            check(P, Q)
+        return self.backend.prepare(P, Q)
 
     # -- inputs (called from zenoh callbacks: append only) ------------------------------
     def feed_chunk(self, payload: bytes) -> None:
@@ -192,6 +208,10 @@ class Bridge:
                     pl.overrun = late
                 T = k * period
                 pose = pl.tick(T)
+                if pl.paused:  # the pre-flight held the loop (the robot holding still): re-anchor
+                    t0 += pl.paused
+                    pl.t_start = t0
+                    pl.paused = 0.0
                 if pose is not None:
                     self.backend.command(T, pose)
                     self.report.commanded += 1

@@ -176,6 +176,14 @@ class RobotBackend(abc.ABC):
         """Commanded vs followed error over the run, if the backend keeps it."""
         return None
 
+    def prepare(self, positions: np.ndarray, orientations: np.ndarray) -> "Pose | None":
+        """Before the arm moves: the set-points the bridge has buffered, positions (n, 3) and
+        quaternions (n, 4) in the mesh frame.  Raise (a :class:`~meshdmp.errors.MeshDMPError`
+        or ``ValueError`` saying what is wrong) to refuse the stream: nothing moves then.
+        Return the pose the robot holds afterwards if preparing moved it (a simulated arm
+        placed at the plan's start), else None (default: nothing to check, None)."""
+        return None
+
     def record(self, recorder, t: float) -> None:
         """Add the backend's own channels to a :class:`~meshdmp.protocol.recording.Recorder` at recorder
         time ``t`` (s); called by the bridge on each recorded tick (default: nothing)."""

@@ -75,6 +75,7 @@ from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_
     quat_to_matrix, quaternion_angle, quaternion_to_matrix
 
 from .base import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError, pose_arrays
+from .workpiece import PartPatch, arm_part_intersections
 
 __all__ = [
     "IIWA14_LIMITS",
@@ -83,6 +84,7 @@ __all__ = [
     "JointLimits",
     "JointLimitViolation",
     "PlanRun",
+    "StartPoseCollisionError",
     "Tool",
     "UnreachableError",
     "default_part_pose",
@@ -97,6 +99,10 @@ N_JOINTS = 7
 
 class UnreachableError(MeshDMPError, ValueError):
     """A plan sample the arm cannot reach (inverse kinematics failed); names the sample."""
+
+
+class StartPoseCollisionError(MeshDMPError, ValueError):
+    """The part meets the arm where it rests before moving; names the link."""
 
 
 @dataclass(frozen=True)
@@ -182,7 +188,12 @@ class IiwaTracking(TrackingError):
     ``position_*`` is the **tangential** error: the followed TCP's offset from the
     commanded surface point in the commanded tool's x-y plane (along the tool z axis
     the TCP stays ``press_depth`` short of the set-point by design: ``normal_mean``).
-    Force figures use the 20 ms moving mean of the tool's normal contact force.
+    Force figures use the 20 ms moving mean of the tool's normal contact force, over the
+    **contact phase** only: from the first to the last sample pressing at least half the
+    target (``contact_seconds``); the time before it (waiting, the approach, pressing in:
+    ``approach_seconds``, its largest force ``approach_force_max``) and after it (the
+    retreat: ``retreat_seconds``, ``retreat_force_max``) are reported apart.  ``patch_*``:
+    the part's collision patch (:mod:`.workpiece`): faces now, bodies built, build seconds.
     """
 
     normal_mean: float = 0.0
@@ -191,18 +202,28 @@ class IiwaTracking(TrackingError):
     force_target: float = 0.0
     force_within: float = 0.0
     no_contact: float = 0.0
+    contact_seconds: float = 0.0
+    approach_seconds: float = 0.0
+    retreat_seconds: float = 0.0
+    approach_force_max: float = 0.0
+    retreat_force_max: float = 0.0
     violations: int = 0
     speed_margin: float = 0.0
     torque_margin: float = 0.0
     position_margin: float = 0.0
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
+    patch_faces: int = 0
+    patch_crops: int = 0
+    patch_seconds: float = 0.0
 
     def to_dict(self) -> dict:
         d = super().to_dict()
         for k in ("normal_mean", "force_mean", "force_std", "force_target", "force_within",
-                  "no_contact", "violations", "speed_margin", "torque_margin",
-                  "position_margin", "sim_seconds", "wall_seconds"):
+                  "no_contact", "contact_seconds", "approach_seconds", "retreat_seconds",
+                  "approach_force_max", "retreat_force_max", "violations", "speed_margin",
+                  "torque_margin", "position_margin", "sim_seconds", "wall_seconds",
+                  "patch_faces", "patch_crops", "patch_seconds"):
             d[k] = getattr(self, k)
         return d
 
@@ -456,7 +477,8 @@ class Iiwa14Robot(RobotBackend):
                  press_ramp: float = 0.2, tool: Tool = Tool(), friction: float = 0.3,
                  dt: float = 0.001, feedforward: bool = True, feedforward_cutoff: float = 20.0, nullspace_stiffness: float = 10.0,
                  stop_time: float = 0.2, limits: JointLimits = IIWA14_LIMITS,
-                 q_home=None, keep_history: bool = True):
+                 q_home=None, keep_history: bool = True, patch_radius: float = 0.1,
+                 patch_margin: float = 0.05, patch_max_faces: int = 60_000):
         pb = _import_pybullet()
         K = np.asarray(stiffness, dtype=np.float64)
         if K.shape != (6,) or not (K > 0).all():
@@ -478,26 +500,25 @@ class Iiwa14Robot(RobotBackend):
         self._pb, self._cid, self._body = pb, self._arm.cid, self._arm.body
         self._tool_link = self._arm.tool_link
         pb.setPhysicsEngineParameter(contactBreakingThreshold=0.001, physicsClientId=self._cid)
-        self._part = None
-        if mesh is not None:
-            shape = pb.createCollisionShape(
-                pb.GEOM_MESH, vertices=np.asarray(mesh.vertices, float).tolist(),
-                indices=np.asarray(mesh.faces, np.int32).ravel().tolist(),
-                flags=pb.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self._cid)
-            self._part = pb.createMultiBody(0.0, shape, basePosition=self._pp.tolist(),
-                                            baseOrientation=np.asarray(part_pose.orientation).tolist(),
-                                            physicsClientId=self._cid)
-            pb.changeDynamics(self._part, -1, lateralFriction=friction, physicsClientId=self._cid)
+        self._patch: PartPatch | None = None
+        if mesh is not None:  # the faces near the followed set-points (.workpiece)
+            self._patch = PartPatch(pb, self._cid, mesh, self._pp, part_pose.orientation,
+                                    friction=friction, radius=patch_radius, margin=patch_margin,
+                                    max_faces=patch_max_faces)
         pb.changeDynamics(self._body, self._tool_link, lateralFriction=friction,
                           physicsClientId=self._cid)
         # velocity motors off: torque control from now on
         pb.setJointMotorControlArray(self._body, self._arm.joints, pb.VELOCITY_CONTROL,
                                      forces=[0.0] * N_JOINTS, physicsClientId=self._cid)
         self._kin: _Arm | None = None  # kinematic copy for inverse kinematics (lazy)
+        self._resting_on_part = False  # the tool's tip on the plan's first set-point
+        self._prepared = False         # start_at / prepare placed the arm for a plan
+        self._followed = False         # ... and it has been commanded since
         if q_home is None:
             q_home = self._home()
         self.q_home = np.asarray(q_home, dtype=np.float64)
         self._arm.set_q(self.q_home)
+        self.check_start()  # before the first physics step
         self.q0 = self.q_home.copy()
         self._q, self._qd = self.q_home.copy(), np.zeros(N_JOINTS)
         self._n_cmd = 0
@@ -535,6 +556,8 @@ class Iiwa14Robot(RobotBackend):
         lim = self.limits
         _update_peaks(self.q0, np.zeros(N_JOINTS), np.zeros(N_JOINTS), lim.lower, lim.upper,
                       lim.speed, lim.torque, np.array([0.0, 0.0, np.inf]))
+        if self._patch is not None:
+            self._patch.crop_around(self._to_part(self._x, self._R)[0])
 
     # -- frames ---------------------------------------------------------------------------
     def _to_base(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -554,26 +577,155 @@ class Iiwa14Robot(RobotBackend):
             self._kin = _Arm(self.tool, self.dt)
         return self._kin
 
+    #: where the arm parks before it knows the plan, near this point of its base frame (m)
+    PARK_NEAR = np.array([0.6, 0.0, 0.3])
+    #: the arm waits this far off the surface, back along the tool axis (m)
+    STANDOFF = 0.05
+    #: shoulder (A2's axis) in the base frame, and the farthest a TCP gets from it (m):
+    #: 0.42 + 0.40 + 0.126 (A6 to the flange) plus the tool
+    SHOULDER = np.array([0.0, 0.0, 0.36])
+    ARM_REACH = 0.42 + 0.40 + 0.126
+
     def _home(self) -> np.ndarray:
-        """A configuration with the tool 5 cm above the part's centre, its z axis along the
-        part's -z and its x axis along the part's x: the planner's first tool frame on a part
-        facing up (the world axis least aligned with the normal), so that the bridge's approach
-        to a plan's first set-point hardly turns the tool."""
-        if self.mesh is not None:
-            lo, hi = self.mesh.vertices.min(axis=0), self.mesh.vertices.max(axis=0)
-            c = 0.5 * (lo + hi)
-            c[2] = hi[2] + 0.05
-            target = self._pp + self._Rp @ c
-        else:
-            target = self._pp + self._Rp @ np.array([0.0, 0.0, 0.05])
-        down = self._Rp @ np.diag([1.0, -1.0, -1.0])
-        seed = np.array([math.atan2(target[1], target[0]), 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
-        q, err, ang = self._solve(target, down, seed)
-        if err > 1e-3 or ang > math.radians(1.0):
-            raise UnreachableError(f"the part at {np.round(self._pp, 3).tolist()} is out of the "
-                                   f"arm's reach (home pose above its centre missed by {err * 1e3:.1f} "
-                                   "mm): choose another part_pose")
-        return q
+        """Where the arm waits before it knows the plan: ``STANDOFF`` off the part's surface near
+        ``PARK_NEAR``, tool z into the surface (on the side facing the arm), x along the part's x.
+
+        It never assumes the part's frame origin lies on the part (CAD exports keep the car's
+        coordinates): it uses the part's faces.  :meth:`prepare` moves it above the plan's
+        first set-point before anything moves.
+        """
+        seed = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0])
+        if self.mesh is None:
+            target = self._pp + self._Rp @ np.array([0.0, 0.0, self.STANDOFF])
+            seed[0] = math.atan2(target[1], target[0])
+            q, err, ang = self._solve(target, self._Rp @ np.diag([1.0, -1.0, -1.0]), seed)
+            if err > 1e-3 or ang > math.radians(1.0):
+                raise UnreachableError(f"the frame at {np.round(self._pp, 3).tolist()} is out of "
+                                       "the arm's reach: choose another part_pose")
+            return q
+        C = np.asarray(self.mesh.face_centroids) @ self._Rp.T + self._pp
+        N = np.asarray(self.mesh.face_normals) @ self._Rp.T
+        d_sh = np.linalg.norm(C - self.SHOULDER, axis=1)
+        reach = self.ARM_REACH + self.tool.tcp
+        inside = np.flatnonzero(d_sh < reach - self.STANDOFF)
+        if len(inside) == 0:
+            raise UnreachableError(
+                f"the part is out of the arm's reach: its nearest face is "
+                f"{d_sh.min():.3f} m from the shoulder (reach {reach:.3f} m); the part's frame is "
+                f"at {np.round(self._pp, 3).tolist()} m in the base frame: choose another "
+                "part_pose (or the cell's [parts] pose)")
+        order = inside[np.argsort(np.linalg.norm(C[inside] - self.PARK_NEAR, axis=1))]
+        best = None
+        for k in sorted({0, len(order) // 64, len(order) // 16, len(order) // 4}):
+            i = order[k]
+            n = N[i] if N[i] @ (self.SHOULDER - C[i]) >= 0 else -N[i]
+            target = C[i] + self.STANDOFF * n
+            z = -n
+            x = self._Rp[:, 0] - (self._Rp[:, 0] @ z) * z
+            if np.linalg.norm(x) < 1e-6:
+                x = self._Rp[:, 1] - (self._Rp[:, 1] @ z) * z
+            x /= np.linalg.norm(x)
+            seed[0] = math.atan2(target[1], target[0])
+            q, err, ang = self._solve(target, np.column_stack([x, np.cross(z, x), z]), seed)
+            if err <= 1e-3 and ang <= math.radians(1.0):
+                return q
+            best = (err, i) if best is None or err < best[0] else best
+        assert best is not None
+        raise UnreachableError(
+            f"the arm cannot wait above the part: {self.STANDOFF * 1e3:.0f} mm off its surface "
+            f"near {np.round(C[best[1]], 3).tolist()} m (base frame) inverse kinematics missed "
+            f"by {best[0] * 1e3:.1f} mm: choose another part_pose")
+
+    def start_collisions(self, clearance: float = 0.0) -> list[tuple[str, float, np.ndarray]]:
+        """The arm's links that meet the whole part in the arm's current pose (before it moves).
+
+        Returns ``(link name, signed distance (m, negative: penetration), point on the part in
+        the base frame)``, deepest first; empty when the arm is clear.  The tool's tip is left
+        out while it rests on the plan's first set-point (:meth:`start_at`: touching is meant).
+        """
+        if self.mesh is None:
+            return []
+        kin = self._kinematics()
+        js = self._pb.getJointStates(self._body, self._arm.joints, physicsClientId=self._cid)
+        kin.set_q([s[0] for s in js])
+        links = list(range(-1, self._tool_link + (0 if self._resting_on_part else 1)))
+        hits = arm_part_intersections(kin.pb, kin.cid, kin.body, links, self.mesh, self._pp,
+                                      self.part_pose.orientation, clearance=clearance)
+        return [(self.link_name(j), d, pt) for j, d, pt in hits]
+
+    def link_name(self, j: int) -> str:
+        """The URDF name of link ``j`` (-1: the base)."""
+        if j < 0:
+            return "lbr_iiwa_link_0"
+        return self._pb.getJointInfo(self._body, j, physicsClientId=self._cid)[12].decode()
+
+    def check_start(self) -> None:
+        """Raise :class:`StartPoseCollisionError` if the part meets the arm where it rests now."""
+        hits = self.start_collisions()
+        if hits:
+            name, d, pt = hits[0]
+            q = self._pb.getJointStates(self._body, self._arm.joints, physicsClientId=self._cid)
+            raise StartPoseCollisionError(
+                f"the part intersects the arm in its start pose: {name} "
+                + (f"penetrates it by {-d * 1e3:.1f} mm" if d < 0 else "touches it")
+                + f" near {np.round(pt, 3).tolist()} m (base frame)"
+                + (f"; also {', '.join(h[0] for h in hits[1:])}" if len(hits) > 1 else "")
+                + f"; joints {np.round(np.degrees([s[0] for s in q]), 1).tolist()} deg. The "
+                "first physics step would explode: move the part (part_pose, or the cell's "
+                "[parts] pose) or the plan's start")
+
+    def prepare(self, positions, orientations) -> Pose:
+        """Before the arm moves: wait above the plan's start, check it there and along the plan.
+
+        Called by the bridge with the set-points it has buffered (mesh frame) before its
+        approach.  Until the arm has followed a set-point of a plan, the simulated arm is put
+        at rest ``STANDOFF`` back along the tool axis from the first set-point (the home pose
+        above the part's geometry where the plan starts, not above its frame origin); then the
+        arm's pose is checked against the whole part (:meth:`check_start`), the set-points
+        against the arm's reach (:meth:`check_reach`, every 10th), and the collision patch is
+        cut around them.  Returns the pose the arm holds (mesh frame).
+
+        Raises
+        ------
+        UnreachableError, StartPoseCollisionError
+            Nothing has moved.
+        """
+        P = np.asarray(positions, float).reshape(-1, 3)
+        Q = np.asarray(orientations, float).reshape(-1, 4)
+        if len(P) == 0:
+            raise ValueError("prepare needs at least one set-point")
+        if not self._followed:
+            x0, R0 = self._to_base(P[0], quaternion_to_matrix(Q[0]))
+            target = x0 - self.STANDOFF * R0[:, 2]
+            q, err, ang = self._solve(target, R0, self.q_home)
+            if err > 1e-3 or ang > math.radians(1.0):
+                raise UnreachableError(
+                    f"plan sample 0 at {np.round(P[0], 4).tolist()} (mesh frame): the arm cannot "
+                    f"wait {self.STANDOFF * 1e3:.0f} mm above it (inverse kinematics missed by "
+                    f"{err * 1e3:.1f} mm, {math.degrees(ang):.1f} deg inside the joint limits)")
+            self._rest_at(q, on_part=False)
+            self.q_home = q.copy()
+        self.check_start()
+        self.check_reach(P, Q, every=10)
+        if self._patch is not None:
+            self._patch.crop_around(P)
+        pose = self.state().pose
+        assert pose is not None  # the arm's TCP is always known
+        return pose
+
+    def _rest_at(self, q: np.ndarray, on_part: bool) -> None:
+        """Put the arm at rest at ``q``; the reference restarts at the next command."""
+        with self._lock:
+            self._arm.set_q(q)
+            self.q0 = q.copy()
+            self._q, self._qd = q.copy(), np.zeros(N_JOINTS)
+            self._x, self._R = self._arm.tcp()
+            self._xd = self._xd_full = self._Rd = self._J_prev = None
+            self._vd, self._ad = np.zeros(6), np.zeros(6)
+            self._n_cmd = 0
+            self._t_first = None
+            self._resting_on_part = on_part
+            self._prepared, self._followed = True, False
 
     def _solve(self, x: np.ndarray, R: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, float, float]:
         """:meth:`_ik` from ``seed``, then (if it missed) from ``seed`` and the home posture
@@ -634,11 +786,7 @@ class Iiwa14Robot(RobotBackend):
             raise UnreachableError(f"start pose {np.round(pose.position, 4).tolist()} unreachable "
                                    f"(inverse kinematics missed by {err * 1e3:.1f} mm, "
                                    f"{math.degrees(ang):.1f} deg)")
-        with self._lock:
-            self._arm.set_q(q)
-            self.q0 = q.copy()
-            self._q, self._qd = q.copy(), np.zeros(N_JOINTS)
-            self._x, self._R = self._arm.tcp()
+        self._rest_at(q, on_part=True)
         return q
 
     def tool_orientation_at(self, normal) -> np.ndarray:
@@ -718,6 +866,13 @@ class Iiwa14Robot(RobotBackend):
                 self._t_first = self._t = float(t)
             if t < self._t - 1e-12:
                 raise ValueError(f"command time went backwards: {t} < {self._t}")
+            if self._prepared:
+                self._followed = True
+            patch = self._patch
+            if patch is not None:  # keep the faces near the command in the collision body
+                patch.note(float(t), p)
+                if patch.needs_crop(p):
+                    patch.crop_around(p)
             if self._xd is not None and t > self._t:
                 n = max(1, int(math.ceil((t - self._t) / self.dt - 1e-9)))
                 for _ in range(n):
@@ -794,8 +949,9 @@ class Iiwa14Robot(RobotBackend):
         pb.stepSimulation(physicsClientId=cid)
         self._steps += 1
         force = 0.0
-        if self._part is not None:
-            for c in pb.getContactPoints(body, self._part, physicsClientId=cid):
+        part = self._patch.body if self._patch is not None else None
+        if part is not None:
+            for c in pb.getContactPoints(body, part, physicsClientId=cid):
                 force += c[9]
         self._force = force
         self._q, self._qd, self._tau = q, qd, tau
@@ -926,18 +1082,35 @@ class Iiwa14Robot(RobotBackend):
         eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
         f = moving_mean(h["force"], max(1, int(round(0.02 / self.dt))))
         target = self.contact_force
-        within = np.abs(f - target) <= 0.3 * target if target > 0 else np.ones(len(f), bool)
+        # the contact phase: from the first to the last sample pressing half the target or
+        # more; before it the approach (waiting, moving to the start, pressing in), after it
+        # the retreat; force figures are over the contact phase only
+        pressing = np.flatnonzero(f >= 0.5 * target) if target > 0 else np.arange(len(f))
+        a, b = (int(pressing[0]), int(pressing[-1]) + 1) if len(pressing) else (len(f), len(f))
+        fc = f[a:b]
+        within = np.abs(fc - target) <= 0.3 * target if target > 0 else np.ones(len(fc), bool)
+        dt_h = float(np.median(np.diff(h["t"]))) if len(h["t"]) > 1 else self.dt
         lim = self.limits
+        pm = self._patch
         return IiwaTracking(
             n=len(tang), position_rms=float(np.sqrt(np.mean(tang ** 2))),
             position_max=float(tang.max()), orientation_rms=float(np.sqrt(np.mean(eq ** 2))),
             orientation_max=float(eq.max()), normal_mean=float(along.mean()),
-            force_mean=float(f.mean()), force_std=float(f.std()), force_target=target,
-            force_within=float(within.mean()), no_contact=float((h["force"] <= 0).mean()),
+            force_mean=float(fc.mean()) if len(fc) else 0.0,
+            force_std=float(fc.std()) if len(fc) else 0.0, force_target=target,
+            force_within=float(within.mean()) if len(fc) else 0.0,
+            no_contact=float((h["force"][a:b] <= 0).mean()) if b > a else 1.0,
+            contact_seconds=(b - a) * dt_h, approach_seconds=a * dt_h,
+            retreat_seconds=(len(f) - b) * dt_h,
+            approach_force_max=float(f[:a].max()) if a else 0.0,
+            retreat_force_max=float(f[b:].max()) if b < len(f) else 0.0,
             violations=len(self.violations), speed_margin=float(1.0 - self._peak[0]),
             torque_margin=float(1.0 - self._peak[1]),
             position_margin=float(self._peak[2]) if np.isfinite(self._peak[2]) else float(
                 np.min(np.minimum(self.q0 - lim.lower, lim.upper - self.q0))),
+            patch_faces=pm.n_faces if pm is not None else 0,
+            patch_crops=pm.crops if pm is not None else 0,
+            patch_seconds=pm.crop_seconds if pm is not None else 0.0,
             sim_seconds=self._steps * self.dt, wall_seconds=self._wall)
 
     def close(self) -> None:

@@ -147,7 +147,9 @@ def _main(args: argparse.Namespace) -> int:
         if tr and "force_mean" in tr:
             print(f"  iiwa14: tangential error rms {tr['position_rms'] * 1e3:.3f} mm, max "
                   f"{tr['position_max'] * 1e3:.3f} mm; orientation rms "
-                  f"{math.degrees(tr['orientation_rms']):.3f} deg; contact force (20 ms mean) "
+                  f"{math.degrees(tr['orientation_rms']):.3f} deg; contact force (20 ms mean, "
+                  f"over the {tr['contact_seconds']:.2f} s of contact; approach "
+                  f"{tr['approach_seconds']:.2f} s and retreat {tr['retreat_seconds']:.2f} s apart) "
                   f"{tr['force_mean']:.2f} +- {tr['force_std']:.2f} N, "
                   f"{100 * tr['force_within']:.1f} % within {tr['force_target']:.0f} N +- 30 %; "
                   f"{tr['violations']} joint-limit violations (speed margin "

@@ -168,9 +168,11 @@ def _print_iiwa(tr: dict[str, Any]) -> None:
           f"{tr['position_max'] * 1e3:.2f} mm; orientation RMS "
           f"{math.degrees(tr['orientation_rms']):.3f} deg, max "
           f"{math.degrees(tr['orientation_max']):.3f} deg")
-    print(f"    contact force (20 ms mean) {tr['force_mean']:.2f} +- {tr['force_std']:.2f} N, "
-          f"{100 * tr['force_within']:.1f} % of the run within {tr['force_target']:.0f} N +- 30 %, "
-          f"no contact {100 * tr['no_contact']:.2f} %")
+    print(f"    contact force (20 ms mean, over the {tr['contact_seconds']:.2f} s of contact) "
+          f"{tr['force_mean']:.2f} +- {tr['force_std']:.2f} N, {100 * tr['force_within']:.1f} % "
+          f"within {tr['force_target']:.0f} N +- 30 %, no contact {100 * tr['no_contact']:.2f} %; "
+          f"apart: approach {tr['approach_seconds']:.2f} s (max {tr['approach_force_max']:.1f} N), "
+          f"retreat {tr['retreat_seconds']:.2f} s (max {tr['retreat_force_max']:.1f} N)")
     print(f"    joint limits (KUKA's LBR iiwa 14 R820): {tr['violations']} violations; peak speed "
           f"{100 * (1 - tr['speed_margin']):.0f} % and torque {100 * (1 - tr['torque_margin']):.0f} % "
           f"of the limits, closest {math.degrees(tr['position_margin']):.1f} deg to a position limit")

@@ -83,7 +83,7 @@ def test_from_its_home_above_the_part_the_arm_approaches_then_presses_and_plays(
     assert r.outcome == "completed", r.message
     (T, _, msg), = [e for e in r.events if e[1] == "approach"]
     d, ang = (float(x) for x in msg.split("moving ")[1].split(" rad")[0].split(" m / "))
-    assert 0.05 < d < 0.1 and ang < 0.3  # hardly a turn: the home tool frame is the planner's
+    assert abs(d - 0.05) < 2e-4 and ang < 1e-3  # prepare() put it 5 cm above the first set-point
     assert home[2] > 0.04 and r.played >= 900
     tr = r.tracking
     assert tr["violations"] == 0 and tr["force_mean"] > 3.0  # pressing after the approach

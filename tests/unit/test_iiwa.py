@@ -57,12 +57,17 @@ def test_the_model_has_the_urdf_position_limits_and_a_tool_with_a_tip(fender):
         frame7 = np.asarray(ls[0]) - R7 @ np.asarray(com7)
         x, R = robot._arm.tcp()
         np.testing.assert_allclose(x, frame7 + R7 @ [0.0, 0.0, 0.045 + 0.11], atol=1e-9)
-        # the part sits in front of the robot, its top 0.3 m up; at home the tool points down
-        # with its x axis along the part's x (the planner's first tool frame on an upward part)
+        # the part sits in front of the robot, its top 0.3 m up; at home the tool waits 5 cm
+        # off a face of the part (not its frame origin), pointing into it, its x axis in the
+        # plane of the part's x and the tool axis (the planner's first tool frame on an upward part)
         top = max((robot.part_pose.matrix() @ np.r_[v, 1.0])[2] for v in fender.vertices)
         assert abs(top - 0.3) < 1e-9
-        Rh = quaternion_to_matrix(robot.state().pose.orientation)  # mesh frame
-        np.testing.assert_allclose(Rh, np.diag([1.0, -1.0, -1.0]), atol=1e-3)
+        home = robot.state().pose  # mesh frame
+        Rh = quaternion_to_matrix(home.orientation)
+        face, _, _, dist = fender.project_many(home.position)
+        assert abs(dist[0] - 0.05) < 2e-5  # the inverse kinematics stops within 1e-5 m
+        np.testing.assert_allclose(Rh[:, 2], -fender.face_normals[face[0]], atol=1e-3)
+        assert abs(Rh[:, 1] @ [1.0, 0.0, 0.0]) < 1e-3 and Rh[0, 0] > 0.99
         margin = np.minimum(robot.q_home - IIWA14_LIMITS.lower, IIWA14_LIMITS.upper - robot.q_home)
         assert margin.min() > math.radians(30)
     finally:
