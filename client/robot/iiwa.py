@@ -194,6 +194,9 @@ class IiwaTracking(TrackingError):
     ``approach_seconds``, its largest force ``approach_force_max``) and after it (the
     retreat: ``retreat_seconds``, ``retreat_force_max``) are reported apart.  ``patch_*``:
     the part's collision patch (:mod:`.workpiece`): faces now, bodies built, build seconds.
+    ``sim_seconds`` simulated in ``wall_seconds`` (inside :meth:`Iiwa14Robot.command`) and
+    ``cpu_seconds`` of that thread's CPU time: on a shared machine the wall time includes the
+    waits for a core, the CPU time is what the simulation itself costs.
     """
 
     normal_mean: float = 0.0
@@ -213,6 +216,7 @@ class IiwaTracking(TrackingError):
     position_margin: float = 0.0
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
+    cpu_seconds: float = 0.0
     patch_faces: int = 0
     patch_crops: int = 0
     patch_seconds: float = 0.0
@@ -222,7 +226,7 @@ class IiwaTracking(TrackingError):
         for k in ("normal_mean", "force_mean", "force_std", "force_target", "force_within",
                   "no_contact", "contact_seconds", "approach_seconds", "retreat_seconds",
                   "approach_force_max", "retreat_force_max", "violations", "speed_margin",
-                  "torque_margin", "position_margin", "sim_seconds", "wall_seconds",
+                  "torque_margin", "position_margin", "sim_seconds", "wall_seconds", "cpu_seconds",
                   "patch_faces", "patch_crops", "patch_seconds"):
             d[k] = getattr(self, k)
         return d
@@ -546,6 +550,7 @@ class Iiwa14Robot(RobotBackend):
         self._peak[2] = np.inf
         self._steps = 0
         self._wall = 0.0
+        self._cpu = 0.0
         self._x, self._R = self._arm.tcp()
         self._v = np.zeros(6)
         # compile / load the kernel now, not in the first 1 kHz tick (numba caches it on disk)
@@ -860,7 +865,7 @@ class Iiwa14Robot(RobotBackend):
             ``t`` earlier than the previous command, or a non-finite pose.
         """
         p, q = pose_arrays(pose)
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         with self._lock:
             if self._t_first is None:
                 self._t_first = self._t = float(t)
@@ -883,6 +888,7 @@ class Iiwa14Robot(RobotBackend):
                 self._hist.append((self._t, p, q, self._x, self._R, self._force,
                                    self._q, self._qd, self._tau))
         self._wall += time.perf_counter() - w0
+        self._cpu += time.thread_time() - c0
 
     def _take(self, p: np.ndarray, q: np.ndarray) -> None:
         """The new command as the TCP reference (base frame), with finite-difference v_d, a_d."""
@@ -1111,7 +1117,7 @@ class Iiwa14Robot(RobotBackend):
             patch_faces=pm.n_faces if pm is not None else 0,
             patch_crops=pm.crops if pm is not None else 0,
             patch_seconds=pm.crop_seconds if pm is not None else 0.0,
-            sim_seconds=self._steps * self.dt, wall_seconds=self._wall)
+            sim_seconds=self._steps * self.dt, wall_seconds=self._wall, cpu_seconds=self._cpu)
 
     def close(self) -> None:
         """Disconnect the pybullet clients."""
