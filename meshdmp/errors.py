@@ -10,7 +10,8 @@ user's mistake with one ``except MeshDMPError``::
     │   ├── DegenerateMeshError       empty, non-finite, too few faces after cleaning
     │   ├── DisconnectedMeshError     more than one connected component
     │   ├── MeshTooLargeError         over the configured size limit
-    │   └── MeshFileError             missing, unknown format, unreadable, no triangles
+    │   ├── MeshFileError             missing, unknown format, unreadable, no triangles
+    │   └── UnitsError                an unknown length unit (``units="mmm"``)
     ├── OffSurfaceError (ValueError)  a point too far from the surface to be projected
     ├── GeodesicError                 no exact geodesic where one was expected (a defect, never silent)
     ├── SkillError (ValueError)       a bad demonstration, skill file or rollout request
@@ -22,6 +23,10 @@ user's mistake with one ``except MeshDMPError``::
     ├── LimitExceededError (ValueError) a plan over the robot's speed/acceleration limits
     ├── RecordingError (OSError)      an MCAP recording that cannot be written or read
     ├── ConfigError (ValueError)      a server configuration file or flag that cannot be used
+    │   └── CellError                 a robot cell file that cannot be used (names file and key)
+    ├── UnreachableError (ValueError) a plan the arm of a cell cannot execute (reach, joint
+    │                                 position or speed limits; ``report`` says where)
+    ├── CollisionError (ValueError)   a plan along which a link of the arm hits the part
     └── ServiceError                  talking to the planning service failed (client side)
         ├── NoServerError             no reply at all: no server, or access control refused
         ├── RequestRefusedError       the server answered with a structured error
@@ -65,6 +70,10 @@ class MeshTooLargeError(InvalidMeshError):
 
 class MeshFileError(InvalidMeshError):
     """A mesh file that is missing, of an unsupported format, unreadable, or holds no triangles."""
+
+
+class UnitsError(InvalidMeshError):
+    """An unknown length unit for a mesh file."""
 
 
 class OffSurfaceError(MeshDMPError, ValueError):
@@ -122,6 +131,31 @@ class ConfigError(MeshDMPError, ValueError):
     """A server configuration file or command-line flag that cannot be used."""
 
 
+class CellError(ConfigError):
+    """A robot cell file (TOML) that cannot be used; the message names the file and the key."""
+
+
+class UnreachableError(MeshDMPError, ValueError):
+    """A plan the arm of a robot cell cannot execute: out of reach, a joint at its position
+    limit (inside the cell's margin) or over its speed limit.  ``report`` is the JSON-able
+    pre-flight report (:meth:`meshdmp.preflight.CellReport.to_dict`) with the failing
+    ``sample``, its ``t``, the ``joint`` and the ``margin``."""
+
+    def __init__(self, message: str, report: dict | None = None):
+        super().__init__(message)
+        self.report = dict(report or {})
+
+
+class CollisionError(MeshDMPError, ValueError):
+    """A plan along which a link of the arm (or its approach from home) comes closer to the
+    part than the cell's clearance; ``report`` as for :class:`UnreachableError`, naming the
+    ``link``."""
+
+    def __init__(self, message: str, report: dict | None = None):
+        super().__init__(message)
+        self.report = dict(report or {})
+
+
 class ServiceError(MeshDMPError):
     """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
 
@@ -155,6 +189,8 @@ class ServiceTimeoutError(ServiceError):
 
 __all__ = [
     "BadRequestError",
+    "CellError",
+    "CollisionError",
     "ConfigError",
     "DegenerateMeshError",
     "DisconnectedMeshError",
@@ -176,5 +212,7 @@ __all__ = [
     "ServiceTimeoutError",
     "SkillError",
     "ToolClearanceError",
+    "UnitsError",
+    "UnreachableError",
     "UnsupportedVersionError",
 ]

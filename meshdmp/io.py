@@ -14,6 +14,21 @@ skipped (``skip_materials=True``: no Pillow needed for textured OBJ files);
 OBJ loaders split vertices at UV seams, which the welding in ``clean_mesh``
 undoes.  A GLB scene is flattened into one mesh with its node transforms
 applied.
+
+Units: everything inside meshdmp is SI (metres).  A file written in another unit is
+read with ``units=`` (:data:`UNITS`: ``"m"``, ``"cm"``, ``"mm"``, ``"in"``) and its
+vertices are scaled to metres before the mesh is built::
+
+    mesh = load_mesh("hood.stl", units="mm")          # a CAD export in millimetres
+    unit_scale("mm")                                  # 0.001 (UnitsError on "mmm")
+    extent_warning(mesh_extent(mesh.vertices), "m")   # None, or the warning text
+    # "... 1432 m across ... likely in millimetres: pass units='mm' (--units mm)"
+
+:func:`mesh_extent` is the largest side of the axis-aligned bounding box (m);
+:func:`extent_warning` says when that is implausible for a workpiece (more than
+:data:`MAX_PLAUSIBLE_EXTENT` = 5 m or less than :data:`MIN_PLAUSIBLE_EXTENT` = 5 mm)
+and names the unit that would make it plausible.  The server, the bridge and the GUI
+take ``--units`` beside ``--mesh`` and call these.
 """
 
 from __future__ import annotations
@@ -24,16 +39,87 @@ from pathlib import Path
 from typing import Any
 import numpy as np
 
-from .errors import InvalidMeshError, MeshFileError
+from .errors import InvalidMeshError, MeshFileError, UnitsError
 from .mesh import Mesh
 
-__all__ = ["SUPPORTED_FORMATS", "load_mesh", "read_mesh_arrays"]
+__all__ = [
+    "MAX_PLAUSIBLE_EXTENT",
+    "MIN_PLAUSIBLE_EXTENT",
+    "SUPPORTED_FORMATS",
+    "UNITS",
+    "extent_warning",
+    "load_mesh",
+    "mesh_extent",
+    "read_mesh_arrays",
+    "unit_scale",
+]
 
 #: file extensions read (case-insensitive), and the trimesh file type of each
 SUPPORTED_FORMATS = {"stl": "stl", "obj": "obj", "ply": "ply", "off": "off", "glb": "glb"}
 
 
 _REEXPORT = "re-export it from the modelling tool"
+
+#: length units of mesh files: metres per unit
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+_UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches"}
+#: a workpiece larger than this (m, largest bounding-box side) is probably in a smaller unit
+MAX_PLAUSIBLE_EXTENT = 5.0
+#: a workpiece smaller than this (m) is probably in a larger unit
+MIN_PLAUSIBLE_EXTENT = 0.005
+
+
+def unit_scale(units: str) -> float:
+    """Metres per ``units`` (one of :data:`UNITS`).
+
+    Raises
+    ------
+    UnitsError
+        An unknown unit (the message lists the known ones).
+    """
+    try:
+        return UNITS[units]
+    except (KeyError, TypeError):
+        raise UnitsError(f"unknown length unit {units!r}; use one of "
+                         f"{', '.join(UNITS)} (m, cm, mm, inches)") from None
+
+
+def mesh_extent(vertices) -> float:
+    """Largest side of the axis-aligned bounding box of ``vertices`` (n, 3)."""
+    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    return float((V.max(axis=0) - V.min(axis=0)).max()) if len(V) else 0.0
+
+
+def extent_warning(extent: float, units: str = "m", what: str = "the mesh") -> str | None:
+    """A warning when an extent (m, after conversion from ``units``) is implausible for a
+    workpiece, naming the unit that would make it plausible; None when it is plausible.
+
+    Parameters
+    ----------
+    extent : float
+        Largest bounding-box side in metres (:func:`mesh_extent` of the converted vertices).
+    units : str
+        The unit the file was read in (what the user gave, default metres).
+    what : str
+        Names the mesh in the message (e.g. its file).
+    """
+    scale = unit_scale(units)
+    if MIN_PLAUSIBLE_EXTENT <= extent <= MAX_PLAUSIBLE_EXTENT or not np.isfinite(extent):
+        return None
+    raw = extent / scale  # the extent in the file's own numbers
+    fits = [u for u, s in UNITS.items()
+            if u != units and MIN_PLAUSIBLE_EXTENT <= raw * s <= MAX_PLAUSIBLE_EXTENT]
+    # prefer the unit that puts it nearest a typical workpiece (0.5 m)
+    fits.sort(key=lambda u: abs(np.log(raw * UNITS[u] / 0.5)))
+    side = "larger" if extent > MAX_PLAUSIBLE_EXTENT else "smaller"
+    text = (f"{what} is {extent:.4g} m across read in {_UNIT_NAMES[units]} ({raw:.4g} {units}), "
+            f"{side} than a plausible workpiece ({MIN_PLAUSIBLE_EXTENT * 1e3:g} mm to "
+            f"{MAX_PLAUSIBLE_EXTENT:g} m)")
+    if fits:
+        u = fits[0]
+        return (f"{text}: the file is likely in {_UNIT_NAMES[u]}; pass units={u!r} "
+                f"(--units {u}), which makes it {raw * UNITS[u]:.4g} m")
+    return f"{text}: check the file's unit (--units {'|'.join(UNITS)})"
 
 
 def _check_text_encoding(p: Path, ext: str) -> None:
@@ -122,7 +208,8 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return vertices.reshape(-1, 3), faces.reshape(-1, 3).astype(np.int64)
 
 
-def load_mesh(path: str | os.PathLike, *, repair: bool = False, **kwargs) -> "Mesh":
+def load_mesh(path: str | os.PathLike, *, repair: bool = False, units: str = "m",
+              **kwargs) -> "Mesh":
     """Read a mesh file and build a validated :class:`meshdmp.Mesh`.
 
     Parameters
@@ -132,6 +219,9 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, **kwargs) -> "Me
     repair : bool
         Apply the documented repairs (slivers, non-manifold edges, pinched
         vertices, largest component, small holes filled); see :mod:`meshdmp._validate`.
+    units : str
+        The file's length unit (:data:`UNITS`); the vertices are scaled to metres before
+        the mesh is built, so every length in ``kwargs`` is in metres.
     **kwargs
         Passed to :class:`meshdmp.Mesh` (e.g. ``max_faces``, or ``hole_perimeter``:
         holes with a shorter perimeter are filled by ``repair=True``, in mesh units).
@@ -148,8 +238,13 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, **kwargs) -> "Me
     InvalidMeshError
         A subclass saying what is wrong with the mesh itself; the message names
         the file.
+    UnitsError
+        An unknown ``units``.
     """
+    scale = unit_scale(units)
     vertices, faces = read_mesh_arrays(path)
+    if scale != 1.0:
+        vertices = vertices * scale
     kwargs.setdefault("name", Path(path).stem)
     try:
         return Mesh(vertices, faces, repair=repair, **kwargs)

@@ -316,6 +316,14 @@ class Mesh:
         BVH.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
         return tri, bary, P, dist
 
+    @property
+    def face_tree(self) -> tuple[np.ndarray, ...]:
+        """``(vertices, faces, lo, hi, left, right, start, count, order)``: the arrays of the
+        AABB tree over the faces, the leading arguments of the compiled queries of
+        :mod:`meshdmp._bvh` (``distance_within``, ``closest``) for callers that loop over many
+        points in compiled code (the link clearance of :mod:`meshdmp.preflight`)."""
+        return (self.vertices, self.faces, *self._bvh)
+
     def distance_within(self, x, within: float) -> float:
         """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else
         ``inf``: the same AABB tree as :meth:`project_many`, whose descent skips every box

@@ -59,6 +59,7 @@ __all__ = [
     "quaternion_to_rotvec",
     "relative_rotvec",
     "rotvec_to_quaternion",
+    "rpy_to_matrix",
 ]
 
 _jit = njit(cache=True, nogil=True)
@@ -502,3 +503,12 @@ def matrix_to_quaternion(R) -> np.ndarray:
     lead, (M,) = _rows((R, (3, 3)))
     return _from_matrix_rows(M).reshape(lead + (4,))
 
+
+def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation matrix (3, 3) of roll, pitch, yaw (rad) about the fixed x, y, z axes:
+    ``Rz(yaw) Ry(pitch) Rx(roll)`` (URDF's ``rpy`` and the robot cell's part poses)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])

@@ -223,3 +223,41 @@ def test_scanned_car_panel_loads_with_repair(shared_meshes):
         load_mesh(path)
     mesh = load_mesh(path, repair=True)
     assert len(mesh.faces) > 56800 and mesh.report.repairs
+
+
+# -- units (issue 19) --------------------------------------------------------------------------
+
+def test_units_scale_the_file_to_metres(tmp_path):
+    import trimesh
+
+    from meshdmp.io import UNITS, extent_warning, load_mesh, mesh_extent
+
+    box = trimesh.creation.box(extents=(1432.0, 1149.0, 330.0))   # a hood, in millimetres
+    path = tmp_path / "hood.stl"
+    box.export(path)
+    as_m = load_mesh(path)
+    as_mm = load_mesh(path, units="mm")
+    np.testing.assert_allclose(as_mm.vertices * 1000.0, as_m.vertices)
+    assert mesh_extent(as_mm.vertices) == pytest.approx(1.432)
+    assert extent_warning(mesh_extent(as_mm.vertices), "mm") is None
+    w = extent_warning(mesh_extent(as_m.vertices), "m", what=str(path))
+    assert w is not None and "1432 m" in w and "millimetres" in w and "--units mm" in w
+    assert set(UNITS) == {"m", "cm", "mm", "in"}
+    assert load_mesh(path, units="in").diagonal == pytest.approx(as_m.diagonal * 0.0254)
+
+
+def test_tiny_extent_names_a_larger_unit():
+    from meshdmp.io import extent_warning
+
+    w = extent_warning(0.0015, "mm")   # 1.5 m read as millimetres
+    assert w is not None and "smaller than a plausible workpiece" in w and "'m'" in w
+
+
+def test_unknown_unit_is_a_clear_error(tmp_path):
+    from meshdmp.errors import InvalidMeshError, UnitsError
+    from meshdmp.io import load_mesh, unit_scale
+
+    with pytest.raises(UnitsError, match=r"unknown length unit 'mmm'.*m, cm, mm, in"):
+        unit_scale("mmm")
+    with pytest.raises(InvalidMeshError):
+        load_mesh(tmp_path / "x.stl", units="feet")

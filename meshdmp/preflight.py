@@ -1,0 +1,509 @@
+"""Pre-flight of a plan in a robot cell: can this arm execute it, and with what margins?
+
+:func:`preflight` takes a planned trajectory (mesh frame: times, positions, tool
+orientations with z into the surface) and a :class:`meshdmp.cell.Cell` with the part's
+placement, and checks, before anything moves:
+
+1. **Reach, as one continuous joint path**: inverse kinematics
+   (:meth:`meshdmp.kinematics.ArmModel.solve_path`, damped least squares with a nullspace
+   pull to mid-range for the seventh degree of freedom) every ``every_s`` of plan time (10 ms
+   by default: 1 500 solves for a 15 s plan), each sample seeded with the previous solution,
+   the first one with the end of the approach from home.  Between the solved samples the
+   joint path is interpolated linearly; the TCP error of that interpolation is checked at
+   every midpoint (``interpolation_error``).
+2. **Joint position limits** with the cell's ``joint_margin_deg``.
+3. **Joint speed limits** at the plan's timing (finite differences of the joint path).
+4. **Links clear of the part**: each link's capsule (:mod:`meshdmp.kinematics`) against the
+   part's mesh (its AABB tree, :mod:`meshdmp._bvh`), points along the capsule's axis at most
+   ``CAPSULE_SPACING`` apart; the clearance reported is a lower bound (the distance at the
+   points minus the radius and half the spacing).  The tool itself is not part of this check
+   (it touches the part by design; the plan's ``tool`` check covers its body).
+5. **The approach from home**: the straight TCP line from the home pose to the first
+   set-point (what the bridge's approach follows), solved the same way, clear of the part;
+   and the home pose itself clear of the part.
+
+The **free spin** of a symmetric tool about its axis: the set-point frames are turned by a
+constant angle ``spin`` about their z axis (``R_k Rz(spin)``).  With ``spin=None`` and
+``cell.tool.symmetric`` it is chosen for the largest joint-position margin: a coarse search
+over 12 spins (30 deg apart) on a coarse subsample of the plan (every 50 ms), refined by a
+local search (10, 3, 1 deg steps), then the full check at the best spin (and, if that fails on
+speed or clearance, at the next-best coarse spins).  :func:`spin_orientations` applies the
+chosen spin to the plan's quaternions (what is then streamed).
+
+API::
+
+    report = preflight(cell, "door", mesh, t, positions, orientations)   # raises on refusal
+    report.spin                   # rad, the chosen spin about the tool axis
+    report.position_margin        # (n,) rad, each joint's smallest distance to its limits
+    report.speed_fraction         # (n,) peak |qdot| / speed limit per joint
+    report.clearance              # m, smallest link-part clearance (lower bound)
+    report.q_worst                # (n,) the joint angles at the worst sample (for drawing)
+    report.to_dict()              # the plan reply's "cell" field
+    quats = spin_orientations(orientations, report.spin)
+
+Refusals raise :class:`~meshdmp.errors.UnreachableError` (reach, position margin, speed:
+wire code ``unreachable``) or :class:`~meshdmp.errors.CollisionError` (a link, wire code
+``collision``), naming the sample, its time, the joint or link and the margin; their
+``report`` is the same dictionary as ``to_dict()`` with ``refused`` describing the failure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from . import _bvh
+from .cell import Cell
+from .errors import CollisionError, UnreachableError
+from .rotations import quaternion_multiply, quaternion_to_matrix
+
+__all__ = ["CAPSULE_SPACING", "CLEARANCE_CAP", "CellReport", "preflight", "spin_orientations"]
+
+#: largest gap between the points at which a link capsule is checked (m)
+CAPSULE_SPACING = 0.01
+#: clearances are looked for up to this far (m): a reported clearance of this is "at least"
+CLEARANCE_CAP = 0.1
+#: a solved sample counts as reached within these (m, rad)
+REACH_POSITION = 1e-3
+REACH_ANGLE = math.radians(0.5)
+#: coarse spin search
+_SPIN_STEP = math.radians(30.0)
+_SPIN_REFINE = (math.radians(10.0), math.radians(3.0), math.radians(1.0))
+_COARSE_EVERY_S = 0.05
+_COARSE_MAX = 300
+#: samples of the approach line from home
+_APPROACH_SAMPLES = 40
+
+
+def spin_orientations(orientations, spin: float) -> np.ndarray:
+    """Quaternions (n, 4) ``(x, y, z, w)`` turned by ``spin`` rad about their own z axis."""
+    Q = np.asarray(orientations, dtype=np.float64).reshape(-1, 4)
+    if spin == 0.0:
+        return Q.copy()
+    qz = np.array([0.0, 0.0, math.sin(spin / 2), math.cos(spin / 2)])
+    return quaternion_multiply(Q, np.broadcast_to(qz, Q.shape))
+
+
+def _rz(spin: float) -> np.ndarray:
+    c, s = math.cos(spin), math.sin(spin)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@njit(cache=True, nogil=True)
+def _capsule_clearances(V, F, lo, hi, left, right, start, count, order, A, B, radii,
+                        spacing, within):
+    """Lower bounds of the clearance of each capsule (m, k) (segments ``A``-``B`` (m, k, 3)
+    in the mesh frame): min distance of points along the axis minus radius and half the
+    point spacing; ``within`` beyond the radius is the farthest distance looked at."""
+    m, k = A.shape[0], A.shape[1]
+    out = np.empty((m, k))
+    x = np.empty(3)
+    for i in range(m):
+        for j in range(k):
+            d = B[i, j] - A[i, j]
+            length = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+            n = max(1, int(math.ceil(length / spacing)))
+            r = radii[j]
+            best = r + within
+            for s in range(n + 1):
+                a = s / n
+                x[0] = A[i, j, 0] + a * d[0]
+                x[1] = A[i, j, 1] + a * d[1]
+                x[2] = A[i, j, 2] + a * d[2]
+                dist = _bvh.distance_within(V, F, lo, hi, left, right, start, count, order,
+                                            x, best)
+                if dist < best:
+                    best = dist
+            out[i, j] = best - r - 0.5 * length / n
+    return out
+
+
+@dataclass
+class CellReport:
+    """What the pre-flight found (module docstring); ``to_dict()`` is the wire form."""
+
+    robot: str
+    part: str
+    spin: float
+    spin_chosen: bool
+    samples: np.ndarray                  # (m,) plan indices solved
+    t: np.ndarray                        # (m,) their times
+    q: np.ndarray                        # (m, n) the joint path
+    position_margin: np.ndarray          # (n,) rad
+    margin_sample: np.ndarray            # (n,) plan index of each joint's smallest margin
+    speed_fraction: np.ndarray           # (n,)
+    speed_sample: np.ndarray             # (n,) plan index of each joint's peak speed
+    clearance: float                     # m (lower bound; capped at the distance looked at)
+    clearance_link: str
+    clearance_sample: int
+    reach_error: tuple[float, float]     # largest (m, rad) IK error at the solved samples
+    interpolation_error: float           # m, largest TCP error between solved samples
+    approach: dict[str, Any]
+    joint_names: list[str]
+    limits: dict[str, Any]
+    seconds: float = 0.0
+    spins_tried: list[tuple[float, float]] = field(default_factory=list)
+    refused: dict[str, Any] | None = None
+
+    @property
+    def worst_joint(self) -> int:
+        """0-based index of the joint with the smallest position margin."""
+        return int(np.argmin(self.position_margin))
+
+    @property
+    def q_worst(self) -> np.ndarray:
+        """Joint angles at the sample of the smallest position margin."""
+        i = int(np.searchsorted(self.samples, self.margin_sample[self.worst_joint]))
+        return self.q[min(i, len(self.q) - 1)]
+
+    def to_dict(self) -> dict[str, Any]:
+        j = self.worst_joint
+        sj = int(np.argmax(self.speed_fraction))
+        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        t_of = dict(zip(self.samples.tolist(), self.t.tolist()))
+        return {
+            "robot": self.robot, "part": self.part,
+            "spin": self.spin, "spin_deg": math.degrees(self.spin),
+            "spin_chosen": self.spin_chosen,
+            "joints": [f"A{i + 1}" for i in range(len(self.joint_names))],
+            "joint_names": list(self.joint_names),
+            "position_margin_deg": np.degrees(self.position_margin).tolist(),
+            "position_margin_min_deg": float(np.degrees(self.position_margin[j])),
+            "position_margin_joint": f"A{j + 1}",
+            "position_margin_sample": int(self.margin_sample[j]),
+            "position_margin_t": t_of.get(int(self.margin_sample[j])),
+            "speed_fraction": self.speed_fraction.tolist(),
+            "speed_fraction_peak": float(self.speed_fraction[sj]),
+            "speed_joint": f"A{sj + 1}",
+            "speed_sample": int(self.speed_sample[sj]),
+            "clearance": min(self.clearance, CLEARANCE_CAP),
+            "clearance_capped": bool(self.clearance >= CLEARANCE_CAP),
+            "clearance_link": self.clearance_link,
+            "clearance_sample": self.clearance_sample,
+            "q_worst_deg": np.degrees(self.q_worst).tolist(),
+            "reach_error_mm": self.reach_error[0] * 1e3,
+            "reach_error_deg": math.degrees(self.reach_error[1]),
+            "interpolation_error_mm": self.interpolation_error * 1e3,
+            "solved_samples": int(len(self.samples)), "solve_dt": dt,
+            "approach": self.approach, "limits": self.limits,
+            "spins_tried_deg": [[math.degrees(s), math.degrees(m)] for s, m in self.spins_tried],
+            "seconds": self.seconds, "refused": self.refused,
+        }
+
+
+class _Problem:
+    """The fixed inputs of one pre-flight (arm, part, targets in the base frame)."""
+
+    def __init__(self, cell: Cell, robot: str, part: str, mesh: Any, t, positions,
+                 orientations):
+        self.cell, self.robot, self.part_name, self.mesh = cell, robot, part, mesh
+        self.arm = cell.arm()
+        self.part = cell.part(part)
+        self.t = np.asarray(t, dtype=np.float64).reshape(-1)
+        P = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        Q = np.asarray(orientations, dtype=np.float64).reshape(-1, 4)
+        if not (len(self.t) == len(P) == len(Q)) or len(P) == 0:
+            raise ValueError(f"t (n,), positions (n, 3) and orientations (n, 4) expected, got "
+                             f"{self.t.shape}, {P.shape}, {Q.shape}")
+        self.positions = P
+        self.P = self.part.to_base(P)
+        self.R = self.part.rotation @ quaternion_to_matrix(Q)   # (n, 3, 3), base frame
+        self.home = cell.home
+        self.name = f"{robot} ({cell.where})"
+        self.margin = cell.limits.joint_margin
+        self.speed = self.arm.speed * cell.limits.speed_fraction
+        self._tree = mesh.face_tree
+        self.within = CLEARANCE_CAP + CAPSULE_SPACING
+
+    def indices(self, every_s: float, maximum: int | None = None) -> np.ndarray:
+        n = len(self.t)
+        dt = float(np.median(np.diff(self.t))) if n > 1 else 1.0
+        every = max(1, int(round(every_s / dt)))
+        if maximum is not None:
+            every = max(every, int(math.ceil(n / maximum)))
+        idx = np.arange(0, n, every)
+        if idx[-1] != n - 1:
+            idx = np.append(idx, n - 1)
+        return idx
+
+    def approach(self, spin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The joint path of the straight approach from home to the first set-point."""
+        p0, R0 = self.arm.tcp(self.home)
+        p1, R1 = self.P[0], self.R[0] @ _rz(spin)
+        a = np.linspace(0.0, 1.0, _APPROACH_SAMPLES)
+        from .rotations import matrix_to_quaternion, quaternion_slerp
+
+        q0, q1 = matrix_to_quaternion(R0), matrix_to_quaternion(R1)
+        Rs = quaternion_to_matrix(quaternion_slerp(np.broadcast_to(q0, (len(a), 4)),
+                                                   np.broadcast_to(q1, (len(a), 4)), a))
+        Ps = p0 + a[:, None] * (p1 - p0)
+        Qj, E_p, E_r = self.arm.solve_path(Ps, Rs, self.home, iterations_first=30)
+        return Qj, E_p, E_r, Ps
+
+    def path(self, idx: np.ndarray, spin: float) -> tuple[np.ndarray, ...]:
+        Qa, Ea_p, Ea_r, _ = self.approach(spin)
+        Rs = self.R[idx] @ _rz(spin)
+        Q, E_p, E_r = self.arm.solve_path(self.P[idx], Rs, Qa[-1])
+        return Q, E_p, E_r, Qa, Ea_p, Ea_r
+
+    def score(self, idx: np.ndarray, spin: float) -> float:
+        """The smallest joint-position margin (rad) along the path at ``spin`` (plus 5 % of
+        the mean of every joint's smallest margin); a path that misses a target scores below
+        -1 by the fraction of samples missed."""
+        Q, E_p, E_r, Qa, Ea_p, Ea_r = self.path(idx, spin)
+        missed = (E_p > REACH_POSITION) | (E_r > REACH_ANGLE)
+        missed_a = (Ea_p > REACH_POSITION) | (Ea_r > REACH_ANGLE)
+        if missed.any() or missed_a.any():
+            return -1.0 - float(missed.mean() + missed_a.mean())
+        per_joint = np.minimum(self.arm.margins(Q).min(axis=0), self.arm.margins(Qa).min(axis=0))
+        # the smallest margin first; ties (a joint the spin cannot help) go to more room overall
+        return float(per_joint.min() + 0.05 * per_joint.mean())
+
+    def clearances(self, Q: np.ndarray) -> np.ndarray:
+        """(m, L) link clearances (lower bounds) at joint angles ``Q`` (m, n)."""
+        m = len(Q)
+        L = len(self.arm.capsule_radii)
+        A, B = np.empty((m, L, 3)), np.empty((m, L, 3))
+        for i in range(m):
+            A[i], B[i] = self.arm.capsules(Q[i])
+        A = self.part.to_part(A.reshape(-1, 3)).reshape(m, L, 3)
+        B = self.part.to_part(B.reshape(-1, 3)).reshape(m, L, 3)
+        return _capsule_clearances(*self._tree, A, B,  # type: ignore[call-arg]
+                                   self.arm.capsule_radii, CAPSULE_SPACING, self.within)
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):.1f} deg"
+
+
+def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
+              robot: str = "robot", spin: float | None = None,
+              every_s: float = 0.01) -> CellReport:
+    """Check a plan against a robot cell (module docstring).
+
+    Parameters
+    ----------
+    cell : Cell
+    part : str
+        The part's name in the cell (``[parts.NAME]``; the served mesh's name).
+    mesh : meshdmp.Mesh
+        The part's mesh (metres, its own frame).
+    t : array, shape (n,)
+    positions : array, shape (n, 3)
+        Set-point positions, mesh frame.
+    orientations : array, shape (n, 4)
+        Set-point quaternions ``(x, y, z, w)``, tool z into the surface, mesh frame.
+    robot : str
+        The robot's id (for the messages).
+    spin : float, optional
+        Fixed spin about the tool axis (rad); None: chosen when the tool is symmetric,
+        else 0.
+    every_s : float
+        Plan time between solved samples (s).
+
+    Returns
+    -------
+    CellReport
+
+    Raises
+    ------
+    UnreachableError
+        A sample out of reach, a joint inside the margin of its position limit, or over its
+        speed limit (also along the approach).
+    CollisionError
+        A link closer to the part than ``cell.limits.clearance`` (the home pose, the approach
+        or the plan).
+    CellError
+        The cell places no part named ``part``.
+    """
+    t0 = time.perf_counter()
+    pr = _Problem(cell, robot, part, mesh, t, positions, orientations)
+    if every_s <= 0:
+        raise ValueError(f"every_s must be positive, got {every_s!r}")
+    tried: list[tuple[float, float]] = []
+    home_clear = pr.clearances(pr.home[None])[0]
+    if home_clear.min() < cell.limits.clearance:
+        j = int(np.argmin(home_clear))
+        raise CollisionError(
+            f"{pr.name}: the arm's home pose intersects the part {part!r}: link "
+            f"{pr.arm.capsule_links[j]} is {home_clear[j] * 1e3:.1f} mm from it (clearance "
+            f"{cell.limits.clearance * 1e3:g} mm required); move the part ([parts.{part}] pose) "
+            "or the home pose ([robot] home_deg)",
+            {"robot": robot, "part": part, "refused": {
+                "what": "home", "link": pr.arm.capsule_links[j],
+                "clearance": float(home_clear[j])}})
+    if spin is not None or not cell.tool.symmetric:
+        candidates = [0.0 if spin is None else float(spin)]
+        chosen = False
+    else:
+        coarse = pr.indices(_COARSE_EVERY_S, _COARSE_MAX)
+        grid = [-math.pi + k * _SPIN_STEP for k in range(int(round(2 * math.pi / _SPIN_STEP)))]
+        scored = [(pr.score(coarse, s), s) for s in grid]
+        tried.extend((s, m) for m, s in scored)
+        scored.sort(reverse=True)
+        best_m, best_s = scored[0]
+        for step in _SPIN_REFINE:
+            improved = True
+            while improved:
+                improved = False
+                for s in (best_s - step, best_s + step):
+                    m = pr.score(coarse, s)
+                    tried.append((s, m))
+                    if m > best_m + 1e-9:
+                        best_m, best_s, improved = m, s, True
+        best_s = math.remainder(best_s, 2 * math.pi)
+        candidates = [best_s] + [s for _, s in scored[1:3]]
+        chosen = True
+    idx = pr.indices(every_s)
+    first_error: Exception | None = None
+    for spin_k in candidates:
+        try:
+            report = _check(pr, idx, spin_k, chosen)
+        except (UnreachableError, CollisionError) as exc:
+            if first_error is None:
+                first_error = exc
+            continue
+        report.spins_tried = tried
+        report.seconds = time.perf_counter() - t0
+        return report
+    assert first_error is not None
+    raise first_error
+
+
+def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellReport:
+    """The full check at one spin (raises on the first failure)."""
+    arm, cell, part = pr.arm, pr.cell, pr.part_name
+    Q, E_p, E_r, Qa, Ea_p, Ea_r = pr.path(idx, spin)
+    t = pr.t
+    where_spin = f", tool spin {_deg(spin)}" + (" (the best found)" if chosen else "")
+    move = f"move the part ([parts.{part}] pose in {cell.where})"
+    base: dict[str, Any] = {"robot": pr.robot, "part": part, "spin": spin,
+                            "spin_deg": math.degrees(spin)}
+
+    def refuse(exc_type: type, message: str, hint: str = "", **what: Any) -> Exception:
+        return exc_type(f"{pr.name}{where_spin}: {message}; {hint or move + ' or the path'}",
+                        {**base, "refused": what})
+
+    # reach along the plan
+    missed = np.flatnonzero((E_p > REACH_POSITION) | (E_r > REACH_ANGLE))
+    if missed.size:
+        k = int(missed[0])
+        i = int(idx[k])
+        mq = arm.margins(Q[k])
+        j = int(np.argmin(mq))
+        raise refuse(UnreachableError,
+                     f"plan sample {i} (t = {t[i]:.3f} s) at "
+                     f"{np.round(pr.positions[i], 4).tolist()} (mesh frame) is out of the arm's "
+                     f"reach: inverse kinematics missed by {E_p[k] * 1e3:.1f} mm, "
+                     f"{math.degrees(E_r[k]):.1f} deg, with joint A{j + 1} {_deg(mq[j])} from "
+                     "its limit",
+                     what="reach", sample=i, t=float(t[i]), joint=f"A{j + 1}",
+                     margin_deg=float(math.degrees(mq[j])), error_mm=float(E_p[k] * 1e3),
+                     error_deg=float(math.degrees(E_r[k])))
+    # the approach from home
+    missed = np.flatnonzero((Ea_p > REACH_POSITION) | (Ea_r > REACH_ANGLE))
+    if missed.size:
+        k = int(missed[0])
+        mq = arm.margins(Qa[k])
+        j = int(np.argmin(mq))
+        raise refuse(UnreachableError,
+                     f"the approach from the home pose to the first set-point (plan sample 0, "
+                     f"t = {t[0]:.3f} s) leaves the arm's reach {k}/{_APPROACH_SAMPLES - 1} of "
+                     f"the way: inverse kinematics missed by {Ea_p[k] * 1e3:.1f} mm, "
+                     f"{math.degrees(Ea_r[k]):.1f} deg, with joint A{j + 1} {_deg(mq[j])} from "
+                     "its limit",
+                     what="approach", sample=0, t=float(t[0]), joint=f"A{j + 1}",
+                     margin_deg=float(math.degrees(mq[j])), error_mm=float(Ea_p[k] * 1e3))
+    # joint position margins (plan and approach)
+    M = arm.margins(Q)
+    margin = M.min(axis=0)
+    margin_k = M.argmin(axis=0)
+    Ma = arm.margins(Qa).min(axis=0)
+    j = int(np.argmin(margin))
+    if margin[j] < pr.margin:
+        i = int(idx[margin_k[j]])
+        raise refuse(UnreachableError,
+                     f"joint A{j + 1} comes within {_deg(margin[j])} of its position limit "
+                     f"at plan sample {i} (t = {t[i]:.3f} s), inside the cell's margin "
+                     f"(joint_margin_deg {cell.limits.joint_margin_deg:g})",
+                     what="position", sample=i, t=float(t[i]), joint=f"A{j + 1}",
+                     margin_deg=float(math.degrees(margin[j])))
+    ja = int(np.argmin(Ma))
+    if Ma[ja] < pr.margin:
+        raise refuse(UnreachableError,
+                     f"joint A{ja + 1} comes within {_deg(Ma[ja])} of its position limit on "
+                     f"the approach from the home pose, inside the cell's margin",
+                     what="position", sample=0, t=float(t[0]), joint=f"A{ja + 1}",
+                     margin_deg=float(math.degrees(Ma[ja])), approach=True)
+    # joint speeds at the plan's timing
+    if len(idx) > 1:
+        qd = np.abs(np.diff(Q, axis=0)) / np.diff(t[idx])[:, None]
+        frac = qd / arm.speed
+        speed_fraction = frac.max(axis=0)
+        speed_k = frac.argmax(axis=0)
+    else:
+        speed_fraction = np.zeros(arm.n_joints)
+        speed_k = np.zeros(arm.n_joints, dtype=int)
+    js = int(np.argmax(speed_fraction))
+    if speed_fraction[js] > cell.limits.speed_fraction + 1e-9:
+        i = int(idx[speed_k[js]])
+        raise refuse(UnreachableError,
+                     f"joint A{js + 1} needs {math.degrees(speed_fraction[js] * arm.speed[js]):.0f}"
+                     f" deg/s at plan sample {i} (t = {t[i]:.3f} s), "
+                     f"{speed_fraction[js]:.2f}x its speed limit "
+                     f"{math.degrees(arm.speed[js]):.0f} deg/s (allowed: "
+                     f"{cell.limits.speed_fraction:g}x)",
+                     hint=f"slow the plan down (a longer period, or time_scaling) or {move}",
+                     what="speed", sample=i, t=float(t[i]), joint=f"A{js + 1}",
+                     speed_fraction=float(speed_fraction[js]))
+    # links clear of the part (approach, then plan)
+    Ca = pr.clearances(Qa)
+    C = pr.clearances(Q)
+    for label, CC, samples in (("on the approach from the home pose", Ca, None), ("", C, idx)):
+        k, li = (int(v) for v in np.unravel_index(int(np.argmin(CC)), CC.shape))
+        if CC[k, li] < cell.limits.clearance:
+            i = 0 if samples is None else int(samples[k])
+            link = arm.capsule_links[li]
+            depth = CC[k, li]
+            how = (f"passes {-depth * 1e3:.1f} mm into the part" if depth < 0
+                   else f"comes {depth * 1e3:.1f} mm from the part")
+            at = label or f"at plan sample {i} (t = {t[i]:.3f} s)"
+            raise refuse(CollisionError,
+                         f"link {link} {how} {at} (clearance "
+                         f"{cell.limits.clearance * 1e3:g} mm required)",
+                         what="collision", sample=i, t=float(t[i]), link=link,
+                         clearance=float(depth), approach=samples is None)
+    k, li = (int(v) for v in np.unravel_index(int(np.argmin(C)), C.shape))
+    # interpolation between solved samples: TCP error at the midpoints
+    interp = 0.0
+    for a in range(len(idx) - 1):
+        i = (int(idx[a]) + int(idx[a + 1])) // 2
+        if i == idx[a]:
+            continue
+        w = (t[i] - t[idx[a]]) / (t[idx[a + 1]] - t[idx[a]])
+        p, _ = arm.tcp((1 - w) * Q[a] + w * Q[a + 1])
+        interp = max(interp, float(np.linalg.norm(p - pr.P[i])))
+    p_home, _ = arm.tcp(pr.home)
+    approach = {"distance": float(np.linalg.norm(pr.P[0] - p_home)),
+                "position_margin_min_deg": float(math.degrees(Ma.min())),
+                "clearance": float(Ca.min()),
+                "home_deg": np.degrees(pr.home).tolist()}
+    return CellReport(
+        robot=pr.robot, part=part, spin=float(spin), spin_chosen=chosen, samples=idx,
+        t=t[idx], q=Q, position_margin=margin, margin_sample=idx[margin_k],
+        speed_fraction=speed_fraction, speed_sample=idx[speed_k],
+        clearance=float(C[k, li]), clearance_link=arm.capsule_links[li],
+        clearance_sample=int(idx[k]),
+        reach_error=(float(E_p.max()), float(E_r.max())), interpolation_error=interp,
+        approach=approach, joint_names=list(arm.joint_names),
+        limits={"joint_margin_deg": cell.limits.joint_margin_deg,
+                "speed_deg_s": np.degrees(arm.speed).tolist(),
+                "speed_fraction": cell.limits.speed_fraction,
+                "clearance": cell.limits.clearance,
+                "lower_deg": np.degrees(arm.lower).tolist(),
+                "upper_deg": np.degrees(arm.upper).tolist()})
