@@ -8,7 +8,9 @@ STAMP := $(VENV)/.installed
 # setuptools and wheel); pyproject.toml keeps the compatible ranges for people who install
 # meshdmp into an environment of their own. The install takes the lock as it is (--no-deps:
 # nothing is resolved, so a fresh clone gets what CI tested), builds meshdmp with the locked
-# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency.
+# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency;
+# last, numba's on-disk cache is warmed (every fit, plan and stream kernel compiled once), so
+# the first request to a fresh installation's server costs what the second does.
 LOCK := requirements.lock
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -16,6 +18,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps -r $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(VENV)/bin/python -m pip check
+	$(VENV)/bin/python -m meshdmp.server.warm
 	touch $(STAMP)
 
 # Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write

@@ -39,6 +39,7 @@ from meshdmp.errors import (
     ServiceTimeoutError,
 )
 from meshdmp.limits import MotionLimits
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
@@ -450,8 +451,12 @@ class Client:
                                       consolidation=zenoh.ConsolidationMode.NONE,
                                       timeout=timeout):
                 if r.ok is not None:
+                    data = r.ok.payload.to_bytes()
+                    if bp.is_binary_part(data):  # a binary part of a plan or geometry reply
+                        replies.append({"ok": True, "binary": data})
+                        continue
                     try:
-                        rep = msg.decode_reply(r.ok.payload.to_bytes())
+                        rep = msg.decode_reply(data)
                     except ProtocolError as exc:
                         raise ServiceError(f"unreadable reply on {key}: {exc}") from None
                     if on_reply is not None and on_reply(rep):
@@ -559,6 +564,7 @@ class Client:
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
              limits: Any = None, time_scaling: bool = False, period: float | None = None,
+             encoding: Literal["json", "binary"] = "binary",
              timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
@@ -569,18 +575,24 @@ class Client:
         :class:`~meshdmp.limits.MotionLimits` or its dict; default the bridge's defaults):
         a plan over them raises RequestRefusedError with code ``limits`` (``details
         ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down. ``period`` (s) sets the cycle period
-        (default the demonstration's).
+        (default the demonstration's). ``encoding``: how the samples travel, ``"binary"``
+        (default: binary parts, protocol/README.md) or ``"json"`` (the same numbers, bit for
+        bit, several times slower).
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
                               allow_gouge=allow_gouge, limits=_limits(limits),
-                              time_scaling=time_scaling, period=period)
+                              time_scaling=time_scaling, period=period, encoding=encoding)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
         if bad:
             self._raise(bad[0], key)
+        heads = [r for r in replies if "binary" not in r]
+        if heads and heads[0].get("encoding") == "binary":
+            return self._binary_plan(key, heads, [r["binary"] for r in replies
+                                                  if "binary" in r])
         parts = {r["part"]: r for r in replies}
         n_parts = replies[0]["parts"]
         if sorted(parts) != list(range(n_parts)) or len(replies) != n_parts:
@@ -614,6 +626,52 @@ class Client:
             raise ServiceError(f"{key}: plan reply holds {len(traj)} samples, expected "
                                f"{first['n']}")
         return traj
+
+    @staticmethod
+    def _binary_plan(key: str, heads: list[dict[str, Any]],
+                     blobs: list[bytes]) -> PlannedTrajectory:
+        """A plan from its JSON reply and binary parts (protocol/README.md, plan)."""
+        head = heads[0]
+        if len(heads) != 1 or len(blobs) != head["parts"]:
+            raise ServiceError(f"{key}: incomplete plan reply ({len(blobs)} of {head['parts']} "
+                               f"binary parts, {len(heads)} JSON replies); the server may have "
+                               "gone away — retry")
+        try:
+            a = bp.assemble_plan([bp.decode_plan_part(b) for b in blobs])
+        except ProtocolError as exc:
+            raise ServiceError(f"{key}: unreadable plan reply: {exc}") from None
+        if len(a.t) != head["n"]:
+            raise ServiceError(f"{key}: plan reply holds {len(a.t)} samples, expected "
+                               f"{head['n']}")
+        return PlannedTrajectory(
+            t=a.t, positions=a.positions, velocities=a.velocities, normals=a.normals,
+            orientations=a.orientations, hit_boundary=a.hit_boundary, centres=a.centres,
+            server=head["server"], mesh=head["mesh"], skill=head["skill"], dt=float(head["dt"]),
+            clearance=head.get("clearance"), report={k: head.get(k) for k in PLAN_REPORT_FIELDS})
+
+    def geometry(self, mesh: str, timeout: float | None = None) -> dict[str, Any]:
+        """A served mesh's geometry: ``vertices`` (n, 3) m, ``faces`` (m, 3), ``units``,
+        ``hash`` (checked against the bytes received), ``n_vertices``, ``n_faces``,
+        ``server``."""
+        key = keys.geometry_key(mesh)
+        replies = self._get(key, msg.GeometryRequest(), timeout=timeout)
+        bad = [r for r in replies if not r["ok"]]
+        if bad:
+            self._raise(bad[0], key)
+        heads = [r for r in replies if "binary" not in r]
+        blobs = [r["binary"] for r in replies if "binary" in r]
+        if len(heads) != 1 or len(blobs) != 1:
+            raise ServiceError(f"{key}: incomplete geometry reply ({len(heads)} JSON, "
+                               f"{len(blobs)} binary replies); retry")
+        try:
+            V, F, digest = bp.decode_geometry(blobs[0])
+        except ProtocolError as exc:
+            raise ServiceError(f"{key}: unreadable geometry: {exc}") from None
+        head = heads[0]
+        if digest != head["hash"]:
+            raise ServiceError(f"{key}: the geometry received hashes to {digest}, the server "
+                               f"says {head['hash']}: corrupted in transit — retry")
+        return {**head, "vertices": V, "faces": F}
 
     def start_stream(self, mesh: str, skill: str, *, stream_id: str | None = None,
                      start: Any = None, centre: Any = None,

@@ -28,9 +28,12 @@ page, never raised into the page server. A health thread watches the servers' li
 tokens: when the service goes away the page says so, and when it is back the page reloads
 the lists and says how long it was gone.
 
-The page draws the part from the mesh's ``source`` in the meshes list: a built-in surface
-is generated here, a file is read from the same path (or the one given with
-``mesh_files``), and the copy is checked against the server's vertex and face counts.
+The page draws the part from the server's geometry reply (``meshdmp/v1/geometry/{mesh}``:
+binary vertices and faces, checked against the content hash the meshes list carries), so a
+page on another machine than the server, with no access to its files, shows a file-based part
+as it is planned on. A ``mesh_files`` entry (``--mesh-file NAME=PATH``) reads a local copy
+instead, refused unless its hash is the server's; a server without the geometry key (before
+issue 20) is answered from the mesh's ``source``, checked against its vertex and face counts.
 """
 
 from __future__ import annotations
@@ -46,11 +49,12 @@ from typing import Any
 
 import numpy as np
 
-from meshdmp import load_mesh, surfaces
+from meshdmp import Mesh, load_mesh, surfaces
 from meshdmp.demonstration import read_demo_csv
 from meshdmp.errors import MeshDMPError, NoServerError, RequestRefusedError
 from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.picking import first_hit
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import setpoints as sp
 from meshdmp.rotations import quaternion_angle
 
@@ -109,16 +113,28 @@ class PageState:
     skills: dict[str, str] = field(default_factory=dict)  # dropdown label -> skill id
 
 
-def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = None) -> Any:
-    """The page's copy of a served mesh, from its ``source`` (see the module docstring).
+def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = None,
+              client: Any = None) -> Any:
+    """The page's copy of a served mesh (see the module docstring): the server's geometry
+    through ``client`` (a :class:`~meshdmp.client.client.Client`), else a local file
+    (``mesh_files``) or the mesh's ``source``.
 
     Raises
     ------
     MeshDMPError
-        When the source cannot be read here or the copy differs from the server's.
+        When the geometry cannot be had, or the copy differs from the server's (the message
+        names both content hashes).
     """
     name, source = info["name"], str(info.get("source", ""))
     path = (mesh_files or {}).get(name)
+    served = info.get("hash")
+    if path is None and client is not None and served:
+        g = client.geometry(name)
+        if g["hash"] != served:
+            raise MeshDMPError(f"the server's mesh {name!r} changed while the page fetched it "
+                               f"(listed {served}, fetched {g['hash']}): refresh the lists")
+        return Mesh(g["vertices"], g["faces"], validate=False, name=name,
+                    offset_tolerance=info.get("offset_tolerance"))
     if path is None and source.startswith("builtin:"):
         mesh = surfaces.builtin(source[len("builtin:"):])
     else:
@@ -134,6 +150,11 @@ def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = No
             f"the page's copy of {name!r} ({len(mesh.vertices)} vertices, {len(mesh.faces)} "
             f"faces) is not the server's ({info['n_vertices']} vertices, {info['n_faces']} "
             "faces); give the page the server's file with --mesh-file NAME=PATH")
+    if served and bp.mesh_hash(mesh.vertices, mesh.faces) != served:
+        raise MeshDMPError(
+            f"the page's copy of {name!r} ({path or source}) hashes to "
+            f"{bp.mesh_hash(mesh.vertices, mesh.faces)}, the server's mesh to {served}: it is "
+            "not the part the server plans on; drop --mesh-file to draw the server's geometry")
     return mesh
 
 
@@ -430,7 +451,7 @@ class OperatorPage:
     def _select_mesh(self, name: str) -> None:
         if name not in self.infos or name == self.state.mesh and self.mesh is not None:
             return
-        mesh = load_part(self.infos[name], self.mesh_files)
+        mesh = load_part(self.infos[name], self.mesh_files, self.client)
         self.mesh, self.state = mesh, PageState(mesh=name, skills=self.state.skills)
         scene = self.viser.scene
         scene.add_mesh_simple("/part", mesh.vertices.astype(np.float32),

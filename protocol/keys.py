@@ -71,6 +71,11 @@ def meshes_key(mesh: str = "*") -> str:
     return _mesh_key("meshes", mesh)
 
 
+def geometry_key(mesh: str) -> str:
+    """A served mesh's geometry (binary vertices and faces): ``meshdmp/v1/geometry/{mesh}``."""
+    return _mesh_key("geometry", mesh)
+
+
 def fit_key(mesh: str) -> str:
     """Fit a skill on a mesh: ``meshdmp/v1/fit/{mesh}``."""
     return _mesh_key("fit", mesh)
@@ -122,7 +127,7 @@ def stream_stop_key(stream_id: str) -> str:
 
 
 #: the request kinds whose key ends in the mesh name
-MESH_KINDS = ("meshes", "fit", "plan", "streams/start", "admin/warmup")
+MESH_KINDS = ("meshes", "geometry", "fit", "plan", "streams/start", "admin/warmup")
 
 
 def mesh_of(key: str) -> str | None:

@@ -322,6 +322,14 @@ class MeshesRequest(Request, frozen=True):
     KIND: ClassVar[str] = "meshes"
 
 
+class GeometryRequest(Request, frozen=True):
+    """A served mesh's geometry (key ``meshdmp/v1/geometry/{mesh}``). No fields; the reply
+    is a JSON part (units, content hash, counts) and the binary geometry
+    (:func:`meshdmp.protocol.binary_parts.decode_geometry`)."""
+
+    KIND: ClassVar[str] = "geometry"
+
+
 class SkillsListRequest(Request, frozen=True):
     """List stored skills (key ``meshdmp/v1/skills/list``). No fields."""
 
@@ -579,13 +587,16 @@ class PlanBase(Request, frozen=True):
 
 
 class PlanRequest(PlanBase, frozen=True):
-    """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``): the fields of :class:`PlanBase`
-    and ``dt`` (s, default 0.001); ``duration / dt + 1`` samples, at most
-    :data:`MAX_PLAN_SAMPLES`."""
+    """Plan a trajectory (key ``meshdmp/v1/plan/{mesh}``): the fields of :class:`PlanBase`,
+    ``dt`` (s, default 0.001; ``duration / dt + 1`` samples, at most
+    :data:`MAX_PLAN_SAMPLES`) and ``encoding`` (``"json"`` or ``"binary"``)."""
 
     KIND: ClassVar[str] = "plan"
     MAX_SAMPLES: ClassVar[int] = MAX_PLAN_SAMPLES
     dt: Annotated[float, Meta(ge=1e-4, le=0.1)] = 0.001
+    #: ``"json"`` (default): the samples in JSON parts; ``"binary"``: one JSON reply with
+    #: the report, then the samples as binary parts (:mod:`meshdmp.protocol.binary_parts`)
+    encoding: Literal["json", "binary"] = "json"
 
     @property
     def n_samples(self) -> int:
@@ -690,7 +701,7 @@ class WarmupRequest(Request, frozen=True):
 __all__ = [
     "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "CentrePath",
     "DEFAULT_MAX_TOOL_CURVATURE", "Demonstration", "ERROR_CODES", "ErrorDetail", "FitRequest",
-    "GOUGING", "INTERNAL", "INVALID", "LIMITS", "Limits",
+    "GOUGING", "GeometryRequest", "INTERNAL", "INVALID", "LIMITS", "Limits",
     "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanBase", "PlanRequest",
     "ReplyEnvelope", "Request", "SkillDeleteRequest", "SkillGetRequest", "SkillRequest",
     "SkillsListRequest", "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec",

@@ -380,6 +380,10 @@ class StreamHeader(msgspec.Struct, tag_field="type", tag="header", frozen=True):
     server : str
         Id of the server sending the stream (its liveliness token is
         ``meshdmp/v1/servers/{server}``: watch it to notice the server going away).
+    mesh_hash : str
+        Content hash of the mesh the stream was planned on (``"sha256:<hex>"``,
+        :func:`meshdmp.protocol.binary_parts.mesh_hash`; ``""`` from older servers): a
+        robot-side bridge compares it with its own copy of the part.
     version : int
         The protocol version (checked on decoding before anything else).
     """
@@ -394,6 +398,7 @@ class StreamHeader(msgspec.Struct, tag_field="type", tag="header", frozen=True):
     frame_id: _Name = "world"
     lead_ns: _Count = 0
     server: _Name = ""
+    mesh_hash: _Name = ""
     version: int = codec.PROTOCOL_VERSION
 
     def to_dict(self) -> dict[str, Any]:

@@ -62,8 +62,8 @@ ROLES = ("admin", "operator", "planner", "bridge")
 
 P = keys.PREFIX
 #: query keys of an operator (every request that does not change a server, plus fit)
-OPERATOR_QUERY_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
-                       f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
+OPERATOR_QUERY_KEYS = (f"{P}/meshes/*", f"{P}/geometry/*", f"{P}/fit/*", keys.SKILLS_LIST,
+                       keys.SKILLS_GET, f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
                        keys.STATUS_ALL)
 #: query keys only the admin may use
 ADMIN_QUERY_KEYS = (f"{keys.ADMIN}/**",)
@@ -73,8 +73,8 @@ STREAM_KEYS = (f"{P}/stream/*/setpoints", f"{P}/stream/*/control")
 BRIDGE_STATE_KEYS = (keys.BRIDGE_STATE_ALL,)
 #: every key a server declares a queryable on (server/service.py ``Server.start``): the
 #: planner receives queries on these and replies, it never sends one
-SERVER_QUERYABLE_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
-                         f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
+SERVER_QUERYABLE_KEYS = (f"{P}/meshes/*", f"{P}/geometry/*", f"{P}/fit/*", keys.SKILLS_LIST,
+                         keys.SKILLS_GET, f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
                          keys.STATUS_ALL, f"{keys.ADMIN}/warmup/*", keys.SKILLS_DELETE)
 
 _USER = re.compile(r"[A-Za-z0-9_.-]{1,64}")

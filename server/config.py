@@ -9,6 +9,7 @@ Example (every key optional)::
     max_pending = 64              # queued numerics requests before replying "busy"
     switch_interval_ms = 0.5      # Python GIL switch interval of the streamer process
     worker_nice = 10              # workers run at lower CPU priority than the streamer
+    warm_kernels = true           # compile (or load) every numba kernel before the token
 
     [zenoh]
     mode = "peer"                 # peer | client | router
@@ -112,6 +113,7 @@ class ServerConfig:
     switch_interval_ms: float = 0.5
     worker_nice: int = 10
     record_dir: str | None = None
+    warm_kernels: bool = True
 
     def __post_init__(self) -> None:
         if not self.server_id:
@@ -184,6 +186,7 @@ class _ServerTable(_Table, kw_only=True):
     max_pending: Annotated[int, Meta(ge=1)] | UnsetType = UNSET
     switch_interval_ms: Annotated[float, Meta(gt=0)] | UnsetType = UNSET
     worker_nice: int | UnsetType = UNSET
+    warm_kernels: bool | UnsetType = UNSET
 
 
 class _ZenohTable(_Table, kw_only=True):

@@ -9,6 +9,7 @@ processes (:mod:`meshdmp.server.workers`) on a per-process :class:`Catalog`.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import OrderedDict
@@ -20,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
@@ -47,11 +49,30 @@ class MeshEntry:
     mesh: Any
     cache: Any
     source: str
+    _geometry: bytes | None = field(default=None, repr=False)
+    _hash: str = field(default="", repr=False)
+
+    @property
+    def geometry(self) -> bytes:
+        """The binary geometry reply (encoded once)."""
+        if self._geometry is None:
+            self._geometry = bp.encode_geometry(self.mesh.vertices, self.mesh.faces)
+        return self._geometry
+
+    @property
+    def hash(self) -> str:
+        """The mesh's content hash (:func:`meshdmp.protocol.binary_parts.mesh_hash`: the
+        SHA-256 of the geometry reply's body)."""
+        if not self._hash:
+            body = memoryview(self.geometry)[bp.HEADER_SIZE:]
+            self._hash = "sha256:" + hashlib.sha256(body).hexdigest()
+        return self._hash
 
     def info(self) -> dict[str, Any]:
-        """JSON-able description (the mesh's own ``info()`` plus name and source)."""
+        """JSON-able description (the mesh's own ``info()`` plus name, source, units and
+        content hash)."""
         info = dict(self.mesh.info())
-        info.update(name=self.name, source=self.source)
+        info.update(name=self.name, source=self.source, units="m", hash=self.hash)
         return info
 
 
@@ -129,6 +150,17 @@ def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
 
 
 # -- worker-process handlers (numerics) ----------------------------------------------------------
+
+def handle_geometry(cat: Catalog, mesh: str, req: msg.GeometryRequest) -> list[Any]:
+    """A served mesh's geometry: a JSON reply (``units``, ``hash``, counts, ``bytes``) and
+    the binary geometry (:func:`meshdmp.protocol.binary_parts.encode_geometry`)."""
+    entry = cat.mesh(mesh)
+    body = entry.geometry
+    return [msg.ok_reply(cat.server, mesh=mesh, units="m", hash=entry.hash,
+                         n_vertices=int(len(entry.mesh.vertices)),
+                         n_faces=int(len(entry.mesh.faces)), encoding="binary",
+                         bytes=len(body)), body]
+
 
 def demonstration(entry: MeshEntry,
                   demo: msg.Demonstration) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -314,16 +346,33 @@ def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarr
 
 
 def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
-                part_samples: int = msg.PLAN_PART_SAMPLES) -> list[dict[str, Any]]:
+                part_samples: int | None = None) -> list[Any]:
     """Plan a trajectory; the reply is split in parts of ``part_samples`` samples.
 
-    Every part carries ``part``, ``parts``, ``offset`` (index of its first sample), ``n``
-    (total samples) and the arrays ``t`` (s), ``positions`` (m), ``velocities`` (m/s),
-    ``normals``, ``orientations`` (xyzw, if requested), ``hit_boundary``, ``centres`` (m)
-    for its samples.
+    JSON (``req.encoding`` ``"json"``): every part carries ``part``, ``parts``, ``offset``
+    (index of its first sample), ``n`` (total samples) and the arrays ``t`` (s),
+    ``positions`` (m), ``velocities`` (m/s), ``normals``, ``orientations`` (xyzw, if
+    requested), ``hit_boundary``, ``centres`` (m) for its samples. Binary: one JSON reply
+    (the report, ``parts`` binary parts following) and the binary parts (bytes,
+    :func:`meshdmp.protocol.binary_parts.encode_plan_parts`).
     """
     p = plan(cat, mesh, req)
     n = len(p.t)
+    if req.encoding == "binary":
+        moving = bool(np.isfinite(p.centres).all())
+        blobs = bp.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
+                                     p.velocities, p.hit_boundary,
+                                     p.centres if moving else None,
+                                     part_samples or bp.PLAN_PART_SAMPLES)
+        head: dict[str, Any] = dict(mesh=mesh, skill=p.skill, encoding="binary",
+                                    parts=len(blobs), n=n, dt=p.dt, seconds=p.seconds)
+        if p.clearance is not None:
+            head["clearance"] = p.clearance
+        head.update(p.report)
+        if cat.recordings is not None:
+            cat.recordings.plan(cat.mesh(mesh), p)
+        return [msg.ok_reply(cat.server, **head), *blobs]
+    part_samples = part_samples or msg.PLAN_PART_SAMPLES
     parts = max(1, math.ceil(n / part_samples))
     replies = []
     for i in range(parts):
@@ -356,7 +405,8 @@ def stream_records(cat: Catalog, mesh: str,
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)
     records = sp.setpoint_records(0, t_ns, p.positions, p.orientations, p.normals,
                                   p.velocities, hit_boundary=p.hit_boundary, last=True)
-    meta = dict(stream_id=req.stream_id, mesh=mesh, skill=p.skill, rate_hz=req.rate_hz,
+    meta = dict(stream_id=req.stream_id, mesh=mesh, mesh_hash=cat.mesh(mesh).hash,
+                skill=p.skill, rate_hz=req.rate_hz,
                 chunk_size=req.chunk_size, lead_ns=int(round(req.lead_s * 1e9)),
                 delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds,
                 clearance=p.clearance, report=p.report)

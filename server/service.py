@@ -34,6 +34,7 @@ from typing import Any
 from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import LimitExceededError, NotFoundError, ProtocolError
 from meshdmp.limits import MotionLimits, motion_peaks
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
@@ -45,7 +46,7 @@ from .streaming import StreamHost, make_header, streamer_zenoh_conf
 
 #: query kinds answered in the main process (cheap), and forwarded to workers
 LIGHT = ("meshes", "skills_list", "skill_get", "skill_delete", "stream_stop", "status")
-HEAVY = ("fit", "plan", "stream_start", "warmup")
+HEAVY = ("fit", "plan", "stream_start", "warmup", "geometry")
 #: minimum time between two warm-up progress replies, s
 PROGRESS_INTERVAL = 0.2
 
@@ -67,8 +68,10 @@ class _Reply:
             if self.closed:
                 return
             try:
-                for p in payloads:
-                    self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_JSON)
+                for p in payloads:  # JSON replies, or binary parts (by their magic)
+                    binary = bp.is_binary_part(p)
+                    self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM
+                                     if binary else zenoh.Encoding.APPLICATION_JSON)
             finally:
                 if final:
                     self.closed = True
@@ -135,6 +138,7 @@ class Server:
             self.streams.start()
             for name in self.mesh_infos:
                 for kind, key, complete in (("meshes", keys.meshes_key(name), False),
+                                            ("geometry", keys.geometry_key(name), True),
                                             ("fit", keys.fit_key(name), True),
                                             ("plan", keys.plan_key(name), True),
                                             ("stream_start", keys.stream_start_key(name), True),
@@ -292,7 +296,7 @@ class Server:
             for f in futures:
                 f.add_done_callback(one_done)
             return
-        fn = {"fit": workers.run_fit, "plan": workers.run_plan,
+        fn = {"fit": workers.run_fit, "plan": workers.run_plan, "geometry": workers.run_geometry,
               "stream_start": workers.run_stream_plan}[kind]
         future = self.pool.submit(fn, mesh, payload)
         future.add_done_callback(

@@ -64,7 +64,8 @@ def make_header(records: np.ndarray, meta: dict[str, Any], stream_id: str,
     return sp.StreamHeader(
         stream_id=stream_id, rate_hz=float(meta["rate_hz"]), chunk_size=int(meta["chunk_size"]),
         n_setpoints=len(records), start_time_ns=time.time_ns() + int(meta["delay_s"] * 1e9) + lead,
-        mesh=meta["mesh"], skill=meta["skill"], lead_ns=lead, server=server)
+        mesh=meta["mesh"], skill=meta["skill"], lead_ns=lead, server=server,
+        mesh_hash=str(meta.get("mesh_hash") or ""))
 
 
 class Streamer:

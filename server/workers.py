@@ -35,6 +35,7 @@ _INIT_ERROR: str | None = None
 _PROGRESS: Any = None
 _BARRIER: Any = None
 _STREAM_DEFAULTS: dict[str, Any] = {}
+_WARM_SECONDS = 0.0
 
 
 def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
@@ -67,7 +68,7 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
 
 
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
-    global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS
+    global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS, _WARM_SECONDS
     _PROGRESS, _BARRIER = progress, barrier
     if progress is not None:  # a real worker process (tests call this in-process)
         watch_parent()
@@ -77,6 +78,10 @@ def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
             os.nice(cfg.worker_nice)  # numerics yield the CPU to the streamer and zenoh
         _STREAM_DEFAULTS = cfg.stream_defaults
         _CATALOG = build_catalog(cfg)
+        if cfg.warm_kernels:  # compiled (or loaded from numba's cache) before the first request
+            from .warm import warm_kernels
+
+            _WARM_SECONDS = warm_kernels(_CATALOG.meshes)
     except Exception as exc:  # reported by hello(), so the server can say what failed
         _INIT_ERROR = f"{type(exc).__name__}: {exc}"
 
@@ -86,7 +91,8 @@ def hello() -> dict[str, Any]:
     if _INIT_ERROR is not None:
         return {"error": _INIT_ERROR}
     assert _CATALOG is not None
-    return {"pid": os.getpid(), "meshes": {n: e.info() for n, e in _CATALOG.meshes.items()}}
+    return {"pid": os.getpid(), "meshes": {n: e.info() for n, e in _CATALOG.meshes.items()},
+            "warm_seconds": _WARM_SECONDS}
 
 
 def _catalog() -> handlers.Catalog:
@@ -116,7 +122,17 @@ def run_plan(mesh: str, payload: bytes) -> list[bytes]:
     try:
         cat = _catalog()
         parts = handlers.handle_plan(cat, mesh, msg.PlanRequest.decode(payload))
-        return [msg.encode(p) for p in parts]
+        return [p if isinstance(p, bytes) else msg.encode(p) for p in parts]
+    except Exception as exc:
+        return [_error(exc)]
+
+
+def run_geometry(mesh: str, payload: bytes) -> list[bytes]:
+    """Decode a geometry request; the encoded JSON reply and the binary geometry."""
+    try:
+        cat = _catalog()
+        head, body = handlers.handle_geometry(cat, mesh, msg.GeometryRequest.decode(payload))
+        return [msg.encode(head), body]
     except Exception as exc:
         return [_error(exc)]
 
@@ -167,6 +183,8 @@ class WorkerPool:
         self._pool: ProcessPoolExecutor | None = None
         self.mesh_infos: dict[str, dict[str, Any]] = {}
         self.restarts = 0
+        #: seconds the slowest worker took to compile (or load) its kernels at start
+        self.warm_seconds = 0.0
 
     def start(self, timeout: float = 300.0) -> dict[str, dict[str, Any]]:
         """Start the workers and wait until each has loaded the meshes.
@@ -194,6 +212,7 @@ class WorkerPool:
             raise MeshDMPError(f"server start-up failed in a worker: {errors[0]}")
         self._pool = pool
         self.mesh_infos = dict(results[0]["meshes"])
+        self.warm_seconds = max(float(r.get("warm_seconds", 0.0)) for r in results)
         return self.mesh_infos
 
     def submit(self, fn: Any, *args: Any) -> Future[Any]:

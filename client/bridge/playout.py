@@ -31,6 +31,7 @@ import collections
 import numpy as np
 
 from meshdmp.client.robot import Pose
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import setpoints as sp
 from meshdmp.rotations import quat_angle, quat_slerp
 
@@ -74,6 +75,8 @@ class Playout(StopRamp):
     def __init__(self, config: BridgeConfig, inbox: collections.deque, ingest: Ingest,
                  robot_pose: Pose | None, report: BridgeReport, mesh=None):
         super().__init__(config, report, mesh)
+        #: content hash of the bridge's own copy of the part ("": no copy, not checked)
+        self.mesh_hash = "" if mesh is None else bp.mesh_hash(mesh.vertices, mesh.faces)
         self.inbox = inbox
         self.ingest = ingest
         self.robot_pose = robot_pose
@@ -87,6 +90,7 @@ class Playout(StopRamp):
         self.end_at: float | None = None
         self.lost: str | None = None
         self.interrupt = False
+        self.other_part: str | None = None  # planned on another part (a late header)
         self.robot_fault: str | None = None  # the backend stopped itself (RobotBackend.fault)
         self.overrun: float | None = None
         self.T_prev: float | None = None
@@ -122,12 +126,29 @@ class Playout(StopRamp):
                 h = self.header = item[1]
                 self.event(T, "header", f"stream {h.stream_id}: {h.n_setpoints} set-points at "
                            f"{h.rate_hz:g} Hz on {h.mesh!r}")
+                self._check_part(T, h)
             elif kind == "lost":
                 if self._all_in():  # nothing more is needed from that server
                     self.event(T, "lost", f"liveliness token {item[1]} disappeared after the "
                                "whole stream was in: playing it to its end")
                 else:
                     self.lost = item[1]
+
+    def _check_part(self, T: float, h: sp.StreamHeader) -> None:
+        """Refuse a stream planned on another part than the bridge's copy (``--mesh``): the
+        header's ``mesh_hash`` against the copy's content hash, before anything moves."""
+        if not (self.mesh_hash and h.mesh_hash) or h.mesh_hash == self.mesh_hash:
+            return
+        why = (f"stream {h.stream_id} was planned on mesh {h.mesh!r} with content hash "
+               f"{h.mesh_hash}, this bridge's copy of the part (--mesh) has hash "
+               f"{self.mesh_hash}: a different part (re-meshed, repaired or another file); "
+               "give the bridge the server's mesh")
+        if self.state == WAIT:
+            self.r.outcome, self.r.message = "refused", why
+            self.event(T, "refused", why)
+            self.state = DONE
+        else:  # the header came late: stop the motion already started, smoothly
+            self.other_part = why
 
     # -- helpers ------------------------------------------------------------------------
     def _all_in(self) -> bool:
@@ -138,6 +159,8 @@ class Playout(StopRamp):
     def _faults(self, T: float) -> tuple[str, str] | None:
         if self.interrupt:
             return "interrupted", "stop requested by the operator"
+        if self.other_part:
+            return "refused", self.other_part
         if self.robot_fault:
             return "robot_fault", self.robot_fault
         if self.lost:

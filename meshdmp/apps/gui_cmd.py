@@ -27,8 +27,8 @@ def register(subparsers) -> None:
                    help="port (default 8080; a busy port moves to the next free one)")
     p.add_argument("--robot", default="robot1", help="default robot (bridge) id to run on")
     p.add_argument("--mesh-file", action="append", metavar="NAME=PATH", default=[],
-                   help="where this process reads a served mesh whose source path it cannot "
-                   "read (repeatable)")
+                   help="draw a served mesh from this local file instead of the server's "
+                   "geometry (refused unless its content hash is the server's; repeatable)")
     p.add_argument("--timeout", type=float, default=60.0,
                    help="seconds allowed per request (default 60)")
     p.set_defaults(func=_main)

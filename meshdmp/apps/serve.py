@@ -231,6 +231,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
                   + ". Ctrl-C to stop.", file=sys.stderr, flush=True)
             print(f"meshdmp serve: streamer threads get {probe(config.realtime_priority)[1]}",
                   file=sys.stderr, flush=True)
+            if config.warm_kernels:
+                print(f"meshdmp serve: fit, plan and stream kernels compiled (or loaded from "
+                      f"numba's cache) in {server.pool.warm_seconds:.1f} s per worker, before "
+                      "the liveliness token", file=sys.stderr, flush=True)
             server.serve_forever(stop)
             print("meshdmp serve: stopping (streams end with reason 'stopped') ...",
                   file=sys.stderr, flush=True)

@@ -2,12 +2,15 @@
 
 Run by pytest, this module starts `meshdmp serve` as a process (through the command line,
 so nothing of meshdmp is imported here) and runs itself as a script against it; the script
-lists meshes, fits a skill from its own figure-8 samples, plans, receives a stream, sends a
-bad request, and finally checks that no meshdmp module was ever imported.
+lists meshes, fetches a mesh's geometry and checks its content hash, fits a skill from its own
+figure-8 samples, plans (JSON, and binary parts decoded with struct from the page's tables:
+the same numbers bit for bit), receives a stream, sends a bad request, and finally checks that
+no meshdmp module was ever imported.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -25,6 +28,55 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 NONE = zenoh.ConsolidationMode.NONE
 CHUNK_HEADER = "<4sHHQIIQ"   # protocol/README.md, "Binary chunk"
 RECORD = "<QqI4x3d4d3d3d"
+PLAN_RECORD = "<dI4x3d4d3d3d3d"  # protocol/README.md, "Binary plan parts"
+
+
+def query_raw(session, key, request, timeout=60.0):
+    """All replies of one query as (encoding, bytes): JSON replies and binary parts."""
+    out = [(str(r.ok.encoding), r.ok.payload.to_bytes())
+           for r in session.get(key, payload=json.dumps(request).encode(), encoding=JSON,
+                                consolidation=NONE, timeout=timeout) if r.ok is not None]
+    if not out:
+        raise SystemExit(f"no reply on {key}")
+    return out
+
+
+def decode_plan_parts(payloads):
+    """Binary plan parts -> {field: list per sample} (README's header and record tables)."""
+    parts = []
+    for p in payloads:
+        magic, version, flags, first, count, size, n = struct.unpack_from(CHUNK_HEADER, p)
+        assert magic == b"MDPL" and version == 1 and size == 144
+        assert len(p) == 32 + 144 * count
+        parts.append((first, flags, n, p))
+    parts.sort()
+    out = {k: [] for k in ("t", "hit_boundary", "positions", "orientations", "normals",
+                           "velocities", "centres")}
+    at = 0
+    for first, flags, n, p in parts:
+        assert first == at
+        for rec in struct.iter_unpack(PLAN_RECORD, p[32:]):
+            out["t"].append(rec[0])
+            out["hit_boundary"].append(bool(rec[1] & 1))
+            out["positions"].append(list(rec[2:5]))
+            out["orientations"].append(list(rec[5:9]))
+            out["normals"].append(list(rec[9:12]))
+            out["velocities"].append(list(rec[12:15]))
+            out["centres"].append(list(rec[15:18]))
+            at += 1
+    assert at == n and parts[-1][1] & 1  # LAST on the final part
+    if not parts[0][1] & 2:
+        out["orientations"] = None
+    if not parts[0][1] & 4:
+        out["centres"] = None
+    return out
+
+
+def bits(x):
+    """The float64 bytes of a (nested list of) number(s): equal means bit for bit."""
+    if isinstance(x, list):
+        return b"".join(bits(v) for v in x)
+    return struct.pack("<d", x) if not isinstance(x, bool) else bytes([x])
 
 
 def query(session, key, request, target=zenoh.QueryTarget.BEST_MATCHING, timeout=60.0):
@@ -79,6 +131,20 @@ def run(endpoint):
         meshes = query(s, "meshdmp/v1/meshes/*", {"version": 1}, zenoh.QueryTarget.ALL)
         out["meshes"] = sorted(r["mesh"]["name"] for r in meshes if r["ok"])
         plane = next(r["mesh"] for r in meshes if r["mesh"]["name"] == "plane")
+
+        (enc0, head), (enc1, geo) = query_raw(s, "meshdmp/v1/geometry/plane", {"version": 1})
+        head = json.loads(head)
+        magic, version, flags, nv, nf, size, _ = struct.unpack_from(CHUNK_HEADER, geo)
+        assert (magic, version, size) == (b"MDMG", 1, 24) and enc1 == "application/octet-stream"
+        assert len(geo) == 32 + 24 * nv + 12 * nf
+        vertices = [geo_v for geo_v in struct.iter_unpack("<3d", geo[32:32 + 24 * nv])]
+        faces = list(struct.iter_unpack("<3I", geo[32 + 24 * nv:]))
+        digest = "sha256:" + hashlib.sha256(geo[32:]).hexdigest()
+        out["geometry"] = {"hash_ok": digest == head["hash"] == plane["hash"],
+                           "counts_ok": (nv, nf) == (plane["n_vertices"], plane["n_faces"])
+                           == (len(vertices), len(faces)), "units": head["units"],
+                           "bbox_ok": [min(v[k] for v in vertices) for k in range(3)]
+                           == plane["bbox_min"]}
         lo, hi = plane["bbox_min"], plane["bbox_max"]
         centre = [(a + b) / 2 for a, b in zip(lo, hi)]
         t, pos = figure8(centre, 0.05 * (hi[0] - lo[0]))  # 0.2 m: 0.9 m/s, within limits
@@ -97,6 +163,22 @@ def run(endpoint):
         positions = [x for p in parts for x in p["positions"]]
         out["plan_samples"], out["plan_parts"] = len(positions), len(parts)
         assert len(positions) == parts[0]["n"]
+
+        replies = query_raw(s, "meshdmp/v1/plan/plane", {"version": 1, "skill": skill,
+                                                         "duration": 3.0, "dt": 0.001,
+                                                         "encoding": "binary"})
+        heads = [json.loads(p) for e, p in replies if e == "application/json"]
+        blobs = [p for e, p in replies if e == "application/octet-stream"]
+        assert len(heads) == 1 and heads[0]["ok"] and heads[0]["parts"] == len(blobs), heads
+        binary = decode_plan_parts(blobs)
+        same = {}
+        for name in binary:
+            from_json = [x for p in parts for x in (p.get(name) or [])] or None
+            same[name] = (binary[name] is None and from_json is None) or (
+                binary[name] is not None and bits(binary[name]) == bits(from_json))
+        out["binary_plan_same_bits"] = same
+        out["binary_plan_report_same"] = all(heads[0][k] == parts[0][k] for k in (
+            "peaks", "limits", "tool_orientation", "time_scaling", "n", "dt"))
 
         stream_id = "raw-client-1"
         inbox = queue.Queue()
@@ -165,6 +247,11 @@ def test_a_client_from_the_docs_alone_can_do_everything(tmp_path):
     assert out["meshes"] == ["plane"]
     assert out["fit_rmse"] < 0.05
     assert out["plan_samples"] == 3001 and out["plan_parts"] == 2
+    assert out["binary_plan_same_bits"] == {k: True for k in (
+        "t", "hit_boundary", "positions", "orientations", "normals", "velocities", "centres")}
+    assert out["binary_plan_report_same"]
+    assert out["geometry"] == {"hash_ok": True, "counts_ok": True, "units": "m",
+                               "bbox_ok": True}
     assert out["header"]["n_setpoints"] == 1001 and out["header"]["frame_id"] == "world"
     assert out["end"]["reason"] == "completed" and out["stream_in_order"]
     assert out["quaternions_unit"]
