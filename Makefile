@@ -30,7 +30,7 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium docker-check lock
+.PHONY: setup demo test bench typecheck chromium debootstrap docker-check lock
 setup: $(STAMP) chromium
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -40,6 +40,14 @@ chromium:
 	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
 	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq chromium; \
 	else echo "make: /usr/bin/chromium is missing (the GUI test needs it): sudo apt-get install chromium" >&2; fi
+
+# docker/base.sh makes the base image with debootstrap when python:3.11-slim cannot be pulled
+debootstrap:
+	@if command -v debootstrap >/dev/null 2>&1 || [ -x /usr/sbin/debootstrap ]; then :; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq debootstrap; \
+	else echo "make: debootstrap is missing (docker/base.sh needs it when python:3.11-slim cannot be pulled): sudo apt-get install debootstrap" >&2; fi
 
 demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
@@ -63,5 +71,5 @@ bench: $(STAMP)
 
 # the image, the compose stack and a stream to the bridge in real containers (needs a Docker
 # engine; not part of `make test`): docker/check.sh, its output in docker/README.md
-docker-check: $(STAMP)
+docker-check: $(STAMP) debootstrap
 	MESHDMP_PYTHON=$(CURDIR)/$(VENV)/bin/python bash docker/check.sh

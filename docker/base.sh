@@ -1,8 +1,9 @@
 #!/bin/sh
 # Make a local base image for docker/Dockerfile when the registry's python:3.11-slim cannot
-# be pulled (an offline robot cell, a mirror-only network): Debian bookworm from the host's
-# Debian mirror (debootstrap) and a Python 3.11 venv on PATH, so `python` and `pip` work as in
-# python:3.11-slim. Needs root, debootstrap and a Docker engine.
+# be pulled (an offline robot cell, a mirror-only network): Debian bookworm (debootstrap, from
+# the Debian mirror the host's apt uses, or DEBIAN_MIRROR=URL) and a Python 3.11 venv on PATH,
+# so `python` and `pip` work as in python:3.11-slim. Needs root, debootstrap and a Docker
+# engine.
 #
 #   docker/base.sh [IMAGE]      # default meshdmp-base:bookworm-py3.11
 #
@@ -13,10 +14,9 @@ IMAGE=${1:-meshdmp-base:bookworm-py3.11}
 HERE=$(cd "$(dirname "$0")" && pwd)
 CACHE=${MESHDMP_DOCKER_CACHE:-$HERE/.cache}
 TARBALL=$CACHE/base-bookworm-py3.11.tar
-# the host's own Debian mirror (deb822 or one-line sources), else Debian's default
-MIRROR=${DEBIAN_MIRROR:-$(sed -n 's/^URIs: *\([^ ]*\/debian\)$/\1/p; s/^deb  *\([^ ]*\/debian\) .*/\1/p' \
-    /etc/apt/sources.list.d/*.sources /etc/apt/sources.list 2>/dev/null | head -n 1)}
-MIRROR=${MIRROR:-http://deb.debian.org/debian}
+# the Debian mirror: DEBIAN_MIRROR, else the one the host's apt uses (docker/debian-mirror.sh
+# reads /etc/apt/sources.list and sources.list.d/, one-line and deb822); no address of our own
+MIRROR=${DEBIAN_MIRROR:-$("$HERE/debian-mirror.sh" || true)}
 
 if docker image inspect "$IMAGE" >/dev/null 2>&1; then
     echo "base.sh: $IMAGE is already there"
@@ -24,6 +24,16 @@ if docker image inspect "$IMAGE" >/dev/null 2>&1; then
 fi
 mkdir -p "$CACHE"
 if [ ! -s "$TARBALL" ]; then
+    if [ -z "$MIRROR" ]; then
+        echo "base.sh: the host's apt sources name no Debian mirror (not a Debian host?): set" \
+            "DEBIAN_MIRROR=URL of a Debian mirror (the one your network allows)" >&2
+        exit 1
+    fi
+    command -v debootstrap >/dev/null 2>&1 || {
+        echo "base.sh: debootstrap is missing: apt-get install debootstrap (make docker-check" \
+            "installs it when run as root)" >&2
+        exit 1
+    }
     ROOT=$(mktemp -d "$CACHE/rootfs.XXXXXX")
     trap 'rm -rf "$ROOT"' EXIT
     echo "base.sh: debootstrap bookworm from $MIRROR (a few minutes)"
