@@ -5,12 +5,19 @@
 module of ``CMD`` and lets its ``register(subparsers)`` add the command's parser (with its
 description and arguments; a module may register several commands, e.g. ``demo``, ``fit``
 and ``rollout``); the one-line help stays in the table only.
+
+Values with a leading minus are taken as typed: argparse reads ``--centre -0.002,1.797,0.907``
+as an option ``-0.002,...`` and fails ("expected one argument"), since only a single negative
+number passes its own check. :func:`negative_values` rewrites such a pair to
+``--centre=-0.002,1.797,0.907`` before parsing, for every option of every command that takes
+one value (coordinates ``X,Y,Z``, a part pose, ``MESH=X,Y,Z``, a number ``-1e-3``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from typing import Any, NamedTuple
 
@@ -87,6 +94,41 @@ def command_parser(name: str) -> argparse.ArgumentParser:
     return parser
 
 
+#: a value with a leading minus that is a number or a comma-separated list of numbers
+_NEGATIVE = re.compile(r"-(\d|\.\d)[\d.eE+-]*(,\s*[-+]?(\d|\.\d)[\d.eE+-]*)*")
+
+
+def _one_value_options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    """Option string -> action, for the options of ``parser`` that take exactly one value."""
+    return {s: a for a in parser._actions for s in a.option_strings if a.nargs is None}
+
+
+def negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``argv`` with ``OPTION -VALUE`` joined into ``OPTION=-VALUE`` wherever ``OPTION`` (of the
+    command ``argv[0]`` of ``parser``, or an unambiguous prefix of it) takes one value and
+    ``-VALUE`` is a number or a list of numbers (``-0.002,1.797,0.907``); the rest unchanged."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+    if sub is None or not argv or argv[0] not in sub.choices:
+        return list(argv)
+    options = _one_value_options(sub.choices[argv[0]])
+    out, i = [argv[0]], 1
+    while i < len(argv):
+        arg = argv[i]
+        if arg == "--":
+            return out + argv[i:]
+        name = arg if arg in options else None
+        if name is None and arg.startswith("--") and "=" not in arg:
+            prefixed = {options[o] for o in options if o.startswith(arg)}
+            name = arg if len(prefixed) == 1 else None
+        if name is not None and i + 1 < len(argv) and _NEGATIVE.fullmatch(argv[i + 1]):
+            out.append(f"{arg}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in COMMANDS:  # --help, no command, or an unknown one
@@ -94,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         table.parse_args(argv)  # exits on --help or an unknown command
         table.print_help()
         return 2
-    args = command_parser(argv[0]).parse_args(argv)
+    parser = command_parser(argv[0])
+    args = parser.parse_args(negative_values(parser, argv))
     from meshdmp.errors import MeshDMPError
 
     try:

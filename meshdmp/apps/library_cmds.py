@@ -133,11 +133,15 @@ def cmd_demo(args) -> int:
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "demo",
-        description="Run MeshDMP end to end on the built-in 0.4 m panel: start a planning server on loopback, "
-        "fit the built-in figure-8 through a query, plan, and stream 15 s of 1 kHz set-points to the "
-        "robot-side bridge driving a simulated impedance robot; record MCAP files and draw PNG pictures "
-        "(in --out). With --local, only the numerics: geodesic, log/exp maps and a skill on the paper's "
-        "surface.",
+        description="Run MeshDMP end to end on the built-in fender (a 0.5 m x 0.3 m doubly curved "
+        "part with a crest; the paper's §IV-B): start a planning server on loopback, fit the fender "
+        "ellipse (diameter ratio 4 across the crest, 2.5 s period; alpha 10, N 20) through a query, "
+        "plan one period (with the iiwa14: check its reach), and stream --duration s of 1 kHz "
+        "set-points to the robot-side bridge driving the simulated robot (--robot: the KUKA LBR "
+        "iiwa 14 in pybullet pressing ~10 N on the part, or a free 6-DoF impedance mass); record "
+        "MCAP files, draw PNG pictures (in --out) and print a summary (stream, bridge, dwell, "
+        "tracking). With --local, only the numerics, no zenoh: a geodesic, the log/exp maps and "
+        "a figure-8 skill on the paper's §IV-A surface.",
     )
     p.add_argument("--local", action="store_true", help="library demo only (no zenoh)")
     p.add_argument("--out", default="out", help="folder for the files the demo writes (default: out)")
@@ -162,7 +166,8 @@ def register(sub: Any) -> None:
                    help="cycle period in s, if known (default: estimated from the recording); "
                    "with --demo figure8: its period (default 2)")
     p.add_argument("--out", help="skill JSON to write")
-    p.add_argument("--centre", help="centre x,y,z (default: projection of the samples' mean)")
+    p.add_argument("--centre", metavar="X,Y,Z",
+                   help="centre (default: projection of the samples' mean)")
     p.add_argument("--n-basis", type=int, default=20, help="number of basis functions N (default 20)")
     p.add_argument("--alpha", type=float, default=22.0, help="gain alpha (default 22)")
     p.add_argument("--beta", type=float, default=None, help="gain beta (default alpha/4)")
@@ -186,8 +191,8 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--skill", required=True, help="skill JSON from `meshdmp fit`")
     p.add_argument("--mesh", required=True, help="mesh file or built-in name")
-    p.add_argument("--start", help="start x,y,z (default: the demonstration's start)")
-    p.add_argument("--centre", help="centre x,y,z (default: the learned centre)")
+    p.add_argument("--start", metavar="X,Y,Z", help="start (default: the demonstration's start)")
+    p.add_argument("--centre", metavar="X,Y,Z", help="centre (default: the learned centre)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default one period)")
     p.add_argument("--dt", type=float, default=0.001, help="time step in s (default 0.001)")
     p.add_argument("--period", type=float, default=None, help="cycle period in s (default the demonstration's)")
