@@ -104,9 +104,9 @@ class Playout(StopRamp):
         self.approach_T = 0.0
         self.t_start: float | None = None  # clock time of bridge time 0 (set by the loop)
         #: checks the buffered set-points before the arm moves (the bridge's pre-flight):
-        #: ``preflight(positions (n, 3), orientations (n, 4))`` raises MeshDMPError / ValueError
-        #: to refuse, else returns the robot's pose then (None: unchanged)
-        self.preflight: Callable[[np.ndarray, np.ndarray], Pose | None] | None = None
+        #: ``preflight(t (n,), positions (n, 3), orientations (n, 4))`` raises MeshDMPError /
+        #: ValueError to refuse, else returns the robot's pose then (None: unchanged)
+        self.preflight: Callable[[np.ndarray, np.ndarray, np.ndarray], Pose | None] | None = None
         self.preparing = False     # holding still while the jitter buffer fills, before the check
         self.paused = 0.0          # seconds the last tick spent in the pre-flight (the loop re-anchors)
 
@@ -305,11 +305,12 @@ class Playout(StopRamp):
         """The pre-flight on every buffered set-point; refuse (DONE) or plan the approach."""
         assert self.preflight is not None
         self.preparing = False
+        t = np.array(self.buf.t, dtype=np.float64)
         P = np.array(self.buf.p, dtype=np.float64).reshape(-1, 3)
         Q = np.array(self.buf.q, dtype=np.float64).reshape(-1, 4)
         w0 = time.perf_counter()
         try:
-            pose = self.preflight(P, Q)
+            pose = self.preflight(t, P, Q)
         except (MeshDMPError, ValueError) as exc:
             self.r.outcome = "refused"
             self.r.message = f"pre-flight on the {len(P)} buffered set-points: {exc}; the robot did not move"

@@ -84,9 +84,9 @@ class Bridge:
         state = backend.state()
         self.playout = Playout(self.config, self._accepted, self.ingest, state.pose, self.report,
                                mesh=mesh)
-        #: extra checks of the buffered set-points before the arm moves (``check(P, Q)`` raises
-        #: to refuse): the cell's pre-flight (:mod:`.cell_check`)
-        self.checks: list[Callable[[np.ndarray, np.ndarray], None]] = []
+        #: extra checks of the buffered set-points before the arm moves (``check(t, P, Q)``
+        #: raises to refuse): the cell's pre-flight (:mod:`.cell_check`)
+        self.checks: list[Callable[[np.ndarray, np.ndarray, np.ndarray], None]] = []
         if type(backend).prepare is not RobotBackend.prepare:
             self.playout.preflight = self._preflight
         self._subs: list[Any] = []
@@ -101,15 +101,16 @@ class Bridge:
         self._final_sent = False
         self.limits = MotionLimits.from_dict(self.config.to_dict(), ignore_unknown=True)
 
-    def add_check(self, check: Callable[[np.ndarray, np.ndarray], None]) -> None:
-        """Check the buffered set-points (mesh frame) with ``check`` before the arm moves."""
+    def add_check(self, check: Callable[[np.ndarray, np.ndarray, np.ndarray], None]) -> None:
+        """Check the buffered set-points (times; positions, orientations in the mesh frame)
+        with ``check`` before the arm moves; it raises to refuse the stream."""
         self.checks.append(check)
         self.playout.preflight = self._preflight
 
-    def _preflight(self, P: np.ndarray, Q: np.ndarray) -> Pose | None:
+    def _preflight(self, t: np.ndarray, P: np.ndarray, Q: np.ndarray) -> Pose | None:
         """The bridge's own checks, then the backend's :meth:`~RobotBackend.prepare`."""
         for check in self.checks:
-            check(P, Q)
+            check(t, P, Q)
         return self.backend.prepare(P, Q)
 
     # -- inputs (called from zenoh callbacks: append only) ------------------------------
@@ -375,7 +376,7 @@ class Bridge:
 def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None = None,
                recorder=None, *, config: BridgeConfig | None = None, mesh=None,
                ready: threading.Event | Callable[[], None] | None = None,
-               timeout: float | None = None) -> BridgeReport:
+               timeout: float | None = None, checks=()) -> BridgeReport:
     """Run the bridge for one stream until it has ended; return the report.
 
     Parameters
@@ -395,6 +396,9 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
         Set / called once the subscriptions are declared: start the stream then.
     timeout : float, optional
         Operator stop (smooth ramp) after this many seconds.
+    checks : sequence of callables
+        :meth:`Bridge.add_check`: e.g. the cell's pre-flight
+        (:class:`~meshdmp.client.bridge.cell_check.CellCheck`).
     """
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
@@ -406,6 +410,8 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
         session = session_or_config
     backend = backend or SimulatedImpedanceRobot()
     bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh)
+    for check in checks:
+        bridge.add_check(check)
     try:
         bridge.start()
         if isinstance(ready, threading.Event):

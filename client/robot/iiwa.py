@@ -70,7 +70,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from meshdmp.errors import MeshDMPError
+from meshdmp.errors import CollisionError, MeshDMPError, UnreachableError
 from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_rotvec, \
     quat_to_matrix, quaternion_angle, quaternion_to_matrix
 
@@ -97,11 +97,7 @@ _jit = njit(cache=True, nogil=True)
 N_JOINTS = 7
 
 
-class UnreachableError(MeshDMPError, ValueError):
-    """A plan sample the arm cannot reach (inverse kinematics failed); names the sample."""
-
-
-class StartPoseCollisionError(MeshDMPError, ValueError):
+class StartPoseCollisionError(CollisionError):
     """The part meets the arm where it rests before moving; names the link."""
 
 
@@ -474,6 +470,13 @@ class Iiwa14Robot(RobotBackend):
         Start configuration; default one above the part's centre (inverse kinematics).
     keep_history : bool
         Keep per-command samples for :meth:`history` and :meth:`tracking_error`.
+    patch_radius, patch_margin, patch_max_faces
+        The part's collision patch (:class:`~meshdmp.client.robot.workpiece.PartPatch`).
+    defer_start_check : bool
+        If the part meets the arm at its home pose: False raises
+        :class:`StartPoseCollisionError` here; True records it in :attr:`start_blocked`, reports
+        no pose (a bridge then commands nothing) and refuses to step until :meth:`prepare` has
+        placed the arm clear of the part at the plan's start.
     """
 
     def __init__(self, mesh=None, *, part_pose: Pose | None = None, stiffness=PAPER_STIFFNESS,
@@ -482,7 +485,8 @@ class Iiwa14Robot(RobotBackend):
                  dt: float = 0.001, feedforward: bool = True, feedforward_cutoff: float = 20.0, nullspace_stiffness: float = 10.0,
                  stop_time: float = 0.2, limits: JointLimits = IIWA14_LIMITS,
                  q_home=None, keep_history: bool = True, patch_radius: float = 0.1,
-                 patch_margin: float = 0.05, patch_max_faces: int = 60_000):
+                 patch_margin: float = 0.05, patch_max_faces: int = 60_000,
+                 defer_start_check: bool = False):
         pb = _import_pybullet()
         K = np.asarray(stiffness, dtype=np.float64)
         if K.shape != (6,) or not (K > 0).all():
@@ -522,7 +526,14 @@ class Iiwa14Robot(RobotBackend):
             q_home = self._home()
         self.q_home = np.asarray(q_home, dtype=np.float64)
         self._arm.set_q(self.q_home)
-        self.check_start()  # before the first physics step
+        #: why the arm must not move from where it rests (the part meets it), or None
+        self.start_blocked: str | None = None
+        try:
+            self.check_start()  # before the first physics step
+        except StartPoseCollisionError as exc:
+            if not defer_start_check:
+                raise
+            self.start_blocked = str(exc)
         self.q0 = self.q_home.copy()
         self._q, self._qd = self.q_home.copy(), np.zeros(N_JOINTS)
         self._n_cmd = 0
@@ -711,6 +722,7 @@ class Iiwa14Robot(RobotBackend):
             self._rest_at(q, on_part=False)
             self.q_home = q.copy()
         self.check_start()
+        self.start_blocked = None
         self.check_reach(P, Q, every=10)
         if self._patch is not None:
             self._patch.crop_around(P)
@@ -792,6 +804,8 @@ class Iiwa14Robot(RobotBackend):
                                    f"(inverse kinematics missed by {err * 1e3:.1f} mm, "
                                    f"{math.degrees(ang):.1f} deg)")
         self._rest_at(q, on_part=True)
+        self.check_start()
+        self.start_blocked = None
         return q
 
     def tool_orientation_at(self, normal) -> np.ndarray:
@@ -871,6 +885,8 @@ class Iiwa14Robot(RobotBackend):
                 self._t_first = self._t = float(t)
             if t < self._t - 1e-12:
                 raise ValueError(f"command time went backwards: {t} < {self._t}")
+            if self.start_blocked is not None:
+                raise StartPoseCollisionError(self.start_blocked)
             if self._prepared:
                 self._followed = True
             patch = self._patch
@@ -996,6 +1012,8 @@ class Iiwa14Robot(RobotBackend):
     def state(self) -> RobotState:
         """Followed TCP pose (mesh frame), last command, TCP velocity and commanded wrench."""
         with self._lock:
+            if self.start_blocked is not None:  # not where it may move from: no pose
+                return RobotState(self._t, None, self._cmd)
             p, R = self._to_part(self._x, self._R)
             Rp = self._Rp.T
             vel = np.concatenate([Rp @ self._v[:3], Rp @ self._v[3:]])

@@ -25,10 +25,23 @@ def register(subparsers) -> None:
                    help="zenoh endpoint of the server (default tcp/127.0.0.1:7447); repeatable")
     p.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config (TLS, ACL, ...)")
     p.add_argument("--server-id", help="liveliness token to watch (default: the stream header's)")
-    p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check "
-                   "(and is the iiwa14's workpiece)")
-    p.add_argument("--robot", choices=("iiwa14", "point-mass"), default="point-mass",
-                   help="simulated backend (default point-mass)")
+    p.add_argument("--mesh", metavar="[NAME=]FILE",
+                   help="built-in surface name or mesh file (NAME: its name in the cell, "
+                        "default the file's stem): enables the off-surface check (and is the "
+                        "iiwa14's workpiece)")
+    p.add_argument("--units", choices=("m", "cm", "mm", "in"),
+                   help="length unit of the --mesh file (default m); everything inside is SI")
+    p.add_argument("--repair", action="store_true",
+                   help="repair the --mesh file as the server's --repair does")
+    p.add_argument("--cell", metavar="CELL.toml",
+                   help="this robot's cell file (the README's 'Robot cells'): the part's pose "
+                        "(its [parts.NAME] for the --mesh), the tool; the bridge checks the "
+                        "set-points it has buffered against it before the arm moves (reach as "
+                        "one joint path, joint limits and speeds, links clear of the part) and "
+                        "refuses the stream, never moving, if they fail")
+    p.add_argument("--robot", choices=("iiwa14", "point-mass"),
+                   help="simulated backend (default: iiwa14 with a --cell for the iiwa14, "
+                        "else point-mass)")
     p.add_argument("--part-pose", metavar="X,Y,Z[,ROLL,PITCH,YAW]",
                    help="iiwa14: the mesh frame in the robot's base frame (m, degrees; default: the "
                         "part's centre 0.6 m in front of the robot, its top 0.3 m up, its x axis along the robot's y)")
@@ -55,10 +68,24 @@ def register(subparsers) -> None:
     p.set_defaults(func=_main)
 
 
-def _load_mesh(spec: str):
+def _load_mesh(spec: str, units: str | None = None, repair: bool = False):
+    """``[NAME=]FILE`` or a built-in surface -> (name, Mesh); ``units`` for a file only."""
     from meshdmp import load_mesh, surfaces
+    from meshdmp.errors import ConfigError
+    from meshdmp.io import extent_warning, mesh_extent
 
-    return surfaces.builtin(spec) if spec in surfaces.BUILTIN else load_mesh(spec)
+    name, _, path = spec.rpartition("=")
+    if not name:
+        name, path = "", spec
+    if path in surfaces.BUILTIN:
+        if units not in (None, "m"):
+            raise ConfigError(f"--units {units} applies to a mesh file, not the built-in {path!r}")
+        return name or path, surfaces.builtin(path)
+    mesh = load_mesh(path, units=units or "m", repair=repair)
+    warn = extent_warning(mesh_extent(mesh.vertices), units or "m", f"--mesh {path}")
+    if warn:
+        print(f"warning: {warn}", flush=True)
+    return name or Path(path).stem, mesh
 
 
 def parse_part_pose(text: str):
@@ -77,12 +104,24 @@ def parse_part_pose(text: str):
     return Pose.of(v[:3], Rotation.from_euler("xyz", rpy, degrees=True).as_quat())
 
 
-def make_robot(kind: str, mesh=None, part_pose=None):
+def cell_tool(cell):
+    """The simulated iiwa14's tool for a cell's ``[tool]``: its TCP ``length`` from the flange
+    (a 10 mm tip sphere ending there)."""
+    from meshdmp.client.robot import Tool
+
+    tip = min(0.01, cell.tool.length / 2)
+    return Tool(length=cell.tool.length - tip, tip_radius=tip)
+
+
+def make_robot(kind: str, mesh=None, part_pose=None, tool=None):
     """The simulated backend ``kind`` (``"iiwa14"`` or ``"point-mass"``)."""
     if kind == "iiwa14":
         from meshdmp.client.robot import Iiwa14Robot
 
-        return Iiwa14Robot(mesh, part_pose=part_pose)
+        # a part meeting the arm's parked pose is refused at stream start, once the plan's
+        # start (where the simulated arm then waits) is known
+        return Iiwa14Robot(mesh, part_pose=part_pose, defer_start_check=True,
+                           **({} if tool is None else {"tool": tool}))
     if kind == "point-mass":
         from meshdmp.client.robot import SimulatedImpedanceRobot
 
@@ -102,14 +141,40 @@ def _main(args: argparse.Namespace) -> int:
                                             "stop_time", "max_decel", "prebuffer",
                                             "start_timeout", "server_id", "max_lateness",
                                             "realtime_priority")}
+    cell = check = tool = None
+    if args.cell:
+        from meshdmp.cell import load_cell
+
+        cell = load_cell(args.cell)
+    if args.robot is None:
+        args.robot = "iiwa14" if cell is not None and cell.robot.model == "iiwa14" else "point-mass"
     if args.robot == "iiwa14" and given["max_lateness"] is None:
         given["max_lateness"] = 30.0
     cfg = BridgeConfig(**{k: v for k, v in given.items() if v is not None})
-    mesh = _load_mesh(args.mesh) if args.mesh else None
+    if args.units and not args.mesh:
+        raise MeshDMPError("--units is the unit of the --mesh file: give --mesh too")
+    name, mesh = _load_mesh(args.mesh, args.units, args.repair) if args.mesh else (None, None)
     if args.robot == "iiwa14" and mesh is None:
         raise MeshDMPError("--robot iiwa14 needs --mesh (the workpiece it presses on)")
     part_pose = parse_part_pose(args.part_pose) if args.part_pose else None
-    robot = make_robot(args.robot, mesh, part_pose)
+    if cell is not None:
+        from meshdmp.client.bridge.cell_check import CellCheck, cell_part_name
+        from meshdmp.client.robot import Pose
+
+        if mesh is None:
+            raise MeshDMPError("--cell checks the plan against the part: give --mesh too")
+        if part_pose is not None:
+            raise MeshDMPError("--part-pose and --cell both place the part: the cell's "
+                               "[parts.NAME] pose is the one; drop --part-pose")
+        part = cell_part_name(cell, name)
+        check = CellCheck(cell, part, mesh, args.stream_id)
+        placed = cell.part(part)
+        part_pose = Pose.of(placed.position, placed.orientation)
+        if cell.robot.model == "iiwa14":
+            tool = cell_tool(cell)
+        print(f"bridge: cell {args.cell}: part {part!r} at {placed.pose} (m, rad); the buffered "
+              "set-points are checked against it before the arm moves", flush=True)
+    robot = make_robot(args.robot, mesh, part_pose, tool)
     # a zenoh client of its server (or router): that node forwards the bridge's state
     # (meshdmp/v1/stream/ID/bridge) to the operator's session too
     conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
@@ -125,7 +190,7 @@ def _main(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     try:
         report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,
-                            timeout=args.timeout)
+                            timeout=args.timeout, checks=[check] if check is not None else [])
     finally:
         path = recorder.close() if recorder is not None else None
         robot.close()
@@ -134,6 +199,8 @@ def _main(args: argparse.Namespace) -> int:
     else:
         tr = report.tracking or {}
         print(f"bridge: {report.outcome} ({report.message}) after {time.monotonic() - t0:.2f} s")
+        if check is not None and check.report is not None:
+            print(f"  cell pre-flight of the buffered set-points: {check.summary()}")
         print(f"  set-points: {report.received} received, {report.accepted} accepted, "
               f"{report.rejected_total} rejected {report.rejected or ''}, "
               f"{report.duplicates} duplicates, {report.missing} missing in {report.gaps} gaps")

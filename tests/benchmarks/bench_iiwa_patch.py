@@ -67,7 +67,7 @@ def test_iiwa_patch_on_the_dense_car_panel() -> None:
                 continue
             build = time.perf_counter() - t0
             try:
-                Q = tool_orientations(mesh, traj, robot)
+                Q = tool_orientations(panel, traj, robot)  # the plan is on the panel: same surface
                 run = follow_plan(robot, traj.t, traj.positions, Q)
             finally:
                 robot.close()

@@ -4,6 +4,7 @@ and the recording carries the arm."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -125,3 +126,89 @@ def test_meshdmp_bridge_robot_iiwa14_needs_its_workpiece(capsys):
     assert main(["bridge", "robot1", "--robot", "iiwa14", "--mesh", "fender",
                  "--part-pose", "3,0,0.3"]) == 1  # 3 m away: out of reach, said before anything runs
     assert "out of the arm's reach" in capsys.readouterr().err
+
+
+def _cell(tmp_path, pose) -> "object":
+    from meshdmp.cell import load_cell
+
+    f = tmp_path / "cell.toml"
+    f.write_text("[robot]\nmodel = \"iiwa14\"\n[tool]\nlength = 0.11\n[parts.fender]\npose = ["
+                 + ", ".join(f"{v:.9g}" for v in pose) + "]\n")
+    return load_cell(f)
+
+
+def _run_checked(robot, chunks, fender, check, prebuffer):
+    """The whole stream fed at once to a bridge with the cell ``check``; its report."""
+    b = Bridge(None, "robot1", robot, config=BridgeConfig(max_lateness=30.0, prebuffer=prebuffer),
+               mesh=fender)
+    b.add_check(check)
+    b.start()
+    for c in chunks:
+        b.feed_chunk(c)
+    assert b.wait(120.0)
+    return b.close()
+
+
+def test_a_bridge_with_its_cell_checks_the_buffered_setpoints_before_the_arm_moves(fender,
+                                                                                   tmp_path):
+    """Defence in depth: the bridge's own cell file, the buffered set-points checked (reach as
+    one joint path, limits, speeds, links) before the approach; in reach it plays."""
+    from meshdmp.client.bridge.cell_check import CellCheck
+
+    cell = _cell(tmp_path, [0.6, 0.0, 0.3, 0.0, 0.0, -math.pi / 2])
+    placed = cell.part("fender")
+    robot = Iiwa14Robot(fender, part_pose=Pose.of(placed.position, placed.orientation))
+    check = CellCheck(cell, "fender", fender, "robot1")
+    try:
+        chunks = _stream(fender, robot, seconds=1.5, start_there=False)
+        r = _run_checked(robot, chunks, fender, check, prebuffer=0.5)
+    finally:
+        robot.close()
+    assert r.outcome == "completed", r.message
+    (msg,) = [m for _, kind, m in r.events if kind == "preflight"]
+    n = int(msg.split()[0])
+    assert 400 <= n <= 1501  # the jitter buffer's worth, at least
+    rep = check.report
+    assert rep is not None and rep.spin == 0.0 and rep.position_margin.min() > math.radians(5)
+    assert "joint margins" in check.summary()
+
+
+def test_a_bridge_whose_cell_puts_the_part_out_of_reach_refuses_and_never_moves(fender, tmp_path):
+    from meshdmp.client.bridge.cell_check import CellCheck
+
+    robot = Iiwa14Robot(fender)  # the arm and the stream as above ...
+    try:
+        chunks = _stream(fender, robot, seconds=1.5, start_there=False)
+        # ... but the bridge's own cell says the part is 1.3 m out
+        cell = _cell(tmp_path, [1.3, 0.0, 0.3, 0.0, 0.0, -math.pi / 2])
+        r = _run_checked(robot, chunks, fender, CellCheck(cell, "fender", fender, "robot1"),
+                         prebuffer=0.3)
+    finally:
+        robot.close()
+    assert r.outcome == "refused"
+    assert "plan sample" in r.message and "reach" in r.message and "joint A" in r.message
+    assert "did not move" in r.message
+    assert r.played == 0 and r.max_step == 0.0 and r.stop_duration is None
+
+
+def test_meshdmp_bridge_cell_and_units_say_what_is_wrong(capsys, tmp_path):
+    from meshdmp.apps.cli import main
+
+    assert main(["bridge", "robot1", "--units", "mm"]) == 1
+    assert "--units is the unit of the --mesh file" in capsys.readouterr().err
+    assert main(["bridge", "robot1", "--mesh", "fender", "--units", "mm"]) == 1
+    assert "applies to a mesh file, not the built-in 'fender'" in capsys.readouterr().err
+    two = tmp_path / "two.toml"
+    two.write_text("[parts.door]\npose = [0.7, 0, 0.1, 0, 0, 0]\n"
+                   "[parts.hood]\npose = [0.7, 0, 0.1, 0, 0, 0]\n")
+    assert main(["bridge", "robot1", "--cell", str(two), "--mesh", "fender"]) == 1
+    err = capsys.readouterr().err
+    assert "no [parts.fender] for the mesh 'fender'" in err and "door, hood" in err
+    one = tmp_path / "one.toml"
+    one.write_text("[parts.fender]\npose = [0.6, 0, 0.3, 0, 0, -1.5708]\n")
+    assert main(["bridge", "robot1", "--cell", str(one), "--mesh", "fender",
+                 "--part-pose", "0.6,0,0.3"]) == 1
+    assert "--part-pose and --cell both place the part" in capsys.readouterr().err
+    assert main(["bridge", "robot1", "--cell", str(tmp_path / "nothere.toml"),
+                 "--mesh", "fender"]) == 1
+    assert "nothere.toml" in capsys.readouterr().err
