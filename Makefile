@@ -30,8 +30,8 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium docker-check lock
-setup: $(STAMP) chromium
+.PHONY: setup demo test bench typecheck chromium postgresql docker-check lock
+setup: $(STAMP) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
 chromium:
@@ -41,11 +41,20 @@ chromium:
 	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq chromium; \
 	else echo "make: /usr/bin/chromium is missing (the GUI test needs it): sudo apt-get install chromium" >&2; fi
 
+# the PostgreSQL skill store's tests start a real server of their own (initdb + pg_ctl in a
+# temporary directory, tests/integration/_postgres.py): Debian's postgresql binaries
+postgresql:
+	@if ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq postgresql openssl; \
+	else echo "make: PostgreSQL is missing (the skill-store tests need it): sudo apt-get install postgresql" >&2; fi
+
 demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
 
 # the type check first (about 30 s), then the suite
-test: $(STAMP) chromium typecheck
+test: $(STAMP) chromium postgresql typecheck
 	$(VENV)/bin/python -m pytest -q
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server

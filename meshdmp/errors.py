@@ -22,6 +22,7 @@ user's mistake with one ``except MeshDMPError``::
     ├── LimitExceededError (ValueError) a plan over the robot's speed/acceleration limits
     ├── RecordingError (OSError)      an MCAP recording that cannot be written or read
     ├── ConfigError (ValueError)      a server configuration file or flag that cannot be used
+    ├── StoreUnavailableError         the skill store (database) cannot be reached now: retry
     └── ServiceError                  talking to the planning service failed (client side)
         ├── NoServerError             no reply at all: no server, or access control refused
         ├── RequestRefusedError       the server answered with a structured error
@@ -122,6 +123,15 @@ class ConfigError(MeshDMPError, ValueError):
     """A server configuration file or command-line flag that cannot be used."""
 
 
+class StoreUnavailableError(MeshDMPError):
+    """The skill store (a PostgreSQL server, say) cannot be reached now; the request may
+    succeed when retried after ``retry_after_s`` seconds (wire code ``unavailable``)."""
+
+    def __init__(self, message: str, retry_after_s: float = 1.0):
+        super().__init__(message)
+        self.retry_after_s = float(retry_after_s)
+
+
 class ServiceError(MeshDMPError):
     """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
 
@@ -173,6 +183,7 @@ __all__ = [
     "RecordingError",
     "RequestRefusedError",
     "ServiceError",
+    "StoreUnavailableError",
     "ServiceTimeoutError",
     "SkillError",
     "ToolClearanceError",

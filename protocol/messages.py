@@ -33,6 +33,7 @@ from meshdmp.errors import (
     MessageTooLargeError,
     NotFoundError,
     ProtocolError,
+    StoreUnavailableError,
     ToolClearanceError,
     UnsupportedVersionError,
 )
@@ -76,6 +77,9 @@ NOT_FOUND = "not_found"
 INVALID = "invalid"
 #: the server is overloaded or shutting down: retry later
 BUSY = "busy"
+#: a resource the request needs (the skill store's database) cannot be reached now: retry
+#: after ``error.retry_after_s`` seconds
+UNAVAILABLE = "unavailable"
 #: a server bug; the server stays up
 INTERNAL = "internal"
 #: the plan's tool body gouges or hits the mesh (the error carries a ``clearance`` summary)
@@ -83,7 +87,7 @@ GOUGING = "gouging"
 #: the plan exceeds the motion limits (the error carries ``limits``: violations, peaks, limits)
 LIMITS = "limits"
 ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL,
-               GOUGING, LIMITS)
+               GOUGING, LIMITS, UNAVAILABLE)
 #: codes meaning "your request is wrong" (the client raises BadRequestError)
 CLIENT_FAULT_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE)
 
@@ -102,6 +106,8 @@ def error_code(exc: BaseException) -> str:
         return GOUGING
     if isinstance(exc, LimitExceededError):
         return LIMITS
+    if isinstance(exc, StoreUnavailableError):
+        return UNAVAILABLE
     if isinstance(exc, MeshDMPError):
         return INVALID
     return INTERNAL
@@ -134,6 +140,8 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
         reply["error"]["clearance"] = report.to_dict()
     if code == LIMITS and isinstance(exc, LimitExceededError):
         reply["error"]["limits"] = limits_details(exc)
+    if code == UNAVAILABLE and isinstance(exc, StoreUnavailableError):
+        reply["error"]["retry_after_s"] = exc.retry_after_s
     return reply
 
 
@@ -694,6 +702,6 @@ __all__ = [
     "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanBase", "PlanRequest",
     "ReplyEnvelope", "Request", "SkillDeleteRequest", "SkillGetRequest", "SkillRequest",
     "SkillsListRequest", "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec",
-    "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
+    "UNAVAILABLE", "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
     "error_reply", "error_reply_for", "limits_details", "ok_reply",
 ]

@@ -5,7 +5,9 @@ Example (every key optional)::
     [server]
     id = "planner-1"              # liveliness token meshdmp/v1/servers/planner-1
     workers = 1                   # planning processes (each loads every mesh once)
-    skills_db = "skills.sqlite"   # SQLite file; share it between servers to share skills
+    skills_db = "skills.sqlite"   # the skill store: an SQLite file (servers on one machine
+                                  # sharing it share skills) or postgresql://user@host/db
+                                  # (every server of a cell; see [database])
     max_pending = 64              # queued numerics requests before replying "busy"
     switch_interval_ms = 0.5      # Python GIL switch interval of the streamer process
     worker_nice = 10              # workers run at lower CPU priority than the streamer
@@ -28,6 +30,17 @@ Example (every key optional)::
     realtime_priority = 10        # SCHED_FIFO for streamer threads if allowed (0: never)
     streamer_mode = "client"      # streamer process session: client of the server, or
                                   # "peer" on an ephemeral loopback port (direct to peers)
+
+    [database]                    # reaching a PostgreSQL skill store (ignored for SQLite)
+    password_file = "db-password" # the password, first line of this file ...
+    password_env = "MESHDMP_DB_PASSWORD"  # ... or this environment variable (libpq's own
+                                  # PGPASSWORD / PGPASSFILE work too); never in the URL
+    sslmode = "verify-full"       # libpq's: disable | prefer | require | verify-ca | verify-full
+    sslrootcert = "db-ca.crt"     # the CA that signed the database server's certificate
+    sslcert = "db-client.crt"     # a client certificate, if the database asks for one
+    sslkey = "db-client.key"
+    connect_timeout_s = 3.0
+    pool_size = 4                 # connections per server process
 
     [recording]                   # MCAP recordings (meshdmp.server.recorder); off if absent
     dir = "recordings"            # fit-*.mcap, plan-*.mcap, stream-*.mcap are written here
@@ -112,8 +125,22 @@ class ServerConfig:
     switch_interval_ms: float = 0.5
     worker_nice: int = 10
     record_dir: str | None = None
+    db_password_file: str | None = None
+    db_password_env: str | None = None
+    db_sslmode: str | None = None
+    db_sslrootcert: str | None = None
+    db_sslcert: str | None = None
+    db_sslkey: str | None = None
+    db_connect_timeout_s: float = 3.0
+    db_pool_size: int = 4
 
     def __post_init__(self) -> None:
+        from .store import parse_store_url
+
+        parse_store_url(self.skills_db)  # ConfigError: neither a path nor a known scheme
+        if self.db_password_file and self.db_password_env:
+            raise ConfigError("[database] gives both password_file and password_env: "
+                              "keep one")
         if not self.server_id:
             host = re.sub(r"[^A-Za-z0-9_-]", "-", socket.gethostname())[:32] or "host"
             self.server_id = f"srv-{host}-{uuid.uuid4().hex[:6]}"
@@ -131,6 +158,16 @@ class ServerConfig:
         """Defaults for stream requests (see ``StreamStartRequest.with_defaults``)."""
         return {"rate_hz": self.rate_hz, "chunk_size": self.chunk_size, "lead_s": self.lead_s,
                 "delay_s": self.delay_s}
+
+    def database_options(self) -> Any:
+        """The :class:`~meshdmp.server.store.DatabaseOptions` of the ``[database]`` keys."""
+        from .store import DatabaseOptions
+
+        return DatabaseOptions(
+            password_file=self.db_password_file, password_env=self.db_password_env,
+            sslmode=self.db_sslmode, sslrootcert=self.db_sslrootcert, sslcert=self.db_sslcert,
+            sslkey=self.db_sslkey, connect_timeout_s=self.db_connect_timeout_s,
+            pool_size=self.db_pool_size)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (picklable, for worker processes)."""
@@ -206,6 +243,21 @@ class _StreamTable(_Table, kw_only=True):
     streamer_mode: Literal["client", "peer"] | UnsetType = UNSET
 
 
+class _DatabaseTable(_Table, kw_only=True):
+    db_password_file: str | UnsetType = msgspec.field(default=UNSET, name="password_file")
+    db_password_env: Annotated[str, Meta(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")] | UnsetType = \
+        msgspec.field(default=UNSET, name="password_env")
+    db_sslmode: Literal["disable", "allow", "prefer", "require", "verify-ca",
+                        "verify-full"] | UnsetType = msgspec.field(default=UNSET, name="sslmode")
+    db_sslrootcert: str | UnsetType = msgspec.field(default=UNSET, name="sslrootcert")
+    db_sslcert: str | UnsetType = msgspec.field(default=UNSET, name="sslcert")
+    db_sslkey: str | UnsetType = msgspec.field(default=UNSET, name="sslkey")
+    db_connect_timeout_s: Annotated[float, Meta(gt=0, le=60)] | UnsetType = msgspec.field(
+        default=UNSET, name="connect_timeout_s")
+    db_pool_size: Annotated[int, Meta(ge=1, le=64)] | UnsetType = msgspec.field(
+        default=UNSET, name="pool_size")
+
+
 class _RecordingTable(_Table, kw_only=True):
     record_dir: str | UnsetType = msgspec.field(default=UNSET, name="dir")
 
@@ -224,6 +276,7 @@ class _ConfigFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     zenoh: _ZenohTable = msgspec.field(default_factory=_ZenohTable)
     stream: _StreamTable = msgspec.field(default_factory=_StreamTable)
     recording: _RecordingTable = msgspec.field(default_factory=_RecordingTable)
+    database: _DatabaseTable = msgspec.field(default_factory=_DatabaseTable)
     mesh: list[_MeshTable] | _MeshTable = msgspec.field(default_factory=list)
 
 
@@ -252,13 +305,16 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
             raise ConfigError(f"server config {path}: {codec.describe(exc, _ConfigFile)}") \
                 from None
         base = path.parent
-        for table in (conf.server, conf.zenoh, conf.stream, conf.recording):
+        for table in (conf.server, conf.zenoh, conf.stream, conf.recording, conf.database):
             values.update(table.given())
         tables = conf.mesh if isinstance(conf.mesh, list) else [conf.mesh]
         meshes = [_mesh_from_toml(m, i, base, path) for i, m in enumerate(tables)]
-        for key in ("skills_db", "zenoh_config", "record_dir"):
+        for key in ("zenoh_config", "record_dir", "db_password_file", "db_sslrootcert",
+                    "db_sslcert", "db_sslkey"):
             if isinstance(values.get(key), str) and not Path(values[key]).is_absolute():
                 values[key] = str(base / values[key])
+        if isinstance(values.get("skills_db"), str):
+            values["skills_db"] = _store_relative_to(values["skills_db"], base, path)
     extra_meshes = overrides.pop("meshes", None)
     values.update({k: v for k, v in overrides.items() if v is not None})
     if extra_meshes:
@@ -268,6 +324,19 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
         return ServerConfig(**values)
     except TypeError as exc:
         raise ConfigError(f"bad server configuration: {exc}") from None
+
+
+def _store_relative_to(value: str, base: Path, path: Path) -> str:
+    """A file's ``skills_db``: an SQLite path relative to the file's folder; a URL as is."""
+    from .store import parse_store_url
+
+    try:
+        backend, target = parse_store_url(value)
+    except ConfigError as exc:
+        raise ConfigError(f"server config {path}: {exc} - at `$.server.skills_db`") from None
+    if backend != "sqlite" or Path(target).is_absolute():
+        return value
+    return str(base / target)
 
 
 def default_meshes() -> list[MeshSpec]:

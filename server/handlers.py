@@ -19,14 +19,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
+from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError, StoreUnavailableError
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
-from .store import SkillStore
+from .store import SQLStore
 
 #: skills kept deserialised per worker process
 SKILL_CACHE_SIZE = 32
+#: how long a plan waits for the store to confirm a cached skill still exists, s (then it
+#: plans from the cache: a store that does not answer must not stall plans)
+_EXISTS_TIMEOUT_S = 0.5
 
 
 @dataclass
@@ -62,7 +65,7 @@ class Catalog:
     None when the server does not record)."""
 
     meshes: dict[str, MeshEntry]
-    store: SkillStore
+    store: SQLStore
     server: str = "meshdmp"
     recordings: Any = None
     _skills: OrderedDict[str, tuple[Any, Any]] = field(default_factory=OrderedDict, repr=False)
@@ -79,14 +82,21 @@ class Catalog:
         """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached).
 
         Skills never change once stored, but they can be deleted (possibly by another
-        server sharing the file), so a cached skill is used only while it still exists.
+        server sharing the store), so a cached skill is used only while it still exists.
+        While the store is unreachable (a database restarting), a cached skill is used as it
+        is: plans of loaded skills go on; an uncached one raises StoreUnavailableError.
         """
         from meshdmp import MeshDMP
 
         cached = self._skills.get(skill_id)
-        if cached is not None and self.store.exists(skill_id):
-            self._skills.move_to_end(skill_id)
-            return cached
+        if cached is not None:
+            try:
+                still_there = self.store.exists(skill_id, timeout=_EXISTS_TIMEOUT_S)
+            except StoreUnavailableError:
+                still_there = True  # unknown: serve what was loaded (never a failed plan)
+            if still_there:
+                self._skills.move_to_end(skill_id)
+                return cached
         self._skills.pop(skill_id, None)
         record, params = self.store.get(skill_id)
         try:
@@ -109,19 +119,19 @@ def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: msg.MeshesRe
     return msg.ok_reply(server, mesh=infos[mesh])
 
 
-def handle_skills_list(store: SkillStore, req: msg.SkillsListRequest,
+def handle_skills_list(store: SQLStore, req: msg.SkillsListRequest,
                        server: str) -> dict[str, Any]:
     """Every stored skill (summaries, oldest first)."""
     return msg.ok_reply(server, skills=[r.to_dict() for r in store.list()])
 
 
-def handle_skill_get(store: SkillStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
+def handle_skill_get(store: SQLStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
     """One skill: summary and parameters (``MeshDMP.to_dict()``)."""
     record, params = store.get(req.skill)
     return msg.ok_reply(server, skill=record.to_dict(), params=params)
 
 
-def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
+def handle_skill_delete(store: SQLStore, req: msg.SkillDeleteRequest,
                         server: str) -> dict[str, Any]:
     """Delete one skill."""
     record = store.delete(req.skill)
@@ -157,6 +167,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     from meshdmp import MeshDMP
 
     entry = cat.mesh(mesh)
+    cat.store.check_available()  # a store known to be down: say so before fitting
     t, X = demonstration(entry, req.demo)
     kwargs: dict[str, Any] = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
                                                 ("frame", req.frame)) if v is not None}

@@ -40,7 +40,7 @@ from meshdmp.protocol import setpoints as sp
 
 from . import handlers, workers
 from .config import ServerConfig
-from .store import SkillStore
+from .store import SQLStore, open_store
 from .streaming import StreamHost, make_header, streamer_zenoh_conf
 
 #: query kinds answered in the main process (cheap), and forwarded to workers
@@ -87,7 +87,7 @@ class Server:
         self.config = config
         self.id = config.server_id
         self.pool = workers.WorkerPool(config)
-        self.store: SkillStore | None = None
+        self.store: SQLStore | None = None
         self.session: Any = None
         self.mesh_infos: dict[str, dict[str, Any]] = {}
         self._threads: ThreadPoolExecutor | None = None
@@ -112,9 +112,10 @@ class Server:
     # -- life cycle ---------------------------------------------------------------------------
     def start(self) -> Server:
         """Start workers (meshes loaded, centres warmed), open the session, declare keys."""
-        self.store = SkillStore(self.config.skills_db)
-        self.mesh_infos = self.pool.start()
+        self.store = open_store(self.config.skills_db, self.config.database_options(),
+                                on_change=self.log)
         try:
+            self.mesh_infos = self.pool.start()
             if self.config.record_dir:
                 from .recorder import StreamRecordings
 
@@ -193,10 +194,16 @@ class Server:
             self.pool.close()
             if self._progress_thread is not None:
                 self._progress_thread.join(timeout=2.0)
+            if self.store is not None:
+                self.store.close()
         finally:
             if self.session is not None:
                 session, self.session = self.session, None
                 session.close()
+
+    def log(self, message: str) -> None:
+        """One line on stderr (the server's log), naming this server."""
+        print(f"meshdmp server {self.id}: {message}", file=sys.stderr, flush=True)
 
     def serve_forever(self, stop: threading.Event | None = None) -> None:
         """Block until ``stop`` is set (or KeyboardInterrupt)."""
@@ -468,7 +475,8 @@ class Server:
         return self.streams is None or self.streams.wait_idle(timeout)
 
     def status(self) -> dict[str, Any]:
-        """Server status: meshes, workers, pending requests, running and recent streams."""
+        """Server status: meshes, workers, pending requests, running and recent streams, and
+        the skill store (``store``: back-end, URL, ``available``, outages so far)."""
         running = self.streams.running() if self.streams is not None else []
         with self._streams_lock:
             finished = list(self._finished)
@@ -476,7 +484,8 @@ class Server:
                             worker_restarts=self.pool.restarts, pending=self._pending,
                             streamer_restarts=self.streams.restarts if self.streams else 0,
                             started_ns=self.started_ns, streams=running, finished=finished,
-                            python=sys.version.split()[0])
+                            python=sys.version.split()[0],
+                            store=self.store.health() if self.store is not None else None)
 
 
 def zenoh_config(config: ServerConfig) -> Any:

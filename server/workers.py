@@ -27,7 +27,7 @@ from meshdmp.protocol import messages as msg
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
-from .store import SkillStore
+from .store import open_store
 from .streaming import watch_parent
 
 _CATALOG: handlers.Catalog | None = None
@@ -62,7 +62,7 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
         from .recorder import WorkerRecordings
 
         recordings = WorkerRecordings(config.record_dir, config.server_id)
-    return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
+    return handlers.Catalog(meshes=meshes, store=open_store(config.skills_db, config.database_options()),
                             server=config.server_id, recordings=recordings)
 
 

@@ -38,6 +38,8 @@ COMMANDS: dict[str, Command] = {
                      "streams"),
     "router": Command("meshdmp.apps.serve",
                       "run a zenoh router (scale-out: several servers behind one endpoint)"),
+    "store": Command("meshdmp.apps.serve",
+                     "admin: copy a skill store (SQLite -> PostgreSQL, bit for bit), check one"),
     "meshes": Command("meshdmp.apps.client_cmds", "list the meshes the servers serve"),
     "skills": Command("meshdmp.apps.client_cmds", "list, show or delete stored skills"),
     "plan": Command("meshdmp.apps.client_cmds", "plan a trajectory on a server"),

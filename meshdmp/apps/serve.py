@@ -19,6 +19,8 @@ examples:
                                               on every interface, with access control
   meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
   meshdmp serve --mesh panel --record-dir recordings   MCAP of every fit, plan and stream
+  meshdmp serve --db postgresql://meshdmp@db.cell/meshdmp --db-password-file /run/secrets/db
+                                              skills in PostgreSQL, shared by every server
 
 Without access control (an `access_control` section in --zenoh-config) the server
 listens on loopback only; `python -m meshdmp.server.acl DIR` writes the credentials and
@@ -33,7 +35,7 @@ def register(subparsers: Any) -> None:
         "serve",
         description="Run a MeshDMP planning server. It preloads meshes, warms geodesic caches, "
         "answers zenoh queries for fitting and planning (in worker processes) and streams "
-        "set-points. Skills are kept in SQLite and survive restarts.",
+        "set-points. Skills are kept in SQLite (default) or PostgreSQL and survive restarts.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="TOML", help="server configuration file")
     p.add_argument("--mesh", action="append", metavar="[NAME=]SOURCE",
@@ -59,11 +61,40 @@ def register(subparsers: Any) -> None:
     p.add_argument("--id", dest="server_id", help="server id (liveliness token "
                    "meshdmp/v1/servers/ID; default srv-<host>-<random>)")
     p.add_argument("--workers", type=int, help="planning worker processes (default 1)")
-    p.add_argument("--db", dest="skills_db", help="SQLite skill store (default skills.sqlite)")
+    p.add_argument("--db", dest="skills_db", metavar="PATH|URL",
+                   help="skill store: an SQLite file (default skills.sqlite; also "
+                   "sqlite:///PATH), shared by the servers of one machine, or "
+                   "postgresql://USER@HOST[:PORT]/DB, shared by every server that reaches it "
+                   "(password: --db-password-file, [database] in --config, or PGPASSWORD; "
+                   "never in the URL)")
+    p.add_argument("--db-password-file", dest="db_password_file", metavar="FILE",
+                   help="file whose first line is the PostgreSQL password")
     p.add_argument("--record-dir", metavar="DIR",
                    help="record demonstrations, plans and streamed set-points as MCAP files "
                    "in DIR (open in Foxglove; `meshdmp inspect FILE`); default: no recording")
     p.set_defaults(func=cmd_serve)
+
+    p = subparsers.add_parser(
+        "store",
+        description="Skill store administration. `copy` copies every skill of one store into "
+        "another with its id, record and exact parameter bytes (each checked by its SHA-256 on "
+        "both sides; skills already there with the same hash are skipped), e.g. an SQLite file "
+        "into the PostgreSQL database a fleet of servers will share. `check` opens a store "
+        "(applying its migrations), reads every skill and checks its hash.",
+        epilog="examples:\n"
+        "  meshdmp store copy skills.sqlite postgresql://meshdmp@db.cell/meshdmp "
+        "--db-password-file db-password\n"
+        "  meshdmp store check postgresql://meshdmp@db.cell/meshdmp --config server.toml\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", choices=("copy", "check"))
+    p.add_argument("stores", nargs="+", metavar="PATH|URL",
+                   help="copy: SOURCE TARGET; check: STORE")
+    p.add_argument("--config", metavar="TOML",
+                   help="server configuration whose [database] table says how to reach "
+                   "PostgreSQL (password file, TLS)")
+    p.add_argument("--db-password-file", metavar="FILE",
+                   help="file whose first line is the PostgreSQL password")
+    p.set_defaults(func=cmd_store)
 
     p = subparsers.add_parser(
         "router",
@@ -189,7 +220,7 @@ def build_config(args: argparse.Namespace) -> Any:
                          mode=args.mode, multicast=args.multicast,
                          zenoh_config=args.zenoh_config, server_id=args.server_id,
                          workers=args.workers, skills_db=args.skills_db,
-                         record_dir=args.record_dir)
+                         db_password_file=args.db_password_file, record_dir=args.record_dir)
     _warm_specs(config, args.warm)
     return config
 
@@ -238,6 +269,39 @@ def cmd_serve(args: argparse.Namespace) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     print("meshdmp serve: stopped", file=sys.stderr)
+    return 0
+
+
+def cmd_store(args: argparse.Namespace) -> int:
+    from meshdmp.errors import ConfigError
+    from meshdmp.server.config import load_config
+    from meshdmp.server.store import copy_store, open_store
+
+    want = 2 if args.action == "copy" else 1
+    if len(args.stores) != want:
+        raise ConfigError(f"meshdmp store {args.action} takes {want} store(s) "
+                          f"({'SOURCE TARGET' if want == 2 else 'STORE'}), got "
+                          f"{len(args.stores)}")
+    config = load_config(args.config, skills_db=args.stores[0],
+                         db_password_file=args.db_password_file)
+    options = config.database_options()
+    stores = [open_store(s, options, monitor=False) for s in args.stores]
+    try:
+        if args.action == "copy":
+            copied, same = copy_store(stores[0], stores[1])
+            print(f"meshdmp store: {copied} skill(s) copied from {stores[0].url} to "
+                  f"{stores[1].url}; {same} already there (same hash); {len(stores[1])} in "
+                  "the target now")
+        else:
+            records = stores[0].list()
+            for rec in records:
+                stores[0].get_text(rec.id)  # SkillError if its hash does not match
+            print(f"meshdmp store: {stores[0].url}: schema version {stores[0].schema_version()}"
+                  f" (found {stores[0].found_version}); {len(records)} skill(s), every hash "
+                  "checked")
+    finally:
+        for st in stores:
+            st.close()
     return 0
 
 
