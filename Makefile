@@ -8,7 +8,9 @@ STAMP := $(VENV)/.installed
 # setuptools and wheel); pyproject.toml keeps the compatible ranges for people who install
 # meshdmp into an environment of their own. The install takes the lock as it is (--no-deps:
 # nothing is resolved, so a fresh clone gets what CI tested), builds meshdmp with the locked
-# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency.
+# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency;
+# last, numba's on-disk cache is warmed (every fit, plan and stream kernel compiled once), so
+# the first request to a fresh installation's server costs what the second does.
 LOCK := requirements.lock
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -16,6 +18,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps -r $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(VENV)/bin/python -m pip check
+	$(VENV)/bin/python -m meshdmp.server.warm
 	touch $(STAMP)
 
 # Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write
@@ -30,7 +33,7 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium postgresql docker-check lock
+.PHONY: setup demo test bench typecheck chromium postgresql debootstrap docker-check lock
 setup: $(STAMP) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -49,6 +52,14 @@ postgresql:
 	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
 	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq postgresql openssl; \
 	else echo "make: PostgreSQL is missing (the skill-store tests need it): sudo apt-get install postgresql" >&2; fi
+
+# docker/base.sh makes the base image with debootstrap when python:3.11-slim cannot be pulled
+debootstrap:
+	@if command -v debootstrap >/dev/null 2>&1 || [ -x /usr/sbin/debootstrap ]; then :; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq debootstrap; \
+	else echo "make: debootstrap is missing (docker/base.sh needs it when python:3.11-slim cannot be pulled): sudo apt-get install debootstrap" >&2; fi
 
 demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
@@ -72,5 +83,5 @@ bench: $(STAMP)
 
 # the image, the compose stack and a stream to the bridge in real containers (needs a Docker
 # engine; not part of `make test`): docker/check.sh, its output in docker/README.md
-docker-check: $(STAMP)
+docker-check: $(STAMP) debootstrap
 	MESHDMP_PYTHON=$(CURDIR)/$(VENV)/bin/python bash docker/check.sh
