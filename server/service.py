@@ -41,7 +41,8 @@ from meshdmp.protocol import setpoints as sp
 
 from . import handlers, workers
 from .config import ServerConfig
-from .store import SQLStore, open_store
+from .store import SQLStore
+from .store_backends import open_store
 from .streaming import StreamHost, make_header, streamer_zenoh_conf
 
 #: query kinds answered in the main process (cheap), and forwarded to workers

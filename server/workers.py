@@ -27,7 +27,7 @@ from meshdmp.protocol import messages as msg
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
-from .store import open_store
+from .store_backends import open_store
 from .streaming import watch_parent
 
 _CATALOG: handlers.Catalog | None = None

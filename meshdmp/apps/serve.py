@@ -279,7 +279,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def cmd_store(args: argparse.Namespace) -> int:
     from meshdmp.errors import ConfigError
     from meshdmp.server.config import load_config
-    from meshdmp.server.store import copy_store, open_store
+    from meshdmp.server.store_backends import copy_store, open_store
 
     want = 2 if args.action == "copy" else 1
     if len(args.stores) != want:

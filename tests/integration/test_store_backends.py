@@ -13,8 +13,9 @@ import pytest
 
 from meshdmp.errors import ConfigError, NotFoundError, SkillError, StoreUnavailableError
 from meshdmp.server.config import load_config
-from meshdmp.server.store import (SCHEMA_VERSION, DatabaseOptions, SQLStore, SkillStore,
-                                  copy_store, open_store, params_sha256, parse_store_url)
+from meshdmp.server.store import (SCHEMA_VERSION, DatabaseOptions, SkillStore, SQLStore,
+                                  params_sha256, parse_store_url)
+from meshdmp.server.store_backends import copy_store, open_store
 
 V1_SCHEMA = """CREATE TABLE skills (id TEXT PRIMARY KEY, name TEXT NOT NULL, mesh TEXT NOT NULL,
 created_ns BIGINT NOT NULL, rmse DOUBLE PRECISION, period DOUBLE PRECISION, n_basis INTEGER,
