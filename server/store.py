@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import threading
 import time
 import uuid
 from contextlib import closing
@@ -65,6 +66,7 @@ class SkillStore:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        self._local = threading.local()
         if str(path) == ":memory:":
             raise ValueError("SkillStore needs a file path (skills must survive a restart)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -75,6 +77,16 @@ class SkillStore:
     def _connect(self) -> sqlite3.Connection:
         con = sqlite3.connect(self.path, timeout=10.0)
         con.execute("PRAGMA busy_timeout = 10000")
+        return con
+
+    def _reader(self) -> sqlite3.Connection:
+        """This thread's read connection, opened once (opening one costs more than the
+        look-up a plan makes; in autocommit mode every SELECT sees the latest commit, also
+        another process's)."""
+        con: sqlite3.Connection | None = getattr(self._local, "con", None)
+        if con is None or self._local.pid != os.getpid():
+            con = self._local.con = self._connect()
+            self._local.pid = os.getpid()
         return con
 
     def add(self, params: dict[str, Any], *, mesh: str, name: str | None = None,
@@ -116,9 +128,8 @@ class SkillStore:
 
     def exists(self, skill_id: str) -> bool:
         """Whether a skill with that id is stored (cheap: no parameters read)."""
-        with closing(self._connect()) as con:
-            return con.execute("SELECT 1 FROM skills WHERE id = ?",
-                               (skill_id,)).fetchone() is not None
+        return self._reader().execute("SELECT 1 FROM skills WHERE id = ?",
+                                      (skill_id,)).fetchone() is not None
 
     def delete(self, skill_id: str) -> SkillRecord:
         """Delete a skill; returns the record that was deleted (NotFoundError if absent)."""

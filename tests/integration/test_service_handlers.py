@@ -248,3 +248,15 @@ def test_the_shipped_example_config_is_valid(tmp_path):
     cat = workers.build_catalog(cfg)  # loads the meshes and warms the configured centres
     assert set(cat.meshes) == {"paper_surface", "plane"}
     assert cat.mesh("paper_surface").cache.stats().entries >= 1
+
+
+def test_a_cached_skill_deleted_by_another_server_is_gone(catalog):
+    """The per-thread read connection of SkillStore.exists sees another process's delete."""
+    rep = handlers.handle_fit(catalog, "paper_surface", msg.FitRequest(name="doomed"))
+    sid = rep["skill"]["id"]
+    catalog.skill(sid)  # cached now, and the store's read connection open
+    assert catalog.store.exists(sid)
+    SkillStore(catalog.store.path).delete(sid)  # another server sharing the file
+    assert not catalog.store.exists(sid)
+    with pytest.raises(NotFoundError):
+        catalog.skill(sid)
