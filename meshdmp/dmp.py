@@ -74,7 +74,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
@@ -85,6 +85,9 @@ from .errors import SkillError
 from .geodesic import pack
 from .mesh import Mesh, SurfacePoint
 from .moving import CentreTrack, into_face
+
+if TYPE_CHECKING:
+    from ._windows import Windows
 
 __all__ = [
     "SETTLE_MAX_CYCLES",
@@ -613,6 +616,13 @@ def integrate_reference(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps:
     return _trajectory(mesh, t, out_p, out_v, out_f, out_b, out_hit, out_c, init, period, dt, dyn)
 
 
+def _windows_of(structs: list) -> "Windows":
+    """The windows the compiled loop reads: one structure's own (a fixed centre: packing a
+    single structure would copy every window array, 13 % of a 1 s plan's CPU on the fender),
+    else all of them packed (:func:`meshdmp.geodesic.pack`)."""
+    return structs[0].windows if len(structs) == 1 else pack(structs)
+
+
 def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: int, dt: float, period: float,
                        dyn: SkillDynamics) -> "Trajectory":
     """The compiled integrator (:func:`meshdmp._rollout_fast.integrate`): the same steps as
@@ -622,7 +632,7 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
     y, z, phase0, E0, r = init
     A = len(track.centres)
     structs = [mesh.cache.get(c, track.radius) for c in track.centres]
-    windows = pack(structs)
+    windows = _windows_of(structs)
     covered = np.stack([s.covered for s in structs])
     anchor_face = np.array([c.face for c in track.centres], dtype=np.int64)
     anchor_pos = np.array([c.position for c in track.centres])
@@ -652,7 +662,7 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         if covered[a, here.face]:  # covered, yet no answer: a defect, reported (never guessed)
             mesh.log_and_transport(here, track.centres[a])
         structs[a] = mesh.cache.for_point(here, track.centres[a])
-        windows = pack(structs)
+        windows = _windows_of(structs)
         covered[a] = structs[a].covered
     t = np.arange(n_steps) * dt
     if track.step_points is None:

@@ -186,12 +186,19 @@ class WorkerPool:
         #: seconds the slowest worker took to compile (or load) its kernels at start
         self.warm_seconds = 0.0
 
-    def start(self, timeout: float = 300.0) -> dict[str, dict[str, Any]]:
-        """Start the workers and wait until each has loaded the meshes.
+    def start(self, timeout: float | None = None) -> dict[str, dict[str, Any]]:
+        """Start the workers and wait until each has loaded the meshes (and compiled its
+        kernels, :mod:`meshdmp.server.warm`).
 
-        Returns the mesh infos; raises ConfigError-like MeshDMPError if a worker failed.
+        ``timeout`` (s) defaults to 300, or 1800 with ``warm_kernels``: compiling every kernel
+        into an empty numba cache takes about a minute on 2 idle cores, ten times that on a
+        loaded machine. Returns the mesh infos; raises ConfigError-like MeshDMPError if a
+        worker failed.
         """
         from meshdmp.errors import MeshDMPError
+
+        if timeout is None:
+            timeout = 1800.0 if self.config.warm_kernels else 300.0
 
         barrier = self._ctx.Barrier(self.n)
         self._barrier = barrier

@@ -68,12 +68,14 @@ def _cpu_seconds(pids):
 
 
 def _median(fn, n=30):
+    """Median CPU seconds of this thread per call (the machine is shared: CPU time is what
+    a stage costs, wall time what the load lets it have)."""
     fn()
     out = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         fn()
-        out.append(time.perf_counter() - t0)
+        out.append(time.thread_time() - t0)
     return statistics.median(out)
 
 
@@ -106,7 +108,7 @@ def _profile(tmp_path):
     rows["plan itself (handlers.plan: skill lookup, rollout, orientation, peaks)"] = _median(
         lambda: handlers.plan(cat, "fender", req))
     p = handlers.plan(cat, "fender", req)
-    rows["  of it: reply 'seconds' (rollout, orientation, peaks)"] = p.seconds
+    rows["  of it: reply 'seconds' (rollout, orientation, peaks; wall)"] = p.seconds
     rows["  of it: skill lookup (SQLite exists)"] = _median(lambda: cat.skill(sid))
     rows["JSON reply: tolist + encode"] = _median(
         lambda: msg.encode({"t": p.t.tolist(), "positions": p.positions.tolist(),
@@ -178,8 +180,9 @@ def _server_seconds(c, sid, duration):
 
 def test_bench_plan_wire(tmp_path):
     prof = _profile(tmp_path)
-    print_table("Where a 1 s plan (1001 samples) on the fender spends its time, in-process",
-                ["stage", "time / size"],
+    print_table("Where a 1 s plan (1001 samples) on the fender spends its time, in-process "
+                f"(CPU time per call, median; load average {os.getloadavg()[0]:.1f} on "
+                f"{os.cpu_count()} CPUs)", ["stage", "CPU time / size"],
                 [[k, f"{v / 1e3:.0f} kB" if "bytes" in k else fmt_time(v)]
                  for k, v in prof.items()])
     s = _service(tmp_path)
