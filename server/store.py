@@ -29,6 +29,7 @@ import json
 import os
 import re
 import sqlite3
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -348,6 +349,7 @@ class SkillStore(SQLStore):
             raise ValueError("SkillStore needs a file path (skills must survive a restart)")
         self.path = Path(path)
         self.url = str(self.path)
+        self._local = threading.local()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with closing(self._connect()) as con:
             con.execute("PRAGMA journal_mode=WAL")
@@ -358,6 +360,22 @@ class SkillStore(SQLStore):
         con = sqlite3.connect(self.path, timeout=10.0, isolation_level=None)
         con.execute("PRAGMA busy_timeout = 10000")
         return con
+
+    def _reader(self) -> sqlite3.Connection:
+        """This thread's read connection, opened once (opening one costs more than the
+        look-up a plan makes; in autocommit mode every SELECT sees the latest commit, also
+        another process's)."""
+        con: sqlite3.Connection | None = getattr(self._local, "con", None)
+        if con is None or self._local.pid != os.getpid():
+            con = self._local.con = self._connect()
+            self._local.pid = os.getpid()
+        return con
+
+    def exists(self, skill_id: str, *, timeout: float | None = None) -> bool:
+        """Whether a skill with that id is stored (through this thread's read connection:
+        every plan of a cached skill asks)."""
+        return self._reader().execute("SELECT 1 FROM skills WHERE id = ?",
+                                      (skill_id,)).fetchone() is not None
 
     @contextmanager
     def _transaction(self, *, write: bool = False,
