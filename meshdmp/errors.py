@@ -27,6 +27,7 @@ user's mistake with one ``except MeshDMPError``::
     ├── UnreachableError (ValueError) a plan the arm of a cell cannot execute (reach, joint
     │                                 position or speed limits; ``report`` says where)
     ├── CollisionError (ValueError)   a plan along which a link of the arm hits the part
+    ├── StoreUnavailableError         the skill store (database) cannot be reached now: retry
     └── ServiceError                  talking to the planning service failed (client side)
         ├── NoServerError             no reply at all: no server, or access control refused
         ├── RequestRefusedError       the server answered with a structured error
@@ -156,6 +157,15 @@ class CollisionError(MeshDMPError, ValueError):
         self.report = dict(report or {})
 
 
+class StoreUnavailableError(MeshDMPError):
+    """The skill store (a PostgreSQL server, say) cannot be reached now; the request may
+    succeed when retried after ``retry_after_s`` seconds (wire code ``unavailable``)."""
+
+    def __init__(self, message: str, retry_after_s: float = 1.0):
+        super().__init__(message)
+        self.retry_after_s = float(retry_after_s)
+
+
 class ServiceError(MeshDMPError):
     """Talking to the MeshDMP planning service failed (raised by ``meshdmp.client``)."""
 
@@ -209,6 +219,7 @@ __all__ = [
     "RecordingError",
     "RequestRefusedError",
     "ServiceError",
+    "StoreUnavailableError",
     "ServiceTimeoutError",
     "SkillError",
     "ToolClearanceError",

@@ -218,7 +218,7 @@ builtin = "plane"
 
 @pytest.mark.parametrize("text, match", [
     ("[server]\nworkerz = 2\n", r"unknown field `workerz` - at `\$.server`; allowed: id, "),
-    ("[serve]\n", "unknown field `serve`; allowed: mesh, recording, server, stream, zenoh"),
+    ("[serve]\n", "unknown field `serve`; allowed: database, mesh, recording, server, stream, zenoh"),
     ("[[mesh]]\nbuiltin = 'plane'\nwarm = [[0, 0]]\n", r"length 3, got 2 - at `\$.mesh\[0\].warm\[0\]`"),
     ("[[mesh]]\nbuiltin = 'plane'\ncolour = 1\n", r"`colour` - at `\$.mesh\[0\]`; allowed: builtin, cache_mb"),
     ("[stream]\nchunk_size = 0\n", r"`int` >= 1 - at `\$.stream.chunk_size`"),
@@ -248,3 +248,15 @@ def test_the_shipped_example_config_is_valid(tmp_path):
     cat = workers.build_catalog(cfg)  # loads the meshes and warms the configured centres
     assert set(cat.meshes) == {"paper_surface", "plane"}
     assert cat.mesh("paper_surface").cache.stats().entries >= 1
+
+
+def test_a_cached_skill_deleted_by_another_server_is_gone(catalog):
+    """The per-thread read connection of SkillStore.exists sees another process's delete."""
+    rep = handlers.handle_fit(catalog, "paper_surface", msg.FitRequest(name="doomed"))
+    sid = rep["skill"]["id"]
+    catalog.skill(sid)  # cached now, and the store's read connection open
+    assert catalog.store.exists(sid)
+    SkillStore(catalog.store.path).delete(sid)  # another server sharing the file
+    assert not catalog.store.exists(sid)
+    with pytest.raises(NotFoundError):
+        catalog.skill(sid)
