@@ -56,7 +56,7 @@ __all__ = [
 ]
 
 #: plan reply fields that describe the whole plan (PlannedTrajectory.report)
-PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")
+PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling", "cell")
 
 #: default time allowed for one request, s
 DEFAULT_TIMEOUT = 30.0
@@ -564,8 +564,8 @@ class Client:
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
              limits: Any = None, time_scaling: bool = False, period: float | None = None,
-             encoding: Literal["json", "binary"] = "binary",
-             timeout: float | None = None) -> PlannedTrajectory:
+             encoding: Literal["json", "binary"] = "binary", robot: str | None = None,
+             spin: float | None = None, timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
         ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
@@ -577,13 +577,18 @@ class Client:
         ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down. ``period`` (s) sets the cycle period
         (default the demonstration's). ``encoding``: how the samples travel, ``"binary"``
         (default: binary parts, protocol/README.md) or ``"json"`` (the same numbers, bit for
-        bit, several times slower).
+        bit, several times slower). ``robot``: a robot id whose cell the server knows: the plan
+        is checked against its arm (a plan it cannot execute raises RequestRefusedError with
+        code ``unreachable`` or ``collision``, ``details["cell"]`` naming the sample, joint or
+        link and margin) and ``report["cell"]`` carries the chosen tool ``spin`` and the joint
+        path's margins; ``spin`` (rad) fixes the spin about the tool axis instead.
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
                               allow_gouge=allow_gouge, limits=_limits(limits),
-                              time_scaling=time_scaling, period=period, encoding=encoding)
+                              time_scaling=time_scaling, period=period, encoding=encoding,
+                              robot=robot, spin=spin)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
@@ -680,20 +685,24 @@ class Client:
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
                      allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
-                     period: float | None = None,
+                     period: float | None = None, robot: str | None = None,
+                     spin: float | None = None,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge`` / ``period``: as in :meth:`plan`; ``limits`` /
-        ``time_scaling``: its limit check (a refused plan is never streamed).
+        ``tool`` / ``allow_gouge`` / ``period`` / ``robot`` / ``spin``: as in :meth:`plan`
+        (a ``stream_id`` that is a robot's id is checked against that robot's cell even
+        without ``robot``); ``limits`` / ``time_scaling``: its limit check (a refused plan is
+        never streamed).
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
                                      tool=_tool(tool), allow_gouge=allow_gouge, period=period,
-                                     limits=_limits(limits), time_scaling=time_scaling)
+                                     limits=_limits(limits), time_scaling=time_scaling,
+                                     robot=robot, spin=spin)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:

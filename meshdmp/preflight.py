@@ -461,10 +461,10 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
                      hint=f"slow the plan down (a longer period, or time_scaling) or {move}",
                      what="speed", sample=i, t=float(t[i]), joint=f"A{js + 1}",
                      speed_fraction=float(speed_fraction[js]))
-    # links clear of the part (approach, then plan)
+    # links clear of the part (plan, then approach)
     Ca = pr.clearances(Qa)
     C = pr.clearances(Q)
-    for label, CC, samples in (("on the approach from the home pose", Ca, None), ("", C, idx)):
+    for label, CC, samples in (("", C, idx), ("on the approach from the home pose", Ca, None)):
         k, li = (int(v) for v in np.unravel_index(int(np.argmin(CC)), CC.shape))
         if CC[k, li] < cell.limits.clearance:
             i = 0 if samples is None else int(samples[k])

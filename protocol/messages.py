@@ -28,12 +28,14 @@ from msgspec import Meta
 from numpy.typing import NDArray
 
 from meshdmp.errors import (
+    CollisionError,
     LimitExceededError,
     MeshDMPError,
     MessageTooLargeError,
     NotFoundError,
     ProtocolError,
     ToolClearanceError,
+    UnreachableError,
     UnsupportedVersionError,
 )
 from meshdmp.limits import MotionLimits
@@ -82,8 +84,15 @@ INTERNAL = "internal"
 GOUGING = "gouging"
 #: the plan exceeds the motion limits (the error carries ``limits``: violations, peaks, limits)
 LIMITS = "limits"
+#: the robot named in the request cannot execute the plan: out of reach, a joint at its
+#: position limit (inside the cell's margin) or over its speed limit (the error carries
+#: ``cell``: the pre-flight report with ``refused``: what, sample, t, joint, margin)
+UNREACHABLE = "unreachable"
+#: a link of the robot named in the request would hit the part (``cell`` as above, naming
+#: the link and its clearance)
+COLLISION = "collision"
 ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL,
-               GOUGING, LIMITS)
+               GOUGING, LIMITS, UNREACHABLE, COLLISION)
 #: codes meaning "your request is wrong" (the client raises BadRequestError)
 CLIENT_FAULT_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE)
 
@@ -102,6 +111,10 @@ def error_code(exc: BaseException) -> str:
         return GOUGING
     if isinstance(exc, LimitExceededError):
         return LIMITS
+    if isinstance(exc, UnreachableError):
+        return UNREACHABLE
+    if isinstance(exc, CollisionError):
+        return COLLISION
     if isinstance(exc, MeshDMPError):
         return INVALID
     return INTERNAL
@@ -134,6 +147,8 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
         reply["error"]["clearance"] = report.to_dict()
     if code == LIMITS and isinstance(exc, LimitExceededError):
         reply["error"]["limits"] = limits_details(exc)
+    if code in (UNREACHABLE, COLLISION) and isinstance(exc, (UnreachableError, CollisionError)):
+        reply["error"]["cell"] = exc.report
     return reply
 
 
@@ -550,7 +565,12 @@ class PlanBase(Request, frozen=True):
     ``time_scaling`` (bool, default false: a plan over the limits is refused with the code
     ``limits``; true: its phase is slowed until it fits) and ``max_tool_curvature`` (rad of
     tool turn per metre travelled, the crease turn limiter; default
-    :data:`DEFAULT_MAX_TOOL_CURVATURE`). ``start`` and ``centre`` are held as (3,) arrays.
+    :data:`DEFAULT_MAX_TOOL_CURVATURE`), ``robot`` (the id of a robot whose cell the server
+    knows, ``meshdmp serve --cell ID=cell.toml``: the plan is checked against that robot's
+    arm before it is accepted, and a symmetric tool's spin is chosen; default none: no
+    check; a stream whose ``stream_id`` is a robot's id is checked against that robot even
+    without it) and ``spin`` (rad: a fixed spin about the tool axis instead of the chosen
+    one). ``start`` and ``centre`` are held as (3,) arrays.
     """
 
     MAX_BYTES: ClassVar[int] = MAX_PLAN_REQUEST_BYTES
@@ -567,6 +587,8 @@ class PlanBase(Request, frozen=True):
     limits: LimitsField | None = None
     time_scaling: bool = False
     max_tool_curvature: Annotated[float, Meta(ge=1e-3, le=1e6)] = DEFAULT_MAX_TOOL_CURVATURE
+    robot: Id | None = None
+    spin: Annotated[float, Meta(ge=-7.0, le=7.0)] | None = None
 
     def __post_init__(self) -> None:
         _hold(self, "start")
@@ -699,12 +721,12 @@ class WarmupRequest(Request, frozen=True):
 
 
 __all__ = [
-    "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "CentrePath",
+    "BAD_REQUEST", "BUSY", "BUILTIN_DEMOS", "CLIENT_FAULT_CODES", "COLLISION", "CentrePath",
     "DEFAULT_MAX_TOOL_CURVATURE", "Demonstration", "ERROR_CODES", "ErrorDetail", "FitRequest",
     "GOUGING", "GeometryRequest", "INTERNAL", "INVALID", "LIMITS", "Limits",
     "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanBase", "PlanRequest",
     "ReplyEnvelope", "Request", "SkillDeleteRequest", "SkillGetRequest", "SkillRequest",
     "SkillsListRequest", "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec",
-    "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
+    "UNREACHABLE", "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
     "error_reply", "error_reply_for", "limits_details", "ok_reply",
 ]

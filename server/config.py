@@ -33,11 +33,16 @@ Example (every key optional)::
     [recording]                   # MCAP recordings (meshdmp.server.recorder); off if absent
     dir = "recordings"            # fit-*.mcap, plan-*.mcap, stream-*.mcap are written here
 
+    [cells]                       # robot cells (meshdmp.cell): robot id = cell file; a plan
+    robot1 = "cell.toml"          # naming "robot": "robot1", or a stream to stream_id robot1,
+                                  # is checked against that robot's arm
+
     [[mesh]]
     name = "paper_surface"        # the name in keys: meshdmp/v1/plan/paper_surface
     builtin = "paper_surface"     # a meshdmp.surfaces.builtin name ...
     # file = "../shared/meshes/small/torus_1k.obj"   # ... or a mesh file (meshdmp.load_mesh)
     # repair = true
+    # units = "mm"                # the file's length unit: m (default), cm, mm, in
     warm = [[0.0, 0.0, 0.0]]      # centres warmed at start-up
     cache_mb = 512                # geodesic cache size limit
 
@@ -68,8 +73,8 @@ from meshdmp.protocol.codec import XYZ
 from meshdmp.protocol.keys import ID_PATTERN, check_id, check_mesh_name
 from meshdmp.protocol.setpoints import MAX_CHUNK_RECORDS
 
-__all__ = ["ConfigError", "MeshSpec", "ServerConfig", "default_meshes", "load_config",
-           "mesh_spec"]
+__all__ = ["ConfigError", "MeshSpec", "ServerConfig", "cell_spec", "default_meshes",
+           "load_config", "mesh_spec"]
 
 
 @dataclass
@@ -82,6 +87,7 @@ class MeshSpec:
     repair: bool = False
     warm: list[list[float]] = field(default_factory=list)
     cache_mb: float = 512.0
+    units: str = "m"
 
     @property
     def source(self) -> str:
@@ -114,6 +120,8 @@ class ServerConfig:
     worker_nice: int = 10
     record_dir: str | None = None
     warm_kernels: bool = True
+    #: robot id -> cell file
+    cells: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.server_id:
@@ -127,6 +135,17 @@ class ServerConfig:
         if dup:
             raise ConfigError(f"mesh name(s) {', '.join(dup)} configured twice; give each "
                               "[[mesh]] its own name")
+        from meshdmp.cell import load_cell
+        from meshdmp.io import unit_scale
+
+        for m in self.meshes:
+            try:
+                unit_scale(m.units)
+            except ValueError as exc:
+                raise ConfigError(f"mesh {m.name!r}: {exc}") from None
+        for robot, path in self.cells.items():
+            check_id(robot, what="robot id")
+            load_cell(path)  # CellError (a ConfigError) naming the file and the key
 
     @property
     def stream_defaults(self) -> dict[str, Any]:
@@ -143,6 +162,16 @@ class ServerConfig:
         d = dict(d)
         d["meshes"] = [MeshSpec(**m) for m in d.get("meshes", [])]
         return cls(**d)
+
+
+def cell_spec(value: str) -> tuple[str, str]:
+    """``(robot id, cell file)`` of a ``--cell ID=FILE`` word (ConfigError if malformed)."""
+    robot, sep, path = value.partition("=")
+    if not sep or not robot or not path:
+        raise ConfigError(f"--cell {value!r}: expected ROBOT_ID=CELL_FILE (e.g. "
+                          "robot1=cell.toml)")
+    check_id(robot, what="robot id")
+    return robot, path
 
 
 def mesh_spec(value: str, *, base: Path | None = None) -> MeshSpec:
@@ -218,6 +247,7 @@ class _MeshTable(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     builtin: str | None = None
     file: str | None = None
     repair: bool = False
+    units: Literal["m", "cm", "mm", "in"] = "m"
     warm: list[XYZ] = msgspec.field(default_factory=list)
     cache_mb: Annotated[float, Meta(gt=0)] = 512.0
 
@@ -228,6 +258,8 @@ class _ConfigFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     stream: _StreamTable = msgspec.field(default_factory=_StreamTable)
     recording: _RecordingTable = msgspec.field(default_factory=_RecordingTable)
     mesh: list[_MeshTable] | _MeshTable = msgspec.field(default_factory=list)
+    cells: dict[Annotated[str, Meta(pattern=ID_PATTERN)], str] = msgspec.field(
+        default_factory=dict)
 
 
 def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) -> ServerConfig:
@@ -262,7 +294,12 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
         for key in ("skills_db", "zenoh_config", "record_dir"):
             if isinstance(values.get(key), str) and not Path(values[key]).is_absolute():
                 values[key] = str(base / values[key])
+        values["cells"] = {robot: str(base / f) if not Path(f).is_absolute() else f
+                           for robot, f in conf.cells.items()}
     extra_meshes = overrides.pop("meshes", None)
+    extra_cells = overrides.pop("cells", None)
+    if extra_cells:
+        values["cells"] = {**values.get("cells", {}), **extra_cells}
     values.update({k: v for k, v in overrides.items() if v is not None})
     if extra_meshes:
         meshes = list(extra_meshes)
@@ -287,6 +324,7 @@ def _mesh_from_toml(m: _MeshTable, i: int, base: Path, path: Path) -> MeshSpec:
     spec = mesh_spec(m.builtin or m.file or "", base=base)
     spec.name = check_mesh_name(spec.name if m.name is None else m.name)
     spec.repair = m.repair
+    spec.units = m.units
     spec.warm = [list(c) for c in m.warm]
     spec.cache_mb = m.cache_mb
     return spec

@@ -43,12 +43,15 @@ class MeshEntry:
     cache : meshdmp.GeodesicCache
     source : str
         ``"builtin:<name>"`` or the file path it was loaded from.
+    file_units : str
+        The length unit the file was read in (converted to metres on loading).
     """
 
     name: str
     mesh: Any
     cache: Any
     source: str
+    file_units: str = "m"
     _geometry: bytes | None = field(default=None, repr=False)
     _hash: str = field(default="", repr=False)
 
@@ -68,11 +71,28 @@ class MeshEntry:
             self._hash = "sha256:" + hashlib.sha256(body).hexdigest()
         return self._hash
 
+    @property
+    def extent(self) -> float:
+        """Largest bounding-box side, m."""
+        from meshdmp.io import mesh_extent
+
+        return mesh_extent(self.mesh.vertices)
+
+    @property
+    def warning(self) -> str | None:
+        """The implausible-extent warning (:func:`meshdmp.io.extent_warning`), or None."""
+        from meshdmp.io import extent_warning
+
+        return extent_warning(self.extent, self.file_units, what=f"mesh {self.name!r}")
+
     def info(self) -> dict[str, Any]:
-        """JSON-able description (the mesh's own ``info()`` plus name, source, units and
-        content hash)."""
+        """JSON-able description (the mesh's own ``info()`` plus name, source, units (of the
+        served coordinates: always metres), ``file_units`` (the unit the file was read in and
+        converted from), ``extent`` (largest bounding-box side, m), ``warning`` (an extent
+        implausible for a workpiece, naming the likely unit; else null) and content hash)."""
         info = dict(self.mesh.info())
-        info.update(name=self.name, source=self.source, units="m", hash=self.hash)
+        info.update(name=self.name, source=self.source, units="m", file_units=self.file_units,
+                    extent=self.extent, warning=self.warning, hash=self.hash)
         return info
 
 
@@ -86,6 +106,8 @@ class Catalog:
     store: SkillStore
     server: str = "meshdmp"
     recordings: Any = None
+    #: robot id -> :class:`meshdmp.cell.Cell` (``meshdmp serve --cell ID=FILE``)
+    cells: dict[str, Any] = field(default_factory=dict)
     _skills: OrderedDict[str, tuple[Any, Any]] = field(default_factory=OrderedDict, repr=False)
 
     def mesh(self, name: str) -> MeshEntry:
@@ -95,6 +117,24 @@ class Catalog:
         except KeyError:
             raise NotFoundError(f"mesh {name!r} is not served by {self.server}; it serves "
                                 f"{', '.join(sorted(self.meshes)) or 'no meshes'}") from None
+
+    def cell(self, robot: str) -> Any:
+        """The cell of robot ``robot`` (NotFoundError names the known robots)."""
+        try:
+            return self.cells[robot]
+        except KeyError:
+            raise NotFoundError(
+                f"robot {robot!r} has no cell on {self.server}; it knows "
+                f"{', '.join(sorted(self.cells)) or 'no robots'} (start the server with "
+                f"--cell {robot}=cell.toml)") from None
+
+    def robot_of(self, req: msg.PlanRequest | msg.StreamStartRequest) -> str | None:
+        """The robot a request is checked against: its ``robot``, else a stream's
+        ``stream_id`` when that is a robot's id; None: no cell check."""
+        if req.robot is not None:
+            return req.robot
+        sid = getattr(req, "stream_id", None)
+        return sid if sid is not None and sid in self.cells else None
 
     def skill(self, skill_id: str) -> tuple[Any, Any]:
         """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached).
@@ -282,6 +322,14 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
     sample), or with ``req.time_scaling`` is rolled out again with the phase slowed
     (period times :meth:`~meshdmp.limits.MotionLimits.time_scale`, a few rounds) until it
     fits, and says so in ``report["time_scaling"]``.
+
+    For a request naming a robot (``req.robot``, or a stream whose ``stream_id`` is a
+    robot's id: :meth:`Catalog.robot_of`), the plan is checked against that robot's cell
+    (:func:`meshdmp.preflight.preflight`: reach as one joint path, joint position and speed
+    limits, the links clear of the part, the approach from home); a plan the arm cannot
+    execute raises :class:`~meshdmp.errors.UnreachableError` (code ``unreachable``) or
+    :class:`~meshdmp.errors.CollisionError` (``collision``). The orientations are turned by
+    the chosen tool spin and ``report["cell"]`` carries the margins.
     """
     from meshdmp.limits import MotionLimits
 
@@ -309,16 +357,27 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
                    "what": f"the phase runs {factor:.4g}x slower (period {period:.4g} s -> "
                            f"{period * factor:.4g} s) so that the peaks fit the limits; the "
                            "duration is unchanged"}
-    seconds = time.perf_counter() - t0
     n = len(traj.t)
-    quats = tool.quaternions if req.orientation else None
+    quaternions = tool.quaternions
+    cell_report = None
+    robot = cat.robot_of(req)
+    if robot is not None:
+        from meshdmp.preflight import preflight, spin_orientations
+
+        checked = preflight(cat.cell(robot), mesh, entry.mesh, traj.t, traj.positions,
+                            quaternions, robot=robot, spin=req.spin)
+        quaternions = spin_orientations(quaternions, checked.spin)
+        cell_report = checked.to_dict()
+    seconds = time.perf_counter() - t0
+    quats = quaternions if req.orientation else None
     clearance = None
     if req.tool is not None:
-        clearance = _clearance(entry, traj, normals, tool.quaternions if req.orientation
-                               else None, req)
+        clearance = _clearance(entry, traj, normals, quats, req)
     centres = getattr(traj, "centres", None)
     report = {"peaks": peaks.to_dict(), "limits": limits.to_dict(),
               "tool_orientation": tool.summary(traj.t), "time_scaling": scaling}
+    if cell_report is not None:
+        report["cell"] = cell_report
     return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
                 velocities=np.asarray(traj.velocities, float),
                 normals=np.asarray(normals, float),

@@ -47,12 +47,13 @@ def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
         mesh = surfaces.builtin(spec.builtin)
     else:
         assert spec.file is not None  # a MeshSpec names a built-in or a file (mesh_spec)
-        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair)
+        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair, units=spec.units)
     cache = mesh.cache  # the mesh's own GeodesicCache: fit and rollout use it
     cache.max_bytes = int(spec.cache_mb * 2**20)
     if spec.warm:
         cache.warm([mesh.project(c) for c in spec.warm])
-    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source)
+    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source,
+                              file_units=spec.units)
 
 
 def build_catalog(config: ServerConfig) -> handlers.Catalog:
@@ -63,8 +64,11 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
         from .recorder import WorkerRecordings
 
         recordings = WorkerRecordings(config.record_dir, config.server_id)
+    from meshdmp.cell import load_cell
+
+    cells = {robot: load_cell(path) for robot, path in config.cells.items()}
     return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
-                            server=config.server_id, recordings=recordings)
+                            server=config.server_id, recordings=recordings, cells=cells)
 
 
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:

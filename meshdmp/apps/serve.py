@@ -19,6 +19,10 @@ examples:
                                               on every interface, with access control
   meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
   meshdmp serve --mesh panel --record-dir recordings   MCAP of every fit, plan and stream
+  meshdmp serve --mesh hood=hood.stl --units mm --cell robot1=cell.toml
+                                              a CAD export in millimetres, and a robot cell:
+                                              plans naming "robot": "robot1" (and streams to
+                                              stream id robot1) are checked against its arm
 
 Without access control (an `access_control` section in --zenoh-config) the server
 listens on loopback only; `python -m meshdmp.server.acl DIR` writes the credentials and
@@ -44,6 +48,13 @@ def register(subparsers: Any) -> None:
                    help="a centre to warm at start-up (repeatable)")
     p.add_argument("--repair", action="store_true",
                    help="apply the documented repairs to mesh files given with --mesh")
+    p.add_argument("--units", choices=("m", "cm", "mm", "in"),
+                   help="length unit of the mesh files given with --mesh (default m); they "
+                   "are converted to metres (everything inside is SI)")
+    p.add_argument("--cell", action="append", metavar="ROBOT_ID=CELL_FILE",
+                   help="a robot cell (TOML: robot model, tool, part poses; README 'Robot "
+                   "cells'): plans naming that robot, and streams to that stream id, are "
+                   "checked against its arm before they are accepted (repeatable)")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint to listen on (default tcp/127.0.0.1:7447; repeatable; "
                    "'none' to listen nowhere, e.g. behind a router)")
@@ -177,19 +188,26 @@ def _warm_specs(config: Any, warm: list[str] | None) -> None:
 
 def build_config(args: argparse.Namespace) -> Any:
     """The ServerConfig for parsed ``serve`` arguments."""
-    from meshdmp.server.config import load_config, mesh_spec
+    from meshdmp.errors import ConfigError
+    from meshdmp.server.config import cell_spec, load_config, mesh_spec
 
     meshes = None
     if args.mesh:
         meshes = [mesh_spec(m) for m in args.mesh]
         for m in meshes:
             m.repair = bool(args.repair)
+            if m.file:   # built-in surfaces are generated in metres
+                m.units = args.units or "m"
+    elif args.units:
+        raise ConfigError("--units applies to the mesh files given with --mesh; in a TOML "
+                          "file give units = \"mm\" in the [[mesh]] table")
+    cells = dict(cell_spec(c) for c in args.cell or [])
     listen = [] if args.listen == ["none"] else args.listen
     config = load_config(args.config, meshes=meshes, listen=listen, connect=args.connect,
                          mode=args.mode, multicast=args.multicast,
                          zenoh_config=args.zenoh_config, server_id=args.server_id,
                          workers=args.workers, skills_db=args.skills_db,
-                         record_dir=args.record_dir)
+                         record_dir=args.record_dir, cells=cells or None)
     _warm_specs(config, args.warm)
     return config
 
@@ -231,6 +249,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
                   + ". Ctrl-C to stop.", file=sys.stderr, flush=True)
             print(f"meshdmp serve: streamer threads get {probe(config.realtime_priority)[1]}",
                   file=sys.stderr, flush=True)
+            for name, info in sorted(server.mesh_infos.items()):
+                if info.get("warning"):
+                    print(f"meshdmp serve: WARNING: {info['warning']}", file=sys.stderr,
+                          flush=True)
+            for robot, path in sorted(config.cells.items()):
+                print(f"meshdmp serve: robot {robot}: cell {path} (plans naming "
+                      f"\"robot\": \"{robot}\" and streams to {robot} are checked)",
+                      file=sys.stderr, flush=True)
             if config.warm_kernels:
                 print(f"meshdmp serve: fit, plan and stream kernels compiled (or loaded from "
                       f"numba's cache) in {server.pool.warm_seconds:.1f} s per worker, before "

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from cell_shapes import folded_sheet_arrays
 from meshdmp import Mesh, surfaces
 from meshdmp.cell import parse_cell
 from meshdmp.errors import CollisionError, UnreachableError
@@ -39,18 +40,10 @@ def sheet(size=0.6, n=13):
     return Mesh(V, np.array(F), name="sheet")
 
 
-def folded_sheet(floor=0.6, wall=1.4, width=0.8, spacing=0.05):
-    """An L: a floor along +x (z = 0, x in [0, floor]) folded up into a wall at x = 0."""
-    s = np.concatenate([np.linspace(-wall, 0, int(wall / spacing) + 1)[:-1],
-                        np.linspace(0, floor, int(floor / spacing) + 1)])
-    x, z = np.where(s < 0, 0.0, s), np.where(s < 0, -s, 0.0)
-    y = np.linspace(-width / 2, width / 2, int(width / spacing) + 1)
-    nu, nv = len(s), len(y)
-    V = np.array([[x[i], y[j], z[i]] for i in range(nu) for j in range(nv)])
-    F = [[i * nv + j, (i + 1) * nv + j, i * nv + j + 1] for i in range(nu - 1) for j in range(nv - 1)]
-    F += [[(i + 1) * nv + j, (i + 1) * nv + j + 1, i * nv + j + 1]
-          for i in range(nu - 1) for j in range(nv - 1)]
-    return Mesh(V, np.array(F), name="folded")
+def folded_sheet():
+    """An L: a floor along +x (z = 0, x in [0, 0.6]) folded up into a wall 1.4 m high at x = 0."""
+    V, F = folded_sheet_arrays()
+    return Mesh(V, F, name="folded")
 
 
 def cell_with(pose, **limits):
@@ -143,13 +136,18 @@ def test_link_through_the_part_is_a_collision():
     """A wall between the robot and the pattern: the plan on the floor is within reach, but
     the arm's links pass through the wall."""
     mesh = folded_sheet()
-    cell = cell_with([0.3, 0.0, 0.1, 0, 0, 0])   # the wall at x = 0.3 m, 1.4 m high
+    # the wall at x = 0.3 m, 1.4 m high; the arm's home upright (the default home, bent
+    # forward, is itself in the wall: test_part_through_the_home_pose_is_a_collision)
+    cell = parse_cell({"robot": {"home_deg": [0, 0, 0, 0, 0, 0, 0]},
+                       "parts": {"part": {"pose": [0.3, 0.0, 0.1, 0, 0, 0]}}}, path="cell.toml")
     t, P, Q = circle_plan([0.3, 0.0])            # the circle 0.6 m in front of the base
     with pytest.raises(CollisionError) as e:
         preflight(cell, "part", mesh, t, P, Q, robot="robot1", spin=0.0)
     ref = e.value.report["refused"]
+    assert ref["what"] == "collision" and not ref["approach"]
     assert ref["link"].startswith("lbr_iiwa_link_") and ref["clearance"] < 0.01
-    assert "link lbr_iiwa_link_" in str(e.value)
+    assert f"link {ref['link']} passes" in str(e.value)
+    assert f"plan sample {ref['sample']} (t = {ref['t']:.3f} s)" in str(e.value)
 
 
 def test_part_through_the_home_pose_is_a_collision(flat):
