@@ -34,6 +34,7 @@ from meshdmp.errors import (
     MessageTooLargeError,
     NotFoundError,
     ProtocolError,
+    StoreUnavailableError,
     ToolClearanceError,
     UnreachableError,
     UnsupportedVersionError,
@@ -78,6 +79,9 @@ NOT_FOUND = "not_found"
 INVALID = "invalid"
 #: the server is overloaded or shutting down: retry later
 BUSY = "busy"
+#: a resource the request needs (the skill store's database) cannot be reached now: retry
+#: after ``error.retry_after_s`` seconds
+UNAVAILABLE = "unavailable"
 #: a server bug; the server stays up
 INTERNAL = "internal"
 #: the plan's tool body gouges or hits the mesh (the error carries a ``clearance`` summary)
@@ -92,7 +96,7 @@ UNREACHABLE = "unreachable"
 #: the link and its clearance)
 COLLISION = "collision"
 ERROR_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE, NOT_FOUND, INVALID, BUSY, INTERNAL,
-               GOUGING, LIMITS, UNREACHABLE, COLLISION)
+               GOUGING, LIMITS, UNAVAILABLE, UNREACHABLE, COLLISION)
 #: codes meaning "your request is wrong" (the client raises BadRequestError)
 CLIENT_FAULT_CODES = (BAD_REQUEST, UNSUPPORTED_VERSION, TOO_LARGE)
 
@@ -115,6 +119,8 @@ def error_code(exc: BaseException) -> str:
         return UNREACHABLE
     if isinstance(exc, CollisionError):
         return COLLISION
+    if isinstance(exc, StoreUnavailableError):
+        return UNAVAILABLE
     if isinstance(exc, MeshDMPError):
         return INVALID
     return INTERNAL
@@ -149,6 +155,8 @@ def error_reply_for(server: str, exc: BaseException) -> dict[str, Any]:
         reply["error"]["limits"] = limits_details(exc)
     if code in (UNREACHABLE, COLLISION) and isinstance(exc, (UnreachableError, CollisionError)):
         reply["error"]["cell"] = exc.report
+    if code == UNAVAILABLE and isinstance(exc, StoreUnavailableError):
+        reply["error"]["retry_after_s"] = exc.retry_after_s
     return reply
 
 
@@ -727,6 +735,7 @@ __all__ = [
     "MeshesRequest", "NOT_FOUND", "PROTOCOL_VERSION", "PlanBase", "PlanRequest",
     "ReplyEnvelope", "Request", "SkillDeleteRequest", "SkillGetRequest", "SkillRequest",
     "SkillsListRequest", "StreamStartRequest", "StreamStopRequest", "TOO_LARGE", "ToolSpec",
-    "UNREACHABLE", "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply", "encode", "error_code",
+    "UNAVAILABLE", "UNREACHABLE", "UNSUPPORTED_VERSION", "WarmupRequest", "decode_reply",
+    "encode", "error_code",
     "error_reply", "error_reply_for", "limits_details", "ok_reply",
 ]
