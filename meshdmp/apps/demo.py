@@ -7,9 +7,15 @@ The paper's fender experiment (§IV-B) as a service run:
    part with a crest) and recording to ``<out>/server/``;
 2. fit the fender ellipse (diameter ratio 4 across the crest, alpha = 10, N = 20, 2.5 s
    period: 0.126 m/s peak, a polishing speed) through a query;
-3. plan one period through a query; with the iiwa14, check the plan's reach (inverse
-   kinematics over the plan; an unreachable plan is refused before anything moves);
-4. run the robot-side bridge in this process (a thread) with the simulated robot (``--robot``:
+3. plan one period through a query; with the iiwa14 the plan names robot ``robot1``, whose
+   cell file ships with the package (:data:`CELL_FILE`: the arm, the disc tool, the fender's
+   pose) and which the server was started with (``--cell robot1=...``): the server checks the
+   arm's joint path along the plan and chooses the disc's free spin for the largest joint
+   margins; the demo prints the spin and the margins (an unexecutable plan is refused before
+   anything moves);
+4. run the robot-side bridge for ``robot1`` in this process (a thread) with the simulated robot
+   placed by the same cell file, which re-checks the buffered set-points against it before the
+   arm moves (``--robot``:
    the KUKA LBR iiwa 14 in pybullet pressing ~10 N on the part, by default; ``point-mass``:
    the free 6-DoF impedance mass) and the bridge's DEFAULT limits, subscribed before the
    stream starts and recording to ``<out>/bridge.mcap`` (commanded and followed poses; with
@@ -28,6 +34,7 @@ About 40 s with the default 15 s stream.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import socket
@@ -39,6 +46,10 @@ from pathlib import Path
 from typing import Any
 
 MESH = "fender"
+#: the robot the demo plans for and streams to (the stream's id: the server checks it against
+#: this robot's cell), and its cell file, shipped with the package
+ROBOT_ID = "robot1"
+CELL_FILE = Path(__file__).with_name("demo_cell.toml")
 #: the fit's gains (paper §IV-B: alpha = 10, beta = alpha / 4, N = 20)
 DEMO_ALPHA, DEMO_N_BASIS = 10.0, 20
 #: how late the bridge's 1 kHz loop may fall behind the wall clock with the simulated iiwa14
@@ -128,20 +139,20 @@ class _BridgeThread:
     """``run_bridge`` in a thread of this process (the robot PC's side of the demo)."""
 
     def __init__(self, session: Any, stream_id: str, robot: Any, recorder: Any, config: Any,
-                 mesh: Any) -> None:
+                 mesh: Any, checks: Any = ()) -> None:
         self.ready = threading.Event()
         self.report: Any = None
         self.error: BaseException | None = None
-        self._args = (session, stream_id, robot, recorder, config, mesh)
+        self._args = (session, stream_id, robot, recorder, config, mesh, checks)
         self.thread = threading.Thread(target=self._run, name="demo-bridge", daemon=True)
 
     def _run(self) -> None:
         from meshdmp.client.bridge import run_bridge
 
-        session, stream_id, robot, recorder, config, mesh = self._args
+        session, stream_id, robot, recorder, config, mesh, checks = self._args
         try:
             self.report = run_bridge(session, stream_id, robot, recorder, config=config,
-                                     mesh=mesh, ready=self.ready)
+                                     mesh=mesh, ready=self.ready, checks=checks)
         except BaseException as exc:  # reported by the demo
             self.error = exc
             self.ready.set()
@@ -181,6 +192,22 @@ def _print_iiwa(tr: dict[str, Any]) -> None:
               f"of compute ({tr['sim_seconds'] / tr['wall_seconds']:.1f}x real time)")
 
 
+def _print_cell(cell: dict[str, Any]) -> None:
+    """The server's pre-flight of the plan in robot1's cell: the chosen spin, the margins."""
+    if not cell:
+        raise RuntimeError("the plan reply carries no cell report: the server does not know "
+                           f"robot {ROBOT_ID!r} (started without --cell {ROBOT_ID}=...)")
+    m = cell["position_margin_deg"]
+    print(f"      cell {ROBOT_ID} ({CELL_FILE.name}): disc spin about the tool axis "
+          f"{cell['spin_deg']:.1f} deg ({'chosen for the largest joint margins' if cell['spin_chosen'] else 'fixed'}); "
+          f"joint margins to the position limits "
+          + ", ".join(f"{j} {v:.0f}" for j, v in zip(cell["joints"], m))
+          + f" deg (smallest {cell['position_margin_min_deg']:.1f} deg, "
+          f"{cell['position_margin_joint']}); peak joint speed "
+          f"{100 * cell['speed_fraction_peak']:.0f} % of the limit ({cell['speed_joint']}); "
+          f"links at least {cell['clearance'] * 1e3:.0f} mm from the part")
+
+
 def _print_bridge(report: Any) -> None:
     r = report
     print(f"  bridge: {r.received} set-points received, {r.accepted} accepted, "
@@ -191,6 +218,9 @@ def _print_bridge(report: Any) -> None:
         stop = f"; stop ramp {r.stop_duration * 1e3:.0f} ms over {r.stop_distance * 1e3:.2f} mm"
     if r.detect_delay is not None and r.outcome != "completed":
         stop += f"; acted {r.detect_delay * 1e3:+.1f} ms from the buffer running dry"
+    for _, kind, msg in r.events:
+        if kind == "preflight":
+            print(f"  bridge pre-flight in its cell: {msg}")
     print(f"  watchdog: {r.outcome} ({r.message or 'no fault'}){stop}")
     print(f"  1 kHz loop: {r.ticks} ticks, lateness p99 {r.p99_lateness * 1e3:.3f} ms, max "
           f"{r.max_lateness * 1e3:.3f} ms; largest step {r.max_step * 1e3:.3f} mm, "
@@ -244,7 +274,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     """Run the demo; 0 if the stream arrived complete and the bridge played all of it."""
     from meshdmp import surfaces
     from meshdmp.client.bridge import BridgeConfig
-    from meshdmp.apps.bridge_cmd import make_robot
+    from meshdmp.apps.bridge_cmd import cell_tool, make_robot
     from meshdmp.apps.client_cmds import print_stream_report
     from meshdmp.client.client import Client, new_stream_id
     from meshdmp.apps.plots import plot_recording
@@ -265,9 +295,11 @@ def main(args: argparse.Namespace | None = None) -> int:
     mesh = surfaces.builtin(MESH)
     print(f"[1/6] starting `meshdmp serve` ({MESH}: a 0.5 m x 0.3 m doubly curved part with a "
           f"crest) on {endpoint}, skills in {db}, recording to {rec_dir}/ ...", flush=True)
+    sim = robot_kind == "iiwa14"
+    cell_args = ["--cell", f"{ROBOT_ID}={CELL_FILE}"] if sim else []
     with open(out / "demo_server.log", "w") as log:
         proc = start_server_process(endpoint, db, server_id, [MESH],
-                                    extra=["--record-dir", str(rec_dir)], log=log)
+                                    extra=["--record-dir", str(rec_dir), *cell_args], log=log)
     t_all = time.monotonic()
     report = bridge_report = None
     robot = None
@@ -292,7 +324,7 @@ def main(args: argparse.Namespace | None = None) -> int:
             print("[3/6] planning one period through a query ...", flush=True)
             t0 = time.monotonic()
             # checked by the server against the bridge's default limits, as the bridge will
-            traj = c.plan(MESH, sid, duration=fit["period"])
+            traj = c.plan(MESH, sid, duration=fit["period"], robot=ROBOT_ID if sim else None)
             import numpy as np
 
             speed = float(np.linalg.norm(traj.velocities, axis=1).max())
@@ -304,8 +336,12 @@ def main(args: argparse.Namespace | None = None) -> int:
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "
                   f"rotation {rate:.2f} rad/s")
-            sim = robot_kind == "iiwa14"
+            if sim:
+                _print_cell(traj.report.get("cell") or {})
+            # with robot1's cell the server pre-flights the 15 s plan before its first chunk
+            # (seconds on a busy machine): the bridge waits longer for it
             cfg = BridgeConfig(server_id=server_id,
+                               start_timeout=60.0 if sim else BridgeConfig.start_timeout,
                                prebuffer=DEMO_SIM_PREBUFFER if sim else DEMO_PREBUFFER,
                                max_lateness=DEMO_SIM_MAX_LATENESS if sim else BridgeConfig.max_lateness)
             print(f"      bridge limits (the defaults): {cfg.max_speed:g} m/s, "
@@ -314,21 +350,25 @@ def main(args: argparse.Namespace | None = None) -> int:
                   f"{cfg.prebuffer * 1e3:g} ms"
                   + (f"; the loop may run up to {cfg.max_lateness:g} s late (the arm's physics "
                      "runs inside the tick: see meshdmp/apps/demo.py)" if sim else ""))
-            robot = make_robot(robot_kind, mesh)
-            if robot_kind == "iiwa14":
-                t0 = time.monotonic()
-                qs = robot.check_reach(traj.positions, q, every=10)
-                first = Pose.of(traj.positions[0], q[0])
-                robot.start_at(first)
-                b = robot.part_pose.position
-                print(f"      iiwa14: the part's frame at ({b[0]:.3f}, {b[1]:.3f}, {b[2]:.3f}) m "
-                      f"in the robot's base frame; the plan is within reach ({len(qs)} inverse "
-                      f"kinematics solutions in {time.monotonic() - t0:.2f} s); the arm waits "
-                      "at the plan's start")
+            checks: list[Any] = []
+            if sim:
+                from meshdmp.cell import load_cell
+                from meshdmp.client.bridge.cell_check import CellCheck
+
+                cell = load_cell(CELL_FILE)
+                placed = cell.part(MESH)
+                robot = make_robot(robot_kind, mesh, Pose.of(placed.position, placed.orientation),
+                                   cell_tool(cell))
+                checks.append(CellCheck(cell, MESH, mesh, ROBOT_ID))
+                print(f"      iiwa14 placed by the same cell file: the part's frame at "
+                      f"{placed.pose[:3]} m, yaw {math.degrees(placed.pose[5]):.0f} deg; the bridge "
+                      "re-checks the set-points it buffers before the arm moves")
+            else:
+                robot = make_robot(robot_kind, mesh)
 
             print(f"[4/6] bridge + {robot_kind} subscribed; streaming {duration:g} "
                   "s of set-points at 1 kHz (10 per message, 100 Hz) ...", flush=True)
-            stream_id = new_stream_id()
+            stream_id = ROBOT_ID if sim else new_stream_id()
             chunks: list[Any] = []
             recorder = Recorder(out / "bridge.mcap", mesh=mesh,
                                 metadata={"role": "bridge", "stream_id": stream_id,
@@ -336,10 +376,12 @@ def main(args: argparse.Namespace | None = None) -> int:
                                           "robot": robot_kind})
             try:
                 with c.open_stream(stream_id) as rx:
-                    bridge = _BridgeThread(c.session, stream_id, robot, recorder, cfg, mesh)
+                    bridge = _BridgeThread(c.session, stream_id, robot, recorder, cfg, mesh,
+                                           checks)
                     bridge.start()
                     t0 = time.monotonic()
-                    rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration)
+                    rep = c.start_stream(MESH, sid, stream_id=stream_id, duration=duration,
+                                         robot=ROBOT_ID if sim else None)
                     print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
                           f"{stream_id} on {rep['setpoints_key']}", flush=True)
                     report = rx.run(timeout=30.0, on_chunk=chunks.append)

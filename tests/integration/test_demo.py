@@ -29,7 +29,12 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert "bridge limits (the defaults): 1 m/s, 6 rad/s" in out
     speed = float(re.search(r"peak speed ([\d.]+) m/s", out).group(1))
     assert 0.05 < speed <= 0.15
-    assert "the plan is within reach" in out
+    # the shipped cell: the server chose the disc's spin and reports the joint margins
+    m = re.search(r"disc spin about the tool axis (-?[\d.]+) deg \(chosen.*joint margins to the "
+                  r"position limits A1 \d+, .*A7 \d+ deg \(smallest ([\d.]+) deg", out)
+    assert m, out
+    assert float(m.group(2)) >= 5.0  # the cell's joint_margin_deg
+    assert re.search(r"bridge pre-flight in its cell: \d+ buffered set-points checked", out), out
     m = re.search(r"tangential error RMS ([\d.]+) mm, max ([\d.]+) mm; orientation RMS ([\d.]+) "
                   r"deg, max ([\d.]+) deg", out)
     assert m, out
