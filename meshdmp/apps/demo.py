@@ -362,7 +362,8 @@ def main(args: argparse.Namespace | None = None) -> int:
                 checks.append(CellCheck(cell, MESH, mesh, ROBOT_ID))
                 print(f"      iiwa14 placed by the same cell file: the part's frame at "
                       f"{placed.pose[:3]} m, yaw {math.degrees(placed.pose[5]):.0f} deg; the bridge "
-                      "re-checks the set-points it buffers before the arm moves")
+                      "re-checks the set-points it buffers before the arm moves, then the simulated arm "
+                      "waits 5 cm above the stream's first one")
             else:
                 robot = make_robot(robot_kind, mesh)
 
@@ -384,6 +385,10 @@ def main(args: argparse.Namespace | None = None) -> int:
                                          robot=ROBOT_ID if sim else None)
                     print(f"      planned on the server in {rep['plan_seconds']:.2f} s; stream "
                           f"{stream_id} on {rep['setpoints_key']}", flush=True)
+                    # the bridge ends after the stream: its jitter buffer, its pre-flight and the
+                    # approach come first, and the simulated arm runs behind the wall clock on a
+                    # busy machine; wait for its final state that long
+                    rx.BRIDGE_GRACE = 60.0 + duration
                     report = rx.run(timeout=30.0, on_chunk=chunks.append)
                     bridge_report = bridge.join(timeout=30.0 + duration)
                 print(f"      streamed and played out in {time.monotonic() - t0:.1f} s")

@@ -40,8 +40,10 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert m, out
     rms_mm, max_mm, rms_deg, max_deg = map(float, m.groups())
     assert 0 < rms_mm <= max_mm and rms_mm <= 2.0 and 0 < rms_deg <= max_deg and rms_deg <= 0.5
-    f = re.search(r"contact force \(20 ms mean\) ([\d.]+) \+- ([\d.]+) N, ([\d.]+) % of the run", out)
-    assert f and abs(float(f.group(1)) - 10.0) < 2.0, out
+    f = re.search(r"contact force \(20 ms mean, over the ([\d.]+) s of contact\) ([\d.]+) \+- "
+                  r"([\d.]+) N, ([\d.]+) % within", out)
+    assert f and float(f.group(1)) > 2.5 and abs(float(f.group(2)) - 10.0) < 2.0, out
+    assert float(f.group(4)) >= 90.0  # over the contact phase: the approach is reported apart
     assert "joint limits (KUKA's LBR iiwa 14 R820): 0 violations" in out
     assert re.search(r"simulation: [\d.]+ s simulated in [\d.]+ s of compute", out)
     assert "server stopped (exit code 0)" in out
@@ -60,10 +62,16 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     e = np.linalg.norm(Pc - Pf, axis=1)
     assert np.percentile(e, 50) < 2e-3
     assert np.degrees(quaternion_angle(Qc, Qf).max()) < 1.0
-    # every commanded pose is on the fender (the bridge's surface check held), and steps are small
+    # the arm waited 5 cm above the plan's start; from the end of its approach on every
+    # commanded pose is on the fender (the bridge's surface check held), and steps are small
     mesh = surfaces.builtin("fender")
     surface = SurfaceDistance(mesh.vertices, mesh.faces)
-    assert max(surface.distance(p, 0.01) for p in Pc[::10]) <= 0.002
+    d = np.array([surface.distance(p, 0.1) for p in Pc])
+    above = np.flatnonzero(np.abs(d - 0.05) < 1e-3)  # waiting 5 cm above the start
+    assert len(above)
+    on = np.flatnonzero(d <= 0.002)
+    assert len(on) and (d[on[0]:] <= 0.002).all() and len(d) - on[0] >= 3000
+    Pc = Pc[above[0]:]  # the simulated arm was placed there (RobotBackend.prepare)
     assert np.linalg.norm(np.diff(Pc, axis=0), axis=1).max() <= 1.0 / 1000 * (1 + 1e-9)
 
     # the pictures
