@@ -730,6 +730,12 @@ class Iiwa14Robot(RobotBackend):
         assert pose is not None  # the arm's TCP is always known
         return pose
 
+    def _holds_rest(self, p: np.ndarray, q: np.ndarray) -> bool:
+        """``(p, q)`` (mesh frame) is the TCP pose the arm rests at now."""
+        x, R = self._to_part(self._x, self._R)
+        return bool(np.abs(p - x).max() < 1e-9
+                    and abs(abs(float(q @ matrix_to_quaternion(R))) - 1.0) < 1e-12)
+
     def _rest_at(self, q: np.ndarray, on_part: bool) -> None:
         """Put the arm at rest at ``q``; the reference restarts at the next command."""
         with self._lock:
@@ -887,6 +893,13 @@ class Iiwa14Robot(RobotBackend):
                 raise ValueError(f"command time went backwards: {t} < {self._t}")
             if self.start_blocked is not None:
                 raise StartPoseCollisionError(self.start_blocked)
+            if not self._prepared and self._xd is None and self._holds_rest(p, q):
+                # at rest where it was built, told to stay there (a bridge waiting for its
+                # stream): nothing to simulate until a plan places the arm or moves it
+                self._t = float(t)
+                self._cmd = Pose(p, q)
+                self._wall += time.perf_counter() - w0
+                return
             if self._prepared:
                 self._followed = True
             patch = self._patch

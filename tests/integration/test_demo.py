@@ -71,8 +71,14 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert len(above)
     on = np.flatnonzero(d <= 0.002)
     assert len(on) and (d[on[0]:] <= 0.002).all() and len(d) - on[0] >= 3000
-    Pc = Pc[above[0]:]  # the simulated arm was placed there (RobotBackend.prepare)
-    assert np.linalg.norm(np.diff(Pc, axis=0), axis=1).max() <= 1.0 / 1000 * (1 + 1e-9)
+    # one jump at most, while waiting: the simulated arm placed from its parked pose (5 cm off
+    # the part) to 5 cm above the stream's first set-point (RobotBackend.prepare); every
+    # commanded step after it at most max_speed / 1 kHz
+    steps = np.linalg.norm(np.diff(Pc, axis=0), axis=1)
+    big = np.flatnonzero(steps > 1.0 / 1000 * (1 + 1e-9))
+    assert len(big) <= 1, steps[big]
+    if len(big):
+        assert big[0] < on[0] and abs(d[big[0]] - 0.05) < 1e-3 and abs(d[big[0] + 1] - 0.05) < 1e-3
 
     # the pictures
     for name in ("tracking.png", "tracking-3d.png"):
