@@ -3,12 +3,14 @@
 #  1. base image: $BASE_IMAGE (python:3.11-slim) if present or pullable, else docker/base.sh
 #     makes one (debootstrap bookworm + a Python 3.11 venv; cached in docker/.cache/)
 #  2. wheelhouse on the host (docker/wheelhouse, kept), image built from it alone (OFFLINE=1)
-#  3. compose stack router + server + bridge robot1 (project meshdmp-check), with
+#  3. compose stack router + two servers on one PostgreSQL container (its image built on the
+#     same base, docker/postgres/) + bridge robot1 (project meshdmp-check), with
 #     docker/compose.rt.yaml when this host grants `rtprio`, else without it (said so)
 #  4. from the host, through the router's port on 127.0.0.1 only: the operator lists the
 #     meshes, fits, streams 10 s to robot1; is refused the admin warm-up and skill delete
 #  5. the bridge's report (its log) and its recording, read from its volume with the
-#     project's reader inside the image
+#     project's reader inside the image; then planner-1 is killed and planner-2 plans the
+#     skill from the shared store
 #  6. everything torn down (containers, network, volumes); the images stay as a cache
 # Every wait has a timeout; the script stops at the first failure, saying where.
 #
@@ -60,8 +62,12 @@ BUILD_LOG=$(mktemp)
 timeout 1800 docker build -f docker/Dockerfile --build-arg BASE_IMAGE="$BASE" \
     --build-arg OFFLINE=1 -t "$IMAGE" . >"$BUILD_LOG" 2>&1 \
     || { tail -n 30 "$BUILD_LOG"; fail "docker build"; }
-rm -f "$BUILD_LOG"
 say "image $IMAGE: $(docker image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%.0f MB", $1/1e6}')"
+say "docker build docker/postgres (BASE_IMAGE=$BASE: Debian's postgresql-15)"
+timeout 1800 docker build -f docker/postgres/Dockerfile --build-arg BASE_IMAGE="$BASE" \
+    -t meshdmp-postgres:latest docker/postgres >"$BUILD_LOG" 2>&1 \
+    || { tail -n 30 "$BUILD_LOG"; fail "docker build docker/postgres"; }
+rm -f "$BUILD_LOG"
 
 # -- 3. the stack
 FILES=(-f docker/compose.yaml)
@@ -92,7 +98,7 @@ if [ -n "${MESHDMP_CHECK_CPU_SHARES:-}" ]; then
 fi
 say "load average $(cut -d' ' -f1 /proc/loadavg) on $(nproc) cores; docker's cgroup CPU weight" \
     "$(cat "$SHARES" 2>/dev/null || echo '(not cgroup v1)')${OLD_SHARES:+ (was $OLD_SHARES)}"
-timeout 180 "${DCP[@]}" up -d --no-build router server bridge >/dev/null 2>&1 \
+timeout 240 "${DCP[@]}" up -d --no-build postgres router server server2 bridge >/dev/null 2>&1 \
     || { "${DCP[@]}" logs --no-color --tail 20 || true; fail "compose up"; }
 # only loopback ports published; server and bridge on the internal network alone
 PUBLISHED=$(docker ps --filter "label=com.docker.compose.project=$PROJECT" --format '{{.Ports}}' \
@@ -100,12 +106,12 @@ PUBLISHED=$(docker ps --filter "label=com.docker.compose.project=$PROJECT" --for
 [ "$PUBLISHED" = "127.0.0.1:$MESHDMP_PORT->7447/tcp" ] || fail "published: $PUBLISHED"
 [ "$(docker network inspect -f '{{.Internal}}' "${PROJECT}_meshdmp")" = true ] \
     || fail "network ${PROJECT}_meshdmp is not internal"
-for s in server bridge; do
+for s in server server2 postgres bridge; do
     NETS=$(docker inspect -f '{{range $k, $v := .NetworkSettings.Networks}}{{$k}} {{end}}' \
         "$("${DCP[@]}" ps -q "$s")")
     [ "$NETS" = "${PROJECT}_meshdmp " ] || fail "$s is on networks $NETS"
 done
-say "stack up: published only $PUBLISHED; server and bridge on internal ${PROJECT}_meshdmp only"
+say "stack up: published only $PUBLISHED; servers, postgres and bridge on internal ${PROJECT}_meshdmp only"
 wait_log() {  # service, text, seconds
     local end=$(($(date +%s) + $3))
     until "${DCP[@]}" logs --no-color "$1" 2>/dev/null | grep -q -- "$2"; do
@@ -114,7 +120,9 @@ wait_log() {  # service, text, seconds
     done
 }
 wait_log server "ready on" 300
+wait_log server2 "ready on" 300
 wait_log bridge "bridge: waiting" 120
+"${DCP[@]}" logs --no-color postgres | grep -o 'start.sh: .*' | sed 's/^/  postgres | /' || true
 "${DCP[@]}" logs --no-color server | grep -o 'meshdmp serve: .*' | sed 's/^/  server | /'
 
 # -- 4. the operator, from the host
@@ -127,11 +135,17 @@ from meshdmp.errors import NoServerError
 ep, duration = f"tcp/127.0.0.1:{sys.argv[1]}", float(sys.argv[2])
 with Client([ep], config_file="docker/zenoh/operator.json5", timeout=60) as op:
     deadline = time.monotonic() + 60
-    while "planner-1" not in op.servers() and time.monotonic() < deadline:
+    while {"planner-1", "planner-2"} - set(op.servers()) and time.monotonic() < deadline:
         time.sleep(0.5)
     print("  operator | meshes:", ", ".join(sorted(m["name"] for m in op.meshes())))
-    skill = op.fit("plane", amplitude=0.2, name="figure-8")["skill"]["id"]
-    print("  operator | fitted skill", skill)
+    fit = op.fit("plane", amplitude=0.2, name="figure-8")
+    skill = fit["skill"]["id"]
+    print("  operator | fitted skill", skill, "on", fit["server"])
+    listed = [s for s in op.skills() if s["id"] == skill]
+    assert listed and sorted(listed[0]["servers"]) == ["planner-1", "planner-2"], listed
+    stores = {st["server"]: st["store"] for st in op.status()}
+    assert all(v["backend"] == "postgresql" and v["available"] for v in stores.values()), stores
+    print("  operator | skill store", stores["planner-1"]["url"], "- both servers list the skill")
     rep = op.start_stream("plane", skill, stream_id="robot1", duration=duration)
     print(f"  operator | stream {rep['stream_id']}: {rep['header']['n_setpoints']} set-points")
     for what, call in (("admin warm-up", lambda: op.warmup("plane", [[0.0, 0.0, 0.0]])),
@@ -193,4 +207,18 @@ print(f"  volume | {paths[0].name}: complete, valid; {n} commanded set-points ov
 assert n >= duration * 1000 and span >= duration, (n, span)
 assert logs and logs[-1]["message"].startswith("bridge run ended: completed"), logs
 EOF
-say "OK: image, stack, operator, refusals and the bridge's recording all check"
+# -- 6. one server killed: the other plans the skill from the shared PostgreSQL store
+timeout 60 "${DCP[@]}" kill server >/dev/null 2>&1 || fail "kill server"
+timeout 120 "$PY" - "$MESHDMP_PORT" <<'EOF' || fail "planner-2 after planner-1 was killed"
+import sys
+from meshdmp.client import Client
+
+with Client([f"tcp/127.0.0.1:{sys.argv[1]}"], config_file="docker/zenoh/operator.json5",
+            timeout=60) as op:
+    skill = [s for s in op.skills() if s["name"] == "figure-8"][-1]["id"]
+    op.wait = 30.0  # zenoh notices the dead link
+    traj = op.plan("plane", skill, duration=0.5)
+    assert traj.server == "planner-2" and len(traj) == 501, (traj.server, len(traj))
+    print(f"  operator | planner-1 killed: planner-2 planned {skill} ({len(traj)} samples)")
+EOF
+say "OK: image, stack, operator, refusals, the bridge's recording and the shared store all check"

@@ -1,5 +1,6 @@
-# MeshDMP with zenoh access control: a router (authentication + default-deny ACL), the
-# planning server behind it (identity "planner", also its streamer), one robot-side
+# MeshDMP with zenoh access control: a router (authentication + default-deny ACL), two
+# planning servers behind it (identity "planner", also their streamers) sharing one skill
+# store in a PostgreSQL container (password file, TLS), one robot-side
 # bridge (identity "robot1": may follow stream robot1 only) and the operator's page
 # (identity "operator"). Server and bridge are on an internal network only (no route out:
 # they reach the router and nothing else); the router and the page also on "edge", whose
@@ -36,16 +37,56 @@ services:
 
   server:
     <<: *meshdmp
+    # the skill store: docker/planner.toml (postgresql://meshdmp@postgres/meshdmp, the
+    # password from the mounted file, TLS required)
     command: ["serve", "--mode", "client", "--listen", "none", "--connect", "tcp/router:7447",
               "--zenoh-config", "/etc/meshdmp/zenoh/server.json5", "--id", "planner-1",
+              "--config", "/etc/meshdmp/planner.toml",
               "--mesh", "plane", "--mesh", "panel",
-              "--db", "/var/lib/meshdmp/skills.sqlite",
               "--record-dir", "/var/lib/meshdmp/recordings"]
     volumes:
       - ./zenoh/server.json5:/etc/meshdmp/zenoh/server.json5:ro
+      - ./planner.toml:/etc/meshdmp/planner.toml:ro
+      - ./postgres/password:/etc/meshdmp/db-password:ro
       - planner-data:/var/lib/meshdmp
-    depends_on: [router]
+    depends_on:
+      router: {condition: service_started}
+      postgres: {condition: service_healthy}
     # SCHED_FIFO for the streamer needs docker/compose.rt.yaml; its log says which it got
+
+  server2:
+    <<: *meshdmp
+    # a second planning server on the same store: either plans every skill
+    command: ["serve", "--mode", "client", "--listen", "none", "--connect", "tcp/router:7447",
+              "--zenoh-config", "/etc/meshdmp/zenoh/server.json5", "--id", "planner-2",
+              "--config", "/etc/meshdmp/planner.toml", "--mesh", "plane"]
+    volumes:
+      - ./zenoh/server.json5:/etc/meshdmp/zenoh/server.json5:ro
+      - ./planner.toml:/etc/meshdmp/planner.toml:ro
+      - ./postgres/password:/etc/meshdmp/db-password:ro
+    depends_on:
+      router: {condition: service_started}
+      postgres: {condition: service_healthy}
+
+  postgres:
+    # the shared skill store: Debian's PostgreSQL 15 on the same base (docker/postgres/);
+    # on the internal network only
+    image: meshdmp-postgres:latest
+    build:
+      context: ./postgres
+      dockerfile: Dockerfile
+    networks: [meshdmp]
+    restart: unless-stopped
+    volumes:
+      - ./postgres/start.sh:/usr/local/lib/meshdmp/start.sh:ro
+      - ./postgres/password:/run/meshdmp/db-password:ro
+      - skills-db:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "/usr/lib/postgresql/15/bin/pg_isready", "-h", "127.0.0.1", "-U", "meshdmp",
+             "-d", "meshdmp"]
+      interval: 2s
+      timeout: 5s
+      retries: 60
 
   bridge:
     <<: *meshdmp
@@ -80,4 +121,5 @@ networks:
 
 volumes:
   planner-data: {}
+  skills-db: {}
   bridge-data: {}

@@ -58,7 +58,16 @@ def _argv(service: dict) -> list[str]:
 
 def test_compose_services_network_and_credentials(compose):
     services = compose["services"]
-    assert sorted(services) == ["bridge", "gui", "router", "server"]
+    assert sorted(services) == ["bridge", "gui", "postgres", "router", "server", "server2"]
+    for name, s in services.items():
+        for dst, src in _mounts(s).items():  # every mounted file is shipped
+            if src.startswith("./"):
+                assert (DOCKER / src).is_file(), (name, src)
+    pg = services["postgres"]  # the skill store's own image, on the same base
+    services = {n: s for n, s in services.items() if n != "postgres"}
+    assert pg["build"] == {"context": "./postgres", "dockerfile": "Dockerfile"}
+    assert pg["image"] == "meshdmp-postgres:latest" and pg["networks"] == ["meshdmp"]
+    assert "ports" not in pg and "healthcheck" in pg
     for name, s in services.items():
         assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
         assert s["image"] == "meshdmp:latest" and s["restart"] == "unless-stopped"
@@ -70,16 +79,18 @@ def test_compose_services_network_and_credentials(compose):
     # page also on "edge", the only ones reachable from the host, and only on its loopback
     assert compose["networks"]["meshdmp"] == {"internal": True} and "edge" in compose["networks"]
     assert services["server"]["networks"] == services["bridge"]["networks"] == ["meshdmp"]
+    assert services["server2"]["networks"] == ["meshdmp"]
     assert services["router"]["networks"] == services["gui"]["networks"] == ["meshdmp", "edge"]
     assert services["router"]["ports"] == ["127.0.0.1:${MESHDMP_PORT:-7447}:7447"]
     assert services["gui"]["ports"] == ["127.0.0.1:${MESHDMP_GUI_PORT:-8080}:8080"]  # the page
-    assert "ports" not in services["server"] and "ports" not in services["bridge"]
+    assert not any("ports" in services[n] for n in ("server", "server2", "bridge"))
     # each container holds only its own credentials; the dictionary only the router
     zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
                              if dst.startswith(ZENOH_IN_CONTAINER))
                    for n, s in services.items()}
     assert zenoh_files == {"router": ["./zenoh/router.json5", "./zenoh/users.txt"],
                            "server": ["./zenoh/server.json5"],
+                           "server2": ["./zenoh/server.json5"],
                            "bridge": ["./zenoh/bridge-robot1.json5"],
                            "gui": ["./zenoh/operator.json5"]}
     server, bridge = _argv(services["server"]), _argv(services["bridge"])
@@ -90,6 +101,34 @@ def test_compose_services_network_and_credentials(compose):
     gui = _argv(services["gui"])
     assert gui[:2] == ["meshdmp", "gui"] and "tcp/router:7447" in gui
     assert gui[gui.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "operator.json5"
+
+
+def test_compose_servers_share_one_postgresql_store(compose):
+    """Both servers read docker/planner.toml: the PostgreSQL container, the password from a
+    mounted file (never in the command or the config), TLS required."""
+    import tomllib
+
+    conf = tomllib.loads((DOCKER / "planner.toml").read_text())
+    assert conf["server"]["skills_db"] == "postgresql://meshdmp@postgres/meshdmp"
+    assert conf["database"]["sslmode"] == "require"
+    services = compose["services"]
+    for name in ("server", "server2"):
+        argv, mounts = _argv(services[name]), _mounts(services[name])
+        assert argv[argv.index("--config") + 1] == "/etc/meshdmp/planner.toml"
+        assert "--db" not in argv
+        assert mounts["/etc/meshdmp/planner.toml"] == "./planner.toml"
+        assert mounts[conf["database"]["password_file"]] == "./postgres/password"
+        assert services[name]["depends_on"]["postgres"] == {"condition": "service_healthy"}
+    pg = _mounts(services["postgres"])
+    assert pg["/run/meshdmp/db-password"] == "./postgres/password"
+    assert pg["/usr/local/lib/meshdmp/start.sh"] == "./postgres/start.sh"
+    lines = [ln.strip() for ln in (DOCKER / "postgres" / "Dockerfile").read_text().splitlines()
+             if ln.strip() and not ln.startswith("#")]
+    main = (DOCKER / "Dockerfile").read_text().splitlines()
+    assert lines[0] in main and lines[0].startswith("ARG BASE_IMAGE=")  # the same base
+    assert lines[1] == "FROM ${BASE_IMAGE}" and "postgresql-15" in " ".join(lines)
+    assert lines[-1] == 'CMD ["sh", "/usr/local/lib/meshdmp/start.sh"]'
+    assert "USER postgres" in lines
 
 
 def test_compose_rt_override(compose):
@@ -131,9 +170,10 @@ def test_dockerfile():
     assert [ln for ln in ignore if ln.startswith("!docker")] == ["!docker/wheelhouse/"]
 
 
-def test_compose_commands_run_here(compose, tmp_path):
+def test_compose_commands_run_here(compose, tmp_path, postgres):
     """The three services' commands, with ``router`` -> 127.0.0.1:PORT and the container
-    paths -> tmp_path, using the shipped docker/zenoh files (users.txt path mapped)."""
+    paths -> tmp_path, using the shipped docker/zenoh files (users.txt path mapped), and the
+    skill store of docker/planner.toml pointed at the test's PostgreSQL (TLS required)."""
     port = free_port()
     etc, data = tmp_path / "etc", tmp_path / "data"
     etc.mkdir()
@@ -141,10 +181,16 @@ def test_compose_commands_run_here(compose, tmp_path):
         shutil.copy(f, etc / f.name)
     router_conf = etc / "router.json5"
     router_conf.write_text(router_conf.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+    planner = (DOCKER / "planner.toml").read_text()
+    planner = planner.replace("postgresql://meshdmp@postgres/meshdmp",
+                              postgres.url(postgres.create_database("compose")))
+    (etc / "planner.toml").write_text(planner.replace("/etc/meshdmp/db-password",
+                                                      str(postgres.password_file)))
 
     def local(arg: str) -> str:
         arg = arg.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
         arg = arg.replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+        arg = arg.replace("/etc/meshdmp/planner.toml", str(etc / "planner.toml"))
         return arg.replace(ZENOH_IN_CONTAINER, f"{etc}/").replace(DATA_IN_CONTAINER, str(data))
 
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}"
