@@ -150,9 +150,9 @@ def parse_store_url(value: str) -> tuple[str, str]:
                 "[database] password_file (or --db-password-file), or in the environment "
                 "variable named by [database] password_env (default PGPASSWORD)")
         return "postgresql", value
+    hint = "" if "://" in value else f" (a file of that name: ./{value})"
     raise ConfigError(f"skill store {value!r}: unknown scheme {scheme!r}; use an SQLite file "
-                      "path (sqlite:///path) or postgresql://user@host/db (a file whose name "
-                      f"starts with '{scheme}:' can be given as ./{value})")
+                      f"path (sqlite:///path) or postgresql://user@host/db{hint}")
 
 
 def redact_url(url: str) -> str:

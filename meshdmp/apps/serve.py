@@ -86,7 +86,7 @@ def register(subparsers: Any) -> None:
         "--db-password-file db-password\n"
         "  meshdmp store check postgresql://meshdmp@db.cell/meshdmp --config server.toml\n",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("action", choices=("copy", "check"))
+    p.add_argument("action", metavar="{copy,check}", help="what to do")
     p.add_argument("stores", nargs="+", metavar="PATH|URL",
                    help="copy: SOURCE TARGET; check: STORE")
     p.add_argument("--config", metavar="TOML",
@@ -281,6 +281,9 @@ def cmd_store(args: argparse.Namespace) -> int:
     from meshdmp.server.config import load_config
     from meshdmp.server.store_backends import copy_store, open_store
 
+    if args.action not in ("copy", "check"):
+        raise ConfigError(f"unknown action {args.action!r}; use `meshdmp store copy SOURCE "
+                          "TARGET` or `meshdmp store check STORE`")
     want = 2 if args.action == "copy" else 1
     if len(args.stores) != want:
         raise ConfigError(f"meshdmp store {args.action} takes {want} store(s) "

@@ -187,8 +187,10 @@ def test_database_outage_plans_go_on_fits_unavailable_reconnect(fleet):
             if s["store"]["available"] and s["server"] not in reconnected:
                 reconnected[s["server"]] = time.monotonic() - back
         time.sleep(0.1)
-    print(f"outage: {plans} plans all served from memory, {fits} fits refused "
-          f"'unavailable'; reconnected after {reconnected} s")
+    print(f"outage of 10 s: {plans} plans all served from memory, {fits} fits refused "
+          "'unavailable'; reconnected " + ", ".join(f"{k} {v:.2f} s" for k, v in
+                                                   sorted(reconnected.items()))
+          + " after the database's return")
     assert set(reconnected) == {"srv-a", "srv-b"} and max(reconnected.values()) < 5.0
     for sid in OWN:  # fits work again on both, through the workers' own connections
         t0 = time.monotonic()
