@@ -18,6 +18,17 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip check
 	touch $(STAMP)
 
+# The independent ROS 2-over-Zenoh peer of the ROS 2 tests (PyPI zenoh-ros2-sdk) in a venv of
+# its own: it installs top-level `messages` and `scripts` packages that do not belong in .venv.
+ROS2_VENV := .venv-ros2
+ROS2_STAMP := $(ROS2_VENV)/.installed
+
+$(ROS2_STAMP): requirements-ros2.lock
+	test -x $(ROS2_VENV)/bin/python || $(PYTHON) -m venv $(ROS2_VENV)
+	$(ROS2_VENV)/bin/python -m pip install --quiet --no-deps -r requirements-ros2.lock
+	$(ROS2_VENV)/bin/python -m pip check
+	touch $(ROS2_STAMP)
+
 # Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write
 # them to requirements.lock. Then check the result: `git diff requirements.lock`, and
 # `make test` (the stamp depends on the lock, so it reinstalls from the new pins).
@@ -45,7 +56,7 @@ demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
 
 # the type check first (about 30 s), then the suite
-test: $(STAMP) chromium typecheck
+test: $(STAMP) $(ROS2_STAMP) chromium typecheck
 	$(VENV)/bin/python -m pytest -q
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server

@@ -59,16 +59,19 @@ class Bridge:
         Enables the off-surface check.
     clock : callable
         Monotonic clock in seconds (``time.perf_counter``).
+    ros2 : Ros2Output, optional
+        Also publish the commanded pose, twist and state as ROS 2 topics (:mod:`.ros2_out`).
     """
 
     def __init__(self, session, stream_id: str, backend: RobotBackend, recorder=None, *,
                  config: BridgeConfig | None = None, mesh=None,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, ros2: Any = None):
         keys.check_id(stream_id, what="stream id")
         self.session = session
         self.stream_id = stream_id
         self.backend = backend
         self.recorder = recorder
+        self.ros2 = ros2
         self.config = config or BridgeConfig()
         self.clock = clock
         self.report = BridgeReport(stream_id)
@@ -173,6 +176,7 @@ class Bridge:
         clock = self.clock
         pl = self.playout
         rec = self.recorder
+        ros2 = self.ros2
         self.report.realtime = sched_fifo(c.realtime_priority)[1]
         log.info("bridge 1 kHz loop at %s", self.report.realtime)
         t0 = clock()
@@ -195,6 +199,8 @@ class Bridge:
                 if pose is not None:
                     self.backend.command(T, pose)
                     self.report.commanded += 1
+                    if ros2 is not None:
+                        ros2.commanded(T, time.time_ns(), pose)
                     if pl.robot_fault is None:
                         pl.robot_fault = self.backend.fault()
                     if rec is not None and k % c.record_every == 0:
@@ -244,6 +250,8 @@ class Bridge:
                 self._state_pub.put(st.encode())
             except Exception:  # a closing session: the state is also in the report
                 log.debug("bridge state not published", exc_info=True)
+        if self.ros2 is not None:
+            self.ros2.state(st, fault=bool(st.outcome) and st.outcome != "completed")
         if record and self.recorder is not None:
             try:
                 self.recorder.record_log(None, "bridge state " + st.encode().decode(),
@@ -355,7 +363,7 @@ class Bridge:
 def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None = None,
                recorder=None, *, config: BridgeConfig | None = None, mesh=None,
                ready: threading.Event | Callable[[], None] | None = None,
-               timeout: float | None = None) -> BridgeReport:
+               timeout: float | None = None, ros2: Any = None) -> BridgeReport:
     """Run the bridge for one stream until it has ended; return the report.
 
     Parameters
@@ -375,6 +383,8 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
         Set / called once the subscriptions are declared: start the stream then.
     timeout : float, optional
         Operator stop (smooth ramp) after this many seconds.
+    ros2 : Ros2Output, optional
+        Publish the commanded pose, twist and state on ROS 2 too (not closed here).
     """
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
@@ -385,7 +395,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     else:
         session = session_or_config
     backend = backend or SimulatedImpedanceRobot()
-    bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh)
+    bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh, ros2=ros2)
     try:
         bridge.start()
         if isinstance(ready, threading.Event):

@@ -27,8 +27,10 @@ def register(subparsers) -> None:
     p.add_argument("--server-id", help="liveliness token to watch (default: the stream header's)")
     p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check "
                    "(and is the iiwa14's workpiece)")
-    p.add_argument("--robot", choices=("iiwa14", "point-mass"), default="point-mass",
-                   help="simulated backend (default point-mass)")
+    p.add_argument("--robot", choices=("iiwa14", "point-mass", "ros2"), default="point-mass",
+                   help="backend: the simulated iiwa14 or point mass (default), or a real arm "
+                        "behind a ROS 2 Cartesian controller (ros2: --target-topic, "
+                        "--feedback-topic)")
     p.add_argument("--part-pose", metavar="X,Y,Z[,ROLL,PITCH,YAW]",
                    help="iiwa14: the mesh frame in the robot's base frame (m, degrees; default: the "
                         "part's centre 0.6 m in front of the robot, its top 0.3 m up, its x axis along the robot's y)")
@@ -52,7 +54,44 @@ def register(subparsers) -> None:
                         "the report says whether it was granted")
     p.add_argument("--timeout", type=float, help="stop (smoothly) after this many seconds")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_ros2_arguments(p)
     p.set_defaults(func=_main)
+
+
+def _add_ros2_arguments(p: argparse.ArgumentParser) -> None:
+    """The ROS 2 options (meshdmp/apps/bridge_ros2.py acts on them)."""
+    g = p.add_argument_group(
+        "ROS 2 (rmw_zenoh)",
+        "Publish on, or drive a robot through, a ROS 2 graph that uses rmw_zenoh (ROS 2 Jazzy "
+        "or later, or Humble with rmw_zenoh): standard geometry_msgs/diagnostic_msgs types, "
+        "nothing to build on the robot PC.")
+    g.add_argument("--ros2", action="store_true",
+                   help="also publish the commanded pose (geometry_msgs/msg/PoseStamped on "
+                        "PREFIX/STREAM_ID/target_pose, every tick), twist (TwistStamped on "
+                        ".../target_twist) and the bridge's state (diagnostic_msgs/msg/"
+                        "DiagnosticStatus on .../state)")
+    g.add_argument("--ros2-router", metavar="ENDPOINT",
+                   help="the ROS 2 graph's zenoh router, rmw_zenohd (default tcp/127.0.0.1:7447)")
+    g.add_argument("--ros2-domain", type=int, metavar="ID",
+                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0)")
+    g.add_argument("--ros2-distro", choices=("jazzy", "humble"), default="jazzy",
+                   help="key and token form: jazzy (RIHS01 type hashes; also Kilted, Rolling) or "
+                        "humble (default jazzy)")
+    g.add_argument("--ros2-prefix", default="/meshdmp", metavar="NS",
+                   help="topic prefix of --ros2's topics (default /meshdmp)")
+    g.add_argument("--ros2-frame", metavar="FRAME",
+                   help="header.frame_id: the robot's base link (default lbr_iiwa_link_0 with "
+                        "--robot iiwa14, else base_link); poses are mapped into it by "
+                        "--part-pose")
+    g.add_argument("--target-topic", metavar="TOPIC",
+                   help="--robot ros2: the controller's PoseStamped target, e.g. "
+                        "/cartesian_motion_controller/target_frame")
+    g.add_argument("--feedback-topic", metavar="TOPIC",
+                   help="--robot ros2: the PoseStamped the arm's current pose is read from, e.g. "
+                        "/cartesian_motion_controller/current_pose")
+    g.add_argument("--feedback-timeout", type=float, default=1.0, metavar="S",
+                   help="--robot ros2: silence on the feedback topic that stops the stream "
+                        "(default 1 s)")
 
 
 def _load_mesh(spec: str):
@@ -109,7 +148,19 @@ def _main(args: argparse.Namespace) -> int:
     if args.robot == "iiwa14" and mesh is None:
         raise MeshDMPError("--robot iiwa14 needs --mesh (the workpiece it presses on)")
     part_pose = parse_part_pose(args.part_pose) if args.part_pose else None
-    robot = make_robot(args.robot, mesh, part_pose)
+    ros = None
+    if args.ros2 or args.robot == "ros2":
+        from .bridge_ros2 import Ros2Link
+
+        ros = Ros2Link(args, part_pose)
+    try:
+        robot = ros.make_robot(args.stream_id) if ros is not None and args.robot == "ros2" \
+            else make_robot(args.robot, mesh, part_pose)
+        output = ros.make_output(args.stream_id) if ros is not None and args.ros2 else None
+    except BaseException:
+        if ros is not None:
+            ros.close()
+        raise
     # a zenoh client of its server (or router): that node forwards the bridge's state
     # (meshdmp/v1/stream/ID/bridge) to the operator's session too
     conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
@@ -125,10 +176,13 @@ def _main(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     try:
         report = run_bridge(conf, args.stream_id, robot, recorder, config=cfg, mesh=mesh,
-                            timeout=args.timeout)
+                            timeout=args.timeout, ros2=output)
     finally:
         path = recorder.close() if recorder is not None else None
-        robot.close()
+        if ros is not None:
+            ros.close()  # closes the ROS 2 robot too
+        else:
+            robot.close()
     if args.json:
         print(json.dumps(report.to_dict(), indent=2, default=str))
     else:

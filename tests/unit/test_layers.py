@@ -69,6 +69,8 @@ LIBRARY_LAYERS = {
     "jsonschema": {"apps"},
     "foxglove_schemas_protobuf": {"apps"},
     "fcl": {"core", "apps"},   # the tool-body clearance check (meshdmp/clearance.py)
+    "rosbags": {"protocol"},   # ROS 2 CDR and type hashes (protocol/ros2.py)
+    "xxhash": {"protocol"},    # rmw_zenoh's GIDs (protocol/ros2.py)
 }
 
 #: ``x._name`` accesses that are a library's public API despite the underscore
