@@ -80,6 +80,10 @@ ALLOWED_PRIVATE_ATTRIBUTES = {
     "_fields": "namedtuple's documented API",
     "_make": "namedtuple's documented API",
     "_exit": "os._exit: leave a forked child without running the parent's atexit handlers",
+    # argparse has no public way to list a parser's options (meshdmp/apps/cli.py's
+    # negative_values reads them to take `--centre -0.1,2,3` as typed)
+    "_actions": "argparse: a parser's actions (no public accessor)",
+    "_SubParsersAction": "argparse: the class of add_subparsers()' action (no public name)",
 }
 
 #: the one module for each piece of mathematics that must not be written twice
