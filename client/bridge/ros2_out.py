@@ -4,7 +4,9 @@ Opt-in (``meshdmp bridge --ros2``). On a ROS 2 graph reached through rmw_zenoh's
 (:mod:`meshdmp.client.ros2`), a node ``/meshdmp/bridge_<robot>`` publishes
 
 * ``<prefix>/<robot>/target_pose``, ``geometry_msgs/msg/PoseStamped``, every play-out tick
-  (1 kHz): the pose the bridge commands, ``header.stamp`` the tick's wall-clock time;
+  (1 kHz): the pose the bridge commands, ``header.stamp`` (and the attachment's source
+  timestamp) the tick's time on the wall clock: tick 0's wall time plus k periods, the time the
+  target is for, whatever the loop's lateness;
 * ``<prefix>/<robot>/target_twist``, ``geometry_msgs/msg/TwistStamped``, every tick: the
   commanded velocity (the difference of consecutive commanded poses over the tick period);
 * ``<prefix>/<robot>/state``, ``diagnostic_msgs/msg/DiagnosticStatus``, at the bridge's state

@@ -180,6 +180,7 @@ class Bridge:
         self.report.realtime = sched_fifo(c.realtime_priority)[1]
         log.info("bridge 1 kHz loop at %s", self.report.realtime)
         t0 = clock()
+        wall0_ns = time.time_ns()  # the wall clock of tick 0 (ROS 2 stamps: tick k's is + k periods)
         pl.t_start = t0
         k = 0
         try:
@@ -200,7 +201,7 @@ class Bridge:
                     self.backend.command(T, pose)
                     self.report.commanded += 1
                     if ros2 is not None:
-                        ros2.commanded(T, time.time_ns(), pose)
+                        ros2.commanded(T, wall0_ns + round(T * 1e9), pose)
                     if pl.robot_fault is None:
                         pl.robot_fault = self.backend.fault()
                     if rec is not None and k % c.record_every == 0:

@@ -74,6 +74,8 @@ class Ros2CartesianRobot(RobotBackend):
         self._last_feedback: float | None = None
         self.feedback_count = 0
         self._errors: list[tuple[float, float]] = []  # (position m, angle rad) per feedback
+        #: every feedback pose as received: (stamp ns, position (3,), orientation (4,)), part frame
+        self.followed: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._fault: str | None = None
         self._sub = node.subscription(self.feedback_topic, ros2.POSE_STAMPED, self._on_feedback)
         self._thread = threading.Thread(target=self._run, name="ros2-robot", daemon=True)
@@ -151,6 +153,7 @@ class Ros2CartesianRobot(RobotBackend):
             self._followed = followed
             self._last_feedback = time.monotonic()
             self.feedback_count += 1
+            self.followed.append((stamp_ns, p, followed.orientation))
             c = self._commanded
             if c is not None:
                 self._errors.append((float(np.linalg.norm(c.position - p)),

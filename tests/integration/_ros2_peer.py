@@ -12,7 +12,8 @@ definitions locally (``msgdir``: it would clone them from the network otherwise)
     python _ros2_peer.py '{"mode": "echo", "router_port": P, "msgdir": D, "target": T,
                            "feedback": F, "delay": S}'
         a stand-in Cartesian controller: every PoseStamped on T is published on F after S
-        seconds; print ``ready``; run until ``stop``
+        seconds, and the last pose (at first ``initial``, x y z qx qy qz qw) every 10 ms in
+        between; print ``ready``; run until ``stop``
 """
 
 from __future__ import annotations
@@ -80,7 +81,13 @@ def main() -> None:
             pending.append((time.monotonic() + delay, m))
             wake.set()
 
-        def release() -> None:  # one thread: each target back as the current pose, `delay` later
+        start = opts.get("initial", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+        def release() -> None:
+            # one thread: each target back as the current pose, `delay` later; between targets
+            # the last pose again every 10 ms, as a controller publishes its current pose
+            header, pose_ = None, None
+            last = 0.0
             while True:
                 wake.wait(0.01)
                 wake.clear()
@@ -89,7 +96,22 @@ def main() -> None:
                     if time.monotonic() < due:
                         time.sleep(max(0.0, due - time.monotonic()))
                     pending.popleft()
-                    pub.publish(header=m.header, pose=m.pose)
+                    header, pose_ = m.header, m.pose
+                    pub.publish(header=header, pose=pose_)
+                    last = time.monotonic()
+                if time.monotonic() - last >= 0.01:
+                    if pose_ is None:
+                        T = pub.session_mgr.store.types
+                        header = T["std_msgs/msg/Header"](
+                            stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+                            frame_id="base_link")
+                        pose_ = T["geometry_msgs/msg/Pose"](
+                            position=T["geometry_msgs/msg/Point"](*start[:3]),
+                            orientation=T["geometry_msgs/msg/Quaternion"](*start[3:]))
+                        pub.publish(header=header, pose=pose_)
+                    else:
+                        pub.publish(header=header, pose=pose_)
+                    last = time.monotonic()
 
         threading.Thread(target=release, daemon=True).start()
 
