@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import msgspec
 import numpy as np
 
 from meshdmp.errors import (
@@ -587,6 +588,11 @@ class Client:
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
+        if bad and encoding == "binary" and _refused_field(bad[0], "encoding"):
+            # a server from before binary plan parts: ask it in JSON, the same numbers
+            replies = self._get(key, msgspec.structs.replace(req, encoding="json"),
+                                timeout=timeout)
+            bad = [r for r in replies if not r["ok"]]
         if bad:
             self._raise(bad[0], key)
         heads = [r for r in replies if "binary" not in r]
@@ -755,6 +761,14 @@ class Client:
 def new_stream_id() -> str:
     """A fresh stream id, ``s`` + 12 hex digits."""
     return "s" + uuid.uuid4().hex[:12]
+
+
+def _refused_field(reply: dict[str, Any], name: str) -> bool:
+    """Whether an error reply refuses a request for carrying the field ``name`` (a server
+    older than that field)."""
+    err = reply.get("error") or {}
+    return err.get("code") == msg.BAD_REQUEST and f"unknown field `{name}`" in str(
+        err.get("message", ""))
 
 
 def _opt(p: Any) -> np.ndarray | None:

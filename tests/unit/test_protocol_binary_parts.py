@@ -133,3 +133,17 @@ def test_geometry_handler_and_the_meshes_hash(catalog):
     assert head["hash"] == digest == entry.info()["hash"]
     assert head["units"] == "m" and head["n_vertices"] == len(V) == len(entry.mesh.vertices)
     assert np.array_equal(F, entry.mesh.faces)
+
+
+def test_the_client_recognises_a_server_that_predates_the_encoding_field():
+    """An older server refuses the unknown field as any strict decoder does (here the
+    stream-start request, which has no ``encoding``): Client.plan then asks in JSON."""
+    from meshdmp.client.client import _refused_field
+
+    with pytest.raises(ProtocolError) as refused:
+        msg.StreamStartRequest.decode(b'{"version": 1, "skill": "sk_a", "encoding": "binary"}')
+    reply = msg.error_reply_for("old-server", refused.value)
+    assert _refused_field(reply, "encoding")
+    assert not _refused_field(reply, "duration")
+    assert not _refused_field(msg.error_reply("s", msg.INVALID, "unknown field `encoding`"),
+                              "encoding")
