@@ -10,11 +10,14 @@ costs what the second does; ``make`` runs this module once after installing
 The warm-up runs the real handlers (fit, plan with a fixed and with a moving centre, in both
 encodings, stream records) on a small built-in plane with a throw-away skill store, so
 every kernel they reach is compiled with the argument types a served mesh gives it
-(read-only vertex arrays included); then each served mesh builds its search tree.
+(read-only vertex arrays included); then each served mesh computes its derived arrays (the
+mesh's cached properties: normals, adjacency, face frames, the AABB tree) and its hash. What
+stays for a first request is what depends on it: the geodesic structure of its centre.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 import time
@@ -56,7 +59,9 @@ def warm_kernels(meshes: dict[str, handlers.MeshEntry] | None = None) -> float:
             {"skill": skill, "duration": 0.1, "limits": roomy}))
     for served in (meshes or {}).values():
         mesh = served.mesh
-        mesh.project(mesh.vertices[0])  # its AABB tree
+        for name, attr in vars(type(mesh)).items():  # its derived arrays (normals,
+            if isinstance(attr, functools.cached_property):  # adjacency, frames, AABB tree)
+                getattr(mesh, name)
         _ = served.hash  # and its content hash
     return time.perf_counter() - t0
 
