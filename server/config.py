@@ -5,7 +5,9 @@ Example (every key optional)::
     [server]
     id = "planner-1"              # liveliness token meshdmp/v1/servers/planner-1
     workers = 1                   # planning processes (each loads every mesh once)
-    skills_db = "skills.sqlite"   # SQLite file; share it between servers to share skills
+    skills_db = "skills.sqlite"   # the skill store: an SQLite file (servers on one machine
+                                  # sharing it share skills) or postgresql://user@host/db
+                                  # (every server of a cell; see [database])
     max_pending = 64              # queued numerics requests before replying "busy"
     switch_interval_ms = 0.5      # Python GIL switch interval of the streamer process
     worker_nice = 10              # workers run at lower CPU priority than the streamer
@@ -30,14 +32,30 @@ Example (every key optional)::
     streamer_mode = "client"      # streamer process session: client of the server, or
                                   # "peer" on an ephemeral loopback port (direct to peers)
 
+    [database]                    # reaching a PostgreSQL skill store (ignored for SQLite)
+    password_file = "db-password" # the password, first line of this file ...
+    password_env = "MESHDMP_DB_PASSWORD"  # ... or this environment variable (libpq's own
+                                  # PGPASSWORD / PGPASSFILE work too); never in the URL
+    sslmode = "verify-full"       # libpq's: disable | prefer | require | verify-ca | verify-full
+    sslrootcert = "db-ca.crt"     # the CA that signed the database server's certificate
+    sslcert = "db-client.crt"     # a client certificate, if the database asks for one
+    sslkey = "db-client.key"
+    connect_timeout_s = 3.0
+    pool_size = 4                 # connections per server process
+
     [recording]                   # MCAP recordings (meshdmp.server.recorder); off if absent
     dir = "recordings"            # fit-*.mcap, plan-*.mcap, stream-*.mcap are written here
+
+    [cells]                       # robot cells (meshdmp.cell): robot id = cell file; a plan
+    robot1 = "cell.toml"          # naming "robot": "robot1", or a stream to stream_id robot1,
+                                  # is checked against that robot's arm
 
     [[mesh]]
     name = "paper_surface"        # the name in keys: meshdmp/v1/plan/paper_surface
     builtin = "paper_surface"     # a meshdmp.surfaces.builtin name ...
     # file = "../shared/meshes/small/torus_1k.obj"   # ... or a mesh file (meshdmp.load_mesh)
     # repair = true
+    # units = "mm"                # the file's length unit: m (default), cm, mm, in
     warm = [[0.0, 0.0, 0.0]]      # centres warmed at start-up
     cache_mb = 512                # geodesic cache size limit
 
@@ -68,8 +86,8 @@ from meshdmp.protocol.codec import XYZ
 from meshdmp.protocol.keys import ID_PATTERN, check_id, check_mesh_name
 from meshdmp.protocol.setpoints import MAX_CHUNK_RECORDS
 
-__all__ = ["ConfigError", "MeshSpec", "ServerConfig", "default_meshes", "load_config",
-           "mesh_spec"]
+__all__ = ["ConfigError", "MeshSpec", "ServerConfig", "cell_spec", "default_meshes",
+           "load_config", "mesh_spec"]
 
 
 @dataclass
@@ -82,6 +100,7 @@ class MeshSpec:
     repair: bool = False
     warm: list[list[float]] = field(default_factory=list)
     cache_mb: float = 512.0
+    units: str = "m"
 
     @property
     def source(self) -> str:
@@ -114,8 +133,24 @@ class ServerConfig:
     worker_nice: int = 10
     record_dir: str | None = None
     warm_kernels: bool = True
+    #: robot id -> cell file
+    cells: dict[str, str] = field(default_factory=dict)
+    db_password_file: str | None = None
+    db_password_env: str | None = None
+    db_sslmode: str | None = None
+    db_sslrootcert: str | None = None
+    db_sslcert: str | None = None
+    db_sslkey: str | None = None
+    db_connect_timeout_s: float = 3.0
+    db_pool_size: int = 4
 
     def __post_init__(self) -> None:
+        from .store import parse_store_url
+
+        parse_store_url(self.skills_db)  # ConfigError: neither a path nor a known scheme
+        if self.db_password_file and self.db_password_env:
+            raise ConfigError("[database] gives both password_file and password_env: "
+                              "keep one")
         if not self.server_id:
             host = re.sub(r"[^A-Za-z0-9_-]", "-", socket.gethostname())[:32] or "host"
             self.server_id = f"srv-{host}-{uuid.uuid4().hex[:6]}"
@@ -127,12 +162,33 @@ class ServerConfig:
         if dup:
             raise ConfigError(f"mesh name(s) {', '.join(dup)} configured twice; give each "
                               "[[mesh]] its own name")
+        from meshdmp.cell import load_cell
+        from meshdmp.io import unit_scale
+
+        for m in self.meshes:
+            try:
+                unit_scale(m.units)
+            except ValueError as exc:
+                raise ConfigError(f"mesh {m.name!r}: {exc}") from None
+        for robot, path in self.cells.items():
+            check_id(robot, what="robot id")
+            load_cell(path)  # CellError (a ConfigError) naming the file and the key
 
     @property
     def stream_defaults(self) -> dict[str, Any]:
         """Defaults for stream requests (see ``StreamStartRequest.with_defaults``)."""
         return {"rate_hz": self.rate_hz, "chunk_size": self.chunk_size, "lead_s": self.lead_s,
                 "delay_s": self.delay_s}
+
+    def database_options(self) -> Any:
+        """The :class:`~meshdmp.server.store.DatabaseOptions` of the ``[database]`` keys."""
+        from .store import DatabaseOptions
+
+        return DatabaseOptions(
+            password_file=self.db_password_file, password_env=self.db_password_env,
+            sslmode=self.db_sslmode, sslrootcert=self.db_sslrootcert, sslcert=self.db_sslcert,
+            sslkey=self.db_sslkey, connect_timeout_s=self.db_connect_timeout_s,
+            pool_size=self.db_pool_size)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (picklable, for worker processes)."""
@@ -143,6 +199,16 @@ class ServerConfig:
         d = dict(d)
         d["meshes"] = [MeshSpec(**m) for m in d.get("meshes", [])]
         return cls(**d)
+
+
+def cell_spec(value: str) -> tuple[str, str]:
+    """``(robot id, cell file)`` of a ``--cell ID=FILE`` word (ConfigError if malformed)."""
+    robot, sep, path = value.partition("=")
+    if not sep or not robot or not path:
+        raise ConfigError(f"--cell {value!r}: expected ROBOT_ID=CELL_FILE (e.g. "
+                          "robot1=cell.toml)")
+    check_id(robot, what="robot id")
+    return robot, path
 
 
 def mesh_spec(value: str, *, base: Path | None = None) -> MeshSpec:
@@ -209,6 +275,21 @@ class _StreamTable(_Table, kw_only=True):
     streamer_mode: Literal["client", "peer"] | UnsetType = UNSET
 
 
+class _DatabaseTable(_Table, kw_only=True):
+    db_password_file: str | UnsetType = msgspec.field(default=UNSET, name="password_file")
+    db_password_env: Annotated[str, Meta(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")] | UnsetType = \
+        msgspec.field(default=UNSET, name="password_env")
+    db_sslmode: Literal["disable", "allow", "prefer", "require", "verify-ca",
+                        "verify-full"] | UnsetType = msgspec.field(default=UNSET, name="sslmode")
+    db_sslrootcert: str | UnsetType = msgspec.field(default=UNSET, name="sslrootcert")
+    db_sslcert: str | UnsetType = msgspec.field(default=UNSET, name="sslcert")
+    db_sslkey: str | UnsetType = msgspec.field(default=UNSET, name="sslkey")
+    db_connect_timeout_s: Annotated[float, Meta(gt=0, le=60)] | UnsetType = msgspec.field(
+        default=UNSET, name="connect_timeout_s")
+    db_pool_size: Annotated[int, Meta(ge=1, le=64)] | UnsetType = msgspec.field(
+        default=UNSET, name="pool_size")
+
+
 class _RecordingTable(_Table, kw_only=True):
     record_dir: str | UnsetType = msgspec.field(default=UNSET, name="dir")
 
@@ -218,6 +299,7 @@ class _MeshTable(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     builtin: str | None = None
     file: str | None = None
     repair: bool = False
+    units: Literal["m", "cm", "mm", "in"] = "m"
     warm: list[XYZ] = msgspec.field(default_factory=list)
     cache_mb: Annotated[float, Meta(gt=0)] = 512.0
 
@@ -227,7 +309,10 @@ class _ConfigFile(msgspec.Struct, forbid_unknown_fields=True, kw_only=True):
     zenoh: _ZenohTable = msgspec.field(default_factory=_ZenohTable)
     stream: _StreamTable = msgspec.field(default_factory=_StreamTable)
     recording: _RecordingTable = msgspec.field(default_factory=_RecordingTable)
+    database: _DatabaseTable = msgspec.field(default_factory=_DatabaseTable)
     mesh: list[_MeshTable] | _MeshTable = msgspec.field(default_factory=list)
+    cells: dict[Annotated[str, Meta(pattern=ID_PATTERN)], str] = msgspec.field(
+        default_factory=dict)
 
 
 def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) -> ServerConfig:
@@ -255,14 +340,22 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
             raise ConfigError(f"server config {path}: {codec.describe(exc, _ConfigFile)}") \
                 from None
         base = path.parent
-        for table in (conf.server, conf.zenoh, conf.stream, conf.recording):
+        for table in (conf.server, conf.zenoh, conf.stream, conf.recording, conf.database):
             values.update(table.given())
         tables = conf.mesh if isinstance(conf.mesh, list) else [conf.mesh]
         meshes = [_mesh_from_toml(m, i, base, path) for i, m in enumerate(tables)]
-        for key in ("skills_db", "zenoh_config", "record_dir"):
+        for key in ("zenoh_config", "record_dir", "db_password_file", "db_sslrootcert",
+                    "db_sslcert", "db_sslkey"):
             if isinstance(values.get(key), str) and not Path(values[key]).is_absolute():
                 values[key] = str(base / values[key])
+        values["cells"] = {robot: str(base / f) if not Path(f).is_absolute() else f
+                           for robot, f in conf.cells.items()}
+        if isinstance(values.get("skills_db"), str):
+            values["skills_db"] = _store_relative_to(values["skills_db"], base, path)
     extra_meshes = overrides.pop("meshes", None)
+    extra_cells = overrides.pop("cells", None)
+    if extra_cells:
+        values["cells"] = {**values.get("cells", {}), **extra_cells}
     values.update({k: v for k, v in overrides.items() if v is not None})
     if extra_meshes:
         meshes = list(extra_meshes)
@@ -271,6 +364,19 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
         return ServerConfig(**values)
     except TypeError as exc:
         raise ConfigError(f"bad server configuration: {exc}") from None
+
+
+def _store_relative_to(value: str, base: Path, path: Path) -> str:
+    """A file's ``skills_db``: an SQLite path relative to the file's folder; a URL as is."""
+    from .store import parse_store_url
+
+    try:
+        backend, target = parse_store_url(value)
+    except ConfigError as exc:
+        raise ConfigError(f"server config {path}: {exc} - at `$.server.skills_db`") from None
+    if backend != "sqlite" or Path(target).is_absolute():
+        return value
+    return str(base / target)
 
 
 def default_meshes() -> list[MeshSpec]:
@@ -287,6 +393,7 @@ def _mesh_from_toml(m: _MeshTable, i: int, base: Path, path: Path) -> MeshSpec:
     spec = mesh_spec(m.builtin or m.file or "", base=base)
     spec.name = check_mesh_name(spec.name if m.name is None else m.name)
     spec.repair = m.repair
+    spec.units = m.units
     spec.warm = [list(c) for c in m.warm]
     spec.cache_mb = m.cache_mb
     return spec

@@ -20,15 +20,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
+from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError, StoreUnavailableError
 from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
-from .store import SkillStore
+from .store import SQLStore
 
 #: skills kept deserialised per worker process
 SKILL_CACHE_SIZE = 32
+#: how long a plan waits for the store to confirm a cached skill still exists, s (then it
+#: plans from the cache: a store that does not answer must not stall plans)
+_EXISTS_TIMEOUT_S = 0.5
 
 
 @dataclass
@@ -43,12 +46,15 @@ class MeshEntry:
     cache : meshdmp.GeodesicCache
     source : str
         ``"builtin:<name>"`` or the file path it was loaded from.
+    file_units : str
+        The length unit the file was read in (converted to metres on loading).
     """
 
     name: str
     mesh: Any
     cache: Any
     source: str
+    file_units: str = "m"
     _geometry: bytes | None = field(default=None, repr=False)
     _hash: str = field(default="", repr=False)
 
@@ -68,11 +74,28 @@ class MeshEntry:
             self._hash = "sha256:" + hashlib.sha256(body).hexdigest()
         return self._hash
 
+    @property
+    def extent(self) -> float:
+        """Largest bounding-box side, m."""
+        from meshdmp.io import mesh_extent
+
+        return mesh_extent(self.mesh.vertices)
+
+    @property
+    def warning(self) -> str | None:
+        """The implausible-extent warning (:func:`meshdmp.io.extent_warning`), or None."""
+        from meshdmp.io import extent_warning
+
+        return extent_warning(self.extent, self.file_units, what=f"mesh {self.name!r}")
+
     def info(self) -> dict[str, Any]:
-        """JSON-able description (the mesh's own ``info()`` plus name, source, units and
-        content hash)."""
+        """JSON-able description (the mesh's own ``info()`` plus name, source, units (of the
+        served coordinates: always metres), ``file_units`` (the unit the file was read in and
+        converted from), ``extent`` (largest bounding-box side, m), ``warning`` (an extent
+        implausible for a workpiece, naming the likely unit; else null) and content hash)."""
         info = dict(self.mesh.info())
-        info.update(name=self.name, source=self.source, units="m", hash=self.hash)
+        info.update(name=self.name, source=self.source, units="m", file_units=self.file_units,
+                    extent=self.extent, warning=self.warning, hash=self.hash)
         return info
 
 
@@ -83,9 +106,11 @@ class Catalog:
     None when the server does not record)."""
 
     meshes: dict[str, MeshEntry]
-    store: SkillStore
+    store: SQLStore
     server: str = "meshdmp"
     recordings: Any = None
+    #: robot id -> :class:`meshdmp.cell.Cell` (``meshdmp serve --cell ID=FILE``)
+    cells: dict[str, Any] = field(default_factory=dict)
     _skills: OrderedDict[str, tuple[Any, Any]] = field(default_factory=OrderedDict, repr=False)
 
     def mesh(self, name: str) -> MeshEntry:
@@ -96,18 +121,43 @@ class Catalog:
             raise NotFoundError(f"mesh {name!r} is not served by {self.server}; it serves "
                                 f"{', '.join(sorted(self.meshes)) or 'no meshes'}") from None
 
+    def cell(self, robot: str) -> Any:
+        """The cell of robot ``robot`` (NotFoundError names the known robots)."""
+        try:
+            return self.cells[robot]
+        except KeyError:
+            raise NotFoundError(
+                f"robot {robot!r} has no cell on {self.server}; it knows "
+                f"{', '.join(sorted(self.cells)) or 'no robots'} (start the server with "
+                f"--cell {robot}=cell.toml)") from None
+
+    def robot_of(self, req: msg.PlanRequest | msg.StreamStartRequest) -> str | None:
+        """The robot a request is checked against: its ``robot``, else a stream's
+        ``stream_id`` when that is a robot's id; None: no cell check."""
+        if req.robot is not None:
+            return req.robot
+        sid = getattr(req, "stream_id", None)
+        return sid if sid is not None and sid in self.cells else None
+
     def skill(self, skill_id: str) -> tuple[Any, Any]:
         """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached).
 
         Skills never change once stored, but they can be deleted (possibly by another
-        server sharing the file), so a cached skill is used only while it still exists.
+        server sharing the store), so a cached skill is used only while it still exists.
+        While the store is unreachable (a database restarting), a cached skill is used as it
+        is: plans of loaded skills go on; an uncached one raises StoreUnavailableError.
         """
         from meshdmp import MeshDMP
 
         cached = self._skills.get(skill_id)
-        if cached is not None and self.store.exists(skill_id):
-            self._skills.move_to_end(skill_id)
-            return cached
+        if cached is not None:
+            try:
+                still_there = self.store.exists(skill_id, timeout=_EXISTS_TIMEOUT_S)
+            except StoreUnavailableError:
+                still_there = True  # unknown: serve what was loaded (never a failed plan)
+            if still_there:
+                self._skills.move_to_end(skill_id)
+                return cached
         self._skills.pop(skill_id, None)
         record, params = self.store.get(skill_id)
         try:
@@ -130,19 +180,19 @@ def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: msg.MeshesRe
     return msg.ok_reply(server, mesh=infos[mesh])
 
 
-def handle_skills_list(store: SkillStore, req: msg.SkillsListRequest,
+def handle_skills_list(store: SQLStore, req: msg.SkillsListRequest,
                        server: str) -> dict[str, Any]:
     """Every stored skill (summaries, oldest first)."""
     return msg.ok_reply(server, skills=[r.to_dict() for r in store.list()])
 
 
-def handle_skill_get(store: SkillStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
+def handle_skill_get(store: SQLStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
     """One skill: summary and parameters (``MeshDMP.to_dict()``)."""
     record, params = store.get(req.skill)
     return msg.ok_reply(server, skill=record.to_dict(), params=params)
 
 
-def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
+def handle_skill_delete(store: SQLStore, req: msg.SkillDeleteRequest,
                         server: str) -> dict[str, Any]:
     """Delete one skill."""
     record = store.delete(req.skill)
@@ -189,6 +239,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     from meshdmp import MeshDMP
 
     entry = cat.mesh(mesh)
+    cat.store.check_available()  # a store known to be down: say so before fitting
     t, X = demonstration(entry, req.demo)
     kwargs: dict[str, Any] = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
                                                 ("frame", req.frame)) if v is not None}
@@ -282,6 +333,14 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
     sample), or with ``req.time_scaling`` is rolled out again with the phase slowed
     (period times :meth:`~meshdmp.limits.MotionLimits.time_scale`, a few rounds) until it
     fits, and says so in ``report["time_scaling"]``.
+
+    For a request naming a robot (``req.robot``, or a stream whose ``stream_id`` is a
+    robot's id: :meth:`Catalog.robot_of`), the plan is checked against that robot's cell
+    (:func:`meshdmp.preflight.preflight`: reach as one joint path, joint position and speed
+    limits, the links clear of the part, the approach from home); a plan the arm cannot
+    execute raises :class:`~meshdmp.errors.UnreachableError` (code ``unreachable``) or
+    :class:`~meshdmp.errors.CollisionError` (``collision``). The orientations are turned by
+    the chosen tool spin and ``report["cell"]`` carries the margins.
     """
     from meshdmp.limits import MotionLimits
 
@@ -309,16 +368,27 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
                    "what": f"the phase runs {factor:.4g}x slower (period {period:.4g} s -> "
                            f"{period * factor:.4g} s) so that the peaks fit the limits; the "
                            "duration is unchanged"}
-    seconds = time.perf_counter() - t0
     n = len(traj.t)
-    quats = tool.quaternions if req.orientation else None
+    quaternions = tool.quaternions
+    cell_report = None
+    robot = cat.robot_of(req)
+    if robot is not None:
+        from meshdmp.preflight import preflight, spin_orientations
+
+        checked = preflight(cat.cell(robot), mesh, entry.mesh, traj.t, traj.positions,
+                            quaternions, robot=robot, spin=req.spin)
+        quaternions = spin_orientations(quaternions, checked.spin)
+        cell_report = checked.to_dict()
+    seconds = time.perf_counter() - t0
+    quats = quaternions if req.orientation else None
     clearance = None
     if req.tool is not None:
-        clearance = _clearance(entry, traj, normals, tool.quaternions if req.orientation
-                               else None, req)
+        clearance = _clearance(entry, traj, normals, quats, req)
     centres = getattr(traj, "centres", None)
     report = {"peaks": peaks.to_dict(), "limits": limits.to_dict(),
               "tool_orientation": tool.summary(traj.t), "time_scaling": scaling}
+    if cell_report is not None:
+        report["cell"] = cell_report
     return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
                 velocities=np.asarray(traj.velocities, float),
                 normals=np.asarray(normals, float),
