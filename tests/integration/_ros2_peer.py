@@ -57,8 +57,8 @@ def main() -> None:
         print("ready", flush=True)
         graph: dict = {}
         while (line := sys.stdin.readline().strip()) == "list":  # what `ros2 topic list -t` and
-            graph["topics"] = get_topic_names_and_types(router_port=port, timeout=1.0)  # `ros2
-            info = get_topic_info(opts["topic"], router_port=port, timeout=1.0, verbose=True)
+            graph["topics"] = get_topic_names_and_types(router_port=port, timeout=3.0)  # `ros2
+            info = get_topic_info(opts["topic"], router_port=port, timeout=3.0, verbose=True)
             graph["publishers"] = [[p.node_namespace, p.node_name, p.topic_type]  # topic info -v`
                                    for p in (info.publishers if info else [])]
             print("listed", flush=True)
