@@ -23,6 +23,8 @@ saying what it found::
                            demonstrations exactly as they were fitted before
       align_parts          across a gap, each part's phase re-aligned by least squares (a pause)
       mean_cycle_fit       explained variance, cycle-to-cycle spread, centre drift; refusals
+      closing_mismatch     fewer than two cycles: it must close (position and velocity one period
+                           after the start) and be regular (its velocity one repeating cycle)
     -> Demonstration: grid samples, their phase and Omega, which ones the fit uses
 
 **Resampled, not fitted on the given times**: the fit runs on the uniform grid (the median
@@ -65,6 +67,15 @@ MIN_EXPLAINED = 0.5
 MAX_SPREAD = 0.3
 #: one closed cycle: the end meets the start within this fraction of the pattern's size
 CLOSE_TOL = 0.1
+#: fewer than two cycles must close: one period after a point, the velocity within this
+#: fraction of the RMS speed of that point's (and the position within CLOSE_TOL of the size).
+#: Measured (figure-8 recordings on the panel, 0.3 mm noise): 0.02-0.1 over the overlap of 1.05
+#: to 2 cycles, up to 0.36 across the seam of one closed cycle (estimated from the samples
+#: beside it); random walks that pass by their start: 1.27-1.51
+CLOSE_VELOCITY_TOL = 0.5
+#: ... and be regular: the mean cycle explains at least this fraction of the velocity's variance
+#: (measured: 0.979-0.9999 for figure-8 recordings, 0.002-0.007 for random walks)
+MIN_REGULAR = 0.9
 #: noise-free: finite differences pass less than this fraction of the pattern's acceleration
 NOISE_FREE = 1e-3
 #: the frequency may drift by at most this fraction over the recording (a slow drift)
@@ -118,6 +129,10 @@ class FitReport:
     samples_used: int  #: grid samples the fit uses
     origin: float  #: s, recording time of phase 0
     size: float = field(default=0.0)  #: m, RMS distance of the pattern from its centre
+    #: fewer than two cycles recorded: how it closes, ``{"position": fraction of the size,
+    #: "velocity": fraction of the RMS speed, "regular": fraction of the velocity's variance the
+    #: mean cycle explains}`` (see :func:`closing_mismatch`); None with two cycles or more
+    closure: dict | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -147,7 +162,11 @@ class FitReport:
             f"centre drift {self.centre_drift * 1e3:.3g} mm",
             f"noise {self.noise * 1e3:.3g} mm per coordinate, smoother {self.smoother}"
             + (f" ({self.window * 1e3:.0f} ms window)" if self.window else "")
-            + ("" if self.cycle_spread is None else f", cycle-to-cycle spread {self.cycle_spread * 1e3:.3g} mm RMS"),
+            + ("" if self.cycle_spread is None else f", cycle-to-cycle spread {self.cycle_spread * 1e3:.3g} mm RMS")
+            + ("" if self.closure is None else
+               f"; one period on it closes within {100 * self.closure['position']:.2g} % of its size, "
+               f"velocity within {100 * self.closure['velocity']:.2g} % of its speed, and the cycle "
+               f"explains {100 * self.closure['regular']:.2f} % of its velocity"),
             f"hover {self.hover_median * 1e3:+.3g} mm (spread {self.hover_spread * 1e3:.3g} mm, tolerance "
             f"{self.offset_tolerance * 1e3:.3g} mm); {self.samples_used} samples used from t = {self.origin:.3f} s",
         ]
@@ -487,6 +506,67 @@ def _refuse_not_periodic(P, valid, h, explained, size, duration):
         "of its size); record at least one whole cycle, preferably several")
 
 
+def closing_mismatch(s, Yg, P, V, phase, omega, used, size, window: int) -> tuple[float, float, float]:
+    """How a recording of about one cycle closes: ``(position, velocity, regular)``.
+
+    ``position`` and ``velocity``: how far the motion one period (2 pi of phase) after a
+    sample is from that sample, as fractions of the pattern's ``size`` and of the RMS speed.
+    Over the overlap of a recording longer than a period, the RMS over the sample pairs one
+    period apart (smoothed positions ``P`` and velocities ``V``); for one period (a closed
+    cycle: no overlap), the jump in position and velocity across the seam: the end of the
+    gridded recording ``Yg`` moved back by one period and its start (``window`` samples each:
+    the smoothing window, which fits a cubic to the noise; at least 8) fitted by one cubic
+    plus a step and a ramp on the end's side, which are the jump.
+    ``regular``: the fraction of the velocity's variance that the mean cycle (HARMONICS
+    harmonics of the phase) explains: ~1 for a pattern, ~0 for a random walk, whose velocity
+    does not repeat although its positions may pass by the start."""
+    n = len(P)
+    rms = lambda x: float(np.sqrt(np.mean(np.sum(x ** 2, axis=1))))  # noqa: E731
+    speed = max(rms(V[used]), 1e-300)
+    Vu = V[used]
+    res = mean_cycle_fit(s[used], Vu, phase[used], float(s[-1] - s[0]))[1]
+    regular = 1.0 - rms(res) ** 2 / max(rms(Vu - Vu.mean(axis=0)) ** 2, 1e-300)
+    k = np.flatnonzero(phase + 2 * np.pi <= phase[-1])
+    if len(k):
+        f = np.interp(phase[k] + 2 * np.pi, phase, np.arange(n, dtype=float))
+        i = np.minimum(f.astype(np.int64), n - 2)
+        a = (f - i)[:, None]
+        dp = (1 - a) * P[i] + a * P[i + 1] - P[k]
+        dv = (1 - a) * V[i] + a * V[i + 1] - V[k]
+        return rms(dp) / size, rms(dv) / speed, regular
+    # one period: the end, one period back, and the start are one smooth motion unless there is a
+    # jump across the seam: a cubic through both, plus a jump in position and velocity at the end
+    w = int(min(max(8, window), n // 2))
+    end = s[-1] + (phase[0] + 2 * np.pi - phase[-1]) / omega[-1]  # one period after the start
+    tau = np.concatenate([s[:w] - s[0], s[n - w:] - end])
+    e = np.r_[np.zeros(w), np.ones(w)]
+    B = np.column_stack([np.ones(2 * w), tau, tau ** 2, tau ** 3, e, e * tau])
+    c = np.linalg.lstsq(B, np.concatenate([Yg[:w], Yg[n - w:]]), rcond=None)[0]
+    return float(np.linalg.norm(c[4])) / size, float(np.linalg.norm(c[5])) / speed, regular
+
+
+def _refuse_unless_closed(closure, recorded, duration, period):
+    """Fewer than two cycles cannot be compared with each other: the teaching refusal unless the
+    recording closes and is regular (``closure`` from :func:`closing_mismatch`)."""
+    position, velocity, regular = closure
+    faults = []
+    if position > CLOSE_TOL or velocity > CLOSE_VELOCITY_TOL:
+        faults.append(
+            f"it does not close: one period after a point it is {100 * position:.0f} % of its size away from "
+            f"it (at most {100 * CLOSE_TOL:.0f} %) and its velocity differs by {100 * velocity:.0f} % of its RMS "
+            f"speed (at most {100 * CLOSE_VELOCITY_TOL:.0f} %)")
+    if regular < MIN_REGULAR:
+        faults.append(
+            f"it is irregular: one repeating cycle explains {100 * max(regular, 0.0):.1f} % of its velocity "
+            f"(at least {100 * MIN_REGULAR:.0f} % needed)")
+    if faults:
+        raise SkillError(
+            f"no closed cycle: {recorded:.2f} cycles recorded ({duration:.4g} s for a period of {period:.4g} s), "
+            f"fewer than two to compare with each other, so the recording must close to be a skill, and "
+            + "; ".join(faults) + ": record one whole cycle that ends where and as it started, or better "
+            "several cycles of one pattern")
+
+
 # ------------------------------------------------------------------ smoothing
 def savgol_window(P: np.ndarray, valid_runs, h: float, max_window: int) -> int:
     """Savitzky-Golay window (odd, samples) minimising generalised cross-validation
@@ -672,8 +752,8 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
     ------
     SkillError
         Malformed input; a sample off the part; a recording shorter than one cycle, not
-        periodic (a random walk, a single stroke) or whose cycles disagree: the message says
-        what was found.
+        periodic (a random walk, a single stroke), whose cycles disagree, or of fewer than two
+        cycles that does not close or is irregular: the message says what was found.
     """
     t, X = check_recording(t, positions)
     gaps, segments = find_gaps(t)
@@ -711,6 +791,10 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
     if cycles < 1:
         raise SkillError(f"the recording is shorter than one cycle: {duration + h:.4g} s for a period of "
                          f"{period:.4g} s")
+    closure = None
+    if recorded < 2:
+        closure = closing_mismatch(s, Yg, P, V, phase, omega, used, size, int(round(window / h)))
+        _refuse_unless_closed(closure, recorded, duration + h, period)
     spread = None if closed or cycles < 2 else float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
     if spread is not None and spread > MAX_SPREAD * np.sqrt(var):
         raise SkillError(
@@ -726,6 +810,7 @@ def prepare_demonstration(mesh, t, positions, period: float | None = None) -> De
         smoother="savitzky-golay" if window else "none", window=float(window), hover_median=hover,
         hover_spread=hover_spread, offset_tolerance=float(mesh.offset_tolerance),
         samples_used=int(used.sum()), origin=float(tg[k0]), size=float(np.sqrt(var)),
+        closure=None if closure is None else dict(zip(("position", "velocity", "regular"), closure)),
     )
     return Demonstration(t=tg, positions=P, velocities=V, phase=phase, omega=omega, prev=prev,
                          next=nxt, used=used, step=h, report=report)
