@@ -8,7 +8,9 @@ STAMP := $(VENV)/.installed
 # setuptools and wheel); pyproject.toml keeps the compatible ranges for people who install
 # meshdmp into an environment of their own. The install takes the lock as it is (--no-deps:
 # nothing is resolved, so a fresh clone gets what CI tested), builds meshdmp with the locked
-# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency.
+# setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency;
+# last, numba's on-disk cache is warmed (every fit, plan and stream kernel compiled once), so
+# the first request to a fresh installation's server costs what the second does.
 LOCK := requirements.lock
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -16,6 +18,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps -r $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(VENV)/bin/python -m pip check
+	$(VENV)/bin/python -m meshdmp.server.warm
 	touch $(STAMP)
 
 # Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write
@@ -30,8 +33,8 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium debootstrap docker-check lock
-setup: $(STAMP) chromium
+.PHONY: setup demo test bench typecheck chromium postgresql debootstrap docker-check lock
+setup: $(STAMP) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
 chromium:
@@ -40,6 +43,15 @@ chromium:
 	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
 	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq chromium; \
 	else echo "make: /usr/bin/chromium is missing (the GUI test needs it): sudo apt-get install chromium" >&2; fi
+
+# the PostgreSQL skill store's tests start a real server of their own (initdb + pg_ctl in a
+# temporary directory, tests/integration/_postgres.py): Debian's postgresql binaries
+postgresql:
+	@if ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq postgresql openssl; \
+	else echo "make: PostgreSQL is missing (the skill-store tests need it): sudo apt-get install postgresql" >&2; fi
 
 # docker/base.sh makes the base image with debootstrap when python:3.11-slim cannot be pulled
 debootstrap:
@@ -53,7 +65,7 @@ demo: $(STAMP)
 	$(VENV)/bin/meshdmp demo
 
 # the type check first (about 30 s), then the suite
-test: $(STAMP) chromium typecheck
+test: $(STAMP) chromium postgresql typecheck
 	$(VENV)/bin/python -m pytest -q
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server

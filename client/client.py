@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import msgspec
 import numpy as np
 
 from meshdmp.errors import (
@@ -39,6 +40,7 @@ from meshdmp.errors import (
     ServiceTimeoutError,
 )
 from meshdmp.limits import MotionLimits
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
@@ -55,7 +57,7 @@ __all__ = [
 ]
 
 #: plan reply fields that describe the whole plan (PlannedTrajectory.report)
-PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling")
+PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling", "cell")
 
 #: default time allowed for one request, s
 DEFAULT_TIMEOUT = 30.0
@@ -450,8 +452,12 @@ class Client:
                                       consolidation=zenoh.ConsolidationMode.NONE,
                                       timeout=timeout):
                 if r.ok is not None:
+                    data = r.ok.payload.to_bytes()
+                    if bp.is_binary_part(data):  # a binary part of a plan or geometry reply
+                        replies.append({"ok": True, "binary": data})
+                        continue
                     try:
-                        rep = msg.decode_reply(r.ok.payload.to_bytes())
+                        rep = msg.decode_reply(data)
                     except ProtocolError as exc:
                         raise ServiceError(f"unreadable reply on {key}: {exc}") from None
                     if on_reply is not None and on_reply(rep):
@@ -559,7 +565,8 @@ class Client:
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
              tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
              limits: Any = None, time_scaling: bool = False, period: float | None = None,
-             timeout: float | None = None) -> PlannedTrajectory:
+             encoding: Literal["json", "binary"] = "binary", robot: str | None = None,
+             spin: float | None = None, timeout: float | None = None) -> PlannedTrajectory:
         """Plan a trajectory (reassembled from the chunked reply).
 
         ``centre_path`` is ``(t (k,), points (k, 3))`` for a moving centre. ``tool`` (a
@@ -569,18 +576,34 @@ class Client:
         :class:`~meshdmp.limits.MotionLimits` or its dict; default the bridge's defaults):
         a plan over them raises RequestRefusedError with code ``limits`` (``details
         ["limits"]`` names them and the samples) unless ``time_scaling`` slows it down. ``period`` (s) sets the cycle period
-        (default the demonstration's).
+        (default the demonstration's). ``encoding``: how the samples travel, ``"binary"``
+        (default: binary parts, protocol/README.md) or ``"json"`` (the same numbers, bit for
+        bit, several times slower). ``robot``: a robot id whose cell the server knows: the plan
+        is checked against its arm (a plan it cannot execute raises RequestRefusedError with
+        code ``unreachable`` or ``collision``, ``details["cell"]`` naming the sample, joint or
+        link and margin) and ``report["cell"]`` carries the chosen tool ``spin`` and the joint
+        path's margins; ``spin`` (rad) fixes the spin about the tool axis instead.
         """
         req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
                               allow_gouge=allow_gouge, limits=_limits(limits),
-                              time_scaling=time_scaling, period=period)
+                              time_scaling=time_scaling, period=period, encoding=encoding,
+                              robot=robot, spin=spin)
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
+        if bad and encoding == "binary" and _refused_field(bad[0], "encoding"):
+            # a server from before binary plan parts: ask it in JSON, the same numbers
+            replies = self._get(key, msgspec.structs.replace(req, encoding="json"),
+                                timeout=timeout)
+            bad = [r for r in replies if not r["ok"]]
         if bad:
             self._raise(bad[0], key)
+        heads = [r for r in replies if "binary" not in r]
+        if heads and heads[0].get("encoding") == "binary":
+            return self._binary_plan(key, heads, [r["binary"] for r in replies
+                                                  if "binary" in r])
         parts = {r["part"]: r for r in replies}
         n_parts = replies[0]["parts"]
         if sorted(parts) != list(range(n_parts)) or len(replies) != n_parts:
@@ -615,6 +638,52 @@ class Client:
                                f"{first['n']}")
         return traj
 
+    @staticmethod
+    def _binary_plan(key: str, heads: list[dict[str, Any]],
+                     blobs: list[bytes]) -> PlannedTrajectory:
+        """A plan from its JSON reply and binary parts (protocol/README.md, plan)."""
+        head = heads[0]
+        if len(heads) != 1 or len(blobs) != head["parts"]:
+            raise ServiceError(f"{key}: incomplete plan reply ({len(blobs)} of {head['parts']} "
+                               f"binary parts, {len(heads)} JSON replies); the server may have "
+                               "gone away — retry")
+        try:
+            a = bp.assemble_plan([bp.decode_plan_part(b) for b in blobs])
+        except ProtocolError as exc:
+            raise ServiceError(f"{key}: unreadable plan reply: {exc}") from None
+        if len(a.t) != head["n"]:
+            raise ServiceError(f"{key}: plan reply holds {len(a.t)} samples, expected "
+                               f"{head['n']}")
+        return PlannedTrajectory(
+            t=a.t, positions=a.positions, velocities=a.velocities, normals=a.normals,
+            orientations=a.orientations, hit_boundary=a.hit_boundary, centres=a.centres,
+            server=head["server"], mesh=head["mesh"], skill=head["skill"], dt=float(head["dt"]),
+            clearance=head.get("clearance"), report={k: head.get(k) for k in PLAN_REPORT_FIELDS})
+
+    def geometry(self, mesh: str, timeout: float | None = None) -> dict[str, Any]:
+        """A served mesh's geometry: ``vertices`` (n, 3) m, ``faces`` (m, 3), ``units``,
+        ``hash`` (checked against the bytes received), ``n_vertices``, ``n_faces``,
+        ``server``."""
+        key = keys.geometry_key(mesh)
+        replies = self._get(key, msg.GeometryRequest(), timeout=timeout)
+        bad = [r for r in replies if not r["ok"]]
+        if bad:
+            self._raise(bad[0], key)
+        heads = [r for r in replies if "binary" not in r]
+        blobs = [r["binary"] for r in replies if "binary" in r]
+        if len(heads) != 1 or len(blobs) != 1:
+            raise ServiceError(f"{key}: incomplete geometry reply ({len(heads)} JSON, "
+                               f"{len(blobs)} binary replies); retry")
+        try:
+            V, F, digest = bp.decode_geometry(blobs[0])
+        except ProtocolError as exc:
+            raise ServiceError(f"{key}: unreadable geometry: {exc}") from None
+        head = heads[0]
+        if digest != head["hash"]:
+            raise ServiceError(f"{key}: the geometry received hashes to {digest}, the server "
+                               f"says {head['hash']}: corrupted in transit — retry")
+        return {**head, "vertices": V, "faces": F}
+
     def start_stream(self, mesh: str, skill: str, *, stream_id: str | None = None,
                      start: Any = None, centre: Any = None,
                      centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
@@ -622,20 +691,24 @@ class Client:
                      lead_s: float | None = None, delay_s: float | None = None,
                      cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
                      allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
-                     period: float | None = None,
+                     period: float | None = None, robot: str | None = None,
+                     spin: float | None = None,
                      timeout: float | None = None) -> dict[str, Any]:
         """Ask a server to plan and stream; the reply has ``stream_id``, ``header``, keys.
 
         Subscribe first (:meth:`open_stream`) with your own ``stream_id`` to miss nothing.
-        ``tool`` / ``allow_gouge`` / ``period``: as in :meth:`plan`; ``limits`` /
-        ``time_scaling``: its limit check (a refused plan is never streamed).
+        ``tool`` / ``allow_gouge`` / ``period`` / ``robot`` / ``spin``: as in :meth:`plan`
+        (a ``stream_id`` that is a robot's id is checked against that robot's cell even
+        without ``robot``); ``limits`` / ``time_scaling``: its limit check (a refused plan is
+        never streamed).
         """
         req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
                                      tool=_tool(tool), allow_gouge=allow_gouge, period=period,
-                                     limits=_limits(limits), time_scaling=time_scaling)
+                                     limits=_limits(limits), time_scaling=time_scaling,
+                                     robot=robot, spin=spin)
         return self._one(keys.stream_start_key(mesh), req, timeout=timeout)
 
     def open_stream(self, stream_id: str | None = None) -> StreamReceiver:
@@ -697,6 +770,14 @@ class Client:
 def new_stream_id() -> str:
     """A fresh stream id, ``s`` + 12 hex digits."""
     return "s" + uuid.uuid4().hex[:12]
+
+
+def _refused_field(reply: dict[str, Any], name: str) -> bool:
+    """Whether an error reply refuses a request for carrying the field ``name`` (a server
+    older than that field)."""
+    err = reply.get("error") or {}
+    return err.get("code") == msg.BAD_REQUEST and f"unknown field `{name}`" in str(
+        err.get("message", ""))
 
 
 def _opt(p: Any) -> np.ndarray | None:

@@ -9,6 +9,7 @@ processes (:mod:`meshdmp.server.workers`) on a per-process :class:`Catalog`.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import OrderedDict
@@ -19,14 +20,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError
+from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError, StoreUnavailableError
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
-from .store import SkillStore
+from .store import SQLStore
 
 #: skills kept deserialised per worker process
 SKILL_CACHE_SIZE = 32
+#: how long a plan waits for the store to confirm a cached skill still exists, s (then it
+#: plans from the cache: a store that does not answer must not stall plans)
+_EXISTS_TIMEOUT_S = 0.5
 
 
 @dataclass
@@ -41,17 +46,56 @@ class MeshEntry:
     cache : meshdmp.GeodesicCache
     source : str
         ``"builtin:<name>"`` or the file path it was loaded from.
+    file_units : str
+        The length unit the file was read in (converted to metres on loading).
     """
 
     name: str
     mesh: Any
     cache: Any
     source: str
+    file_units: str = "m"
+    _geometry: bytes | None = field(default=None, repr=False)
+    _hash: str = field(default="", repr=False)
+
+    @property
+    def geometry(self) -> bytes:
+        """The binary geometry reply (encoded once)."""
+        if self._geometry is None:
+            self._geometry = bp.encode_geometry(self.mesh.vertices, self.mesh.faces)
+        return self._geometry
+
+    @property
+    def hash(self) -> str:
+        """The mesh's content hash (:func:`meshdmp.protocol.binary_parts.mesh_hash`: the
+        SHA-256 of the geometry reply's body)."""
+        if not self._hash:
+            body = memoryview(self.geometry)[bp.HEADER_SIZE:]
+            self._hash = "sha256:" + hashlib.sha256(body).hexdigest()
+        return self._hash
+
+    @property
+    def extent(self) -> float:
+        """Largest bounding-box side, m."""
+        from meshdmp.io import mesh_extent
+
+        return mesh_extent(self.mesh.vertices)
+
+    @property
+    def warning(self) -> str | None:
+        """The implausible-extent warning (:func:`meshdmp.io.extent_warning`), or None."""
+        from meshdmp.io import extent_warning
+
+        return extent_warning(self.extent, self.file_units, what=f"mesh {self.name!r}")
 
     def info(self) -> dict[str, Any]:
-        """JSON-able description (the mesh's own ``info()`` plus name and source)."""
+        """JSON-able description (the mesh's own ``info()`` plus name, source, units (of the
+        served coordinates: always metres), ``file_units`` (the unit the file was read in and
+        converted from), ``extent`` (largest bounding-box side, m), ``warning`` (an extent
+        implausible for a workpiece, naming the likely unit; else null) and content hash)."""
         info = dict(self.mesh.info())
-        info.update(name=self.name, source=self.source)
+        info.update(name=self.name, source=self.source, units="m", file_units=self.file_units,
+                    extent=self.extent, warning=self.warning, hash=self.hash)
         return info
 
 
@@ -62,9 +106,11 @@ class Catalog:
     None when the server does not record)."""
 
     meshes: dict[str, MeshEntry]
-    store: SkillStore
+    store: SQLStore
     server: str = "meshdmp"
     recordings: Any = None
+    #: robot id -> :class:`meshdmp.cell.Cell` (``meshdmp serve --cell ID=FILE``)
+    cells: dict[str, Any] = field(default_factory=dict)
     _skills: OrderedDict[str, tuple[Any, Any]] = field(default_factory=OrderedDict, repr=False)
 
     def mesh(self, name: str) -> MeshEntry:
@@ -75,18 +121,43 @@ class Catalog:
             raise NotFoundError(f"mesh {name!r} is not served by {self.server}; it serves "
                                 f"{', '.join(sorted(self.meshes)) or 'no meshes'}") from None
 
+    def cell(self, robot: str) -> Any:
+        """The cell of robot ``robot`` (NotFoundError names the known robots)."""
+        try:
+            return self.cells[robot]
+        except KeyError:
+            raise NotFoundError(
+                f"robot {robot!r} has no cell on {self.server}; it knows "
+                f"{', '.join(sorted(self.cells)) or 'no robots'} (start the server with "
+                f"--cell {robot}=cell.toml)") from None
+
+    def robot_of(self, req: msg.PlanRequest | msg.StreamStartRequest) -> str | None:
+        """The robot a request is checked against: its ``robot``, else a stream's
+        ``stream_id`` when that is a robot's id; None: no cell check."""
+        if req.robot is not None:
+            return req.robot
+        sid = getattr(req, "stream_id", None)
+        return sid if sid is not None and sid in self.cells else None
+
     def skill(self, skill_id: str) -> tuple[Any, Any]:
         """``(record, MeshDMP)`` of a stored skill (deserialised once, then cached).
 
         Skills never change once stored, but they can be deleted (possibly by another
-        server sharing the file), so a cached skill is used only while it still exists.
+        server sharing the store), so a cached skill is used only while it still exists.
+        While the store is unreachable (a database restarting), a cached skill is used as it
+        is: plans of loaded skills go on; an uncached one raises StoreUnavailableError.
         """
         from meshdmp import MeshDMP
 
         cached = self._skills.get(skill_id)
-        if cached is not None and self.store.exists(skill_id):
-            self._skills.move_to_end(skill_id)
-            return cached
+        if cached is not None:
+            try:
+                still_there = self.store.exists(skill_id, timeout=_EXISTS_TIMEOUT_S)
+            except StoreUnavailableError:
+                still_there = True  # unknown: serve what was loaded (never a failed plan)
+            if still_there:
+                self._skills.move_to_end(skill_id)
+                return cached
         self._skills.pop(skill_id, None)
         record, params = self.store.get(skill_id)
         try:
@@ -109,19 +180,19 @@ def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: msg.MeshesRe
     return msg.ok_reply(server, mesh=infos[mesh])
 
 
-def handle_skills_list(store: SkillStore, req: msg.SkillsListRequest,
+def handle_skills_list(store: SQLStore, req: msg.SkillsListRequest,
                        server: str) -> dict[str, Any]:
     """Every stored skill (summaries, oldest first)."""
     return msg.ok_reply(server, skills=[r.to_dict() for r in store.list()])
 
 
-def handle_skill_get(store: SkillStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
+def handle_skill_get(store: SQLStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
     """One skill: summary and parameters (``MeshDMP.to_dict()``)."""
     record, params = store.get(req.skill)
     return msg.ok_reply(server, skill=record.to_dict(), params=params)
 
 
-def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
+def handle_skill_delete(store: SQLStore, req: msg.SkillDeleteRequest,
                         server: str) -> dict[str, Any]:
     """Delete one skill."""
     record = store.delete(req.skill)
@@ -129,6 +200,17 @@ def handle_skill_delete(store: SkillStore, req: msg.SkillDeleteRequest,
 
 
 # -- worker-process handlers (numerics) ----------------------------------------------------------
+
+def handle_geometry(cat: Catalog, mesh: str, req: msg.GeometryRequest) -> list[Any]:
+    """A served mesh's geometry: a JSON reply (``units``, ``hash``, counts, ``bytes``) and
+    the binary geometry (:func:`meshdmp.protocol.binary_parts.encode_geometry`)."""
+    entry = cat.mesh(mesh)
+    body = entry.geometry
+    return [msg.ok_reply(cat.server, mesh=mesh, units="m", hash=entry.hash,
+                         n_vertices=int(len(entry.mesh.vertices)),
+                         n_faces=int(len(entry.mesh.faces)), encoding="binary",
+                         bytes=len(body)), body]
+
 
 def demonstration(entry: MeshEntry,
                   demo: msg.Demonstration) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -157,6 +239,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
     from meshdmp import MeshDMP
 
     entry = cat.mesh(mesh)
+    cat.store.check_available()  # a store known to be down: say so before fitting
     t, X = demonstration(entry, req.demo)
     kwargs: dict[str, Any] = {k: v for k, v in (("n_basis", req.n_basis), ("alpha", req.alpha),
                                                 ("frame", req.frame)) if v is not None}
@@ -250,6 +333,14 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
     sample), or with ``req.time_scaling`` is rolled out again with the phase slowed
     (period times :meth:`~meshdmp.limits.MotionLimits.time_scale`, a few rounds) until it
     fits, and says so in ``report["time_scaling"]``.
+
+    For a request naming a robot (``req.robot``, or a stream whose ``stream_id`` is a
+    robot's id: :meth:`Catalog.robot_of`), the plan is checked against that robot's cell
+    (:func:`meshdmp.preflight.preflight`: reach as one joint path, joint position and speed
+    limits, the links clear of the part, the approach from home); a plan the arm cannot
+    execute raises :class:`~meshdmp.errors.UnreachableError` (code ``unreachable``) or
+    :class:`~meshdmp.errors.CollisionError` (``collision``). The orientations are turned by
+    the chosen tool spin and ``report["cell"]`` carries the margins.
     """
     from meshdmp.limits import MotionLimits
 
@@ -277,16 +368,27 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
                    "what": f"the phase runs {factor:.4g}x slower (period {period:.4g} s -> "
                            f"{period * factor:.4g} s) so that the peaks fit the limits; the "
                            "duration is unchanged"}
-    seconds = time.perf_counter() - t0
     n = len(traj.t)
-    quats = tool.quaternions if req.orientation else None
+    quaternions = tool.quaternions
+    cell_report = None
+    robot = cat.robot_of(req)
+    if robot is not None:
+        from meshdmp.preflight import preflight, spin_orientations
+
+        checked = preflight(cat.cell(robot), mesh, entry.mesh, traj.t, traj.positions,
+                            quaternions, robot=robot, spin=req.spin)
+        quaternions = spin_orientations(quaternions, checked.spin)
+        cell_report = checked.to_dict()
+    seconds = time.perf_counter() - t0
+    quats = quaternions if req.orientation else None
     clearance = None
     if req.tool is not None:
-        clearance = _clearance(entry, traj, normals, tool.quaternions if req.orientation
-                               else None, req)
+        clearance = _clearance(entry, traj, normals, quats, req)
     centres = getattr(traj, "centres", None)
     report = {"peaks": peaks.to_dict(), "limits": limits.to_dict(),
               "tool_orientation": tool.summary(traj.t), "time_scaling": scaling}
+    if cell_report is not None:
+        report["cell"] = cell_report
     return Plan(t=np.asarray(traj.t, float), positions=np.asarray(traj.positions, float),
                 velocities=np.asarray(traj.velocities, float),
                 normals=np.asarray(normals, float),
@@ -314,16 +416,33 @@ def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarr
 
 
 def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
-                part_samples: int = msg.PLAN_PART_SAMPLES) -> list[dict[str, Any]]:
+                part_samples: int | None = None) -> list[Any]:
     """Plan a trajectory; the reply is split in parts of ``part_samples`` samples.
 
-    Every part carries ``part``, ``parts``, ``offset`` (index of its first sample), ``n``
-    (total samples) and the arrays ``t`` (s), ``positions`` (m), ``velocities`` (m/s),
-    ``normals``, ``orientations`` (xyzw, if requested), ``hit_boundary``, ``centres`` (m)
-    for its samples.
+    JSON (``req.encoding`` ``"json"``): every part carries ``part``, ``parts``, ``offset``
+    (index of its first sample), ``n`` (total samples) and the arrays ``t`` (s),
+    ``positions`` (m), ``velocities`` (m/s), ``normals``, ``orientations`` (xyzw, if
+    requested), ``hit_boundary``, ``centres`` (m) for its samples. Binary: one JSON reply
+    (the report, ``parts`` binary parts following) and the binary parts (bytes,
+    :func:`meshdmp.protocol.binary_parts.encode_plan_parts`).
     """
     p = plan(cat, mesh, req)
     n = len(p.t)
+    if req.encoding == "binary":
+        moving = bool(np.isfinite(p.centres).all())
+        blobs = bp.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
+                                     p.velocities, p.hit_boundary,
+                                     p.centres if moving else None,
+                                     part_samples or bp.PLAN_PART_SAMPLES)
+        head: dict[str, Any] = dict(mesh=mesh, skill=p.skill, encoding="binary",
+                                    parts=len(blobs), n=n, dt=p.dt, seconds=p.seconds)
+        if p.clearance is not None:
+            head["clearance"] = p.clearance
+        head.update(p.report)
+        if cat.recordings is not None:
+            cat.recordings.plan(cat.mesh(mesh), p)
+        return [msg.ok_reply(cat.server, **head), *blobs]
+    part_samples = part_samples or msg.PLAN_PART_SAMPLES
     parts = max(1, math.ceil(n / part_samples))
     replies = []
     for i in range(parts):
@@ -356,7 +475,8 @@ def stream_records(cat: Catalog, mesh: str,
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)
     records = sp.setpoint_records(0, t_ns, p.positions, p.orientations, p.normals,
                                   p.velocities, hit_boundary=p.hit_boundary, last=True)
-    meta = dict(stream_id=req.stream_id, mesh=mesh, skill=p.skill, rate_hz=req.rate_hz,
+    meta = dict(stream_id=req.stream_id, mesh=mesh, mesh_hash=cat.mesh(mesh).hash,
+                skill=p.skill, rate_hz=req.rate_hz,
                 chunk_size=req.chunk_size, lead_ns=int(round(req.lead_s * 1e9)),
                 delay_s=req.delay_s, n_setpoints=n, plan_seconds=p.seconds,
                 clearance=p.clearance, report=p.report)

@@ -34,18 +34,20 @@ from typing import Any
 from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import LimitExceededError, NotFoundError, ProtocolError
 from meshdmp.limits import MotionLimits, motion_peaks
+from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
 from . import handlers, workers
 from .config import ServerConfig
-from .store import SkillStore
+from .store import SQLStore
+from .store_backends import open_store
 from .streaming import StreamHost, make_header, streamer_zenoh_conf
 
 #: query kinds answered in the main process (cheap), and forwarded to workers
 LIGHT = ("meshes", "skills_list", "skill_get", "skill_delete", "stream_stop", "status")
-HEAVY = ("fit", "plan", "stream_start", "warmup")
+HEAVY = ("fit", "plan", "stream_start", "warmup", "geometry")
 #: minimum time between two warm-up progress replies, s
 PROGRESS_INTERVAL = 0.2
 
@@ -67,8 +69,10 @@ class _Reply:
             if self.closed:
                 return
             try:
-                for p in payloads:
-                    self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_JSON)
+                for p in payloads:  # JSON replies, or binary parts (by their magic)
+                    binary = bp.is_binary_part(p)
+                    self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM
+                                     if binary else zenoh.Encoding.APPLICATION_JSON)
             finally:
                 if final:
                     self.closed = True
@@ -87,7 +91,7 @@ class Server:
         self.config = config
         self.id = config.server_id
         self.pool = workers.WorkerPool(config)
-        self.store: SkillStore | None = None
+        self.store: SQLStore | None = None
         self.session: Any = None
         self.mesh_infos: dict[str, dict[str, Any]] = {}
         self._threads: ThreadPoolExecutor | None = None
@@ -112,9 +116,10 @@ class Server:
     # -- life cycle ---------------------------------------------------------------------------
     def start(self) -> Server:
         """Start workers (meshes loaded, centres warmed), open the session, declare keys."""
-        self.store = SkillStore(self.config.skills_db)
-        self.mesh_infos = self.pool.start()
+        self.store = open_store(self.config.skills_db, self.config.database_options(),
+                                on_change=self.log)
         try:
+            self.mesh_infos = self.pool.start()
             if self.config.record_dir:
                 from .recorder import StreamRecordings
 
@@ -135,6 +140,7 @@ class Server:
             self.streams.start()
             for name in self.mesh_infos:
                 for kind, key, complete in (("meshes", keys.meshes_key(name), False),
+                                            ("geometry", keys.geometry_key(name), True),
                                             ("fit", keys.fit_key(name), True),
                                             ("plan", keys.plan_key(name), True),
                                             ("stream_start", keys.stream_start_key(name), True),
@@ -193,10 +199,16 @@ class Server:
             self.pool.close()
             if self._progress_thread is not None:
                 self._progress_thread.join(timeout=2.0)
+            if self.store is not None:
+                self.store.close()
         finally:
             if self.session is not None:
                 session, self.session = self.session, None
                 session.close()
+
+    def log(self, message: str) -> None:
+        """One line on stderr (the server's log), naming this server."""
+        print(f"meshdmp server {self.id}: {message}", file=sys.stderr, flush=True)
 
     def serve_forever(self, stop: threading.Event | None = None) -> None:
         """Block until ``stop`` is set (or KeyboardInterrupt)."""
@@ -292,7 +304,7 @@ class Server:
             for f in futures:
                 f.add_done_callback(one_done)
             return
-        fn = {"fit": workers.run_fit, "plan": workers.run_plan,
+        fn = {"fit": workers.run_fit, "plan": workers.run_plan, "geometry": workers.run_geometry,
               "stream_start": workers.run_stream_plan}[kind]
         future = self.pool.submit(fn, mesh, payload)
         future.add_done_callback(
@@ -468,7 +480,8 @@ class Server:
         return self.streams is None or self.streams.wait_idle(timeout)
 
     def status(self) -> dict[str, Any]:
-        """Server status: meshes, workers, pending requests, running and recent streams."""
+        """Server status: meshes, workers, pending requests, running and recent streams, and
+        the skill store (``store``: back-end, URL, ``available``, outages so far)."""
         running = self.streams.running() if self.streams is not None else []
         with self._streams_lock:
             finished = list(self._finished)
@@ -476,7 +489,8 @@ class Server:
                             worker_restarts=self.pool.restarts, pending=self._pending,
                             streamer_restarts=self.streams.restarts if self.streams else 0,
                             started_ns=self.started_ns, streams=running, finished=finished,
-                            python=sys.version.split()[0])
+                            python=sys.version.split()[0],
+                            store=self.store.health() if self.store is not None else None)
 
 
 def zenoh_config(config: ServerConfig) -> Any:
