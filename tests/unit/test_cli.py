@@ -176,7 +176,7 @@ def _fill_required(name: str, skip: argparse.Action) -> list[str]:
         if a is skip:
             continue
         if not a.option_strings and a.dest != "help":
-            argv.append("s")
+            argv.append(sorted(a.choices)[0] if a.choices else "s")
         elif a.required:
             argv += [a.option_strings[0], "x"]
     return argv
