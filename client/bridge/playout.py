@@ -97,6 +97,7 @@ class Playout(StopRamp):
         self.robot_fault: str | None = None  # the backend stopped itself (RobotBackend.fault)
         self.overrun: float | None = None
         self.T_prev: float | None = None
+        self.late_prev: float | None = None  # the previous tick's lateness (s), for the dwell
         self.s = 0.0               # play-out clock, stream seconds
         self.anchor = 0.0          # bridge time of stream time 0
         self.approach_from: Pose | None = None
@@ -200,8 +201,12 @@ class Playout(StopRamp):
         return None
 
     # -- the tick -----------------------------------------------------------------------
-    def tick(self, T: float) -> Pose | None:
-        """The pose to command at bridge time ``T`` (s), or None (nothing to command yet)."""
+    def tick(self, T: float, late: float = 0.0) -> Pose | None:
+        """The pose to command at bridge time ``T`` (s), or None (nothing to command yet).
+
+        ``late``: how long after its deadline this tick runs (s, the loop's clock); from it the
+        play-out counts the dwell, see :meth:`_count_hold`."""
+        self._count_hold(late)
         dt = (T - self.T_prev) if self.T_prev is not None else 1.0 / self.c.rate_hz
         self.T_prev = T
         self._drain(T)
@@ -285,6 +290,26 @@ class Playout(StopRamp):
         if p is None or q is None:  # (set together)
             return None
         return Pose(*self._commanded(p, q, dt))
+
+    def _count_hold(self, late: float) -> None:
+        """The dwell: while the stream plays (PLAY or its stop ramp), a tick that runs more
+        than one period after the previous one leaves the robot on the previous commanded pose
+        (a real arm's own loop keeps it) for every deadline missed in between; the report
+        counts those ticks (``held_ticks``), the holds, and the longest (``longest_hold``, s
+        beyond its own tick, at ``longest_hold_at``, bridge time of the held pose's tick)."""
+        prev, self.late_prev = self.late_prev, late
+        if prev is None or self.state not in (PLAY, STOP) or self.T_prev is None:
+            return
+        period = 1.0 / self.c.rate_hz
+        missed = int(round((period + late - prev) / period)) - 1
+        if missed < 1:
+            return
+        r = self.r
+        r.held_ticks += missed
+        r.holds += 1
+        held = late - prev  # beyond the held pose's own period
+        if held > r.longest_hold:
+            r.longest_hold, r.longest_hold_at = held, self.T_prev
 
     def _hold_robot(self) -> Pose | None:
         if self.robot_pose is None:

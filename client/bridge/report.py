@@ -24,6 +24,11 @@ class BridgeReport:
     ``extrapolated``: ticks of the stop ramp commanded past the last buffered
     set-point; ``gap_ranges``, ``control_refused``, ``refusals``: see :class:`~meshdmp.client.bridge.ingest.Ingest`.
     ``realtime``: the 1 kHz loop's scheduling, e.g. ``"SCHED_FIFO priority 10"``.
+    ``held_ticks``, ``holds``, ``longest_hold`` (s), ``longest_hold_at``: the dwell mid-stream,
+    ticks whose deadline passed while the robot still had the previous commanded pose (the
+    1 kHz loop ran late: starved of CPU, or the GIL held by another thread), in how many holds,
+    the longest and the bridge time of the pose held (see
+    :meth:`~meshdmp.client.bridge.playout.Playout._count_hold`).
     """
 
     stream_id: str
@@ -33,6 +38,10 @@ class BridgeReport:
     commanded: int = 0
     late_ticks: int = 0
     max_lateness: float = 0.0
+    held_ticks: int = 0
+    holds: int = 0
+    longest_hold: float = 0.0
+    longest_hold_at: float | None = None
     p99_lateness: float = 0.0
     chunks: int = 0
     bad_chunks: int = 0
@@ -67,6 +76,17 @@ class BridgeReport:
     def rejected_total(self) -> int:
         """Set-points rejected for any reason."""
         return sum(self.rejected.values())
+
+    def dwell(self) -> str:
+        """The dwell in words: how many ticks were held mid-stream, the longest hold and when
+        (seconds into the play-out)."""
+        if not self.held_ticks:
+            return "no tick held mid-stream (no dwell)"
+        at = "" if self.longest_hold_at is None else \
+            f" at {self.longest_hold_at - (self.play_started_at or 0.0):.3f} s into the play-out"
+        return (f"{self.held_ticks} ticks held mid-stream (the commanded pose still while the "
+                f"loop ran late) in {self.holds} hold(s), longest {self.longest_hold * 1e3:.1f} ms"
+                + at)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""

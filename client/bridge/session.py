@@ -208,7 +208,7 @@ class Bridge:
                 if late > c.max_lateness and pl.overrun is None:
                     pl.overrun = late
                 T = k * period
-                pose = pl.tick(T)
+                pose = pl.tick(T, late)
                 if pl.paused:  # the pre-flight held the loop (the robot holding still): re-anchor
                     t0 += pl.paused
                     pl.t_start = t0

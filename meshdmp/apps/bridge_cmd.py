@@ -206,7 +206,7 @@ def _main(args: argparse.Namespace) -> int:
               f"{report.duplicates} duplicates, {report.missing} missing in {report.gaps} gaps")
         print(f"  loop: {report.ticks} ticks, p99 lateness {report.p99_lateness * 1e3:.3f} ms, "
               f"max {report.max_lateness * 1e3:.3f} ms; max step {report.max_step * 1e3:.3f} mm; "
-              f"at {report.realtime}")
+              f"at {report.realtime}; dwell: {report.dwell()}")
         if report.stop_duration is not None:
             print(f"  stop: {report.stop_duration:.3f} s over {report.stop_distance * 1e3:.2f} mm"
                   + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "

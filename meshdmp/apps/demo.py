@@ -195,6 +195,7 @@ def _print_bridge(report: Any) -> None:
     print(f"  1 kHz loop: {r.ticks} ticks, lateness p99 {r.p99_lateness * 1e3:.3f} ms, max "
           f"{r.max_lateness * 1e3:.3f} ms; largest step {r.max_step * 1e3:.3f} mm, "
           f"{r.max_angle_step * 1e3:.2f} mrad")
+    print(f"  dwell: {r.dwell()}")
     tr = r.tracking
     if tr and "force_mean" in tr:
         _print_iiwa(tr)

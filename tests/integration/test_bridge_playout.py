@@ -33,8 +33,12 @@ def circle(n, rate=1000.0, radius=0.05, freq=0.5, z=0.0):
 
 def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=None, mesh=None,
           events=(), max_ticks=20000, duplicate_chunks=(), drop_chunks=(), raw_chunks=None,
-          pause=None):
+          pause=None, stalls=(), catch_up=3e-4):
     """Feed ``records`` as chunks arriving ``lead`` s before their play-out time; tick at 1 kHz.
+
+    ``stalls=[(T0, T1), ...]``: the loop itself stalls (starved of CPU, the GIL held): the ticks
+    due from T0 run only at T1, then back to back ``catch_up`` s apart until on time again;
+    each tick gets its lateness as the 1 kHz loop passes it.
 
     ``pause=(T0, T1)``: chunks due between bridge times T0 and T1 arrive together at T1
     (a sender or network hiccup).
@@ -51,8 +55,10 @@ def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=No
     ci = 0
     P, Q, T_out = [], [], []
     pending = sorted(events, key=lambda e: e[0])
+    wall = -math.inf  # when the loop ran the previous tick (bridge seconds)
     for k in range(max_ticks):
         T = k * DT
+        wall = max(T, wall + catch_up, *(t1 for t0, t1 in stalls if t0 <= T + 1e-12 < t1))
         while ci < len(chunks) and t_first[ci] - lead <= T + 1e-12:
             if pause is not None and pause[0] <= T < pause[1]:
                 break
@@ -64,7 +70,7 @@ def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=No
             ci += 1
         while pending and pending[0][0] <= T + 1e-12:
             pending.pop(0)[1](b)
-        pose = b.playout.tick(T)
+        pose = b.playout.tick(T, wall - T)
         if pose is not None:
             robot.command(T, pose)
             P.append(pose.position)
@@ -399,3 +405,35 @@ def test_control_messages_that_do_not_match_the_stream_are_refused():
     assert r.control_refused == len(bad), r.refusals
     assert r.outcome == "completed" and b.ingest.header == h and b.ingest.end is None
     assert [kind for _, kind, _ in r.events] == ["header", "stop"]
+
+
+# -------------------------------------------------------------------- dwell (issue 18)
+def test_a_stalled_loop_is_reported_as_dwell_and_a_delivery_pause_is_not():
+    """The loop stalls 120 ms mid-stream (the ticks due from 0.600 s run at 0.720 s): the robot
+    keeps the pose of the tick at 0.599 s while the deadlines 0.600 ... 0.719 pass, 120 ticks,
+    one hold of 120 ms beyond its own period; then the loop catches up. A stall before the
+    play-out starts is no dwell, and neither is a delivery pause that the buffer absorbs."""
+    rec = circle(1500)
+    ev = [(0.0, lambda b: b.ingest.control(header(1500, lead=0.15).encode(), 0.0))]
+    b0, _, P0, _, _ = drive(rec, lead=0.15, events=ev, pause=(0.6, 0.7))
+    assert b0.report.outcome == "completed" and b0.report.held_ticks == 0
+    # more ticks played than set-points, and no dwell: the 0.1 s stop ramp plays the last 50 ms
+    assert b0.report.played == 1500 + 50
+    assert b0.report.dwell() == "no tick held mid-stream (no dwell)"
+    b, _, P, _, _ = drive(rec, lead=0.15, events=ev, stalls=[(0.005, 0.1), (0.6, 0.72), (1.0, 1.03)])
+    r = b.report
+    assert r.outcome == "completed", r.message
+    np.testing.assert_array_equal(P, P0)  # the same poses, only later
+    assert r.play_started_at == pytest.approx(0.15)  # the first stall was before it: not counted
+    assert (r.held_ticks, r.holds) == (120 + 30, 2)
+    assert r.longest_hold == pytest.approx(0.120, abs=1e-9)
+    assert r.longest_hold_at == pytest.approx(0.599, abs=1e-9)
+    assert r.dwell() == ("150 ticks held mid-stream (the commanded pose still while the loop ran "
+                         "late) in 2 hold(s), longest 120.0 ms at 0.449 s into the play-out")
+
+
+def test_ticks_on_time_or_a_little_late_are_no_dwell():
+    # lateness that grows by less than half a period per tick misses no deadline
+    rec = circle(600)
+    b, *_ = drive(rec, stalls=[(0.3 + 1e-3 * i, 0.3 + 1.4e-3 * i) for i in range(1, 50)])
+    assert b.report.outcome == "completed" and b.report.held_ticks == 0

@@ -25,6 +25,8 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     assert "3001 of 3001 set-points" in out and "gaps 0, out of order 0; end: completed" in out
     assert "bridge: 3001 set-points received, 3001 accepted, 0 rejected, played out" in out
     assert "watchdog: completed" in out
+    assert re.search(r"  dwell: (no tick held mid-stream \(no dwell\)|\d+ ticks held mid-stream "
+                     r"\(.*\) in \d+ hold\(s\), longest [\d.]+ ms at [\d.]+ s into the play-out)", out), out
     # the bridge ran with its default motion limits; the plan moves at a polishing speed
     assert "bridge limits (the defaults): 1 m/s, 6 rad/s" in out
     speed = float(re.search(r"peak speed ([\d.]+) m/s", out).group(1))
