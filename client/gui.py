@@ -67,6 +67,7 @@ __all__ = [
     "MAX_SEGMENTS",
     "OperatorPage",
     "PageState",
+    "cell_summary",
     "load_part",
     "main",
     "path_colours",
@@ -113,11 +114,28 @@ class PageState:
     skills: dict[str, str] = field(default_factory=dict)  # dropdown label -> skill id
 
 
+def cell_summary(cell: Mapping[str, Any]) -> str:
+    """One line of a plan's robot-cell margins (the plan reply's ``cell``, protocol/README.md
+    "Robot cells")."""
+    margins = ", ".join(f"{j} {m:.0f}" for j, m in zip(cell["joints"],
+                                                        cell["position_margin_deg"]))
+    t = cell.get("position_margin_t")
+    at = f" at t = {t:.2f} s" if t is not None else ""
+    return (f"robot {cell['robot']}: tool spin {cell['spin_deg']:.0f} deg"
+            f"{' (chosen)' if cell.get('spin_chosen') else ''}; smallest joint margin "
+            f"{cell['position_margin_min_deg']:.1f} deg ({cell['position_margin_joint']}{at}); "
+            f"margins {margins} deg; joint speed peak {cell['speed_fraction_peak']:.0%} of "
+            f"{cell['speed_joint']}'s limit; link clearance "
+            f"{'>= ' if cell.get('clearance_capped') else ''}{cell['clearance'] * 1e3:.0f} mm "
+            f"({cell['clearance_link']})")
+
+
 def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = None,
-              client: Any = None) -> Any:
+              client: Any = None, units: str = "m") -> Any:
     """The page's copy of a served mesh (see the module docstring): the server's geometry
     through ``client`` (a :class:`~meshdmp.client.client.Client`), else a local file
-    (``mesh_files``) or the mesh's ``source``.
+    (``mesh_files``, read in ``units``: ``--units mm`` as the server's) or the mesh's
+    ``source`` (read in the unit the server reports, ``file_units``).
 
     Raises
     ------
@@ -138,13 +156,15 @@ def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = No
     if path is None and source.startswith("builtin:"):
         mesh = surfaces.builtin(source[len("builtin:"):])
     else:
+        if path is None:
+            units = str(info.get("file_units", "m"))
         path = path or source
         if not os.path.exists(path):
             raise MeshDMPError(f"mesh {name!r} comes from {source!r}, which this page cannot "
                                f"read; start the page with --mesh-file {name}=PATH")
-        mesh = load_mesh(path)
+        mesh = load_mesh(path, units=units)
         if len(mesh.vertices) != info["n_vertices"]:
-            mesh = load_mesh(path, repair=True)  # the server may serve the repaired mesh
+            mesh = load_mesh(path, repair=True, units=units)  # the server may serve it repaired
     if (len(mesh.vertices), len(mesh.faces)) != (info["n_vertices"], info["n_faces"]):
         raise MeshDMPError(
             f"the page's copy of {name!r} ({len(mesh.vertices)} vertices, {len(mesh.faces)} "
@@ -215,11 +235,13 @@ class OperatorPage:
 
     def __init__(self, client: Any, *, host: str = "127.0.0.1", port: int = 8080,
                  mesh_files: Mapping[str, str] | None = None, robot: str = "robot1",
+                 units: str = "m",
                  health_period: float = HEALTH_PERIOD_S) -> None:
         import viser
 
         self.client = client
         self.mesh_files = dict(mesh_files or {})
+        self.units = units
         self.state = PageState()
         self.mesh: Any = None
         self.infos: dict[str, dict[str, Any]] = {}
@@ -298,6 +320,7 @@ class OperatorPage:
             self.md_preview = gui.add_markdown("")
         with gui.add_folder("Run"):
             self.tx_robot = gui.add_text("Robot (bridge) id", robot)
+            self.cb_cell = gui.add_checkbox("Plan for the robot's cell (serve --cell)", False)
             self.bt_run = gui.add_button("Run", color="green")
             self.bt_stop = gui.add_button("Stop", color="red")
             self.md_run = gui.add_markdown("")
@@ -451,7 +474,7 @@ class OperatorPage:
     def _select_mesh(self, name: str) -> None:
         if name not in self.infos or name == self.state.mesh and self.mesh is not None:
             return
-        mesh = load_part(self.infos[name], self.mesh_files, self.client)
+        mesh = load_part(self.infos[name], self.mesh_files, self.client, units=self.units)
         self.mesh, self.state = mesh, PageState(mesh=name, skills=self.state.skills)
         scene = self.viser.scene
         scene.add_mesh_simple("/part", mesh.vertices.astype(np.float32),
@@ -546,6 +569,8 @@ class OperatorPage:
                         "max_angular_speed": float(self.num_max_ang.value)}
         if self.cb_scale.value:
             kw["time_scaling"] = True
+        if self.cb_cell.value:
+            kw["robot"] = self.tx_robot.value.strip()
         return {"mesh": self.state.mesh, "skill": skill, **kw}
 
     def preview(self) -> Any:
@@ -613,6 +638,9 @@ class OperatorPage:
             lines.append(f"tool clearance: {clearance.get('n_gouging', 0)} gouging, "
                          f"{clearance.get('n_collisions', 0)} colliding of "
                          f"{clearance.get('n_checked', 0)} checked samples")
+        cell = (traj.report or {}).get("cell")
+        if cell:
+            lines.append(cell_summary(cell))
         verdict = self._limits_verdict(traj, vmax, wmax)
         scaled = (traj.report or {}).get("time_scaling")
         if scaled:
@@ -735,10 +763,11 @@ class OperatorPage:
 
 def main(connect: Sequence[str], *, zenoh_config: str | None = None, host: str = "127.0.0.1",
          port: int = 8080, mesh_files: Mapping[str, str] | None = None,
-         robot: str = "robot1", timeout: float = 60.0) -> int:
+         robot: str = "robot1", timeout: float = 60.0, units: str = "m") -> int:
     """``meshdmp gui``: serve the page until interrupted."""
     with Client(list(connect), timeout=timeout, config_file=zenoh_config) as client:
-        page = OperatorPage(client, host=host, port=port, mesh_files=mesh_files, robot=robot)
+        page = OperatorPage(client, host=host, port=port, mesh_files=mesh_files, robot=robot,
+                            units=units)
         print(f"meshdmp gui: the operator's page is at {page.url} (service at "
               f"{', '.join(connect)})", flush=True)
         try:

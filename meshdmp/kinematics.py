@@ -394,14 +394,13 @@ class ArmModel:
         import pinocchio as pin
 
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
-        L = len(self.capsule_frames)
-        A, B = np.empty((L, 3)), np.empty((L, 3))
-        for i, f in enumerate(self.capsule_frames):
-            o = self.data.oMf[f]
-            R, t = self._to_base(np.array(o.rotation), np.array(o.translation))
-            A[i] = R @ self.capsule_a[i] + t
-            B[i] = R @ self.capsule_b[i] + t
-        return A, B
+        oMf = self.data.oMf
+        R = np.array([oMf[f].rotation for f in self.capsule_frames])
+        t = np.array([oMf[f].translation for f in self.capsule_frames])
+        A = np.einsum("lij,lj->li", R, self.capsule_a) + t
+        B = np.einsum("lij,lj->li", R, self.capsule_b) + t
+        Rb, pb = self._base_inv
+        return A @ Rb.T + pb, B @ Rb.T + pb
 
     def link_poses(self, q) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """``(link name, position (3,), rotation (3, 3))`` of every capsule link at ``q``

@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     p.add_argument("--mesh-file", action="append", metavar="NAME=PATH", default=[],
                    help="draw a served mesh from this local file instead of the server's "
                    "geometry (refused unless its content hash is the server's; repeatable)")
+    p.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m",
+                   help="length unit of the --mesh-file files (as the server's --units; "
+                   "default m)")
     p.add_argument("--timeout", type=float, default=60.0,
                    help="seconds allowed per request (default 60)")
     p.set_defaults(func=_main)
@@ -48,4 +51,4 @@ def _main(args: argparse.Namespace) -> int:
         files[name] = path
     return main(args.connect or [DEFAULT_ENDPOINT], zenoh_config=args.zenoh_config,
                 host=args.host, port=args.port, mesh_files=files, robot=args.robot,
-                timeout=args.timeout)
+                timeout=args.timeout, units=args.units)

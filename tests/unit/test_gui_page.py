@@ -37,3 +37,26 @@ def test_path_colours_follow_the_legend():
     rgb = path_colours(np.zeros(2), np.array([3.0, 7.0]), np.zeros(2, bool), np.zeros(2, bool),
                        1.0, 6.0)
     assert tuple(rgb[1]) == (245, 120, 20) and rgb[0, 0] > 40
+
+
+def test_cell_summary_states_the_margins_of_a_real_preflight():
+    """The page's line for a plan's robot-cell margins, from a real pre-flight report."""
+    import math
+
+    from meshdmp.cell import parse_cell
+    from meshdmp.client.gui import cell_summary
+    from meshdmp.orientation import tool_orientation
+    from meshdmp.preflight import preflight
+
+    mesh = surfaces.builtin("plane", size=0.6, n=7)
+    t = np.arange(0.0, 1.0, 0.001)
+    a = 2 * np.pi * t
+    P = np.column_stack([0.05 * np.cos(a), 0.05 * np.sin(a), 0 * a])
+    Q = tool_orientation(P, np.broadcast_to([0, 0, 1.0], P.shape), 0.001).quaternions
+    cell = parse_cell({"parts": {"plane": {"pose": [0.6, 0, 0.15, 0, 0, 0]}}})
+    d = preflight(cell, "plane", mesh, t, P, Q, robot="robot1", spin=0.3).to_dict()
+    line = cell_summary(d)
+    assert line.startswith(f"robot robot1: tool spin {math.degrees(0.3):.0f} deg;")
+    assert f"smallest joint margin {d['position_margin_min_deg']:.1f} deg " \
+           f"({d['position_margin_joint']}" in line
+    assert f"{d['clearance'] * 1e3:.0f} mm ({d['clearance_link']})" in line
