@@ -339,8 +339,10 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
     (:func:`meshdmp.preflight.preflight`: reach as one joint path, joint position and speed
     limits, the links clear of the part, the approach from home); a plan the arm cannot
     execute raises :class:`~meshdmp.errors.UnreachableError` (code ``unreachable``) or
-    :class:`~meshdmp.errors.CollisionError` (``collision``). The orientations are turned by
-    the chosen tool spin and ``report["cell"]`` carries the margins.
+    :class:`~meshdmp.errors.CollisionError` (``collision``); with ``req.time_scaling`` a plan
+    refused only for the joint speeds is slowed down by the speed excess (a few rounds) and
+    checked again. The orientations are turned by the chosen tool spin and
+    ``report["cell"]`` carries the margins.
     """
     from meshdmp.limits import MotionLimits
 
@@ -373,11 +375,34 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
     cell_report = None
     robot = cat.robot_of(req)
     if robot is not None:
+        from meshdmp.errors import UnreachableError
         from meshdmp.preflight import preflight, spin_orientations
 
-        checked = preflight(cat.cell(robot), mesh, entry.mesh, traj.t, traj.positions,
-                            quaternions, robot=robot, spin=req.spin)
-        quaternions = spin_orientations(quaternions, checked.spin)
+        cell = cat.cell(robot)
+        for attempt in range(_SCALING_ROUNDS + 1):
+            try:
+                checked = preflight(cell, mesh, entry.mesh, traj.t, traj.positions,
+                                    tool.quaternions, robot=robot, spin=req.spin)
+                break
+            except UnreachableError as exc:
+                refused = exc.report.get("refused") or {}
+                if not req.time_scaling or refused.get("what") != "speed" or \
+                        attempt == _SCALING_ROUNDS:
+                    raise
+                # too fast for the arm's joints: slow the phase by the speed excess
+                before = scaling["factor"] if scaling else 1.0
+                factor = before * float(refused["speed_fraction"]) / \
+                    cell.limits.speed_fraction * _SCALING_MARGIN
+                traj, normals, tool, peaks = _roll(entry, skill, req, period * factor)
+                scaling = {"factor": factor, "period": period * factor,
+                           "period_before": period,
+                           "peaks_before": (scaling or {}).get("peaks_before",
+                                                               peaks.to_dict()),
+                           "what": f"the phase runs {factor:.4g}x slower (period "
+                                   f"{period:.4g} s -> {period * factor:.4g} s) so that the "
+                                   f"joint speeds of {robot} fit its cell (and the peaks the "
+                                   "limits); the duration is unchanged"}
+        quaternions = spin_orientations(tool.quaternions, checked.spin)
         cell_report = checked.to_dict()
     seconds = time.perf_counter() - t0
     quats = quaternions if req.orientation else None

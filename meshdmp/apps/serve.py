@@ -285,10 +285,20 @@ def cmd_serve(args: argparse.Namespace) -> int:
                 if info.get("warning"):
                     print(f"meshdmp serve: WARNING: {info['warning']}", file=sys.stderr,
                           flush=True)
+            from meshdmp.cell import load_cell
+
             for robot, path in sorted(config.cells.items()):
-                print(f"meshdmp serve: robot {robot}: cell {path} (plans naming "
-                      f"\"robot\": \"{robot}\" and streams to {robot} are checked)",
+                parts = sorted(load_cell(path).parts)
+                served = [p for p in parts if p in server.mesh_infos]
+                print(f"meshdmp serve: robot {robot}: cell {path} places "
+                      f"{', '.join(parts) or 'no parts'} (plans naming \"robot\": "
+                      f"\"{robot}\" and streams to {robot} are checked)",
                       file=sys.stderr, flush=True)
+                if not served:
+                    print(f"meshdmp serve: WARNING: the cell of {robot} places no served mesh "
+                          f"(served: {', '.join(sorted(server.mesh_infos))}); name its "
+                          "[parts.NAME] like the mesh (--mesh NAME=FILE)", file=sys.stderr,
+                          flush=True)
             if config.warm_kernels:
                 print(f"meshdmp serve: fit, plan and stream kernels compiled (or loaded from "
                       f"numba's cache) in {server.pool.warm_seconds:.1f} s per worker, before "
