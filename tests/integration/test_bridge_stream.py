@@ -463,8 +463,9 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
     b-limits: the built-in figure-8 peaks at ~0.15 m/s (within the default limits), so the
     stream start is refused before the first set-point, naming the bridge's limit and the
     sample, and the bridge gets nothing. (2) A bridge with the wrong part loaded (the sphere)
-    rejects every set-point as off its surface: ``meshdmp stream`` reports the stream as
-    failed with the bridge's counts and exits 1. (3) ``meshdmp fit --demo figure8`` takes
+    refuses the stream by the header's mesh hash before anything moves (it rejected every
+    set-point as off its surface before the header carried the hash): ``meshdmp stream``
+    reports the stream as failed with the bridge's outcome and exits 1. (3) ``meshdmp fit --demo figure8`` takes
     ``--amplitude`` and ``--period``."""
     import os
     import signal as sig
@@ -524,11 +525,15 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
         if proc.poll() is None:
             os.killpg(proc.pid, sig.SIGKILL)
             proc.wait(10)
-    assert second.outcome == "rejected" and second.rejected == {"off_surface": 1001}
+    from meshdmp.protocol.binary_parts import mesh_hash
+
+    sphere, plane = surfaces.builtin("sphere"), surfaces.builtin("plane")
+    assert second.outcome == "refused" and second.commanded == 0, second.message
+    assert mesh_hash(sphere.vertices, sphere.faces) in second.message
+    assert mesh_hash(plane.vertices, plane.faces) in second.message
     assert cli.returncode == 1, cli.stdout + cli.stderr
     assert "1001 of 1001 set-points" in cli.stdout  # delivered ...
-    assert "robot (bridge): rejected; 0 of 1001 set-points accepted, 1001 rejected" in cli.stdout
-    assert "FAILED: the robot's bridge ended 'rejected'" in cli.stdout, cli.stdout
+    assert "FAILED: the robot's bridge ended 'refused'" in cli.stdout, cli.stdout
     assert fit.returncode == 0 and "period 3.000" in fit.stdout, fit.stdout + fit.stderr
     radius = np.linalg.norm(demo_rep.positions - demo_rep.positions.mean(axis=0), axis=1)
     assert radius.max() == pytest.approx(0.05, rel=0.05)  # the figure-8's half-width
