@@ -27,10 +27,13 @@ The stop that follows a fault or a planned end is :mod:`.stop`'s.
 from __future__ import annotations
 
 import collections
+import time
+from typing import Callable
 
 import numpy as np
 
 from meshdmp.client.robot import Pose
+from meshdmp.errors import MeshDMPError
 from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import setpoints as sp
 from meshdmp.rotations import quat_angle, quat_slerp
@@ -94,12 +97,19 @@ class Playout(StopRamp):
         self.robot_fault: str | None = None  # the backend stopped itself (RobotBackend.fault)
         self.overrun: float | None = None
         self.T_prev: float | None = None
+        self.late_prev: float | None = None  # the previous tick's lateness (s), for the dwell
         self.s = 0.0               # play-out clock, stream seconds
         self.anchor = 0.0          # bridge time of stream time 0
         self.approach_from: Pose | None = None
         self.approach_start = 0.0
         self.approach_T = 0.0
         self.t_start: float | None = None  # clock time of bridge time 0 (set by the loop)
+        #: checks the buffered set-points before the arm moves (the bridge's pre-flight):
+        #: ``preflight(t (n,), positions (n, 3), orientations (n, 4))`` raises MeshDMPError /
+        #: ValueError to refuse, else returns the robot's pose then (None: unchanged)
+        self.preflight: Callable[[np.ndarray, np.ndarray, np.ndarray], Pose | None] | None = None
+        self.preparing = False     # holding still while the jitter buffer fills, before the check
+        self.paused = 0.0          # seconds the last tick spent in the pre-flight (the loop re-anchors)
 
     # -- events -------------------------------------------------------------------------
     def _drain(self, T: float) -> None:
@@ -191,8 +201,12 @@ class Playout(StopRamp):
         return None
 
     # -- the tick -----------------------------------------------------------------------
-    def tick(self, T: float) -> Pose | None:
-        """The pose to command at bridge time ``T`` (s), or None (nothing to command yet)."""
+    def tick(self, T: float, late: float = 0.0) -> Pose | None:
+        """The pose to command at bridge time ``T`` (s), or None (nothing to command yet).
+
+        ``late``: how long after its deadline this tick runs (s, the loop's clock); from it the
+        play-out counts the dwell, see :meth:`_count_hold`."""
+        self._count_hold(late)
         dt = (T - self.T_prev) if self.T_prev is not None else 1.0 / self.c.rate_hz
         self.T_prev = T
         self._drain(T)
@@ -233,6 +247,12 @@ class Playout(StopRamp):
                 self._begin_stop(T, *f, fault=f[0] != "interrupted")
             else:
                 tau = (T - self.approach_start) / self.approach_T if self.approach_T > 0 else 1.0
+                if self.preparing:  # hold still until the buffer is full, then check it
+                    if tau >= 1.0:
+                        self._run_preflight(T)
+                    if self.state == DONE or self.preparing or self.approach_T > 0:
+                        return self._hold_robot()
+                    tau = 1.0
                 if tau >= 1.0:
                     self._start_play(T)
                     st = PLAY
@@ -271,17 +291,75 @@ class Playout(StopRamp):
             return None
         return Pose(*self._commanded(p, q, dt))
 
+    def _count_hold(self, late: float) -> None:
+        """The dwell: while the stream plays (PLAY or its stop ramp), a tick that runs more
+        than one period after the previous one leaves the robot on the previous commanded pose
+        (a real arm's own loop keeps it) for every deadline missed in between; the report
+        counts those ticks (``held_ticks``), the holds, and the longest (``longest_hold``, s
+        beyond its own tick, at ``longest_hold_at``, bridge time of the held pose's tick)."""
+        prev, self.late_prev = self.late_prev, late
+        if prev is None or self.state not in (PLAY, STOP) or self.T_prev is None:
+            return
+        period = 1.0 / self.c.rate_hz
+        missed = int(round((period + late - prev) / period)) - 1
+        if missed < 1:
+            return
+        r = self.r
+        r.held_ticks += missed
+        r.holds += 1
+        held = late - prev  # beyond the held pose's own period
+        if held > r.longest_hold:
+            r.longest_hold, r.longest_hold_at = held, self.T_prev
+
     def _hold_robot(self) -> Pose | None:
         if self.robot_pose is None:
             return None
         return Pose(self.robot_pose.position, self.robot_pose.orientation)
 
     def _start(self, T: float) -> None:
+        self.approach_start = T
+        self.approach_T = self._jitter_buffer()
+        if self.preflight is not None:  # the arm holds while the buffer fills, then the check
+            self.preparing = True
+            self.approach_from = self.robot_pose
+            self.state = APPROACH
+            return
+        self._plan_approach(T)
+
+    def _run_preflight(self, T: float) -> None:
+        """The pre-flight on every buffered set-point; refuse (DONE) or plan the approach."""
+        assert self.preflight is not None
+        self.preparing = False
+        t = np.array(self.buf.t, dtype=np.float64)
+        P = np.array(self.buf.p, dtype=np.float64).reshape(-1, 3)
+        Q = np.array(self.buf.q, dtype=np.float64).reshape(-1, 4)
+        w0 = time.perf_counter()
+        try:
+            pose = self.preflight(t, P, Q)
+        except (MeshDMPError, ValueError) as exc:
+            self.r.outcome = "refused"
+            self.r.message = f"pre-flight on the {len(P)} buffered set-points: {exc}; the robot did not move"
+            self.event(T, "refused", self.r.message)
+            self.state = DONE
+            return
+        finally:
+            self.paused = time.perf_counter() - w0
+        self.event(T, "preflight", f"{len(P)} buffered set-points checked in "
+                   f"{self.paused:.2f} s before the arm moved")
+        if pose is not None:  # the robot was placed (a simulated arm waits above the start)
+            self.robot_pose = pose
+            self.p = self.q = self.p_prev = self.q_prev = None
+        self._plan_approach(T, buffered=True)
+        if self.state == APPROACH and self.approach_T > 0:
+            self.approach_start = T
+
+    def _plan_approach(self, T: float, buffered: bool = False) -> None:
+        """The approach from the robot's pose to the first set-point (or a refusal)."""
         assert self.first is not None  # called on the first set-point
         t0, p0, q0 = self.first
         rp = self.robot_pose
-        self.approach_start = T
-        self.approach_T = self._jitter_buffer()
+        if buffered:  # the buffer is full already: the approach takes its motion time only
+            self.approach_T = 0.0
         self.approach_from = rp
         if rp is not None:
             d = float(np.linalg.norm(p0 - rp.position))

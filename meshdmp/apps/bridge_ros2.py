@@ -19,7 +19,8 @@ from typing import Any
 class Ros2Link:
     """The ROS 2 session and what the bridge command made on it (closed by :meth:`close`)."""
 
-    def __init__(self, args: argparse.Namespace, part_pose: Any = None):
+    def __init__(self, args: argparse.Namespace, part_pose: Any = None,
+                 base_link: str | None = None):
         import zenoh
 
         from meshdmp.client.ros2 import Ros2Node, ros2_config
@@ -27,8 +28,8 @@ class Ros2Link:
 
         self.args = args
         self.part_pose = part_pose
-        self.frame = args.ros2_frame or ("lbr_iiwa_link_0" if args.robot == "iiwa14"
-                                         else "base_link")
+        self.frame = args.ros2_frame or base_link or ("lbr_iiwa_link_0" if args.robot == "iiwa14"
+                                                      else "base_link")
         domain = args.ros2_domain if args.ros2_domain is not None else \
             int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
         router = args.ros2_router or "tcp/127.0.0.1:7447"
