@@ -1,7 +1,8 @@
 """Axis-aligned bounding-box tree over the faces, for exact closest-point queries.
 
 Built once per mesh (median split on the longest axis, leaves of at most
-``LEAF`` faces) and queried best-first with a stack, compiled with numba.  It
+``LEAF`` faces), packed for the queries (:func:`pack`: a node per cache line, a leaf's
+triangles side by side) and queried best-first with a stack, compiled with numba.  It
 returns the exact closest point (Ericson's point-triangle routine,
 :func:`closest_on_triangle`, the package's one); trimesh's
 ``proximity.closest_point`` was measured up to 3e-5 off on the shared meshes.
@@ -16,8 +17,11 @@ __all__ = [
     "LEAF",
     "build",
     "closest",
+    "closest_bary",
     "closest_on_triangle",
     "distance_within",
+    "nearest",
+    "pack",
 ]
 
 LEAF = 4
@@ -28,29 +32,40 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True)
-def closest_on_triangle(p, a, b, c):
-    """Closest point to ``p`` on triangle ``abc`` and its barycentric coordinates
-    (Ericson, *Real-Time Collision Detection*, §5.1.5)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = _dot3(ab, ap)
-    d2 = _dot3(ac, ap)
+@njit(cache=True, inline="always")
+def closest_bary(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """Barycentric coordinates of the closest point to ``p`` on triangle ``abc``
+    (Ericson, *Real-Time Collision Detection*, §5.1.5), in scalars: no temporary arrays
+    (the array form allocated five per triangle, most of a projection's time)."""
+    abx = bx - ax
+    aby = by - ay
+    abz = bz - az
+    acx = cx - ax
+    acy = cy - ay
+    acz = cz - az
+    apx = px - ax
+    apy = py - ay
+    apz = pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
         return 1.0, 0.0, 0.0
-    bp = p - b
-    d3 = _dot3(ab, bp)
-    d4 = _dot3(ac, bp)
+    bpx = px - bx
+    bpy = py - by
+    bpz = pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:
         return 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
         return 1.0 - v, v, 0.0
-    cp = p - c
-    d5 = _dot3(ab, cp)
-    d6 = _dot3(ac, cp)
+    cpx = px - cx
+    cpy = py - cy
+    cpz = pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:
         return 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
@@ -65,6 +80,13 @@ def closest_on_triangle(p, a, b, c):
     v = vb * denom
     w = vc * denom
     return 1.0 - v - w, v, w
+
+
+@njit(cache=True)
+def closest_on_triangle(p, a, b, c):
+    """Closest point to ``p`` on triangle ``abc`` and its barycentric coordinates
+    (:func:`closest_bary` on arrays (3,))."""
+    return closest_bary(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
 
 
 @njit(cache=True)
@@ -143,23 +165,56 @@ def build(V, F):
         start[:n_nodes].copy(), count[:n_nodes].copy(), order
 
 
+@njit(cache=True)
+def pack(V, F, lo, hi, left, right, start, count, order):
+    """The tree of :func:`build` as the queries read it: ``nodes`` (k, 8), one cache line
+    per node (``lo`` (3), ``hi`` (3), then ``left`` and -1 for an inner node, whose right
+    child is ``left + 1``, or the leaf's first row and face count), and ``tris`` (m, 9),
+    the faces' corners in the leaves' order (a leaf's triangles side by side, no lookup
+    through ``F`` and ``V``); ``order`` maps a row of ``tris`` to its face."""
+    k = lo.shape[0]
+    nodes = np.empty((k, 8))
+    for i in range(k):
+        for c in range(3):
+            nodes[i, c] = lo[i, c]
+            nodes[i, 3 + c] = hi[i, c]
+        if left[i] < 0:
+            nodes[i, 6] = start[i]
+            nodes[i, 7] = count[i]
+        else:
+            assert right[i] == left[i] + 1
+            nodes[i, 6] = left[i]
+            nodes[i, 7] = -1.0
+    m = order.shape[0]
+    tris = np.empty((m, 9))
+    for j in range(m):
+        f = order[j]
+        for c in range(3):
+            tris[j, c] = V[F[f, 0], c]
+            tris[j, 3 + c] = V[F[f, 1], c]
+            tris[j, 6 + c] = V[F[f, 2], c]
+    return nodes, tris, order
+
+
 @njit(cache=True, inline="always")
-def _box_d2(x, lo, hi, node):
+def _box_d2(x0, x1, x2, nodes, node):
     d2 = 0.0
     for c in range(3):
-        if x[c] < lo[node, c]:
-            d = lo[node, c] - x[c]
+        xc = x0 if c == 0 else (x1 if c == 1 else x2)
+        if xc < nodes[node, c]:
+            d = nodes[node, c] - xc
             d2 += d * d
-        elif x[c] > hi[node, c]:
-            d = x[c] - hi[node, c]
+        elif xc > nodes[node, 3 + c]:
+            d = xc - nodes[node, 3 + c]
             d2 += d * d
     return d2
 
 
 @njit(cache=True, inline="always")
-def _nearest(V, F, lo, hi, left, right, start, count, order, x, bound, stack):
-    """Closest point of the surface to ``x`` (3,) nearer than ``bound`` (best-first descent,
-    pruning boxes at the best distance so far).
+def nearest(nodes, tris, order, x0, x1, x2, bound, stack):
+    """Closest point of the surface to ``x`` nearer than ``bound`` (best-first descent of
+    the tree of :func:`pack`, pruning boxes at the best distance so far; ``stack`` (128,)
+    scratch).
 
     Returns ``(face, u, v, w, q0, q1, q2, d)``: the face (-1 when nothing is nearer than
     ``bound``), barycentric coordinates, position and distance (``bound`` when none).
@@ -173,28 +228,34 @@ def _nearest(V, F, lo, hi, left, right, start, count, order, x, bound, stack):
     while sp > 0:
         sp -= 1
         node = stack[sp]
-        if _box_d2(x, lo, hi, node) >= best * best:
+        if _box_d2(x0, x1, x2, nodes, node) >= best * best:
             continue
-        if left[node] < 0:
-            for j in range(start[node], start[node] + count[node]):
-                f = order[j]
-                a = V[F[f, 0]]
-                b = V[F[f, 1]]
-                c = V[F[f, 2]]
-                u, v, w = closest_on_triangle(x, a, b, c)
-                p0 = u * a[0] + v * b[0] + w * c[0]
-                p1 = u * a[1] + v * b[1] + w * c[1]
-                p2 = u * a[2] + v * b[2] + w * c[2]
-                d = np.sqrt((x[0] - p0) ** 2 + (x[1] - p1) ** 2 + (x[2] - p2) ** 2)
+        if nodes[node, 7] >= 0.0:  # a leaf
+            j0 = int(nodes[node, 6])
+            for j in range(j0, j0 + int(nodes[node, 7])):
+                ax = tris[j, 0]
+                ay = tris[j, 1]
+                az = tris[j, 2]
+                bx = tris[j, 3]
+                by = tris[j, 4]
+                bz = tris[j, 5]
+                cx = tris[j, 6]
+                cy = tris[j, 7]
+                cz = tris[j, 8]
+                u, v, w = closest_bary(x0, x1, x2, ax, ay, az, bx, by, bz, cx, cy, cz)
+                p0 = u * ax + v * bx + w * cx
+                p1 = u * ay + v * by + w * cy
+                p2 = u * az + v * bz + w * cz
+                d = np.sqrt((x0 - p0) ** 2 + (x1 - p1) ** 2 + (x2 - p2) ** 2)
                 if d < best:
                     best = d
-                    face = f
+                    face = order[j]
                     bu, bv, bw = u, v, w
                     q0, q1, q2 = p0, p1, p2
         else:
-            l = left[node]
-            r = right[node]
-            if _box_d2(x, lo, hi, l) < _box_d2(x, lo, hi, r):
+            l = int(nodes[node, 6])
+            r = l + 1
+            if _box_d2(x0, x1, x2, nodes, l) < _box_d2(x0, x1, x2, nodes, r):
                 l, r = r, l
             stack[sp] = l  # farther first, nearer on top
             sp += 1
@@ -204,12 +265,11 @@ def _nearest(V, F, lo, hi, left, right, start, count, order, x, bound, stack):
 
 
 @njit(cache=True)
-def closest(V, F, lo, hi, left, right, start, count, order, X, out_face, out_bary, out_pos, out_dist):
-    """Exact closest surface point for every row of ``X`` (k, 3)."""
+def closest(nodes, tris, order, X, out_face, out_bary, out_pos, out_dist):
+    """Exact closest surface point for every row of ``X`` (k, 3) (the tree of :func:`pack`)."""
     stack = np.empty(128, dtype=np.int64)
     for i in range(X.shape[0]):
-        f, u, v, w, q0, q1, q2, d = _nearest(V, F, lo, hi, left, right, start, count, order,
-                                             X[i], np.inf, stack)
+        f, u, v, w, q0, q1, q2, d = nearest(nodes, tris, order, X[i, 0], X[i, 1], X[i, 2], np.inf, stack)
         out_face[i] = f
         out_bary[i, 0] = u
         out_bary[i, 1] = v
@@ -221,10 +281,9 @@ def closest(V, F, lo, hi, left, right, start, count, order, X, out_face, out_bar
 
 
 @njit(cache=True)
-def distance_within(V, F, lo, hi, left, right, start, count, order, x, within):
+def distance_within(nodes, tris, order, x, within):
     """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``
     (the descent prunes at ``within`` from the start: a far point costs a few boxes)."""
     stack = np.empty(128, dtype=np.int64)
-    d = _nearest(V, F, lo, hi, left, right, start, count, order, x,
-                 np.nextafter(within, np.inf), stack)[7]
+    d = nearest(nodes, tris, order, x[0], x[1], x[2], np.nextafter(within, np.inf), stack)[7]
     return d if d <= within else np.inf

@@ -846,6 +846,40 @@ def transport_into(F, FN, W, a, f, kind, idx, ux, uy, uz, R):
         A[2, 2] = a22
 
 
+@njit(cache=True, inline="always")
+def log_vector_into(F, FX, P2, W, a, f, b1, b2, v):
+    """The log's vector for ``y = (f, bary)`` (``b1, b2`` its second and third coordinates):
+    writes ``v`` (3,) and returns ``(ok, kind, idx, ux, uy, uz)``, the winning candidate of
+    :func:`best_candidate` and the path's unit direction at ``y`` (``ok`` False, ``v``
+    untouched, when no candidate is shorter than ``W.reach``).  The part of
+    :func:`log_into` the point queries (:mod:`meshdmp._log_query`) share with it."""
+    yx = b1 * P2[f, 1, 0] + b2 * P2[f, 2, 0]
+    yy = b1 * P2[f, 1, 1] + b2 * P2[f, 2, 1]
+    L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1)
+    if kind < 0:
+        # y in a sliver no window kept (narrower than MIN_WIDTH of an edge): the windows
+        # beside it, seen with a 1e-6 visibility slack, are off by about the sliver's width
+        L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1, SLIVER_SLACK)
+    if kind < 0 or not (L < W.reach[a]):
+        return False, kind, idx, 0.0, 0.0, 0.0
+    dx = sx - yx
+    dy = sy - yy
+    r = np.sqrt(dx * dx + dy * dy)
+    ux = 0.0
+    uy = 0.0
+    uz = 0.0
+    if r > 0.0:
+        dx /= r
+        dy /= r
+        ux = dx * FX[f, 0, 0] + dy * FX[f, 1, 0]
+        uy = dx * FX[f, 0, 1] + dy * FX[f, 1, 1]
+        uz = dx * FX[f, 0, 2] + dy * FX[f, 1, 2]
+    v[0] = L * ux
+    v[1] = L * uy
+    v[2] = L * uz
+    return True, kind, idx, ux, uy, uz
+
+
 @njit(cache=True)
 def log_into(F, FN, FX, P2, W, a, f, bary, v, R, d):
     """``Log_y(g)`` for ``y = (f, bary)``: the exact polyhedral shortest geodesic.
@@ -862,35 +896,14 @@ def log_into(F, FN, FX, P2, W, a, f, bary, v, R, d):
         structure answers exactly): ``v`` is then NaN.  A tie between paths (the cut
         locus) keeps the first candidate in :func:`best_candidate`'s order.
     """
-    yx = bary[1] * P2[f, 1, 0] + bary[2] * P2[f, 2, 0]
-    yy = bary[1] * P2[f, 1, 1] + bary[2] * P2[f, 2, 1]
-    L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1)
-    if kind < 0:
-        # y in a sliver no window kept (narrower than MIN_WIDTH of an edge): the windows
-        # beside it, seen with a 1e-6 visibility slack, are off by about the sliver's width
-        L, kind, idx, sx, sy = best_candidate(P2, F, W, a, f, yx, yy, -1, SLIVER_SLACK)
-    if kind < 0 or not (L < W.reach[a]):
+    ok, kind, idx, ux, uy, uz = log_vector_into(F, FX, P2, W, a, f, bary[1], bary[2], v)
+    if not ok:
         for c in range(3):
             v[c] = np.nan
             d[c] = np.nan
             for c2 in range(3):
                 R[c, c2] = np.nan
         return False
-    dx = sx - yx
-    dy = sy - yy
-    r = np.sqrt(dx * dx + dy * dy)
-    ux = 0.0
-    uy = 0.0
-    uz = 0.0
-    if r > 0.0:
-        dx /= r
-        dy /= r
-        ux = dx * FX[f, 0, 0] + dy * FX[f, 1, 0]
-        uy = dx * FX[f, 0, 1] + dy * FX[f, 1, 1]
-        uz = dx * FX[f, 0, 2] + dy * FX[f, 1, 2]
-    v[0] = L * ux
-    v[1] = L * uy
-    v[2] = L * uz
     transport_into(F, FN, W, a, f, kind, idx, ux, uy, uz, R)
     for c in range(3):
         d[c] = R[c, 0] * ux + R[c, 1] * uy + R[c, 2] * uz

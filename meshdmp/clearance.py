@@ -64,15 +64,14 @@ class SurfaceDistance:
     def __init__(self, vertices, faces):
         self.V = np.ascontiguousarray(vertices, dtype=np.float64)
         self.F = np.ascontiguousarray(faces, dtype=np.int64)
-        #: the tree: (lo, hi, left, right, start, count, order), see :func:`meshdmp._bvh.build`
-        self.tree: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                         np.ndarray] = _bvh.build(self.V, self.F)
+        #: the tree: (nodes, tris, order), see :func:`meshdmp._bvh.pack`
+        self.tree: tuple[np.ndarray, np.ndarray, np.ndarray] = _bvh.pack(self.V, self.F, *_bvh.build(self.V, self.F))
         self.distance(self.V[0], 0.0)  # load the compiled query now, not in the first check
 
     def distance(self, x, within: float) -> float:
         """Distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``."""
         x = np.asarray(x, dtype=np.float64)
-        return float(_bvh.distance_within(self.V, self.F, *self.tree, x, float(within)))
+        return float(_bvh.distance_within(*self.tree, x, float(within)))
 
 
 # --------------------------------------------------------------------------------------

@@ -65,6 +65,9 @@ class GeodesicStructure:
     windows : meshdmp._windows.Windows
         The wavefront's windows per face with their pseudo-sources and transports
         (see :mod:`meshdmp._windows`); exact answers up to ``windows.reach[0]``.
+    buffers : tuple of two arrays
+        The windows' arrays in two flat buffers (floats, ints; ``windows`` are views of
+        them): what the compiled point queries take (:mod:`meshdmp._log_query`).
     self_check : float
         Largest difference, over the pseudo-source vertices, between the windows' own
         answer at the vertex and its MMP distance (round-off when nothing is missing).
@@ -76,6 +79,7 @@ class GeodesicStructure:
     vertex_distance: np.ndarray
     covered: np.ndarray
     windows: "Windows"
+    buffers: tuple[np.ndarray, np.ndarray]
     self_check: float = 0.0
     build_seconds: float = 0.0
 
@@ -165,6 +169,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
     """
     from . import _windows as Wn
+    from ._log_query import in_buffers, set_covered
 
     t0 = time.perf_counter()
     F = mesh.faces
@@ -217,20 +222,19 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     psv = np.flatnonzero(ps)
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
-    W = Wn.Windows(
-        face_start=face_start[None, :], wf=wf, wr=wr, wi=wi, vq=vq[None, :], q=np.zeros((int(ps.sum()), 3, 3)),
-        d=D[None, :], reach=np.array([reach]),
-    )
+    W, fb, ib = in_buffers(face_start, wf, wr, wi, vq, len(psv), D, reach)
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
     covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
+    set_covered(ib, covered)
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
-        vertex_distance=D,
+        vertex_distance=W.d[0],
         covered=covered,
         windows=W,
+        buffers=(fb, ib),
         self_check=float(check),
         build_seconds=time.perf_counter() - t0,
     )
@@ -279,6 +283,9 @@ class GeodesicCache:
     _entries: "OrderedDict[tuple, GeodesicStructure]" = field(default_factory=OrderedDict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _stats: CacheStats = field(default_factory=CacheStats, repr=False)
+    #: ``(centre, structure, centre as (x, y, z, face))`` of the last :meth:`for_point`
+    #: (None once entries change): :meth:`recent`'s answer, no lock, key or lookup; read-only
+    last_used: "tuple[SurfacePoint, GeodesicStructure, np.ndarray] | None" = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.tolerance is None:
@@ -341,12 +348,14 @@ class GeodesicCache:
             if s is not None and s.covers(y.face):
                 self._entries.move_to_end(k)
                 self._stats.hits += 1
+                self._remember(c, s)
                 return s
         chord = float(np.linalg.norm(y.position - c.position))
         radius = max(self._radius0(), 2.0 * chord + 4.0 * self.mesh.mean_edge_length)
         while True:
             s = self.get(c, radius)
             if s.covers(y.face):
+                self._remember(c, s)
                 return s
             if not np.isfinite(s.radius):
                 raise OffSurfaceError(
@@ -355,11 +364,33 @@ class GeodesicCache:
                 )
             radius = 2.0 * s.radius if s.radius < self.mesh.diagonal * 2 else np.inf
 
+    def recent(self, centre: "SurfacePoint") -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray] | None":
+        """``(centre, structure, centre's (x, y, z, face))`` for the structure :meth:`for_point`
+        last returned, if it was for this very ``centre`` object and no entry has changed
+        since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
+        the structure answers counts it in the structure's buffer
+        (:data:`meshdmp._log_query.HITS`), which :meth:`stats` adds up."""
+        r = self.last_used
+        if r is not None and r[0] is centre:
+            return r
+        return None
+
+    def _remember(self, c: "SurfacePoint", s: GeodesicStructure) -> None:
+        self.last_used = (c, s, np.array([c.position[0], c.position[1], c.position[2], float(c.face)]))
+
+    def _retire(self, s: GeodesicStructure) -> None:
+        """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""
+        from ._log_query import HITS
+
+        self._stats.hits += int(s.buffers[1][HITS])
+
     def _insert(self, k: tuple, s: GeodesicStructure) -> None:
         with self._lock:
+            self.last_used = None
             old = self._entries.pop(k, None)
             if old is not None:
                 self._stats.bytes -= old.nbytes
+                self._retire(old)
             self._entries[k] = s
             self._stats.builds += 1
             self._stats.build_seconds += s.build_seconds
@@ -367,6 +398,7 @@ class GeodesicCache:
             while self._stats.bytes > self.max_bytes and len(self._entries) > 1:
                 _, ev = self._entries.popitem(last=False)
                 self._stats.bytes -= ev.nbytes
+                self._retire(ev)
                 self._stats.evictions += 1
 
     def warm(self, centres: Iterable, radius: float | None = None, progress: bool = False) -> CacheStats:
@@ -401,14 +433,20 @@ class GeodesicCache:
         return items[int(np.argmin(np.linalg.norm(C - point, axis=1)))]
 
     def stats(self) -> CacheStats:
+        from ._log_query import HITS
+
         with self._lock:
             s = CacheStats(**self._stats.to_dict())
+            s.hits += sum(int(e.buffers[1][HITS]) for e in self._entries.values())
             s.entries = len(self._entries)
             s.max_bytes = self.max_bytes
             return s
 
     def clear(self) -> None:
         with self._lock:
+            self.last_used = None
+            for e in self._entries.values():
+                self._retire(e)
             self._entries.clear()
             self._stats.bytes = 0
 

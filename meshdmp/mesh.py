@@ -33,6 +33,7 @@ import numpy as np
 
 from . import _bvh as BVH
 from . import _kernels as K
+from . import _log_query as LQ
 from . import _windows as Wn
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
@@ -116,6 +117,9 @@ class Mesh:
         self.name = name
         self.offset_tolerance = 0.05 * self.diagonal if offset_tolerance is None else float(offset_tolerance)
         self.cache = GeodesicCache(self)
+        #: ``(bytes of a 3-D centre, its SurfacePoint)``: the projection of the last centre
+        #: given as a position (``log(y, g)`` with the same ``g`` projects it once)
+        self._centre_memo: tuple[bytes, SurfacePoint] | None = None
 
     # ------------------------------------------------------------------ derived
     def _ro(self, a: np.ndarray) -> np.ndarray:
@@ -290,11 +294,16 @@ class Mesh:
 
     # ---------------------------------------------------------------- points
     @cached_property
-    def _bvh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The AABB tree over the faces (:func:`meshdmp._bvh.build`): ``(lo, hi, left, right,
-        start, count, order)``."""
-        lo, hi, left, right, start, count, order = BVH.build(self.vertices, self.faces)
-        return lo, hi, left, right, start, count, order
+    def _tree(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The AABB tree over the faces (:func:`meshdmp._bvh.build`), packed for the queries
+        (:func:`meshdmp._bvh.pack`): ``(nodes, tris, order)``."""
+        nodes, tris, order = BVH.pack(self.vertices, self.faces, *BVH.build(self.vertices, self.faces))
+        return self._ro(nodes), self._ro(tris), self._ro(order)
+
+    @cached_property
+    def _query_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh as the compiled point queries read it (:func:`meshdmp._log_query.mesh_buffers`)."""
+        return LQ.mesh_buffers(self.faces, self.face_frames, self.face_coords, *self._tree)
 
     def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact closest surface points of ``points`` (k, 3), by an AABB tree over
@@ -313,7 +322,7 @@ class Mesh:
         bary = np.empty((n, 3))
         P = np.empty((n, 3))
         dist = np.empty(n)
-        BVH.closest(self.vertices, self.faces, *self._bvh, X, tri, bary, P, dist)
+        BVH.closest(*self._tree, X, tri, bary, P, dist)
         return tri, bary, P, dist
 
     def distance_within(self, x, within: float) -> float:
@@ -321,7 +330,7 @@ class Mesh:
         ``inf``: the same AABB tree as :meth:`project_many`, whose descent skips every box
         farther than ``within`` (a few us per point; the bridge's off-surface check)."""
         x = np.asarray(x, dtype=np.float64)
-        return float(BVH.distance_within(self.vertices, self.faces, *self._bvh, x, float(within)))
+        return float(BVH.distance_within(*self._tree, x, float(within)))
 
     def project(self, x) -> SurfacePoint:
         """Closest point on the surface to ``x`` (3,).
@@ -379,6 +388,20 @@ class Mesh:
         (f, b, pos, hit, travelled, _, _, _), _ = self._walk(p, v)
         return SurfacePoint(int(f), b, pos, 0.0, bool(hit), float(travelled))
 
+    def _centre(self, q) -> SurfacePoint:
+        """``q`` as a :class:`SurfacePoint`; a 3-D point's projection is kept for the next
+        call with the same coordinates (a fixed centre given as a position)."""
+        if isinstance(q, SurfacePoint):
+            return q
+        x = np.asarray(q, dtype=np.float64)
+        key = x.tobytes()
+        memo = self._centre_memo
+        if memo is not None and memo[0] == key:
+            return memo[1]
+        c = self.project(x)
+        self._centre_memo = (key, c)
+        return c
+
     def log(self, p, q) -> np.ndarray:
         """``Log_p(q)`` (paper eq. 6): a vector in the tangent plane at ``p`` whose
         direction is the initial tangent of the shortest polyhedral geodesic to ``q``
@@ -388,8 +411,68 @@ class Mesh:
         Where two shortest paths tie (``p`` on the cut locus of ``q``) the first
         candidate in a fixed order wins (windows of ``p``'s face in the structure's
         order, then its corners): the same inputs give the same path every time.
+
+        With the structure for ``q`` warm (the same ``q`` as the last call, as a
+        :class:`SurfacePoint` object or as coordinates), the projection of ``p`` and the
+        minimum run in one compiled call (:mod:`meshdmp._log_query`); anything else takes
+        the general path (which builds or grows the structure, or raises).  For many
+        points towards one centre, :meth:`log_many`.
         """
-        return self.log_and_transport(p, q)[0]
+        c = self._centre(q)
+        r = self.cache.last_used
+        if r is not None and r[0] is c:  # the structure of the last query to this centre (cache.last_used)
+            v = np.empty(3)
+            mf, mi = self._query_buffers
+            fb, ib = r[1].buffers
+            if isinstance(p, SurfacePoint):
+                st = LQ.log_at_surface_point(mf, mi, fb, ib, r[2], p.face, p.bary, p.position, v)
+            else:
+                x = np.asarray(p, dtype=np.float64)
+                if x.shape != (3,):
+                    return self.log_and_transport(p, c)[0]
+                st = LQ.log_at_position(mf, mi, fb, ib, r[2], x, self.offset_tolerance, v)
+            if st == LQ.OK:
+                return v
+        return self.log_and_transport(p, c)[0]
+
+    def log_many(self, points, q) -> np.ndarray:
+        """``Log_y(q)`` for every row ``y`` of ``points`` (k, 3), each projected onto the
+        mesh first: the rows of :meth:`log` in one compiled call (the structure for ``q``
+        from ``self.cache``, grown once if a point lies beyond it).
+
+        Returns
+        -------
+        array, shape (k, 3)
+
+        Raises
+        ------
+        OffSurfaceError, GeodesicError
+            As :meth:`log` does for the first row that raises.
+        """
+        X = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        out = np.empty_like(X)
+        status = np.empty(len(X), dtype=np.int64)
+        c = self._centre(q)
+        rows = np.arange(len(X))
+        mf, mi = self._query_buffers
+        while len(rows):
+            r = self.cache.recent(c)
+            if r is None:  # build (or find) the structure through the general path, row by row
+                out[rows[0]] = self.log_and_transport(X[rows[0]], c)[0]
+                rows = rows[1:]
+                continue
+            fb, ib = r[1].buffers
+            Xr = X if len(rows) == len(X) else np.ascontiguousarray(X[rows])
+            o = out if len(rows) == len(X) else np.empty_like(Xr)
+            bad = LQ.log_at_positions(mf, mi, fb, ib, r[2], Xr, self.offset_tolerance, o, status[: len(rows)])
+            if o is not out:
+                out[rows] = o
+            if bad == 0:
+                break
+            rows = rows[np.flatnonzero(status[: len(rows)] != LQ.OK)]
+            out[rows[0]] = self.log_and_transport(X[rows[0]], c)[0]  # grows the structure, or raises
+            rows = rows[1:]
+        return out
 
     def log_and_transport(self, p, q, *, path: str = "geodesic") -> tuple[np.ndarray, np.ndarray]:
         """``Log_p(q)`` and the parallel transport ``P_{p->q}`` as its rotation matrix (paper

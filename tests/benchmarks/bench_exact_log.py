@@ -34,6 +34,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve()
+sys.path.insert(0, str(HERE.parent))
+from benchutil import first_log_seconds  # noqa: E402
+
 ROOT = HERE.parents[2]
 SHARED = Path(os.environ.get("MESHDMP_SHARED_MESHES", ROOT.parent / "shared" / "meshes"))
 WARM_MESHES = (
@@ -76,6 +79,18 @@ def _points_near(mesh, g, lo, hi, n, rng):
     return out
 
 
+def new_centres(torus, rng, n=5):
+    """``n`` pairs ``(g, y)`` of random centres and points 2-5 % of the diagonal from them,
+    after a first log towards another centre (the kernels compiled or loaded)."""
+    g0 = _centre(torus, rng)
+    torus.log(_points_near(torus, g0, 0.02, 0.05, 1, rng)[0], g0)
+    pairs = []
+    for _ in range(n):
+        g = _centre(torus, rng)
+        pairs.append((g, _points_near(torus, g, 0.02, 0.05, 1, rng)[0]))
+    return pairs
+
+
 def measure() -> dict:
     import meshdmp
     from meshdmp import MeshDMP, surfaces
@@ -83,17 +98,7 @@ def measure() -> dict:
     rng = np.random.default_rng(2235)
     out = {"meshdmp": str(Path(meshdmp.__file__).parent), "warm": {}}
     torus = _load("bench/paper_torus.off", False)
-    # compile / load the kernels outside the timings
-    g0 = _centre(torus, rng)
-    torus.log(_points_near(torus, g0, 0.02, 0.05, 1, rng)[0], g0)
-    first, first_cpu = [], []
-    for _ in range(5):
-        g = _centre(torus, rng)
-        y = _points_near(torus, g, 0.02, 0.05, 1, rng)[0]
-        c, t = time.process_time(), time.perf_counter()
-        torus.log(y, g)
-        first.append(time.perf_counter() - t)
-        first_cpu.append(time.process_time() - c)
+    first, first_cpu = first_log_seconds(torus, new_centres(torus, rng))
     out["first_log_torus"] = float(np.median(first))
     out["first_log_torus_cpu"] = float(np.median(first_cpu))
     for label, spec, repair in WARM_MESHES:

@@ -106,6 +106,18 @@ def mmp_field_seconds(mesh, sources: Sequence[int]) -> list[float]:
     return out
 
 
+def first_log_seconds(mesh, pairs) -> tuple[list[float], list[float]]:
+    """Wall and CPU time (s) of ``mesh.log(y, g)`` for each ``(g, y)`` of ``pairs``, each
+    ``g`` a centre the cache has not seen (the build of its structure + one query)."""
+    wall, cpu = [], []
+    for g, y in pairs:
+        c, t = time.process_time(), time.perf_counter()
+        mesh.log(y, g)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return wall, cpu
+
+
 def random_points_on_faces(mesh, faces: np.ndarray, rng: np.random.Generator):
     """One uniformly random :class:`SurfacePoint` on each face of ``faces``."""
     b = rng.dirichlet(np.ones(3), size=len(faces))
