@@ -7,7 +7,7 @@ the calls themselves: numba's dispatcher types every argument (~0.07 us per arra
 named tuple of arrays ~2 us) and each Python-level step (projection, ``SurfacePoint``,
 cache lookup, the structure's kernel) adds its own.  This module is the one compiled
 entry per query, with the mesh in two flat buffers (:func:`mesh_buffers`) and a
-structure's windows in two more (:func:`in_buffers`):
+structure's windows in two more (:func:`meshdmp._windows.windows_of`):
 
 * :func:`log_at_position` / :func:`log_at_positions`: the projection of ``y`` (the
   mesh's tree, :func:`meshdmp._bvh.nearest`, the same descent as ``Mesh.project``) and
@@ -28,82 +28,13 @@ import numpy as np
 from numba import njit
 
 from ._bvh import nearest
-from ._windows import WF_COLUMNS, WI_COLUMNS, Windows, log_vector_into
+from ._windows import HITS, is_covered, log_vector_into, windows_of
 
 #: statuses of the point queries
 OK = 0  #: answered
 OFF_SURFACE = 1  #: farther than the offset tolerance from the surface, or not finite
 NOT_COVERED = 2  #: in a face the structure does not cover (the general path grows it)
 NO_CANDIDATE = 3  #: no candidate within reach (the general path raises GeodesicError)
-
-#: ints at the head of a structure's int buffer: faces, vertices, windows, pseudo-source
-#: rows, then the count of queries it answered (its cache's hits, :data:`HITS`)
-HEAD = 5
-#: the slot of the hit count in a structure's int buffer
-HITS = 4
-
-
-def in_buffers(face_start: np.ndarray, wf: np.ndarray, wr: np.ndarray, wi: np.ndarray, vq: np.ndarray,
-               n_q: int, d: np.ndarray, reach: float) -> tuple[Windows, np.ndarray, np.ndarray]:
-    """One structure's windows (``face_start`` (m + 1,), ``wf`` (w, 7), ``wr`` (w, 3, 3),
-    ``wi`` (w, 5), ``vq`` (n,), ``n_q`` pseudo-source rows, distances ``d`` (n,)) copied
-    into two flat buffers, floats ``[wf | wr | q | d | reach]`` and ints ``[m, n, w, k,
-    hits | face_start | wi | vq | covered]``; returns the :class:`Windows` of views into
-    them (``q`` zeros, to be filled) and the buffers (:func:`windows_of` reads them
-    back; :func:`set_covered` fills the covered faces)."""
-    m = len(face_start) - 1
-    n = len(d)
-    w = len(wf)
-    k = int(n_q)
-    fb = np.empty(w * (WF_COLUMNS + 9) + 9 * k + n + 1)
-    ib = np.empty(HEAD + m + 1 + WI_COLUMNS * w + n + m, dtype=np.int64)
-    ib[:HEAD] = (m, n, w, k, 0)
-    ib[-m:] = 0
-    W = windows_of(fb, ib)
-    W.face_start[0] = face_start
-    W.wf[:] = wf
-    W.wr[:] = wr
-    W.wi[:] = wi
-    W.vq[0] = vq
-    W.q[:] = 0.0
-    W.d[0] = d
-    W.reach[0] = reach
-    return W, fb, ib
-
-
-def set_covered(ib: np.ndarray, covered: np.ndarray) -> None:
-    """Store the structure's covered faces (m,) bool in its int buffer."""
-    ib[len(ib) - len(covered):] = covered
-
-
-@njit(cache=True, inline="always")
-def _covered(ib, f):
-    return ib[ib.shape[0] - ib[0] + f] != 0
-
-
-@njit(cache=True, inline="always")
-def windows_of(fb, ib):
-    """The :class:`Windows` held in the buffers of :func:`in_buffers` (views, O(1))."""
-    m = ib[0]
-    n = ib[1]
-    w = ib[2]
-    k = ib[3]
-    o = 0
-    wf = fb[o:o + WF_COLUMNS * w].reshape((w, WF_COLUMNS))
-    o += WF_COLUMNS * w
-    wr = fb[o:o + 9 * w].reshape((w, 3, 3))
-    o += 9 * w
-    q = fb[o:o + 9 * k].reshape((k, 3, 3))
-    o += 9 * k
-    d = fb[o:o + n].reshape((1, n))
-    reach = fb[o + n:o + n + 1]
-    i = HEAD
-    face_start = ib[i:i + m + 1].reshape((1, m + 1))
-    i += m + 1
-    wi = ib[i:i + WI_COLUMNS * w].reshape((w, WI_COLUMNS))
-    vq = ib[i + WI_COLUMNS * w:i + WI_COLUMNS * w + n].reshape((1, n))
-    return Windows(face_start, wf, wr, wi, vq, q, d, reach)
-
 
 def mesh_buffers(F: np.ndarray, FX: np.ndarray, P2: np.ndarray, nodes: np.ndarray, tris: np.ndarray,
                  order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -135,6 +66,12 @@ def mesh_of(mf, mi):
 
 
 @njit(cache=True, inline="always")
+def _windows(fb, ib):
+    """The structure's windows without the pseudo-source frames (the log needs no transport)."""
+    return windows_of(fb, ib, fb[0:0].reshape((0, 3, 3)))
+
+
+@njit(cache=True, inline="always")
 def _log_from(F, FX, P2, ib, W, f, b1, b2, px, py, pz, centre, v):
     """The log's vector for the surface point ``(f, b)`` at ``p`` into ``v``; a status.
     ``centre`` (4,): the centre's position and face; ``ib[HITS]`` counts the answers
@@ -144,7 +81,7 @@ def _log_from(F, FX, P2, ib, W, f, b1, b2, px, py, pz, centre, v):
         v[1] = centre[1] - py
         v[2] = centre[2] - pz
         return OK
-    if not _covered(ib, f):
+    if not is_covered(ib, f):
         return NOT_COVERED
     ok, _kind, _idx, _ux, _uy, _uz = log_vector_into(F, FX, P2, W, 0, f, b1, b2, v)
     if not ok:
@@ -168,11 +105,11 @@ def log_at_position(mf, mi, fb, ib, centre, x, tolerance, v):
     """``Log_y(g)`` into ``v`` (3,) for the 3-D point ``x`` (3,), projected onto the mesh
     first (the mesh ``mf, mi`` of :func:`mesh_buffers`, its tree the one ``Mesh.project``
     descends; farther than ``tolerance`` from it is :data:`OFF_SURFACE`); the structure
-    in its buffers ``fb, ib`` (:func:`in_buffers`), ``centre`` (4,) the centre's position
+    in its buffers ``fb, ib`` (:func:`meshdmp._windows.windows_of`), ``centre`` (4,) the centre's position
     and face.  Returns a status (:data:`OK`, or why the general path must answer)."""
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
     stack = np.empty(128, dtype=np.int64)
-    return _log_at(F, FX, P2, nodes, tris, order, ib, windows_of(fb, ib), x[0], x[1], x[2], tolerance, centre, v,
+    return _log_at(F, FX, P2, nodes, tris, order, ib, _windows(fb, ib), x[0], x[1], x[2], tolerance, centre, v,
                    stack)
 
 
@@ -182,7 +119,7 @@ def log_at_positions(mf, mi, fb, ib, centre, X, tolerance, out, status):
     ``status`` (k,); returns how many rows are not :data:`OK`."""
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
     stack = np.empty(128, dtype=np.int64)
-    W = windows_of(fb, ib)
+    W = _windows(fb, ib)
     bad = 0
     for i in range(X.shape[0]):
         status[i] = _log_at(F, FX, P2, nodes, tris, order, ib, W, X[i, 0], X[i, 1], X[i, 2], tolerance, centre,
@@ -197,5 +134,5 @@ def log_at_surface_point(mf, mi, fb, ib, centre, f, bary, position, v):
     """``Log_y(g)`` into ``v`` (3,) for the surface point ``y = (f, bary)`` at ``position``;
     a status as :func:`log_at_position`'s."""
     F, FX, P2, _nodes, _tris, _order = mesh_of(mf, mi)
-    return _log_from(F, FX, P2, ib, windows_of(fb, ib), f, bary[1], bary[2], position[0], position[1], position[2],
+    return _log_from(F, FX, P2, ib, _windows(fb, ib), f, bary[1], bary[2], position[0], position[1], position[2],
                      centre, v)

@@ -109,6 +109,54 @@ class Windows(NamedTuple):
     reach: np.ndarray
 
 
+# ------------------------------------------------------------ the buffers
+#: ints at the head of a structure's int buffer: faces, vertices, windows, then the count
+#: of the queries it answered (its cache's hits, :data:`HITS`)
+HEAD = 4
+#: the slot of the hit count in a structure's int buffer
+HITS = 3
+
+
+@njit(cache=True)
+def _new_buffers(m, n, w):
+    """A structure's two flat buffers: floats ``[wf (7w) | wr (9w) | d (n) | reach]`` and
+    ints ``[m, n, w, hits | face_start (m + 1) | wi (5w) | vq (n) | covered (m)]``, so a
+    compiled query takes a structure in two arguments (:func:`windows_of`)."""
+    fb = np.empty(w * (WF_COLUMNS + 9) + n + 1)
+    ib = np.zeros(HEAD + m + 1 + WI_COLUMNS * w + n + m, dtype=np.int64)
+    ib[0] = m
+    ib[1] = n
+    ib[2] = w
+    return fb, ib
+
+
+@njit(cache=True, inline="always")
+def windows_of(fb, ib, q):
+    """The :class:`Windows` held in a structure's buffers (views, O(1)); ``q`` its
+    pseudo-source frames (k, 3, 3), kept apart (only the transport reads them)."""
+    m = ib[0]
+    n = ib[1]
+    w = ib[2]
+    wf = fb[0:WF_COLUMNS * w].reshape((w, WF_COLUMNS))
+    o = WF_COLUMNS * w
+    wr = fb[o:o + 9 * w].reshape((w, 3, 3))
+    o += 9 * w
+    d = fb[o:o + n].reshape((1, n))
+    reach = fb[o + n:o + n + 1]
+    i = HEAD
+    face_start = ib[i:i + m + 1].reshape((1, m + 1))
+    i += m + 1
+    wi = ib[i:i + WI_COLUMNS * w].reshape((w, WI_COLUMNS))
+    vq = ib[i + WI_COLUMNS * w:i + WI_COLUMNS * w + n].reshape((1, n))
+    return Windows(face_start, wf, wr, wi, vq, q, d, reach)
+
+
+@njit(cache=True, inline="always")
+def is_covered(ib, f):
+    """Whether face ``f`` is covered (the int buffer's last ``m`` entries)."""
+    return ib[ib.shape[0] - ib[0] + f] != 0
+
+
 # ----------------------------------------------------------------- propagation
 @njit(cache=True, inline="always")
 def _cross2(ax, ay, bx, by):
@@ -423,8 +471,9 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
 
     Returns
     -------
-    wf (w, 7), wr (w, 3, 3), wi (w, 5), face_start (m + 1,)
-        The direct windows and the live ones, by face (:func:`by_face`).
+    fb, ib : arrays
+        The direct windows and the live ones, by face, in the structure's buffers
+        (:func:`by_face`, :func:`windows_of`).
     ok : bool
     """
     tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
@@ -548,7 +597,7 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
             if dmin > reach:
                 continue
             if n == max_windows:
-                return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, 0) + (False,)
+                return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, 0, D.shape[0]) + (False,)
             if n == wf.shape[0]:
                 m2 = 2 * n
                 wf2 = np.empty((m2, wf.shape[1]))
@@ -619,17 +668,19 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
             head[slot] = n
             heapq.heappush(heap, (dmin, n))
             n += 1
-    return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, n) + (True,)
+    return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, n, D.shape[0]) + (True,)
 
 
 @njit(cache=True)
-def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
+def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vertices):
     """The direct windows, then the live ones of the first ``n`` rows of ``propagate``'s
     arrays, reordered by the face they enter (stable: a face keeps their order),
     parents renumbered (-1 for a window whose parent died), each window's transport
-    built from its unfolding's rotation: ``(wf (w, 7), wr (w, 3, 3), wi (w, 5),
-    face_start (m + 1,))`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
-    (a counting sort, O(w + m)).  ``rank`` (n,) is scratch."""
+    built from its unfolding's rotation: ``wf (w, 7), wr (w, 3, 3), wi (w, 5),
+    face_start (m + 1,)`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
+    (a counting sort, O(w + m)), written straight into the structure's buffers ``(fb, ib)``
+    (:func:`windows_of`; the distances, ``vq`` and the covered faces are filled later).
+    ``rank`` (n,) is scratch."""
     n_faces = FN.shape[0]
     nd = direct_i.shape[0]
     # counts at f + 2, running sums, then each row placed at face_start[f + 1]++: that
@@ -643,9 +694,11 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
     for f in range(n_faces):
         face_start[f + 2] += face_start[f + 1]
     total = face_start[n_faces + 1]
-    wf2 = np.empty((total, WF_COLUMNS))
-    wr2 = np.empty((total, 3, 3))
-    wi2 = np.empty((total, WI_COLUMNS), dtype=np.int64)
+    fb, ib = _new_buffers(n_faces, n_vertices, total)
+    W = windows_of(fb, ib, np.empty((0, 3, 3)))
+    wf2 = W.wf
+    wr2 = W.wr
+    wi2 = W.wi
     # the frame [x, y, n] of each face holding the centre, carried to the centre's face
     TF = np.zeros((nd, 3, 3))
     for r in range(nd):
@@ -707,7 +760,8 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n):
             for r in range(3):
                 for j in range(3):
                     wr2[o, r, j] = FX[f1, 0, r] * a[j] + FX[f1, 1, r] * b[j] + FN[f1, r] * FN[h, j]
-    return wf2, wr2, wi2, face_start[:-1]
+    W.face_start[0, :] = face_start[:-1]
+    return fb, ib
 
 
 @njit(cache=True)

@@ -67,7 +67,8 @@ class GeodesicStructure:
         (see :mod:`meshdmp._windows`); exact answers up to ``windows.reach[0]``.
     buffers : tuple of two arrays
         The windows' arrays in two flat buffers (floats, ints; ``windows`` are views of
-        them): what the compiled point queries take (:mod:`meshdmp._log_query`).
+        them but for the pseudo-source frames ``q``, :func:`meshdmp._windows.windows_of`):
+        what the compiled point queries take (:mod:`meshdmp._log_query`).
     self_check : float
         Largest difference, over the pseudo-source vertices, between the windows' own
         answer at the vertex and its MMP distance (round-off when nothing is missing).
@@ -169,7 +170,6 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
     """
     from . import _windows as Wn
-    from ._log_query import in_buffers, set_covered
 
     t0 = time.perf_counter()
     F = mesh.faces
@@ -207,7 +207,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
-    wf, wr, wi, face_start, complete = Wn.propagate(
+    fb, ib, complete = Wn.propagate(
         F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
         seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
         np.array(direct_i, dtype=np.int64), cap, max_windows,
@@ -222,12 +222,15 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     psv = np.flatnonzero(ps)
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
-    W, fb, ib = in_buffers(face_start, wf, wr, wi, vq, len(psv), D, reach)
+    W = Wn.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
+    W.vq[0] = vq
+    W.d[0] = D
+    W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
     covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
-    set_covered(ib, covered)
+    ib[len(ib) - len(covered):] = covered  # (Wn.is_covered reads it)
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
@@ -369,7 +372,7 @@ class GeodesicCache:
         last returned, if it was for this very ``centre`` object and no entry has changed
         since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
         the structure answers counts it in the structure's buffer
-        (:data:`meshdmp._log_query.HITS`), which :meth:`stats` adds up."""
+        (:data:`meshdmp._windows.HITS`), which :meth:`stats` adds up."""
         r = self.last_used
         if r is not None and r[0] is centre:
             return r
@@ -380,7 +383,7 @@ class GeodesicCache:
 
     def _retire(self, s: GeodesicStructure) -> None:
         """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""
-        from ._log_query import HITS
+        from ._windows import HITS
 
         self._stats.hits += int(s.buffers[1][HITS])
 
@@ -433,7 +436,7 @@ class GeodesicCache:
         return items[int(np.argmin(np.linalg.norm(C - point, axis=1)))]
 
     def stats(self) -> CacheStats:
-        from ._log_query import HITS
+        from ._windows import HITS
 
         with self._lock:
             s = CacheStats(**self._stats.to_dict())
