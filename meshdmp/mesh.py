@@ -327,11 +327,11 @@ class Mesh:
 
     @property
     def face_tree(self) -> tuple[np.ndarray, ...]:
-        """``(vertices, faces, lo, hi, left, right, start, count, order)``: the arrays of the
-        AABB tree over the faces, the leading arguments of the compiled queries of
-        :mod:`meshdmp._bvh` (``distance_within``, ``closest``) for callers that loop over many
-        points in compiled code (the link clearance of :mod:`meshdmp.preflight`)."""
-        return (self.vertices, self.faces, *self._bvh)
+        """``(nodes, tris, order)``: the AABB tree over the faces as :func:`meshdmp._bvh.pack`
+        lays it out, the leading arguments of the compiled queries of :mod:`meshdmp._bvh`
+        (``distance_within``, ``closest``, ``nearest``) for callers that loop over many points
+        in compiled code (the link clearance of :mod:`meshdmp.preflight`)."""
+        return self._tree
 
     def distance_within(self, x, within: float) -> float:
         """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else

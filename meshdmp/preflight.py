@@ -95,8 +95,7 @@ def _rz(spin: float) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _capsule_clearances(V, F, lo, hi, left, right, start, count, order, A, B, radii,
-                        spacing, within):
+def _capsule_clearances(nodes, tris, order, A, B, radii, spacing, within):
     """Lower bounds of the clearance of each capsule (m, k) (segments ``A``-``B`` (m, k, 3)
     in the mesh frame): min distance of points along the axis minus radius and half the
     point spacing; ``within`` beyond the radius is the farthest distance looked at."""
@@ -115,8 +114,7 @@ def _capsule_clearances(V, F, lo, hi, left, right, start, count, order, A, B, ra
                 x[0] = A[i, j, 0] + a * d[0]
                 x[1] = A[i, j, 1] + a * d[1]
                 x[2] = A[i, j, 2] + a * d[2]
-                dist = _bvh.distance_within(V, F, lo, hi, left, right, start, count, order,
-                                            x, best)
+                dist = _bvh.distance_within(nodes, tris, order, x, best)
                 if dist < best:
                     best = dist
             out[i, j] = best - r - 0.5 * length / n
