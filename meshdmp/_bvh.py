@@ -213,8 +213,12 @@ def _box_d2(x0, x1, x2, nodes, node):
 @njit(cache=True, inline="always")
 def nearest(nodes, tris, order, x0, x1, x2, bound, stack):
     """Closest point of the surface to ``x`` nearer than ``bound`` (best-first descent of
-    the tree of :func:`pack`, pruning boxes at the best distance so far; ``stack`` (128,)
-    scratch).
+    the tree of :func:`pack`, pruning boxes at the best distance so far; ``stack`` (128, 2)
+    float scratch: node, squared distance to its box).
+
+    A child's box is measured once, when its parent is opened (nearer child on top), and
+    the node is skipped when pushed or popped if that is not below the best so far: the
+    leaves are visited in the order of a descent that measured each box on popping.
 
     Returns ``(face, u, v, w, q0, q1, q2, d)``: the face (-1 when nothing is nearer than
     ``bound``), barycentric coordinates, position and distance (``bound`` when none).
@@ -223,13 +227,14 @@ def nearest(nodes, tris, order, x0, x1, x2, bound, stack):
     face = -1
     bu = bv = bw = q0 = q1 = q2 = 0.0
     sp = 0
-    stack[sp] = 0
-    sp += 1
+    stack[0, 0] = 0.0
+    stack[0, 1] = _box_d2(x0, x1, x2, nodes, 0)
+    sp = 1
     while sp > 0:
         sp -= 1
-        node = stack[sp]
-        if _box_d2(x0, x1, x2, nodes, node) >= best * best:
+        if stack[sp, 1] >= best * best:
             continue
+        node = int(stack[sp, 0])
         if nodes[node, 7] >= 0.0:  # a leaf
             j0 = int(nodes[node, 6])
             for j in range(j0, j0 + int(nodes[node, 7])):
@@ -255,19 +260,27 @@ def nearest(nodes, tris, order, x0, x1, x2, bound, stack):
         else:
             l = int(nodes[node, 6])
             r = l + 1
-            if _box_d2(x0, x1, x2, nodes, l) < _box_d2(x0, x1, x2, nodes, r):
+            dl = _box_d2(x0, x1, x2, nodes, l)
+            dr = _box_d2(x0, x1, x2, nodes, r)
+            if dl < dr:
                 l, r = r, l
-            stack[sp] = l  # farther first, nearer on top
-            sp += 1
-            stack[sp] = r
-            sp += 1
+                dl, dr = dr, dl
+            bb = best * best
+            if dl < bb:  # farther first, nearer on top
+                stack[sp, 0] = l
+                stack[sp, 1] = dl
+                sp += 1
+            if dr < bb:
+                stack[sp, 0] = r
+                stack[sp, 1] = dr
+                sp += 1
     return face, bu, bv, bw, q0, q1, q2, best
 
 
 @njit(cache=True)
 def closest(nodes, tris, order, X, out_face, out_bary, out_pos, out_dist):
     """Exact closest surface point for every row of ``X`` (k, 3) (the tree of :func:`pack`)."""
-    stack = np.empty(128, dtype=np.int64)
+    stack = np.empty((128, 2))
     for i in range(X.shape[0]):
         f, u, v, w, q0, q1, q2, d = nearest(nodes, tris, order, X[i, 0], X[i, 1], X[i, 2], np.inf, stack)
         out_face[i] = f
@@ -284,6 +297,6 @@ def closest(nodes, tris, order, X, out_face, out_bary, out_pos, out_dist):
 def distance_within(nodes, tris, order, x, within):
     """Exact distance from ``x`` (3,) to the surface if it is at most ``within``, else ``inf``
     (the descent prunes at ``within`` from the start: a far point costs a few boxes)."""
-    stack = np.empty(128, dtype=np.int64)
+    stack = np.empty((128, 2))
     d = nearest(nodes, tris, order, x[0], x[1], x[2], np.nextafter(within, np.inf), stack)[7]
     return d if d <= within else np.inf

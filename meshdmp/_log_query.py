@@ -108,7 +108,7 @@ def log_at_position(mf, mi, fb, ib, centre, x, tolerance, v):
     in its buffers ``fb, ib`` (:func:`meshdmp._windows.windows_of`), ``centre`` (4,) the centre's position
     and face.  Returns a status (:data:`OK`, or why the general path must answer)."""
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
-    stack = np.empty(128, dtype=np.int64)
+    stack = np.empty((128, 2))
     return _log_at(F, FX, P2, nodes, tris, order, ib, _windows(fb, ib), x[0], x[1], x[2], tolerance, centre, v,
                    stack)
 
@@ -118,7 +118,7 @@ def log_at_positions(mf, mi, fb, ib, centre, X, tolerance, out, status):
     """:func:`log_at_position` for every row of ``X`` (k, 3), into ``out`` (k, 3) and
     ``status`` (k,); returns how many rows are not :data:`OK`."""
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
-    stack = np.empty(128, dtype=np.int64)
+    stack = np.empty((128, 2))
     W = _windows(fb, ib)
     bad = 0
     for i in range(X.shape[0]):

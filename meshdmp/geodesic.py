@@ -286,9 +286,10 @@ class GeodesicCache:
     _entries: "OrderedDict[tuple, GeodesicStructure]" = field(default_factory=OrderedDict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _stats: CacheStats = field(default_factory=CacheStats, repr=False)
-    #: ``(centre, structure, centre as (x, y, z, face))`` of the last :meth:`for_point`
+    #: ``(centre, structure, centre as (x, y, z, face), *structure.buffers)`` of the last :meth:`for_point`
     #: (None once entries change): :meth:`recent`'s answer, no lock, key or lookup; read-only
-    last_used: "tuple[SurfacePoint, GeodesicStructure, np.ndarray] | None" = field(default=None, repr=False)
+    last_used: "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None" = field(
+        default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.tolerance is None:
@@ -367,8 +368,8 @@ class GeodesicCache:
                 )
             radius = 2.0 * s.radius if s.radius < self.mesh.diagonal * 2 else np.inf
 
-    def recent(self, centre: "SurfacePoint") -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray] | None":
-        """``(centre, structure, centre's (x, y, z, face))`` for the structure :meth:`for_point`
+    def recent(self, centre: "SurfacePoint") -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None":
+        """``(centre, structure, centre's (x, y, z, face), *structure.buffers)`` for the structure :meth:`for_point`
         last returned, if it was for this very ``centre`` object and no entry has changed
         since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
         the structure answers counts it in the structure's buffer
@@ -379,7 +380,7 @@ class GeodesicCache:
         return None
 
     def _remember(self, c: "SurfacePoint", s: GeodesicStructure) -> None:
-        self.last_used = (c, s, np.array([c.position[0], c.position[1], c.position[2], float(c.face)]))
+        self.last_used = (c, s, np.array([c.position[0], c.position[1], c.position[2], float(c.face)]), *s.buffers)
 
     def _retire(self, s: GeodesicStructure) -> None:
         """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""

@@ -426,20 +426,19 @@ class Mesh:
         the general path (which builds or grows the structure, or raises).  For many
         points towards one centre, :meth:`log_many`.
         """
-        c = self._centre(q)
+        c = q if isinstance(q, SurfacePoint) else self._centre(q)
         r = self.cache.last_used
-        if r is not None and r[0] is c:  # the structure of the last query to this centre (cache.last_used)
+        if r is not None and r[0] is c:  # the structure of the last query to this centre (cache.recent)
             v = np.empty(3)
             mf, mi = self._query_buffers
-            fb, ib = r[1].buffers
             if isinstance(p, SurfacePoint):
-                st = LQ.log_at_surface_point(mf, mi, fb, ib, r[2], p.face, p.bary, p.position, v)
+                st = LQ.log_at_surface_point(mf, mi, r[3], r[4], r[2], p.face, p.bary, p.position, v)
             else:
                 x = np.asarray(p, dtype=np.float64)
                 if x.shape != (3,):
                     return self.log_and_transport(p, c)[0]
-                st = LQ.log_at_position(mf, mi, fb, ib, r[2], x, self.offset_tolerance, v)
-            if st == LQ.OK:
+                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v)
+            if st == 0:  # LQ.OK
                 return v
         return self.log_and_transport(p, c)[0]
 
@@ -469,7 +468,7 @@ class Mesh:
                 out[rows[0]] = self.log_and_transport(X[rows[0]], c)[0]
                 rows = rows[1:]
                 continue
-            fb, ib = r[1].buffers
+            fb, ib = r[3], r[4]
             Xr = X if len(rows) == len(X) else np.ascontiguousarray(X[rows])
             o = out if len(rows) == len(X) else np.empty_like(Xr)
             bad = LQ.log_at_positions(mf, mi, fb, ib, r[2], Xr, self.offset_tolerance, o, status[: len(rows)])
