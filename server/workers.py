@@ -27,7 +27,7 @@ from meshdmp.protocol import messages as msg
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
-from .store import SkillStore
+from .store_backends import open_store
 from .streaming import watch_parent
 
 _CATALOG: handlers.Catalog | None = None
@@ -47,12 +47,13 @@ def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
         mesh = surfaces.builtin(spec.builtin)
     else:
         assert spec.file is not None  # a MeshSpec names a built-in or a file (mesh_spec)
-        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair)
+        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair, units=spec.units)
     cache = mesh.cache  # the mesh's own GeodesicCache: fit and rollout use it
     cache.max_bytes = int(spec.cache_mb * 2**20)
     if spec.warm:
         cache.warm([mesh.project(c) for c in spec.warm])
-    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source)
+    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source,
+                              file_units=spec.units)
 
 
 def build_catalog(config: ServerConfig) -> handlers.Catalog:
@@ -63,8 +64,12 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
         from .recorder import WorkerRecordings
 
         recordings = WorkerRecordings(config.record_dir, config.server_id)
-    return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
-                            server=config.server_id, recordings=recordings)
+    from meshdmp.cell import load_cell
+
+    cells = {robot: load_cell(path) for robot, path in config.cells.items()}
+    return handlers.Catalog(meshes=meshes,
+                            store=open_store(config.skills_db, config.database_options()),
+                            server=config.server_id, recordings=recordings, cells=cells)
 
 
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
@@ -186,12 +191,19 @@ class WorkerPool:
         #: seconds the slowest worker took to compile (or load) its kernels at start
         self.warm_seconds = 0.0
 
-    def start(self, timeout: float = 300.0) -> dict[str, dict[str, Any]]:
-        """Start the workers and wait until each has loaded the meshes.
+    def start(self, timeout: float | None = None) -> dict[str, dict[str, Any]]:
+        """Start the workers and wait until each has loaded the meshes (and compiled its
+        kernels, :mod:`meshdmp.server.warm`).
 
-        Returns the mesh infos; raises ConfigError-like MeshDMPError if a worker failed.
+        ``timeout`` (s) defaults to 300, or 1800 with ``warm_kernels``: compiling every kernel
+        into an empty numba cache takes about a minute on 2 idle cores, ten times that on a
+        loaded machine. Returns the mesh infos; raises ConfigError-like MeshDMPError if a
+        worker failed.
         """
         from meshdmp.errors import MeshDMPError
+
+        if timeout is None:
+            timeout = 1800.0 if self.config.warm_kernels else 300.0
 
         barrier = self._ctx.Barrier(self.n)
         self._barrier = barrier
