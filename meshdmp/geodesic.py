@@ -65,6 +65,10 @@ class GeodesicStructure:
     windows : meshdmp._windows.Windows
         The wavefront's windows per face with their pseudo-sources and transports
         (see :mod:`meshdmp._windows`); exact answers up to ``windows.reach[0]``.
+    buffers : tuple of two arrays
+        The windows' arrays in two flat buffers (floats, ints; ``windows`` are views of
+        them but for the pseudo-source frames ``q``, :func:`meshdmp._windows.windows_of`):
+        what the compiled point queries take (:mod:`meshdmp._log_query`).
     self_check : float
         Largest difference, over the pseudo-source vertices, between the windows' own
         answer at the vertex and its MMP distance (round-off when nothing is missing).
@@ -76,6 +80,7 @@ class GeodesicStructure:
     vertex_distance: np.ndarray
     covered: np.ndarray
     windows: "Windows"
+    buffers: tuple[np.ndarray, np.ndarray]
     self_check: float = 0.0
     build_seconds: float = 0.0
 
@@ -202,7 +207,7 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
         len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
-    wf, wr, wi, face_start, complete = Wn.propagate(
+    fb, ib, complete = Wn.propagate(
         F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
         seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
         np.array(direct_i, dtype=np.int64), cap, max_windows,
@@ -217,20 +222,22 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
     psv = np.flatnonzero(ps)
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
-    W = Wn.Windows(
-        face_start=face_start[None, :], wf=wf, wr=wr, wi=wi, vq=vq[None, :], q=np.zeros((int(ps.sum()), 3, 3)),
-        d=D[None, :], reach=np.array([reach]),
-    )
+    W = Wn.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
+    W.vq[0] = vq
+    W.d[0] = D
+    W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
     covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
+    ib[len(ib) - len(covered):] = covered  # (Wn.is_covered reads it)
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
-        vertex_distance=D,
+        vertex_distance=W.d[0],
         covered=covered,
         windows=W,
+        buffers=(fb, ib),
         self_check=float(check),
         build_seconds=time.perf_counter() - t0,
     )
@@ -279,6 +286,10 @@ class GeodesicCache:
     _entries: "OrderedDict[tuple, GeodesicStructure]" = field(default_factory=OrderedDict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _stats: CacheStats = field(default_factory=CacheStats, repr=False)
+    #: ``(centre, structure, centre as (x, y, z, face), *structure.buffers)`` of the last :meth:`for_point`
+    #: (None once entries change): :meth:`recent`'s answer, no lock, key or lookup; read-only
+    last_used: "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None" = field(
+        default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.tolerance is None:
@@ -341,12 +352,14 @@ class GeodesicCache:
             if s is not None and s.covers(y.face):
                 self._entries.move_to_end(k)
                 self._stats.hits += 1
+                self._remember(c, s)
                 return s
         chord = float(np.linalg.norm(y.position - c.position))
         radius = max(self._radius0(), 2.0 * chord + 4.0 * self.mesh.mean_edge_length)
         while True:
             s = self.get(c, radius)
             if s.covers(y.face):
+                self._remember(c, s)
                 return s
             if not np.isfinite(s.radius):
                 raise OffSurfaceError(
@@ -355,11 +368,33 @@ class GeodesicCache:
                 )
             radius = 2.0 * s.radius if s.radius < self.mesh.diagonal * 2 else np.inf
 
+    def recent(self, centre: "SurfacePoint") -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None":
+        """``(centre, structure, centre's (x, y, z, face), *structure.buffers)`` for the structure :meth:`for_point`
+        last returned, if it was for this very ``centre`` object and no entry has changed
+        since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
+        the structure answers counts it in the structure's buffer
+        (:data:`meshdmp._windows.HITS`), which :meth:`stats` adds up."""
+        r = self.last_used
+        if r is not None and r[0] is centre:
+            return r
+        return None
+
+    def _remember(self, c: "SurfacePoint", s: GeodesicStructure) -> None:
+        self.last_used = (c, s, np.array([c.position[0], c.position[1], c.position[2], float(c.face)]), *s.buffers)
+
+    def _retire(self, s: GeodesicStructure) -> None:
+        """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""
+        from ._windows import HITS
+
+        self._stats.hits += int(s.buffers[1][HITS])
+
     def _insert(self, k: tuple, s: GeodesicStructure) -> None:
         with self._lock:
+            self.last_used = None
             old = self._entries.pop(k, None)
             if old is not None:
                 self._stats.bytes -= old.nbytes
+                self._retire(old)
             self._entries[k] = s
             self._stats.builds += 1
             self._stats.build_seconds += s.build_seconds
@@ -367,6 +402,7 @@ class GeodesicCache:
             while self._stats.bytes > self.max_bytes and len(self._entries) > 1:
                 _, ev = self._entries.popitem(last=False)
                 self._stats.bytes -= ev.nbytes
+                self._retire(ev)
                 self._stats.evictions += 1
 
     def warm(self, centres: Iterable, radius: float | None = None, progress: bool = False) -> CacheStats:
@@ -401,14 +437,20 @@ class GeodesicCache:
         return items[int(np.argmin(np.linalg.norm(C - point, axis=1)))]
 
     def stats(self) -> CacheStats:
+        from ._windows import HITS
+
         with self._lock:
             s = CacheStats(**self._stats.to_dict())
+            s.hits += sum(int(e.buffers[1][HITS]) for e in self._entries.values())
             s.entries = len(self._entries)
             s.max_bytes = self.max_bytes
             return s
 
     def clear(self) -> None:
         with self._lock:
+            self.last_used = None
+            for e in self._entries.values():
+                self._retire(e)
             self._entries.clear()
             self._stats.bytes = 0
 
