@@ -148,6 +148,10 @@ MAX_HOLE_EDGES = 400
 FILL_HEIGHT = 1e-9
 #: ...and its normal within 60 degrees of the mean normal of the faces around the hole
 FILL_MIN_COS = 0.5
+#: a boundary loop whose two neighbours of a vertex lie closer than this fraction of the
+#: shorter of the two edges is a slit (two copies of one edge chain the weld did not join):
+#: with ``repair=True`` it is zipped by merging the two neighbours
+SLIT_GAP = 1e-3
 #: coordinates beyond this magnitude are refused (their products would overflow)
 MAX_COORDINATE = 1e100
 #: how many offending indices an error message lists
@@ -710,6 +714,54 @@ def _min_area_fill(V: np.ndarray, loop: np.ndarray, normal: np.ndarray, is_edge)
     return np.array(faces, dtype=np.int64)
 
 
+def _zip_slits(V: np.ndarray, F: np.ndarray, E: _Edges) -> tuple[np.ndarray, int]:
+    """Close the slits of the boundary: where a boundary loop turns back on itself at a vertex
+    ``v`` (its neighbours ``p`` and ``n`` closer than ``SLIT_GAP`` of the shorter edge ``v-p``,
+    ``v-n``), ``n`` is merged into ``p`` so that the two copies of the edge become one interior
+    edge; repeated from the new tip until the slit is closed.  A slit has no area: no
+    triangulation fills it (:func:`_min_area_fill` refuses degenerate triangles), and a geodesic
+    goes round it.  A merge that would put ``p`` and ``n`` in one face or join an existing edge
+    is not made.  Returns the faces (same rows, the merged vertices renumbered; vertices left
+    unused are dropped later) and how many vertex pairs were merged."""
+    F = F.copy()
+    merged = 0
+    while True:
+        loops = _boundary_loops(F, E)
+        alias: dict[int, int] = {}
+        for loop in loops:
+            k = len(loop)
+            if k < 3:
+                continue
+            P = V[loop]
+            prev_, next_ = np.roll(np.arange(k), 1), np.roll(np.arange(k), -1)
+            gap = np.linalg.norm(P[prev_] - P[next_], axis=1)
+            arm = np.minimum(np.linalg.norm(P - P[prev_], axis=1), np.linalg.norm(P - P[next_], axis=1))
+            for i in np.flatnonzero(gap < SLIT_GAP * arm):
+                p, n = int(loop[prev_[i]]), int(loop[next_[i]])
+                if p in alias or n in alias or p in alias.values() or n in alias.values():
+                    continue
+                alias[n] = p
+                break  # one merge per loop and pass: the next tip is found on the new loop
+        ok: dict[int, int] = {}
+        for n, p in alias.items():
+            faces_p = np.flatnonzero((F == p).any(axis=1))
+            faces_n = np.flatnonzero((F == n).any(axis=1))
+            around_p = set(F[faces_p].ravel().tolist()) - {p}
+            around_n = set(F[faces_n].ravel().tolist()) - {n}
+            # the tip v and the slit's far side are the only vertices both may see
+            if n not in around_p and len(around_p & around_n) <= 2:
+                ok[n] = p
+        if not ok:
+            return F, merged
+        before = F.copy()
+        for n, p in ok.items():
+            F[F == n] = p
+        E = _edge_topology(F, len(V))
+        if (E.counts > 2).any():  # not a slit after all: leave this pass's loops open
+            return before, merged
+        merged += len(ok)
+
+
 def _fill_holes(V: np.ndarray, F: np.ndarray, E: _Edges, bound: float) -> tuple[np.ndarray, str]:
     """Faces that fill every boundary loop with a perimeter below ``bound``, and a report line
     (with ``{bound}`` to be filled in by the caller; empty when there is no hole to fill)."""
@@ -1045,6 +1097,13 @@ def _step_fill_holes(c: _Cleaning, lim: _Limits) -> None:
     if not (c.repair and (lim.hole_perimeter is None or lim.hole_perimeter > 0)):
         return
     assert c.E is not None
+    F, zipped = _zip_slits(c.V, c.F, c.E)
+    if zipped:
+        c.F = F
+        c.note("fill-holes", f"zipped {_count(zipped, 'slit vertex', 'slit vertices')} (a boundary loop "
+                             f"turning back on itself: neighbours closer than {SLIT_GAP:g} of their edges)")
+        c.unused += c.compact()
+        c.topology()
     mean_edge = float(np.linalg.norm(c.V[c.F] - c.V[np.roll(c.F, -1, axis=1)], axis=2).mean())
     bound = (min(HOLE_EDGES * mean_edge, HOLE_DIAGONAL * c.diag) if lim.hole_perimeter is None
              else float(lim.hole_perimeter))

@@ -665,7 +665,7 @@ def run_fender(out: Path, *, shared: Path | None = None, quick: bool = False) ->
         f"skill: ellipse with semi-axes 1 and 0.25 on the built-in plane, fit RMSE {skill.rmse_:.2g}; "
         f"panel {len(mesh.vertices)} v / {len(mesh.faces)} f after repair ({t_load:.2f} s), "
         f"{mesh.info()['n_boundary_edges']} boundary edges in {mesh.report.n_boundary_loops} loops; "
-        + "; ".join(r for r in mesh.report.repairs if r.startswith("filled"))
+        + "; ".join(r for r in mesh.report.repairs if r.startswith(("zipped", "filled")))
     )
     dt = 0.001
     t_fixed, t_moving = (6.0, 20.0) if quick else (15.0, 65.0)

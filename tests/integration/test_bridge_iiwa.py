@@ -19,6 +19,7 @@ from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 from meshdmp.apps.recording_check import foxglove_errors
+from robot_checks import contact_force_within, margins_from_history
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +65,13 @@ def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
     assert r.outcome == "completed", r.message
     assert r.accepted == 1501 and r.rejected_total == 0
     tr = r.tracking
-    assert tr["violations"] == 0 and tr["position_rms"] < 2e-3 and tr["force_mean"] > 5.0
+    assert tr["violations"] == 0 and tr["position_rms"] < 2e-3
+    # the 20 ms mean force in 10 N +- 30 % over the contact time; the margins are the run's
+    h = robot.history()
+    assert contact_force_within(h) >= 0.95
+    speed, torque = margins_from_history(h, robot.limits)
+    assert tr["speed_margin"] == pytest.approx(speed, abs=1e-9)
+    assert tr["torque_margin"] == pytest.approx(torque, abs=1e-9)
     rb = read_recording(tmp_path / "bridge.mcap")
     assert foxglove_errors(rb) == []
     assert rb.topics()["/robot/joint_states"].count >= 1500 // 20
@@ -86,7 +93,13 @@ def test_from_its_home_above_the_part_the_arm_approaches_then_presses_and_plays(
     assert 0.05 < d < 0.1 and ang < 0.3  # hardly a turn: the home tool frame is the planner's
     assert home[2] > 0.04 and r.played >= 900
     tr = r.tracking
-    assert tr["violations"] == 0 and tr["force_mean"] > 3.0  # pressing after the approach
+    assert tr["violations"] == 0
+    # pressing after the approach: 10 N +- 30 % over the contact time
+    h = robot.history()
+    assert contact_force_within(h) >= 0.95
+    speed, torque = margins_from_history(h, robot.limits)
+    assert tr["speed_margin"] == pytest.approx(speed, abs=1e-9)
+    assert tr["torque_margin"] == pytest.approx(torque, abs=1e-9)
 
 
 def test_a_joint_limit_stops_the_stream_with_outcome_robot_fault(fender):

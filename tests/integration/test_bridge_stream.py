@@ -200,7 +200,7 @@ def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(
     import os
     import signal as sig
 
-    demo = pytest.importorskip("meshdmp.apps.demo")
+    from meshdmp.apps import demo
     from meshdmp.client.client import Client, new_stream_id
 
     endpoint = f"tcp/127.0.0.1:{demo.free_port()}"

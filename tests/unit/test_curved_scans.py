@@ -3,11 +3,12 @@
 
 Acceptance, with ``rho`` the pattern radius as run (the start's geodesic distance from the centre):
 
-* **cycle 10 vs cycle 1 <= 1e-3 rho**: the largest distance between samples of the same phase in
-  cycle 1 and cycle 10 (no rotation, no drift, no transient at the start);
-* **the first cycle within 1e-2 rho of the settled orbit**: the largest distance from a sample of
-  cycle 1 to the curve of cycle 10 (1 ms samples);
-* the settled orbit is periodic: cycle 10 vs cycle 9 to round-off.
+* **cycle 10 vs cycle 1 <= 3e-4 rho** at every centre: the largest distance between samples of the
+  same phase in cycle 1 and cycle 10 (no rotation, no drift, no transient at the start);
+* **the first cycle within 3e-4 rho of the settled orbit** at every centre: the largest distance
+  from a sample of cycle 1 to the curve of cycle 10 (1 ms samples);
+* the settled orbit is periodic: cycle 10 vs cycle 9 <= 1e-13 rho (round-off);
+* ``settle=True`` beats ``settle=False`` at every centre, by 10x at least.
 
 The first two depend on the start being on the orbit (``MeshDMP.rollout(settle=True)``, the
 default): with the demonstration's velocity carried to the curved surface (``settle=False``) the
@@ -31,6 +32,13 @@ N_CYCLES = 10
 DT = 0.001
 #: pattern radius as a fraction of the bounding-box diagonal
 RHO = 0.04
+#: bounds (units of rho) on what was measured at the 20 (skill, centre) pairs of each mesh:
+#: cycle 1 vs cycle 10 and cycle 1 off the settled orbit at most 1.3e-4 (spot, ellipse, centre 2;
+#: 4.9e-5 on the bunny); cycle 10 vs cycle 9 at most 1.9e-14 (round-off: the orbit is periodic);
+#: settle=False's cycle 1 vs 10 at least 38x settle=True's at each centre
+C1_BOUND = 3e-4
+PERIODIC_BOUND = 1e-13
+SETTLE_GAIN = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -78,11 +86,12 @@ def test_plane_skills_start_on_their_orbit_on_curved_scans(shared_meshes, skills
     for label, i, m, b in rows:
         print(f"{label:12s} {i:6d}  {m['c10 vs c1']:9.2e}  {m['c1 off orbit']:12.2e}  {m['c10 vs c9']:9.2e}  "
               f"| {b['c10 vs c1']:22.2e}  {b['c1 off orbit']:12.2e}")
-    for label, i, m, _ in rows:
+    for label, i, m, b in rows:
         where = f"{name}, {label}, centre {i}"
         assert m["hits"] == 0, where
-        assert m["c10 vs c1"] <= 1e-3, where
-        assert m["c1 off orbit"] <= 1e-2, where
-        assert m["c10 vs c9"] <= 1e-4, where
-    # the warm-up is what puts the start on the orbit: without it the first cycle is off
-    assert max(b["c10 vs c1"] for *_, b in rows) > 3 * max(m["c10 vs c1"] for _, _, m, _ in rows)
+        assert m["c10 vs c1"] <= C1_BOUND, where
+        assert m["c1 off orbit"] <= C1_BOUND, where
+        assert m["c10 vs c9"] <= PERIODIC_BOUND, where
+        # the warm-up is what puts the start on the orbit: without it the first cycle is off,
+        # at every centre (measured: 38-480 times farther)
+        assert b["c10 vs c1"] >= SETTLE_GAIN * m["c10 vs c1"], where

@@ -171,40 +171,56 @@ def test_a_tool_beyond_the_tolerance_is_refused(panel):
 
 
 # -------------------------------------------------------------------- today's demonstrations
-# RMSE of one-period demonstrations, printed by MeshDMP.fit before issue 15 (commit f6ae240) ...
-F6AE240 = {("panel", 0.002): 0.00037367841470374775, ("panel", 0.001): 0.0003580298410608428,
-           ("paper_surface", 0.001): 0.003938072089131175}
-# ... and again once the log map became the exact polyhedral geodesic inside faces (issue 12): the
-# geometry, not the demonstration handling, moved them (by 0.08-0.6 %)
-# (paper_surface re-recorded after issue 12's faster window propagation: 0.0039134419458013315
-# -> 0.003913440698488857, 3e-7 relative; the demonstration's logs to its centre are equal to
-# 7e-16, the rollout behind the RMSE carries the transport as a 2-D rotation now)
-BEFORE = {("panel", 0.002): 0.0003739614492779353, ("panel", 0.001): 0.00035867452712321055,
-          ("paper_surface", 0.001): 0.003913440698488857}
+def one_period_by_hand(t, X, report) -> D.Demonstration:
+    """One period of exact uniform samples as the fit took it before issue 15, written out here:
+    the recording itself, periodic central differences, phase ``Omega (t - t0)``, ``T = n dt``,
+    every sample used (``report`` is carried along; the fit does not read it)."""
+    n = len(t)
+    h = float(np.median(np.diff(t)))
+    w = 2 * np.pi / (n * h)
+    prev, nxt = (np.arange(n) - 1) % n, (np.arange(n) + 1) % n
+    return D.Demonstration(t=t, positions=X, velocities=(X[nxt] - X[prev]) / (2 * h), phase=w * (t - t[0]),
+                           omega=np.full(n, w), prev=prev, next=nxt, used=np.ones(n, bool), step=h,
+                           report=report)
 
 
-@pytest.mark.parametrize("name, dt", sorted(BEFORE))
+@pytest.mark.parametrize("name, dt", [("panel", 0.002), ("panel", 0.001), ("paper_surface", 0.001)])
 def test_one_period_demonstrations_are_taken_exactly_as_before(name, dt):
-    """One period of exact uniform samples reaches the fit bit for bit as before issue 15: the
-    recording itself, periodic central differences, phase ``Omega (t - t0)``, ``T = n dt``, every
-    sample used.  The rest of the fit is the same code, so its weights and RMSE are unchanged
-    (measured: the fit of commit f6ae240 and this one give the same RMSE to the last bit on the
-    same geometry, on these three and on the plane), and with them `meshdmp paper`."""
+    """One period of exact uniform samples reaches the fit bit for bit as before issue 15 (the
+    demonstration built by hand above), so the weights and the RMSE are those of that
+    demonstration: the skill's ``rmse_`` is checked against a one-period rollout of weights learned
+    from the hand-built demonstration, measured against the recording itself, sample for sample."""
+    from meshdmp.dmp import learn_forcing
+    from meshdmp.moving import into_face
+
     mesh = surfaces.builtin(name)
     t, X = surfaces.figure8_demo(mesh, dt=dt)
     demo = D.prepare_demonstration(mesh, t, X)
-    h = float(np.median(np.diff(t)))
-    w = 2 * np.pi / (len(t) * h)
-    np.testing.assert_array_equal(demo.positions, X)
-    np.testing.assert_array_equal(demo.velocities, (np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)) / (2 * h))
-    np.testing.assert_array_equal(demo.phase, w * (t - t[0]))
-    assert (demo.omega == w).all() and demo.step == h and demo.used.all()
-    assert demo.prev[0] == len(t) - 1 and demo.next[-1] == 0 and (demo.next[:-1] == np.arange(1, len(t))).all()
+    by_hand = one_period_by_hand(t, X, demo.report)
+    for field in ("positions", "velocities", "phase", "omega", "prev", "next", "used"):
+        np.testing.assert_array_equal(getattr(demo, field), getattr(by_hand, field), err_msg=field)
+    assert demo.step == by_hand.step
     r = demo.report
-    assert r.period == len(t) * h and r.period_source == "closed" and r.cycles == 1 and r.smoother == "none"
+    assert r.period == len(t) * by_hand.step and r.period_source == "closed" and r.cycles == 1
+    assert r.smoother == "none"
     skill = MeshDMP().fit(mesh, t, X)
-    assert skill.rmse_ == pytest.approx(BEFORE[name, dt], rel=1e-9, abs=1e-9)
-    assert skill.rmse_ == pytest.approx(F6AE240[name, dt], rel=1e-2)
+    g = into_face(mesh, mesh.surface_point(X.mean(axis=0)))
+    learned = learn_forcing(mesh, by_hand, g, skill.alpha, skill.beta, skill.frame, skill.centres_phase,
+                            skill.width)
+    np.testing.assert_array_equal(skill.weights_, learned.weights)
+    # the reproduction RMSE, measured here: the skill as fitted, with the hand-built demonstration's
+    # weights, rolled out over one period on the recording's grid and compared with the recording
+    # projected onto the mesh (the fit learns the projections)
+    on_mesh = mesh.project_many(X)[2]
+    twin = MeshDMP.from_dict(skill.to_dict())
+    twin.weights_ = learned.weights
+    roll = twin.rollout(mesh, centre=g, duration=skill.period_ - 0.5 * dt, dt=dt)
+    assert len(roll.positions) == len(X)
+    rmse = float(np.sqrt(np.mean(np.sum((roll.positions - on_mesh) ** 2, axis=1))))
+    assert skill.rmse_ == pytest.approx(rmse, rel=1e-9)
+    size = float(np.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1))))
+    # and the figure-8 is reproduced to a small part of its size (measured 0.43-0.47 %)
+    assert rmse <= 0.01 * size, f"RMSE {rmse:.3g} = {rmse / size:.3g} of the pattern's RMS size"
 
 
 # -------------------------------------------------------------------- the pieces

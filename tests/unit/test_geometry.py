@@ -34,18 +34,23 @@ def test_plane_is_irregular(plane):
     assert e.std() / e.mean() > 0.1  # not a regular grid: the test means something
 
 
+#: the plane's log / exp / transport are exact up to round-off: measured at most 2.3e-15 (log,
+#: transport) and 2.2e-16 (exp) on these 40 pairs, 8.9e-16 for the centres on an edge or a vertex
+PLANE_ROUND_OFF = 1e-14
+
+
 def test_plane_log_exp_transport_exact(plane):
     rng = np.random.default_rng(2235)
     for _ in range(40):
         P = np.r_[rng.uniform(-1.6, 1.6, 2), 0.0]
         Q = np.r_[rng.uniform(-1.6, 1.6, 2), 0.0]
-        assert np.abs(plane.log(P, Q) - (Q - P)).max() <= 1e-6
+        assert np.abs(plane.log(P, Q) - (Q - P)).max() <= PLANE_ROUND_OFF
         v = np.r_[rng.uniform(-0.3, 0.3, 2), 0.0]
         x = plane.exp(P, v)
         assert not x.hit_boundary
-        assert np.abs(x.position - (P + v)).max() <= 1e-6
+        assert np.abs(x.position - (P + v)).max() <= PLANE_ROUND_OFF
         w = np.r_[rng.normal(size=2), 0.0]
-        assert np.abs(plane.transport(P, Q, w) - w).max() <= 1e-6
+        assert np.abs(plane.transport(P, Q, w) - w).max() <= PLANE_ROUND_OFF
         g = plane.geodesic(P, Q)
         assert np.allclose(g[0], P) and np.allclose(g[-1], Q)
         # a straight segment: every polyline vertex on the chord
@@ -168,7 +173,7 @@ def test_geodesic_polyline_lies_on_the_surface(sphere):
 def test_centre_on_face_edge_or_vertex(plane, bary):
     g = plane.point(300, bary)
     for x in ([1.2, -0.7, 0.0], [-1.1, 0.9, 0.0]):
-        assert np.abs(plane.log(x, g) - (g.position - np.asarray(x))).max() <= 1e-6
+        assert np.abs(plane.log(x, g) - (g.position - np.asarray(x))).max() <= PLANE_ROUND_OFF
 
 
 def test_structure_is_reused_for_many_queries(plane):

@@ -22,6 +22,7 @@ from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance,
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose
 from meshdmp.apps.recording_check import foxglove_errors
+from robot_checks import contact_force_within, margins_from_history
 
 
 @pytest.fixture(scope="module")
@@ -69,20 +70,51 @@ def test_the_model_has_the_urdf_position_limits_and_a_tool_with_a_tip(fender):
         robot.close()
 
 
-def test_compiled_impedance_kernel_equals_its_reference():
+def test_impedance_kernel_follows_the_law_as_defined():
+    """Each term of the law against its definition, written here with numpy/scipy:
+    ``F = K_w e + D (v_d - J qd) + Lam (a_d - Jdot qd)`` with ``Lam = (J M^-1 J^T)^-1``,
+    ``D = Lam^1/2 K_w^1/2 + K_w^1/2 Lam^1/2``, and the posture torque in the dynamically
+    consistent nullspace: ``tau - J^T F - n = N^T tau0`` with ``N^T = I - J^T Lam J M^-1``,
+    so that ``J M^-1 N^T tau0 = 0`` (it accelerates no task coordinate)."""
+    from scipy.linalg import sqrtm
+
+    from meshdmp.rotations import matrix_to_rotvec
+
     rng = np.random.default_rng(2235)
     A = rng.normal(size=(7, 7))
     M = A @ A.T + 7 * np.eye(7)
     J, Jp = rng.normal(size=(6, 7)), rng.normal(size=(6, 7))
     R = quaternion_to_matrix(rng.normal(size=4))
     Rd = quaternion_to_matrix(rng.normal(size=4))
-    args = (J, Jp, M, rng.normal(size=7), rng.normal(size=7), rng.normal(size=7), rng.normal(size=3),
-            R, rng.normal(size=3), Rd, rng.normal(size=6), rng.normal(size=6),
-            np.array([2500.0, 2500, 1200, 180, 180, 180]), 10.0, rng.normal(size=7), 0.001, True)
-    tau, F = impedance_torque(*args)
-    tau_r, F_r = impedance_torque.py_func(*args)
-    np.testing.assert_allclose(tau, tau_r, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(F, F_r, rtol=1e-9, atol=1e-9)
+    n, q, qd, x, xd = (rng.normal(size=k) for k in (7, 7, 7, 3, 3))
+    vd, ad, q0 = rng.normal(size=6), rng.normal(size=6), rng.normal(size=7)
+    K, k0, dt = np.array([2500.0, 2500, 1200, 180, 180, 180]), 10.0, 0.001
+    args = (J, Jp, M, n, q, qd, x, R, xd, Rd, vd, ad, K, k0, q0, dt)
+    tau, F = impedance_torque(*args, True)
+    tau_nf, F_nf = impedance_torque(*args, False)
+    Minv = np.linalg.inv(M)
+    Lam = np.linalg.inv(J @ Minv @ J.T)
+    B = np.zeros((6, 6))
+    B[:3, :3] = B[3:, 3:] = Rd  # the stiffness is diagonal in the reference's tool frame
+    Kw, Kw_half = B @ np.diag(K) @ B.T, B @ np.diag(np.sqrt(K)) @ B.T
+    D = np.real(sqrtm(Lam)) @ Kw_half + Kw_half @ np.real(sqrtm(Lam))
+    e = np.r_[xd - x, matrix_to_rotvec(Rd @ R.T)]
+    feedforward = Lam @ (ad - (J - Jp) @ qd / dt)
+    F_law = Kw @ e + D @ (vd - J @ qd)
+    # measured: 1.5e-15 relative for F, 1e-15 for the feed-forward, 5e-14 for the nullspace
+    np.testing.assert_allclose(F_nf, F_law, rtol=0, atol=1e-13 * np.abs(F_law).max())
+    np.testing.assert_allclose(F - F_nf, feedforward, rtol=0, atol=1e-13 * np.abs(feedforward).max())
+    tau0 = k0 * (q0 - q) - 2.0 * math.sqrt(k0) * qd
+    null = tau - J.T @ F - n
+    want = tau0 - J.T @ Lam @ J @ Minv @ tau0
+    np.testing.assert_allclose(null, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert np.abs(J @ Minv @ null).max() <= 1e-12 * np.abs(Minv @ null).max()
+    np.testing.assert_allclose(tau_nf - J.T @ F_nf - n, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    # the compiled kernel and its Python reference agree (the fast path beside the readable one)
+    for ff in (True, False):
+        tau_r, F_r = impedance_torque.py_func(*args, ff)
+        np.testing.assert_allclose(impedance_torque(*args, ff)[0], tau_r, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(impedance_torque(*args, ff)[1], F_r, rtol=1e-12, atol=1e-12)
     # the damping is critical: D = L^1/2 K^1/2 + K^1/2 L^1/2 reduces to 2 sqrt(K m) for L = m I
     J6 = np.hstack([np.eye(6), np.zeros((6, 1))])
     m = 4.0
@@ -90,7 +122,7 @@ def test_compiled_impedance_kernel_equals_its_reference():
     v = np.array([0.1, 0, 0, 0, 0, 0])
     qd = np.r_[-v, 0.0]  # J qd = -v; reference at rest: F = D v
     _, F6 = impedance_torque(J6, J6, M6, np.zeros(7), np.zeros(7), qd, np.zeros(3), np.eye(3),
-                             np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6), args[12], 10.0,
+                             np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6), K, 10.0,
                              np.zeros(7), 0.001, False)
     assert F6[0] == pytest.approx(2 * math.sqrt(2500 * m) * 0.1, rel=1e-9)
 
@@ -131,14 +163,18 @@ def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptanc
     tr = run.tracking
     assert run.completed and tr.violations == 0
     assert tr.position_rms <= 2e-3 and math.degrees(tr.orientation_rms) <= 0.5
-    # after the 0.2 s press-in ramp the 20 ms mean stays in 10 N +- 30 %
-    f = moving_mean(run.history["force"], 20)[400:]
-    assert np.mean(np.abs(f - 10.0) <= 3.0) >= 0.95
+    # after the 0.2 s press-in ramp the 20 ms mean stays in 10 N +- 30 % (measured: all of the time)
+    assert contact_force_within(run.history) >= 0.95
     assert abs(tr.force_mean - 10.0) < 1.5
     # the followed TCP stays on the part: the set-point is pressed 8.3 mm in, the tip is not
     assert abs(tr.normal_mean) < 1e-3 and robot.press_depth == pytest.approx(10.0 / 1200.0)
-    # speed and torque stayed under KUKA's limits, with the margins reported
+    # speed and torque stayed under KUKA's limits, and the reported margins are the run's own
+    speed, torque = margins_from_history(run.history, robot.limits)
+    print(f"margins: speed {tr.speed_margin:.6g} (history {speed:.6g}), torque {tr.torque_margin:.6g} "
+          f"(history {torque:.6g}); force within 10 N +- 30 %: {contact_force_within(run.history):.4f}")
     assert 0 < tr.speed_margin < 1 and 0 < tr.torque_margin < 1
+    assert tr.speed_margin == pytest.approx(speed, abs=1e-9)
+    assert tr.torque_margin == pytest.approx(torque, abs=1e-9)
 
 
 def test_a_limit_violation_stops_the_arm_smoothly_and_is_recorded(fender, ellipse_plan):

@@ -715,6 +715,35 @@ def test_a_hole_in_a_plane_is_filled_flat_with_the_least_area():
     assert_consistent(F2)
 
 
+@pytest.mark.parametrize("n_copied", [1, 3])
+def test_a_slit_is_zipped_by_the_repair(n_copied):
+    """``n_copied`` vertices of a straight chain of interior grid edges exist twice, 1e-7 apart (far
+    more than the weld's 1e-9 of the diagonal; the scanned panel has such slits): a boundary loop
+    of ``2 (n_copied + 1)`` edges and no area, which no triangulation fills.  The repair zips it
+    (each copy merged back) and the grid is whole again; without repair the slit stays a loop."""
+    n = 12
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.column_stack([x.ravel(), y.ravel(), np.zeros(n * n)])
+    idx = np.arange(n * n).reshape(n, n)
+    F = np.array([f for i in range(n - 1) for j in range(n - 1)
+                  for f in ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    # the faces left of x = 5 use copies of the chain's inner vertices (5, 5..4 + n_copied); the
+    # chain's ends (5, 4) and (5, 5 + n_copied) stay shared: a slit, not a cut
+    chain = [int(idx[5, j]) for j in range(5, 5 + n_copied)]
+    copies = {v: len(V) + k for k, v in enumerate(chain)}
+    V = np.vstack([V, V[chain] + [0.0, 1e-7, 0.0]])
+    left = V[F][:, :, 0].mean(axis=1) < 5.0
+    F = np.where(left[:, None] & np.isin(F, chain), np.vectorize(lambda v: copies.get(v, v))(F), F)
+    _, _, strict = clean_mesh(V, F)
+    assert strict.n_boundary_loops == 2  # the outline and the slit
+    V2, F2, rep = clean_mesh(V, F, repair=True)
+    assert rep.n_boundary_loops == 1 and len(V2) == n * n and len(F2) == len(F)
+    (line,) = [r for r in rep.repairs if r.startswith("zipped")]
+    assert f"zipped {len(chain)} slit vert" in line
+    assert not any(r.startswith("filled") for r in rep.repairs)  # nothing was left to fill
+    assert_consistent(F2)
+
+
 @pytest.mark.parametrize("ext", ["ply", "obj", "stl"])
 def test_a_shell_file_touching_itself_loads_without_repair(tmp_path, ext):
     """The strip whose ends touch at a point, saved and loaded by ``load_mesh``, loads without repair:
