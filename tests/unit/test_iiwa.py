@@ -101,15 +101,16 @@ def test_impedance_kernel_follows_the_law_as_defined():
     e = np.r_[xd - x, matrix_to_rotvec(Rd @ R.T)]
     feedforward = Lam @ (ad - (J - Jp) @ qd / dt)
     F_law = Kw @ e + D @ (vd - J @ qd)
-    # measured: 1.5e-15 relative for F, 1e-15 for the feed-forward, 5e-14 for the nullspace
-    np.testing.assert_allclose(F_nf, F_law, rtol=0, atol=1e-13 * np.abs(F_law).max())
-    np.testing.assert_allclose(F - F_nf, feedforward, rtol=0, atol=1e-13 * np.abs(feedforward).max())
+    # measured (relative to the term's largest entry): F 9.7e-16, the feed-forward 1.5e-15, the
+    # posture torque 1.5e-14 (2.7e-13 beside the feed-forward's 1e4 N), J M^-1 N^T tau0 5.4e-13
+    np.testing.assert_allclose(F_nf, F_law, rtol=0, atol=4e-15 * np.abs(F_law).max())
+    np.testing.assert_allclose(F - F_nf, feedforward, rtol=0, atol=5e-15 * np.abs(feedforward).max())
     tau0 = k0 * (q0 - q) - 2.0 * math.sqrt(k0) * qd
-    null = tau - J.T @ F - n
     want = tau0 - J.T @ Lam @ J @ Minv @ tau0
+    np.testing.assert_allclose(tau_nf - J.T @ F_nf - n, want, rtol=0, atol=5e-14 * np.abs(want).max())
+    null = tau - J.T @ F - n
     np.testing.assert_allclose(null, want, rtol=0, atol=1e-12 * np.abs(want).max())
-    assert np.abs(J @ Minv @ null).max() <= 1e-12 * np.abs(Minv @ null).max()
-    np.testing.assert_allclose(tau_nf - J.T @ F_nf - n, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert np.abs(J @ Minv @ null).max() <= 2e-12 * np.abs(Minv @ null).max()
     # the compiled kernel and its Python reference agree (the fast path beside the readable one)
     for ff in (True, False):
         tau_r, F_r = impedance_torque.py_func(*args, ff)

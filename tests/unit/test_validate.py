@@ -506,15 +506,20 @@ def test_scanned_car_panel_is_usable_after_documented_repairs(raw_arrays):
 
 
 @pytest.mark.shared_meshes
-def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes):
-    """``meshdmp paper``'s fender stand-in, fixed centre across the crest: the scan's slits made the
-    ellipse hit a hole 1,479 times and shrink to ratio 3.38; with them filled it keeps ratio 4."""
+@pytest.mark.parametrize("where", ["crest", "smooth"])
+def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes, where):
+    """``meshdmp paper``'s fender stand-in, fixed centres: across the crest the scan's small holes
+    made the ellipse hit a hole 1,479 times and shrink to ratio 3.38; in the smooth area a slit the
+    fill could not close (two copies of one edge 6e-8 apart, at the centre) made it a cusped
+    0.0717/0.0406 loop.  With the holes filled and the slits zipped both keep ratio 4."""
     from meshdmp import load_mesh
-    from meshdmp.apps.paper import FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill, start_at_distance
+    from meshdmp.apps.paper import (FENDER_CLEAN, FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill,
+                                    start_at_distance)
 
     mesh = load_mesh(shared_meshes / "bench" / "noether_raw_mesh.ply", repair=True)
+    assert any(r.startswith("zipped") for r in mesh.report.repairs)
     skill = plane_skill("ellipse", alpha=10.0)[0]
-    g = fender_point(mesh, FENDER_FIXED)
+    g = fender_point(mesh, FENDER_FIXED if where == "crest" else FENDER_CLEAN)
     start = start_at_distance(mesh, g, 0.08, [1.0, 0.0, 0.0])
     traj = skill.rollout(mesh, start=start, centre=g, duration=15.0)
     assert int(traj.hit_boundary.sum()) == 0
