@@ -27,7 +27,7 @@ from meshdmp.protocol import messages as msg
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
-from .store import SkillStore
+from .store_backends import open_store
 from .streaming import watch_parent
 
 _CATALOG: handlers.Catalog | None = None
@@ -35,6 +35,7 @@ _INIT_ERROR: str | None = None
 _PROGRESS: Any = None
 _BARRIER: Any = None
 _STREAM_DEFAULTS: dict[str, Any] = {}
+_WARM_SECONDS = 0.0
 
 
 def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
@@ -46,12 +47,13 @@ def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
         mesh = surfaces.builtin(spec.builtin)
     else:
         assert spec.file is not None  # a MeshSpec names a built-in or a file (mesh_spec)
-        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair)
+        mesh = meshdmp.load_mesh(spec.file, repair=spec.repair, units=spec.units)
     cache = mesh.cache  # the mesh's own GeodesicCache: fit and rollout use it
     cache.max_bytes = int(spec.cache_mb * 2**20)
     if spec.warm:
         cache.warm([mesh.project(c) for c in spec.warm])
-    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source)
+    return handlers.MeshEntry(name=spec.name, mesh=mesh, cache=cache, source=spec.source,
+                              file_units=spec.units)
 
 
 def build_catalog(config: ServerConfig) -> handlers.Catalog:
@@ -62,12 +64,16 @@ def build_catalog(config: ServerConfig) -> handlers.Catalog:
         from .recorder import WorkerRecordings
 
         recordings = WorkerRecordings(config.record_dir, config.server_id)
-    return handlers.Catalog(meshes=meshes, store=SkillStore(config.skills_db),
-                            server=config.server_id, recordings=recordings)
+    from meshdmp.cell import load_cell
+
+    cells = {robot: load_cell(path) for robot, path in config.cells.items()}
+    return handlers.Catalog(meshes=meshes,
+                            store=open_store(config.skills_db, config.database_options()),
+                            server=config.server_id, recordings=recordings, cells=cells)
 
 
 def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
-    global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS
+    global _CATALOG, _INIT_ERROR, _PROGRESS, _BARRIER, _STREAM_DEFAULTS, _WARM_SECONDS
     _PROGRESS, _BARRIER = progress, barrier
     if progress is not None:  # a real worker process (tests call this in-process)
         watch_parent()
@@ -77,6 +83,10 @@ def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
             os.nice(cfg.worker_nice)  # numerics yield the CPU to the streamer and zenoh
         _STREAM_DEFAULTS = cfg.stream_defaults
         _CATALOG = build_catalog(cfg)
+        if cfg.warm_kernels:  # compiled (or loaded from numba's cache) before the first request
+            from .warm import warm_kernels
+
+            _WARM_SECONDS = warm_kernels(_CATALOG.meshes)
     except Exception as exc:  # reported by hello(), so the server can say what failed
         _INIT_ERROR = f"{type(exc).__name__}: {exc}"
 
@@ -86,7 +96,8 @@ def hello() -> dict[str, Any]:
     if _INIT_ERROR is not None:
         return {"error": _INIT_ERROR}
     assert _CATALOG is not None
-    return {"pid": os.getpid(), "meshes": {n: e.info() for n, e in _CATALOG.meshes.items()}}
+    return {"pid": os.getpid(), "meshes": {n: e.info() for n, e in _CATALOG.meshes.items()},
+            "warm_seconds": _WARM_SECONDS}
 
 
 def _catalog() -> handlers.Catalog:
@@ -116,7 +127,17 @@ def run_plan(mesh: str, payload: bytes) -> list[bytes]:
     try:
         cat = _catalog()
         parts = handlers.handle_plan(cat, mesh, msg.PlanRequest.decode(payload))
-        return [msg.encode(p) for p in parts]
+        return [p if isinstance(p, bytes) else msg.encode(p) for p in parts]
+    except Exception as exc:
+        return [_error(exc)]
+
+
+def run_geometry(mesh: str, payload: bytes) -> list[bytes]:
+    """Decode a geometry request; the encoded JSON reply and the binary geometry."""
+    try:
+        cat = _catalog()
+        head, body = handlers.handle_geometry(cat, mesh, msg.GeometryRequest.decode(payload))
+        return [msg.encode(head), body]
     except Exception as exc:
         return [_error(exc)]
 
@@ -167,13 +188,22 @@ class WorkerPool:
         self._pool: ProcessPoolExecutor | None = None
         self.mesh_infos: dict[str, dict[str, Any]] = {}
         self.restarts = 0
+        #: seconds the slowest worker took to compile (or load) its kernels at start
+        self.warm_seconds = 0.0
 
-    def start(self, timeout: float = 300.0) -> dict[str, dict[str, Any]]:
-        """Start the workers and wait until each has loaded the meshes.
+    def start(self, timeout: float | None = None) -> dict[str, dict[str, Any]]:
+        """Start the workers and wait until each has loaded the meshes (and compiled its
+        kernels, :mod:`meshdmp.server.warm`).
 
-        Returns the mesh infos; raises ConfigError-like MeshDMPError if a worker failed.
+        ``timeout`` (s) defaults to 300, or 1800 with ``warm_kernels``: compiling every kernel
+        into an empty numba cache takes about a minute on 2 idle cores, ten times that on a
+        loaded machine. Returns the mesh infos; raises ConfigError-like MeshDMPError if a
+        worker failed.
         """
         from meshdmp.errors import MeshDMPError
+
+        if timeout is None:
+            timeout = 1800.0 if self.config.warm_kernels else 300.0
 
         barrier = self._ctx.Barrier(self.n)
         self._barrier = barrier
@@ -194,6 +224,7 @@ class WorkerPool:
             raise MeshDMPError(f"server start-up failed in a worker: {errors[0]}")
         self._pool = pool
         self.mesh_infos = dict(results[0]["meshes"])
+        self.warm_seconds = max(float(r.get("warm_seconds", 0.0)) for r in results)
         return self.mesh_infos
 
     def submit(self, fn: Any, *args: Any) -> Future[Any]:
