@@ -95,8 +95,7 @@ def _rz(spin: float) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _capsule_clearances(V, F, lo, hi, left, right, start, count, order, A, B, radii,
-                        spacing, within):
+def _capsule_clearances(nodes, tris, order, A, B, radii, spacing, within):
     """Lower bounds of the clearance of each capsule (m, k) (segments ``A``-``B`` (m, k, 3)
     in the mesh frame): min distance of points along the axis minus radius and half the
     point spacing; ``within`` beyond the radius is the farthest distance looked at."""
@@ -115,8 +114,7 @@ def _capsule_clearances(V, F, lo, hi, left, right, start, count, order, A, B, ra
                 x[0] = A[i, j, 0] + a * d[0]
                 x[1] = A[i, j, 1] + a * d[1]
                 x[2] = A[i, j, 2] + a * d[2]
-                dist = _bvh.distance_within(V, F, lo, hi, left, right, start, count, order,
-                                            x, best)
+                dist = _bvh.distance_within(nodes, tris, order, x, best)
                 if dist < best:
                     best = dist
             out[i, j] = best - r - 0.5 * length / n
@@ -461,10 +459,10 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
                      hint=f"slow the plan down (a longer period, or time_scaling) or {move}",
                      what="speed", sample=i, t=float(t[i]), joint=f"A{js + 1}",
                      speed_fraction=float(speed_fraction[js]))
-    # links clear of the part (approach, then plan)
+    # links clear of the part (plan, then approach)
     Ca = pr.clearances(Qa)
     C = pr.clearances(Q)
-    for label, CC, samples in (("on the approach from the home pose", Ca, None), ("", C, idx)):
+    for label, CC, samples in (("", C, idx), ("on the approach from the home pose", Ca, None)):
         k, li = (int(v) for v in np.unravel_index(int(np.argmin(CC)), CC.shape))
         if CC[k, li] < cell.limits.clearance:
             i = 0 if samples is None else int(samples[k])
