@@ -218,7 +218,7 @@ builtin = "plane"
 
 @pytest.mark.parametrize("text, match", [
     ("[server]\nworkerz = 2\n", r"unknown field `workerz` - at `\$.server`; allowed: id, "),
-    ("[serve]\n", "unknown field `serve`; allowed: database, mesh, recording, server, stream, zenoh"),
+    ("[serve]\n", "unknown field `serve`; allowed: cells, database, mesh, recording, server, stream, zenoh"),
     ("[[mesh]]\nbuiltin = 'plane'\nwarm = [[0, 0]]\n", r"length 3, got 2 - at `\$.mesh\[0\].warm\[0\]`"),
     ("[[mesh]]\nbuiltin = 'plane'\ncolour = 1\n", r"`colour` - at `\$.mesh\[0\]`; allowed: builtin, cache_mb"),
     ("[stream]\nchunk_size = 0\n", r"`int` >= 1 - at `\$.stream.chunk_size`"),
