@@ -42,6 +42,7 @@ from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import tls
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
 __all__ = [
@@ -360,8 +361,12 @@ class Client:
         self.wait = float(wait)
         self.endpoints = list(connect or [DEFAULT_ENDPOINT])
         self._own = session is None
-        self.session = session if session is not None else open_session(
-            client_config(self.endpoints, mode=mode, config_file=config_file))
+        self._tls: dict[str, Any] = {}
+        if session is None:
+            conf = client_config(self.endpoints, mode=mode, config_file=config_file)
+            self._tls = tls.tls_settings(conf)
+            session = open_session(conf)
+        self.session = session
 
     def close(self) -> None:
         if self._own and self.session is not None:
@@ -404,6 +409,10 @@ class Client:
                 "none of them serves what this key names (list the served meshes with "
                 "Client.meshes() or `meshdmp meshes`), or access control refuses this "
                 "session for that key (zenoh cannot tell these apart)")
+        problems = tls.diagnose(self._tls, self.endpoints) if self._own else []
+        if problems:  # a TLS link that never came up: say which peer refused what
+            return NoServerError(f"no reply on {key}: no link to {where}: "
+                                 + "; ".join(problems))
         return NoServerError(
             f"no reply on {key}: no MeshDMP server is reachable at {where} (no liveliness "
             f"token under {keys.SERVERS_ALL}), or access control refuses this session — zenoh "

@@ -36,9 +36,18 @@ it is), so the ACL is enforced on the accepting node; a session in ``client``
 mode has no ACL of its own (:func:`meshdmp.protocol.zconfig.make_config` disables it
 there: it would refuse the traffic of its own, unauthenticated, router).
 
+Under the passwords, every link is TLS with mutual authentication
+(:func:`tls_section`): each session presents its identity's certificate, signed by the
+deployment's CA, and verifies its peer's against that CA (``enable_mtls``,
+``verify_name_on_connect``), so nobody on the network reads the key expressions or the
+set-points, alters one in flight, or opens a link without a certificate of this deployment
+(:mod:`meshdmp.server.certificates` writes them). The endpoints come from the command line:
+``tls/HOST:PORT``.
+
 ``python -m meshdmp.server.acl OUT_DIR`` writes a complete set of configuration
-files with fresh random passwords (:func:`write_deployment`); ``docker/zenoh/`` is
-such a set with example passwords (``--example``), used by ``docker/compose.yaml``.
+files with fresh random passwords and certificates (:func:`write_deployment`);
+``docker/zenoh/`` holds such configs with example passwords (``--example``, certificates not
+shipped: ``docker/check.sh`` writes a fresh set), used by ``docker/compose.yaml``.
 """
 
 from __future__ import annotations
@@ -56,6 +65,7 @@ from typing import Any
 
 from meshdmp.errors import ConfigError
 from meshdmp.protocol import keys
+from meshdmp.server import certificates
 
 #: the roles an identity may have
 ROLES = ("admin", "operator", "planner", "bridge")
@@ -76,6 +86,9 @@ BRIDGE_STATE_KEYS = (keys.BRIDGE_STATE_ALL,)
 SERVER_QUERYABLE_KEYS = (f"{P}/meshes/*", f"{P}/fit/*", keys.SKILLS_LIST, keys.SKILLS_GET,
                          f"{P}/plan/*", f"{P}/streams/start/*", keys.STREAM_STOP_ALL,
                          keys.STATUS_ALL, f"{keys.ADMIN}/warmup/*", keys.SKILLS_DELETE)
+
+#: the identities that accept sessions, with a certificate of their own (and host names)
+LISTENERS = ("router", "server")
 
 _USER = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
@@ -243,31 +256,71 @@ def _base(mode: str) -> dict[str, Any]:
     return {"mode": mode, "scouting": {"multicast": {"enabled": False}}}
 
 
-def router_config(identities: Sequence[Identity], dictionary_file: str) -> dict[str, Any]:
+def tls_section(tls_dir: str, connect_as: str, listen_as: str | None = None) -> dict[str, Any]:
+    """The ``transport/link/tls`` section of a session: mutual TLS against the deployment's
+    CA (``tls_dir/ca.pem``).
+
+    Parameters
+    ----------
+    tls_dir : str
+        The certificates' directory as the session sees it.
+    connect_as : str
+        The identity whose certificate the session presents when it connects.
+    listen_as : str, optional
+        The identity whose certificate it presents to the sessions it accepts (a listener:
+        ``router``, ``server``).
+    """
+    out = {"root_ca_certificate": f"{tls_dir}/ca.pem"}
+    if listen_as is not None:
+        out |= {"listen_certificate": f"{tls_dir}/{listen_as}.pem",
+                "listen_private_key": f"{tls_dir}/{listen_as}-key.pem"}
+    return {**out, "connect_certificate": f"{tls_dir}/{connect_as}.pem",
+            "connect_private_key": f"{tls_dir}/{connect_as}-key.pem",
+            # each side verifies the other's certificate; a client checks that the listener's
+            # certificate names the host it connects to; a link ends when a certificate expires
+            "enable_mtls": True, "verify_name_on_connect": True,
+            "close_link_on_expiration": True}
+
+
+def _transport(auth: dict[str, Any], tls: dict[str, Any] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {"auth": {"usrpwd": auth}}
+    if tls is not None:
+        out["link"] = {"tls": tls}
+    return out
+
+
+def router_config(identities: Sequence[Identity], dictionary_file: str,
+                  tls_dir: str | None = None) -> dict[str, Any]:
     """Zenoh config of the router: authenticates every session and enforces the ACL
-    (endpoints come from ``meshdmp router --listen``)."""
+    (endpoints come from ``meshdmp router --listen``; with ``tls_dir``, mutual TLS)."""
     conf = _base("router")
-    conf["transport"] = {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}}
+    conf["transport"] = _transport({"dictionary_file": dictionary_file},
+                                   tls_section(tls_dir, "router", "router") if tls_dir else None)
     conf["access_control"] = access_control(identities)
     return conf
 
 
 def standalone_server_config(identities: Sequence[Identity], planner: Identity,
-                             dictionary_file: str) -> dict[str, Any]:
+                             dictionary_file: str, tls_dir: str | None = None
+                             ) -> dict[str, Any]:
     """Zenoh config of a server without a router (it listens; clients connect to it): it
-    authenticates and enforces the ACL itself; its streamer connects with ``planner``."""
+    authenticates and enforces the ACL itself; its streamer connects with ``planner`` (with
+    ``tls_dir``: listens with the ``server`` certificate, connects with the planner's)."""
     conf = _base("peer")
-    conf["transport"] = {"auth": {"usrpwd": {**_credentials(planner),
-                                             "dictionary_file": dictionary_file}}}
+    conf["transport"] = _transport({**_credentials(planner), "dictionary_file": dictionary_file},
+                                   tls_section(tls_dir, planner.user, "server") if tls_dir
+                                   else None)
     conf["access_control"] = access_control(identities)
     return conf
 
 
-def session_config(ident: Identity, mode: str = "client") -> dict[str, Any]:
-    """Zenoh config of one identity's session: its credentials (endpoints from the command
-    line: ``--connect``)."""
+def session_config(ident: Identity, mode: str = "client",
+                   tls_dir: str | None = None) -> dict[str, Any]:
+    """Zenoh config of one identity's session: its credentials and (with ``tls_dir``) its
+    certificate (endpoints from the command line: ``--connect``)."""
     conf = _base(mode)
-    conf["transport"] = {"auth": {"usrpwd": _credentials(ident)}}
+    conf["transport"] = _transport(_credentials(ident),
+                                   tls_section(tls_dir, ident.user) if tls_dir else None)
     return conf
 
 
@@ -304,8 +357,12 @@ def read_dictionary(path: str | os.PathLike[str]) -> dict[str, str]:
 
 
 def write_deployment(out_dir: str | os.PathLike[str], identities: Sequence[Identity], *,
-                     dictionary_path: str | None = None, example: bool = False) -> list[Path]:
-    """Write the dictionary and every zenoh config file of a deployment to ``out_dir``.
+                     dictionary_path: str | None = None, example: bool = False,
+                     tls: bool = True, tls_path: str | None = None,
+                     hosts: Sequence[str] = (), days: int = certificates.DEFAULT_DAYS,
+                     renew_certificates: bool = False,
+                     write_certificates: bool = True) -> list[Path]:
+    """Write the dictionary, the certificates and every zenoh config file of a deployment.
 
     Parameters
     ----------
@@ -317,12 +374,28 @@ def write_deployment(out_dir: str | os.PathLike[str], identities: Sequence[Ident
         absolute path of ``out_dir/users.txt``; ``/etc/meshdmp/zenoh/users.txt`` in Docker).
     example : bool
         Say in every file that the passwords are examples.
+    tls : bool
+        Mutual TLS in every config (:func:`tls_section`; default). Off: user/password only.
+    tls_path : str, optional
+        The certificates' directory as the configs name it (default: the absolute path of
+        ``out_dir/tls``; ``/etc/meshdmp/zenoh/tls`` in Docker).
+    hosts : sequence of str
+        Host names / addresses clients reach the router or a standalone server by, beyond
+        loopback and the names ``router`` and ``server``.
+    days : int
+        Lifetime of new identity certificates.
+    renew_certificates : bool
+        Re-issue every identity certificate (the CA in ``out_dir/tls`` is kept).
+    write_certificates : bool
+        Write the CA and certificates into ``out_dir/tls`` (default); off: only the configs
+        that name them (as ``docker/zenoh/`` is shipped).
 
     Returns
     -------
     list of Path
-        The files written. They hold passwords: readable by the owner only (by everyone
-        with ``example=True``, so a container user can read a bind-mounted example).
+        The files written. Passwords and private keys are readable by the owner only (the
+        configs and dictionary by everyone with ``example=True``, so a container user can
+        read a bind-mounted example); certificates are public.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -330,22 +403,27 @@ def write_deployment(out_dir: str | os.PathLike[str], identities: Sequence[Ident
     if len(planners) != 1:
         raise ConfigError(f"a deployment needs exactly one planner identity, got "
                           f"{len(planners)}")
+    taken = sorted({i.user for i in identities} & {*LISTENERS, "ca"})
+    if tls and taken:
+        raise ConfigError(f"user name(s) {', '.join(taken)} would share a certificate file "
+                          f"with the {'/'.join(LISTENERS)} listeners or the CA: choose another")
     dict_file = dictionary_path or str((out / "users.txt").resolve())
+    tls_dir = (tls_path or str((out / "tls").resolve())).rstrip("/") if tls else None
     note = ("EXAMPLE PASSWORDS: regenerate before use beyond one machine: "
             "python -m meshdmp.server.acl DIR" if example else "keep this file secret")
     header = (f"// MeshDMP zenoh configuration, written by `python -m meshdmp.server.acl` "
               f"(see server/acl.py, docker/README.md).\n// {note}\n")
     files: dict[str, Any] = {
-        "router.json5": router_config(identities, dict_file),
-        "server.json5": session_config(planners[0]),
+        "router.json5": router_config(identities, dict_file, tls_dir),
+        "server.json5": session_config(planners[0], tls_dir=tls_dir),
         "server-standalone.json5": standalone_server_config(identities, planners[0],
-                                                            dict_file),
+                                                            dict_file, tls_dir),
     }
     for ident in identities:
         if ident.role in ("admin", "operator"):
-            files[f"{ident.user}.json5"] = session_config(ident)
+            files[f"{ident.user}.json5"] = session_config(ident, tls_dir=tls_dir)
         elif ident.role == "bridge":
-            files[f"bridge-{ident.user}.json5"] = session_config(ident)
+            files[f"bridge-{ident.user}.json5"] = session_config(ident, tls_dir=tls_dir)
     mode = 0o644 if example else 0o600
     written = [out / "users.txt"]
     _write(written[0], dictionary(identities), mode)
@@ -353,6 +431,10 @@ def write_deployment(out_dir: str | os.PathLike[str], identities: Sequence[Ident
         path = out / name
         _write(path, header + _dumps(conf) + "\n", mode)
         written.append(path)
+    if tls and write_certificates:
+        written += certificates.write_certificates(
+            out / "tls", [i.user for i in identities], listeners=LISTENERS, hosts=hosts,
+            days=days, renew=renew_certificates)
     return written
 
 
@@ -380,9 +462,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m meshdmp.server.acl",
         description="Write the zenoh configuration of a MeshDMP deployment with access "
-        "control: a user:password dictionary, the router's (or a standalone server's) "
-        "config with authentication and ACL (default deny), and one client config per "
-        "identity (admin, operator, planner, one per bridge).")
+        "control and mutual TLS: a user:password dictionary, a CA and one certificate and key "
+        "per identity (OUT_DIR/tls: router, server, admin, operator, planner, one per "
+        "bridge), the router's (or a standalone server's) config with authentication, TLS "
+        "and ACL (default deny), and one client config per identity. Use tls/ endpoints "
+        "(--listen tls/0.0.0.0:7447, --connect tls/HOST:7447).")
     p.add_argument("out_dir", help="directory to write (created if missing)")
     p.add_argument("--bridge", action="append", metavar="STREAM_ID",
                    help="a bridge identity following stream STREAM_ID (user = STREAM_ID; "
@@ -394,6 +478,25 @@ def main(argv: list[str] | None = None) -> int:
                    help="reuse the passwords of OUT_DIR/users.txt for users that exist there")
     p.add_argument("--example", action="store_true",
                    help="passwords 'change-me-USER' (for documentation and tests only)")
+    p.add_argument("--tls-path", metavar="PATH",
+                   help="directory of the certificates as the sessions will see it (default: "
+                   "the absolute path of OUT_DIR/tls; /etc/meshdmp/zenoh/tls in the Docker "
+                   "images)")
+    p.add_argument("--host", action="append", default=[], metavar="NAME",
+                   help="a host name or address clients reach the router or a standalone "
+                   "server by (repeatable; its certificate always names localhost, "
+                   "127.0.0.1, ::1, router and server)")
+    p.add_argument("--days", type=int, default=certificates.DEFAULT_DAYS,
+                   help=f"lifetime of new certificates (default {certificates.DEFAULT_DAYS})")
+    p.add_argument("--renew-certificates", action="store_true",
+                   help="re-issue every identity certificate (keeps OUT_DIR/tls/ca.pem and "
+                   "its key; existing certificates are kept otherwise)")
+    p.add_argument("--no-certificates", action="store_true",
+                   help="write the configs only (they name OUT_DIR/tls or --tls-path); "
+                   "nothing in OUT_DIR/tls")
+    p.add_argument("--no-tls", action="store_true",
+                   help="user/password without TLS (plain tcp/: on loopback or a trusted "
+                   "network only; off loopback the commands then need --insecure)")
     args = p.parse_args(argv)
     try:
         kept = {}
@@ -402,8 +505,13 @@ def main(argv: list[str] | None = None) -> int:
             kept = read_dictionary(old)
         idents = default_identities(bridges=args.bridge or ["robot1"], example=args.example,
                                     passwords=kept)
+        if args.days < 1:
+            raise ConfigError(f"--days {args.days}: give at least 1")
         files = write_deployment(args.out_dir, idents, dictionary_path=args.dictionary_path,
-                                 example=args.example)
+                                 example=args.example, tls=not args.no_tls,
+                                 tls_path=args.tls_path, hosts=args.host, days=args.days,
+                                 renew_certificates=args.renew_certificates,
+                                 write_certificates=not args.no_certificates)
     except ConfigError as exc:
         print(f"meshdmp acl: error: {exc}", file=sys.stderr)
         return 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -24,6 +25,9 @@ def register(subparsers) -> None:
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint of the server (default tcp/127.0.0.1:7447); repeatable")
     p.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config (TLS, ACL, ...)")
+    p.add_argument("--insecure", action="store_true",
+                   help="connect off loopback without TLS (tcp/: the set-points travel "
+                   "unencrypted and unauthenticated, and can be altered in flight)")
     p.add_argument("--server-id", help="liveliness token to watch (default: the stream header's)")
     p.add_argument("--mesh", help="built-in surface name or mesh file: enables the off-surface check "
                    "(and is the iiwa14's workpiece)")
@@ -96,7 +100,7 @@ def _main(args: argparse.Namespace) -> int:
     from meshdmp.protocol.recording import Recorder
 
     from meshdmp.client.bridge import BridgeConfig, run_bridge
-    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, make_config
+    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, check_link_security, make_config
 
     given = {k: getattr(args, k) for k in ("max_speed", "max_angular_speed", "max_jump", "surface_tolerance",
                                             "stop_time", "max_decel", "prebuffer",
@@ -114,6 +118,9 @@ def _main(args: argparse.Namespace) -> int:
     # (meshdmp/v1/stream/ID/bridge) to the operator's session too
     conf = make_config(mode="client", connect=args.connect or [DEFAULT_ENDPOINT], listen=[],
                        config_file=args.zenoh_config)
+    notice = check_link_security(conf, "bridge", args.insecure)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
     recorder = None
     if args.record:
         recorder = Recorder(args.record, mesh=mesh,

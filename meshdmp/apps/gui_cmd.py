@@ -4,6 +4,7 @@ when the command runs)."""
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def register(subparsers) -> None:
@@ -21,6 +22,9 @@ def register(subparsers) -> None:
                    "repeatable)")
     p.add_argument("--zenoh-config", metavar="FILE",
                    help="zenoh JSON5 config of the page's session (the operator's credentials)")
+    p.add_argument("--insecure", action="store_true",
+                   help="connect off loopback without TLS (tcp/: plans and set-points travel "
+                   "unencrypted and unauthenticated, and can be altered in flight)")
     p.add_argument("--host", default="127.0.0.1",
                    help="address the page is served on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080,
@@ -38,7 +42,7 @@ def _main(args: argparse.Namespace) -> int:
     from meshdmp.errors import MeshDMPError
 
     from meshdmp.client.gui import main
-    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT
+    from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, check_link_security, client_config
 
     files = {}
     for item in args.mesh_file:
@@ -46,6 +50,11 @@ def _main(args: argparse.Namespace) -> int:
         if not sep or not name or not path:
             raise MeshDMPError(f"--mesh-file {item!r}: expected NAME=PATH")
         files[name] = path
-    return main(args.connect or [DEFAULT_ENDPOINT], zenoh_config=args.zenoh_config,
+    connect = args.connect or [DEFAULT_ENDPOINT]
+    notice = check_link_security(client_config(connect, config_file=args.zenoh_config), "gui",
+                                 args.insecure)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
+    return main(connect, zenoh_config=args.zenoh_config,
                 host=args.host, port=args.port, mesh_files=files, robot=args.robot,
                 timeout=args.timeout)

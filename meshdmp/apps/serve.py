@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import json
-import re
 import signal
 import sys
 import threading
@@ -15,14 +13,15 @@ EPILOG = """\
 examples:
   meshdmp serve                               every built-in surface on tcp/127.0.0.1:7447
   meshdmp serve --mesh paper_surface --mesh torus=../shared/meshes/small/torus_1k.obj
-  meshdmp serve --listen tcp/0.0.0.0:7447 --zenoh-config zenoh/server-standalone.json5
-                                              on every interface, with access control
+  meshdmp serve --listen tls/0.0.0.0:7447 --zenoh-config zenoh/server-standalone.json5
+                                              on every interface, TLS + access control
   meshdmp serve --warm paper_surface=0.5,0.5,0.6   warm a centre before answering
   meshdmp serve --mesh panel --record-dir recordings   MCAP of every fit, plan and stream
 
-Without access control (an `access_control` section in --zenoh-config) the server
-listens on loopback only; `python -m meshdmp.server.acl DIR` writes the credentials and
-rules (--insecure: listen elsewhere anyway, on a network you trust).
+Off loopback the server needs TLS (tls/ endpoints; over tcp/ set-points travel unencrypted
+and can be altered) and access control (an `access_control` section in --zenoh-config):
+`python -m meshdmp.server.acl DIR` writes the certificates, credentials and rules
+(--insecure: go on without, on a network you trust).
 The TOML file format is documented in meshdmp/server/config.py; flags override it.
 Keys and messages: protocol/README.md. Stop with Ctrl-C (streams end with reason "stopped").
 """
@@ -86,28 +85,22 @@ def register(subparsers: Any) -> None:
 
 def _insecure_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true",
-                   help="listen on a non-loopback endpoint without access control (anyone "
-                   "who reaches it may plan, stream to a robot and delete skills)")
+                   help="listen or connect off loopback without TLS (tcp/: set-points travel "
+                   "unencrypted and unauthenticated and can be altered in flight), or listen "
+                   "off loopback without access control (anyone who reaches it may plan, "
+                   "stream to a robot and delete skills)")
 
 
-def is_loopback(endpoint: str) -> bool:
-    """Whether a zenoh endpoint (``proto/address[?metadata][#config]``) accepts connections
-    from this machine only: a loopback address, ``localhost`` or a Unix socket. A host name
-    is not resolved (it may name any interface) and counts as not loopback."""
-    proto, sep, address = endpoint.partition("/")
-    if not sep:
-        return False
-    if proto.startswith("unixsock") or proto == "unixpipe":
-        return True
-    address = re.split(r"[?#]", address, maxsplit=1)[0]
-    host = address.rsplit(":", 1)[0] if ":" in address else address
-    host = host.strip("[]")
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+def check_security(conf: Any, command: str, insecure: bool) -> list[str]:
+    """:func:`~meshdmp.protocol.zconfig.check_link_security` (TLS off loopback) and, for a
+    listening command, :func:`check_access_control`: the lines to print (raises
+    ConfigError where ``--insecure`` is needed)."""
+    from meshdmp.protocol.zconfig import check_link_security
+
+    notes = [check_link_security(conf, command, insecure)]
+    if command in ("serve", "router"):
+        notes.append(check_access_control(conf, command, insecure))
+    return [n for n in notes if n]
 
 
 def check_access_control(conf: Any, command: str, insecure: bool) -> str | None:
@@ -134,6 +127,7 @@ def check_access_control(conf: Any, command: str, insecure: bool) -> str | None:
         A non-loopback listen endpoint without access control, and not ``insecure``.
     """
     from meshdmp.errors import ConfigError
+    from meshdmp.protocol.zconfig import is_loopback
 
     mode = json.loads(conf.get_json("mode"))
     listen = json.loads(conf.get_json("listen/endpoints"))
@@ -213,8 +207,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     config = build_config(args)
     from meshdmp.server.service import zenoh_config
 
-    notice = check_access_control(zenoh_config(config), "serve", args.insecure)
-    if notice:
+    for notice in check_security(zenoh_config(config), "serve", args.insecure):
         print(notice, file=sys.stderr, flush=True)
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints every thread's stack to stderr
         faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -251,8 +244,7 @@ def cmd_router(args: argparse.Namespace) -> int:
     listen = args.listen or [ROUTER_ENDPOINT]
     conf = make_config(mode="router", listen=listen, connect=args.connect or [],
                        multicast=bool(args.multicast), config_file=args.zenoh_config)
-    notice = check_access_control(conf, "router", args.insecure)
-    if notice:
+    for notice in check_security(conf, "router", args.insecure):
         print(notice, file=sys.stderr, flush=True)
     stop = threading.Event()
     previous = _stop_on_signals(stop)

@@ -1,9 +1,13 @@
 """Access control with zenoh's own security: user/password authentication and an ACL with
 ``default_permission: "deny"`` (server/acl.py; shipped as docker/zenoh/).
 
-Real processes on 127.0.0.1 with multicast scouting off: a `meshdmp router` holding the ACL,
+Real processes on 127.0.0.1 with multicast scouting off, every link mutual TLS (``tls/``
+endpoints, the certificates the generator writes): a `meshdmp router` holding the ACL,
 a `meshdmp serve` behind it (identity ``planner``, its streamer too), and sessions here for
-each identity; then a standalone server enforcing the same rules itself.
+each identity; then a standalone server enforcing the same rules itself. The passwords and
+rules hold on top of TLS: ``anonymous`` presents a valid certificate of the deployment but
+no user/password (a session without any certificate is refused by TLS itself:
+tests/integration/test_tls.py).
 
 The probe matrix (``test_matrix_*``): every identity (:data:`IDENTITIES`) tries every key
 class (:data:`EXPECTED`) through one router and one server, and each cell is judged by its
@@ -17,6 +21,7 @@ returning nothing); every authorised one works.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -45,8 +50,9 @@ SHIPPED = ROOT / "docker" / "zenoh"
 BRIDGES = ["robot1", "robot2"]
 MESH = "plane"
 REFUSED = "access control refuses this session"
-#: every identity of the probe matrix: the deployment's five, a session without credentials
-#: and the operator's user with a wrong password
+#: every identity of the probe matrix: the deployment's five, a session with a valid
+#: certificate but no user/password, and the operator's user (and certificate) with a wrong
+#: password
 IDENTITIES = ("anonymous", "wrong_password", "operator", "planner", "admin", "robot1",
               "robot2")
 #: key class -> the identities allowed it (protocol/README.md, docker/README.md)
@@ -75,10 +81,21 @@ def _deployment(tmp: Path) -> Path:
     return out
 
 
+def _read_json5(path: Path) -> dict:
+    """A config the generator wrote (JSON with ``//`` comment lines)."""
+    return json.loads("".join(line for line in path.read_text().splitlines(keepends=True)
+                              if not line.startswith("//")))
+
+
 def _config_file(dep: Path, who: str) -> str | None:
-    """The zenoh config file of an identity of :data:`IDENTITIES` (None: no credentials)."""
-    if who == "anonymous":
-        return None
+    """The zenoh config file of an identity of :data:`IDENTITIES`."""
+    if who == "anonymous":  # the operator's certificate, no user/password
+        path = dep / "anonymous.json5"
+        if not path.exists():
+            conf = _read_json5(dep / "operator.json5")
+            del conf["transport"]["auth"]
+            path.write_text(json.dumps(conf))
+        return str(path)
     if who == "wrong_password":
         path = dep / "wrong_password.json5"
         if not path.exists():
@@ -111,7 +128,7 @@ def routed(tmp_path_factory):
     router endpoint, admin client, recording dir)."""
     tmp = tmp_path_factory.mktemp("acl")
     dep = _deployment(tmp)
-    ep = f"tcp/127.0.0.1:{free_port()}"
+    ep = f"tls/127.0.0.1:{free_port()}"
     log = open(tmp / "cluster.log", "w")
     router = subprocess.Popen([sys.executable, "-m", "meshdmp.apps.cli", "router", "--listen", ep,
                                "--zenoh-config", str(dep / "router.json5")], stdout=log,
@@ -160,7 +177,8 @@ def sessions(routed):
 
 def test_shipped_configuration_is_what_the_generator_writes(tmp_path):
     acl.main([str(tmp_path), "--example", "--bridge", "robot1", "--bridge", "robot2",
-              "--dictionary-path", "/etc/meshdmp/zenoh/users.txt"])
+              "--dictionary-path", "/etc/meshdmp/zenoh/users.txt",
+              "--tls-path", "/etc/meshdmp/zenoh/tls", "--no-certificates"])
     shipped = sorted(p.name for p in SHIPPED.iterdir())
     assert shipped == sorted(p.name for p in tmp_path.iterdir())
     for name in shipped:
@@ -243,8 +261,10 @@ def test_client_mode_without_valid_credentials_cannot_open(routed):
     dep, ep = routed[0], routed[1]
     (dep / "eve.json5").write_text(
         (dep / "operator.json5").read_text().replace('"operator"', '"eve"'))
-    for cfg in (None, dep / "eve.json5", _config_file(dep, "wrong_password")):
-        # the router refuses the link itself, and the error says what to check
+    for cfg in (_config_file(dep, "anonymous"), dep / "eve.json5",
+                _config_file(dep, "wrong_password")):
+        # valid certificates: the router refuses the link itself, and the error says what
+        # to check
         with pytest.raises(MeshDMPError, match="user and password"):
             Client([ep], config_file=cfg and str(cfg), mode="client")
 
@@ -522,7 +542,7 @@ def test_a_standalone_server_enforces_the_same_rules(tmp_path):
     """No router: the listening server authenticates and filters; its streamer (a client
     session with the same file) publishes as the planner."""
     dep = _deployment(tmp_path)
-    ep = f"tcp/127.0.0.1:{free_port()}"
+    ep = f"tls/127.0.0.1:{free_port()}"
     with open(tmp_path / "server.log", "w") as log:
         server = start_server_process(ep, tmp_path / "skills.sqlite", "acl-solo", [MESH],
                                       log=log, extra=["--zenoh-config",

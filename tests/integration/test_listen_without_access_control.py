@@ -1,6 +1,8 @@
 """`meshdmp serve` and `meshdmp router` without access control: they refuse to listen
 beyond loopback unless ``--insecure``, before opening anything, and say on loopback that
-access control is off (meshdmp/apps/serve.py ``check_access_control``).
+access control is off (meshdmp/apps/serve.py ``check_access_control``). Without TLS the
+server, router, bridge and page refuse plain links off loopback the same way
+(meshdmp/protocol/zconfig.py ``check_link_security``).
 
 Nothing here listens on a non-loopback interface: the refused endpoints are checked from
 the zenoh configuration alone, and the end-to-end refusals use 192.0.2.1 (TEST-NET-1,
@@ -19,7 +21,8 @@ import pytest
 
 from meshdmp.protocol.zconfig import make_config
 from meshdmp.errors import ConfigError
-from meshdmp.apps.serve import check_access_control, is_loopback
+from meshdmp.apps.serve import check_access_control
+from meshdmp.protocol.zconfig import check_link_security, is_loopback
 from meshdmp.apps.demo import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,16 +74,45 @@ def _run(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
-def test_serve_and_router_refuse_before_opening_anything(tmp_path):
-    ep = f"tcp/192.0.2.1:{free_port()}"
+def test_plain_links_off_loopback_are_refused_and_say_why():
+    plain = "set-points travel unencrypted and unauthenticated"
+    for listen, connect in ((["tcp/0.0.0.0:7447"], []), ([], ["tcp/10.0.0.1:7447"]),
+                            ([], ["udp/192.168.1.2:7447"])):
+        conf = make_config(mode="peer", listen=listen, connect=connect)
+        with pytest.raises(ConfigError) as e:
+            check_link_security(conf, "bridge", insecure=False)
+        text = str(e.value)
+        assert (listen + connect)[0] in text and "unencrypted and unauthenticated" in text
+        assert "alter" in text and "tls/" in text and "--insecure" in text
+        warning = check_link_security(conf, "bridge", insecure=True)
+        assert warning.startswith("meshdmp bridge: WARNING") and plain in warning
+    for ok in (make_config(mode="peer", listen=["tcp/127.0.0.1:7447"], connect=["tcp/[::1]:1"]),
+               make_config(mode="client", listen=[], connect=["tls/10.0.0.1:7447"]),
+               make_config(mode="peer", listen=["tls/0.0.0.0:7447", "quic/0.0.0.0:7448"])):
+        assert check_link_security(ok, "serve", insecure=False) is None  # loopback as today
+
+
+def test_serve_router_bridge_and_page_refuse_before_opening_anything(tmp_path):
+    port = free_port()
     db = tmp_path / "skills.sqlite"
-    serve = _run(["serve", "--mesh", "plane", "--listen", ep, "--db", str(db)])
+    serve = _run(["serve", "--mesh", "plane", "--listen", f"tcp/192.0.2.1:{port}", "--db",
+                  str(db)])
     assert serve.returncode == 1, serve.stderr
-    assert f"refusing to listen on {ep} without access control" in serve.stderr
+    assert f"refusing plain links off this machine (tcp/192.0.2.1:{port})" in serve.stderr
     assert "starting" not in serve.stderr and not db.exists()  # no server was started
-    router = _run(["router", "--listen", ep])
-    assert router.returncode == 1, router.stderr
-    assert f"refusing to listen on {ep}" in router.stderr and "ready" not in router.stderr
+    # TLS but no access control: the access-control refusal
+    serve = _run(["serve", "--mesh", "plane", "--listen", f"tls/192.0.2.1:{port}", "--db",
+                  str(db)])
+    assert serve.returncode == 1, serve.stderr
+    assert f"refusing to listen on tls/192.0.2.1:{port} without access control" in serve.stderr
+    assert not db.exists()
+    for cmd in (["router", "--listen", f"tcp/192.0.2.1:{port}"],
+                ["bridge", "robot1", "--connect", f"tcp/192.0.2.1:{port}"],
+                ["gui", "--connect", f"tcp/192.0.2.1:{port}", "--port", str(free_port())]):
+        out = _run(cmd)
+        assert out.returncode == 1, (cmd, out.stderr)
+        assert "refusing plain links off this machine" in out.stderr, (cmd, out.stderr)
+        assert "ready" not in out.stderr and "waiting" not in out.stdout, cmd
 
 
 def test_router_on_loopback_says_access_control_is_off(tmp_path):

@@ -69,6 +69,7 @@ LIBRARY_LAYERS = {
     "jsonschema": {"apps"},
     "foxglove_schemas_protobuf": {"apps"},
     "fcl": {"core", "apps"},   # the tool-body clearance check (meshdmp/clearance.py)
+    "cryptography": {"protocol", "server", "apps"},  # certificates: made, and checked
 }
 
 #: ``x._name`` accesses that are a library's public API despite the underscore
