@@ -3,10 +3,13 @@
 #  1. base image: $BASE_IMAGE (python:3.11-slim) if present or pullable, else docker/base.sh
 #     makes one (debootstrap bookworm + a Python 3.11 venv; cached in docker/.cache/)
 #  2. wheelhouse on the host (docker/wheelhouse, kept), image built from it alone (OFFLINE=1)
-#  3. compose stack router + server + bridge robot1 (project meshdmp-check), with
-#     docker/compose.rt.yaml when this host grants `rtprio`, else without it (said so)
-#  4. from the host, through the router's port on 127.0.0.1 only: the operator lists the
-#     meshes, fits, streams 10 s to robot1; is refused the admin warm-up and skill delete
+#  3. a fresh deployment (python -m meshdmp.server.acl: random passwords, a CA, one
+#     certificate per identity) in docker/.cache/zenoh-check, owned by the containers' user;
+#     compose stack router + server + bridge robot1 (project meshdmp-check) over mutual TLS,
+#     with docker/compose.rt.yaml when this host grants `rtprio`, else without it (said so)
+#  4. from the host, through the router's port on 127.0.0.1 only (tls/): the operator lists
+#     the meshes, fits, streams 10 s to robot1; is refused the admin warm-up and skill
+#     delete; a session without a certificate, and plain tcp/, get no link at all
 #  5. the bridge's report (its log) and its recording, read from its volume with the
 #     project's reader inside the image
 #  6. everything torn down (containers, network, volumes); the images stay as a cache
@@ -76,12 +79,32 @@ else
 fi
 MESHDMP_PORT=$("$PY" -c "from meshdmp.apps.demo import free_port; print(free_port())")
 export MESHDMP_PORT
+# the deployment: fresh passwords and certificates for this run (keys 0600), given to the
+# containers' user; the host's operator gets its own copy with host paths
+ZDIR=$ROOT/docker/.cache/zenoh-check
+HOSTZ=$(mktemp -d)
+as_root() { docker run --rm --user 0 --network none -v "$ZDIR:/z" --entrypoint "$1" "$IMAGE" "${@:2}"; }
+wipe_zdir() {  # its files belong to the containers' user: as root, or through a container
+    [ -e "$ZDIR" ] || return 0
+    rm -rf "$ZDIR" 2>/dev/null || { as_root sh -c 'rm -rf /z/*' >/dev/null 2>&1; rm -rf "$ZDIR"; }
+}
+wipe_zdir
+timeout 120 "$PY" -m meshdmp.server.acl "$ZDIR" --bridge robot1 \
+    --dictionary-path /etc/meshdmp/zenoh/users.txt --tls-path /etc/meshdmp/zenoh/tls >/dev/null \
+    || fail "python -m meshdmp.server.acl"
+cp "$ZDIR/tls/ca.pem" "$ZDIR/tls/operator.pem" "$ZDIR/tls/operator-key.pem" "$HOSTZ/"
+sed "s#/etc/meshdmp/zenoh/tls#$HOSTZ#g" "$ZDIR/operator.json5" >"$HOSTZ/operator.json5"
+as_root chown -R 10001:10001 /z || fail "chown the deployment to the containers' user"
+export MESHDMP_ZENOH_DIR=$ZDIR
+say "deployment: $(ls "$ZDIR/tls" | grep -c -- '-key.pem') keys (mode $(stat -c %a "$ZDIR/tls/router-key.pem"), uid $(stat -c %u "$ZDIR/tls/router-key.pem")), CA $(openssl x509 -noout -subject -enddate -in "$ZDIR/tls/ca.pem" 2>/dev/null | tr '\n' ' ' || echo ca.pem)"
 DCP=("${DC[@]}" -p "$PROJECT" "${FILES[@]}")
 SHARES=/sys/fs/cgroup/cpu/docker/cpu.shares
 OLD_SHARES=
 cleanup() {
     say "tear down"
     timeout 120 "${DCP[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1 || true
+    rm -rf "$HOSTZ"
+    wipe_zdir || true
     if [ -n "$OLD_SHARES" ]; then echo "$OLD_SHARES" >"$SHARES"; fi
 }
 trap cleanup EXIT
@@ -118,14 +141,28 @@ wait_log bridge "bridge: waiting" 120
 "${DCP[@]}" logs --no-color server | grep -o 'meshdmp serve: .*' | sed 's/^/  server | /'
 
 # -- 4. the operator, from the host
-say "operator: meshes, fit, stream ${DURATION} s to robot1; admin keys refused"
-timeout 300 "$PY" - "$MESHDMP_PORT" "$DURATION" <<'EOF' || fail "operator"
-import sys, time
+say "operator (tls/, its certificate): meshes, fit, stream ${DURATION} s to robot1; admin keys refused"
+timeout 300 "$PY" - "$MESHDMP_PORT" "$DURATION" "$HOSTZ" <<'EOF' || fail "operator"
+import json, sys, time
 from meshdmp.client import Client
-from meshdmp.errors import NoServerError
+from meshdmp.errors import MeshDMPError, NoServerError
 
-ep, duration = f"tcp/127.0.0.1:{sys.argv[1]}", float(sys.argv[2])
-with Client([ep], config_file="docker/zenoh/operator.json5", timeout=60) as op:
+ep, duration, hostz = f"tls/127.0.0.1:{sys.argv[1]}", float(sys.argv[2]), sys.argv[3]
+# no certificate, or plain tcp/: no link at all (refused at the transport)
+conf = json.loads("".join(l for l in open(f"{hostz}/operator.json5") if not l.startswith("//")))
+for k in ("connect_certificate", "connect_private_key"):
+    del conf["transport"]["link"]["tls"][k]
+conf["transport"]["link"]["tls"]["enable_mtls"] = False
+open(f"{hostz}/no-cert.json5", "w").write(json.dumps(conf))
+for what, endpoint, cfg in (("no certificate", ep, "no-cert.json5"),
+                            ("plain tcp/", f"tcp/127.0.0.1:{sys.argv[1]}", "operator.json5")):
+    try:
+        Client([endpoint], config_file=f"{hostz}/{cfg}", mode="client").close()
+    except MeshDMPError as exc:
+        print(f"  operator | {what}: refused ({str(exc)[:110]}...)")
+    else:
+        sys.exit(f"{what}: the router accepted the session")
+with Client([ep], config_file=f"{hostz}/operator.json5", timeout=60) as op:
     deadline = time.monotonic() + 60
     while "planner-1" not in op.servers() and time.monotonic() < deadline:
         time.sleep(0.5)
@@ -193,4 +230,4 @@ print(f"  volume | {paths[0].name}: complete, valid; {n} commanded set-points ov
 assert n >= duration * 1000 and span >= duration, (n, span)
 assert logs and logs[-1]["message"].startswith("bridge run ended: completed"), logs
 EOF
-say "OK: image, stack, operator, refusals and the bridge's recording all check"
+say "OK: image, stack over mutual TLS, operator, refusals and the bridge's recording all check"

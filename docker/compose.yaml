@@ -10,9 +10,16 @@
 #   # real-time priority for the streamer and the bridge's 1 kHz loop, where the host allows it:
 #   docker compose -f docker/compose.yaml -f docker/compose.rt.yaml -p meshdmp up --build
 #
-# The zenoh files come from docker/zenoh/ (example passwords: regenerate them with
-# `python -m meshdmp.server.acl docker/zenoh --dictionary-path /etc/meshdmp/zenoh/users.txt`
-# before this leaves your desk). Each container mounts only its own credentials.
+# Every link is TLS with mutual authentication (tls/ endpoints): each container presents its
+# identity's certificate and checks its peer's against the deployment's CA, under the
+# user/password and ACL. The zenoh files come from ${MESHDMP_ZENOH_DIR:-./zenoh}: write a
+# deployment (random passwords, a CA, one certificate per identity) and give it to the
+# containers' user (uid 10001) first, e.g.
+#   python -m meshdmp.server.acl docker/zenoh --dictionary-path /etc/meshdmp/zenoh/users.txt \
+#       --tls-path /etc/meshdmp/zenoh/tls --bridge robot1
+#   sudo chown -R 10001:10001 docker/zenoh
+# (README "Hardening", docker/README.md). Each container mounts only its own credentials:
+# its config, the CA certificate, its own certificate and private key.
 
 x-meshdmp: &meshdmp
   image: meshdmp:latest
@@ -25,24 +32,30 @@ x-meshdmp: &meshdmp
 services:
   router:
     <<: *meshdmp
-    command: ["router", "--listen", "tcp/0.0.0.0:7447",
+    command: ["router", "--listen", "tls/0.0.0.0:7447",
               "--zenoh-config", "/etc/meshdmp/zenoh/router.json5"]
     volumes:
-      - ./zenoh/router.json5:/etc/meshdmp/zenoh/router.json5:ro
-      - ./zenoh/users.txt:/etc/meshdmp/zenoh/users.txt:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/router.json5:/etc/meshdmp/zenoh/router.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/users.txt:/etc/meshdmp/zenoh/users.txt:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/ca.pem:/etc/meshdmp/zenoh/tls/ca.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/router.pem:/etc/meshdmp/zenoh/tls/router.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/router-key.pem:/etc/meshdmp/zenoh/tls/router-key.pem:ro
     networks: [meshdmp, edge]
     ports:
       - "127.0.0.1:${MESHDMP_PORT:-7447}:7447"
 
   server:
     <<: *meshdmp
-    command: ["serve", "--mode", "client", "--listen", "none", "--connect", "tcp/router:7447",
+    command: ["serve", "--mode", "client", "--listen", "none", "--connect", "tls/router:7447",
               "--zenoh-config", "/etc/meshdmp/zenoh/server.json5", "--id", "planner-1",
               "--mesh", "plane", "--mesh", "panel",
               "--db", "/var/lib/meshdmp/skills.sqlite",
               "--record-dir", "/var/lib/meshdmp/recordings"]
     volumes:
-      - ./zenoh/server.json5:/etc/meshdmp/zenoh/server.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/server.json5:/etc/meshdmp/zenoh/server.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/ca.pem:/etc/meshdmp/zenoh/tls/ca.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/planner.pem:/etc/meshdmp/zenoh/tls/planner.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/planner-key.pem:/etc/meshdmp/zenoh/tls/planner-key.pem:ro
       - planner-data:/var/lib/meshdmp
     depends_on: [router]
     # SCHED_FIFO for the streamer needs docker/compose.rt.yaml; its log says which it got
@@ -52,9 +65,12 @@ services:
     # one run per stream; restarted for the next one. Recordings are time-stamped, and a
     # killed run's leftover .mcap.part is salvaged by the next start.
     entrypoint: ["sh", "-c"]
-    command: ["exec meshdmp bridge robot1 --connect tcp/router:7447 --zenoh-config /etc/meshdmp/zenoh/bridge-robot1.json5 --mesh plane --start-timeout 86400 --realtime-priority 10 --record /var/lib/meshdmp/recordings/robot1-$$(date -u +%Y%m%dT%H%M%SZ).mcap"]
+    command: ["exec meshdmp bridge robot1 --connect tls/router:7447 --zenoh-config /etc/meshdmp/zenoh/bridge-robot1.json5 --mesh plane --start-timeout 86400 --realtime-priority 10 --record /var/lib/meshdmp/recordings/robot1-$$(date -u +%Y%m%dT%H%M%SZ).mcap"]
     volumes:
-      - ./zenoh/bridge-robot1.json5:/etc/meshdmp/zenoh/bridge-robot1.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/bridge-robot1.json5:/etc/meshdmp/zenoh/bridge-robot1.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/ca.pem:/etc/meshdmp/zenoh/tls/ca.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/robot1.pem:/etc/meshdmp/zenoh/tls/robot1.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/robot1-key.pem:/etc/meshdmp/zenoh/tls/robot1-key.pem:ro
       - bridge-data:/var/lib/meshdmp
     depends_on: [router]
 
@@ -63,11 +79,14 @@ services:
     # the operator's page: a client of the service with the operator's credentials (no
     # admin keys); it listens on all of the container's addresses so the published port
     # reaches it, and the host publishes it on loopback only
-    command: ["gui", "--connect", "tcp/router:7447",
+    command: ["gui", "--connect", "tls/router:7447",
               "--zenoh-config", "/etc/meshdmp/zenoh/operator.json5",
               "--host", "0.0.0.0", "--port", "8080", "--robot", "robot1"]
     volumes:
-      - ./zenoh/operator.json5:/etc/meshdmp/zenoh/operator.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/operator.json5:/etc/meshdmp/zenoh/operator.json5:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/ca.pem:/etc/meshdmp/zenoh/tls/ca.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/operator.pem:/etc/meshdmp/zenoh/tls/operator.pem:ro
+      - ${MESHDMP_ZENOH_DIR:-./zenoh}/tls/operator-key.pem:/etc/meshdmp/zenoh/tls/operator-key.pem:ro
     networks: [meshdmp, edge]
     ports:
       - "127.0.0.1:${MESHDMP_GUI_PORT:-8080}:8080"

@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
 ZENOH_IN_CONTAINER = "/etc/meshdmp/zenoh/"
 DATA_IN_CONTAINER = "/var/lib/meshdmp"
+#: where compose takes the deployment from (docker/check.sh points it at a fresh one)
+ZDIR = "${MESHDMP_ZENOH_DIR:-./zenoh}"
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +43,8 @@ def compose() -> dict:
 def _mounts(service: dict) -> dict[str, str]:
     """container path -> host path (relative to docker/) of a service's bind mounts."""
     out = {}
-    for v in service.get("volumes", []):
-        src, dst = v.split(":")[:2]
+    for v in service.get("volumes", []):  # SRC:DST[:ro]; SRC may hold ${VAR:-default}
+        src, dst = re.fullmatch(r"(.+?):(/[^:]*)(?::ro|:rw)?", v).groups()
         out[dst] = src
     return out
 
@@ -63,9 +65,9 @@ def test_compose_services_network_and_credentials(compose):
         assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
         assert s["image"] == "meshdmp:latest" and s["restart"] == "unless-stopped"
         assert "ulimits" not in s, name  # they are in compose.rt.yaml: hosts may refuse them
-        for dst, src in _mounts(s).items():  # every mounted file is shipped
-            if src.startswith("./"):
-                assert (DOCKER / src).is_file(), (name, src)
+        for dst, src in _mounts(s).items():  # every mounted file is shipped (certificates:
+            if src.startswith(ZDIR) and "/tls/" not in src:  # written per deployment)
+                assert (DOCKER / src.replace(ZDIR, "zenoh")).is_file(), (name, src)
     # server and bridge only on the internal network (no route out); the router and the
     # page also on "edge", the only ones reachable from the host, and only on its loopback
     assert compose["networks"]["meshdmp"] == {"internal": True} and "edge" in compose["networks"]
@@ -78,17 +80,26 @@ def test_compose_services_network_and_credentials(compose):
     zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
                              if dst.startswith(ZENOH_IN_CONTAINER))
                    for n, s in services.items()}
-    assert zenoh_files == {"router": ["./zenoh/router.json5", "./zenoh/users.txt"],
-                           "server": ["./zenoh/server.json5"],
-                           "bridge": ["./zenoh/bridge-robot1.json5"],
-                           "gui": ["./zenoh/operator.json5"]}
+    def own(config: str, identity: str, *more: str) -> list[str]:  # + CA, certificate, key
+        return sorted(f"{ZDIR}/{f}" for f in (config, *more, "tls/ca.pem", f"tls/{identity}.pem",
+                                              f"tls/{identity}-key.pem"))
+
+    assert zenoh_files == {"router": own("router.json5", "router", "users.txt"),
+                           "server": own("server.json5", "planner"),
+                           "bridge": own("bridge-robot1.json5", "robot1"),
+                           "gui": own("operator.json5", "operator")}
+    # every link is TLS: the router listens on tls/ only, everyone connects over tls/
+    for name, s in services.items():
+        argv = " ".join(_argv(s))
+        assert "tcp/" not in argv and "--insecure" not in argv, name
+    assert "tls/0.0.0.0:7447" in _argv(services["router"])
     server, bridge = _argv(services["server"]), _argv(services["bridge"])
-    assert server[:2] == ["meshdmp", "serve"] and "tcp/router:7447" in server
+    assert server[:2] == ["meshdmp", "serve"] and "tls/router:7447" in server
     assert server[server.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "server.json5"
     assert bridge[:3] == ["exec", "meshdmp", "bridge"] and bridge[3] == "robot1"
     assert _argv(services["router"])[:2] == ["meshdmp", "router"]
     gui = _argv(services["gui"])
-    assert gui[:2] == ["meshdmp", "gui"] and "tcp/router:7447" in gui
+    assert gui[:2] == ["meshdmp", "gui"] and "tls/router:7447" in gui
     assert gui[gui.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "operator.json5"
 
 
@@ -133,18 +144,24 @@ def test_dockerfile():
 
 def test_compose_commands_run_here(compose, tmp_path):
     """The three services' commands, with ``router`` -> 127.0.0.1:PORT and the container
-    paths -> tmp_path, using the shipped docker/zenoh files (users.txt path mapped)."""
+    paths -> tmp_path, using the shipped docker/zenoh files (container paths mapped) and
+    certificates written for them, over mutual TLS."""
+    from meshdmp.server import acl, certificates
+
     port = free_port()
     etc, data = tmp_path / "etc", tmp_path / "data"
     etc.mkdir()
     for f in (DOCKER / "zenoh").iterdir():
-        shutil.copy(f, etc / f.name)
-    router_conf = etc / "router.json5"
-    router_conf.write_text(router_conf.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+        if f.is_file():
+            shutil.copy(f, etc / f.name)
+            f_local = etc / f.name
+            f_local.write_text(f_local.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+    users = acl.read_dictionary(etc / "users.txt")
+    certificates.write_certificates(etc / "tls", sorted(users))
 
     def local(arg: str) -> str:
-        arg = arg.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-        arg = arg.replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+        arg = arg.replace("tls/router:7447", f"tls/127.0.0.1:{port}")
+        arg = arg.replace("tls/0.0.0.0:7447", f"tls/127.0.0.1:{port}")
         return arg.replace(ZENOH_IN_CONTAINER, f"{etc}/").replace(DATA_IN_CONTAINER, str(data))
 
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}"
@@ -162,7 +179,7 @@ def test_compose_commands_run_here(compose, tmp_path):
                                        start_new_session=True)
         return procs[name]
 
-    ep = f"tcp/127.0.0.1:{port}"
+    ep = f"tls/127.0.0.1:{port}"
     try:
         start("router")
         server = start("server")
