@@ -511,3 +511,47 @@ def test_a_peer_with_an_expired_certificate_is_named(tmp_path):
                 f"transport/link/tls/{k}": v for k, v in t.items()}))
     finally:
         listener.close()
+
+
+def test_the_generator_writes_a_ca_and_one_certificate_per_identity(tmp_path):
+    from cryptography import x509
+
+    assert acl.main([str(tmp_path), "--bridge", "robot1", "--bridge", "robot2",
+                     "--host", "cell-pc.local"]) == 0
+    d = tmp_path / "tls"
+    names = ["router", "server", "admin", "operator", "planner", "robot1", "robot2"]
+    assert sorted(p.name for p in d.iterdir()) == sorted(
+        ["ca.pem", "ca-key.pem", *(f"{n}.pem" for n in names), *(f"{n}-key.pem" for n in names)])
+    for p in d.iterdir():  # private keys: their owner only; certificates are public
+        assert p.stat().st_mode & 0o777 == (0o600 if p.name.endswith("-key.pem") else 0o644), p
+    ca = x509.load_pem_x509_certificate((d / "ca.pem").read_bytes())
+    for n in names:
+        cert = x509.load_pem_x509_certificate((d / f"{n}.pem").read_bytes())
+        cert.verify_directly_issued_by(ca)  # raises if not
+        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+        dns = set(san.get_values_for_type(x509.DNSName))
+        ips = {str(a) for a in san.get_values_for_type(x509.IPAddress)}
+        if n in ("router", "server"):  # listeners: the names clients connect by
+            assert {n, "localhost", "cell-pc.local"} <= dns and {"127.0.0.1", "::1"} <= ips
+        else:
+            assert dns == {n} and not ips
+    # every config names its own identity's files, and they pass the start-up check
+    for cfg, ident, listener in (("router", "router", "router"), ("server", "planner", None),
+                                 ("server-standalone", "planner", "server"),
+                                 ("operator", "operator", None), ("bridge-robot2", "robot2", None)):
+        conf = make_config(config_file=tmp_path / f"{cfg}.json5", mode="peer",
+                           listen=["tls/127.0.0.1:1"] if listener else [],
+                           connect=["tls/127.0.0.1:2"])
+        t = tls.tls_settings(conf)
+        assert t["connect_certificate"] == f"{d}/{ident}.pem" and t["enable_mtls"] is True
+        assert t["verify_name_on_connect"] is True and t["root_ca_certificate"] == f"{d}/ca.pem"
+        assert t.get("listen_certificate") == (f"{d}/{listener}.pem" if listener else None)
+        assert tls.check_tls_files(conf) == []
+        assert json.loads(conf.get_json("transport/auth/usrpwd/user")) in (ident, None)
+    # a second run keeps the CA and the certificates; --renew-certificates re-issues them
+    before = {p.name: p.read_bytes() for p in d.iterdir()}
+    acl.main([str(tmp_path), "--keep-passwords", "--bridge", "robot1", "--bridge", "robot2"])
+    assert {p.name: p.read_bytes() for p in d.iterdir()} == before
+    acl.main([str(tmp_path), "--keep-passwords", "--renew-certificates", "--bridge", "robot1"])
+    assert (d / "ca.pem").read_bytes() == before["ca.pem"]
+    assert (d / "robot1.pem").read_bytes() != before["robot1.pem"]
