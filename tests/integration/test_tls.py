@@ -200,19 +200,20 @@ def deployment(tmp_path_factory):
 @pytest.fixture(scope="module")
 def server(deployment, tmp_path_factory):
     """One standalone server listening on tls/ and tcp/ (loopback); yields
-    ``(tls_port, tcp_port, operator client, skill id)``."""
+    ``(tls_port, tcp_port, operator client, skill id, recording dir)``."""
     tmp = tmp_path_factory.mktemp("tls-server")
     tls_port, tcp_port = free_port(), free_port()
     log = open(tmp / "server.log", "w")
     proc = start_server_process(None, tmp / "skills.sqlite", "tls-srv", [MESH], log=log, extra=[
         "--listen", f"tls/127.0.0.1:{tls_port}", "--listen", f"tcp/127.0.0.1:{tcp_port}",
-        "--zenoh-config", str(deployment / "server-standalone.json5")])
+        "--zenoh-config", str(deployment / "server-standalone.json5"),
+        "--record-dir", str(tmp / "rec")])
     try:
         with Client([f"tls/127.0.0.1:{tls_port}"], config_file=str(deployment / "operator.json5"),
                     timeout=60.0) as op:
             wait_for_server(op, "tls-srv", proc, timeout=120)
             skill = op.fit(MESH, name="tls", amplitude=0.2)["skill"]["id"]  # 0.9 m/s
-            yield tls_port, tcp_port, op, skill
+            yield tls_port, tcp_port, op, skill, tmp / "rec"
     finally:
         assert stop_server_process(proc) == 0, (tmp / "server.log").read_text()
         log.close()
@@ -264,7 +265,7 @@ def _chunks(capture: bytes) -> list[sp.SetpointChunk]:
 
 
 def test_capture_over_tcp_holds_the_stream_and_over_tls_nothing_of_it(deployment, server):
-    tls_port, tcp_port, op, skill = server
+    tls_port, tcp_port, op, skill, _ = server
     seen = {}
     for proto, port in (("tcp", tcp_port), ("tls", tls_port)):
         proxy = Proxy(port)
@@ -293,7 +294,7 @@ def test_capture_over_tcp_holds_the_stream_and_over_tls_nothing_of_it(deployment
 
 def test_one_flipped_byte_over_tcp_is_played_by_the_bridge(deployment, server):
     """The reason for this issue, shown once: a plausible alteration goes through."""
-    _, tcp_port, op, skill = server
+    _, tcp_port, op, skill, _ = server
     proxy = Proxy(tcp_port, flip="setpoint", min_seq=200)
     try:
         report, robot = _stream_through(proxy, "tcp", deployment, op, skill, duration=0.5,
@@ -323,10 +324,27 @@ def test_one_flipped_byte_over_tcp_is_played_by_the_bridge(deployment, server):
     assert _off_path(near, local_sent).max() > 0.3 * step, step
 
 
+def _recorded_setpoints(rec_dir: Path, before: set[Path]) -> np.ndarray:
+    """Positions of the set-points the server sent in its newest stream recording (the
+    server's own record: JSON floats, exact)."""
+    from meshdmp.protocol.recording import read_recording
+
+    deadline = time.monotonic() + 20
+    while True:
+        new = sorted(set(rec_dir.glob("stream-robot1-*.mcap")) - before)
+        if new or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    assert new, "the server recorded no stream"
+    rec = read_recording(new[-1])
+    return np.array([[m["pose"]["position"][k] for k in "xyz"]
+                     for _, m in rec.decoded("/setpoints")])
+
+
 def test_one_flipped_byte_over_tls_breaks_the_link_and_the_bridge_stops(deployment, server):
-    tls_port, tcp_port, op, skill = server
+    tls_port, _, op, skill, rec_dir = server
     proxy = Proxy(tls_port, flip="any")
-    reference = Proxy(tcp_port)  # the same stream, untouched and readable: what is sent
+    before = set(rec_dir.glob("stream-robot1-*.mcap"))
     try:
         # 0.2 s of set-points buffered (every run here: this loaded machine's jitter): the
         # link's loss (the server's token gone) is noticed before the buffer could run dry
@@ -334,20 +352,14 @@ def test_one_flipped_byte_over_tls_breaks_the_link_and_the_bridge_stops(deployme
         report, robot = _stream_through(proxy, "tls", deployment, op, skill, duration=1.5,
                                         arm_after=0.5)
         op.stop_stream("robot1")  # still streaming to nobody: the bridge's link is gone
-        deadline = time.monotonic() + 20
-        while op.status()[0]["streams"] and time.monotonic() < deadline:
-            time.sleep(0.1)
-        ref_report, _ = _stream_through(reference, "tcp", deployment, op, skill, duration=1.5)
     finally:
         proxy.close()
-        reference.close()
     assert proxy.flipped_any, "nothing was flipped"
     assert report.outcome == "source_lost", (report.outcome, report.message)
     assert "disappeared" in report.message
     assert report.stop_duration is not None and report.stop_duration > 0
-    assert ref_report.outcome == "completed", ref_report.message
-    sent = _path(_sent_path(reference.capture()))
-    assert len(sent) >= 1200
+    sent = _recorded_setpoints(rec_dir, before)
+    assert len(sent) > report.received
     commanded, times = np.array(robot.commanded), np.array(robot.times)
     played = commanded[times < report.fault_at]
     assert len(played) > 100
