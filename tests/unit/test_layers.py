@@ -69,6 +69,7 @@ LIBRARY_LAYERS = {
     "jsonschema": {"apps"},
     "foxglove_schemas_protobuf": {"apps"},
     "fcl": {"core", "apps"},   # the tool-body clearance check (meshdmp/clearance.py)
+    "cryptography": {"protocol", "server", "apps"},  # certificates: made, and checked
     "rosbags": {"protocol"},   # ROS 2 CDR and type hashes (protocol/ros2.py)
     "xxhash": {"protocol"},    # rmw_zenoh's GIDs (protocol/ros2.py)
 }
