@@ -15,6 +15,8 @@ API (used by :mod:`meshdmp.preflight`, the bridge and the GUI)::
     q, e_p, e_r = arm.solve(p, R, seed) # damped least squares, nullspace pull to mid-range
     Q, E_p, E_r = arm.solve_path(P, Rs, seed)   # one continuous joint path, each sample
                                                 # seeded from the previous one
+    arm.branches(q)                     # q on the arm's other branches (same TCP pose)
+    arm.redundancy_sweep(p, R, q, angles)       # q moved along the self-motion (swivel)
     A, B = arm.capsules(q)              # (L, 3) segment ends of the link capsules (base frame)
     arm.capsule_radii, arm.capsule_links        # (L,) m, link names
 
@@ -77,6 +79,8 @@ _DAMPING = 1e-4
 _NULL_GAIN = 0.02
 TOL_POSITION = 5e-5
 TOL_ANGLE = 2e-4
+#: a flipped seed whose turned joint would leave its range stops this far inside (rad)
+_FLIP_INSIDE = math.radians(10.0)
 
 
 def builtin_urdf(model: str) -> Path:
@@ -217,6 +221,7 @@ class ArmModel:
     urdf: str = ""
     _base_inv: Any = field(default=None, repr=False)
     _ik_constants: Any = field(default=None, repr=False)
+    _flips: list[int] | None = field(default=None, repr=False)
 
     @classmethod
     def load(cls, model: str = "iiwa14", *, tool_length: float = 0.0,
@@ -342,11 +347,13 @@ class ArmModel:
         q = np.asarray(q, float)
         return np.minimum(q - self.lower, self.upper - q)
 
-    def solve(self, p, R, seed, *, iterations: int = 100) -> tuple[np.ndarray, float, float]:
+    def solve(self, p, R, seed, *, iterations: int = 100,
+              null_gain: float = _NULL_GAIN) -> tuple[np.ndarray, float, float]:
         """Inverse kinematics of the TCP to ``(p, R)`` (base frame) from ``seed``.
 
-        Returns the joint angles (n,) (inside the limits), the position error (m) and the
-        angle error (rad) left.
+        ``null_gain`` 0 solves without the pull to mid-range (the nearest solution to the
+        seed's redundancy).  Returns the joint angles (n,) (inside the limits), the position
+        error (m) and the angle error (rad) left.
         """
         import pinocchio as pin
 
@@ -363,7 +370,7 @@ class ArmModel:
             J = pin.computeFrameJacobian(model, data, q, frame, world)
             o = pin.updateFramePlacement(model, data, frame)
             q_next, e_p, e_r = _ik_update(J, pw, Rw, o.translation, o.rotation, q, lo, hi,
-                                          mid, weight, _DAMPING, _NULL_GAIN)
+                                          mid, weight, _DAMPING, null_gain)
             if e_p < TOL_POSITION and e_r < TOL_ANGLE:
                 break
             q = q_next
@@ -387,6 +394,106 @@ class ArmModel:
                                            iterations=iterations_first if k == 0 else iterations)
             Q[k] = q
         return Q, E_p, E_r
+
+    @property
+    def branch_flips(self) -> list[int]:
+        """The joints ``i`` (0-based) where ``(q_i + pi, -q_{i+1}, q_{i+2} + pi)`` leaves the
+        TCP pose unchanged (two coaxial joints about a perpendicular one, intersecting: the
+        iiwa's shoulder A1-A3, elbow A3-A5 and wrist A5-A7), found by forward kinematics at
+        a generic configuration."""
+        if self._flips is None:
+            n = self.n_joints
+            q = 0.5 * (self.lower + self.upper) + 0.3 * np.sin(1.7 * np.arange(1, n + 1))
+            p0, R0 = self.tcp(q)
+            flips = []
+            for i in range(n - 2):
+                f = q.copy()
+                f[i] += math.pi
+                f[i + 1] = -f[i + 1]
+                f[i + 2] += math.pi
+                p, R = self.tcp(f)
+                if np.linalg.norm(p - p0) < 1e-9 and np.abs(R - R0).max() < 1e-9:
+                    flips.append(i)
+            self._flips = flips
+        return list(self._flips)
+
+    def _flip(self, q: np.ndarray, i: int, exact: bool) -> np.ndarray | None:
+        """``q`` flipped at joint ``i`` (:attr:`branch_flips`), each turned joint by
+        whichever of +-pi keeps it inside its limits.  Where neither does: None if
+        ``exact``, else that joint stopped ``_FLIP_INSIDE`` inside its nearer limit (a seed
+        on the other branch, no longer of the same TCP pose)."""
+        f = q.copy()
+        f[i + 1] = -f[i + 1]
+        for j in (i, i + 2):
+            for a in (q[j] + math.pi, q[j] - math.pi):
+                if self.lower[j] <= a <= self.upper[j]:
+                    f[j] = a
+                    break
+            else:
+                if exact:
+                    return None
+                a = q[j] + math.pi if q[j] <= 0.5 * (self.lower[j] + self.upper[j]) else \
+                    q[j] - math.pi
+                f[j] = min(max(a, self.lower[j] + _FLIP_INSIDE), self.upper[j] - _FLIP_INSIDE)
+        if not (self.lower[i + 1] <= f[i + 1] <= self.upper[i + 1]):
+            return None
+        return f
+
+    def branches(self, q, *, exact: bool = True) -> list[tuple[str, np.ndarray]]:
+        """``q`` and its flips on the arm's other branches: every combination of the
+        :attr:`branch_flips` (the iiwa: 8, the signs of A2, A4, A6), each with its label
+        (``""`` for ``q`` itself, else the flipped joints, e.g. ``"flipped A1-A3 +
+        A5-A7"``).  ``exact``: only the flips inside the limits (the same TCP pose); else
+        also those with a turned joint stopped inside its limit (seeds for
+        :meth:`solve`)."""
+        out: list[tuple[str, np.ndarray]] = []
+        flips = self.branch_flips
+        for mask in range(1 << len(flips)):
+            f: np.ndarray | None = np.asarray(q, float).copy()
+            names = []
+            for b, i in enumerate(flips):
+                if mask >> b & 1 and f is not None:
+                    f = self._flip(f, i, exact)
+                    names.append(f"A{i + 1}-A{i + 3}")
+            if f is not None:
+                out.append(("flipped " + " + ".join(names) if names else "", f))
+        return out
+
+    def redundancy_sweep(self, p, R, q, angles) -> list[tuple[float, np.ndarray]]:
+        """Configurations reaching the TCP pose ``(p, R)`` moved from ``q`` along the arm's
+        self-motion (the nullspace of its Jacobian: the iiwa's elbow swivel) by each of
+        ``angles`` (rad of joint-space path, signed), in steps of 0.1 rad re-solved without
+        the pull to mid-range; a walk stops at a joint limit or where the pose is lost."""
+        q0 = np.asarray(q, float)
+        out: list[tuple[float, np.ndarray]] = []
+        if self.n_joints <= 6:
+            return out
+        lo, hi = self._ik_constants[0], self._ik_constants[1]
+        for sign in (1.0, -1.0):
+            wanted = sorted(abs(a) for a in angles if a * sign > 0)
+            if not wanted:
+                continue
+            qk, n_prev, walked = q0.copy(), None, 0.0
+            for target in wanted:
+                while walked < target - 1e-9:
+                    n = np.linalg.svd(self.jacobian(qk))[2][-1]
+                    if n_prev is None:
+                        n = n * sign * (1.0 if n[2] >= 0 else -1.0)
+                    elif n @ n_prev < 0:
+                        n = -n
+                    n_prev = n
+                    step = min(0.1, target - walked)
+                    q_try = qk + step * n
+                    if np.any(q_try < lo) or np.any(q_try > hi):
+                        break
+                    qk, e_p, e_r = self.solve(p, R, q_try, iterations=20, null_gain=0.0)
+                    if e_p > 1e-4 or e_r > 1e-3:
+                        break
+                    walked += step
+                if walked < target - 1e-9:
+                    break
+                out.append((sign * target, qk.copy()))
+        return out
 
     def capsules(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Segment ends (L, 3), (L, 3) of the link capsules at ``q``, base frame

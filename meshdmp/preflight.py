@@ -8,8 +8,8 @@ placement, and checks, before anything moves:
    (:meth:`meshdmp.kinematics.ArmModel.solve_path`, damped least squares with a nullspace
    pull to mid-range for the seventh degree of freedom) every ``every_s`` of plan time (10 ms
    by default: 1 500 solves for a 15 s plan), each sample seeded with the previous solution,
-   the first one with the end of the approach from home.  Between the solved samples the
-   joint path is interpolated linearly; the TCP error of that interpolation is checked at
+   the first one being the chosen *start configuration* (below).  Between the solved samples
+   the joint path is interpolated linearly; the TCP error of that interpolation is checked at
    every midpoint (``interpolation_error``).
 2. **Joint position limits** with the cell's ``joint_margin_deg``.
 3. **Joint speed limits** at the plan's timing (finite differences of the joint path).
@@ -18,22 +18,37 @@ placement, and checks, before anything moves:
    ``CAPSULE_SPACING`` apart; the clearance reported is a lower bound (the distance at the
    points minus the radius and half the spacing).  The tool itself is not part of this check
    (it touches the part by design; the plan's ``tool`` check covers its body).
-5. **The approach from home**: the straight TCP line from the home pose to the first
-   set-point (what the bridge's approach follows), solved the same way, clear of the part;
-   and the home pose itself clear of the part.
+5. **The approach from home**: a joint-space move (linear in the joint angles) from the home
+   pose to the start configuration, its joint margins and its links' clearance checked at
+   ``_APPROACH_SAMPLES`` points; and the home pose itself clear of the part.
+
+The **start configuration (the arm's branch)**: a 7-DoF arm reaches a TCP pose on several
+branches (the iiwa: shoulder, elbow and wrist flipped, and the elbow's swivel about the
+shoulder-wrist line), and the continuous path stays on the one it starts on.  Candidates for
+plan sample 0: inverse kinematics from the home pose and from the home pose flipped on each
+of the arm's branches (:meth:`~meshdmp.kinematics.ArmModel.branches`, 8 for the iiwa), each
+also moved along the arm's self-motion by +-0.6 and +-1.2 rad
+(:meth:`~meshdmp.kinematics.ArmModel.redundancy_sweep`), duplicates dropped.  Every
+candidate at every spin is scored (smallest joint margin over the path) on a rough subsample
+(every 250 ms), the best ``_REFINE_TOP`` again on the coarse one (every 50 ms), the spin of
+the best refined with its branch followed, then the full check at the best (and, if that
+fails, at the next ones).  The plan reply says which: ``branch`` (``"home"``, ``"home
+flipped A3-A5 + A5-A7, swivel -1.2 rad"``, ...) and ``start_deg``; a refusal names the start
+configuration it was checked from.  ``branches=False`` checks only the home branch (the
+start solved from the home pose).
 
 The **free spin** of a symmetric tool about its axis: the set-point frames are turned by a
 constant angle ``spin`` about their z axis (``R_k Rz(spin)``).  With ``spin=None`` and
 ``cell.tool.symmetric`` it is chosen for the largest joint-position margin: a coarse search
-over 12 spins (30 deg apart) on a coarse subsample of the plan (every 50 ms), refined by a
-local search (10, 3, 1 deg steps), then the full check at the best spin (and, if that fails on
-speed or clearance, at the next-best coarse spins).  :func:`spin_orientations` applies the
+over 12 spins (30 deg apart), jointly with the start configuration (above), refined by a
+local search (10, 3, 1 deg steps).  :func:`spin_orientations` applies the
 chosen spin to the plan's quaternions (what is then streamed).
 
 API::
 
     report = preflight(cell, "door", mesh, t, positions, orientations)   # raises on refusal
     report.spin                   # rad, the chosen spin about the tool axis
+    report.branch, report.q_start # the chosen start configuration: label, (n,) rad
     report.position_margin        # (n,) rad, each joint's smallest distance to its limits
     report.speed_fraction         # (n,) peak |qdot| / speed limit per joint
     report.clearance              # m, smallest link-part clearance (lower bound)
@@ -78,6 +93,15 @@ _COARSE_EVERY_S = 0.05
 _COARSE_MAX = 300
 #: samples of the approach line from home
 _APPROACH_SAMPLES = 40
+#: branch search: start configurations distinct by this much (rad, any joint), the elbow
+#: swivels tried from each (rad of self-motion), the rough subsample every one is scored on,
+#: how many go on to the coarse one and how many to the full check
+_DISTINCT = 0.2
+_SWIVEL = (-1.2, -0.6, 0.6, 1.2)
+_ROUGH_EVERY_S = 0.25
+_ROUGH_MAX = 60
+_REFINE_TOP = 4
+_FULL_TOP = 3
 
 
 def spin_orientations(orientations, spin: float) -> np.ndarray:
@@ -131,6 +155,8 @@ class CellReport:
     part: str
     spin: float
     spin_chosen: bool
+    branch: str                          # the start configuration's label ("home", ...)
+    q_start: np.ndarray                  # (n,) rad, the joint path's first configuration
     samples: np.ndarray                  # (m,) plan indices solved
     t: np.ndarray                        # (m,) their times
     q: np.ndarray                        # (m, n) the joint path
@@ -148,6 +174,8 @@ class CellReport:
     limits: dict[str, Any]
     seconds: float = 0.0
     spins_tried: list[tuple[float, float]] = field(default_factory=list)
+    branches_tried: list[dict[str, Any]] = field(default_factory=list)
+    starts_tried: int = 0
     refused: dict[str, Any] | None = None
 
     @property
@@ -170,6 +198,8 @@ class CellReport:
             "robot": self.robot, "part": self.part,
             "spin": self.spin, "spin_deg": math.degrees(self.spin),
             "spin_chosen": self.spin_chosen,
+            "branch": self.branch, "start_deg": np.degrees(self.q_start).tolist(),
+            "branches_tried": self.branches_tried, "starts_tried": self.starts_tried,
             "joints": [f"A{i + 1}" for i in range(len(self.joint_names))],
             "joint_names": list(self.joint_names),
             "position_margin_deg": np.degrees(self.position_margin).tolist(),
@@ -231,36 +261,65 @@ class _Problem:
             idx = np.append(idx, n - 1)
         return idx
 
-    def approach(self, spin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The joint path of the straight approach from home to the first set-point."""
-        p0, R0 = self.arm.tcp(self.home)
-        p1, R1 = self.P[0], self.R[0] @ _rz(spin)
-        a = np.linspace(0.0, 1.0, _APPROACH_SAMPLES)
-        from .rotations import matrix_to_quaternion, quaternion_slerp
+    def target(self, k: int, spin: float) -> tuple[np.ndarray, np.ndarray]:
+        """The TCP pose of plan sample ``k`` at ``spin`` (base frame)."""
+        return self.P[k], self.R[k] @ _rz(spin)
 
-        q0, q1 = matrix_to_quaternion(R0), matrix_to_quaternion(R1)
-        Rs = quaternion_to_matrix(quaternion_slerp(np.broadcast_to(q0, (len(a), 4)),
-                                                   np.broadcast_to(q1, (len(a), 4)), a))
-        Ps = p0 + a[:, None] * (p1 - p0)
-        Qj, E_p, E_r = self.arm.solve_path(Ps, Rs, self.home, iterations_first=30)
-        return Qj, E_p, E_r, Ps
+    def starts(self, spin: float, branches: bool = True) -> list[tuple[str, np.ndarray]]:
+        """Candidate start configurations for plan sample 0 at ``spin``: inverse kinematics
+        from the home pose and from the home pose on each of the arm's other branches
+        (:meth:`~meshdmp.kinematics.ArmModel.branches`: the iiwa's shoulder, elbow and wrist
+        flipped), each also moved along the arm's self-motion (the elbow swivel) by
+        ``_SWIVEL`` rad; only those that reach, distinct."""
+        p, R = self.target(0, spin)
+        out: list[tuple[str, np.ndarray]] = []
 
-    def path(self, idx: np.ndarray, spin: float) -> tuple[np.ndarray, ...]:
-        Qa, Ea_p, Ea_r, _ = self.approach(spin)
+        def add(label: str, q: np.ndarray) -> None:
+            if self.arm.margins(q).min() < 0:
+                return
+            if any(np.abs(q - q2).max() < _DISTINCT for _, q2 in out):
+                return
+            out.append((label, q))
+
+        seeds = self.arm.branches(self.home, exact=False) if branches else [("", self.home)]
+        for label, seed in seeds:
+            q, e_p, e_r = self.arm.solve(p, R, seed, iterations=300)
+            if e_p > REACH_POSITION or e_r > REACH_ANGLE:
+                continue
+            name = "home" + (f" {label}" if label else "")
+            add(name, q)
+            for a, qs in self.arm.redundancy_sweep(p, R, q, _SWIVEL if branches else ()):
+                add(f"{name}, swivel {a:+.1f} rad", qs)
+        return out
+
+    def start_at(self, q_start: np.ndarray, spin: float) -> np.ndarray | None:
+        """The start configuration of the branch of ``q_start`` at another ``spin`` (solved
+        from it without the pull to mid-range); None if it misses."""
+        p, R = self.target(0, spin)
+        q, e_p, e_r = self.arm.solve(p, R, q_start, iterations=300, null_gain=0.0)
+        if e_p > REACH_POSITION or e_r > REACH_ANGLE or self.arm.margins(q).min() < 0:
+            return None
+        return q
+
+    def approach(self, q_start: np.ndarray) -> np.ndarray:
+        """The joint-space move from home to ``q_start`` (``_APPROACH_SAMPLES`` samples)."""
+        a = np.linspace(0.0, 1.0, _APPROACH_SAMPLES)[:, None]
+        return (1 - a) * self.home + a * q_start
+
+    def path(self, idx: np.ndarray, spin: float, q_start: np.ndarray) -> tuple[np.ndarray, ...]:
         Rs = self.R[idx] @ _rz(spin)
-        Q, E_p, E_r = self.arm.solve_path(self.P[idx], Rs, Qa[-1])
-        return Q, E_p, E_r, Qa, Ea_p, Ea_r
+        return self.arm.solve_path(self.P[idx], Rs, q_start)
 
-    def score(self, idx: np.ndarray, spin: float) -> float:
-        """The smallest joint-position margin (rad) along the path at ``spin`` (plus 5 % of
-        the mean of every joint's smallest margin); a path that misses a target scores below
-        -1 by the fraction of samples missed."""
-        Q, E_p, E_r, Qa, Ea_p, Ea_r = self.path(idx, spin)
+    def score(self, idx: np.ndarray, spin: float, q_start: np.ndarray) -> float:
+        """The smallest joint-position margin (rad) along the path at ``spin`` from
+        ``q_start`` and at home (the joint-space approach between them has no smaller one),
+        plus 5 % of the mean of every joint's smallest margin; a path that misses a target
+        scores below -1 by the fraction of samples missed."""
+        Q, E_p, E_r = self.path(idx, spin, q_start)
         missed = (E_p > REACH_POSITION) | (E_r > REACH_ANGLE)
-        missed_a = (Ea_p > REACH_POSITION) | (Ea_r > REACH_ANGLE)
-        if missed.any() or missed_a.any():
-            return -1.0 - float(missed.mean() + missed_a.mean())
-        per_joint = np.minimum(self.arm.margins(Q).min(axis=0), self.arm.margins(Qa).min(axis=0))
+        if missed.any():
+            return -1.0 - float(missed.mean())
+        per_joint = np.minimum(self.arm.margins(Q).min(axis=0), self.arm.margins(self.home))
         # the smallest margin first; ties (a joint the spin cannot help) go to more room overall
         return float(per_joint.min() + 0.05 * per_joint.mean())
 
@@ -283,7 +342,7 @@ def _deg(x: float) -> str:
 
 def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
               robot: str = "robot", spin: float | None = None,
-              every_s: float = 0.01) -> CellReport:
+              every_s: float = 0.01, branches: bool = True) -> CellReport:
     """Check a plan against a robot cell (module docstring).
 
     Parameters
@@ -305,6 +364,9 @@ def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
         else 0.
     every_s : float
         Plan time between solved samples (s).
+    branches : bool
+        Search the arm's branches for the start configuration (module docstring); False:
+        only the one solved from the home pose (the home branch).
 
     Returns
     -------
@@ -338,52 +400,85 @@ def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
                 "what": "home", "link": pr.arm.capsule_links[j],
                 "clearance": float(home_clear[j])}})
     if spin is not None or not cell.tool.symmetric:
-        candidates = [0.0 if spin is None else float(spin)]
+        grid = [0.0 if spin is None else float(spin)]
         chosen = False
     else:
-        coarse = pr.indices(_COARSE_EVERY_S, _COARSE_MAX)
         grid = [-math.pi + k * _SPIN_STEP for k in range(int(round(2 * math.pi / _SPIN_STEP)))]
-        scored = [(pr.score(coarse, s), s) for s in grid]
-        tried.extend((s, m) for m, s in scored)
-        scored.sort(reverse=True)
-        best_m, best_s = scored[0]
+        chosen = True
+    rough = pr.indices(_ROUGH_EVERY_S, _ROUGH_MAX)
+    coarse = pr.indices(_COARSE_EVERY_S, _COARSE_MAX)
+    # 1. every start configuration (branch) at every spin, on a rough subsample of the plan
+    found: list[tuple[float, float, str, np.ndarray]] = []
+    for s in grid:
+        scored_s = [(pr.score(rough, s, q0), s, label, q0)
+                    for label, q0 in pr.starts(s, branches)]
+        found.extend(scored_s)
+        if chosen:
+            tried.append((s, max((m for m, *_ in scored_s), default=-2.0)))
+    found.sort(key=lambda c: -c[0])
+    # 2. the best few on the coarse subsample; the best one's spin refined locally, its
+    #    start configuration followed along its branch
+    fine = [(pr.score(coarse, s, q0), s, label, q0) for _, s, label, q0 in found[:_REFINE_TOP]]
+    fine.sort(key=lambda c: -c[0])
+    if fine and chosen:
+        best_m, best_s, best_label, best_q = fine[0]
         for step in _SPIN_REFINE:
             improved = True
             while improved:
                 improved = False
                 for s in (best_s - step, best_s + step):
-                    m = pr.score(coarse, s)
+                    q0 = pr.start_at(best_q, s)
+                    if q0 is None:
+                        continue
+                    m = pr.score(coarse, s, q0)
                     tried.append((s, m))
                     if m > best_m + 1e-9:
-                        best_m, best_s, improved = m, s, True
-        best_s = math.remainder(best_s, 2 * math.pi)
-        candidates = [best_s] + [s for _, s in scored[1:3]]
-        chosen = True
+                        best_m, best_s, best_q, improved = m, s, q0, True
+        fine[0] = (best_m, math.remainder(best_s, 2 * math.pi), best_label, best_q)
+    candidates = [(s, label, q0) for _, s, label, q0 in fine[:_FULL_TOP]]
+    if not candidates:
+        # nothing reaches the first set-point with the margin: the home branch says why
+        p0, R0 = pr.target(0, grid[0])
+        candidates = [(grid[0], "home", pr.arm.solve(p0, R0, pr.home, iterations=300)[0])]
+    branches = [{"branch": label, "spin_deg": math.degrees(s), "score_deg": math.degrees(m)}
+                for m, s, label, _ in fine]
     idx = pr.indices(every_s)
     first_error: Exception | None = None
-    for spin_k in candidates:
+    for spin_k, label, q_start in candidates:
         try:
-            report = _check(pr, idx, spin_k, chosen)
+            report = _check(pr, idx, spin_k, chosen, label, q_start)
         except (UnreachableError, CollisionError) as exc:
             if first_error is None:
                 first_error = exc
             continue
         report.spins_tried = tried
+        report.branches_tried = branches
+        report.starts_tried = len(found)
         report.seconds = time.perf_counter() - t0
         return report
     assert first_error is not None
+    rep = getattr(first_error, "report", None)
+    if isinstance(rep, dict):
+        rep["branches_tried"] = branches
+        rep["starts_tried"] = len(found)
     raise first_error
 
 
-def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellReport:
-    """The full check at one spin (raises on the first failure)."""
+def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool, branch: str,
+           q_start: np.ndarray) -> CellReport:
+    """The full check at one spin from one start configuration (raises on the first
+    failure)."""
     arm, cell, part = pr.arm, pr.cell, pr.part_name
-    Q, E_p, E_r, Qa, Ea_p, Ea_r = pr.path(idx, spin)
+    Q, E_p, E_r = pr.path(idx, spin, q_start)
+    Qa = pr.approach(Q[0])
     t = pr.t
-    where_spin = f", tool spin {_deg(spin)}" + (" (the best found)" if chosen else "")
+    start_deg = np.round(np.degrees(Q[0]), 1).tolist()
+    where_spin = (f", tool spin {_deg(spin)}" + (" (the best found)" if chosen else "") +
+                  f", start configuration {branch} {start_deg} deg")
     move = f"move the part ([parts.{part}] pose in {cell.where})"
     base: dict[str, Any] = {"robot": pr.robot, "part": part, "spin": spin,
-                            "spin_deg": math.degrees(spin)}
+                            "spin_deg": math.degrees(spin), "branch": branch,
+                            "start_deg": np.degrees(Q[0]).tolist()}
 
     def refuse(exc_type: type, message: str, hint: str = "", **what: Any) -> Exception:
         return exc_type(f"{pr.name}{where_spin}: {message}; {hint or move + ' or the path'}",
@@ -405,20 +500,6 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
                      what="reach", sample=i, t=float(t[i]), joint=f"A{j + 1}",
                      margin_deg=float(math.degrees(mq[j])), error_mm=float(E_p[k] * 1e3),
                      error_deg=float(math.degrees(E_r[k])))
-    # the approach from home
-    missed = np.flatnonzero((Ea_p > REACH_POSITION) | (Ea_r > REACH_ANGLE))
-    if missed.size:
-        k = int(missed[0])
-        mq = arm.margins(Qa[k])
-        j = int(np.argmin(mq))
-        raise refuse(UnreachableError,
-                     f"the approach from the home pose to the first set-point (plan sample 0, "
-                     f"t = {t[0]:.3f} s) leaves the arm's reach {k}/{_APPROACH_SAMPLES - 1} of "
-                     f"the way: inverse kinematics missed by {Ea_p[k] * 1e3:.1f} mm, "
-                     f"{math.degrees(Ea_r[k]):.1f} deg, with joint A{j + 1} {_deg(mq[j])} from "
-                     "its limit",
-                     what="approach", sample=0, t=float(t[0]), joint=f"A{j + 1}",
-                     margin_deg=float(math.degrees(mq[j])), error_mm=float(Ea_p[k] * 1e3))
     # joint position margins (plan and approach)
     M = arm.margins(Q)
     margin = M.min(axis=0)
@@ -437,7 +518,7 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
     if Ma[ja] < pr.margin:
         raise refuse(UnreachableError,
                      f"joint A{ja + 1} comes within {_deg(Ma[ja])} of its position limit on "
-                     f"the approach from the home pose, inside the cell's margin",
+                     f"the joint-space approach from the home pose, inside the cell's margin",
                      what="position", sample=0, t=float(t[0]), joint=f"A{ja + 1}",
                      margin_deg=float(math.degrees(Ma[ja])), approach=True)
     # joint speeds at the plan's timing
@@ -464,7 +545,8 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
     # links clear of the part (plan, then approach)
     Ca = pr.clearances(Qa)
     C = pr.clearances(Q)
-    for label, CC, samples in (("", C, idx), ("on the approach from the home pose", Ca, None)):
+    for label, CC, samples in (("", C, idx),
+                               ("on the joint-space approach from the home pose", Ca, None)):
         k, li = (int(v) for v in np.unravel_index(int(np.argmin(CC)), CC.shape))
         if CC[k, li] < cell.limits.clearance:
             i = 0 if samples is None else int(samples[k])
@@ -489,12 +571,15 @@ def _check(pr: _Problem, idx: np.ndarray, spin: float, chosen: bool) -> CellRepo
         p, _ = arm.tcp((1 - w) * Q[a] + w * Q[a + 1])
         interp = max(interp, float(np.linalg.norm(p - pr.P[i])))
     p_home, _ = arm.tcp(pr.home)
-    approach = {"distance": float(np.linalg.norm(pr.P[0] - p_home)),
+    approach = {"kind": "joint", "distance": float(np.linalg.norm(pr.P[0] - p_home)),
+                "start_deg": np.degrees(Q[0]).tolist(),
+                "joint_move_deg": float(np.degrees(np.abs(Q[0] - pr.home).max())),
                 "position_margin_min_deg": float(math.degrees(Ma.min())),
                 "clearance": float(Ca.min()),
                 "home_deg": np.degrees(pr.home).tolist()}
     return CellReport(
-        robot=pr.robot, part=part, spin=float(spin), spin_chosen=chosen, samples=idx,
+        robot=pr.robot, part=part, spin=float(spin), spin_chosen=chosen, branch=branch,
+        q_start=Q[0].copy(), samples=idx,
         t=t[idx], q=Q, position_margin=margin, margin_sample=idx[margin_k],
         speed_fraction=speed_fraction, speed_sample=idx[speed_k],
         clearance=float(C[k, li]), clearance_link=arm.capsule_links[li],

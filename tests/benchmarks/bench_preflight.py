@@ -5,7 +5,9 @@ polishing speed (period 5 s), placed in front of the iiwa14 (its long side along
 axis, the bridge's default placement): the rollout and the tool orientation (baseline), then
 the pre-flight with a fixed spin (IK every 10 ms: 1,501 solves, position/speed margins, link
 clearance, approach, interpolation check at every midpoint) and with the spin search
-(12 coarse spins on a 50 ms subsample, refined, then the full check).
+(12 coarse spins on a 50 ms subsample, refined, then the full check), each with the search of
+the arm's branch for the start configuration (the default) and on the home branch only
+(``branches=False``, the pre-flight before the branch search).
 """
 
 from __future__ import annotations
@@ -48,18 +50,31 @@ def test_bench_preflight():
     def search():
         state["search"] = preflight(cell, *args)
 
+    def fixed_home():
+        preflight(cell, *args, spin=0.0, branches=False)
+
+    def search_home():
+        preflight(cell, *args, branches=False)
+
     base = median_seconds(plan)
     t_fixed = median_seconds(fixed)
     t_search = median_seconds(search)
+    t_fixed_home = median_seconds(fixed_home)
+    t_search_home = median_seconds(search_home)
     r = state["search"].to_dict()
     print_table(
         f"pre-flight of a {DURATION:g} s plan ({len(args[2])} samples, "
         f"{state['fixed'].to_dict()['solved_samples']} solved) on the iiwa14",
         ["step", "time", "vs plan"],
         [["plan: rollout + tool orientation (baseline)", fmt_time(base), "1.00x"],
-         ["pre-flight, fixed spin", fmt_time(t_fixed), fmt_ratio(t_fixed / base)],
-         ["pre-flight, spin search", fmt_time(t_search), fmt_ratio(t_search / base)]])
-    print(f"chosen spin {r['spin_deg']:.1f} deg, smallest margin {r['position_margin_min_deg']:.1f}"
+         ["pre-flight, fixed spin, home branch only", fmt_time(t_fixed_home),
+          fmt_ratio(t_fixed_home / base)],
+         ["pre-flight, fixed spin, branch search", fmt_time(t_fixed), fmt_ratio(t_fixed / base)],
+         ["pre-flight, spin search, home branch only", fmt_time(t_search_home),
+          fmt_ratio(t_search_home / base)],
+         ["pre-flight, spin + branch search", fmt_time(t_search), fmt_ratio(t_search / base)]])
+    print(f"chosen spin {r['spin_deg']:.1f} deg, branch {r['branch']!r} "
+          f"({r['starts_tried']} start configurations scored), smallest margin {r['position_margin_min_deg']:.1f}"
           f" deg ({r['position_margin_joint']}), speed peak {r['speed_fraction_peak']:.2f}, "
           f"clearance {r['clearance']:.3f} m, interpolation error "
           f"{r['interpolation_error_mm']:.3f} mm")

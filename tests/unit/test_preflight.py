@@ -177,3 +177,52 @@ def test_fender_plan_in_reach():
     cell = cell_with([0.6 - c[1], c[0], 0.3 - hi[2], 0, 0, -math.pi / 2])
     r = preflight(cell, "part", mesh, t, X, Q)
     assert r.position_margin.min() > math.radians(5) and r.clearance > 0.01
+
+
+def test_another_branch_runs_where_the_home_branch_parks_a7(flat):
+    """A home pose with A3 turned to 160 deg: the joint path seeded from it drives A7 inside
+    its margin (refused with branches=False, as the pre-flight did before); the branch search
+    starts on another branch (the elbow and wrist flipped), keeps every joint >= 10 deg inside
+    its limits, and the joint-space approach from home to that start is checked."""
+    cell = parse_cell({"robot": {"home_deg": [0, 30, 160, -90, 0, 60, 0]},
+                       "parts": {"part": {"pose": [0.6, 0.0, 0.15, 0, 0, 0]}}}, path="cell.toml")
+    t, P, Q = circle_plan([0.0, 0.0], radius=0.1)
+    with pytest.raises(UnreachableError) as e:
+        preflight(cell, "part", flat, t, P, Q, spin=0.0, branches=False)
+    ref = e.value.report["refused"]
+    assert ref["what"] == "position" and ref["joint"] == "A7" and ref["margin_deg"] < 5.0
+    assert "start configuration home [" in str(e.value)
+    r = preflight(cell, "part", flat, t, P, Q, spin=0.0)
+    assert r.branch != "home" and "flipped" in r.branch
+    assert r.position_margin.min() >= math.radians(10.0)
+    d = r.to_dict()
+    assert d["branch"] == r.branch and d["approach"]["kind"] == "joint"
+    np.testing.assert_allclose(d["start_deg"], np.degrees(r.q[0]))
+    assert d["approach"]["clearance"] >= cell.limits.clearance
+    # the start configuration is on the plan's first set-point, on another branch than home's
+    arm = cell.arm()
+    p, _ = arm.tcp(r.q_start)
+    np.testing.assert_allclose(p, cell.part("part").to_base(P[0]), atol=1e-3)
+    assert np.sign(r.q_start[3]) != np.sign(cell.home[3]) or \
+        np.sign(r.q_start[5]) != np.sign(cell.home[5])
+
+
+def test_branch_flips_keep_the_tcp_pose():
+    """The iiwa's shoulder, elbow and wrist flips (q_i + pi, -q_i+1, q_i+2 + pi) are exact."""
+    from meshdmp.kinematics import ArmModel
+
+    arm = ArmModel.load("iiwa14", tool_length=0.12)
+    assert arm.branch_flips == [0, 2, 4]
+    q = np.radians([20, 40, -30, -80, 25, 60, -40])
+    p0, R0 = arm.tcp(q)
+    found = arm.branches(q)
+    assert len(found) == 8
+    for label, f in found:
+        p, R = arm.tcp(f)
+        np.testing.assert_allclose(p, p0, atol=1e-9)
+        np.testing.assert_allclose(R, R0, atol=1e-9)
+        assert np.all(f >= arm.lower) and np.all(f <= arm.upper), label
+    # the self-motion keeps the pose and moves the elbow
+    for a, qs in arm.redundancy_sweep(p0, R0, q, (-0.6, 0.6)):
+        p, R = arm.tcp(qs)
+        assert np.linalg.norm(p - p0) < 1e-4 and np.abs(qs - q).max() > 0.1, a
