@@ -27,13 +27,13 @@ branches (the iiwa: shoulder, elbow and wrist flipped, and the elbow's swivel ab
 shoulder-wrist line), and the continuous path stays on the one it starts on.  Candidates for
 plan sample 0: inverse kinematics from the home pose and from the home pose flipped on each
 of the arm's branches (:meth:`~meshdmp.kinematics.ArmModel.branches`, 8 for the iiwa), each
-also moved along the arm's self-motion by +-0.6 and +-1.2 rad
+also moved along the arm's self-motion by +-1 rad
 (:meth:`~meshdmp.kinematics.ArmModel.redundancy_sweep`), duplicates dropped.  Every
 candidate at every spin is scored (smallest joint margin over the path) on a rough subsample
-(every 250 ms), the best ``_REFINE_TOP`` again on the coarse one (every 50 ms), the spin of
-the best refined with its branch followed, then the full check at the best (and, if that
+(every 500 ms, at most 30 samples), the best ``_REFINE_TOP`` again on the coarse one (every
+50 ms), the spin of the best refined with its branch followed, then the full check at the best (and, if that
 fails, at the next ones).  The plan reply says which: ``branch`` (``"home"``, ``"home
-flipped A3-A5 + A5-A7, swivel -1.2 rad"``, ...) and ``start_deg``; a refusal names the start
+flipped A3-A5 + A5-A7, swivel -1.0 rad"``, ...) and ``start_deg``; a refusal names the start
 configuration it was checked from.  ``branches=False`` checks only the home branch (the
 start solved from the home pose).
 
@@ -97,9 +97,9 @@ _APPROACH_SAMPLES = 40
 #: swivels tried from each (rad of self-motion), the rough subsample every one is scored on,
 #: how many go on to the coarse one and how many to the full check
 _DISTINCT = 0.2
-_SWIVEL = (-1.2, -0.6, 0.6, 1.2)
-_ROUGH_EVERY_S = 0.25
-_ROUGH_MAX = 60
+_SWIVEL = (-1.0, 1.0)
+_ROUGH_EVERY_S = 0.5
+_ROUGH_MAX = 30
 _REFINE_TOP = 4
 _FULL_TOP = 3
 
@@ -440,7 +440,7 @@ def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
         # nothing reaches the first set-point with the margin: the home branch says why
         p0, R0 = pr.target(0, grid[0])
         candidates = [(grid[0], "home", pr.arm.solve(p0, R0, pr.home, iterations=300)[0])]
-    branches = [{"branch": label, "spin_deg": math.degrees(s), "score_deg": math.degrees(m)}
+    ranked = [{"branch": label, "spin_deg": math.degrees(s), "score_deg": math.degrees(m)}
                 for m, s, label, _ in fine]
     idx = pr.indices(every_s)
     first_error: Exception | None = None
@@ -452,14 +452,14 @@ def preflight(cell: Cell, part: str, mesh: Any, t, positions, orientations, *,
                 first_error = exc
             continue
         report.spins_tried = tried
-        report.branches_tried = branches
+        report.branches_tried = ranked
         report.starts_tried = len(found)
         report.seconds = time.perf_counter() - t0
         return report
     assert first_error is not None
     rep = getattr(first_error, "report", None)
     if isinstance(rep, dict):
-        rep["branches_tried"] = branches
+        rep["branches_tried"] = ranked
         rep["starts_tried"] = len(found)
     raise first_error
 

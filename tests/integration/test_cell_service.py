@@ -99,14 +99,22 @@ def test_meshes_list_reports_file_units_and_extent(cell_server):
 
 def test_chosen_spin_keeps_every_joint_10_deg_inside_where_spin_zero_parks_a7(cell_server):
     """The fender along the base's x axis: the world-axis tool frame (spin 0) drives A7 to
-    its limit; the spin the planner chooses keeps every joint at least 10 deg inside."""
+    its limit on the home branch; at spin 0 the plan is refused on A7 or runs from a start
+    configuration on another branch; the spin the planner chooses keeps every joint at least
+    10 deg inside."""
     _, c, fender, _ = cell_server
-    with pytest.raises(RequestRefusedError) as e:
-        c.plan(FENDER, fender, duration=5.0, robot="robot1", spin=0.0)
-    assert e.value.code == "unreachable"
-    refused = e.value.details["cell"]["refused"]
-    assert refused["joint"] == "A7" and refused["margin_deg"] < 2.0
-    assert "A7" in e.value.server_message and "sample" in e.value.server_message
+    refused: dict = {}
+    try:
+        at0 = c.plan(FENDER, fender, duration=5.0, robot="robot1", spin=0.0).report["cell"]
+    except RequestRefusedError as e:
+        assert e.code == "unreachable"
+        refused = e.details["cell"]["refused"]
+        assert refused["joint"] == "A7" and refused["margin_deg"] < 2.0
+        assert "A7" in e.server_message and "sample" in e.server_message
+    else:
+        # the branch search found a start configuration off the home branch for spin 0
+        assert at0["branch"] != "home" and min(at0["position_margin_deg"]) >= 5.0
+        refused = {"margin_deg": min(at0["position_margin_deg"]), "branch": at0["branch"]}
     plan = c.plan(FENDER, fender, duration=5.0, robot="robot1")
     cell = plan.report["cell"]
     assert cell["spin_chosen"] and cell["robot"] == "robot1"
@@ -118,7 +126,7 @@ def test_chosen_spin_keeps_every_joint_10_deg_inside_where_spin_zero_parks_a7(ce
     np.testing.assert_allclose(R1[:, :, 2], R0[:, :, 2], atol=1e-9)
     cos = np.einsum("ij,ij->i", R0[:, :, 0], R1[:, :, 0])
     np.testing.assert_allclose(cos, math.cos(cell["spin"]), atol=1e-9)
-    print(f"\nspin 0: A7 margin {refused['margin_deg']:.2f} deg; chosen spin "
+    print(f"\nspin 0: {refused}; chosen spin "
           f"{cell['spin_deg']:.1f} deg: margins {np.round(cell['position_margin_deg'], 1)} deg, "
           f"speed peak {cell['speed_fraction_peak']:.2f}, clearance {cell['clearance']:.3f} m, "
           f"pre-flight {cell['seconds']:.2f} s")
@@ -186,8 +194,12 @@ def _refused_stream(c, mesh, skill, robot, code):
 @pytest.mark.shared_meshes
 def test_scanned_car_panel_in_millimetres(shared_meshes, tmp_path):
     """The scanned panel written in millimetres and served with --units mm: the meshes list
-    says so, its extent is the metre file's, and a plan for a robot whose cell places it in
-    front of the arm is checked (accepted with its margins, or refused naming why)."""
+    says so and its extent is the metre file's.  Two robots: robot1's cell places the panel
+    across in front of the arm with its steep end (the tool tilted up to 82 deg, pointing back
+    at the base) towards the arm, robot2's turned half a turn (yaw +90 deg), 0.7 m in front.
+    robot2's plan is accepted (every joint >= the cell's margin inside its limits, the branch
+    and start configuration said); robot1's is refused naming sample, joint and margin (no
+    start configuration on any branch reaches it there)."""
     from meshdmp import load_mesh
 
     src = shared_meshes / "bench" / "noether_raw_mesh.ply"
@@ -199,10 +211,13 @@ def test_scanned_car_panel_in_millimetres(shared_meshes, tmp_path):
     # across in front of the arm (its long side along the base's y axis), as the bridge's
     # default placement: the box's centre 0.6 m in front, its top 0.3 m up
     pose = [float(v) for v in (0.6 - c0[1], c0[0], 0.3 - hi[2], 0.0, 0.0, -math.pi / 2)]
+    turned = [float(v) for v in (0.7 + c0[1], -c0[0], 0.3 - hi[2], 0.0, 0.0, math.pi / 2)]
     (tmp_path / "cell.toml").write_text(f"[parts.panel]\npose = {pose}\n")
+    (tmp_path / "cell2.toml").write_text(f"[parts.panel]\npose = {turned}\n")
     srv = RunningServer(tmp_path, "cell-mm", meshes=[f"panel={tmp_path / 'panel_mm.ply'}"],
                         extra=["--units", "mm", "--repair",
-                               "--cell", f"robot1={tmp_path / 'cell.toml'}"]).start()
+                               "--cell", f"robot1={tmp_path / 'cell.toml'}",
+                               "--cell", f"robot2={tmp_path / 'cell2.toml'}"]).start()
     try:
         with Client([srv.endpoint], timeout=120.0) as c:
             srv.wait(c)
@@ -210,18 +225,25 @@ def test_scanned_car_panel_in_millimetres(shared_meshes, tmp_path):
             assert info["file_units"] == "mm" and info["warning"] is None
             assert info["extent"] == pytest.approx(float((hi - lo).max()), rel=1e-6)
             skill = c.fit("panel", period=PERIOD)["skill"]["id"]
-            try:
-                plan = c.plan("panel", skill, duration=5.0, robot="robot1")
-            except RequestRefusedError as e:
-                assert e.code in ("unreachable", "collision"), e
-                assert "sample" in e.details["cell"]["refused"] or \
-                    e.details["cell"]["refused"]["what"] == "home", e
-                print(f"\nscanned panel (mm): refused: {e.server_message}")
-            else:
-                cell = plan.report["cell"]
-                assert min(cell["position_margin_deg"]) >= 5.0
-                print(f"\nscanned panel (mm): spin {cell['spin_deg']:.1f} deg, margins "
-                      f"{np.round(cell['position_margin_deg'], 1)} deg, speed peak "
-                      f"{cell['speed_fraction_peak']:.2f}, clearance {cell['clearance']:.3f} m")
+            plan = c.plan("panel", skill, duration=5.0, robot="robot2", time_scaling=True)
+            cell = plan.report["cell"]
+            assert min(cell["position_margin_deg"]) >= cell["limits"]["joint_margin_deg"]
+            assert cell["speed_fraction_peak"] <= 1.0 and cell["clearance"] >= 0.01
+            assert cell["branch"] and len(cell["start_deg"]) == 7
+            assert cell["approach"]["kind"] == "joint"
+            print(f"\nscanned panel (mm), turned: spin {cell['spin_deg']:.1f} deg, branch "
+                  f"{cell['branch']!r}, margins {np.round(cell['position_margin_deg'], 1)} deg, "
+                  f"speed peak {cell['speed_fraction_peak']:.2f}, clearance "
+                  f"{cell['clearance']:.3f} m, time scaling "
+                  f"{(plan.report.get('time_scaling') or {}).get('factor', 1.0):.3g}x, "
+                  f"pre-flight {cell['seconds']:.2f} s")
+            with pytest.raises(RequestRefusedError) as e:
+                c.plan("panel", skill, duration=5.0, robot="robot1", time_scaling=True)
+            assert e.value.code == "unreachable", e.value
+            ref = e.value.details["cell"]["refused"]
+            assert {"sample", "t", "joint", "margin_deg"} <= set(ref), ref
+            assert "start configuration" in e.value.server_message
+            print(f"scanned panel (mm), steep end towards the arm: refused: "
+                  f"{e.value.server_message}")
     finally:
         srv.stop()
