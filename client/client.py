@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import msgspec
 import numpy as np
 
 from meshdmp.errors import (
@@ -43,6 +44,7 @@ from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import tls
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
 __all__ = [
@@ -361,8 +363,12 @@ class Client:
         self.wait = float(wait)
         self.endpoints = list(connect or [DEFAULT_ENDPOINT])
         self._own = session is None
-        self.session = session if session is not None else open_session(
-            client_config(self.endpoints, mode=mode, config_file=config_file))
+        self._tls: dict[str, Any] = {}
+        if session is None:
+            conf = client_config(self.endpoints, mode=mode, config_file=config_file)
+            self._tls = tls.tls_settings(conf)
+            session = open_session(conf)
+        self.session = session
 
     def close(self) -> None:
         if self._own and self.session is not None:
@@ -405,6 +411,10 @@ class Client:
                 "none of them serves what this key names (list the served meshes with "
                 "Client.meshes() or `meshdmp meshes`), or access control refuses this "
                 "session for that key (zenoh cannot tell these apart)")
+        problems = tls.diagnose(self._tls, self.endpoints) if self._own else []
+        if problems:  # a TLS link that never came up: say which peer refused what
+            return NoServerError(f"no reply on {key}: no link to {where}: "
+                                 + "; ".join(problems))
         return NoServerError(
             f"no reply on {key}: no MeshDMP server is reachable at {where} (no liveliness "
             f"token under {keys.SERVERS_ALL}), or access control refuses this session — zenoh "
@@ -592,6 +602,11 @@ class Client:
         key = keys.plan_key(mesh)
         replies = self._get(key, req, timeout=timeout)
         bad = [r for r in replies if not r["ok"]]
+        if bad and encoding == "binary" and _refused_field(bad[0], "encoding"):
+            # a server from before binary plan parts: ask it in JSON, the same numbers
+            replies = self._get(key, msgspec.structs.replace(req, encoding="json"),
+                                timeout=timeout)
+            bad = [r for r in replies if not r["ok"]]
         if bad:
             self._raise(bad[0], key)
         heads = [r for r in replies if "binary" not in r]
@@ -764,6 +779,14 @@ class Client:
 def new_stream_id() -> str:
     """A fresh stream id, ``s`` + 12 hex digits."""
     return "s" + uuid.uuid4().hex[:12]
+
+
+def _refused_field(reply: dict[str, Any], name: str) -> bool:
+    """Whether an error reply refuses a request for carrying the field ``name`` (a server
+    older than that field)."""
+    err = reply.get("error") or {}
+    return err.get("code") == msg.BAD_REQUEST and f"unknown field `{name}`" in str(
+        err.get("message", ""))
 
 
 def _opt(p: Any) -> np.ndarray | None:

@@ -59,16 +59,19 @@ class Bridge:
         Enables the off-surface check.
     clock : callable
         Monotonic clock in seconds (``time.perf_counter``).
+    ros2 : Ros2Output, optional
+        Also publish the commanded pose, twist and state as ROS 2 topics (:mod:`.ros2_out`).
     """
 
     def __init__(self, session, stream_id: str, backend: RobotBackend, recorder=None, *,
                  config: BridgeConfig | None = None, mesh=None,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, ros2: Any = None):
         keys.check_id(stream_id, what="stream id")
         self.session = session
         self.stream_id = stream_id
         self.backend = backend
         self.recorder = recorder
+        self.ros2 = ros2
         self.config = config or BridgeConfig()
         self.clock = clock
         self.report = BridgeReport(stream_id)
@@ -190,9 +193,11 @@ class Bridge:
         clock = self.clock
         pl = self.playout
         rec = self.recorder
+        ros2 = self.ros2
         self.report.realtime = sched_fifo(c.realtime_priority)[1]
         log.info("bridge 1 kHz loop at %s", self.report.realtime)
         t0 = clock()
+        wall0_ns = time.time_ns()  # the wall clock of tick 0 (ROS 2 stamps: tick k's is + k periods)
         pl.t_start = t0
         k = 0
         try:
@@ -208,7 +213,7 @@ class Bridge:
                 if late > c.max_lateness and pl.overrun is None:
                     pl.overrun = late
                 T = k * period
-                pose = pl.tick(T)
+                pose = pl.tick(T, late)
                 if pl.paused:  # the pre-flight held the loop (the robot holding still): re-anchor
                     t0 += pl.paused
                     pl.t_start = t0
@@ -216,6 +221,8 @@ class Bridge:
                 if pose is not None:
                     self.backend.command(T, pose)
                     self.report.commanded += 1
+                    if ros2 is not None:
+                        ros2.commanded(T, wall0_ns + round(T * 1e9), pose)
                     if pl.robot_fault is None:
                         pl.robot_fault = self.backend.fault()
                     if rec is not None and k % c.record_every == 0:
@@ -265,6 +272,8 @@ class Bridge:
                 self._state_pub.put(st.encode())
             except Exception:  # a closing session: the state is also in the report
                 log.debug("bridge state not published", exc_info=True)
+        if self.ros2 is not None:
+            self.ros2.state(st, fault=bool(st.outcome) and st.outcome != "completed")
         if record and self.recorder is not None:
             try:
                 self.recorder.record_log(None, "bridge state " + st.encode().decode(),
@@ -376,7 +385,7 @@ class Bridge:
 def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None = None,
                recorder=None, *, config: BridgeConfig | None = None, mesh=None,
                ready: threading.Event | Callable[[], None] | None = None,
-               timeout: float | None = None, checks=()) -> BridgeReport:
+               timeout: float | None = None, checks=(), ros2: Any = None) -> BridgeReport:
     """Run the bridge for one stream until it has ended; return the report.
 
     Parameters
@@ -399,6 +408,8 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     checks : sequence of callables
         :meth:`Bridge.add_check`: e.g. the cell's pre-flight
         (:class:`~meshdmp.client.bridge.cell_check.CellCheck`).
+    ros2 : Ros2Output, optional
+        Publish the commanded pose, twist and state on ROS 2 too (not closed here).
     """
     if session_or_config is None:
         raise ValueError("run_bridge needs a zenoh.Session or a zenoh.Config "
@@ -409,7 +420,7 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
     else:
         session = session_or_config
     backend = backend or SimulatedImpedanceRobot()
-    bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh)
+    bridge = Bridge(session, stream_id, backend, recorder, config=config, mesh=mesh, ros2=ros2)
     for check in checks:
         bridge.add_check(check)
     try:

@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
 ZENOH_IN_CONTAINER = "/etc/meshdmp/zenoh/"
 DATA_IN_CONTAINER = "/var/lib/meshdmp"
+#: where compose takes the deployment from (docker/check.sh points it at a fresh one)
+ZDIR = "${MESHDMP_ZENOH_DIR:-./zenoh}"
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +43,8 @@ def compose() -> dict:
 def _mounts(service: dict) -> dict[str, str]:
     """container path -> host path (relative to docker/) of a service's bind mounts."""
     out = {}
-    for v in service.get("volumes", []):
-        src, dst = v.split(":")[:2]
+    for v in service.get("volumes", []):  # SRC:DST[:ro]; SRC may hold ${VAR:-default}
+        src, dst = re.fullmatch(r"(.+?):(/[^:]*)(?::ro|:rw)?", v).groups()
         out[dst] = src
     return out
 
@@ -58,38 +60,86 @@ def _argv(service: dict) -> list[str]:
 
 def test_compose_services_network_and_credentials(compose):
     services = compose["services"]
-    assert sorted(services) == ["bridge", "gui", "router", "server"]
+    assert sorted(services) == ["bridge", "gui", "postgres", "router", "server", "server2"]
+    for name, s in services.items():
+        for dst, src in _mounts(s).items():  # every mounted file is shipped
+            if src.startswith("./"):
+                assert (DOCKER / src).is_file(), (name, src)
+    pg = services["postgres"]  # the skill store's own image, on the same base
+    services = {n: s for n, s in services.items() if n != "postgres"}
+    assert pg["build"] == {"context": "./postgres", "dockerfile": "Dockerfile"}
+    assert pg["image"] == "meshdmp-postgres:latest" and pg["networks"] == ["meshdmp"]
+    assert "ports" not in pg and "healthcheck" in pg
     for name, s in services.items():
         assert s["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
         assert s["image"] == "meshdmp:latest" and s["restart"] == "unless-stopped"
         assert "ulimits" not in s, name  # they are in compose.rt.yaml: hosts may refuse them
-        for dst, src in _mounts(s).items():  # every mounted file is shipped
-            if src.startswith("./"):
-                assert (DOCKER / src).is_file(), (name, src)
+        for dst, src in _mounts(s).items():  # every mounted file is shipped (certificates:
+            if src.startswith(ZDIR) and "/tls/" not in src:  # written per deployment)
+                assert (DOCKER / src.replace(ZDIR, "zenoh")).is_file(), (name, src)
     # server and bridge only on the internal network (no route out); the router and the
     # page also on "edge", the only ones reachable from the host, and only on its loopback
     assert compose["networks"]["meshdmp"] == {"internal": True} and "edge" in compose["networks"]
     assert services["server"]["networks"] == services["bridge"]["networks"] == ["meshdmp"]
+    assert services["server2"]["networks"] == ["meshdmp"]
     assert services["router"]["networks"] == services["gui"]["networks"] == ["meshdmp", "edge"]
     assert services["router"]["ports"] == ["127.0.0.1:${MESHDMP_PORT:-7447}:7447"]
     assert services["gui"]["ports"] == ["127.0.0.1:${MESHDMP_GUI_PORT:-8080}:8080"]  # the page
-    assert "ports" not in services["server"] and "ports" not in services["bridge"]
+    assert not any("ports" in services[n] for n in ("server", "server2", "bridge"))
     # each container holds only its own credentials; the dictionary only the router
     zenoh_files = {n: sorted(src for dst, src in _mounts(s).items()
                              if dst.startswith(ZENOH_IN_CONTAINER))
                    for n, s in services.items()}
-    assert zenoh_files == {"router": ["./zenoh/router.json5", "./zenoh/users.txt"],
-                           "server": ["./zenoh/server.json5"],
-                           "bridge": ["./zenoh/bridge-robot1.json5"],
-                           "gui": ["./zenoh/operator.json5"]}
+    def own(config: str, identity: str, *more: str) -> list[str]:  # + CA, certificate, key
+        return sorted(f"{ZDIR}/{f}" for f in (config, *more, "tls/ca.pem", f"tls/{identity}.pem",
+                                              f"tls/{identity}-key.pem"))
+
+    assert zenoh_files == {"router": own("router.json5", "router", "users.txt"),
+                           "server": own("server.json5", "planner"),
+                           "server2": own("server.json5", "planner"),
+                           "bridge": own("bridge-robot1.json5", "robot1"),
+                           "gui": own("operator.json5", "operator")}
+    # every link is TLS: the router listens on tls/ only, everyone connects over tls/
+    for name, s in services.items():
+        argv = " ".join(_argv(s))
+        assert "tcp/" not in argv and "--insecure" not in argv, name
+    assert "tls/0.0.0.0:7447" in _argv(services["router"])
     server, bridge = _argv(services["server"]), _argv(services["bridge"])
-    assert server[:2] == ["meshdmp", "serve"] and "tcp/router:7447" in server
+    assert server[:2] == ["meshdmp", "serve"] and "tls/router:7447" in server
     assert server[server.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "server.json5"
     assert bridge[:3] == ["exec", "meshdmp", "bridge"] and bridge[3] == "robot1"
     assert _argv(services["router"])[:2] == ["meshdmp", "router"]
     gui = _argv(services["gui"])
-    assert gui[:2] == ["meshdmp", "gui"] and "tcp/router:7447" in gui
+    assert gui[:2] == ["meshdmp", "gui"] and "tls/router:7447" in gui
     assert gui[gui.index("--zenoh-config") + 1] == ZENOH_IN_CONTAINER + "operator.json5"
+
+
+def test_compose_servers_share_one_postgresql_store(compose):
+    """Both servers read docker/planner.toml: the PostgreSQL container, the password from a
+    mounted file (never in the command or the config), TLS required."""
+    import tomllib
+
+    conf = tomllib.loads((DOCKER / "planner.toml").read_text())
+    assert conf["server"]["skills_db"] == "postgresql://meshdmp@postgres/meshdmp"
+    assert conf["database"]["sslmode"] == "require"
+    services = compose["services"]
+    for name in ("server", "server2"):
+        argv, mounts = _argv(services[name]), _mounts(services[name])
+        assert argv[argv.index("--config") + 1] == "/etc/meshdmp/planner.toml"
+        assert "--db" not in argv
+        assert mounts["/etc/meshdmp/planner.toml"] == "./planner.toml"
+        assert mounts[conf["database"]["password_file"]] == "./postgres/password"
+        assert services[name]["depends_on"]["postgres"] == {"condition": "service_healthy"}
+    pg = _mounts(services["postgres"])
+    assert pg["/run/meshdmp/db-password"] == "./postgres/password"
+    assert pg["/usr/local/lib/meshdmp/start.sh"] == "./postgres/start.sh"
+    lines = [ln.strip() for ln in (DOCKER / "postgres" / "Dockerfile").read_text().splitlines()
+             if ln.strip() and not ln.startswith("#")]
+    main = (DOCKER / "Dockerfile").read_text().splitlines()
+    assert lines[0] in main and lines[0].startswith("ARG BASE_IMAGE=")  # the same base
+    assert lines[1] == "FROM ${BASE_IMAGE}" and "postgresql-15" in " ".join(lines)
+    assert lines[-1] == 'CMD ["sh", "/usr/local/lib/meshdmp/start.sh"]'
+    assert "USER postgres" in lines
 
 
 def test_compose_rt_override(compose):
@@ -131,20 +181,34 @@ def test_dockerfile():
     assert [ln for ln in ignore if ln.startswith("!docker")] == ["!docker/wheelhouse/"]
 
 
-def test_compose_commands_run_here(compose, tmp_path):
+def test_compose_commands_run_here(compose, tmp_path, postgres):
     """The three services' commands, with ``router`` -> 127.0.0.1:PORT and the container
-    paths -> tmp_path, using the shipped docker/zenoh files (users.txt path mapped)."""
+    paths -> tmp_path, using the shipped docker/zenoh files (container paths mapped) and
+    certificates written for them, over mutual TLS, and the skill store of docker/planner.toml
+    pointed at the test's PostgreSQL."""
+    from meshdmp.server import acl, certificates
+
     port = free_port()
     etc, data = tmp_path / "etc", tmp_path / "data"
     etc.mkdir()
     for f in (DOCKER / "zenoh").iterdir():
-        shutil.copy(f, etc / f.name)
-    router_conf = etc / "router.json5"
-    router_conf.write_text(router_conf.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+        if f.is_file():
+            shutil.copy(f, etc / f.name)
+            f_local = etc / f.name
+            f_local.write_text(f_local.read_text().replace(ZENOH_IN_CONTAINER, f"{etc}/"))
+    users = acl.read_dictionary(etc / "users.txt")
+    certificates.write_certificates(etc / "tls", sorted(users))
+    # the skill store of docker/planner.toml: the test's PostgreSQL (password file, TLS)
+    planner = (DOCKER / "planner.toml").read_text()
+    planner = planner.replace("postgresql://meshdmp@postgres/meshdmp",
+                              postgres.url(postgres.create_database("compose")))
+    (etc / "planner.toml").write_text(planner.replace("/etc/meshdmp/db-password",
+                                                      str(postgres.password_file)))
 
     def local(arg: str) -> str:
-        arg = arg.replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-        arg = arg.replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+        arg = arg.replace("tls/router:7447", f"tls/127.0.0.1:{port}")
+        arg = arg.replace("tls/0.0.0.0:7447", f"tls/127.0.0.1:{port}")
+        arg = arg.replace("/etc/meshdmp/planner.toml", str(etc / "planner.toml"))
         return arg.replace(ZENOH_IN_CONTAINER, f"{etc}/").replace(DATA_IN_CONTAINER, str(data))
 
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}"
@@ -162,7 +226,7 @@ def test_compose_commands_run_here(compose, tmp_path):
                                        start_new_session=True)
         return procs[name]
 
-    ep = f"tcp/127.0.0.1:{port}"
+    ep = f"tls/127.0.0.1:{port}"
     try:
         start("router")
         server = start("server")
