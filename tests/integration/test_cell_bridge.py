@@ -96,6 +96,18 @@ def cell_run(tmp_path_factory, shared_meshes):
         log.close()
 
 
+def _start_stream(run, name: str, duration: float) -> dict:
+    """Start robot1's stream once the server's previous one has ended (a refusing bridge
+    leaves the server's stream running to its end)."""
+    c = run["client"]
+    deadline = time.monotonic() + 60.0
+    while any((st if isinstance(st, str) else st.get("stream_id")) == ROBOT
+              for s in c.status() for st in s["streams"]):
+        assert time.monotonic() < deadline, "the previous robot1 stream did not end"
+        time.sleep(0.2)
+    return c.start_stream(name, run["skill"], stream_id=ROBOT, duration=duration)
+
+
 def _bridge_cli(run, name: str, mesh_file: Path, duration: float) -> dict:
     """``meshdmp bridge robot1 --cell ... --units mm`` in its own process; its JSON report."""
     cmd = [sys.executable, "-m", "meshdmp.apps.cli", "bridge", ROBOT, "--connect", run["endpoint"],
@@ -111,7 +123,7 @@ def _bridge_cli(run, name: str, mesh_file: Path, duration: float) -> dict:
                 break
         else:
             pytest.fail("the bridge exited before subscribing:\n" + "".join(lines))
-        rep = run["client"].start_stream(name, run["skill"], stream_id=ROBOT, duration=duration)
+        rep = _start_stream(run, name, duration)
         assert rep["stream_id"] == ROBOT
         out, _ = proc.communicate(timeout=240 + 10 * duration)
     finally:
@@ -179,7 +191,7 @@ def _refused(run, cell_file: Path) -> tuple[dict, Iiwa14Robot]:
     th = threading.Thread(target=go, daemon=True)
     th.start()
     assert ready.wait(60.0)
-    run["client"].start_stream("panel", run["skill"], stream_id=ROBOT, duration=3.0)
+    _start_stream(run, "panel", 3.0)
     th.join(120.0)
     return out["report"], robot
 
