@@ -527,7 +527,11 @@ def closing_mismatch(s, Yg, P, V, phase, omega, used, size, window: int) -> tupl
     res = mean_cycle_fit(s[used], Vu, phase[used], float(s[-1] - s[0]))[1]
     regular = 1.0 - rms(res) ** 2 / max(rms(Vu - Vu.mean(axis=0)) ** 2, 1e-300)
     k = np.flatnonzero(phase + 2 * np.pi <= phase[-1])
-    if len(k):
+    w = int(min(max(8, window), n // 2))
+    if len(k) >= w:  # an overlap of a smoothing window or more: compare the samples in it
+        # (shorter, e.g. a cycle recorded with its closing sample, it holds only the smoothed
+        # recording's two ends, whose velocities are the smoother's edge estimates: the seam
+        # fit below measures such a recording)
         f = np.interp(phase[k] + 2 * np.pi, phase, np.arange(n, dtype=float))
         i = np.minimum(f.astype(np.int64), n - 2)
         a = (f - i)[:, None]
@@ -536,13 +540,19 @@ def closing_mismatch(s, Yg, P, V, phase, omega, used, size, window: int) -> tupl
         return rms(dp) / size, rms(dv) / speed, regular
     # one period: the end, one period back, and the start are one smooth motion unless there is a
     # jump across the seam: a cubic through both, plus a jump in position and velocity at the end
-    w = int(min(max(8, window), n // 2))
+    # A jump is one at every scale: measured over the smoothing window (8 samples at least) and
+    # over a twentieth of the period, the smaller of the two counts. On a faceted mesh a few
+    # samples can see the path's kink where it crosses an edge (the sphere's figure-8: 53 % of
+    # its speed over 8 samples), and a cubic over a long window its own model error.
     end = s[-1] + (phase[0] + 2 * np.pi - phase[-1]) / omega[-1]  # one period after the start
-    tau = np.concatenate([s[:w] - s[0], s[n - w:] - end])
-    e = np.r_[np.zeros(w), np.ones(w)]
-    B = np.column_stack([np.ones(2 * w), tau, tau ** 2, tau ** 3, e, e * tau])
-    c = np.linalg.lstsq(B, np.concatenate([Yg[:w], Yg[n - w:]]), rcond=None)[0]
-    return float(np.linalg.norm(c[4])) / size, float(np.linalg.norm(c[5])) / speed, regular
+    jumps = []
+    for w in sorted({w, int(min(max(8, n // 20), n // 2))}):
+        tau = np.concatenate([s[:w] - s[0], s[n - w:] - end])
+        e = np.r_[np.zeros(w), np.ones(w)]
+        B = np.column_stack([np.ones(2 * w), tau, tau ** 2, tau ** 3, e, e * tau])
+        c = np.linalg.lstsq(B, np.concatenate([Yg[:w], Yg[n - w:]]), rcond=None)[0]
+        jumps.append((float(np.linalg.norm(c[4])) / size, float(np.linalg.norm(c[5])) / speed))
+    return min(j[0] for j in jumps), min(j[1] for j in jumps), regular
 
 
 def _refuse_unless_closed(closure, recorded, duration, period):

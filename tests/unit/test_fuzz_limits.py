@@ -20,7 +20,7 @@ from meshdmp.protocol import messages as msg
 from meshdmp.protocol import setpoints as sp
 
 README = Path(__file__).resolve().parents[2] / "protocol" / "README.md"
-SMALL = (msg.MeshesRequest, msg.SkillsListRequest, msg.SkillGetRequest,
+SMALL = (msg.MeshesRequest, msg.GeometryRequest, msg.SkillsListRequest, msg.SkillGetRequest,
          msg.SkillDeleteRequest, msg.StreamStopRequest, msg.Request)
 PLAN_LIKE = (msg.PlanRequest, msg.StreamStartRequest, msg.WarmupRequest)
 
@@ -184,7 +184,7 @@ def check_coordinates(limit: str, code: str) -> None:
 
 
 CHECKS = {
-    "request payload: meshes, skills, stop, status": check_small_payloads,
+    "request payload: meshes, geometry, skills, stop, status": check_small_payloads,
     "request payload: fit": check_fit_payload,
     "request payload: plan, stream start, warm-up": check_plan_payloads,
     "demonstration samples": check_demo_samples,
