@@ -75,8 +75,11 @@ class CellCheck:
             positions = np.repeat(np.asarray(positions, float).reshape(-1, 3)[:1], 2, axis=0)
             orientations = np.repeat(np.asarray(orientations, float).reshape(-1, 4)[:1], 2,
                                      axis=0)
+        # the home branch only (branches=False): the arm behind this bridge starts from its home
+        # pose by its own inverse kinematics and a Cartesian approach, so a start on another
+        # branch that the server's search may find is not where this arm will be
         self.report = preflight(self.cell, self.part, self.mesh, t, positions, orientations,
-                                robot=self.robot, spin=0.0)
+                                robot=self.robot, spin=0.0, branches=False)
 
     def summary(self) -> str:
         """One line: the joint margins, peak speed fraction and link clearance of the last check."""
