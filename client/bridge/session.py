@@ -78,6 +78,10 @@ class Bridge:
         self._raw: collections.deque = collections.deque()
         self._wake = threading.Event()
         self._accepted: collections.deque = collections.deque()
+        if mesh is not None:
+            # the mesh's search tree (and its compiled projection), built now: built lazily on
+            # the first chunk it would hold the GIL for ~0.5 s while the 1 kHz loop must tick
+            mesh.project(mesh.vertices[0])
         self.ingest = Ingest(self.config, self._accepted, mesh, on_reject=self._on_reject,
                              stream_id=stream_id, on_refuse=self._on_refuse)
         # payloads received vs handled: one writer each (the receiving thread, the ingest

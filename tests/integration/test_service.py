@@ -289,7 +289,8 @@ def test_status_reports_finished_streams(client):
 
 def test_a_timeout_is_reported_as_a_timeout(client, skill):
     with pytest.raises(ServiceTimeoutError, match="did not finish answering"):
-        client.plan("paper_surface", skill["skill"]["id"], duration=5.0, timeout=0.02,
+        # 60 s of plan: ~0.2 s of compute even as binary parts, so 20 ms is always too short
+        client.plan("paper_surface", skill["skill"]["id"], duration=60.0, timeout=0.02,
                     limits=ROOMY)
 
 
