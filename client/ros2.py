@@ -79,13 +79,9 @@ class Ros2Publisher:
 
     def __init__(self, node: "Ros2Node", topic: str, ros_type: str, depth: int = 10):
         self.node = node
-        self.topic = ros2.check_topic(topic)
+        self.endpoint = node.endpoint(topic, ros_type, depth)
+        self.topic = topic
         self.ros_type = ros_type
-        self.endpoint = ros2.Endpoint(
-            domain_id=node.domain_id, session_id=node.session_id, node_id=node.node_id,
-            entity_id=node.next_entity_id(), namespace=node.namespace, node=node.name,
-            topic=topic, ros_type=ros_type, hash=ros2.type_hash(ros_type, node.distro),
-            qos=ros2.qos_string(depth=depth))
         self.token_key = ros2.publisher_token(self.endpoint)
         self.gid = ros2.gid_of(self.token_key)
         self.key = self.endpoint.key
@@ -125,14 +121,10 @@ class Ros2Subscription:
 
     def __init__(self, node: "Ros2Node", topic: str, ros_type: str,
                  callback: Callable[[Any, int, int], None], depth: int = 10):
-        self.topic = ros2.check_topic(topic)
+        self.topic = ros2.check_topic(topic)  # before anything is declared
         self.ros_type = ros_type
         self.callback = callback
-        self.endpoint = ros2.Endpoint(
-            domain_id=node.domain_id, session_id=node.session_id, node_id=node.node_id,
-            entity_id=node.next_entity_id(), namespace=node.namespace, node=node.name,
-            topic=topic, ros_type=ros_type, hash=ros2.type_hash(ros_type, node.distro),
-            qos=ros2.qos_string(depth=depth))
+        self.endpoint = node.endpoint(topic, ros_type, depth)
         self.dropped = 0
         self.received = 0
         self._sub = node.session.declare_subscriber(self.endpoint.key, self._on_sample)
@@ -202,8 +194,13 @@ class Ros2Node:
         self._token = session.liveliness().declare_token(self.token_key)
         self._entities: list[Any] = []
 
-    def next_entity_id(self) -> int:
-        return next(self._ids)
+    def endpoint(self, topic: str, ros_type: str, depth: int = 10) -> ros2.Endpoint:
+        """A new entity of this node on ``topic``: what its token and data key say."""
+        return ros2.Endpoint(
+            domain_id=self.domain_id, session_id=self.session_id, node_id=self.node_id,
+            entity_id=next(self._ids), namespace=self.namespace, node=self.name,
+            topic=ros2.check_topic(topic), ros_type=ros_type,
+            hash=ros2.type_hash(ros_type, self.distro), qos=ros2.qos_string(depth=depth))
 
     def publisher(self, topic: str, ros_type: str, depth: int = 10) -> Ros2Publisher:
         pub = Ros2Publisher(self, topic, ros_type, depth)

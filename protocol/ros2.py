@@ -117,7 +117,8 @@ def topic_key(domain_id: int, topic: str, ros_type: str, hash_: str) -> str:
 
 
 def mangle(name: str) -> str:
-    """A name inside a liveliness token: ``/`` -> ``%``; an empty name is ``%``."""
+    """A name inside a liveliness token: ``/`` -> ``%``; an empty name (or the root ``/``) is
+    ``%``."""
     return name.replace("/", "%") if name else "%"
 
 
@@ -138,7 +139,7 @@ def node_token(domain_id: int, session_id: str, node_id: int, namespace: str, no
                enclave: str = "") -> str:
     """The liveliness token of a node (kind ``NN``)."""
     return (f"{ADMIN_SPACE}/{int(domain_id)}/{session_id}/{node_id}/{node_id}/NN/"
-            f"{mangle(enclave)}/{mangle(namespace if namespace != '/' else '')}/{node}")
+            f"{mangle(enclave)}/{mangle(namespace)}/{node}")
 
 
 @dataclass(frozen=True)
@@ -159,9 +160,8 @@ class Endpoint:
 
     def token(self, kind: str) -> str:
         """The entity's liveliness token, ``kind`` ``MP`` (publisher) or ``MS`` (subscription)."""
-        ns = self.namespace if self.namespace != "/" else ""
         return (f"{ADMIN_SPACE}/{self.domain_id}/{self.session_id}/{self.node_id}/"
-                f"{self.entity_id}/{kind}/{mangle(self.enclave)}/{mangle(ns)}/{self.node}/"
+                f"{self.entity_id}/{kind}/{mangle(self.enclave)}/{mangle(self.namespace)}/{self.node}/"
                 f"{mangle(self.topic)}/{dds_type_name(self.ros_type)}/{self.hash}/{self.qos}")
 
     @property
