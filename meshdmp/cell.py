@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,14 +197,9 @@ def load_cell(path: str | os.PathLike[str]) -> Cell:
         Unreadable file, bad TOML, an unknown table or key, a value of the wrong type or out
         of range: the message names the file and the key (``[tool] length``).
     """
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CellError(f"cannot read cell file {p}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CellError(f"cell file {p} is not valid TOML: {exc}") from None
-    return parse_cell(data, path=str(p))
+    from .io import read_toml
+
+    return parse_cell(read_toml(path, "cell file", CellError), path=str(Path(path)))
 
 
 _KEYS = {

@@ -43,6 +43,7 @@ from .errors import InvalidMeshError, MeshFileError, UnitsError
 from .mesh import Mesh
 
 __all__ = [
+    "read_toml",
     "MAX_PLAUSIBLE_EXTENT",
     "MIN_PLAUSIBLE_EXTENT",
     "SUPPORTED_FORMATS",
@@ -256,3 +257,19 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, units: str = "m"
             raise
         message = message.removeprefix("<arrays>: ").removeprefix(f"{kwargs['name']}: ")
         raise type(exc)(f"{path}: {message}") from None
+
+
+def read_toml(path: str | os.PathLike[str], what: str, error: type[Exception]) -> dict[str, Any]:
+    """A TOML file's tables, or ``error`` naming ``what`` and the file: unreadable, not TOML.
+
+    One reader for the configuration files (the server's config, a robot's cell file).
+    """
+    import tomllib
+
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {p} is not valid TOML: {exc}") from None

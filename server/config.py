@@ -70,7 +70,6 @@ from __future__ import annotations
 import os
 import re
 import socket
-import tomllib
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -81,6 +80,7 @@ from msgspec import UNSET, Meta, UnsetType
 
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT
 from meshdmp.errors import ConfigError
+from meshdmp.io import read_toml
 from meshdmp.protocol import codec
 from meshdmp.protocol.codec import XYZ
 from meshdmp.protocol.keys import ID_PATTERN, check_id, check_mesh_name
@@ -328,12 +328,7 @@ def load_config(path: str | os.PathLike[str] | None = None, **overrides: Any) ->
     meshes: list[MeshSpec] = []
     if path is not None:
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ConfigError(f"cannot read server config {path}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"server config {path} is not valid TOML: {exc}") from None
+        data = read_toml(path, "server config", ConfigError)
         try:
             conf = msgspec.convert(data, _ConfigFile)
         except msgspec.ValidationError as exc:
