@@ -28,13 +28,14 @@ import numpy as np
 from numba import njit
 
 from ._bvh import nearest
-from ._windows import HITS, is_covered, log_vector_into, windows_of
+from ._windows import HITS, blocks_view, is_covered, log_vector_into, rows_view, windows_of
 
 #: statuses of the point queries
 OK = 0  #: answered
 OFF_SURFACE = 1  #: farther than the offset tolerance from the surface, or not finite
 NOT_COVERED = 2  #: in a face the structure does not cover (the general path grows it)
 NO_CANDIDATE = 3  #: no candidate within reach (the general path raises GeodesicError)
+NOT_A_POINT = 4  #: ``x`` is not of shape (3,) (the general path raises the error)
 
 def mesh_buffers(F: np.ndarray, FX: np.ndarray, P2: np.ndarray, nodes: np.ndarray, tris: np.ndarray,
                  order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -53,14 +54,14 @@ def mesh_of(mf, mi):
     """``(F, FX, P2, nodes, tris, order)`` from :func:`mesh_buffers` (views, O(1))."""
     m = mi[0]
     k = mi[1]
-    FX = mf[0:6 * m].reshape((m, 2, 3))
+    FX = blocks_view(mf, 0, m, 2, 3)
     o = 6 * m
-    P2 = mf[o:o + 6 * m].reshape((m, 3, 2))
+    P2 = blocks_view(mf, o, m, 3, 2)
     o += 6 * m
-    nodes = mf[o:o + 8 * k].reshape((k, 8))
+    nodes = rows_view(mf, o, k, 8)
     o += 8 * k
-    tris = mf[o:o + 9 * m].reshape((m, 9))
-    F = mi[2:2 + 3 * m].reshape((m, 3))
+    tris = rows_view(mf, o, m, 9)
+    F = rows_view(mi, 2, m, 3)
     order = mi[2 + 3 * m:2 + 4 * m]
     return F, FX, P2, nodes, tris, order
 
@@ -68,7 +69,7 @@ def mesh_of(mf, mi):
 @njit(cache=True, inline="always")
 def _windows(fb, ib):
     """The structure's windows without the pseudo-source frames (the log needs no transport)."""
-    return windows_of(fb, ib, fb[0:0].reshape((0, 3, 3)))
+    return windows_of(fb, ib, blocks_view(fb, 0, 0, 3, 3))
 
 
 @njit(cache=True, inline="always")
@@ -107,6 +108,8 @@ def log_at_position(mf, mi, fb, ib, centre, x, tolerance, v):
     descends; farther than ``tolerance`` from it is :data:`OFF_SURFACE`); the structure
     in its buffers ``fb, ib`` (:func:`meshdmp._windows.windows_of`), ``centre`` (4,) the centre's position
     and face.  Returns a status (:data:`OK`, or why the general path must answer)."""
+    if x.shape[0] != 3:
+        return NOT_A_POINT
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
     stack = np.empty((128, 2))
     return _log_at(F, FX, P2, nodes, tris, order, ib, _windows(fb, ib), x[0], x[1], x[2], tolerance, centre, v,

@@ -46,14 +46,20 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numpy.lib.stride_tricks import as_strided
 
 
 #: pseudo-source kinds stored in ``WI[:, 2]`` besides a vertex index
 CENTRE = -1  #: a window lit by the centre g
 DIRECT = -2  #: the centre itself, on the face (no visibility test)
 
-#: columns of ``WF``: source (x, y), sigma, interval end p (x, y), end q (x, y)
-WF_COLUMNS = 7
+#: columns of a window's geometry: source (x, y), sigma, interval end p (x, y), end q (x, y)
+GEOMETRY_COLUMNS = 7
+#: columns of ``WF``: the geometry, then the pseudo-source (``WI[:, 2]`` as a float): one
+#: 64-byte row per window, all a query reads of it (:func:`best_candidate`)
+WF_COLUMNS = 8
+#: the column of ``WF`` holding the pseudo-source
+WF_SOURCE = 7
 #: columns of ``WI``: face entered, entry edge (local index of its opposite vertex),
 #: pseudo-source (vertex, CENTRE or DIRECT), face the pseudo-source lit first, parent window
 WI_COLUMNS = 5
@@ -81,8 +87,9 @@ class Windows(NamedTuple):
     face_start : array, shape (a, m + 1) int64
         Windows of face ``f`` for structure ``i`` are rows
         ``face_start[i, f]:face_start[i, f + 1]`` (``a`` structures packed, 1 for one).
-    wf : array, shape (w, 7)
-        Source (x, y) in the face's frame, ``sigma``, interval ends p and q (x, y).
+    wf : array, shape (w, 8)
+        Source (x, y) in the face's frame, ``sigma``, interval ends p and q (x, y), and
+        the pseudo-source (``wi[:, 2]`` as a float, beside what a query reads with it).
     wr : array, shape (w, 3, 3)
         Transport from the face's plane to the plane of the face the pseudo-source lit
         first (for the centre: to the centre's face).
@@ -119,7 +126,7 @@ HITS = 3
 
 @njit(cache=True)
 def _new_buffers(m, n, w):
-    """A structure's two flat buffers: floats ``[wf (7w) | wr (9w) | d (n) | reach]`` and
+    """A structure's two flat buffers: floats ``[wf (8w) | wr (9w) | d (n) | reach]`` and
     ints ``[m, n, w, hits | face_start (m + 1) | wi (5w) | vq (n) | covered (m)]``, so a
     compiled query takes a structure in two arguments (:func:`windows_of`)."""
     fb = np.empty(w * (WF_COLUMNS + 9) + n + 1)
@@ -131,23 +138,38 @@ def _new_buffers(m, n, w):
 
 
 @njit(cache=True, inline="always")
+def rows_view(buf, o, n, k):
+    """``buf[o:o + n k]`` as an (n, k) array (a view by strides: no reshape call, which
+    costs ~25 ns each, a tenth of a warm query's work for the dozen views it takes)."""
+    s = buf.itemsize
+    return as_strided(buf[o:o + n * k], shape=(n, k), strides=(k * s, s))
+
+
+@njit(cache=True, inline="always")
+def blocks_view(buf, o, n, k, j):
+    """``buf[o:o + n k j]`` as an (n, k, j) array (a view, as :func:`rows_view`)."""
+    s = buf.itemsize
+    return as_strided(buf[o:o + n * k * j], shape=(n, k, j), strides=(k * j * s, j * s, s))
+
+
+@njit(cache=True, inline="always")
 def windows_of(fb, ib, q):
     """The :class:`Windows` held in a structure's buffers (views, O(1)); ``q`` its
     pseudo-source frames (k, 3, 3), kept apart (only the transport reads them)."""
     m = ib[0]
     n = ib[1]
     w = ib[2]
-    wf = fb[0:WF_COLUMNS * w].reshape((w, WF_COLUMNS))
+    wf = rows_view(fb, 0, w, WF_COLUMNS)
     o = WF_COLUMNS * w
-    wr = fb[o:o + 9 * w].reshape((w, 3, 3))
+    wr = blocks_view(fb, o, w, 3, 3)
     o += 9 * w
-    d = fb[o:o + n].reshape((1, n))
+    d = rows_view(fb, o, 1, n)
     reach = fb[o + n:o + n + 1]
     i = HEAD
-    face_start = ib[i:i + m + 1].reshape((1, m + 1))
+    face_start = rows_view(ib, i, 1, m + 1)
     i += m + 1
-    wi = ib[i:i + WI_COLUMNS * w].reshape((w, WI_COLUMNS))
-    vq = ib[i + WI_COLUMNS * w:i + WI_COLUMNS * w + n].reshape((1, n))
+    wi = rows_view(ib, i, w, WI_COLUMNS)
+    vq = rows_view(ib, i + WI_COLUMNS * w, 1, n)
     return Windows(face_start, wf, wr, wi, vq, q, d, reach)
 
 
@@ -478,9 +500,9 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
     """
     tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
     margin = MARGIN * reach if np.isfinite(reach) else MARGIN
-    # WF_COLUMNS, then t at the interval's ends along the edge, and the unfolding's
-    # rotation (c, s) from the first lit face's frame to this face's (the transport)
-    wf = np.empty((cap, WF_COLUMNS + 4))
+    # the geometry (GEOMETRY_COLUMNS), then t at the interval's ends along the edge, and the
+    # unfolding's rotation (c, s) from the first lit face's frame to this face's (the transport)
+    wf = np.empty((cap, GEOMETRY_COLUMNS + 4))
     wi = np.empty((cap, WI_COLUMNS), dtype=np.int64)
     nxt = np.empty(cap, dtype=np.int64)
     alive = np.zeros(cap, dtype=np.bool_)
@@ -676,7 +698,7 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
     """The direct windows, then the live ones of the first ``n`` rows of ``propagate``'s
     arrays, reordered by the face they enter (stable: a face keeps their order),
     parents renumbered (-1 for a window whose parent died), each window's transport
-    built from its unfolding's rotation: ``wf (w, 7), wr (w, 3, 3), wi (w, 5),
+    built from its unfolding's rotation: ``wf (w, 8), wr (w, 3, 3), wi (w, 5),
     face_start (m + 1,)`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
     (a counting sort, O(w + m)), written straight into the structure's buffers ``(fb, ib)``
     (:func:`windows_of`; the distances, ``vq`` and the covered faces are filled later).
@@ -714,7 +736,9 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
     for r in range(nd):
         o = face_start[direct_i[r, 0] + 1]
         face_start[direct_i[r, 0] + 1] += 1
-        wf2[o] = direct_f[r]
+        for c in range(GEOMETRY_COLUMNS):
+            wf2[o, c] = direct_f[r, c]
+        wf2[o, WF_SOURCE] = direct_i[r, 2]
         wr2[o] = direct_r[r]
         wi2[o] = direct_i[r]
         wi2[o, 4] = -1
@@ -728,8 +752,9 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
         o = rank[w]
         if o < 0:
             continue
-        for c in range(WF_COLUMNS):
+        for c in range(GEOMETRY_COLUMNS):
             wf2[o, c] = wf[w, c]
+        wf2[o, WF_SOURCE] = wi[w, 2]
         for c in range(WI_COLUMNS - 1):
             wi2[o, c] = wi[w, c]
         p = wi[w, 4]
@@ -792,7 +817,7 @@ def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex, slack=1.0):
     bsy = 0.0
     wf = W.wf
     for w in range(W.face_start[a, f], W.face_start[a, f + 1]):
-        src = W.wi[w, 2]
+        src = wf[w, WF_SOURCE]  # (the window's one row: no read of wi)
         if src == skip_vertex and src >= 0:
             continue
         sx = wf[w, 0]

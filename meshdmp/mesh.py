@@ -38,6 +38,9 @@ from . import _windows as Wn
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
 
+#: the dtype of the arrays the compiled point queries take as they are
+_FLOAT64 = np.dtype(np.float64)
+
 
 @dataclass(frozen=True)
 class SurfacePoint:
@@ -426,21 +429,24 @@ class Mesh:
         the general path (which builds or grows the structure, or raises).  For many
         points towards one centre, :meth:`log_many`.
         """
-        c = q if isinstance(q, SurfacePoint) else self._centre(q)
         r = self.cache.last_used
-        if r is not None and r[0] is c:  # the structure of the last query to this centre (cache.recent)
+        if r is not None and (q is r[0] or (type(q) is np.ndarray and self._centre_memo is not None
+                                             and self._centre_memo[1] is r[0] and self._centre_memo[0] == q.tobytes())):
+            # the structure of the last query to this centre (cache.recent; a centre given as
+            # coordinates: the same values as the memo's, whose projection that query used)
             v = np.empty(3)
             mf, mi = self._query_buffers
-            if isinstance(p, SurfacePoint):
+            if type(p) is np.ndarray and p.dtype is _FLOAT64 and p.ndim == 1:
+                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], p, self.offset_tolerance, v)
+            elif isinstance(p, SurfacePoint):
                 st = LQ.log_at_surface_point(mf, mi, r[3], r[4], r[2], p.face, p.bary, p.position, v)
             else:
                 x = np.asarray(p, dtype=np.float64)
-                if x.shape != (3,):
-                    return self.log_and_transport(p, c)[0]
-                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v)
+                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v) \
+                    if x.ndim == 1 else LQ.NOT_A_POINT
             if st == 0:  # LQ.OK
                 return v
-        return self.log_and_transport(p, c)[0]
+        return self.log_and_transport(p, q if isinstance(q, SurfacePoint) else self._centre(q))[0]
 
     def log_many(self, points, q) -> np.ndarray:
         """``Log_y(q)`` for every row ``y`` of ``points`` (k, 3), each projected onto the

@@ -8,7 +8,8 @@ costs what the second does; ``make`` runs this module once after installing
 (``python -m meshdmp.server.warm``), so even a server's first start finds the cache warm.
 
 The warm-up runs the real handlers (fit, plan with a fixed and with a moving centre, in both
-encodings, stream records) on a small built-in plane with a throw-away skill store, so
+encodings, stream records) and the warm exact log's queries (``mesh.log`` with positions and
+with SurfacePoints, ``log_many``) on a small built-in plane with a throw-away skill store, so
 every kernel they reach is compiled with the argument types a served mesh gives it
 (read-only vertex arrays included); then each served mesh computes its derived arrays (the
 mesh's cached properties: normals, adjacency, face frames, the AABB tree) and its hash. What
@@ -22,6 +23,8 @@ import os
 import tempfile
 import time
 from typing import Any
+
+import numpy as np
 
 from meshdmp.protocol import messages as msg
 
@@ -57,6 +60,7 @@ def warm_kernels(meshes: dict[str, handlers.MeshEntry] | None = None) -> float:
             handlers.handle_plan(cat, "warm", req)
         handlers.stream_records(cat, "warm", msg.StreamStartRequest.from_dict(
             {"skill": skill, "duration": 0.1, "limits": roomy}))
+    _warm_log_queries(plane, np.array(centre))
     for served in (meshes or {}).values():
         mesh = served.mesh
         for name, attr in vars(type(mesh)).items():  # its derived arrays (normals,
@@ -64,6 +68,21 @@ def warm_kernels(meshes: dict[str, handlers.MeshEntry] | None = None) -> float:
                 getattr(mesh, name)
         _ = served.hash  # and its content hash
     return time.perf_counter() - t0
+
+
+def _warm_log_queries(mesh: Any, centre: np.ndarray) -> None:
+    """The warm exact log's compiled entries (:mod:`meshdmp._log_query`), as a user calls
+    them: ``mesh.log(y, g)`` with positions and with SurfacePoints, ``mesh.log_many``
+    (the first log builds the structure, the next ones take the compiled fast path)."""
+    rng = np.random.default_rng(0)
+    Y = centre + rng.uniform(-0.2, 0.2, size=(8, 3)) * [1.0, 1.0, 0.0]
+    mesh.log(Y[0], centre)
+    for y in Y:
+        mesh.log(y, centre)
+    g = mesh.project(centre)
+    for y in Y:
+        mesh.log(mesh.project(y), g)
+    mesh.log_many(Y, centre)
 
 
 def main() -> int:
