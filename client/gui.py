@@ -56,7 +56,7 @@ from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.picking import first_hit
 from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import setpoints as sp
-from meshdmp.rotations import quaternion_angle
+from meshdmp.rotations import angular_speed_many
 
 from .bridge import BridgeConfig
 from .client import Client
@@ -209,7 +209,7 @@ def plan_speeds(traj: Any) -> tuple[np.ndarray, np.ndarray]:
     speed = np.linalg.norm(traj.velocities, axis=1)
     ang = np.zeros(len(speed))
     if traj.orientations is not None and len(speed) > 1:
-        step = quaternion_angle(traj.orientations[:-1], traj.orientations[1:]) / traj.dt
+        step = angular_speed_many(traj.orientations[:-1], traj.orientations[1:], traj.dt)
         ang[1:] = step
         ang[0] = step[0]
     return speed, ang

@@ -83,9 +83,9 @@ class PartPose:
     @property
     def orientation(self) -> np.ndarray:
         """The rotation as a quaternion ``(x, y, z, w)``."""
-        from .rotations import matrix_to_quaternion
+        from .rotations import quat_from_matrix_many
 
-        return matrix_to_quaternion(self.rotation)
+        return quat_from_matrix_many(self.rotation)
 
     def to_base(self, points) -> np.ndarray:
         """Points (k, 3) or (3,) from the mesh frame to the base frame."""

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import _bvh
 from .errors import ToolClearanceError
-from .rotations import quaternion_to_matrix
+from .rotations import quat_to_matrix_many
 
 __all__ = [
     "ClearanceReport",
@@ -171,7 +171,7 @@ def _fcl_mesh(mesh):
 def _frames(normals, orientations) -> np.ndarray:
     """Rotation matrices whose z axis is the tool axis (into the surface)."""
     if orientations is not None:
-        return quaternion_to_matrix(np.asarray(orientations, dtype=np.float64))
+        return quat_to_matrix_many(np.asarray(orientations, dtype=np.float64))
     z = -np.asarray(normals, dtype=np.float64)
     z /= np.linalg.norm(z, axis=1, keepdims=True)
     e = np.eye(3)[np.argmin(np.abs(z), axis=1)]

@@ -13,7 +13,8 @@ Definitions, for samples ``k = 0 .. n-1`` at times ``t_k``, ``dt_k = t_{k+1} - t
   ``q_{k+1} q_k^-1`` (rad); both reported at sample ``k + 1`` (the set-point a
   bridge would refuse);
 * **linear speed** ``step / dt_k`` and, when ``velocities`` is given, ``|v_k|``;
-  **angular speed** ``angle step / dt_k`` (rad/s);
+  **angular speed** ``angle step / dt_k`` (rad/s; :func:`meshdmp.rotations.angular_speed`,
+  the bridge's own definition);
 * **linear acceleration** ``(u_k - u_{k-1}) / ((dt_{k-1} + dt_k) / 2)`` with
   ``u_k = (p_{k+1} - p_k) / dt_k``; **angular acceleration** the same on the
   angular velocities ``w_k = rotvec(q_{k+1} q_k^-1) / dt_k`` (world frame);
@@ -32,7 +33,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from .errors import LimitExceededError
-from .rotations import relative_rotvec
+from .rotations import angular_speed_many, quat_angle_many, quat_relative_rotvec_many
 
 __all__ = [
     "LimitViolation",
@@ -254,8 +255,8 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
         raise ValueError(f"motion_peaks: times must increase strictly (sample {k + 1})")
     dP = np.diff(P, axis=0)
     step = np.linalg.norm(dP, axis=1)
-    rotvec = relative_rotvec(Q[:-1], Q[1:]) if n >= 2 else np.zeros((0, 3))
-    angle = np.linalg.norm(rotvec, axis=1)
+    rotvec = quat_relative_rotvec_many(Q[:-1], Q[1:]) if n >= 2 else np.zeros((0, 3))
+    angle = quat_angle_many(Q[:-1], Q[1:])  # as the bridge measures a step (client/bridge/checks.py)
     u = dP / dt[:, None]
     w = rotvec / dt[:, None]
     speed = step / dt
@@ -271,6 +272,6 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
     mid = 0.5 * (dt[1:] + dt[:-1])
     acc = np.linalg.norm(np.diff(u, axis=0), axis=1) / mid
     ang_acc = np.linalg.norm(np.diff(w, axis=0), axis=1) / mid
-    return MotionPeaks(speed=speed_peak, angular_speed=_peak(angle / dt, 1, t),
+    return MotionPeaks(speed=speed_peak, angular_speed=_peak(angular_speed_many(Q[:-1], Q[1:], dt), 1, t),
                        acceleration=_peak(acc, 1, t), angular_acceleration=_peak(ang_acc, 1, t),
                        step=_peak(step, 1, t), angle_step=_peak(angle, 1, t))

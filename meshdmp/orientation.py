@@ -63,8 +63,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .rotations import matrix_to_quaternion, quat_angle, quat_from_matrix, quat_slerp, \
-    quaternion_to_matrix
+from .rotations import quat_angle, quat_from_matrix, quat_from_matrix_many, quat_slerp, \
+    quat_to_matrix_many
 
 __all__ = [
     "OrientationFilter",
@@ -243,7 +243,7 @@ def _default_reference(z_axes: np.ndarray) -> np.ndarray:
     nm = np.linalg.norm(m)
     z_ref = m / nm if nm > 0.1 else z_axes[0].copy()
     x_ref = _seed_x(z_ref)
-    return matrix_to_quaternion(np.column_stack([x_ref, np.cross(z_ref, x_ref), z_ref]))
+    return quat_from_matrix_many(np.column_stack([x_ref, np.cross(z_ref, x_ref), z_ref]))
 
 
 class OrientationFilter:
@@ -343,7 +343,7 @@ class OrientationFilter:
         z_axes = np.ascontiguousarray(-normals / norms[:, None])
         if self.reference_ is None:
             self.reference_ = _default_reference(z_axes)
-        R = quaternion_to_matrix(self.reference_)
+        R = quat_to_matrix_many(self.reference_)
         x_ref, z_ref = np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2])
         if self.state_ is None:
             m = np.empty((3, 3))
@@ -454,8 +454,8 @@ def tool_orientation(positions, normals, dt: float, cutoff_hz: float | None = 5.
         f._p = None  # the real pass starts where the motion starts
     q = f.update(normals, positions)
     z_target = -normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    z_out = quaternion_to_matrix(q)[:, :, 2] if len(q) else np.zeros((0, 3))
-    z_ref = quaternion_to_matrix(f.reference_)[:, 2] if f.reference_ is not None else None
+    z_out = quat_to_matrix_many(q)[:, :, 2] if len(q) else np.zeros((0, 3))
+    z_ref = quat_to_matrix_many(f.reference_)[:, 2] if f.reference_ is not None else None
 
     def angle(a, b):
         return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))

@@ -75,7 +75,7 @@ from numba import njit
 from . import _bvh
 from .cell import Cell
 from .errors import CollisionError, UnreachableError
-from .rotations import quaternion_multiply, quaternion_to_matrix
+from .rotations import quat_multiply_many, quat_to_matrix_many
 
 __all__ = ["CAPSULE_SPACING", "CLEARANCE_CAP", "CellReport", "preflight", "spin_orientations"]
 
@@ -110,7 +110,7 @@ def spin_orientations(orientations, spin: float) -> np.ndarray:
     if spin == 0.0:
         return Q.copy()
     qz = np.array([0.0, 0.0, math.sin(spin / 2), math.cos(spin / 2)])
-    return quaternion_multiply(Q, np.broadcast_to(qz, Q.shape))
+    return quat_multiply_many(Q, np.broadcast_to(qz, Q.shape))
 
 
 def _rz(spin: float) -> np.ndarray:
@@ -240,7 +240,7 @@ class _Problem:
                              f"{self.t.shape}, {P.shape}, {Q.shape}")
         self.positions = P
         self.P = self.part.to_base(P)
-        self.R = self.part.rotation @ quaternion_to_matrix(Q)   # (n, 3, 3), base frame
+        self.R = self.part.rotation @ quat_to_matrix_many(Q)   # (n, 3, 3), base frame
         self.home = cell.home
         self.name = f"{robot} ({cell.where})"
         self.margin = cell.limits.joint_margin

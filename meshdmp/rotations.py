@@ -14,16 +14,21 @@ Convention
   short way whatever the signs; functions building a quaternion say which sign they
   return.
 
-Two forms of the same maths
----------------------------
-* **Kernels** ``quat_*`` (and :func:`angular_velocity`, :func:`matrix_to_rotvec`): one
+Two forms of the same maths, one name each
+------------------------------------------
+* **Kernels** ``quat_<verb>`` (``quat_multiply``, ``quat_from_rotvec``, ``quat_to_matrix``,
+  ...; and :func:`angular_velocity`, :func:`angular_speed`, :func:`matrix_to_rotvec`): one
   rotation each, 1-D float64 arrays in and out, compiled with numba (``cache=True,
   nogil=True``).  Compiled loops call them directly (the orientation set-points, the
   simulated robots' impedance laws); from Python one call costs about a microsecond,
   which is what the bridge's 1 kHz tick needs.
-* **Array functions** ``quaternion_*`` (and :func:`relative_rotvec`,
-  :func:`matrix_to_quaternion`): the kernels in a compiled loop over rows, for arrays of
-  shape ``(..., 4)`` (leading axes broadcast).  Plans, reports and tests use these.
+* **Array functions** ``<kernel>_many`` (``quat_multiply_many``, ...,
+  :func:`angular_speed_many`): the kernel of the same name in a compiled loop over rows,
+  for arrays of shape ``(..., 4)`` (leading axes broadcast; one quaternion is an array of
+  no leading axes).  Plans, reports and tests use these.
+
+Conversions are named from the quaternion's side: ``quat_from_rotvec`` / ``quat_to_rotvec``
+(exponential and logarithm maps), ``quat_from_matrix`` / ``quat_to_matrix``.
 
 The tests (``tests/unit/test_rotations.py``) check every function against
 ``scipy.spatial.transform.Rotation``.
@@ -37,28 +42,31 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "angular_speed",
+    "angular_speed_many",
     "angular_velocity",
-    "matrix_to_quaternion",
     "matrix_to_rotvec",
     "quat_angle",
+    "quat_angle_many",
     "quat_conjugate",
+    "quat_conjugate_many",
     "quat_from_matrix",
+    "quat_from_matrix_many",
     "quat_from_rotvec",
+    "quat_from_rotvec_many",
     "quat_multiply",
+    "quat_multiply_many",
     "quat_normalize",
+    "quat_relative_rotvec",
+    "quat_relative_rotvec_many",
     "quat_rotate",
+    "quat_rotate_many",
     "quat_slerp",
+    "quat_slerp_many",
     "quat_to_matrix",
+    "quat_to_matrix_many",
     "quat_to_rotvec",
-    "quaternion_angle",
-    "quaternion_conjugate",
-    "quaternion_multiply",
-    "quaternion_rotate",
-    "quaternion_slerp",
-    "quaternion_to_matrix",
-    "quaternion_to_rotvec",
-    "relative_rotvec",
-    "rotvec_to_quaternion",
+    "quat_to_rotvec_many",
     "rpy_to_matrix",
 ]
 
@@ -241,10 +249,26 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def quat_relative_rotvec(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, world frame, shape (3,)) of ``q2 q1^-1``: the turn from ``q1`` to
+    ``q2``, angle in ``[0, pi]`` (either quaternion sign)."""
+    return quat_to_rotvec(quat_multiply(q2, quat_conjugate(q1)))
+
+
+@_jit
 def angular_velocity(q0: np.ndarray, q1: np.ndarray, dt: float) -> np.ndarray:
     """World-frame angular velocity (rad/s, shape (3,)) turning ``q0`` into ``q1`` in ``dt``
     seconds at a constant rate, on the shorter arc: ``log(q1 q0^-1) / dt``."""
-    return quat_to_rotvec(quat_multiply(q1, quat_conjugate(q0))) / dt
+    return quat_relative_rotvec(q0, q1) / dt
+
+
+@_jit
+def angular_speed(q0: np.ndarray, q1: np.ndarray, dt: float) -> float:
+    """Angular speed (rad/s) by finite differences: the rotation angle from ``q0`` to ``q1``
+    (:func:`quat_angle`, either sign) over ``dt`` seconds.  The one definition: the bridge
+    checks each set-point with it, :func:`meshdmp.limits.motion_peaks` and the operator page
+    measure a plan with :func:`angular_speed_many`."""
+    return quat_angle(q0, q1) / dt
 
 
 # --------------------------------------------------------------------------------------
@@ -311,7 +335,15 @@ def _angle_rows(Q1, Q2):
 def _relative_rows(Q1, Q2):
     out = np.empty((Q1.shape[0], 3))
     for i in range(Q1.shape[0]):
-        out[i] = quat_to_rotvec(quat_multiply(Q2[i], quat_conjugate(Q1[i])))
+        out[i] = quat_relative_rotvec(Q1[i], Q2[i])
+    return out
+
+
+@_jit
+def _angular_speed_rows(Q0, Q1, DT):
+    out = np.empty(Q0.shape[0])
+    for i in range(Q0.shape[0]):
+        out[i] = angular_speed(Q0[i], Q1[i], DT[i, 0])
     return out
 
 
@@ -351,7 +383,7 @@ def _rows(*args: tuple[object, tuple[int, ...]]) -> tuple[tuple[int, ...], list[
     return lead, rows
 
 
-def quaternion_multiply(a, b) -> np.ndarray:
+def quat_multiply_many(a, b) -> np.ndarray:
     """Hamilton products ``a b`` (see :func:`quat_multiply`).
 
     Parameters
@@ -367,13 +399,13 @@ def quaternion_multiply(a, b) -> np.ndarray:
     return _multiply_rows(A, B).reshape(lead + (4,))
 
 
-def quaternion_conjugate(q) -> np.ndarray:
+def quat_conjugate_many(q) -> np.ndarray:
     """Conjugates ``(-x, -y, -z, w)`` of quaternions, shape (..., 4)."""
     lead, (Q,) = _rows((q, (4,)))
     return _conjugate_rows(Q).reshape(lead + (4,))
 
 
-def quaternion_rotate(q, v) -> np.ndarray:
+def quat_rotate_many(q, v) -> np.ndarray:
     """Vectors rotated by unit quaternions, ``R(q) v``.
 
     Parameters
@@ -389,7 +421,7 @@ def quaternion_rotate(q, v) -> np.ndarray:
     return _rotate_rows(Q, V).reshape(lead + (3,))
 
 
-def quaternion_slerp(q0, q1, a) -> np.ndarray:
+def quat_slerp_many(q0, q1, a) -> np.ndarray:
     """Spherical linear interpolation on the shorter arc (see :func:`quat_slerp`).
 
     Parameters
@@ -409,7 +441,7 @@ def quaternion_slerp(q0, q1, a) -> np.ndarray:
     return _slerp_rows(Q0, Q1, A).reshape(lead + (4,))
 
 
-def rotvec_to_quaternion(r) -> np.ndarray:
+def quat_from_rotvec_many(r) -> np.ndarray:
     """Exponential map: unit quaternions of rotation vectors (see :func:`quat_from_rotvec`).
 
     Parameters
@@ -425,7 +457,7 @@ def rotvec_to_quaternion(r) -> np.ndarray:
     return _from_rotvec_rows(R).reshape(lead + (4,))
 
 
-def quaternion_to_rotvec(q) -> np.ndarray:
+def quat_to_rotvec_many(q) -> np.ndarray:
     """Logarithm map: rotation vectors (angle in ``[0, pi]``) of unit quaternions.
 
     Parameters
@@ -440,7 +472,7 @@ def quaternion_to_rotvec(q) -> np.ndarray:
     return _to_rotvec_rows(Q).reshape(lead + (3,))
 
 
-def quaternion_angle(q1, q2) -> np.ndarray:
+def quat_angle_many(q1, q2) -> np.ndarray:
     """Rotation angle (rad) between unit quaternions, in ``[0, pi]`` (either sign).
 
     Parameters
@@ -455,10 +487,10 @@ def quaternion_angle(q1, q2) -> np.ndarray:
     return _angle_rows(A, B).reshape(lead)
 
 
-def relative_rotvec(q1, q2) -> np.ndarray:
+def quat_relative_rotvec_many(q1, q2) -> np.ndarray:
     """Rotation vector (rad, world frame) of ``q2 q1^-1``: the turn from q1 to q2.
 
-    Its norm is :func:`quaternion_angle` (``[0, pi]``, either quaternion sign).
+    Its norm is :func:`quat_angle_many` (``[0, pi]``, either quaternion sign).
 
     Parameters
     ----------
@@ -473,7 +505,28 @@ def relative_rotvec(q1, q2) -> np.ndarray:
     return _relative_rows(A, B).reshape(lead + (3,))
 
 
-def quaternion_to_matrix(q) -> np.ndarray:
+def angular_speed_many(q0, q1, dt) -> np.ndarray:
+    """Angular speeds (rad/s) by finite differences (see :func:`angular_speed`): the rotation
+    angles from ``q0`` to ``q1`` over ``dt``.  Of a timed sequence ``Q`` (n, 4) at times ``t``:
+    ``angular_speed_many(Q[:-1], Q[1:], np.diff(t))``, shape (n - 1,).
+
+    Parameters
+    ----------
+    q0, q1 : array, shape (..., 4)
+        Unit quaternions (either sign).
+    dt : float or array, shape (...)
+        Seconds from ``q0`` to ``q1``.
+
+    Returns
+    -------
+    array, shape (...)
+    """
+    lead, (Q0, Q1, DT) = _rows((q0, (4,)), (q1, (4,)), (np.asarray(dt, dtype=np.float64)[..., None],
+                                                        (1,)))
+    return _angular_speed_rows(Q0, Q1, DT).reshape(lead)
+
+
+def quat_to_matrix_many(q) -> np.ndarray:
     """Rotation matrices of quaternions (normalised here).
 
     Parameters
@@ -489,7 +542,7 @@ def quaternion_to_matrix(q) -> np.ndarray:
     return _to_matrix_rows(Q).reshape(lead + (3, 3))
 
 
-def matrix_to_quaternion(R) -> np.ndarray:
+def quat_from_matrix_many(R) -> np.ndarray:
     """Unit quaternions ``(x, y, z, w)`` with ``w >= 0`` of rotation matrices (Shepperd).
 
     Parameters

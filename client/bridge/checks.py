@@ -25,7 +25,7 @@ import numpy as np
 
 from meshdmp.errors import OffSurfaceError
 from meshdmp.protocol import setpoints as sp
-from meshdmp.rotations import quat_angle
+from meshdmp.rotations import angular_speed, quat_angle
 
 from .config import BridgeConfig
 
@@ -73,6 +73,10 @@ class SetpointValidator:
             mesh, "distance_within", None)
         if self._surface is not None:  # build the tree and load the compiled query now
             self._surface(np.zeros(3), 0.0)
+        # and the quaternion kernels: numba loads (or compiles) them on first use, holding the
+        # GIL for up to a second: the first set-point's check would overrun the 1 kHz loop
+        q1 = np.array([0.0, 0.0, 0.0, 1.0])
+        quat_angle(q1, q1), angular_speed(q1, q1, 1.0)
         self.rejected = {r: 0 for r in REJECT_REASONS}
         self.accepted = 0
         self.last_seq = -1
@@ -143,7 +147,7 @@ class SetpointValidator:
                 return "jump"
             if d > c.max_speed * dt * (1 + 1e-9):
                 return "speed"
-            if ang > c.max_angular_speed * dt * (1 + 1e-6) + 1e-9:
+            if angular_speed(q0, q, dt) > c.max_angular_speed * (1 + 1e-6) + 1e-9 / dt:
                 return "angular_speed"
         if self._surface is not None:
             if self._surface(p, c.surface_tolerance) > c.surface_tolerance:

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from meshdmp.rotations import quat_normalize, quaternion_to_matrix
+from meshdmp.rotations import quat_normalize, quat_to_matrix_many
 
 __all__ = [
     "PAPER_STIFFNESS",
@@ -85,7 +85,7 @@ class Pose:
     def matrix(self) -> np.ndarray:
         """Homogeneous transform, shape (4, 4)."""
         T = np.eye(4)
-        T[:3, :3] = quaternion_to_matrix(self.orientation)
+        T[:3, :3] = quat_to_matrix_many(self.orientation)
         T[:3, 3] = self.position
         return T
 

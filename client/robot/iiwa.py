@@ -71,8 +71,8 @@ import numpy as np
 from numba import njit
 
 from meshdmp.errors import CollisionError, MeshDMPError, UnreachableError
-from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_rotvec, \
-    quat_to_matrix, quaternion_angle, quaternion_to_matrix
+from meshdmp.rotations import matrix_to_rotvec, quat_angle_many, quat_from_matrix_many, \
+    quat_from_rotvec, quat_to_matrix, quat_to_matrix_many
 
 from .base import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError, pose_arrays
 from .workpiece import PartPatch, arm_part_intersections
@@ -502,7 +502,7 @@ class Iiwa14Robot(RobotBackend):
         if part_pose is None:
             part_pose = default_part_pose(mesh) if mesh is not None else Pose.of([0.6, 0.0, 0.3])
         self.part_pose = part_pose
-        self._Rp = quaternion_to_matrix(part_pose.orientation)
+        self._Rp = quat_to_matrix_many(part_pose.orientation)
         self._pp = np.asarray(part_pose.position, dtype=np.float64)
         self._arm = _Arm(tool, self.dt)
         self._pb, self._cid, self._body = pb, self._arm.cid, self._arm.body
@@ -584,8 +584,8 @@ class Iiwa14Robot(RobotBackend):
 
     def pose_to_base(self, pose: Pose) -> Pose:
         """A mesh-frame pose in the robot's base frame."""
-        p, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
-        return Pose(p, matrix_to_quaternion(R))
+        p, R = self._to_base(np.asarray(pose.position, float), quat_to_matrix_many(pose.orientation))
+        return Pose(p, quat_from_matrix_many(R))
 
     # -- set-up ---------------------------------------------------------------------------
     def _kinematics(self) -> _Arm:
@@ -711,7 +711,7 @@ class Iiwa14Robot(RobotBackend):
         if len(P) == 0:
             raise ValueError("prepare needs at least one set-point")
         if not self._followed:
-            x0, R0 = self._to_base(P[0], quaternion_to_matrix(Q[0]))
+            x0, R0 = self._to_base(P[0], quat_to_matrix_many(Q[0]))
             target = x0 - self.STANDOFF * R0[:, 2]
             q, err, ang = self._solve(target, R0, self.q_home)
             if err > 1e-3 or ang > math.radians(1.0):
@@ -734,7 +734,7 @@ class Iiwa14Robot(RobotBackend):
         """``(p, q)`` (mesh frame) is the TCP pose the arm rests at now."""
         x, R = self._to_part(self._x, self._R)
         return bool(np.abs(p - x).max() < 1e-9
-                    and abs(abs(float(q @ matrix_to_quaternion(R))) - 1.0) < 1e-12)
+                    and abs(abs(float(q @ quat_from_matrix_many(R))) - 1.0) < 1e-12)
 
     def _rest_at(self, q: np.ndarray, on_part: bool) -> None:
         """Put the arm at rest at ``q``; the reference restarts at the next command."""
@@ -803,7 +803,7 @@ class Iiwa14Robot(RobotBackend):
         Uses inverse kinematics seeded from the home configuration; the posture term then
         pulls towards this configuration.  Returns the joint angles (7,).
         """
-        x, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
+        x, R = self._to_base(np.asarray(pose.position, float), quat_to_matrix_many(pose.orientation))
         q, err, ang = self._solve(x, R, self.q_home)
         if err > 1e-3 or ang > math.radians(1.0):
             raise UnreachableError(f"start pose {np.round(pose.position, 4).tolist()} unreachable "
@@ -828,7 +828,7 @@ class Iiwa14Robot(RobotBackend):
         if np.linalg.norm(x) < 1e-6:
             x = np.eye(3)[int(np.argmin(np.abs(z)))] - z * z[int(np.argmin(np.abs(z)))]
         x /= np.linalg.norm(x)
-        return matrix_to_quaternion(np.column_stack([x, np.cross(z, x), z]))
+        return quat_from_matrix_many(np.column_stack([x, np.cross(z, x), z]))
 
     def check_reach(self, positions, orientations, every: int = 10) -> np.ndarray:
         """Inverse kinematics along a plan (mesh frame); raise on the first unreachable sample.
@@ -863,7 +863,7 @@ class Iiwa14Robot(RobotBackend):
         seed = self.q0
         out = []
         for i in idx:
-            x, R = self._to_base(P[i], quaternion_to_matrix(Q[i]))
+            x, R = self._to_base(P[i], quat_to_matrix_many(Q[i]))
             q, err, ang = self._solve(x, R, seed)
             if err > 1e-3 or ang > math.radians(1.0):
                 raise UnreachableError(
@@ -1031,7 +1031,7 @@ class Iiwa14Robot(RobotBackend):
             Rp = self._Rp.T
             vel = np.concatenate([Rp @ self._v[:3], Rp @ self._v[3:]])
             wr = np.concatenate([Rp @ self._wrench[:3], Rp @ self._wrench[3:]])
-            return RobotState(self._t, Pose(p, matrix_to_quaternion(R)), self._cmd, vel, wr)
+            return RobotState(self._t, Pose(p, quat_from_matrix_many(R)), self._cmd, vel, wr)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint positions (rad), speeds (rad/s) and commanded torques (Nm), shape (7,) each."""
@@ -1053,7 +1053,7 @@ class Iiwa14Robot(RobotBackend):
 
     def base_pose(self) -> Pose:
         """The robot's base in the mesh frame (the inverse of ``part_pose``)."""
-        return Pose(-self._Rp.T @ self._pp, matrix_to_quaternion(self._Rp.T))
+        return Pose(-self._Rp.T @ self._pp, quat_from_matrix_many(self._Rp.T))
 
     #: joint names in recordings (KUKA's axis names)
     JOINT_NAMES = tuple(f"A{i}" for i in range(1, N_JOINTS + 1))
@@ -1080,7 +1080,7 @@ class Iiwa14Robot(RobotBackend):
         frames = [("world", "iiwa_base", b.position, b.orientation)]
         frames += [("iiwa_base", name, p, qq) for name, p, qq in self.link_poses()[1:]]
         recorder.record_frames(t, frames)
-        recorder.record_arm(t, self.arm_points() @ quaternion_to_matrix(b.orientation).T
+        recorder.record_arm(t, self.arm_points() @ quat_to_matrix_many(b.orientation).T
                             + b.position, frame_id="world")
 
     def history(self) -> dict[str, np.ndarray]:
@@ -1102,7 +1102,7 @@ class Iiwa14Robot(RobotBackend):
             return {k: np.empty(s) for k, s in zip(names, shapes)}
         out = {k: np.array(col) for k, col in zip(names, zip(*h))}
         out["followed_position"] = (out["followed_position"] - self._pp) @ self._Rp
-        out["followed_orientation"] = matrix_to_quaternion(
+        out["followed_orientation"] = quat_from_matrix_many(
             np.einsum("ji,njk->nik", self._Rp, out["followed_orientation"]))
         return out
 
@@ -1112,11 +1112,11 @@ class Iiwa14Robot(RobotBackend):
         if len(h["t"]) < 2:
             return None
         cp, fp = h["commanded_position"], h["followed_position"]
-        Rz = np.array([quaternion_to_matrix(qq)[:, 2] for qq in h["commanded_orientation"]])
+        Rz = np.array([quat_to_matrix_many(qq)[:, 2] for qq in h["commanded_orientation"]])
         d = fp - cp
         along = np.einsum("ij,ij->i", d, Rz)
         tang = np.linalg.norm(d - along[:, None] * Rz, axis=1)
-        eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
+        eq = quat_angle_many(h["commanded_orientation"], h["followed_orientation"])
         f = moving_mean(h["force"], max(1, int(round(0.02 / self.dt))))
         target = self.contact_force
         # the contact phase: from the first to the last sample pressing half the target or
@@ -1214,7 +1214,7 @@ def follow_plan(robot: Iiwa14Robot, t, positions, orientations, *, recorder=None
         robot.check_reach(P, Q, every=10)
     robot.start_at(Pose(P[0], Q[0]))
     b = robot.base_pose()
-    Rb = quaternion_to_matrix(b.orientation)
+    Rb = quat_to_matrix_many(b.orientation)
     arm_t, arm = [], []
     next_arm = t[0]
     for i in range(len(t)):

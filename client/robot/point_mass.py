@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from meshdmp.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_normalize, \
-    quat_rotate, quat_to_rotvec, quaternion_angle
+    quat_rotate, quat_to_rotvec, quat_angle_many
 
 from .base import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError, pose_arrays
 
@@ -179,6 +179,6 @@ class SimulatedImpedanceRobot(RobotBackend):
         if len(h["t"]) == 0:
             return None
         ep = np.linalg.norm(h["commanded_position"] - h["followed_position"], axis=1)
-        eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
+        eq = quat_angle_many(h["commanded_orientation"], h["followed_orientation"])
         return TrackingError(len(ep), float(np.sqrt(np.mean(ep ** 2))), float(ep.max()),
                              float(np.sqrt(np.mean(eq ** 2))), float(eq.max()))

@@ -192,9 +192,9 @@ def arm_part_intersections(pb, cid: int, body: int, links, mesh, position, orien
         Per offending link its signed distance to the part (m, negative: penetration) and the
         deepest point on the part (base frame), deepest first.
     """
-    from meshdmp.rotations import quaternion_to_matrix
+    from meshdmp.rotations import quat_to_matrix_many
 
-    R = quaternion_to_matrix(np.asarray(orientation, float))
+    R = quat_to_matrix_many(np.asarray(orientation, float))
     p = np.asarray(position, float)
     C = np.asarray(mesh.face_centroids) @ R.T + p
     rf = np.asarray(mesh.face_circumradii)

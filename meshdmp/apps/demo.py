@@ -281,7 +281,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     from meshdmp.apps.plots import plot_recording
     from meshdmp.client.robot import Pose
     from meshdmp.errors import MeshDMPError
-    from meshdmp.rotations import quaternion_angle
+    from meshdmp.rotations import quat_angle_many
     from meshdmp.protocol.recording import Recorder
 
     duration = float(getattr(args, "duration", None) or 15.0)
@@ -332,7 +332,7 @@ def main(args: argparse.Namespace | None = None) -> int:
             q = traj.orientations
             if q is None:  # the service plans the tool's orientation with every plan
                 raise MeshDMPError(f"the plan from {server_id} carries no tool orientations")
-            turn = quaternion_angle(q[1:], q[:-1])
+            turn = quat_angle_many(q[1:], q[:-1])
             rate = float(turn.max() / traj.dt)
             print(f"      {len(traj)} samples at dt {traj.dt:g} s in "
                   f"{time.monotonic() - t0:.2f} s; peak speed {speed:.3f} m/s, peak tool "

@@ -10,7 +10,7 @@ from typing import Mapping
 
 import numpy as np
 
-from meshdmp.rotations import quaternion_conjugate, quaternion_multiply, quaternion_to_rotvec
+from meshdmp.rotations import quat_conjugate_many, quat_multiply_many, quat_to_rotvec_many
 
 __all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
            "pattern_frame", "pyplot", "save_png", "draw_faces", "frame_cube"]
@@ -76,7 +76,7 @@ def frame_cube(ax, centre, half: float) -> None:
 
 def _relative_rotvec(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Rotation vectors (n, 3) of ``ref^-1 q``: the turn from ``ref`` in ``ref``'s frame."""
-    return quaternion_to_rotvec(quaternion_multiply(quaternion_conjugate(ref), q))
+    return quat_to_rotvec_many(quat_multiply_many(quat_conjugate_many(ref), q))
 
 
 def plot_tracking(t, commanded_position, followed_position, out, *, commanded_orientation=None,

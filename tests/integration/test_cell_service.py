@@ -15,7 +15,7 @@ from cell_shapes import folded_sheet_arrays
 from meshdmp.client.client import Client
 from meshdmp.errors import RequestRefusedError
 from meshdmp.protocol import keys
-from meshdmp.rotations import quaternion_to_matrix
+from meshdmp.rotations import quat_to_matrix_many
 
 from test_service import RunningServer
 
@@ -122,7 +122,7 @@ def test_chosen_spin_keeps_every_joint_10_deg_inside_where_spin_zero_parks_a7(ce
     assert cell["speed_fraction_peak"] < 1.0 and cell["clearance"] >= 0.01
     # the streamed orientations are the plan's turned by the chosen spin about the tool axis
     ref = c.plan(FENDER, fender, duration=5.0)
-    R0, R1 = quaternion_to_matrix(ref.orientations), quaternion_to_matrix(plan.orientations)
+    R0, R1 = quat_to_matrix_many(ref.orientations), quat_to_matrix_many(plan.orientations)
     np.testing.assert_allclose(R1[:, :, 2], R0[:, :, 2], atol=1e-9)
     cos = np.einsum("ij,ij->i", R0[:, :, 0], R1[:, :, 0])
     np.testing.assert_allclose(cos, math.cos(cell["spin"]), atol=1e-9)

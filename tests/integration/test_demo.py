@@ -10,7 +10,7 @@ import numpy as np
 
 from meshdmp import surfaces
 from meshdmp.clearance import SurfaceDistance
-from meshdmp.rotations import quaternion_angle
+from meshdmp.rotations import quat_angle_many
 from meshdmp.protocol.recording import read_recording
 from meshdmp.apps import demo
 from meshdmp.apps.recording_check import foxglove_errors
@@ -63,7 +63,7 @@ def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictu
     # the followed TCP stays on the part, close to the commanded point along it
     e = np.linalg.norm(Pc - Pf, axis=1)
     assert np.percentile(e, 50) < 2e-3
-    assert np.degrees(quaternion_angle(Qc, Qf).max()) < 1.0
+    assert np.degrees(quat_angle_many(Qc, Qf).max()) < 1.0
     # the arm waited 5 cm above the plan's start; from the end of its approach on every
     # commanded pose is on the fender (the bridge's surface check held), and steps are small
     mesh = surfaces.builtin("fender")

@@ -11,7 +11,7 @@ import pytest
 
 from meshdmp.errors import LimitExceededError, RequestRefusedError
 from meshdmp.limits import MotionLimits, motion_peaks
-from meshdmp.rotations import quaternion_angle
+from meshdmp.rotations import quat_angle_many
 from meshdmp.protocol import messages as msg
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
@@ -55,7 +55,7 @@ def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample
     parts = handlers.handle_plan(catalog, MESH, msg.PlanRequest(skill=fast_skill, duration=2.0,
                                                                 limits=roomy))
     q = _joined(parts, "orientations")
-    rate = quaternion_angle(q[1:], q[:-1]) / 0.001
+    rate = quat_angle_many(q[1:], q[:-1]) / 0.001
     assert int(np.argmax(rate)) + 1 == v.peak.index
     assert rate.max() == pytest.approx(v.peak.value, rel=1e-6)
     assert 0.45 < parts[0]["peaks"]["speed"]["value"] < 0.5
@@ -272,7 +272,7 @@ def test_a_crease_is_turned_at_the_limited_rate_and_reported_in_the_plan(tmp_pat
     rep = parts[0]["tool_orientation"]["turn_limiter"]
     P, q = _joined(parts, "positions"), _joined(parts, "orientations")
     ds = np.linalg.norm(np.diff(P, axis=0), axis=1)
-    turn = quaternion_angle(q[1:], q[:-1])
+    turn = quat_angle_many(q[1:], q[:-1])
     print(f"\nroof: limiter held {rep['limited_samples']} samples ({rep['limited_seconds']:.3f} "
           f"s), first at t = {rep['first']['t']:.3f} s, largest lag {rep['max_lag']['deg']:.1f} "
           f"deg; tool turn per metre max {np.max(turn / np.maximum(ds, 1e-12)):.1f} rad/m")

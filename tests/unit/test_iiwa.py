@@ -17,7 +17,7 @@ from meshdmp import surfaces
 from meshdmp.client.robot.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError,
                                       default_part_pose,
                                       follow_plan, impedance_torque, moving_mean)
-from meshdmp.rotations import quaternion_to_matrix
+from meshdmp.rotations import quat_to_matrix_many
 from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose
@@ -53,7 +53,7 @@ def test_the_model_has_the_urdf_position_limits_and_a_tool_with_a_tip(fender):
         np.testing.assert_allclose(np.degrees(IIWA14_LIMITS.speed), [85, 85, 100, 75, 130, 135, 135])
         # the TCP is the tip sphere's front point: flange (z = 0.045 in link 7) + 0.1 + 0.01 m
         ls = pb.getLinkState(robot._body, 6, computeForwardKinematics=1, physicsClientId=robot._cid)
-        R7 = quaternion_to_matrix(np.asarray(ls[1]))
+        R7 = quat_to_matrix_many(np.asarray(ls[1]))
         com7 = pb.getDynamicsInfo(robot._body, 6, physicsClientId=robot._cid)[3]
         frame7 = np.asarray(ls[0]) - R7 @ np.asarray(com7)
         x, R = robot._arm.tcp()
@@ -64,7 +64,7 @@ def test_the_model_has_the_urdf_position_limits_and_a_tool_with_a_tip(fender):
         top = max((robot.part_pose.matrix() @ np.r_[v, 1.0])[2] for v in fender.vertices)
         assert abs(top - 0.3) < 1e-9
         home = robot.state().pose  # mesh frame
-        Rh = quaternion_to_matrix(home.orientation)
+        Rh = quat_to_matrix_many(home.orientation)
         face, _, _, dist = fender.project_many(home.position)
         assert abs(dist[0] - 0.05) < 2e-5  # the inverse kinematics stops within 1e-5 m
         np.testing.assert_allclose(Rh[:, 2], -fender.face_normals[face[0]], atol=1e-3)
@@ -89,8 +89,8 @@ def test_impedance_kernel_follows_the_law_as_defined():
     A = rng.normal(size=(7, 7))
     M = A @ A.T + 7 * np.eye(7)
     J, Jp = rng.normal(size=(6, 7)), rng.normal(size=(6, 7))
-    R = quaternion_to_matrix(rng.normal(size=4))
-    Rd = quaternion_to_matrix(rng.normal(size=4))
+    R = quat_to_matrix_many(rng.normal(size=4))
+    Rd = quat_to_matrix_many(rng.normal(size=4))
     n, q, qd, x, xd = (rng.normal(size=k) for k in (7, 7, 7, 3, 3))
     vd, ad, q0 = rng.normal(size=6), rng.normal(size=6), rng.normal(size=7)
     K, k0, dt = np.array([2500.0, 2500, 1200, 180, 180, 180]), 10.0, 0.001

@@ -14,7 +14,7 @@ from meshdmp.orientation import (
     orientation_setpoints,
     tool_orientation,
 )
-from meshdmp.rotations import matrix_to_quaternion, quaternion_angle, quaternion_to_matrix
+from meshdmp.rotations import quat_angle_many, quat_from_matrix_many, quat_to_matrix_many
 
 DT = 1e-3
 
@@ -39,7 +39,7 @@ def test_constant_normal_gives_constant_quaternion_with_z_into_surface():
     q = orientation_setpoints(np.zeros((200, 3)), n, DT)
     assert q.shape == (200, 4)
     np.testing.assert_allclose(q, np.tile(q[0], (200, 1)), atol=1e-12)
-    R = quaternion_to_matrix(q[0])
+    R = quat_to_matrix_many(q[0])
     np.testing.assert_allclose(R[:, 2], -n[0] / np.linalg.norm(n[0]), atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
 
@@ -50,7 +50,7 @@ def test_rotating_normal_about_fixed_axis_has_no_twist_about_tool_axis():
     angles = np.linspace(0.0, 1.2, 400)
     n = _rot_normals(axis, angles, [0.0, 0.0, 1.0])
     q = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=None)
-    R = quaternion_to_matrix(q)
+    R = quat_to_matrix_many(q)
     rel = Rotation.from_matrix(np.einsum("kji,kjl->kil", R[:-1], R[1:]))  # R_{k-1}^T R_k
     rv = rel.as_rotvec()  # in the body frame of k-1
     assert np.abs(rv[:, 2]).max() < 1e-12  # no rotation about the tool z axis
@@ -70,9 +70,9 @@ def test_precessing_normal_returns_with_no_net_twist():
     c = math.radians(30)
     n = np.stack([np.sin(c) * np.cos(phi), np.sin(c) * np.sin(phi), np.full_like(phi, np.cos(c))], 1)
     q = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=None)
-    R = quaternion_to_matrix(q)
+    R = quat_to_matrix_many(q)
     np.testing.assert_allclose(R[:, :, 2], -n, atol=1e-12)
-    assert quaternion_angle(q[0], q[-1]) < 1e-9  # periodic: no net twist
+    assert quat_angle_many(q[0], q[-1]) < 1e-9  # periodic: no net twist
     rv = Rotation.from_matrix(np.einsum("kji,kjl->kil", R[:-1], R[1:])).as_rotvec()
     dphi = phi[1] - phi[0]
     np.testing.assert_allclose(np.abs(rv[:, 2]), (1 - math.cos(c)) * dphi, rtol=2e-3)  # finite steps
@@ -87,7 +87,7 @@ def test_reference_frame_can_be_given_and_is_the_target_on_its_axis():
     z_ref = Rotation.from_quat(ref).as_matrix()[:, 2]
     n = np.tile(-z_ref, (10, 1))
     q = orientation_setpoints(np.zeros_like(n), n, DT, reference=ref)
-    assert quaternion_angle(q, np.tile(ref, (10, 1))).max() < 1e-12
+    assert quat_angle_many(q, np.tile(ref, (10, 1))).max() < 1e-12
 
 
 def test_turn_limiter_spreads_a_crease_over_the_travel_and_reports_it():
@@ -98,7 +98,7 @@ def test_turn_limiter_spreads_a_crease_over_the_travel_and_reports_it():
     n = np.tile([0.0, 0.0, 1.0], (n_s, 1))
     n[200:] = [math.sin(theta), 0.0, math.cos(theta)]
     res = tool_orientation(P, n, DT, cutoff_hz=None, max_curvature=kappa)
-    step = quaternion_angle(res.quaternions[1:], res.quaternions[:-1])
+    step = quat_angle_many(res.quaternions[1:], res.quaternions[:-1])
     assert step.max() == pytest.approx(kappa * v * DT, rel=1e-6)  # rate-limited
     k_end = 200 + math.ceil(theta / (kappa * v * DT))
     assert res.limited[200:k_end - 1].all() and not res.limited[:200].any()
@@ -133,7 +133,7 @@ def test_step_in_normal_decays_with_the_filter_time_constant():
     n[k0:] = [math.sin(theta), 0.0, math.cos(theta)]
     q = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=fc)
     target = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=None)
-    err = quaternion_angle(q, target)
+    err = quat_angle_many(q, target)
     assert err[:k0].max() < 1e-12
     k = np.arange(0, 400)
     expected = theta * (1 - alpha) ** (k + 1)  # the first filtered step already moves
@@ -151,7 +151,7 @@ def test_unit_norm_and_sign_continuity_on_random_normals_and_flips():
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
     assert (np.sum(q[1:] * q[:-1], axis=1) > 0).all()
     qr = orientation_setpoints(np.zeros_like(n), n, DT, cutoff_hz=None)
-    R = quaternion_to_matrix(qr)
+    R = quat_to_matrix_many(qr)
     unit = n / np.linalg.norm(n, axis=1, keepdims=True)
     np.testing.assert_allclose(R[:, :, 2], -unit, atol=1e-9)
 
@@ -173,14 +173,14 @@ def test_chunked_filter_equals_one_call_and_initial_is_respected():
     parts = np.vstack([f.update(n[:7]), f.update(n[7:150]), f.update(n[150:])])
     np.testing.assert_allclose(parts, whole, atol=1e-14)
     # the first output is one filter step away from the initial orientation, not a jump
-    assert quaternion_angle(whole[0], q0) < 0.1
+    assert quat_angle_many(whole[0], q0) < 0.1
 
 
 def test_matrix_quaternion_round_trip():
     rng = np.random.default_rng(3)
     R = Rotation.random(50, random_state=rng).as_matrix()
-    q = matrix_to_quaternion(R)
-    np.testing.assert_allclose(quaternion_to_matrix(q), R, atol=1e-12)
+    q = quat_from_matrix_many(R)
+    np.testing.assert_allclose(quat_to_matrix_many(q), R, atol=1e-12)
     np.testing.assert_allclose(
         np.abs(np.sum(q * Rotation.from_matrix(R).as_quat(), axis=1)), 1.0, atol=1e-12
     )

@@ -11,7 +11,7 @@ import pytest
 from meshdmp import MeshDMP, surfaces
 from meshdmp.limits import motion_peaks
 from meshdmp.orientation import tool_orientation
-from meshdmp.rotations import quaternion_angle, quaternion_to_matrix
+from meshdmp.rotations import quat_angle_many, quat_to_matrix_many
 from meshdmp.protocol.messages import DEFAULT_MAX_TOOL_CURVATURE
 
 DT = 1e-3
@@ -38,7 +38,7 @@ def _orient(m, tr, warm_up=0, **kw):
 
 def _twist_about_tool_axis(q1, q2):
     """Rotation of q2 relative to q1 about q1's tool z axis (rad), per row."""
-    R1, R2 = quaternion_to_matrix(q1), quaternion_to_matrix(q2)
+    R1, R2 = quat_to_matrix_many(q1), quat_to_matrix_many(q2)
     rel = np.einsum("kji,kjl->kil", R1, R2)  # R1^T R2, body frame of q1
     from scipy.spatial.transform import Rotation
 
@@ -56,13 +56,13 @@ def test_thirty_cycles_on_the_panel_come_back_with_no_twist(kind):
     c1 = np.arange(n1)
     c30 = c1 + 29 * n1
     twist = _twist_about_tool_axis(q[c1], q[c30])
-    pose = quaternion_angle(q[c1], q[c30])
+    pose = quat_angle_many(q[c1], q[c30])
     # the rollout's first cycle is itself a transient (up to 1.6e-4 m on the figure-8 over its
     # first 20 ms, 1e-6 m until 1.5 s): cycle 1's pose is compared where the positions
     # return to 1e-6 m; from cycle 2 on the positions repeat and so must the whole pose
     back = np.linalg.norm(tr.positions[c1] - tr.positions[c30], axis=1) < 1e-6
     assert back.sum() > n1 / 4
-    per = max(quaternion_angle(q[c1 + i * n1], q[c1 + (i + 1) * n1]).max()
+    per = max(quat_angle_many(q[c1 + i * n1], q[c1 + (i + 1) * n1]).max()
               for i in range(1, 29))
     print(f"\n{kind}: cycle 30 vs 1: twist about the tool axis {np.degrees(twist.max()):.2e} "
           f"deg; pose {pose[back].max():.2e} rad where the positions return "
@@ -104,7 +104,7 @@ def test_tool_turns_no_faster_than_the_smooth_surface_requires(name, period):
     tr = skill.rollout(m, duration=skill.period_, dt=DT)
     res = _orient(m, tr, max_curvature=DEFAULT_MAX_TOOL_CURVATURE)  # as the server plans
     q = res.quaternions
-    tool_rate = quaternion_angle(q[1:], q[:-1]) / DT
+    tool_rate = quat_angle_many(q[1:], q[:-1]) / DT
     Na = _analytic_normals(name, tr.positions)
     need = np.arctan2(np.linalg.norm(np.cross(Na[1:], Na[:-1]), axis=1),
                       np.sum(Na[1:] * Na[:-1], axis=1)) / DT
@@ -129,7 +129,7 @@ def test_panel_periodic_motion_peaks_are_reported_consistently():
     tr = skill.rollout(m, duration=skill.period_, dt=DT)
     res = _orient(m, tr)
     pk = motion_peaks(tr.t, tr.positions, res.quaternions, tr.velocities)
-    step = quaternion_angle(res.quaternions[1:], res.quaternions[:-1])
+    step = quat_angle_many(res.quaternions[1:], res.quaternions[:-1])
     assert pk.angle_step.value == pytest.approx(step.max(), rel=1e-6)
     assert pk.angular_speed.value == pytest.approx(step.max() / DT, rel=1e-6)
 
@@ -156,9 +156,9 @@ def test_no_millisecond_step_turns_the_tool_over_half_a_degree_on_the_car_panel(
     skill = MeshDMP().fit(m, t, X)
     tr = skill.rollout(m, duration=skill.period_, dt=DT)
     res = _orient(m, tr, max_curvature=100.0)
-    step = np.degrees(quaternion_angle(res.quaternions[1:], res.quaternions[:-1]))
+    step = np.degrees(quat_angle_many(res.quaternions[1:], res.quaternions[:-1]))
     face = tool_orientation(tr.positions, tr.normals, DT, cutoff_hz=None)
-    raw = np.degrees(quaternion_angle(face.quaternions[1:], face.quaternions[:-1]))
+    raw = np.degrees(quat_angle_many(face.quaternions[1:], face.quaternions[:-1]))
     speed = float(np.linalg.norm(tr.velocities, axis=1).max())
     print(f"\ncar panel, {speed:.2f} m/s: largest 1 ms tool turn {step.max():.3f} deg "
           f"(raw face normals, unfiltered: {raw.max():.2f} deg); limiter held "

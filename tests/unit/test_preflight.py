@@ -14,7 +14,7 @@ from meshdmp.cell import parse_cell
 from meshdmp.errors import CollisionError, UnreachableError
 from meshdmp.orientation import tool_orientation
 from meshdmp.preflight import preflight, spin_orientations
-from meshdmp.rotations import quaternion_to_matrix
+from meshdmp.rotations import quat_to_matrix_many
 
 DT = 0.001
 
@@ -77,7 +77,7 @@ def test_reachable_plan_reports_margins(flat):
 def test_spin_orientations_turn_about_the_tool_axis():
     _, _, Q = circle_plan([0.0, 0.0], duration=0.1)
     S = spin_orientations(Q, 0.7)
-    R0, R1 = quaternion_to_matrix(Q), quaternion_to_matrix(S)
+    R0, R1 = quat_to_matrix_many(Q), quat_to_matrix_many(S)
     np.testing.assert_allclose(R1[:, :, 2], R0[:, :, 2], atol=1e-12)
     cos = np.einsum("ij,ij->i", R0[:, :, 0], R1[:, :, 0])
     np.testing.assert_allclose(cos, math.cos(0.7), atol=1e-12)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from meshdmp.rotations import quaternion_angle
+from meshdmp.rotations import quat_angle_many
 from meshdmp.client.robot import (
     PAPER_STIFFNESS,
     Pose,
@@ -67,7 +67,7 @@ def test_rotation_step_converges_without_overshoot():
     r = SimulatedImpedanceRobot(initial_pose=Pose.of([0, 0, 0], IDENT))
     q = Rotation.from_rotvec([0.0, 0.0, 0.3]).as_quat()
     h = _run(r, [Pose.of([0, 0, 0], q)] * 400)
-    err = quaternion_angle(h["followed_orientation"], np.tile(q, (len(h["t"]), 1)))
+    err = quat_angle_many(h["followed_orientation"], np.tile(q, (len(h["t"]), 1)))
     assert err[-1] < 1e-4
     assert (np.diff(err[1:]) <= 1e-12).all()
 

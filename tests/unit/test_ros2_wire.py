@@ -112,9 +112,9 @@ def test_part_frame_to_base_frame_and_back():
     p, o = rng.normal(size=3), rng.normal(size=4)
     o /= np.linalg.norm(o)
     pb, ob = to_base_frame(part, p, o)
-    from meshdmp.rotations import quaternion_to_matrix
+    from meshdmp.rotations import quat_to_matrix_many
 
-    np.testing.assert_allclose(pb, quaternion_to_matrix(part.orientation) @ p + part.position,
+    np.testing.assert_allclose(pb, quat_to_matrix_many(part.orientation) @ p + part.position,
                                atol=1e-14)
     p2, o2 = to_part_frame(part, pb, ob)
     np.testing.assert_allclose(p2, p, atol=1e-14)

@@ -46,17 +46,17 @@ def test_convention_is_scalar_last_and_hamilton():
 def test_product_conjugate_and_rotate_match_scipy(rng):
     a, b = _random(rng), _random(rng)
     qa, qb = a.as_quat(), b.as_quat()
-    _same_rotation(rot.quaternion_multiply(qa, qb), (a * b).as_quat())
-    _same_rotation(rot.quaternion_conjugate(qa), a.inv().as_quat())
+    _same_rotation(rot.quat_multiply_many(qa, qb), (a * b).as_quat())
+    _same_rotation(rot.quat_conjugate_many(qa), a.inv().as_quat())
     v = rng.normal(size=(N, 3))
-    np.testing.assert_allclose(rot.quaternion_rotate(qa, v), a.apply(v), atol=1e-12)
+    np.testing.assert_allclose(rot.quat_rotate_many(qa, v), a.apply(v), atol=1e-12)
     # the kernels give what the array functions give, row by row
     for i in range(5):
         np.testing.assert_array_equal(rot.quat_multiply(qa[i], qb[i]),
-                                      rot.quaternion_multiply(qa[i], qb[i]))
-        np.testing.assert_array_equal(rot.quat_rotate(qa[i], v[i]), rot.quaternion_rotate(qa, v)[i])
+                                      rot.quat_multiply_many(qa[i], qb[i]))
+        np.testing.assert_array_equal(rot.quat_rotate(qa[i], v[i]), rot.quat_rotate_many(qa, v)[i])
     # broadcasting: one quaternion times many, leading axes kept
-    out = rot.quaternion_multiply(qa[0], qb.reshape(20, 10, 4))
+    out = rot.quat_multiply_many(qa[0], qb.reshape(20, 10, 4))
     assert out.shape == (20, 10, 4)
     _same_rotation(out.reshape(-1, 4), (a[0] * b).as_quat())
 
@@ -64,17 +64,17 @@ def test_product_conjugate_and_rotate_match_scipy(rng):
 def test_matrix_round_trips_match_scipy(rng):
     r = _random(rng)
     q = r.as_quat()
-    np.testing.assert_allclose(rot.quaternion_to_matrix(q), r.as_matrix(), atol=1e-12)
-    assert rot.quaternion_to_matrix(q[0]).shape == (3, 3)
+    np.testing.assert_allclose(rot.quat_to_matrix_many(q), r.as_matrix(), atol=1e-12)
+    assert rot.quat_to_matrix_many(q[0]).shape == (3, 3)
     # not normalised on input: normalised here
-    np.testing.assert_allclose(rot.quaternion_to_matrix(3.0 * q), r.as_matrix(), atol=1e-12)
-    back = rot.matrix_to_quaternion(r.as_matrix())
+    np.testing.assert_allclose(rot.quat_to_matrix_many(3.0 * q), r.as_matrix(), atol=1e-12)
+    back = rot.quat_from_matrix_many(r.as_matrix())
     assert (back[:, 3] >= 0).all()
     _same_rotation(back, q)
     # Shepperd's branches: near-half turns about each axis (trace <= 0)
     for axis in np.eye(3):
         rr = Rotation.from_rotvec(axis * (math.pi - 1e-3))
-        _same_rotation(rot.matrix_to_quaternion(rr.as_matrix()), rr.as_quat())
+        _same_rotation(rot.quat_from_matrix_many(rr.as_matrix()), rr.as_quat())
         np.testing.assert_allclose(rot.matrix_to_rotvec(rr.as_matrix()), rr.as_rotvec(),
                                    atol=1e-12)
 
@@ -82,10 +82,10 @@ def test_matrix_round_trips_match_scipy(rng):
 def test_exp_and_log_match_scipy(rng):
     r = _random(rng)
     rv = r.as_rotvec()  # scipy: angle in [0, pi]
-    _same_rotation(rot.rotvec_to_quaternion(rv), r.as_quat())
-    np.testing.assert_allclose(rot.quaternion_to_rotvec(r.as_quat()), rv, atol=1e-12)
+    _same_rotation(rot.quat_from_rotvec_many(rv), r.as_quat())
+    np.testing.assert_allclose(rot.quat_to_rotvec_many(r.as_quat()), rv, atol=1e-12)
     # either sign of the quaternion: the same rotation vector
-    np.testing.assert_allclose(rot.quaternion_to_rotvec(-r.as_quat()), rv, atol=1e-12)
+    np.testing.assert_allclose(rot.quat_to_rotvec_many(-r.as_quat()), rv, atol=1e-12)
     np.testing.assert_allclose(np.array([rot.matrix_to_rotvec(m) for m in r.as_matrix()]), rv,
                                atol=1e-10)
     # tiny angles: no cancellation (series branch of exp, 2 / w branch of log)
@@ -100,9 +100,9 @@ def test_angle_and_relative_rotvec_match_scipy(rng):
     a, b = _random(rng), _random(rng)
     ref = (b * a.inv()).magnitude()
     qa, qb = a.as_quat(), b.as_quat()
-    np.testing.assert_allclose(rot.quaternion_angle(qa, qb), ref, atol=1e-12)
-    np.testing.assert_allclose(rot.quaternion_angle(qa, -qb), ref, atol=1e-12)  # double cover
-    np.testing.assert_allclose(rot.relative_rotvec(qa, qb), (b * a.inv()).as_rotvec(), atol=1e-12)
+    np.testing.assert_allclose(rot.quat_angle_many(qa, qb), ref, atol=1e-12)
+    np.testing.assert_allclose(rot.quat_angle_many(qa, -qb), ref, atol=1e-12)  # double cover
+    np.testing.assert_allclose(rot.quat_relative_rotvec_many(qa, qb), (b * a.inv()).as_rotvec(), atol=1e-12)
     assert rot.quat_angle(qa[0], qb[0]) == pytest.approx(ref[0], abs=1e-12)
     # small angles to full precision (2 acos(q1.q2) would be off by ~1e-8 here)
     small = Rotation.from_rotvec([1e-9, 0, 0])
@@ -122,13 +122,31 @@ def test_relative_rotvec_either_sign_and_tiny_angles():
     q2 = Rotation.random(200, random_state=rng).as_quat()
     q2[::3] *= -1  # either sign
     expect = (Rotation.from_quat(q2) * Rotation.from_quat(q1).inv()).as_rotvec()
-    np.testing.assert_allclose(rot.relative_rotvec(q1, q2), expect, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(rot.relative_rotvec(q1, q2), axis=1),
-                               rot.quaternion_angle(q1, q2), atol=1e-12)
+    np.testing.assert_allclose(rot.quat_relative_rotvec_many(q1, q2), expect, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(rot.quat_relative_rotvec_many(q1, q2), axis=1),
+                               rot.quat_angle_many(q1, q2), atol=1e-12)
     tiny = Rotation.from_rotvec([1e-9, -2e-9, 3e-10]).as_quat()
-    np.testing.assert_allclose(rot.relative_rotvec(np.array([0, 0, 0, 1.0]), tiny),
+    np.testing.assert_allclose(rot.quat_relative_rotvec_many(np.array([0, 0, 0, 1.0]), tiny),
                                [1e-9, -2e-9, 3e-10], rtol=1e-6)
-    assert rot.relative_rotvec(q1[0], q1[0]) == pytest.approx(np.zeros(3), abs=1e-15)
+    assert rot.quat_relative_rotvec_many(q1[0], q1[0]) == pytest.approx(np.zeros(3), abs=1e-15)
+
+
+def test_angular_speed_is_the_relative_angle_over_the_time_step(rng):
+    # the finite-difference angular speed the bridge, motion_peaks and the operator page share
+    a, b = _random(rng), _random(rng)
+    qa, qb = a.as_quat(), b.as_quat()
+    dt = rng.uniform(1e-4, 1e-1, size=N)
+    ref = (b * a.inv()).magnitude() / dt
+    np.testing.assert_allclose(rot.angular_speed_many(qa, qb, dt), ref, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(rot.angular_speed_many(qa, -qb, dt), ref, rtol=1e-12, atol=1e-9)
+    assert rot.angular_speed(qa[3], qb[3], dt[3]) == rot.angular_speed_many(qa, qb, dt)[3]
+    # a timed sequence: one rad/s about z, sampled unevenly
+    t = np.cumsum(rng.uniform(1e-3, 2e-3, size=50))
+    Q = Rotation.from_rotvec(np.outer(t, [0.0, 0.0, 1.0])).as_quat()
+    np.testing.assert_allclose(rot.angular_speed_many(Q[:-1], Q[1:], np.diff(t)), 1.0, rtol=1e-9)
+    # the kernel of the relative rotation vector is the array function's row
+    np.testing.assert_array_equal(rot.quat_relative_rotvec(qa[0], qb[0]),
+                                  rot.quat_relative_rotvec_many(qa, qb)[0])
 
 
 def test_slerp_matches_scipy_on_the_shorter_arc(rng):
@@ -137,17 +155,17 @@ def test_slerp_matches_scipy_on_the_shorter_arc(rng):
     t = rng.uniform(0, 1, N)
     ref = np.array([Slerp([0.0, 1.0], Rotation.concatenate([a[i], b[i]]))(t[i]).as_quat()
                     for i in range(N)])
-    out = rot.quaternion_slerp(qa, qb, t)
+    out = rot.quat_slerp_many(qa, qb, t)
     _same_rotation(out, ref, atol=1e-10)
     # the other sign of the end gives the same path (shorter arc), in q0's hemisphere
-    np.testing.assert_allclose(rot.quaternion_slerp(qa, -qb, t), out, atol=1e-12)
+    np.testing.assert_allclose(rot.quat_slerp_many(qa, -qb, t), out, atol=1e-12)
     assert (np.sum(out * qa, axis=1) >= 0).all()
     # end points
-    np.testing.assert_allclose(rot.quaternion_slerp(qa, qb, 0.0), qa, atol=1e-12)
-    _same_rotation(rot.quaternion_slerp(qa, qb, 1.0), qb, atol=1e-12)
+    np.testing.assert_allclose(rot.quat_slerp_many(qa, qb, 0.0), qa, atol=1e-12)
+    _same_rotation(rot.quat_slerp_many(qa, qb, 1.0), qb, atol=1e-12)
     # constant angular rate: the angle from q0 grows linearly with the fraction
-    ang = rot.quaternion_angle(qa, qb)
-    np.testing.assert_allclose(rot.quaternion_angle(qa, out), t * ang, atol=1e-9)
+    ang = rot.quat_angle_many(qa, qb)
+    np.testing.assert_allclose(rot.quat_angle_many(qa, out), t * ang, atol=1e-9)
     # nearly equal rotations: linear branch, still unit and between them
     q1 = (Rotation.from_rotvec([1e-8, 0, 0]) * a[0]).as_quat()
     mid = rot.quat_slerp(qa[0], q1, 0.5)
@@ -157,9 +175,9 @@ def test_slerp_matches_scipy_on_the_shorter_arc(rng):
 
 def test_bad_shapes_are_refused():
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 4\)"):
-        rot.quaternion_to_matrix(np.zeros((5, 3)))
+        rot.quat_to_matrix_many(np.zeros((5, 3)))
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 3, 3\)"):
-        rot.matrix_to_quaternion(np.zeros(3))
+        rot.quat_from_matrix_many(np.zeros(3))
 
 
 _component = st.floats(-1.0, 1.0, allow_nan=False)
