@@ -22,7 +22,8 @@ from .errors import (
 )
 from .geodesic import CacheStats, GeodesicCache, GeodesicStructure, build_structure
 from .io import load_mesh
-from .mesh import Mesh, SurfacePoint
+from .mesh import Mesh
+from .surface_point import SurfacePoint
 
 __all__ = [
     "CacheStats",

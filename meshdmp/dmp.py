@@ -83,8 +83,9 @@ from . import _rollout_fast as RF
 from .demonstration import Demonstration, FitReport, prepare_demonstration
 from .errors import SkillError
 from .geodesic import pack
-from .mesh import Mesh, SurfacePoint
+from .mesh import Mesh
 from .moving import CentreTrack, into_face
+from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:
     from ._windows import Windows

@@ -24,15 +24,15 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable, Protocol
 
 import numpy as np
 
 from .errors import GeodesicError, OffSurfaceError
+from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:  # pragma: no cover
     from ._windows import Windows
-    from .mesh import Mesh, SurfacePoint
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
 _ON_EDGE = 1e-9
@@ -47,6 +47,67 @@ WINDOWS_PER_VERTEX = 24
 _NEIGHBOUR_CELLS = tuple(
     (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
 )
+
+
+class MeshGeometry(Protocol):
+    """What the structures and their cache read of a mesh (:class:`meshdmp.mesh.Mesh` is one):
+    its arrays, a few lengths, and the projection of a point onto it.  Defined here, on the
+    reading side, so that this module does not import the mesh's (which builds a cache).
+
+    Attributes
+    ----------
+    vertices : array, shape (n, 3)
+    faces : array, shape (m, 3)
+    adjacency : array, shape (m, 3)
+        The face across the edge opposite each corner, -1 on the boundary.
+    face_normals : array, shape (m, 3)
+    face_frames : array, shape (m, 2, 3)
+        Each face's in-plane orthonormal axes.
+    face_coords : array, shape (m, 3, 2)
+        Each face's corners in its own frame.
+    face_areas : array, shape (m,)
+    vertex_faces : tuple of three arrays
+        ``(start (n + 1,), faces (3m,), local index (3m,))``: the faces around each vertex.
+    pseudo_source_vertices : array, shape (n,) bool
+        The saddle and boundary vertices a shortest path may bend at.
+    diagonal, mean_edge_length, max_edge_length : float
+    name : str
+    """
+
+    @property
+    def vertices(self) -> np.ndarray: ...
+    @property
+    def faces(self) -> np.ndarray: ...
+    @property
+    def adjacency(self) -> np.ndarray: ...
+    @property
+    def face_normals(self) -> np.ndarray: ...
+    @property
+    def face_frames(self) -> np.ndarray: ...
+    @property
+    def face_coords(self) -> np.ndarray: ...
+    @property
+    def face_areas(self) -> np.ndarray: ...
+    @property
+    def vertex_faces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    @property
+    def pseudo_source_vertices(self) -> np.ndarray: ...
+    @property
+    def diagonal(self) -> float: ...
+    @property
+    def mean_edge_length(self) -> float: ...
+    @property
+    def max_edge_length(self) -> float: ...
+    @property
+    def name(self) -> str: ...
+
+    def surface_point(self, p: Any) -> SurfacePoint:
+        """``p`` as a :class:`SurfacePoint` (a 3-D point projected onto the surface)."""
+        ...
+
+    def project(self, x: Any) -> SurfacePoint:
+        """The closest surface point to ``x`` (3,)."""
+        ...
 
 
 @dataclass
@@ -75,7 +136,7 @@ class GeodesicStructure:
     build_seconds : float
     """
 
-    centre: "SurfacePoint"
+    centre: SurfacePoint
     radius: float
     vertex_distance: np.ndarray
     covered: np.ndarray
@@ -121,7 +182,7 @@ def pack(structures) -> "Windows":
     )
 
 
-def _centre_faces(mesh: "Mesh", centre: "SurfacePoint"):
+def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
     """The faces holding the centre (one inside a face, two on an edge, the fan at a
     vertex), each with the centre's barycentric coordinates in it and the transport
     (3, 3) from its plane to the centre's face plane: hinge rotations across the
@@ -154,7 +215,7 @@ def _local_opposite(F: np.ndarray, f: int, g: int) -> int:
     return int(np.flatnonzero(~np.isin(F[f], F[g]))[0])
 
 
-def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf) -> GeodesicStructure:
+def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np.inf) -> GeodesicStructure:
     """Build the exact geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
 
     The windows and the exact vertex distances (:func:`meshdmp._windows.propagate`),
@@ -164,7 +225,8 @@ def build_structure(mesh: "Mesh", centre: "SurfacePoint", radius: float = np.inf
 
     Parameters
     ----------
-    mesh : Mesh
+    mesh : MeshGeometry
+        A :class:`meshdmp.mesh.Mesh`, or anything with its arrays (:class:`MeshGeometry`).
     centre : SurfacePoint
     radius : float
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
@@ -279,7 +341,7 @@ class GeodesicCache:
     the patch it works on.
     """
 
-    mesh: "Mesh"
+    mesh: MeshGeometry
     tolerance: float | None = None
     max_bytes: int = 512 * 2**20
     default_radius: float | None = None
@@ -307,7 +369,7 @@ class GeodesicCache:
         assert self.tolerance is not None
         return float(self.tolerance)
 
-    def key(self, centre: "SurfacePoint") -> tuple:
+    def key(self, centre: SurfacePoint) -> tuple:
         """The grid cell of ``centre``'s position (cells of size ``tolerance``)."""
         x, y, z = centre.position.tolist()
         t = self.tolerance
@@ -329,7 +391,7 @@ class GeodesicCache:
         self._insert(k, s)
         return s
 
-    def _lookup(self, k: tuple, c: "SurfacePoint"):
+    def _lookup(self, k: tuple, c: SurfacePoint):
         """The entry for key ``k``, or for a neighbouring grid cell whose centre lies
         within ``tolerance`` of ``c`` (two centres that close may round to adjacent
         cells).  Call with the lock held.  Returns ``(key, structure or None)``."""
@@ -343,7 +405,7 @@ class GeodesicCache:
                 return k2, s
         return k, None
 
-    def for_point(self, y: "SurfacePoint", centre) -> GeodesicStructure:
+    def for_point(self, y: SurfacePoint, centre) -> GeodesicStructure:
         """A structure towards ``centre`` that covers the face of ``y``: the cached one
         if it does, else one built (or rebuilt) with a radius large enough."""
         c = self.mesh.surface_point(centre)
@@ -368,7 +430,7 @@ class GeodesicCache:
                 )
             radius = 2.0 * s.radius if s.radius < self.mesh.diagonal * 2 else np.inf
 
-    def recent(self, centre: "SurfacePoint") -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None":
+    def recent(self, centre: SurfacePoint) -> "tuple[SurfacePoint, GeodesicStructure, np.ndarray, np.ndarray, np.ndarray] | None":
         """``(centre, structure, centre's (x, y, z, face), *structure.buffers)`` for the structure :meth:`for_point`
         last returned, if it was for this very ``centre`` object and no entry has changed
         since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
@@ -379,7 +441,7 @@ class GeodesicCache:
             return r
         return None
 
-    def _remember(self, c: "SurfacePoint", s: GeodesicStructure) -> None:
+    def _remember(self, c: SurfacePoint, s: GeodesicStructure) -> None:
         self.last_used = (c, s, np.array([c.position[0], c.position[1], c.position[2], float(c.face)]), *s.buffers)
 
     def _retire(self, s: GeodesicStructure) -> None:

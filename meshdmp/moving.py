@@ -24,7 +24,8 @@ from . import _kernels as K
 from . import _rollout_fast as RF
 from .errors import GeodesicError, SkillError
 from .geodesic import pack
-from .mesh import Mesh, SurfacePoint
+from .mesh import Mesh
+from .surface_point import SurfacePoint
 
 
 #: barycentric share by which a centre on a vertex or an edge is moved into its face

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh, SurfacePoint
+from .mesh import Mesh
+from .surface_point import SurfacePoint
 
 __all__ = ["first_hit"]
 

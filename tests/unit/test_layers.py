@@ -2,15 +2,17 @@
 -> L0 core (README "Layout").
 
 Every module of the package is parsed (no import runs) and every import in it is counted: at
-module level, inside functions and under ``if TYPE_CHECKING`` (those are left out of the cycle
-check only, since they never run). The rules:
+module level, inside functions and under ``if TYPE_CHECKING`` (which never runs, yet says the
+module needs the other to be read: two modules that name each other's types are one module in
+two files, so those imports count for cycles too). The rules:
 
 - ``layer``: core (``meshdmp/*.py``) imports nothing above it; protocol imports only core;
   server imports neither client nor apps; client imports neither server nor apps;
 - ``library``: a heavy library stays in the layers it serves (pyproject says which: zenoh/mcap
   not in the core, matplotlib and the Foxglove schema checks only in apps, pybullet and viser
   only in the client and apps, python-fcl only in the core's clearance check);
-- ``cycle``: no import cycle among modules (function-level imports included);
+- ``cycle``: no import cycle among modules (function-level and ``TYPE_CHECKING`` imports
+  included);
 - ``private-name``: no ``from m import _x`` from another module, no ``m._x`` on an imported
   module, no ``obj._x`` on an object other than ``self``/``cls`` unless this module defines
   ``_x`` itself (a few library idioms are allowed below, each with its reason);
@@ -235,7 +237,7 @@ def find_cycles(mods: dict[str, Module]) -> list[list[str]]:
     graph: dict[str, set[str]] = defaultdict(set)
     for mod in mods.values():
         for imp in mod.imports:
-            if not imp.type_checking and imp.target in mods:
+            if imp.target in mods:
                 graph[mod.name].add(imp.target)
     index: dict[str, int] = {}
     low: dict[str, int] = {}
@@ -300,8 +302,9 @@ def check_cycles(mods: dict[str, Module]) -> Iterator[Violation]:
     for cycle in find_cycles(mods):
         steps = []
         for a, b in zip(cycle, cycle[1:]):
-            line = min(i.line for i in mods[a].imports if i.target == b and not i.type_checking)
-            steps.append(f"{a} ({mods[a].rel}:{line}) -> {b}")
+            edge = min((i for i in mods[a].imports if i.target == b), key=lambda i: (i.type_checking, i.line))
+            only_typing = ", TYPE_CHECKING" if edge.type_checking else ""
+            steps.append(f"{a} ({mods[a].rel}:{edge.line}{only_typing}) -> {b}")
         first = mods[cycle[0]]
         line = min(i.line for i in first.imports if i.target == cycle[1])
         yield first.violation(line, "cycle", "; ".join(steps))
@@ -531,7 +534,7 @@ def test_the_checker_reports_each_kind_of_violation(bad_tree):
     ]
 
 
-def test_type_checking_imports_count_for_layers_but_not_for_cycles(tmp_path):
+def test_type_checking_imports_count_for_layers_and_for_cycles(tmp_path):
     files = {
         "meshdmp/__init__.py": "",
         "meshdmp/io.py": ("from typing import TYPE_CHECKING\n"
@@ -546,4 +549,10 @@ def test_type_checking_imports_count_for_layers_but_not_for_cycles(tmp_path):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text(text)
     found = violations(tmp_path)
-    assert [(v.path, v.line, v.rule) for v in found] == [("meshdmp/io.py", 4, "layer")]
+    # io -> mesh only for the type checker, mesh -> io at run time: still a circle (the
+    # mesh <-> geodesic one this rule was written for); and the layer rule sees gui
+    assert [(v.path, v.line, v.rule) for v in found] == [("meshdmp/io.py", 3, "cycle"),
+                                                         ("meshdmp/io.py", 4, "layer")]
+    cycle = next(v.message for v in found if v.rule == "cycle")
+    assert cycle == ("meshdmp.io (meshdmp/io.py:3, TYPE_CHECKING) -> meshdmp.mesh; "
+                     "meshdmp.mesh (meshdmp/mesh.py:1) -> meshdmp.io")
