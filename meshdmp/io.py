@@ -4,7 +4,7 @@
 PLY, OFF or GLB file with trimesh (no processing: trimesh's ``process=True``
 merges vertices with its own tolerance and hides what the file held);
 :func:`load_mesh` reads a file and builds a :class:`meshdmp.Mesh`, which cleans
-and validates it (:func:`meshdmp._validate.clean_mesh`).
+and validates it (:func:`meshdmp._cleaning.clean_mesh`).
 
 Every failure is a :class:`~meshdmp.errors.MeshFileError` (an
 ``InvalidMeshError``, so a ``ValueError``) naming the file and what to do: a
@@ -219,7 +219,7 @@ def load_mesh(path: str | os.PathLike, *, repair: bool = False, units: str = "m"
         An ``.stl``, ``.obj``, ``.ply``, ``.off`` or ``.glb`` file.
     repair : bool
         Apply the documented repairs (slivers, non-manifold edges, pinched
-        vertices, largest component, small holes filled); see :mod:`meshdmp._validate`.
+        vertices, largest component, small holes filled); see :mod:`meshdmp._cleaning`.
     units : str
         The file's length unit (:data:`UNITS`); the vertices are scaled to metres before
         the mesh is built, so every length in ``kwargs`` is in metres.

@@ -1,6 +1,6 @@
 """Triangle meshes as discrete manifolds (paper §II–III-B).
 
-:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._validate`),
+:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._cleaning`),
 then answers the operators MeshDMP needs:
 
 =====================  ==========================================================
@@ -77,7 +77,7 @@ class Mesh:
         Also apply the documented repairs (split pinched vertices, drop slivers
         and faces on non-manifold edges, keep the largest component, fill small
         holes); see
-        :func:`meshdmp._validate.clean_mesh`.
+        :func:`meshdmp._cleaning.clean_mesh`.
     name : str
     offset_tolerance : float, optional
         Largest distance from the surface at which :meth:`project` accepts a point
@@ -102,7 +102,7 @@ class Mesh:
         if validate:
             # lazy: cleaning needs scipy.sparse and scipy.spatial (~0.6 s to import, as long as
             # the rest of `import meshdmp`), which a client or `meshdmp --help` never uses
-            from ._validate import clean_mesh
+            from ._cleaning import clean_mesh
 
             V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
         else:
