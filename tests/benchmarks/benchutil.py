@@ -12,6 +12,8 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from measurements import record_table
+
 import numpy as np
 
 #: repetitions of each timed measurement (median reported); ``MESHDMP_BENCH_REPEAT`` overrides
@@ -70,19 +72,31 @@ def fmt_bytes(n: float) -> str:
     return f"{int(n)} B"
 
 
-def print_table(title: str, headers: Sequence[str], rows: Sequence[Sequence], notes: Sequence[str] = ()) -> None:
-    """Print a Markdown table (so it can be pasted into the README as is)."""
+def markdown_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
+    """``headers`` and ``rows`` as a Markdown table, columns padded to equal width."""
     cells = [[str(c) for c in r] for r in rows]
     widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+    out = [line(headers), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    out += [line(r) for r in cells]
+    return "\n".join(out)
+
+
+def print_table(title: str, headers: Sequence[str], rows: Sequence[Sequence], notes: Sequence[str] = ()) -> None:
+    """Print a Markdown table with its notes.
+
+    With ``MESHDMP_MEASUREMENTS`` set (``1``: ``docs/measurements.md``; or a path) the
+    table is also recorded on that generated page, stamped with the command, the commit
+    and the machine (:mod:`measurements`); ``make measurements`` runs the benchmarks
+    that feed it.
+    """
+    table = markdown_table(headers, rows)
     print(f"\n### {title}\n")
-    print(line(headers))
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for r in cells:
-        print(line(r))
+    print(table)
     for n in notes:
         print(f"\n{n}")
     print(flush=True)
+    record_table(title, table, notes)
 
 
 def verdict(ok: bool) -> str:
