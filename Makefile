@@ -81,13 +81,17 @@ test: $(STAMP) $(ROS2_STAMP) chromium postgresql typecheck
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server
 # ([tool.mypy] in pyproject.toml). mypy cannot follow the package-dir mapping of the editable
-# install (meshdmp.protocol is protocol/, ...), so the package is laid out as installed, as
-# symlinks under .typecheck/ (rebuilt each run: new files are seen).
+# install (meshdmp.protocol is protocol/, ...), so it checks the package as setuptools lays it
+# out: a strict editable build (PEP 660) writes build/__editable__.meshdmp-VERSION-py3-none-any/,
+# the installed tree as links to the sources, from pyproject's packages, package-dir and
+# package-data alone (rebuilt each run: new files are seen, a subpackage missing from
+# `packages` fails here as it would fail installed; error paths are links that open the sources).
 typecheck: $(STAMP)
-	rm -rf .typecheck && mkdir -p .typecheck/meshdmp
-	for f in meshdmp/*; do ln -s ../../$$f .typecheck/meshdmp/; done
-	for p in protocol server client; do ln -s ../../$$p .typecheck/meshdmp/$$p; done
-	$(VENV)/bin/mypy
+	rm -rf .typecheck build/__editable__.meshdmp-* && mkdir .typecheck
+	$(VENV)/bin/python -c "import setuptools.build_meta as b; \
+	  b.build_editable('.typecheck', {'editable_mode': 'strict'})" >.typecheck/build.log 2>&1 \
+	  || { cat .typecheck/build.log; exit 1; }
+	MYPYPATH="$$(echo build/__editable__.meshdmp-*)" $(VENV)/bin/mypy
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks

@@ -22,6 +22,7 @@ COPY meshdmp/ meshdmp/
 COPY protocol/ protocol/
 COPY server/ server/
 COPY client/ client/
+COPY apps/ apps/
 # OFFLINE=1: only the wheelhouse (pip fails naming what is missing); else the index too
 RUN if [ "$OFFLINE" = 1 ]; then set -- --no-index; fi \
     && python -m venv /opt/meshdmp \

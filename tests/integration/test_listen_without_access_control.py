@@ -1,6 +1,6 @@
 """`meshdmp serve` and `meshdmp router` without access control: they refuse to listen
 beyond loopback unless ``--insecure``, before opening anything, and say on loopback that
-access control is off (meshdmp/apps/serve.py ``check_access_control``). Without TLS the
+access control is off (apps/serve.py ``check_access_control``). Without TLS the
 server, router, bridge and page refuse plain links off loopback the same way
 (meshdmp/protocol/zconfig.py ``check_link_security``).
 

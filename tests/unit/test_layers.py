@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ast
 import re
+import tomllib
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -37,13 +38,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: source folder -> import name (pyproject's [tool.setuptools.package-dir])
-PACKAGE_DIRS = {
-    "meshdmp": "meshdmp",
-    "protocol": "meshdmp.protocol",
-    "server": "meshdmp.server",
-    "client": "meshdmp.client",
-}
+
+def package_dirs(root: Path = ROOT) -> dict[str, str]:
+    """Source folder -> import name, read from pyproject's ``[tool.setuptools.package-dir]``
+    (the one place the mapping is written)."""
+    with open(root / "pyproject.toml", "rb") as f:
+        mapping = tomllib.load(f)["tool"]["setuptools"]["package-dir"]
+    return {folder: name for name, folder in mapping.items()}
+
+
+#: source folder -> import name
+PACKAGE_DIRS = package_dirs()
 
 LAYERS = ("core", "protocol", "server", "client", "apps")
 
@@ -81,7 +86,7 @@ ALLOWED_PRIVATE_ATTRIBUTES = {
     "_fields": "namedtuple's documented API",
     "_make": "namedtuple's documented API",
     "_exit": "os._exit: leave a forked child without running the parent's atexit handlers",
-    # argparse has no public way to list a parser's options (meshdmp/apps/cli.py's
+    # argparse has no public way to list a parser's options (apps/cli.py's
     # negative_values reads them to take `--centre -0.1,2,3` as typed)
     "_actions": "argparse: a parser's actions (no public accessor)",
     "_SubParsersAction": "argparse: the class of add_subparsers()' action (no public name)",
@@ -149,7 +154,7 @@ def discover(root: Path, package_dirs: dict[str, str] = PACKAGE_DIRS) -> dict[st
             if rel[-1] == "__init__":
                 rel = rel[:-1]
             name = ".".join((prefix, *rel))
-            if layer_of(name) != layer_of(prefix) and not (prefix == "meshdmp" and rel[0] == "apps"):
+            if layer_of(name) != layer_of(prefix):
                 raise AssertionError(f"{path}: {name} would not be installed from this folder "
                                      f"(pyproject's package-dir)")
             if name in found:  # e.g. meshdmp/protocol/x.py would shadow protocol/x.py
@@ -453,8 +458,8 @@ BAD_TREE = {
     ),
     "meshdmp/_kernels.py": "def kernel():\n    pass\ndef _helper():\n    pass\n",
     "meshdmp/rotations.py": "def slerp(a, b, t):\n    return a\n",
-    "meshdmp/apps/__init__.py": "",
-    "meshdmp/apps/plots.py": "import matplotlib\nfrom meshdmp.client import bridge\n",
+    "apps/__init__.py": "",
+    "apps/plots.py": "import matplotlib\nfrom meshdmp.client import bridge\n",
     "protocol/__init__.py": "",
     "protocol/keys.py": "from meshdmp.server import service\nimport matplotlib.pyplot\n",
     "server/__init__.py": "",
@@ -513,7 +518,7 @@ def test_the_checker_reports_each_kind_of_violation(bad_tree):
     # nothing the synthetic tree does right is reported: the core's own private module, the
     # class's own attribute, namedtuple's _replace, matplotlib in apps, viser/pybullet in the
     # client, slerp inside rotations
-    allowed_lines = {("meshdmp/mesh.py", 2), ("meshdmp/mesh.py", 5), ("meshdmp/apps/plots.py", 1),
+    allowed_lines = {("meshdmp/mesh.py", 2), ("meshdmp/mesh.py", 5), ("apps/plots.py", 1),
                      ("client/bridge.py", 1), ("client/bridge.py", 2), ("meshdmp/rotations.py", 1)}
     wrong = [v for v in found if (v.path, v.line) in allowed_lines]
     assert not wrong, "\n".join(map(str, wrong))
@@ -524,7 +529,7 @@ def test_the_checker_reports_each_kind_of_violation(bad_tree):
     # client.bridge -> apps.plots, each with the lines of its imports
     cycles = sorted(v.message for v in found if v.rule == "cycle")
     assert cycles == [
-        "meshdmp.apps.plots (meshdmp/apps/plots.py:2) -> meshdmp.client.bridge; "
+        "meshdmp.apps.plots (apps/plots.py:2) -> meshdmp.client.bridge; "
         "meshdmp.client.bridge (client/bridge.py:3) -> meshdmp.apps.plots",
         "meshdmp.dmp (meshdmp/dmp.py:1) -> meshdmp.mesh; "
         "meshdmp.mesh (meshdmp/mesh.py:7) -> meshdmp.dmp",

@@ -75,7 +75,7 @@ def register(subparsers) -> None:
 
 
 def _add_ros2_arguments(p: argparse.ArgumentParser) -> None:
-    """The ROS 2 options (meshdmp/apps/bridge_ros2.py acts on them)."""
+    """The ROS 2 options (apps/bridge_ros2.py acts on them)."""
     g = p.add_argument_group(
         "ROS 2 (rmw_zenoh)",
         "Publish on, or drive a robot through, a ROS 2 graph that uses rmw_zenoh (ROS 2 Jazzy "

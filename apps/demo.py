@@ -350,7 +350,7 @@ def main(args: argparse.Namespace | None = None) -> int:
                   f"{cfg.surface_tolerance * 1e3:g} mm from the surface; jitter buffer "
                   f"{cfg.prebuffer * 1e3:g} ms"
                   + (f"; the loop may run up to {cfg.max_lateness:g} s late (the arm's physics "
-                     "runs inside the tick: see meshdmp/apps/demo.py)" if sim else ""))
+                     "runs inside the tick: see apps/demo.py)" if sim else ""))
             checks: list[Any] = []
             if sim:
                 from meshdmp.cell import load_cell
