@@ -44,7 +44,7 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium postgresql debootstrap docker-check lock
+.PHONY: setup demo test bench measurements typecheck chromium postgresql debootstrap docker-check lock
 setup: $(STAMP) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -95,6 +95,15 @@ typecheck: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks
+
+# docs/measurements.md, the generated page of measured tables: these benchmarks print their tables
+# and write each onto the page, stamped with the command, the commit and the machine
+# (tests/benchmarks/measurements.py). Run it on a quiet machine. Any other benchmark adds its
+# tables the same way: MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_X.py
+MEASUREMENTS := table1 exact_log_accuracy log_query scaling moving_centre rollout fit_recording \
+  plan_orientation preflight plan_wire service service_load bridge iiwa mesh_repair
+measurements: $(STAMP)
+	MESHDMP_MEASUREMENTS=1 $(VENV)/bin/python -m pytest -q -s $(MEASUREMENTS:%=tests/benchmarks/bench_%.py)
 
 # the image, the compose stack and a stream to the bridge in real containers (needs a Docker
 # engine; not part of `make test`): docker/check.sh, its output in docker/README.md
