@@ -73,8 +73,11 @@ def fmt_bytes(n: float) -> str:
 
 
 def markdown_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
-    """``headers`` and ``rows`` as a Markdown table, columns padded to equal width."""
-    cells = [[str(c) for c in r] for r in rows]
+    """``headers`` and ``rows`` as a Markdown table, columns padded to equal width (a ``|``
+    inside a cell, as in ``|Log_a(g)|``, escaped so that it does not split the cell)."""
+    cell = lambda c: str(c).replace("|", "\\|")  # noqa: E731
+    headers = [cell(h) for h in headers]
+    cells = [[cell(c) for c in r] for r in rows]
     widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
     out = [line(headers), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
