@@ -63,8 +63,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .rotations import matrix_to_quaternion, quat_angle, quat_from_matrix, quat_slerp, \
-    quaternion_to_matrix
+from .rotations import quat_angle, quat_from_matrix, quat_from_matrix_into, quat_slerp_into, \
+    quat_to_matrix, quat_to_matrix_into
 
 __all__ = [
     "OrientationFilter",
@@ -107,33 +107,40 @@ def filter_alpha(dt: float, cutoff_hz: float | None) -> float:
 
 
 @_jit
-def _transport_x(x, z_prev, z):
-    """Carry x (unit, orthogonal to z_prev) by the minimal rotation z_prev -> z."""
-    c = z_prev[0] * z[0] + z_prev[1] * z[1] + z_prev[2] * z[2]
+def _target_orientation_into(x_ref, z_ref, z, m, q):
+    """Target frame for tool axis ``z`` (3,): the reference frame (``x_ref``, ``z_ref``)
+    turned minimally onto ``z``, written into ``q`` (4,) (``m`` (3, 3) scratch).
+
+    ``x_ref`` is carried by the minimal rotation ``z_ref -> z`` (Rodrigues,
+    ``R = I + [v]x + [v]x^2 / (1 + c)``, ``v = z_ref x z``; at the antipode the half turn
+    about ``x_ref`` keeps it), re-orthogonalised against ``z`` and normalised. Scalar
+    arithmetic: a step allocates nothing."""
+    z0, z1, z2 = z[0], z[1], z[2]
+    r0, r1, r2 = z_ref[0], z_ref[1], z_ref[2]
+    x0, x1, x2 = x_ref[0], x_ref[1], x_ref[2]
+    c = r0 * z0 + r1 * z1 + r2 * z2
     if c > -1.0 + 1e-9:
-        # R = I + [v]x + [v]x^2 / (1 + c), v = z_prev x z
-        v = np.cross(z_prev, z)
-        vx = np.cross(v, x)
-        x_new = x + vx + np.cross(v, vx) / (1.0 + c)
-    else:
-        # antipodal: half turn about x keeps x
-        x_new = x.copy()
-    # re-orthogonalise against z (rounding) and normalise
-    x_new = x_new - (x_new[0] * z[0] + x_new[1] * z[1] + x_new[2] * z[2]) * z
-    nx = math.sqrt(x_new[0] ** 2 + x_new[1] ** 2 + x_new[2] ** 2)
-    return x_new / nx
+        v0, v1, v2 = r1 * z2 - r2 * z1, r2 * z0 - r0 * z2, r0 * z1 - r1 * z0
+        w0, w1, w2 = v1 * x2 - v2 * x1, v2 * x0 - v0 * x2, v0 * x1 - v1 * x0
+        u0, u1, u2 = v1 * w2 - v2 * w1, v2 * w0 - v0 * w2, v0 * w1 - v1 * w0
+        cc = 1.0 + c
+        x0, x1, x2 = x0 + w0 + u0 / cc, x1 + w1 + u1 / cc, x2 + w2 + u2 / cc
+    d = x0 * z0 + x1 * z1 + x2 * z2
+    x0, x1, x2 = x0 - d * z0, x1 - d * z1, x2 - d * z2
+    nx = math.sqrt(x0 ** 2 + x1 ** 2 + x2 ** 2)
+    x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+    m[0, 0], m[1, 0], m[2, 0] = x0, x1, x2
+    m[0, 1], m[1, 1], m[2, 1] = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+    m[0, 2], m[1, 2], m[2, 2] = z0, z1, z2
+    quat_from_matrix_into(m, q)
 
 
 @_jit
 def _target_orientation(x_ref, z_ref, z, m):
-    """Target frame for tool axis z: the reference frame turned minimally onto z."""
-    x = _transport_x(x_ref, z_ref, z)
-    y = np.cross(z, x)
-    for r in range(3):
-        m[r, 0] = x[r]
-        m[r, 1] = y[r]
-        m[r, 2] = z[r]
-    return quat_from_matrix(m)
+    """:func:`_target_orientation_into`, returning a new (4,) array."""
+    q = np.empty(4)
+    _target_orientation_into(x_ref, z_ref, z, m, q)
+    return q
 
 
 @_jit
@@ -144,23 +151,75 @@ def _setpoints_kernel(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_c
     limited = np.zeros(n, dtype=np.bool_)
     q_lim = q_lim0.copy()
     q = q_state.copy()
+    q_raw = np.empty(4)
     m = np.empty((3, 3))
     for k in range(n):
-        q_raw = _target_orientation(x_ref, z_ref, z_axes[k], m)
+        _target_orientation_into(x_ref, z_ref, z_axes[k], m, q_raw)
         if max_curvature > 0.0:
             ang = quat_angle(q_lim, q_raw)
             allow = max_curvature * steps[k]
             if ang > allow + 1e-12:
-                q_lim = quat_slerp(q_lim, q_raw, allow / ang)
+                quat_slerp_into(q_lim, q_raw, allow / ang, q_lim)
                 limited[k] = True
                 lag[k] = ang - allow
             else:
-                q_lim = quat_slerp(q_lim, q_raw, 1.0)
+                quat_slerp_into(q_lim, q_raw, 1.0, q_lim)
         else:
-            q_lim = q_raw
-        q = quat_slerp(q, q_lim, alpha)
-        out[k] = q
+            q_lim[:] = q_raw
+        quat_slerp_into(q, q_lim, alpha, q)
+        for c in range(4):
+            out[k, c] = q[c]
     return out, lag, limited, q_lim, q
+
+
+@_jit
+def _unit_axes(normals):
+    """Tool axes ``-normals / |normals|`` (n, 3) and the first row of zero length (-1: none;
+    the axes are then not filled)."""
+    n = normals.shape[0]
+    out = np.empty((n, 3))
+    for k in range(n):
+        a, b, c = normals[k, 0], normals[k, 1], normals[k, 2]
+        s = math.sqrt(a * a + b * b + c * c)
+        if s < 1e-12:
+            return out, k
+        out[k, 0], out[k, 1], out[k, 2] = -a / s, -b / s, -c / s
+    return out, -1
+
+
+@_jit
+def _travel(positions, prev):
+    """``|p_k - p_{k-1}|`` (n,), ``p_{-1}`` = ``prev`` (3,)."""
+    n = positions.shape[0]
+    out = np.empty(n)
+    p0, p1, p2 = prev[0], prev[1], prev[2]
+    for k in range(n):
+        d0, d1, d2 = positions[k, 0] - p0, positions[k, 1] - p1, positions[k, 2] - p2
+        out[k] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        p0, p1, p2 = positions[k, 0], positions[k, 1], positions[k, 2]
+    return out
+
+
+@_jit
+def _axis_angle_terms(q, z_target, z_ref):
+    """The sine and cosine terms (``|a x b|``, ``a . b``) of the angle between each
+    set-point's tool axis (the z column of ``R(q_k)``) and ``z_target[k]`` (the axis error),
+    and between ``z_target[k]`` and ``z_ref`` (the tilt): (4, n); ``arctan2`` gives the angles."""
+    n = q.shape[0]
+    out = np.empty((4, n))
+    R = np.empty((3, 3))
+    r0, r1, r2 = z_ref[0], z_ref[1], z_ref[2]
+    for k in range(n):
+        quat_to_matrix_into(q[k], R)
+        a0, a1, a2 = R[0, 2], R[1, 2], R[2, 2]
+        b0, b1, b2 = z_target[k, 0], z_target[k, 1], z_target[k, 2]
+        c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        out[0, k] = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        out[1, k] = a0 * b0 + a1 * b1 + a2 * b2
+        c0, c1, c2 = b1 * r2 - b2 * r1, b2 * r0 - b0 * r2, b0 * r1 - b1 * r0
+        out[2, k] = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        out[3, k] = b0 * r0 + b1 * r1 + b2 * r2
+    return out
 
 
 def _setpoints_reference(z_axes, steps, x_ref, z_ref, q_lim0, q_state, alpha, max_curvature):
@@ -243,7 +302,17 @@ def _default_reference(z_axes: np.ndarray) -> np.ndarray:
     nm = np.linalg.norm(m)
     z_ref = m / nm if nm > 0.1 else z_axes[0].copy()
     x_ref = _seed_x(z_ref)
-    return matrix_to_quaternion(np.column_stack([x_ref, np.cross(z_ref, x_ref), z_ref]))
+    (x0, x1, x2), (z0, z1, z2) = x_ref.tolist(), z_ref.tolist()
+    y_ref = [z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0]  # z_ref x x_ref
+    return quat_from_matrix(np.array([x_ref, y_ref, z_ref]).T.copy())
+
+
+def _unit_normals(normals: np.ndarray) -> np.ndarray:
+    """The tool axes ``-normals / |normals|``; a zero-length normal is an error."""
+    z_axes, bad = _unit_axes(normals)
+    if bad >= 0:
+        raise ValueError(f"normals has a zero-length row at index {bad}")
+    return z_axes
 
 
 class OrientationFilter:
@@ -301,6 +370,8 @@ class OrientationFilter:
         self.limited_ = np.zeros(0, dtype=bool)
         self._lim: np.ndarray | None = None
         self._p: np.ndarray | None = None
+        self._axes_of: np.ndarray | None = None
+        self._ref_axes = (np.zeros(3), np.zeros(3))
         if initial is not None:
             self.state_ = _check_orientation(initial, "initial")
             self._lim = self.state_.copy()
@@ -327,24 +398,31 @@ class OrientationFilter:
             Unit quaternions ``(x, y, z, w)``, sign-continuous with the previous chunk.
         """
         normals = _check_vectors("normals", normals)
-        n = len(normals)
         if self.max_curvature is not None:
             if positions is None:
                 raise ValueError("positions are needed for the turn limiter (max_curvature)")
         if positions is not None:
-            positions = _check_vectors("positions", positions, n)
+            positions = _check_vectors("positions", positions, len(normals))
+        return self._update(_unit_normals(normals), positions, reference)
+
+    def _axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference frame's x and z axes (3,) each."""
+        if self._axes_of is not self.reference_:
+            R = quat_to_matrix(self.reference_)
+            self._ref_axes = (np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2]))
+            self._axes_of = self.reference_
+        return self._ref_axes
+
+    def _update(self, z_axes: np.ndarray, positions: np.ndarray | None,
+                reference: bool = False) -> np.ndarray:
+        """:meth:`update` given checked tool axes (unit, ``-normals``) and positions."""
+        n = len(z_axes)
         if n == 0:
             self.lag_, self.limited_ = np.zeros(0), np.zeros(0, dtype=bool)
             return np.empty((0, 4))
-        norms = np.linalg.norm(normals, axis=1)
-        if (norms < 1e-12).any():
-            i = int(np.flatnonzero(norms < 1e-12)[0])
-            raise ValueError(f"normals has a zero-length row at index {i}")
-        z_axes = np.ascontiguousarray(-normals / norms[:, None])
         if self.reference_ is None:
             self.reference_ = _default_reference(z_axes)
-        R = quaternion_to_matrix(self.reference_)
-        x_ref, z_ref = np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2])
+        x_ref, z_ref = self._axes()
         if self.state_ is None:
             m = np.empty((3, 3))
             self.state_ = np.asarray(_target_orientation(x_ref, z_ref, z_axes[0], m))
@@ -352,7 +430,7 @@ class OrientationFilter:
         steps = np.zeros(n)
         if positions is not None:
             prev = positions[0] if self._p is None else self._p
-            steps = np.linalg.norm(np.diff(positions, axis=0, prepend=prev[None]), axis=1)
+            steps = _travel(positions, prev)
             self._p = positions[-1].copy()
         fn = _setpoints_reference if reference else _setpoints_kernel
         out, lag, limited, q_lim, q = fn(z_axes, steps, x_ref, z_ref, self._lim, self.state_,
@@ -446,25 +524,22 @@ def tool_orientation(positions, normals, dt: float, cutoff_hz: float | None = 5.
     warm_up = int(warm_up)
     if not 0 <= warm_up <= len(positions):
         raise ValueError(f"warm_up must be in [0, {len(positions)}] samples, got {warm_up}")
+    z_target = _unit_normals(normals)
     if warm_up:
         if f.reference_ is None and len(normals):  # the whole sequence's, as without warm-up
-            f.reference_ = _default_reference(-normals / np.linalg.norm(normals, axis=1,
-                                                                        keepdims=True))
-        f.update(normals[:warm_up], positions[:warm_up])
+            f.reference_ = _default_reference(z_target)
+        f._update(z_target[:warm_up], positions[:warm_up])
         f._p = None  # the real pass starts where the motion starts
-    q = f.update(normals, positions)
-    z_target = -normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    z_out = quaternion_to_matrix(q)[:, :, 2] if len(q) else np.zeros((0, 3))
-    z_ref = quaternion_to_matrix(f.reference_)[:, 2] if f.reference_ is not None else None
-
-    def angle(a, b):
-        return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
+    q = f._update(z_target, positions)
+    if f.reference_ is not None and len(q):
+        terms = _axis_angle_terms(q, z_target, f._axes()[1])
+        axis_error, tilt = np.arctan2(terms[0], terms[1]), np.arctan2(terms[2], terms[3])
+    else:
+        axis_error, tilt = np.zeros(0), np.zeros(0)
     return ToolOrientation(
         quaternions=q,
         reference=np.asarray(f.reference_) if f.reference_ is not None else np.full(4, np.nan),
-        lag=f.lag_, limited=f.limited_, axis_error=angle(z_out, z_target),
-        tilt=angle(z_target, z_ref) if z_ref is not None else np.zeros(0),
+        lag=f.lag_, limited=f.limited_, axis_error=axis_error, tilt=tilt,
         max_curvature=f.max_curvature)
 
 

@@ -43,12 +43,16 @@ __all__ = [
     "quat_angle",
     "quat_conjugate",
     "quat_from_matrix",
+    "quat_from_matrix_into",
     "quat_from_rotvec",
     "quat_multiply",
     "quat_normalize",
+    "quat_normalize_into",
     "quat_rotate",
     "quat_slerp",
+    "quat_slerp_into",
     "quat_to_matrix",
+    "quat_to_matrix_into",
     "quat_to_rotvec",
     "quaternion_angle",
     "quaternion_conjugate",
@@ -104,6 +108,14 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """``q / |q|``, shape (4,) (``q`` non-zero)."""
     return q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+
+
+@_jit
+def quat_normalize_into(q: np.ndarray) -> None:
+    """:func:`quat_normalize` in place."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] = q[i] / n
 
 
 @_jit
@@ -163,31 +175,49 @@ def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
 
 
 @_jit
+def quat_slerp_into(q0: np.ndarray, q1: np.ndarray, a: float, out: np.ndarray) -> None:
+    """:func:`quat_slerp` written into ``out`` (4,), which may be ``q0`` or ``q1``: the
+    allocation-free form compiled loops call."""
+    b0, b1, b2, b3 = q1[0], q1[1], q1[2], q1[3]
+    a0, a1, a2, a3 = q0[0], q0[1], q0[2], q0[3]
+    d = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
+    if d < 0.0:
+        b0, b1, b2, b3 = -b0, -b1, -b2, -b3
+        d = -d
+    if d > 1.0 - 1e-12:
+        out[0] = a0 + a * (b0 - a0)
+        out[1] = a1 + a * (b1 - a1)
+        out[2] = a2 + a * (b2 - a2)
+        out[3] = a3 + a * (b3 - a3)
+    else:
+        th = math.acos(min(d, 1.0))
+        s = math.sin(th)
+        c0 = math.sin((1.0 - a) * th) / s
+        c1 = math.sin(a * th) / s
+        out[0] = c0 * a0 + c1 * b0
+        out[1] = c0 * a1 + c1 * b1
+        out[2] = c0 * a2 + c1 * b2
+        out[3] = c0 * a3 + c1 * b3
+    quat_normalize_into(out)
+
+
+@_jit
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
     """Spherical linear interpolation on the shorter arc, normalised; shape (4,).
 
     ``a = 0`` gives ``q0``, ``a = 1`` gives ``q1`` or ``-q1`` (whichever is in ``q0``'s
     hemisphere); nearly equal rotations are interpolated linearly.
     """
-    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
-    if d < 0.0:
-        q1 = -q1
-        d = -d
-    if d > 1.0 - 1e-12:
-        q = q0 + a * (q1 - q0)
-    else:
-        th = math.acos(min(d, 1.0))
-        s = math.sin(th)
-        q = (math.sin((1.0 - a) * th) / s) * q0 + (math.sin(a * th) / s) * q1
-    return quat_normalize(q)
+    out = np.empty(4)
+    quat_slerp_into(q0, q1, a, out)
+    return out
 
 
 @_jit
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a quaternion (4,), normalised here."""
-    n = quat_normalize(q)
-    x, y, z, w = n[0], n[1], n[2], n[3]
-    R = np.empty((3, 3))
+def quat_to_matrix_into(q: np.ndarray, R: np.ndarray) -> None:
+    """:func:`quat_to_matrix` written into ``R`` (3, 3): the allocation-free form."""
+    s = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    x, y, z, w = q[0] / s, q[1] / s, q[2] / s, q[3] / s
     R[0, 0] = 1 - 2 * (y * y + z * z)
     R[0, 1] = 2 * (x * y - z * w)
     R[0, 2] = 2 * (x * z + y * w)
@@ -197,13 +227,19 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     R[2, 0] = 2 * (x * z - y * w)
     R[2, 1] = 2 * (y * z + x * w)
     R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@_jit
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a quaternion (4,), normalised here."""
+    R = np.empty((3, 3))
+    quat_to_matrix_into(q, R)
     return R
 
 
 @_jit
-def quat_from_matrix(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion (4,) with ``w >= 0`` of a rotation matrix (3, 3) (Shepperd's method)."""
-    q = np.empty(4)
+def quat_from_matrix_into(m: np.ndarray, q: np.ndarray) -> None:
+    """:func:`quat_from_matrix` written into ``q`` (4,): the allocation-free form."""
     tr = m[0, 0] + m[1, 1] + m[2, 2]
     if tr > 0.0:
         s = math.sqrt(tr + 1.0) * 2.0
@@ -230,8 +266,17 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
         q[1] = (m[1, 2] + m[2, 1]) / s
         q[2] = 0.25 * s
     if q[3] < 0.0:
-        q = -q
-    return quat_normalize(q)
+        for i in range(4):
+            q[i] = -q[i]
+    quat_normalize_into(q)
+
+
+@_jit
+def quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (4,) with ``w >= 0`` of a rotation matrix (3, 3) (Shepperd's method)."""
+    q = np.empty(4)
+    quat_from_matrix_into(m, q)
+    return q
 
 
 @_jit
