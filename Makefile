@@ -44,7 +44,7 @@ lock:
 	rm -rf .lock-venv build
 	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
 
-.PHONY: setup demo test bench typecheck chromium postgresql debootstrap docker-check lock
+.PHONY: setup demo test bench measurements typecheck chromium postgresql debootstrap docker-check lock
 setup: $(STAMP) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
@@ -81,16 +81,29 @@ test: $(STAMP) $(ROS2_STAMP) chromium postgresql typecheck
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server
 # ([tool.mypy] in pyproject.toml). mypy cannot follow the package-dir mapping of the editable
-# install (meshdmp.protocol is protocol/, ...), so the package is laid out as installed, as
-# symlinks under .typecheck/ (rebuilt each run: new files are seen).
+# install (meshdmp.protocol is protocol/, ...), so it checks the package as setuptools lays it
+# out: a strict editable build (PEP 660) writes build/__editable__.meshdmp-VERSION-py3-none-any/,
+# the installed tree as links to the sources, from pyproject's packages, package-dir and
+# package-data alone (rebuilt each run: new files are seen, a subpackage missing from
+# `packages` fails here as it would fail installed; error paths are links that open the sources).
 typecheck: $(STAMP)
-	rm -rf .typecheck && mkdir -p .typecheck/meshdmp
-	for f in meshdmp/*; do ln -s ../../$$f .typecheck/meshdmp/; done
-	for p in protocol server client; do ln -s ../../$$p .typecheck/meshdmp/$$p; done
-	$(VENV)/bin/mypy
+	rm -rf .typecheck build/__editable__.meshdmp-* && mkdir .typecheck
+	$(VENV)/bin/python -c "import setuptools.build_meta as b; \
+	  b.build_editable('.typecheck', {'editable_mode': 'strict'})" >.typecheck/build.log 2>&1 \
+	  || { cat .typecheck/build.log; exit 1; }
+	MYPYPATH="$$(echo build/__editable__.meshdmp-*)" $(VENV)/bin/mypy
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks
+
+# docs/measurements.md, the generated page of measured tables: these benchmarks print their tables
+# and write each onto the page, stamped with the command, the commit and the machine
+# (tests/benchmarks/measurements.py). Run it on a quiet machine. Any other benchmark adds its
+# tables the same way: MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_X.py
+MEASUREMENTS := table1 exact_log_accuracy log_query scaling moving_centre rollout fit_recording \
+  plan_orientation preflight plan_wire service service_load bridge iiwa mesh_repair
+measurements: $(STAMP)
+	MESHDMP_MEASUREMENTS=1 $(VENV)/bin/python -m pytest -q -s $(MEASUREMENTS:%=tests/benchmarks/bench_%.py)
 
 # the image, the compose stack and a stream to the bridge in real containers (needs a Docker
 # engine; not part of `make test`): docker/check.sh, its output in docker/README.md
