@@ -406,7 +406,8 @@ class OrientationFilter:
         return self._update(_unit_normals(normals), positions, reference)
 
     def _axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """The reference frame's x and z axes (3,) each."""
+        """The reference frame's x and z axes (3,) each (once it is set)."""
+        assert self.reference_ is not None
         if self._axes_of is not self.reference_:
             R = quat_to_matrix(self.reference_)
             self._ref_axes = (np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(R[:, 2]))
