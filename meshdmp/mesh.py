@@ -1,6 +1,6 @@
 """Triangle meshes as discrete manifolds (paper §II–III-B).
 
-:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._validate`),
+:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._cleaning`),
 then answers the operators MeshDMP needs:
 
 =====================  ==========================================================
@@ -26,7 +26,6 @@ which are projected onto the mesh first.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -37,36 +36,12 @@ from . import _log_query as LQ
 from . import _windows as Wn
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
+from .surface_point import SurfacePoint
+
+__all__ = ["Mesh", "SurfacePoint"]
 
 #: the dtype of the arrays the compiled point queries take as they are
 _FLOAT64 = np.dtype(np.float64)
-
-
-@dataclass(frozen=True)
-class SurfacePoint:
-    """A point on the mesh: ``face`` index and barycentric coordinates ``bary`` (3,).
-
-    Attributes
-    ----------
-    position : array, shape (3,)
-        Cartesian position.
-    distance : float
-        For a projected point, the distance from the query point to the surface.
-    hit_boundary : bool
-        For the result of :meth:`Mesh.exp`, whether the walk was stopped by the
-        mesh boundary (the point then lies on the boundary edge).
-    """
-
-    face: int
-    bary: np.ndarray
-    position: np.ndarray
-    distance: float = 0.0
-    hit_boundary: bool = False
-    travelled: float = field(default=np.nan, compare=False)
-
-    def __repr__(self) -> str:
-        p = np.array2string(np.asarray(self.position), precision=5)
-        return f"SurfacePoint(face={self.face}, position={p}{', hit_boundary' if self.hit_boundary else ''})"
 
 
 class Mesh:
@@ -80,7 +55,7 @@ class Mesh:
         Also apply the documented repairs (split pinched vertices, drop slivers
         and faces on non-manifold edges, keep the largest component, fill small
         holes); see
-        :func:`meshdmp._validate.clean_mesh`.
+        :func:`meshdmp._cleaning.clean_mesh`.
     name : str
     offset_tolerance : float, optional
         Largest distance from the surface at which :meth:`project` accepts a point
@@ -105,7 +80,7 @@ class Mesh:
         if validate:
             # lazy: cleaning needs scipy.sparse and scipy.spatial (~0.6 s to import, as long as
             # the rest of `import meshdmp`), which a client or `meshdmp --help` never uses
-            from ._validate import clean_mesh
+            from ._cleaning import clean_mesh
 
             V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
         else:

@@ -2,15 +2,17 @@
 -> L0 core (README "Layout").
 
 Every module of the package is parsed (no import runs) and every import in it is counted: at
-module level, inside functions and under ``if TYPE_CHECKING`` (those are left out of the cycle
-check only, since they never run). The rules:
+module level, inside functions and under ``if TYPE_CHECKING`` (which never runs, yet says the
+module needs the other to be read: two modules that name each other's types are one module in
+two files, so those imports count for cycles too). The rules:
 
 - ``layer``: core (``meshdmp/*.py``) imports nothing above it; protocol imports only core;
   server imports neither client nor apps; client imports neither server nor apps;
 - ``library``: a heavy library stays in the layers it serves (pyproject says which: zenoh/mcap
   not in the core, matplotlib and the Foxglove schema checks only in apps, pybullet and viser
   only in the client and apps, python-fcl only in the core's clearance check);
-- ``cycle``: no import cycle among modules (function-level imports included);
+- ``cycle``: no import cycle among modules (function-level and ``TYPE_CHECKING`` imports
+  included);
 - ``private-name``: no ``from m import _x`` from another module, no ``m._x`` on an imported
   module, no ``obj._x`` on an object other than ``self``/``cls`` unless this module defines
   ``_x`` itself (a few library idioms are allowed below, each with its reason);
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import ast
 import re
+import tomllib
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -37,13 +40,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: source folder -> import name (pyproject's [tool.setuptools.package-dir])
-PACKAGE_DIRS = {
-    "meshdmp": "meshdmp",
-    "protocol": "meshdmp.protocol",
-    "server": "meshdmp.server",
-    "client": "meshdmp.client",
-}
+
+def package_dirs(root: Path = ROOT) -> dict[str, str]:
+    """Source folder -> import name, read from pyproject's ``[tool.setuptools.package-dir]``
+    (the one place the mapping is written)."""
+    with open(root / "pyproject.toml", "rb") as f:
+        mapping = tomllib.load(f)["tool"]["setuptools"]["package-dir"]
+    return {folder: name for name, folder in mapping.items()}
+
+
+#: source folder -> import name
+PACKAGE_DIRS = package_dirs()
 
 LAYERS = ("core", "protocol", "server", "client", "apps")
 
@@ -81,7 +88,7 @@ ALLOWED_PRIVATE_ATTRIBUTES = {
     "_fields": "namedtuple's documented API",
     "_make": "namedtuple's documented API",
     "_exit": "os._exit: leave a forked child without running the parent's atexit handlers",
-    # argparse has no public way to list a parser's options (meshdmp/apps/cli.py's
+    # argparse has no public way to list a parser's options (apps/cli.py's
     # negative_values reads them to take `--centre -0.1,2,3` as typed)
     "_actions": "argparse: a parser's actions (no public accessor)",
     "_SubParsersAction": "argparse: the class of add_subparsers()' action (no public name)",
@@ -149,7 +156,7 @@ def discover(root: Path, package_dirs: dict[str, str] = PACKAGE_DIRS) -> dict[st
             if rel[-1] == "__init__":
                 rel = rel[:-1]
             name = ".".join((prefix, *rel))
-            if layer_of(name) != layer_of(prefix) and not (prefix == "meshdmp" and rel[0] == "apps"):
+            if layer_of(name) != layer_of(prefix):
                 raise AssertionError(f"{path}: {name} would not be installed from this folder "
                                      f"(pyproject's package-dir)")
             if name in found:  # e.g. meshdmp/protocol/x.py would shadow protocol/x.py
@@ -235,7 +242,7 @@ def find_cycles(mods: dict[str, Module]) -> list[list[str]]:
     graph: dict[str, set[str]] = defaultdict(set)
     for mod in mods.values():
         for imp in mod.imports:
-            if not imp.type_checking and imp.target in mods:
+            if imp.target in mods:
                 graph[mod.name].add(imp.target)
     index: dict[str, int] = {}
     low: dict[str, int] = {}
@@ -300,8 +307,9 @@ def check_cycles(mods: dict[str, Module]) -> Iterator[Violation]:
     for cycle in find_cycles(mods):
         steps = []
         for a, b in zip(cycle, cycle[1:]):
-            line = min(i.line for i in mods[a].imports if i.target == b and not i.type_checking)
-            steps.append(f"{a} ({mods[a].rel}:{line}) -> {b}")
+            edge = min((i for i in mods[a].imports if i.target == b), key=lambda i: (i.type_checking, i.line))
+            only_typing = ", TYPE_CHECKING" if edge.type_checking else ""
+            steps.append(f"{a} ({mods[a].rel}:{edge.line}{only_typing}) -> {b}")
         first = mods[cycle[0]]
         line = min(i.line for i in first.imports if i.target == cycle[1])
         yield first.violation(line, "cycle", "; ".join(steps))
@@ -453,8 +461,8 @@ BAD_TREE = {
     ),
     "meshdmp/_kernels.py": "def kernel():\n    pass\ndef _helper():\n    pass\n",
     "meshdmp/rotations.py": "def slerp(a, b, t):\n    return a\n",
-    "meshdmp/apps/__init__.py": "",
-    "meshdmp/apps/plots.py": "import matplotlib\nfrom meshdmp.client import bridge\n",
+    "apps/__init__.py": "",
+    "apps/plots.py": "import matplotlib\nfrom meshdmp.client import bridge\n",
     "protocol/__init__.py": "",
     "protocol/keys.py": "from meshdmp.server import service\nimport matplotlib.pyplot\n",
     "server/__init__.py": "",
@@ -513,7 +521,7 @@ def test_the_checker_reports_each_kind_of_violation(bad_tree):
     # nothing the synthetic tree does right is reported: the core's own private module, the
     # class's own attribute, namedtuple's _replace, matplotlib in apps, viser/pybullet in the
     # client, slerp inside rotations
-    allowed_lines = {("meshdmp/mesh.py", 2), ("meshdmp/mesh.py", 5), ("meshdmp/apps/plots.py", 1),
+    allowed_lines = {("meshdmp/mesh.py", 2), ("meshdmp/mesh.py", 5), ("apps/plots.py", 1),
                      ("client/bridge.py", 1), ("client/bridge.py", 2), ("meshdmp/rotations.py", 1)}
     wrong = [v for v in found if (v.path, v.line) in allowed_lines]
     assert not wrong, "\n".join(map(str, wrong))
@@ -524,14 +532,14 @@ def test_the_checker_reports_each_kind_of_violation(bad_tree):
     # client.bridge -> apps.plots, each with the lines of its imports
     cycles = sorted(v.message for v in found if v.rule == "cycle")
     assert cycles == [
-        "meshdmp.apps.plots (meshdmp/apps/plots.py:2) -> meshdmp.client.bridge; "
+        "meshdmp.apps.plots (apps/plots.py:2) -> meshdmp.client.bridge; "
         "meshdmp.client.bridge (client/bridge.py:3) -> meshdmp.apps.plots",
         "meshdmp.dmp (meshdmp/dmp.py:1) -> meshdmp.mesh; "
         "meshdmp.mesh (meshdmp/mesh.py:7) -> meshdmp.dmp",
     ]
 
 
-def test_type_checking_imports_count_for_layers_but_not_for_cycles(tmp_path):
+def test_type_checking_imports_count_for_layers_and_for_cycles(tmp_path):
     files = {
         "meshdmp/__init__.py": "",
         "meshdmp/io.py": ("from typing import TYPE_CHECKING\n"
@@ -546,4 +554,10 @@ def test_type_checking_imports_count_for_layers_but_not_for_cycles(tmp_path):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text(text)
     found = violations(tmp_path)
-    assert [(v.path, v.line, v.rule) for v in found] == [("meshdmp/io.py", 4, "layer")]
+    # io -> mesh only for the type checker, mesh -> io at run time: still a circle (the
+    # mesh <-> geodesic one this rule was written for); and the layer rule sees gui
+    assert [(v.path, v.line, v.rule) for v in found] == [("meshdmp/io.py", 3, "cycle"),
+                                                         ("meshdmp/io.py", 4, "layer")]
+    cycle = next(v.message for v in found if v.rule == "cycle")
+    assert cycle == ("meshdmp.io (meshdmp/io.py:3, TYPE_CHECKING) -> meshdmp.mesh; "
+                     "meshdmp.mesh (meshdmp/mesh.py:1) -> meshdmp.io")
