@@ -31,9 +31,10 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
+from numba import njit
 
 from .errors import LimitExceededError
-from .rotations import angular_speed_many, quat_angle_many, quat_relative_rotvec_many
+from .rotations import angular_speed, quat_angle, quat_relative_rotvec
 
 __all__ = [
     "LimitViolation",
@@ -214,6 +215,42 @@ class MotionPeaks:
         return {f.name: getattr(self, f.name).to_dict() for f in fields(self)}
 
 
+@njit(cache=True, nogil=True)
+def _differences(t, P, Q, V):
+    """The series :func:`motion_peaks` takes its peaks of, in one compiled pass (the module
+    docstring's definitions, operation for operation): step, speed, angle step, angular
+    speed (n - 1,), acceleration, angular acceleration (n - 2,) and ``|v_k|`` (``V``'s rows)."""
+    n = t.shape[0]
+    m = max(n - 1, 0)
+    step, speed, angle, ang_speed = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    acc, ang_acc = np.empty(max(n - 2, 0)), np.empty(max(n - 2, 0))
+    field = np.empty(V.shape[0])
+    u_prev, w_prev = np.empty(3), np.empty(3)
+    dt_prev = 0.0
+    for k in range(m):
+        dt = t[k + 1] - t[k]
+        d0, d1, d2 = P[k + 1, 0] - P[k, 0], P[k + 1, 1] - P[k, 1], P[k + 1, 2] - P[k, 2]
+        step[k] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        speed[k] = step[k] / dt
+        angle[k] = quat_angle(Q[k], Q[k + 1])  # as the bridge measures a step
+        ang_speed[k] = angular_speed(Q[k], Q[k + 1], dt)
+        r = quat_relative_rotvec(Q[k], Q[k + 1])
+        u0, u1, u2 = d0 / dt, d1 / dt, d2 / dt
+        w0, w1, w2 = r[0] / dt, r[1] / dt, r[2] / dt
+        if k > 0:
+            mid = 0.5 * (dt + dt_prev)
+            a0, a1, a2 = u0 - u_prev[0], u1 - u_prev[1], u2 - u_prev[2]
+            acc[k - 1] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) / mid
+            a0, a1, a2 = w0 - w_prev[0], w1 - w_prev[1], w2 - w_prev[2]
+            ang_acc[k - 1] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) / mid
+        u_prev[0], u_prev[1], u_prev[2] = u0, u1, u2
+        w_prev[0], w_prev[1], w_prev[2] = w0, w1, w2
+        dt_prev = dt
+    for k in range(V.shape[0]):
+        field[k] = math.sqrt(V[k, 0] * V[k, 0] + V[k, 1] * V[k, 1] + V[k, 2] * V[k, 2])
+    return step, speed, angle, ang_speed, acc, ang_acc, field
+
+
 def _peak(values: np.ndarray, offset: int, t: np.ndarray) -> Peak:
     if len(values) == 0:
         return Peak(0.0, -1, math.nan)
@@ -253,25 +290,20 @@ def motion_peaks(t, positions, quaternions, velocities=None) -> MotionPeaks:
     if (dt <= 0).any():
         k = int(np.flatnonzero(dt <= 0)[0])
         raise ValueError(f"motion_peaks: times must increase strictly (sample {k + 1})")
-    dP = np.diff(P, axis=0)
-    step = np.linalg.norm(dP, axis=1)
-    rotvec = quat_relative_rotvec_many(Q[:-1], Q[1:]) if n >= 2 else np.zeros((0, 3))
-    angle = quat_angle_many(Q[:-1], Q[1:])  # as the bridge measures a step (client/bridge/checks.py)
-    u = dP / dt[:, None]
-    w = rotvec / dt[:, None]
-    speed = step / dt
-    speed_peak = _peak(speed, 1, t)
+    V = np.zeros((0, 3))
     if velocities is not None:
         V = np.asarray(velocities, dtype=np.float64)
         if V.shape != (n, 3) or not np.isfinite(V).all():
             raise ValueError(f"motion_peaks: velocities must be finite, shape ({n}, 3); "
                              f"got {V.shape}")
-        field = _peak(np.linalg.norm(V, axis=1), 0, t)
-        if field.value > speed_peak.value:
-            speed_peak = field
-    mid = 0.5 * (dt[1:] + dt[:-1])
-    acc = np.linalg.norm(np.diff(u, axis=0), axis=1) / mid
-    ang_acc = np.linalg.norm(np.diff(w, axis=0), axis=1) / mid
-    return MotionPeaks(speed=speed_peak, angular_speed=_peak(angular_speed_many(Q[:-1], Q[1:], dt), 1, t),
+    step, speed, angle, ang_speed, acc, ang_acc, field = _differences(
+        np.ascontiguousarray(t), np.ascontiguousarray(P), np.ascontiguousarray(Q),
+        np.ascontiguousarray(V))
+    speed_peak = _peak(speed, 1, t)
+    if velocities is not None:
+        field_peak = _peak(field, 0, t)
+        if field_peak.value > speed_peak.value:
+            speed_peak = field_peak
+    return MotionPeaks(speed=speed_peak, angular_speed=_peak(ang_speed, 1, t),
                        acceleration=_peak(acc, 1, t), angular_acceleration=_peak(ang_acc, 1, t),
                        step=_peak(step, 1, t), angle_step=_peak(angle, 1, t))
