@@ -10,6 +10,11 @@ Environment knobs (all optional):
 ``MESHDMP_BENCH_REPEAT``
     How many times each timed measurement is repeated (default 3; the median is
     reported).  The machine is shared: prefer ratios to absolute figures.
+
+``MESHDMP_MEASUREMENTS``
+    ``1``: every table printed through ``benchutil.print_table`` is also written onto
+    docs/measurements.md, stamped with the command, commit and machine (a path instead of
+    ``1`` writes that file); ``make measurements`` runs the benchmarks that feed the page.
 """
 
 from __future__ import annotations
