@@ -98,12 +98,15 @@ bench: $(STAMP)
 
 # docs/measurements.md, the generated page of measured tables: these benchmarks print their tables
 # and write each onto the page, stamped with the command, the commit and the machine
-# (tests/benchmarks/measurements.py). Run it on a quiet machine. Any other benchmark adds its
-# tables the same way: MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_X.py
+# (tests/benchmarks/measurements.py); then `meshdmp paper --quick`'s tables (bench_paper.py).
+# About 9 minutes on 2 quiet cores (CPU time of each benchmark measured on a loaded machine); run
+# it on a quiet one. Any other benchmark adds its tables the same way, e.g. the fresh install's
+# first requests (long): MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_first_request.py
 MEASUREMENTS := table1 exact_log_accuracy log_query scaling moving_centre rollout fit_recording \
-  plan_orientation preflight plan_wire service service_load bridge iiwa mesh_repair
+  preflight plan_wire service service_load bridge iiwa mesh_repair
 measurements: $(STAMP)
 	MESHDMP_MEASUREMENTS=1 $(VENV)/bin/python -m pytest -q -s $(MEASUREMENTS:%=tests/benchmarks/bench_%.py)
+	MESHDMP_MEASUREMENTS=1 MESHDMP_BENCH_PAPER_QUICK=1 $(VENV)/bin/python -m pytest -q -s tests/benchmarks/bench_paper.py
 
 # the image, the compose stack and a stream to the bridge in real containers (needs a Docker
 # engine; not part of `make test`): docker/check.sh, its output in docker/README.md
