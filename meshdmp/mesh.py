@@ -1,6 +1,6 @@
 """Triangle meshes as discrete manifolds (paper §II–III-B).
 
-:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._validate`),
+:class:`Mesh` validates and cleans its input once (see :mod:`meshdmp._cleaning`),
 then answers the operators MeshDMP needs:
 
 =====================  ==========================================================
@@ -26,7 +26,6 @@ which are projected onto the mesh first.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -37,33 +36,12 @@ from . import _log_query as LQ
 from . import _windows as Wn
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
+from .surface_point import SurfacePoint
 
+__all__ = ["Mesh", "SurfacePoint"]
 
-@dataclass(frozen=True)
-class SurfacePoint:
-    """A point on the mesh: ``face`` index and barycentric coordinates ``bary`` (3,).
-
-    Attributes
-    ----------
-    position : array, shape (3,)
-        Cartesian position.
-    distance : float
-        For a projected point, the distance from the query point to the surface.
-    hit_boundary : bool
-        For the result of :meth:`Mesh.exp`, whether the walk was stopped by the
-        mesh boundary (the point then lies on the boundary edge).
-    """
-
-    face: int
-    bary: np.ndarray
-    position: np.ndarray
-    distance: float = 0.0
-    hit_boundary: bool = False
-    travelled: float = field(default=np.nan, compare=False)
-
-    def __repr__(self) -> str:
-        p = np.array2string(np.asarray(self.position), precision=5)
-        return f"SurfacePoint(face={self.face}, position={p}{', hit_boundary' if self.hit_boundary else ''})"
+#: the dtype of the arrays the compiled point queries take as they are
+_FLOAT64 = np.dtype(np.float64)
 
 
 class Mesh:
@@ -77,7 +55,7 @@ class Mesh:
         Also apply the documented repairs (split pinched vertices, drop slivers
         and faces on non-manifold edges, keep the largest component, fill small
         holes); see
-        :func:`meshdmp._validate.clean_mesh`.
+        :func:`meshdmp._cleaning.clean_mesh`.
     name : str
     offset_tolerance : float, optional
         Largest distance from the surface at which :meth:`project` accepts a point
@@ -102,7 +80,7 @@ class Mesh:
         if validate:
             # lazy: cleaning needs scipy.sparse and scipy.spatial (~0.6 s to import, as long as
             # the rest of `import meshdmp`), which a client or `meshdmp --help` never uses
-            from ._validate import clean_mesh
+            from ._cleaning import clean_mesh
 
             V, F, self.report = clean_mesh(vertices, faces, repair=repair, source=name, **limits)
         else:
@@ -426,21 +404,24 @@ class Mesh:
         the general path (which builds or grows the structure, or raises).  For many
         points towards one centre, :meth:`log_many`.
         """
-        c = q if isinstance(q, SurfacePoint) else self._centre(q)
         r = self.cache.last_used
-        if r is not None and r[0] is c:  # the structure of the last query to this centre (cache.recent)
+        if r is not None and (q is r[0] or (type(q) is np.ndarray and self._centre_memo is not None
+                                             and self._centre_memo[1] is r[0] and self._centre_memo[0] == q.tobytes())):
+            # the structure of the last query to this centre (cache.recent; a centre given as
+            # coordinates: the same values as the memo's, whose projection that query used)
             v = np.empty(3)
             mf, mi = self._query_buffers
-            if isinstance(p, SurfacePoint):
+            if type(p) is np.ndarray and p.dtype is _FLOAT64 and p.ndim == 1:
+                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], p, self.offset_tolerance, v)
+            elif isinstance(p, SurfacePoint):
                 st = LQ.log_at_surface_point(mf, mi, r[3], r[4], r[2], p.face, p.bary, p.position, v)
             else:
                 x = np.asarray(p, dtype=np.float64)
-                if x.shape != (3,):
-                    return self.log_and_transport(p, c)[0]
-                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v)
+                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v) \
+                    if x.ndim == 1 else LQ.NOT_A_POINT
             if st == 0:  # LQ.OK
                 return v
-        return self.log_and_transport(p, c)[0]
+        return self.log_and_transport(p, q if isinstance(q, SurfacePoint) else self._centre(q))[0]
 
     def log_many(self, points, q) -> np.ndarray:
         """``Log_y(q)`` for every row ``y`` of ``points`` (k, 3), each projected onto the
