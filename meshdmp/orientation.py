@@ -274,6 +274,8 @@ def _check_vectors(name: str, a, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
     if n is not None and len(a) != n:
         raise ValueError(f"{name} has {len(a)} rows but positions has {n}")
+    if np.isfinite(a).all():
+        return a
     bad = ~np.isfinite(a).all(axis=1)
     if bad.any():
         idx = np.flatnonzero(bad)[:5].tolist()
