@@ -10,6 +10,14 @@ Every task takes the raw query payload (decoding big requests is work too) and
 returns encoded reply payloads; any exception becomes a structured error reply.
 A warm-up is *broadcast*: one task per worker, held at a barrier until every
 worker has taken one, so each worker's cache gets warmed.
+
+The workers are the server's parallelism (``workers``, one per core), so each runs its
+BLAS single-threaded (:data:`BLAS_THREADS`, unless the environment already sets them):
+a multi-threaded BLAS in every worker oversubscribes the cores, and its threads spin
+while they wait.  Measured on 2 shared cores (load ~10): the fender's default fit took
+1.4-3.2 s wall (most of it in the small least-squares products of the demonstration's
+mean cycle) with two OpenBLAS threads per worker, 0.17-0.63 s with one; the fitted skill
+is the same bit for bit.
 """
 
 from __future__ import annotations
@@ -36,6 +44,10 @@ _PROGRESS: Any = None
 _BARRIER: Any = None
 _STREAM_DEFAULTS: dict[str, Any] = {}
 _WARM_SECONDS = 0.0
+
+#: the thread-count variables of the BLAS/OpenMP libraries numpy may load, set to 1 for the
+#: workers (a value the environment already has is kept)
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def load_entry(spec: MeshSpec) -> handlers.MeshEntry:
@@ -207,6 +219,8 @@ class WorkerPool:
 
         barrier = self._ctx.Barrier(self.n)
         self._barrier = barrier
+        for var in BLAS_THREADS:  # read by the workers' numpy when they start (spawn)
+            os.environ.setdefault(var, "1")
         pool = ProcessPoolExecutor(max_workers=self.n, mp_context=self._ctx,
                                    initializer=_init,
                                    initargs=(self.config.to_dict(), self.progress, barrier))
