@@ -17,8 +17,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from . import _kernels as K
-from . import _windows as Wn
+from . import _exp_map as K
+from . import _window_propagation as Wn
 
 __all__ = [
     "BOUNDARY_MARGIN",
@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 #: inward share of the velocity kept by a step that starts on the boundary (see
-#: ``_kernels.keep_inside``): without it round-off can pin the point to the edge
+#: ``_exp_map.keep_inside``): without it round-off can pin the point to the edge
 BOUNDARY_MARGIN = 1e-9
 
 

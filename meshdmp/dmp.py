@@ -78,7 +78,7 @@ from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
-from . import _kernels as K
+from . import _exp_map as K
 from . import _rollout_fast as RF
 from .demonstration import Demonstration, FitReport, prepare_demonstration
 from .errors import SkillError
@@ -88,7 +88,7 @@ from .moving import CentreTrack, into_face
 from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:
-    from ._windows import Windows
+    from ._window_propagation import Windows
 
 __all__ = [
     "SETTLE_MAX_CYCLES",

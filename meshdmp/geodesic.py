@@ -9,7 +9,7 @@ eq. 6) as the **exact polyhedral shortest geodesic**: its length, its direction 
    saddle/boundary vertex (the pseudo-sources a shortest path may bend at) pushed
    through the faces nearest first and trimmed against each other and the vertex
    distances found on the way, Mitchell-Mount-Papadimitriou's / Chen-Han's exact
-   propagation (:mod:`meshdmp._windows`), stopped at the reach (the working radius
+   propagation (:mod:`meshdmp._window_propagation`), stopped at the reach (the working radius
    plus one longest edge); any surface point can be the centre;
 2. each pseudo-source vertex's own outgoing direction and transport, in order of
    distance.
@@ -32,7 +32,7 @@ from .errors import GeodesicError, OffSurfaceError
 from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ._windows import Windows
+    from ._window_propagation import Windows
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
 _ON_EDGE = 1e-9
@@ -123,12 +123,12 @@ class GeodesicStructure:
     vertex_distance : array, shape (n_vertices,)
         Exact geodesic distance from the centre, ``inf`` beyond the structure's reach.
     covered : array, shape (n_faces,) bool
-    windows : meshdmp._windows.Windows
+    windows : meshdmp._window_propagation.Windows
         The wavefront's windows per face with their pseudo-sources and transports
-        (see :mod:`meshdmp._windows`); exact answers up to ``windows.reach[0]``.
+        (see :mod:`meshdmp._window_propagation`); exact answers up to ``windows.reach[0]``.
     buffers : tuple of two arrays
         The windows' arrays in two flat buffers (floats, ints; ``windows`` are views of
-        them but for the pseudo-source frames ``q``, :func:`meshdmp._windows.windows_of`):
+        them but for the pseudo-source frames ``source_frames``, :func:`meshdmp._window_propagation.windows_of`):
         what the compiled point queries take (:mod:`meshdmp._log_query`).
     self_check : float
         Largest difference, over the pseudo-source vertices, between the windows' own
@@ -151,33 +151,33 @@ class GeodesicStructure:
 
     @property
     def n_windows(self) -> int:
-        return int(len(self.windows.wf))
+        return int(len(self.windows.geometry))
 
     def covers(self, face: int) -> bool:
         return bool(self.covered[face])
 
 
 def pack(structures) -> "Windows":
-    """The windows of several structures in one :class:`~meshdmp._windows.Windows`
+    """The windows of several structures in one :class:`~meshdmp._window_propagation.Windows`
     (structure ``i`` is index ``i`` of its per-structure rows), for compiled loops
     that switch between centres."""
-    from ._windows import Windows
+    from ._window_propagation import Windows
 
     Ws = [s.windows for s in structures]
-    nw = np.cumsum([0] + [len(W.wf) for W in Ws])
-    nq = np.cumsum([0] + [len(W.q) for W in Ws])
-    wi = np.concatenate([W.wi for W in Ws])
+    nw = np.cumsum([0] + [len(W.geometry) for W in Ws])
+    nq = np.cumsum([0] + [len(W.source_frames) for W in Ws])
+    links = np.concatenate([W.links for W in Ws])
     for i, W in enumerate(Ws):  # parents point into the packed rows
-        p = wi[nw[i]: nw[i + 1], 4]
+        p = links[nw[i]: nw[i + 1], 4]
         p[p >= 0] += nw[i]
     return Windows(
         face_start=np.concatenate([W.face_start + nw[i] for i, W in enumerate(Ws)]),
-        wf=np.concatenate([W.wf for W in Ws]),
-        wr=np.concatenate([W.wr for W in Ws]),
-        wi=wi,
-        vq=np.concatenate([np.where(W.vq >= 0, W.vq + nq[i], -1) for i, W in enumerate(Ws)]),
-        q=np.concatenate([W.q for W in Ws]),
-        d=np.concatenate([W.d for W in Ws]),
+        geometry=np.concatenate([W.geometry for W in Ws]),
+        transport=np.concatenate([W.transport for W in Ws]),
+        links=links,
+        frame_row=np.concatenate([np.where(W.frame_row >= 0, W.frame_row + nq[i], -1) for i, W in enumerate(Ws)]),
+        source_frames=np.concatenate([W.source_frames for W in Ws]),
+        distance=np.concatenate([W.distance for W in Ws]),
         reach=np.concatenate([W.reach for W in Ws]),
     )
 
@@ -187,7 +187,7 @@ def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
     vertex), each with the centre's barycentric coordinates in it and the transport
     (3, 3) from its plane to the centre's face plane: hinge rotations across the
     edges through the centre, fewest faces first (breadth-first)."""
-    from . import _kernels as K
+    from . import _exp_map as K
 
     V, F, ADJ = mesh.vertices, mesh.faces, mesh.adjacency
     g = centre.position
@@ -218,10 +218,10 @@ def _local_opposite(F: np.ndarray, f: int, g: int) -> int:
 def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np.inf) -> GeodesicStructure:
     """Build the exact geodesic structure of ``mesh`` towards ``centre`` within ``radius``.
 
-    The windows and the exact vertex distances (:func:`meshdmp._windows.propagate`),
+    The windows and the exact vertex distances (:func:`meshdmp._window_propagation.propagate`),
     seeded at the centre, up to a reach of ``radius`` plus one of the mesh's longest
     edges (:data:`REACH_EDGES`: every point of a covered face is within reach), then
-    each pseudo-source vertex's own outgoing frame (:func:`meshdmp._windows.vertex_frames`).
+    each pseudo-source vertex's own outgoing frame (:func:`meshdmp._window_propagation.vertex_frames`).
 
     Parameters
     ----------
@@ -231,7 +231,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     radius : float
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
     """
-    from . import _windows as Wn
+    from . import _window_propagation as Wn
 
     t0 = time.perf_counter()
     F = mesh.faces
@@ -270,9 +270,10 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
     fb, ib, complete = Wn.propagate(
-        F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, D, ps.copy(), start, vf, vl, reach,
-        seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
-        np.array(direct_i, dtype=np.int64), cap, max_windows,
+        Wn.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf, vl),
+        Wn.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
+                 np.array(direct_i, dtype=np.int64)),
+        D, ps.copy(), reach, cap, max_windows,
     )
     if not complete:
         raise GeodesicError(
@@ -285,8 +286,8 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
     W = Wn.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
-    W.vq[0] = vq
-    W.d[0] = D
+    W.frame_row[0] = vq
+    W.distance[0] = D
     W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
@@ -296,7 +297,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
-        vertex_distance=W.d[0],
+        vertex_distance=W.distance[0],
         covered=covered,
         windows=W,
         buffers=(fb, ib),
@@ -435,7 +436,7 @@ class GeodesicCache:
         last returned, if it was for this very ``centre`` object and no entry has changed
         since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
         the structure answers counts it in the structure's buffer
-        (:data:`meshdmp._windows.HITS`), which :meth:`stats` adds up."""
+        (:data:`meshdmp._window_propagation.HITS`), which :meth:`stats` adds up."""
         r = self.last_used
         if r is not None and r[0] is centre:
             return r
@@ -446,7 +447,7 @@ class GeodesicCache:
 
     def _retire(self, s: GeodesicStructure) -> None:
         """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""
-        from ._windows import HITS
+        from ._window_propagation import HITS
 
         self._stats.hits += int(s.buffers[1][HITS])
 
@@ -499,7 +500,7 @@ class GeodesicCache:
         return items[int(np.argmin(np.linalg.norm(C - point, axis=1)))]
 
     def stats(self) -> CacheStats:
-        from ._windows import HITS
+        from ._window_propagation import HITS
 
         with self._lock:
             s = CacheStats(**self._stats.to_dict())

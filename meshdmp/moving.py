@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from . import _kernels as K
+from . import _exp_map as K
 from . import _rollout_fast as RF
 from .errors import GeodesicError, SkillError
 from .geodesic import pack

@@ -1,4 +1,5 @@
-"""Compiled kernels behind the mesh operators (numba, ``cache=True``).
+"""The exponential map's walk on the mesh, and the hinge rotations it composes (compiled,
+numba ``cache=True``; the module was ``_kernels.py``).
 
 Conventions shared by every kernel:
 

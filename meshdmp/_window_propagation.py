@@ -1,4 +1,5 @@
-"""Exact polyhedral log map from windows of the wavefront (compiled, numba ``cache=True``).
+"""Exact polyhedral log map from windows of the wavefront (compiled, numba ``cache=True``;
+the module was ``_windows.py``).
 
 A shortest path from a surface point ``y`` to the centre ``g`` is, in the faces it
 crosses unfolded into one plane, a straight segment from ``y`` to its *pseudo-source*:
@@ -49,20 +50,20 @@ from numba import njit
 from numpy.lib.stride_tricks import as_strided
 
 
-#: pseudo-source kinds stored in ``WI[:, 2]`` besides a vertex index
+#: pseudo-source kinds stored in ``links[:, 2]`` besides a vertex index
 CENTRE = -1  #: a window lit by the centre g
 DIRECT = -2  #: the centre itself, on the face (no visibility test)
 
-#: columns of a window's geometry: source (x, y), sigma, interval end p (x, y), end q (x, y)
-GEOMETRY_COLUMNS = 7
-#: columns of ``WF``: the geometry, then the pseudo-source (``WI[:, 2]`` as a float): one
+#: columns of a window itself: source (x, y), sigma, interval end p (x, y), end q (x, y)
+WINDOW_COLUMNS = 7
+#: columns of ``Windows.geometry``: the window, then its pseudo-source (``links[:, 2]`` as a float): one
 #: 64-byte row per window, all a query reads of it (:func:`best_candidate`)
-WF_COLUMNS = 8
-#: the column of ``WF`` holding the pseudo-source
-WF_SOURCE = 7
-#: columns of ``WI``: face entered, entry edge (local index of its opposite vertex),
+GEOMETRY_COLUMNS = 8
+#: the column of ``Windows.geometry`` holding the pseudo-source
+SOURCE_COLUMN = 7
+#: columns of ``Windows.links``: face entered, entry edge (local index of its opposite vertex),
 #: pseudo-source (vertex, CENTRE or DIRECT), face the pseudo-source lit first, parent window
-WI_COLUMNS = 5
+LINK_COLUMNS = 5
 
 #: relative tolerance of the visibility and trimming tests (lengths of the radius' order)
 TOL = 1e-11
@@ -87,33 +88,65 @@ class Windows(NamedTuple):
     face_start : array, shape (a, m + 1) int64
         Windows of face ``f`` for structure ``i`` are rows
         ``face_start[i, f]:face_start[i, f + 1]`` (``a`` structures packed, 1 for one).
-    wf : array, shape (w, 8)
+    geometry : array, shape (w, 8)
         Source (x, y) in the face's frame, ``sigma``, interval ends p and q (x, y), and
-        the pseudo-source (``wi[:, 2]`` as a float, beside what a query reads with it).
-    wr : array, shape (w, 3, 3)
+        the pseudo-source (``links[:, 2]`` as a float, beside what a query reads with it).
+    transport : array, shape (w, 3, 3)
         Transport from the face's plane to the plane of the face the pseudo-source lit
         first (for the centre: to the centre's face).
-    wi : array, shape (w, 5) int64
+    links : array, shape (w, 5) int64
         Face, entry edge, pseudo-source, first lit face, parent window (-1 for a seed).
-    vq : array, shape (a, n) int64
-        Row of ``q`` of each pseudo-source vertex, -1 for the other vertices.
-    q : array, shape (k, 3, 3)
+    frame_row : array, shape (a, n) int64
+        Row of ``source_frames`` of each pseudo-source vertex, -1 for the other vertices.
+    source_frames : array, shape (k, 3, 3)
         Per pseudo-source vertex: its outgoing frame ``[b, n x b, n]`` (columns)
         carried on to the centre's plane.
-    d : array, shape (a, n)
+    distance : array, shape (a, n)
         Exact vertex distances (``inf`` outside the reach).
     reach : array, shape (a,)
         Every answer shorter than ``reach`` is exact; longer ones are flagged.
     """
 
     face_start: np.ndarray
-    wf: np.ndarray
-    wr: np.ndarray
-    wi: np.ndarray
-    vq: np.ndarray
-    q: np.ndarray
-    d: np.ndarray
+    geometry: np.ndarray
+    transport: np.ndarray
+    links: np.ndarray
+    frame_row: np.ndarray
+    source_frames: np.ndarray
+    distance: np.ndarray
     reach: np.ndarray
+
+
+class PropagationMesh(NamedTuple):
+    """What the propagation reads of a mesh (:class:`meshdmp.mesh.Mesh`'s arrays)."""
+
+    faces: np.ndarray  #: (m, 3) int64
+    normals: np.ndarray  #: (m, 3)
+    frames: np.ndarray  #: (m, 2, 3): :attr:`Mesh.face_frames`
+    adjacency: np.ndarray  #: (m, 3) int64: the neighbour across the edge opposite each corner, -1 on the boundary
+    coords: np.ndarray  #: (m, 3, 2): :attr:`Mesh.face_coords`
+    vertex_faces_start: np.ndarray  #: (n + 1,) int64: :attr:`Mesh.vertex_faces`
+    vertex_faces: np.ndarray  #: (3m,) int64
+    vertex_local: np.ndarray  #: (3m,) int64
+
+
+class Seeds(NamedTuple):
+    """The centre's windows the wavefront starts from.
+
+    ``links[i, 0]`` is the face a seed is *emitted from* (one holding the centre),
+    ``[i, 1]`` the edge it lights (local index of its opposite vertex: the whole edge, from
+    a source inside or at a corner of the face), ``[i, 2]`` the pseudo-source
+    (:data:`CENTRE`), ``[i, 3]`` the same face; ``geometry[i, :3]`` its source and sigma in
+    the face frame.  The ``direct_*`` rows are the centre itself on each face holding it
+    (kind :data:`DIRECT`), put first in the structure; ``direct_transport`` the transport
+    from that face to the centre's.
+    """
+
+    geometry: np.ndarray  #: (k, 7)
+    links: np.ndarray  #: (k, 5) int64
+    direct_geometry: np.ndarray  #: (d, 7)
+    direct_transport: np.ndarray  #: (d, 3, 3)
+    direct_links: np.ndarray  #: (d, 5) int64
 
 
 # ------------------------------------------------------------ the buffers
@@ -126,11 +159,11 @@ HITS = 3
 
 @njit(cache=True)
 def _new_buffers(m, n, w):
-    """A structure's two flat buffers: floats ``[wf (8w) | wr (9w) | d (n) | reach]`` and
-    ints ``[m, n, w, hits | face_start (m + 1) | wi (5w) | vq (n) | covered (m)]``, so a
+    """A structure's two flat buffers: floats ``[geometry (8w) | transport (9w) | distance (n) | reach]`` and
+    ints ``[m, n, w, hits | face_start (m + 1) | links (5w) | frame_row (n) | covered (m)]``, so a
     compiled query takes a structure in two arguments (:func:`windows_of`)."""
-    fb = np.empty(w * (WF_COLUMNS + 9) + n + 1)
-    ib = np.zeros(HEAD + m + 1 + WI_COLUMNS * w + n + m, dtype=np.int64)
+    fb = np.empty(w * (GEOMETRY_COLUMNS + 9) + n + 1)
+    ib = np.zeros(HEAD + m + 1 + LINK_COLUMNS * w + n + m, dtype=np.int64)
     ib[0] = m
     ib[1] = n
     ib[2] = w
@@ -155,12 +188,12 @@ def blocks_view(buf, o, n, k, j):
 @njit(cache=True, inline="always")
 def windows_of(fb, ib, q):
     """The :class:`Windows` held in a structure's buffers (views, O(1)); ``q`` its
-    pseudo-source frames (k, 3, 3), kept apart (only the transport reads them)."""
+    pseudo-source frames (k, 3, 3) (``source_frames``), kept apart (only the transport reads them)."""
     m = ib[0]
     n = ib[1]
     w = ib[2]
-    wf = rows_view(fb, 0, w, WF_COLUMNS)
-    o = WF_COLUMNS * w
+    wf = rows_view(fb, 0, w, GEOMETRY_COLUMNS)
+    o = GEOMETRY_COLUMNS * w
     wr = blocks_view(fb, o, w, 3, 3)
     o += 9 * w
     d = rows_view(fb, o, 1, n)
@@ -168,8 +201,8 @@ def windows_of(fb, ib, q):
     i = HEAD
     face_start = rows_view(ib, i, 1, m + 1)
     i += m + 1
-    wi = rows_view(ib, i, w, WI_COLUMNS)
-    vq = rows_view(ib, i + WI_COLUMNS * w, 1, n)
+    wi = rows_view(ib, i, w, LINK_COLUMNS)
+    vq = rows_view(ib, i + LINK_COLUMNS * w, 1, n)
     return Windows(face_start, wf, wr, wi, vq, q, d, reach)
 
 
@@ -451,8 +484,7 @@ def _relax(D, ps, heap, v, val, reach):
 
 
 @njit(cache=True)
-def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, vertex_local, reach, seeds_f, seeds_i,
-              direct_f, direct_r, direct_i, cap, max_windows, envelope=True):
+def propagate(mesh, seeds, D, ps, reach, cap, max_windows, envelope=True):
     """Propagate the wavefront from the centre's seed windows (see the module docstring),
     computing the exact vertex distances ``D`` on the way.
 
@@ -469,22 +501,17 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
 
     Parameters
     ----------
+    mesh : PropagationMesh
+        The mesh's faces, normals, frames, adjacency, 2-D corners and faces around each vertex.
+    seeds : Seeds
+        The centre's windows the wavefront starts from.
     D : array, shape (n,)
         Filled in: exact distances of the vertices closer than ``reach`` (``inf``
         beyond). Give it all ``inf``.
     ps : array, shape (n,) bool
         The pseudo-source vertices (saddle, boundary), the centre excluded.
-    vertex_faces_start, vertex_faces, vertex_local : arrays
-        :attr:`Mesh.vertex_faces`.
-    seeds_f, seeds_i : arrays, shapes (k, 7), (k, 5)
-        The centre's seeds, each *emitted from* a face: ``seeds_i[i, 0]`` the face
-        (one holding the centre), ``[i, 1]`` the edge to light (local index of its
-        opposite vertex, the whole edge, from a source inside or at a corner of the
-        face), ``[i, 2]`` the pseudo-source (``CENTRE``), ``[i, 3]`` the same face;
-        ``seeds_f[i, :3]`` source and sigma in the face frame.
-    direct_f, direct_r, direct_i : arrays, shapes (d, 7), (d, 3, 3), (d, 5)
-        The centre itself on each face holding it (kind ``DIRECT``), put first;
-        ``direct_r`` the transport from that face to the centre's.
+    reach : float
+        Windows farther than this from the centre are not pushed on.
     cap : int
         Initial capacity (grown as needed).
     max_windows : int
@@ -498,12 +525,20 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
         (:func:`by_face`, :func:`windows_of`).
     ok : bool
     """
+    F = mesh.faces
+    ADJ = mesh.adjacency
+    P2 = mesh.coords
+    vertex_faces_start = mesh.vertex_faces_start
+    vertex_faces = mesh.vertex_faces
+    vertex_local = mesh.vertex_local
+    seeds_f = seeds.geometry
+    seeds_i = seeds.links
     tol = TOL * max(reach, 1.0) if np.isfinite(reach) else TOL
     margin = MARGIN * reach if np.isfinite(reach) else MARGIN
-    # the geometry (GEOMETRY_COLUMNS), then t at the interval's ends along the edge, and the
+    # the geometry (WINDOW_COLUMNS), then t at the interval's ends along the edge, and the
     # unfolding's rotation (c, s) from the first lit face's frame to this face's (the transport)
-    wf = np.empty((cap, GEOMETRY_COLUMNS + 4))
-    wi = np.empty((cap, WI_COLUMNS), dtype=np.int64)
+    wf = np.empty((cap, WINDOW_COLUMNS + 4))
+    wi = np.empty((cap, LINK_COLUMNS), dtype=np.int64)
     nxt = np.empty(cap, dtype=np.int64)
     alive = np.zeros(cap, dtype=np.bool_)
     head = np.full(F.shape[0] * 3, -1, dtype=np.int64)
@@ -619,11 +654,11 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
             if dmin > reach:
                 continue
             if n == max_windows:
-                return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, 0, D.shape[0]) + (False,)
+                return by_face(mesh, seeds, wf, wi, alive, nxt, 0, D.shape[0]) + (False,)
             if n == wf.shape[0]:
                 m2 = 2 * n
                 wf2 = np.empty((m2, wf.shape[1]))
-                wi2 = np.empty((m2, WI_COLUMNS), dtype=np.int64)
+                wi2 = np.empty((m2, LINK_COLUMNS), dtype=np.int64)
                 nx2 = np.empty(m2, dtype=np.int64)
                 al2 = np.zeros(m2, dtype=np.bool_)
                 wf2[:n] = wf[:n]
@@ -690,19 +725,24 @@ def propagate(F, FN, FX, ADJ, P2, D, ps, vertex_faces_start, vertex_faces, verte
             head[slot] = n
             heapq.heappush(heap, (dmin, n))
             n += 1
-    return by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, nxt, n, D.shape[0]) + (True,)
+    return by_face(mesh, seeds, wf, wi, alive, nxt, n, D.shape[0]) + (True,)
 
 
 @njit(cache=True)
-def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vertices):
+def by_face(mesh, seeds, wf, wi, alive, rank, n, n_vertices):
     """The direct windows, then the live ones of the first ``n`` rows of ``propagate``'s
     arrays, reordered by the face they enter (stable: a face keeps their order),
     parents renumbered (-1 for a window whose parent died), each window's transport
-    built from its unfolding's rotation: ``wf (w, 8), wr (w, 3, 3), wi (w, 5),
+    built from its unfolding's rotation: ``geometry (w, 8), transport (w, 3, 3), links (w, 5),
     face_start (m + 1,)`` with face ``f``'s windows at rows ``face_start[f]:face_start[f + 1]``
     (a counting sort, O(w + m)), written straight into the structure's buffers ``(fb, ib)``
-    (:func:`windows_of`; the distances, ``vq`` and the covered faces are filled later).
+    (:func:`windows_of`; the distances, ``frame_row`` and the covered faces are filled later).
     ``rank`` (n,) is scratch."""
+    FN = mesh.normals
+    FX = mesh.frames
+    direct_f = seeds.direct_geometry
+    direct_r = seeds.direct_transport
+    direct_i = seeds.direct_links
     n_faces = FN.shape[0]
     nd = direct_i.shape[0]
     # counts at f + 2, running sums, then each row placed at face_start[f + 1]++: that
@@ -718,9 +758,9 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
     total = face_start[n_faces + 1]
     fb, ib = _new_buffers(n_faces, n_vertices, total)
     W = windows_of(fb, ib, np.empty((0, 3, 3)))
-    wf2 = W.wf
-    wr2 = W.wr
-    wi2 = W.wi
+    wf2 = W.geometry
+    wr2 = W.transport
+    wi2 = W.links
     # the frame [x, y, n] of each face holding the centre, carried to the centre's face
     TF = np.zeros((nd, 3, 3))
     for r in range(nd):
@@ -736,9 +776,9 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
     for r in range(nd):
         o = face_start[direct_i[r, 0] + 1]
         face_start[direct_i[r, 0] + 1] += 1
-        for c in range(GEOMETRY_COLUMNS):
+        for c in range(WINDOW_COLUMNS):
             wf2[o, c] = direct_f[r, c]
-        wf2[o, WF_SOURCE] = direct_i[r, 2]
+        wf2[o, SOURCE_COLUMN] = direct_i[r, 2]
         wr2[o] = direct_r[r]
         wi2[o] = direct_i[r]
         wi2[o, 4] = -1
@@ -752,10 +792,10 @@ def by_face(FN, FX, direct_f, direct_r, direct_i, wf, wi, alive, rank, n, n_vert
         o = rank[w]
         if o < 0:
             continue
-        for c in range(GEOMETRY_COLUMNS):
+        for c in range(WINDOW_COLUMNS):
             wf2[o, c] = wf[w, c]
-        wf2[o, WF_SOURCE] = wi[w, 2]
-        for c in range(WI_COLUMNS - 1):
+        wf2[o, SOURCE_COLUMN] = wi[w, 2]
+        for c in range(LINK_COLUMNS - 1):
             wi2[o, c] = wi[w, c]
         p = wi[w, 4]
         wi2[o, 4] = rank[p] if p >= 0 else -1
@@ -815,9 +855,9 @@ def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex, slack=1.0):
     idx = -1
     bsx = 0.0
     bsy = 0.0
-    wf = W.wf
+    wf = W.geometry
     for w in range(W.face_start[a, f], W.face_start[a, f + 1]):
-        src = wf[w, WF_SOURCE]  # (the window's one row: no read of wi)
+        src = wf[w, SOURCE_COLUMN]  # (the window's one row: no read of wi)
         if src == skip_vertex and src >= 0:
             continue
         sx = wf[w, 0]
@@ -848,14 +888,14 @@ def best_candidate(P2, F, W, a, f, yx, yy, skip_vertex, slack=1.0):
         bsy = sy
     for j in range(3):
         v = F[f, j]
-        if W.vq[a, v] < 0 or v == skip_vertex:
+        if W.frame_row[a, v] < 0 or v == skip_vertex:
             continue
         sx = P2[f, j, 0]
         sy = P2[f, j, 1]
         r = np.sqrt((yx - sx) ** 2 + (yy - sy) ** 2)
-        if r <= 1e-14 * (1.0 + W.d[a, v]):
+        if r <= 1e-14 * (1.0 + W.distance[a, v]):
             continue
-        val = W.d[a, v] + r
+        val = W.distance[a, v] + r
         if val < best:
             best = val
             kind = 1
@@ -870,24 +910,24 @@ def transport_into(F, FN, W, a, f, kind, idx, ux, uy, uz, R):
     """Transport (3, 3) from face ``f``'s plane to the centre's, along the path of the
     candidate ``(kind, idx)`` leaving ``y`` in the unit direction ``u``; into ``R``."""
     if kind == 0:
-        Rw = W.wr[idx]
-        src = W.wi[idx, 2]
+        Rw = W.transport[idx]
+        src = W.links[idx, 2]
         if src < 0:
             for r in range(3):
                 for c in range(3):
                     R[r, c] = Rw[r, c]
             return
-        nf = W.wi[idx, 3]
+        nf = W.links[idx, 3]
         ax = Rw[0, 0] * ux + Rw[0, 1] * uy + Rw[0, 2] * uz
         ay = Rw[1, 0] * ux + Rw[1, 1] * uy + Rw[1, 2] * uz
         az = Rw[2, 0] * ux + Rw[2, 1] * uy + Rw[2, 2] * uz
-        Q = W.q[W.vq[a, src]]
+        Q = W.source_frames[W.frame_row[a, src]]
     else:
         nf = f
         ax = ux
         ay = uy
         az = uz
-        Q = W.q[W.vq[a, F[f, idx]]]
+        Q = W.source_frames[W.frame_row[a, F[f, idx]]]
     nx = FN[nf, 0]
     ny = FN[nf, 1]
     nz = FN[nf, 2]
@@ -1001,14 +1041,14 @@ def log(F, FN, FX, P2, W, a, f, bary):
 
 @njit(cache=True)
 def vertex_frames(F, FN, FX, P2, W, order, vertex_faces_start, vertex_faces, vertex_local):
-    """Fill ``W.q`` for the pseudo-source vertices in ``order`` (increasing distance):
+    """Fill ``W.source_frames`` for the pseudo-source vertices in ``order`` (increasing distance):
     each vertex's own shortest path leaves it along ``b`` in face ``f_o``; ``q`` is
     ``T [b, n_o x b, n_o]`` with ``T`` the transport along that path.  Returns the
     largest mismatch between the candidates' length at a vertex and its exact distance
     (a self-check of the structure: round-off size when every window is there)."""
     R = np.empty((3, 3))
     worst = 0.0
-    done = np.zeros(W.d.shape[1], dtype=np.bool_)
+    done = np.zeros(W.distance.shape[1], dtype=np.bool_)
     for i in range(order.shape[0]):
         v = order[i]
         best = np.inf
@@ -1029,7 +1069,7 @@ def vertex_frames(F, FN, FX, P2, W, order, vertex_faces_start, vertex_faces, ver
                 continue
             # the candidate's own pseudo-source must already have its frame
             if kind == 0:
-                s = W.wi[idx, 2]
+                s = W.links[idx, 2]
             else:
                 s = F[fo, idx]
             if s >= 0 and not done[s]:
@@ -1043,7 +1083,7 @@ def vertex_frames(F, FN, FX, P2, W, order, vertex_faces_start, vertex_faces, ver
                 by = sy
                 byx = yx
                 byy = yy
-        q = W.q[W.vq[0, v]]
+        q = W.source_frames[W.frame_row[0, v]]
         if bf < 0:
             worst = np.inf
             for r in range(3):
@@ -1051,7 +1091,7 @@ def vertex_frames(F, FN, FX, P2, W, order, vertex_faces_start, vertex_faces, ver
                     q[r, c] = 1.0 if r == c else 0.0
             done[v] = True
             continue
-        worst = max(worst, abs(best - W.d[0, v]))
+        worst = max(worst, abs(best - W.distance[0, v]))
         dx = bx - byx
         dy = by - byy
         r = np.sqrt(dx * dx + dy * dy)
