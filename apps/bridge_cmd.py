@@ -274,8 +274,8 @@ def _main(args: argparse.Namespace) -> int:
                   + (f"; watchdog acted {report.detect_delay * 1e3:+.1f} ms from the buffer "
                      "running dry" if report.detect_delay is not None else ""))
         if tr and "force_mean" in tr:
-            print(f"  iiwa14: tangential error rms {tr['position_rms'] * 1e3:.3f} mm, max "
-                  f"{tr['position_max'] * 1e3:.3f} mm; orientation rms "
+            print(f"  iiwa14: tangential error rms {tr['tangential_rms'] * 1e3:.3f} mm, max "
+                  f"{tr['tangential_max'] * 1e3:.3f} mm; orientation rms "
                   f"{math.degrees(tr['orientation_rms']):.3f} deg; contact force (20 ms mean, "
                   f"over the {tr['contact_seconds']:.2f} s of contact; approach "
                   f"{tr['approach_seconds']:.2f} s and retreat {tr['retreat_seconds']:.2f} s apart) "

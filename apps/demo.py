@@ -175,8 +175,8 @@ def _print_iiwa(tr: dict[str, Any]) -> None:
     import math
 
     print(f"  iiwa14 (pybullet, K = diag(2500, 2500, 1200, 180, 180, 180), ~{tr['force_target']:.0f} N "
-          f"press): tangential error RMS {tr['position_rms'] * 1e3:.2f} mm, max "
-          f"{tr['position_max'] * 1e3:.2f} mm; orientation RMS "
+          f"press): tangential error RMS {tr['tangential_rms'] * 1e3:.2f} mm, max "
+          f"{tr['tangential_max'] * 1e3:.2f} mm; orientation RMS "
           f"{math.degrees(tr['orientation_rms']):.3f} deg, max "
           f"{math.degrees(tr['orientation_max']):.3f} deg")
     print(f"    contact force (20 ms mean, over the {tr['contact_seconds']:.2f} s of contact) "

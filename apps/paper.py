@@ -805,8 +805,8 @@ def _iiwa_row(label: str, traj, run, mesh: Mesh) -> dict:
         "case": label,
         "duration s": float(traj.t[-1]),
         "peak speed m/s": float(speed.max()),
-        "tangential rms mm": tr.position_rms * 1e3,
-        "tangential max mm": tr.position_max * 1e3,
+        "tangential rms mm": tr.tangential_rms * 1e3,
+        "tangential max mm": tr.tangential_max * 1e3,
         "orient. rms deg": math.degrees(tr.orientation_rms),
         "orient. max deg": math.degrees(tr.orientation_max),
         "force N (20 ms)": f"{tr.force_mean:.2f} +- {tr.force_std:.2f}",
@@ -824,7 +824,8 @@ def _iiwa_row(label: str, traj, run, mesh: Mesh) -> dict:
 def plot_iiwa_run(run, out, *, title: str) -> Path:
     """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
     time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
-    from meshdmp.client.robot.iiwa import IIWA14_LIMITS, moving_mean
+    from meshdmp.client.robot import IIWA14_LIMITS
+    from meshdmp.client.robot.iiwa_tracking import moving_mean
 
     plt = pyplot()
     h = run.history

@@ -32,13 +32,15 @@ microseconds, never blocks on I/O, and ``state`` returns the latest sample.
 
 Backends here: :class:`~meshdmp.client.robot.point_mass.SimulatedImpedanceRobot` (a free
 6-DoF impedance mass) and :class:`~meshdmp.client.robot.iiwa.Iiwa14Robot` (the paper's arm
-in pybullet).
+in pybullet), both stepped by the loop of :mod:`.simulated`; and
+:class:`~meshdmp.client.robot.ros2.Ros2CartesianRobot`, a controller behind ROS 2.
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any, Self
 
 import numpy as np
 
@@ -51,6 +53,7 @@ __all__ = [
     "RobotState",
     "TrackingError",
     "pose_arrays",
+    "rms_and_max",
 ]
 
 #: the paper's Cartesian stiffness (N/m, N/m, N/m, Nm/rad, Nm/rad, Nm/rad), §IV-B
@@ -124,7 +127,9 @@ class TrackingError:
     n : int
         Number of samples.
     position_rms, position_max : float
-        Position error norm (m).
+        Position error: the norm of commanded minus followed position (m), the whole
+        error on every backend (a backend reporting a part of it names that part apart,
+        e.g. :attr:`~meshdmp.client.robot.iiwa_tracking.IiwaTracking.tangential_rms`).
     orientation_rms, orientation_max : float
         Rotation angle between commanded and followed orientation (rad).
     """
@@ -135,10 +140,21 @@ class TrackingError:
     orientation_rms: float
     orientation_max: float
 
+    @classmethod
+    def from_errors(cls, position: np.ndarray, angle: np.ndarray, /, **more: Any) -> Self:
+        """RMS and max of per-sample position errors (n,) (m) and rotation angles (n,) (rad);
+        ``more``: a subclass's own fields."""
+        position, angle = np.asarray(position, dtype=np.float64), np.asarray(angle, dtype=np.float64)
+        return cls(len(position), *rms_and_max(position), *rms_and_max(angle), **more)
+
     def to_dict(self) -> dict:
-        """JSON-able dict."""
-        return {k: getattr(self, k) for k in
-                ("n", "position_rms", "position_max", "orientation_rms", "orientation_max")}
+        """JSON-able dict of every field (a subclass's too), in declaration order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def rms_and_max(e: np.ndarray) -> tuple[float, float]:
+    """Root mean square and maximum of the samples ``e`` (n,), n >= 1."""
+    return float(np.sqrt(np.mean(e ** 2))), float(e.max())
 
 
 def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:

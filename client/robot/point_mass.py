@@ -18,16 +18,14 @@ lag of the impedance dynamics, the quantity the paper plots in Fig. 3(b)/5(b).
 
 from __future__ import annotations
 
-import math
-import threading
-
 import numpy as np
 from numba import njit
 
 from meshdmp.rotations import quat_conjugate, quat_from_rotvec, quat_multiply, quat_normalize, \
-    quat_rotate, quat_to_rotvec, quaternion_angle
+    quat_rotate, quat_to_rotvec
 
-from .base import PAPER_STIFFNESS, Pose, RobotBackend, RobotState, TrackingError, pose_arrays
+from .base import PAPER_STIFFNESS, Pose, RobotState
+from .simulated import SimulatedRobot
 
 __all__ = ["SimulatedImpedanceRobot"]
 
@@ -63,7 +61,7 @@ def _impedance_steps(x, v, q, w, pd, qd, K, D, M, h, n):
     return x, v, q, w, wrench
 
 
-class SimulatedImpedanceRobot(RobotBackend):
+class SimulatedImpedanceRobot(SimulatedRobot):
     """A free-floating end effector under Cartesian impedance control (simulated).
 
     Parameters
@@ -78,7 +76,8 @@ class SimulatedImpedanceRobot(RobotBackend):
         ``D`` diagonal; default critical damping ``2 sqrt(K M)``.
     dt : float, default 0.001
         Integration step (s); ``command`` integrates from the previous command's
-        time to ``t`` in steps of at most ``dt`` (zero-order hold).
+        time to ``t`` in steps of at most ``dt`` (zero-order hold; the loop of
+        :mod:`.simulated`).
     initial_pose : Pose, optional
         Where the end effector starts.  None: it appears at the first commanded
         pose (a simulation convenience; :meth:`state` reports ``pose=None`` until then).
@@ -99,17 +98,13 @@ class SimulatedImpedanceRobot(RobotBackend):
         D = 2.0 * np.sqrt(K * M) if damping is None else np.asarray(damping, dtype=np.float64)
         if D.shape != (6,) or not (D >= 0).all():
             raise ValueError(f"damping must be 6 non-negative numbers, got {damping!r}")
-        self.K, self.M, self.D, self.dt = K, M, D, float(dt)
-        self._lock = threading.Lock()
-        self._t = 0.0
+        super().__init__(dt, keep_history)
+        self.K, self.M, self.D = K, M, D
         self._x: np.ndarray | None = None
         self._q: np.ndarray | None = None
         self._v = np.zeros(3)
         self._w = np.zeros(3)
-        self._cmd: Pose | None = None
         self._wrench = np.zeros(6)
-        self.keep_history = keep_history
-        self._hist: list[tuple] = []
         if initial_pose is not None:
             self._x = np.array(initial_pose.position, dtype=np.float64)
             self._q = np.array(initial_pose.orientation, dtype=np.float64)
@@ -117,31 +112,21 @@ class SimulatedImpedanceRobot(RobotBackend):
         z3, q0 = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
         _impedance_steps(z3, z3, q0, z3, z3, q0, self.K, self.D, self.M, self.dt, 1)
 
-    def command(self, t: float, pose: Pose) -> None:
-        """Advance the simulation to ``t`` under the previous command, then take ``pose``.
+    # -- the stepping loop's hooks (.simulated) --------------------------------------------
+    def _on_command(self, t: float, p: np.ndarray, q: np.ndarray) -> None:
+        if self._x is None:  # spawn at the first command
+            self._x, self._q, self._t = p.copy(), q.copy(), float(t)
 
-        Raises
-        ------
-        ValueError
-            ``t`` earlier than the previous command, or a non-finite pose.
-        """
-        p, q = pose_arrays(pose)
-        with self._lock:
-            if self._x is None:  # spawn at the first command
-                self._x, self._q, self._t = p.copy(), q.copy(), float(t)
-            if t < self._t - 1e-12:
-                raise ValueError(f"command time went backwards: {t} < {self._t}")
-            if self._cmd is not None and t > self._t:
-                remaining = float(t) - self._t
-                n = max(1, int(math.ceil(remaining / self.dt - 1e-9)))
-                c = self._cmd
-                self._x, self._v, self._q, self._w, self._wrench = _impedance_steps(
-                    self._x, self._v, self._q, self._w, c.position, c.orientation,
-                    self.K, self.D, self.M, remaining / n, n)
-            self._t = float(t)
-            self._cmd = Pose(p, q)
-            if self.keep_history and self._x is not None and self._q is not None:  # set above
-                self._hist.append((self._t, p, q, self._x.copy(), self._q.copy()))
+    def _simulate(self, span: float, n: int) -> None:
+        c = self._cmd
+        assert c is not None and self._x is not None and self._q is not None  # _has_reference
+        self._x, self._v, self._q, self._w, self._wrench = _impedance_steps(
+            self._x, self._v, self._q, self._w, c.position, c.orientation,
+            self.K, self.D, self.M, span / n, n)
+
+    def _sample(self, p: np.ndarray, q: np.ndarray) -> tuple:
+        assert self._x is not None and self._q is not None  # spawned by _on_command
+        return (self._t, p, q, self._x.copy(), self._q.copy())
 
     def state(self) -> RobotState:
         """Followed pose, last command, velocity and impedance wrench at the last command time."""
@@ -150,35 +135,3 @@ class SimulatedImpedanceRobot(RobotBackend):
             pose = None if x is None or qf is None else Pose(x.copy(), qf.copy())
             return RobotState(self._t, pose, self._cmd, np.concatenate([self._v, self._w]),
                               self._wrench.copy())
-
-    # -- reporting ----------------------------------------------------------------------
-    def history(self) -> dict[str, np.ndarray]:
-        """Samples kept at each command.
-
-        Returns
-        -------
-        dict
-            ``t`` (n,), ``commanded_position`` (n, 3), ``commanded_orientation`` (n, 4),
-            ``followed_position`` (n, 3), ``followed_orientation`` (n, 4).  The
-            followed pose is the one reached at ``t`` under the previous command.
-        """
-        with self._lock:
-            h = list(self._hist)
-        if not h:
-            z3, z4 = np.empty((0, 3)), np.empty((0, 4))
-            return {"t": np.empty(0), "commanded_position": z3, "commanded_orientation": z4,
-                    "followed_position": z3.copy(), "followed_orientation": z4.copy()}
-        t, cp, cq, fp, fq = zip(*h)
-        return {"t": np.array(t), "commanded_position": np.array(cp),
-                "commanded_orientation": np.array(cq), "followed_position": np.array(fp),
-                "followed_orientation": np.array(fq)}
-
-    def tracking_error(self) -> TrackingError | None:
-        """RMS and max of position / orientation error over the history."""
-        h = self.history()
-        if len(h["t"]) == 0:
-            return None
-        ep = np.linalg.norm(h["commanded_position"] - h["followed_position"], axis=1)
-        eq = quaternion_angle(h["commanded_orientation"], h["followed_orientation"])
-        return TrackingError(len(ep), float(np.sqrt(np.mean(ep ** 2))), float(ep.max()),
-                             float(np.sqrt(np.mean(eq ** 2))), float(eq.max()))

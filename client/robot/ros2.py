@@ -114,10 +114,7 @@ class Ros2CartesianRobot(RobotBackend):
             errs = np.asarray(self._errors, dtype=np.float64).reshape(-1, 2)
         if not len(errs):
             return None
-        return TrackingError(n=len(errs), position_rms=float(np.sqrt(np.mean(errs[:, 0] ** 2))),
-                             position_max=float(errs[:, 0].max()),
-                             orientation_rms=float(np.sqrt(np.mean(errs[:, 1] ** 2))),
-                             orientation_max=float(errs[:, 1].max()))
+        return TrackingError.from_errors(errs[:, 0], errs[:, 1])
 
     def close(self) -> None:
         self._closing = True

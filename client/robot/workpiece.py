@@ -1,4 +1,6 @@
-"""The workpiece in the simulation: the patch of the part the plan can reach, and the start check.
+"""The workpiece in the simulation: where it sits (:func:`default_part_pose`), the patch of the
+part the plan can reach, and the start check (:func:`arm_part_intersections`,
+:class:`StartPoseCollisionError`).
 
 Why a patch
 -----------
@@ -33,11 +35,17 @@ few hundred ms: ``tests/benchmarks/bench_iiwa_patch.py``), counted in the report
 from __future__ import annotations
 
 import collections
+import math
 import time
 
 import numpy as np
 
-__all__ = ["PartPatch", "arm_part_intersections"]
+from meshdmp.errors import CollisionError
+
+from .base import Pose
+
+__all__ = ["PartPatch", "StartPoseCollisionError", "arm_part_intersections", "default_part_pose",
+           "start_pose_error"]
 
 
 class PartPatch:
@@ -229,3 +237,40 @@ def arm_part_intersections(pb, cid: int, body: int, links, mesh, position, orien
         return sorted(out, key=lambda x: x[1])
     finally:
         pb.removeBody(part, physicsClientId=cid)
+
+
+class StartPoseCollisionError(CollisionError):
+    """The part meets the arm where it rests before moving; names the link."""
+
+
+def start_pose_error(hits: list[tuple[str, float, np.ndarray]], q: np.ndarray) -> StartPoseCollisionError:
+    """The error for an arm at rest at joint angles ``q`` (7,) (rad) that the part meets:
+    ``hits`` from :func:`arm_part_intersections` as ``(link name, signed distance (m), point
+    (base frame))``, deepest first (not empty)."""
+    name, d, pt = hits[0]
+    return StartPoseCollisionError(
+        f"the part intersects the arm in its start pose: {name} "
+        + (f"penetrates it by {-d * 1e3:.1f} mm" if d < 0 else "touches it")
+        + f" near {np.round(pt, 3).tolist()} m (base frame)"
+        + (f"; also {', '.join(h[0] for h in hits[1:])}" if len(hits) > 1 else "")
+        + f"; joints {np.round(np.degrees(q), 1).tolist()} deg. The "
+        "first physics step would explode: move the part (part_pose, or the cell's "
+        "[parts] pose) or the plan's start")
+
+
+def default_part_pose(mesh, front: float = 0.6, height: float = 0.3, yaw: float = -90.0) -> Pose:
+    """Where to put ``mesh`` in front of the robot: its bounding box's centre ``front`` m along
+    the base x axis, its top ``height`` m above the base, turned ``yaw`` degrees about z.
+
+    The default turn lays the mesh's x axis (the long side of the built-in ``fender``) across
+    in front of the robot (along the base's +y), so that a path along the part keeps its
+    distance from the base (the elbow A4 nears its 120 deg limit closer than ~0.45 m, the arm
+    stretches out beyond ~0.78 m), and so that the planner's first tool x axis (the world axis
+    least aligned with the normal: mesh x on a part facing up) leaves A7 mid-range.
+    """
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    c = 0.5 * (lo + hi)
+    a = math.radians(yaw)
+    Rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    p = np.array([front, 0.0, height - hi[2]]) - Rz @ np.array([c[0], c[1], 0.0])
+    return Pose.of(p, [0.0, 0.0, math.sin(a / 2), math.cos(a / 2)])

@@ -48,7 +48,7 @@ def _moving(mesh, duration):
 def _row(label, traj, run):
     tr = run.tracking
     return [label, f"{traj.t[-1]:.0f}", f"{np.linalg.norm(traj.velocities, axis=1).max():.3f}",
-            f"{tr.position_rms * 1e3:.2f} / {tr.position_max * 1e3:.2f}",
+            f"{tr.tangential_rms * 1e3:.2f} / {tr.tangential_max * 1e3:.2f}",
             f"{math.degrees(tr.orientation_rms):.3f} / {math.degrees(tr.orientation_max):.3f}",
             f"{tr.force_mean:.2f} +- {tr.force_std:.2f}", f"{100 * tr.force_within:.1f}",
             str(tr.violations), f"{100 * (1 - tr.speed_margin):.0f} / {100 * (1 - tr.torque_margin):.0f}",
@@ -76,7 +76,7 @@ def test_iiwa14_fender_runs():
                            f"{tr.sim_seconds / tr.wall_seconds:.2f}", f"{1e6 * tr.wall_seconds / n:.0f}"])
         if label.startswith("ellipse"):
             ok = {"0 joint-limit violations": tr.violations == 0 and run.completed,
-                  "tangential RMS <= 2 mm": tr.position_rms <= 2e-3,
+                  "tangential RMS <= 2 mm": tr.tangential_rms <= 2e-3,
                   "orientation RMS <= 0.5 deg": math.degrees(tr.orientation_rms) <= 0.5,
                   "force within 10 N +- 30 % >= 95 %": tr.force_within >= 0.95,
                   "peak speed <= 0.15 m/s": np.linalg.norm(traj.velocities, axis=1).max() <= 0.15,

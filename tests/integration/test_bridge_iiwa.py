@@ -66,7 +66,7 @@ def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
     assert r.outcome == "completed", r.message
     assert r.accepted == 1501 and r.rejected_total == 0
     tr = r.tracking
-    assert tr["violations"] == 0 and tr["position_rms"] < 2e-3
+    assert tr["violations"] == 0 and tr["tangential_rms"] < 2e-3
     # the 20 ms mean force in 10 N +- 30 % over the contact time; the margins are the run's
     h = robot.history()
     assert contact_force_within(h) >= 0.95

@@ -13,7 +13,7 @@ server and bridge on real zenoh sessions, the pybullet iiwa14.
   message names the sample / link and the margin, and the arm never moves.
 
 Real time: simulated seconds per CPU second of the thread running the arm's physics and
-control (:attr:`~meshdmp.client.robot.iiwa.IiwaTracking.cpu_seconds`), printed beside the wall
+control (:attr:`~meshdmp.client.robot.iiwa_tracking.IiwaTracking.cpu_seconds`), printed beside the wall
 figure: the machine is shared, the wall time includes the waits for a core.
 """
 

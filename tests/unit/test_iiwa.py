@@ -1,5 +1,6 @@
-"""The simulated KUKA LBR iiwa 14 (client/robot/iiwa.py): model facts, the impedance kernel, tracking in
-free space and on the fender, the limit monitor's smooth stop, the reach check, the recording.
+"""The simulated KUKA LBR iiwa 14 (client/robot/iiwa.py and its parts): model facts, the impedance
+kernel, tracking in free space and on the fender, the limit monitor's smooth stop, the reach check,
+the recording.
 
 Short runs (1-3 s of simulated time); the 15 s / 65 s fender runs are in
 tests/benchmarks/bench_iiwa.py and ``meshdmp paper --only iiwa_fender``.
@@ -14,15 +15,16 @@ import numpy as np
 import pytest
 
 from meshdmp import surfaces
-from meshdmp.client.robot.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError,
-                                      default_part_pose,
-                                      follow_plan, impedance_torque, moving_mean)
+from meshdmp.client.robot import (IIWA14_LIMITS, Iiwa14Robot, UnreachableError, default_part_pose,
+                                  follow_plan)
+from meshdmp.client.robot.iiwa_tracking import moving_mean
+from meshdmp.client.robot.impedance import impedance_torque
 from meshdmp.rotations import quaternion_to_matrix
 from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose
 from meshdmp.apps.recording_check import foxglove_errors
-from robot_checks import contact_force_within, margins_from_history
+from robot_checks import contact_force_within, margins_from_history, position_errors_from_history
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +170,13 @@ def test_on_the_fender_the_arm_presses_10_newton_and_tracks_within_the_acceptanc
     robot, run = fender_run
     tr = run.tracking
     assert run.completed and tr.violations == 0
-    assert tr.position_rms <= 2e-3 and math.degrees(tr.orientation_rms) <= 0.5
+    assert tr.tangential_rms <= 2e-3 and math.degrees(tr.orientation_rms) <= 0.5
+    # one meaning per key: position_* the whole error (as on every backend), tangential_* its
+    # part in the tool's x-y plane, each recomputed from the history
+    whole, tangential = position_errors_from_history(run.history)
+    assert tr.position_rms == pytest.approx(whole, rel=1e-9)
+    assert tr.tangential_rms == pytest.approx(tangential, rel=1e-9)
+    assert tr.tangential_rms <= tr.position_rms and tr.tangential_max <= tr.position_max
     # after the 0.2 s press-in ramp the 20 ms mean stays in 10 N +- 30 % (measured: all of the time)
     assert contact_force_within(run.history) >= 0.95
     assert abs(tr.force_mean - 10.0) < 1.5

@@ -12,8 +12,8 @@ import pytest
 
 from meshdmp import Mesh, surfaces
 from meshdmp.client.robot import Iiwa14Robot, Pose
-from meshdmp.client.robot.iiwa import StartPoseCollisionError, UnreachableError
-from meshdmp.client.robot.workpiece import PartPatch
+from meshdmp.client.robot.workpiece import PartPatch, StartPoseCollisionError
+from meshdmp.errors import UnreachableError
 
 
 def _dense_plane(size: float = 1.0, n: int = 101) -> Mesh:
