@@ -47,8 +47,8 @@ import time
 import numpy as np
 
 from meshdmp.errors import UnreachableError
-from meshdmp.rotations import matrix_to_quaternion, matrix_to_rotvec, quat_from_rotvec, \
-    quaternion_to_matrix
+from meshdmp.rotations import matrix_to_rotvec, quat_from_matrix_many, quat_from_rotvec, \
+    quat_to_matrix_many
 
 from .base import PAPER_STIFFNESS, Pose, RobotState, rms_and_max
 from .impedance import impedance_torque
@@ -136,7 +136,7 @@ class Iiwa14Robot(SimulatedRobot):
         if part_pose is None:
             part_pose = default_part_pose(mesh) if mesh is not None else Pose.of([0.6, 0.0, 0.3])
         self.part_pose = part_pose
-        self._Rp = quaternion_to_matrix(part_pose.orientation)
+        self._Rp = quat_to_matrix_many(part_pose.orientation)
         self._pp = np.asarray(part_pose.position, dtype=np.float64)
         self._arm = PybulletArm(tool, self.dt)
         self._pb, self._cid, self._body = pb, self._arm.cid, self._arm.body
@@ -213,8 +213,8 @@ class Iiwa14Robot(SimulatedRobot):
 
     def pose_to_base(self, pose: Pose) -> Pose:
         """A mesh-frame pose in the robot's base frame."""
-        p, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
-        return Pose(p, matrix_to_quaternion(R))
+        p, R = self._to_base(np.asarray(pose.position, float), quat_to_matrix_many(pose.orientation))
+        return Pose(p, quat_from_matrix_many(R))
 
     # -- set-up ---------------------------------------------------------------------------
     def _kinematics(self) -> PybulletArm:
@@ -277,7 +277,7 @@ class Iiwa14Robot(SimulatedRobot):
         if len(P) == 0:
             raise ValueError("prepare needs at least one set-point")
         if not self._followed:
-            x0, R0 = self._to_base(P[0], quaternion_to_matrix(Q[0]))
+            x0, R0 = self._to_base(P[0], quat_to_matrix_many(Q[0]))
             target = x0 - self.STANDOFF * R0[:, 2]
             q, err, ang = self._solve(target, R0, self.q_home)
             if err > 1e-3 or ang > math.radians(1.0):
@@ -300,7 +300,7 @@ class Iiwa14Robot(SimulatedRobot):
         """``(p, q)`` (mesh frame) is the TCP pose the arm rests at now."""
         x, R = self._to_part(self._x, self._R)
         return bool(np.abs(p - x).max() < 1e-9
-                    and abs(abs(float(q @ matrix_to_quaternion(R))) - 1.0) < 1e-12)
+                    and abs(abs(float(q @ quat_from_matrix_many(R))) - 1.0) < 1e-12)
 
     def _rest_at(self, q: np.ndarray, on_part: bool) -> None:
         """Put the arm at rest at ``q``; the reference restarts at the next command."""
@@ -327,7 +327,7 @@ class Iiwa14Robot(SimulatedRobot):
         Uses inverse kinematics seeded from the home configuration; the posture term then
         pulls towards this configuration.  Returns the joint angles (7,).
         """
-        x, R = self._to_base(np.asarray(pose.position, float), quaternion_to_matrix(pose.orientation))
+        x, R = self._to_base(np.asarray(pose.position, float), quat_to_matrix_many(pose.orientation))
         q, err, ang = self._solve(x, R, self.q_home)
         if err > 1e-3 or ang > math.radians(1.0):
             raise UnreachableError(f"start pose {np.round(pose.position, 4).tolist()} unreachable "
@@ -352,7 +352,7 @@ class Iiwa14Robot(SimulatedRobot):
         if np.linalg.norm(x) < 1e-6:
             x = np.eye(3)[int(np.argmin(np.abs(z)))] - z * z[int(np.argmin(np.abs(z)))]
         x /= np.linalg.norm(x)
-        return matrix_to_quaternion(np.column_stack([x, np.cross(z, x), z]))
+        return quat_from_matrix_many(np.column_stack([x, np.cross(z, x), z]))
 
     def check_reach(self, positions, orientations, every: int = 10) -> np.ndarray:
         """Inverse kinematics along a plan (mesh frame), from the posture the arm rests in:
@@ -499,7 +499,7 @@ class Iiwa14Robot(SimulatedRobot):
             Rp = self._Rp.T
             vel = np.concatenate([Rp @ self._v[:3], Rp @ self._v[3:]])
             wr = np.concatenate([Rp @ self._wrench[:3], Rp @ self._wrench[3:]])
-            return RobotState(self._t, Pose(p, matrix_to_quaternion(R)), self._cmd, vel, wr)
+            return RobotState(self._t, Pose(p, quat_from_matrix_many(R)), self._cmd, vel, wr)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint positions (rad), speeds (rad/s) and commanded torques (Nm), shape (7,) each."""
@@ -518,7 +518,7 @@ class Iiwa14Robot(SimulatedRobot):
 
     def base_pose(self) -> Pose:
         """The robot's base in the mesh frame (the inverse of ``part_pose``)."""
-        return Pose(-self._Rp.T @ self._pp, matrix_to_quaternion(self._Rp.T))
+        return Pose(-self._Rp.T @ self._pp, quat_from_matrix_many(self._Rp.T))
 
     #: joint names in recordings (KUKA's axis names)
     JOINT_NAMES = tuple(f"A{i}" for i in range(1, N_JOINTS + 1))
@@ -545,7 +545,7 @@ class Iiwa14Robot(SimulatedRobot):
         frames = [("world", "iiwa_base", b.position, b.orientation)]
         frames += [("iiwa_base", name, p, qq) for name, p, qq in self.link_poses()[1:]]
         recorder.record_frames(t, frames)
-        recorder.record_arm(t, self.arm_points() @ quaternion_to_matrix(b.orientation).T
+        recorder.record_arm(t, self.arm_points() @ quat_to_matrix_many(b.orientation).T
                             + b.position, frame_id="world")
 
     #: :meth:`history` adds ``force`` (n,) normal contact force (N), ``q``, ``qd``, ``tau`` (n, 7);
@@ -557,7 +557,7 @@ class Iiwa14Robot(SimulatedRobot):
     def _history_columns(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The followed TCP poses kept in the base frame, in the mesh frame."""
         out["followed_position"] = (out["followed_position"] - self._pp) @ self._Rp
-        out["followed_orientation"] = matrix_to_quaternion(
+        out["followed_orientation"] = quat_from_matrix_many(
             np.einsum("ji,njk->nik", self._Rp, out["followed_orientation"]))
         return out
 

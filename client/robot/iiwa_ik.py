@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from meshdmp.errors import UnreachableError
-from meshdmp.rotations import matrix_to_rotvec, quaternion_to_matrix
+from meshdmp.rotations import matrix_to_rotvec, quat_to_matrix_many
 
 from .joint_limits import N_JOINTS, JointLimits
 from .pybullet_arm import PybulletArm
@@ -128,7 +128,7 @@ def reach_along(kin: PybulletArm, lim: JointLimits,
         idx.append(len(P) - 1)
     out = []
     for i in idx:
-        x, R = to_base(P[i], quaternion_to_matrix(Q[i]))
+        x, R = to_base(P[i], quat_to_matrix_many(Q[i]))
         q, err, ang = solve(kin, lim, x, R, seed, home)
         if err > 1e-3 or ang > math.radians(1.0):
             raise UnreachableError(

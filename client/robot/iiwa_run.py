@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from meshdmp.rotations import quaternion_to_matrix
+from meshdmp.rotations import quat_to_matrix_many
 
 from .base import Pose
 from .iiwa import Iiwa14Robot
@@ -76,7 +76,7 @@ def follow_plan(robot: Iiwa14Robot, t, positions, orientations, *, recorder=None
         robot.check_reach(P, Q, every=10)
     robot.start_at(Pose(P[0], Q[0]))
     b = robot.base_pose()
-    Rb = quaternion_to_matrix(b.orientation)
+    Rb = quat_to_matrix_many(b.orientation)
     arm_t, arm = [], []
     next_arm = t[0]
     for i in range(len(t)):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from meshdmp.rotations import quaternion_to_matrix
+from meshdmp.rotations import quat_to_matrix_many
 
 from .base import TrackingError
 
@@ -70,7 +70,7 @@ def tangential_errors(history: dict[str, np.ndarray]) -> tuple[np.ndarray, np.nd
     """The followed minus commanded position of each sample split about the commanded tool z
     axis: the tangential error's norm (n,) and the signed offset along the axis (n,) (m)."""
     cp, fp = history["commanded_position"], history["followed_position"]
-    Rz = np.array([quaternion_to_matrix(qq)[:, 2] for qq in history["commanded_orientation"]])
+    Rz = np.array([quat_to_matrix_many(qq)[:, 2] for qq in history["commanded_orientation"]])
     d = fp - cp
     along = np.einsum("ij,ij->i", d, Rz)
     return np.linalg.norm(d - along[:, None] * Rz, axis=1), along

@@ -24,7 +24,7 @@ import threading
 
 import numpy as np
 
-from meshdmp.rotations import quaternion_angle
+from meshdmp.rotations import quat_angle_many
 
 from .base import Pose, RobotBackend, TrackingError, pose_arrays
 
@@ -35,7 +35,7 @@ def pose_errors(history: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]
     """Commanded vs followed error of each sample of a :meth:`SimulatedRobot.history`: the
     position error norm (n,) (m) and the rotation angle between the orientations (n,) (rad)."""
     ep = np.linalg.norm(history["commanded_position"] - history["followed_position"], axis=1)
-    eq = quaternion_angle(history["commanded_orientation"], history["followed_orientation"])
+    eq = quat_angle_many(history["commanded_orientation"], history["followed_orientation"])
     return ep, eq
 
 
