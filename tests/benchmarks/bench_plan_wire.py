@@ -54,10 +54,22 @@ def _descendants(pid):
 
 
 def _cpu_seconds(pids):
-    """User + system CPU seconds of these processes so far."""
+    """CPU seconds of these processes so far: the scheduler's nanosecond count of each of
+    their threads (``/proc/PID/task/TID/schedstat``), else user + system clock ticks (10 ms:
+    too coarse for one request of a few ms)."""
     tick = os.sysconf("SC_CLK_TCK")
     total = 0.0
     for p in pids:
+        try:
+            tasks = os.listdir(f"/proc/{p}/task")
+            ns = 0
+            for task in tasks:
+                with open(f"/proc/{p}/task/{task}/schedstat") as f:
+                    ns += int(f.read().split()[0])
+            total += ns / 1e9
+            continue
+        except (OSError, ValueError, IndexError):
+            pass
         try:
             with open(f"/proc/{p}/stat") as f:
                 fields = f.read().rsplit(")", 1)[1].split()
