@@ -30,7 +30,7 @@ from functools import cached_property
 
 import numpy as np
 
-from . import _bvh as BVH
+from . import _bvh
 from . import _kernels as K
 from . import _log_query as LQ
 from . import _windows as Wn
@@ -272,7 +272,7 @@ class Mesh:
     def _tree(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The AABB tree over the faces (:func:`meshdmp._bvh.build`), packed for the queries
         (:func:`meshdmp._bvh.pack`): ``(nodes, tris, order)``."""
-        nodes, tris, order = BVH.pack(self.vertices, self.faces, *BVH.build(self.vertices, self.faces))
+        nodes, tris, order = _bvh.pack(self.vertices, self.faces, *_bvh.build(self.vertices, self.faces))
         return self._ro(nodes), self._ro(tris), self._ro(order)
 
     @cached_property
@@ -297,7 +297,7 @@ class Mesh:
         bary = np.empty((n, 3))
         P = np.empty((n, 3))
         dist = np.empty(n)
-        BVH.closest(*self._tree, X, tri, bary, P, dist)
+        _bvh.closest(*self._tree, X, tri, bary, P, dist)
         return tri, bary, P, dist
 
     @property
@@ -313,7 +313,7 @@ class Mesh:
         ``inf``: the same AABB tree as :meth:`project_many`, whose descent skips every box
         farther than ``within`` (a few us per point; the bridge's off-surface check)."""
         x = np.asarray(x, dtype=np.float64)
-        return float(BVH.distance_within(*self._tree, x, float(within)))
+        return float(_bvh.distance_within(*self._tree, x, float(within)))
 
     def project(self, x) -> SurfacePoint:
         """Closest point on the surface to ``x`` (3,).

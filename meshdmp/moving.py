@@ -21,7 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from . import _kernels as K
-from . import _rollout_fast as RF
+from . import _rollout_fast
 from .errors import GeodesicError, SkillError
 from .geodesic import pack
 from .mesh import Mesh
@@ -167,8 +167,8 @@ class CentreTrack:
         anchor_of_step = np.searchsorted(mid, s, side="right")
         structs = [mesh.cache.get(a, radius) for a in anchors]
         offsets = np.zeros((n_steps, 3))
-        missed = RF.centre_offsets(
-            RF.mesh_arrays(mesh), pack(structs), np.array([a.face for a in anchors], dtype=np.int64),
+        missed = _rollout_fast.centre_offsets(
+            _rollout_fast.mesh_arrays(mesh), pack(structs), np.array([a.face for a in anchors], dtype=np.int64),
             np.array([a.position for a in anchors]), np.asarray(anchor_of_step, dtype=np.int64),
             np.asarray(faces, dtype=np.int64), bary, P, offsets,
         )

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Callable, NamedTuple
 import numpy as np
 
 from . import _kernels as K
-from . import _rollout_fast as RF
+from . import _rollout_fast
 from .errors import SkillError
 from .forcing_term import angular_frequency, canonical_phase, tangent_frame
 from .geodesic import pack
@@ -262,7 +262,7 @@ def transformation_step(mesh: Mesh, face: int, bary: np.ndarray, pos: np.ndarray
     zt = z + dt * omega * (alpha * (beta * log_g - z) + fw)
     zt = K.tangent_part(zt, FN[face])
     if hit:  # on the boundary: step along it or inwards, never out
-        zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, RF.BOUNDARY_MARGIN)
+        zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, _rollout_fast.BOUNDARY_MARGIN)
     face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
     z = K.tangent_part(K.mv3(Rw, zt), FN[face])
     if hit:  # keep only the velocity along the boundary (or inwards)
@@ -304,14 +304,14 @@ def integrate_reference(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps:
         if k == n_steps - 1:
             break
         L, R = track.log(k, SurfacePoint(face, bary, pos))
-        f2 = np.array(RF.basis_forcing(phase0 + omega * k * dt, dyn.centres, dyn.width, dyn.weights))
+        f2 = np.array(_rollout_fast.basis_forcing(phase0 + omega * k * dt, dyn.centres, dyn.width, dyn.weights))
         if dyn.frame == "centre":
             fw = centre_frame_forcing(f2, track.frame(k, E0), R, r)
         else:
             zn = np.linalg.norm(z)
             if zn > 1e-12:
                 zdir = z / zn
-            fw = RF.velocity_forcing(FN[face], zdir, f2[0], f2[1], r)
+            fw = _rollout_fast.velocity_forcing(FN[face], zdir, f2[0], f2[1], r)
         face, bary, pos, z, hit = transformation_step(mesh, face, bary, pos, z, hit, L, fw, dyn.alpha, dyn.beta,
                                                       omega, dt, path)
     t = np.arange(n_steps) * dt
@@ -347,16 +347,20 @@ def integrate_compiled(mesh: Mesh, track: CentreTrack, init: DMPState, n_steps: 
         offsets = track.offsets
     first_step = np.searchsorted(anchor_of_step, np.arange(A))  # anchors are in path order
     frames = np.stack([track.frame(int(k), E0) for k in first_step])
-    out = RF.RolloutBuffers(np.empty((n_steps, 3)), np.empty((n_steps, 3)), np.empty(n_steps, dtype=np.int64),
-                            np.empty((n_steps, 3)), np.zeros(n_steps, dtype=bool))
-    geometry = RF.mesh_arrays(mesh)
-    consts = RF.LoopConstants(dyn.weights, dyn.centres, float(dyn.width), float(dyn.alpha), float(dyn.beta),
-                              float(omega), float(dt), float(r), float(phase0), dyn.frame == "velocity")
+    out = _rollout_fast.RolloutBuffers(np.empty((n_steps, 3)), np.empty((n_steps, 3)),
+                                       np.empty(n_steps, dtype=np.int64), np.empty((n_steps, 3)),
+                                       np.zeros(n_steps, dtype=bool))
+    geometry = _rollout_fast.mesh_arrays(mesh)
+    consts = _rollout_fast.LoopConstants(dyn.weights, dyn.centres, float(dyn.width), float(dyn.alpha),
+                                         float(dyn.beta), float(omega), float(dt), float(r), float(phase0),
+                                         dyn.frame == "velocity")
     nz = np.linalg.norm(z)
-    state = RF.LoopState(0, int(y.face), y.bary.copy(), y.position.copy(), z, z / nz if nz > 0 else np.zeros(3), False)
+    state = _rollout_fast.LoopState(0, int(y.face), y.bary.copy(), y.position.copy(), z,
+                                    z / nz if nz > 0 else np.zeros(3), False)
     while True:
-        arrays = RF.CentreArrays(windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets, frames)
-        state = RF.integrate(geometry, arrays, consts, state, out)
+        arrays = _rollout_fast.CentreArrays(windows, covered, anchor_face, anchor_pos, anchor_of_step, offsets,
+                                            frames)
+        state = _rollout_fast.integrate(geometry, arrays, consts, state, out)
         if state.k >= n_steps:
             break
         a = int(anchor_of_step[state.k])  # left the covered area: grow that anchor's radius, resume
