@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels as K
+from . import _exp_map as K
 from .demonstration import Demonstration
 from .errors import SkillError
 from .forcing_term import basis, tangent_frame

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
-from . import _kernels as K
+from . import _exp_map as K
 from . import _rollout_fast
 from .errors import SkillError
 from .forcing_term import angular_frequency, canonical_phase, tangent_frame
@@ -37,7 +37,7 @@ from .moving import CentreTrack
 from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:
-    from ._windows import Windows
+    from ._window_propagation import Windows
 
 __all__ = [
     "SETTLE_MAX_CYCLES",
