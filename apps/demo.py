@@ -36,14 +36,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
-import socket
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
+
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
+    wait_for_server
 
 MESH = "fender"
 #: the robot the demo plans for and streams to (the stream's id: the server checks it against
@@ -67,59 +67,6 @@ DEMO_SIM_PREBUFFER = 1.0
 #: this far behind the first arrival, so a delivery hiccup shorter than that does not run the
 #: buffer dry (a busy 2-core machine shows hiccups of tens of ms, once over 50 ms)
 DEMO_PREBUFFER = 0.1
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_server_process(endpoint: str | None, db: Path, server_id: str, meshes: list[str],
-                         extra: list[str] | None = None, log: Any = None) -> subprocess.Popen:
-    """``meshdmp serve`` in a child process (stop it with :func:`stop_server_process`).
-
-    ``endpoint`` is where it listens (None: pass ``--listen`` in ``extra``, e.g.
-    ``["--listen", "none", "--mode", "client", "--connect", router]``).
-    """
-    cmd = [sys.executable, "-m", "meshdmp.apps.cli", "serve", "--db", str(db), "--id", server_id]
-    if endpoint is not None:
-        cmd += ["--listen", endpoint]
-    for m in meshes:
-        cmd += ["--mesh", m]
-    cmd += extra or []
-    return subprocess.Popen(cmd, stdout=log or subprocess.DEVNULL,
-                            stderr=log or subprocess.DEVNULL,
-                            start_new_session=True)
-
-
-def wait_for_server(client: Any, server_id: str, proc: subprocess.Popen | None = None,
-                    timeout: float = 120.0) -> float:
-    """Wait until ``server_id``'s liveliness token is visible; seconds waited."""
-    from meshdmp.errors import NoServerError
-
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if proc is not None and proc.poll() is not None:
-            raise NoServerError(f"the server process exited with code {proc.returncode} "
-                                "before it was ready")
-        if server_id in client.servers(timeout=0.5):
-            return time.monotonic() - t0
-        time.sleep(0.1)
-    raise NoServerError(f"server {server_id} did not come up within {timeout:g} s")
-
-
-def stop_server_process(proc: subprocess.Popen, timeout: float = 20.0) -> int:
-    """SIGTERM, then SIGKILL after ``timeout``; the exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return int(proc.returncode)
 
 
 def _write_csv(path: Path, chunks: list[Any]) -> None:

@@ -36,7 +36,7 @@ def _fmt_ns(ns) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from meshdmp.apps.recording_check import foxglove_errors
+    from meshdmp.protocol.recording_check import foxglove_errors
     from meshdmp.protocol.recording import read_recording, salvage, summarize
 
     path = Path(args.file)

@@ -1,6 +1,10 @@
-"""PNG pictures: commanded vs followed pose (paper Fig. 3(b)/5(b)) and the path on the mesh.
+"""PNG pictures: commanded vs followed pose (paper Fig. 3(b)/5(b)), the path on the mesh, and
+the pictures of ``meshdmp paper`` (Fig. 1, 2, 4, 5, the frames' error growth, an iiwa14 run's
+force and joint-limit margins).
 
-matplotlib is imported lazily with the ``Agg`` backend (no display needed).
+All drawing of the project is in this one module (the only matplotlib user), which is why it
+stays one file beyond ~600 lines. matplotlib is imported lazily with the ``Agg`` backend (no
+display needed).
 """
 
 from __future__ import annotations
@@ -10,10 +14,13 @@ from typing import Mapping
 
 import numpy as np
 
+from meshdmp.mesh import Mesh
 from meshdmp.rotations import quaternion_conjugate, quaternion_multiply, quaternion_to_rotvec
 
 __all__ = ["plot_path_on_mesh", "plot_recording", "plot_rollout", "plot_tracking", "centre_coordinates",
-           "pattern_frame", "pyplot", "save_png", "draw_faces", "frame_cube"]
+           "pattern_frame", "pyplot", "save_png", "draw_faces", "frame_cube",
+           "DEMO_STYLE", "ROLLOUT_STYLE", "plot_paths_3d", "plot_time_series", "plot_top_view",
+           "plot_error_growth", "plot_iiwa_run", "plot_crest_poses", "plot_iiwa_tracking_and_limits"]
 
 _AXES = ("x", "y", "z")
 _COLORS = ("tab:red", "tab:green", "tab:blue")
@@ -370,3 +377,250 @@ def plot_recording(path, out) -> list[Path]:
             out3 = out.with_name(out.stem + "-3d" + out.suffix)
             written.append(plot_path_on_mesh(V, F, paths, out3, title=Path(path).name, arms=arms))
     return written
+
+
+# ------------------------------------------------------------------ the paper's pictures (meshdmp paper)
+#: how the paper's pictures draw a demonstration and a MeshDMP rollout
+DEMO_STYLE = dict(color="tab:orange", lw=2.0, ls="--")
+ROLLOUT_STYLE = dict(color="tab:blue", lw=1.1)
+
+
+def _faces_near(mesh: Mesh, centre: np.ndarray, radius: float | None, max_faces: int) -> np.ndarray:
+    idx = np.arange(len(mesh.faces))
+    if radius is not None:
+        d = np.linalg.norm(mesh.face_centroids - centre, axis=1)
+        idx = idx[d <= radius]
+    if len(idx) > max_faces:
+        idx = idx[:: int(np.ceil(len(idx) / max_faces))]
+    return idx
+
+
+def _draw_surface(ax, mesh: Mesh, centre=None, radius=None, view_normal=None, max_faces: int = 30_000):
+    """Shaded translucent faces (all, or those within ``radius`` of ``centre``); view along ``view_normal``."""
+    V = mesh.vertices
+    c = 0.5 * (V.min(axis=0) + V.max(axis=0)) if centre is None else np.asarray(centre, dtype=float)
+    idx = _faces_near(mesh, c, radius, max_faces)
+    light = np.array([0.3, 0.4, 0.87]) if view_normal is None else 0.6 * np.asarray(view_normal) + [0.2, 0.2, 0.3]
+    draw_faces(ax, V[mesh.faces[idx]], light=light / np.linalg.norm(light), shade=(0.5, 0.4), alpha=0.55)
+    half = (V.max(axis=0) - V.min(axis=0)).max() / 2 if radius is None else radius
+    if radius is None:
+        c = 0.5 * (V.min(axis=0) + V.max(axis=0))
+    frame_cube(ax, c, half)
+    if view_normal is not None:
+        vn = np.asarray(view_normal, dtype=float)
+        ax.view_init(elev=float(np.degrees(np.arcsin(np.clip(vn[2], -1, 1)))),
+                     azim=float(np.degrees(np.arctan2(vn[1], vn[0]))))
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+
+
+def _lifted(mesh: Mesh, P: np.ndarray, amount: float) -> np.ndarray:
+    """``P`` moved ``amount`` along the face normals (so a path is drawn above the faces)."""
+    f = mesh.project_many(P)[0]
+    return P + amount * mesh.face_normals[f]
+
+
+def _oblique(n):
+    """A view direction 35 degrees off ``n`` (None stays None), to show the shape around a pattern."""
+    if n is None:
+        return None
+    n = np.asarray(n, dtype=float)
+    t = np.cross(n, [0.0, 0.0, 1.0])
+    if np.linalg.norm(t) < 0.3:
+        t = np.cross(n, [1.0, 0.0, 0.0])
+    v = n + 0.7 * t / np.linalg.norm(t)
+    return v / np.linalg.norm(v)
+
+
+def plot_paths_3d(mesh: Mesh, paths: dict, out, *, title: str, centre=None, radius=None, view_normal=None,
+                  overview: bool = True) -> Path:
+    """Paths on the mesh in 3-D: an overview (whole mesh) and/or a close-up around ``centre``.
+
+    Parameters
+    ----------
+    paths : dict of label -> (array (k, 3), style dict)
+    centre, radius : close-up region (metres); omitted: only the overview
+    """
+    plt = pyplot()
+    panels = ([("whole mesh", None, None)] if overview else []) + (
+        [("close-up", centre, radius)] if centre is not None else []
+    )
+    fig = plt.figure(figsize=(6.2 * len(panels), 6))
+    lift = 0.004 * mesh.diagonal
+    lifted = {k: (_lifted(mesh, P, lift), st) for k, (P, st) in paths.items()}
+    for i, (sub, c, r) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), i + 1, projection="3d")
+        _draw_surface(ax, mesh, c, r, view_normal if c is not None else _oblique(view_normal))
+        for label, (P, style) in lifted.items():
+            ax.plot(P[:, 0], P[:, 1], P[:, 2], label=label, **style)
+        if c is not None:
+            g = np.asarray(c) + lift * (np.zeros(3) if view_normal is None else view_normal)
+            ax.scatter(*g, color="k", s=14, label="centre")
+        ax.set_title(f"{title}\n({sub})", fontsize=9)
+        ax.legend(fontsize=7, loc="upper left")
+    return save_png(fig, out)
+
+
+def plot_time_series(t: np.ndarray, rollout: np.ndarray, out, *, title: str, demo: np.ndarray | None = None,
+                     centres: np.ndarray | None = None) -> Path:
+    """x, y, z over time: MeshDMP solid, demonstration dashed (paper Fig. 1(b))."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for c, name, col in zip(range(3), "xyz", ("tab:red", "tab:green", "tab:blue")):
+        ax.plot(t, rollout[:, c], color=col, lw=1.2, label=f"{name} MeshDMP")
+        if demo is not None:
+            ax.plot(t[: len(demo)], demo[: len(t), c], color=col, lw=1.6, ls="--", label=f"{name} demonstration")
+        if centres is not None:
+            ax.plot(t, centres[:, c], color=col, lw=0.8, ls=":", label=f"{name} centre")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("position (m)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(True, alpha=0.3)
+    return save_png(fig, out)
+
+
+def plot_top_view(mesh: Mesh, paths: dict, out, *, title: str, hits: np.ndarray | None = None,
+                  window: tuple | None = None) -> Path:
+    """The mesh seen from +z (shaded by the normal's x component), its boundary in red, paths on top."""
+    plt = pyplot()
+    V, F = mesh.vertices, mesh.faces
+    fig, ax = plt.subplots(figsize=(11, 5.5))
+    ax.tripcolor(V[:, 0], V[:, 1], F, facecolors=mesh.face_normals[:, 0], cmap="gray", shading="flat")
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(V[mesh.boundary_edges][:, :, :2], colors="red", linewidths=0.5,
+                                     label="mesh boundary (holes)"))
+    for label, (P, style) in paths.items():
+        ax.plot(P[:, 0], P[:, 1], label=label, **style)
+    if hits is not None and len(hits):
+        ax.plot(hits[:, 0], hits[:, 1], "m.", ms=3, label="boundary hits")
+    if window is not None:
+        ax.set_xlim(window[0], window[1])
+        ax.set_ylim(window[2], window[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    return save_png(fig, out)
+
+
+def plot_error_growth(series: dict, out, *, title: str) -> Path:
+    """|rollout - demonstration| over time on a log scale, one line per (alpha, frame) of
+    ``series`` ({(alpha, frame): (t, error)}): solid for the centre frame, dashed otherwise."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for (alpha, frame), (tt, e) in series.items():
+        ax.semilogy(tt, np.maximum(e, 1e-16), lw=1, ls="-" if frame == "centre" else "--",
+                    label=f"{frame}, alpha {alpha:g}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("|rollout - demonstration| (m)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(True, alpha=0.3)
+    return save_png(fig, out)
+
+
+def plot_iiwa_run(run, out, *, title: str) -> Path:
+    """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
+    time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
+    from meshdmp.client.robot.iiwa import IIWA14_LIMITS, moving_mean
+
+    plt = pyplot()
+    h = run.history
+    t = h["t"]
+    lim = IIWA14_LIMITS
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    f = moving_mean(h["force"], 20)
+    target = run.tracking.force_target
+    ax[0].fill_between(t, 0.7 * target, 1.3 * target, color="tab:green", alpha=0.15,
+                       label="10 N +- 30 %")
+    ax[0].plot(t, h["force"], color="0.7", lw=0.5, label="contact force (1 ms)")
+    ax[0].plot(t, f, color="k", lw=1.0, label="20 ms mean")
+    ax[0].set_ylabel("normal force (N)")
+    ax[0].legend(fontsize=7, ncol=3, loc="upper right")
+    colors = plt.cm.tab10(np.arange(7))
+    for j in range(7):
+        ax[1].plot(t, np.abs(h["qd"][:, j]) / lim.speed[j], color=colors[j], lw=0.8, label=f"A{j + 1}")
+        ax[2].plot(t, np.abs(h["tau"][:, j]) / lim.torque[j], color=colors[j], lw=0.8)
+        margin = np.minimum(h["q"][:, j] - lim.lower[j], lim.upper[j] - h["q"][:, j])
+        ax[3].plot(t, np.degrees(margin), color=colors[j], lw=0.8)
+    for a in ax[1:3]:
+        a.axhline(1.0, color="r", lw=1.0, ls="--")
+    ax[1].set_ylabel("|joint speed| / limit")
+    ax[1].legend(fontsize=7, ncol=7, loc="upper right")
+    ax[2].set_ylabel("|torque| / limit")
+    ax[3].axhline(0.0, color="r", lw=1.0, ls="--")
+    ax[3].set_ylabel("to position limit (deg)")
+    ax[3].set_xlabel("time (s)")
+    ax[0].set_title(title, fontsize=9)
+    return save_png(fig, out)
+
+
+def plot_crest_poses(mesh: Mesh, run, out, *, title: str, n_poses: int = 5) -> Path:
+    """Fig. 4: the arm crossing the crest, ``n_poses`` snapshots around the first crossing of
+    the crest line (``y = 0.4 x^2`` on the built-in fender): the whole arm in 3-D, and the
+    tool (TCP to flange) over the surface's cross-section."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from meshdmp.surfaces import fender_function
+
+    plt = pyplot()
+    A = run.arm
+    tcp = A[:, -1]
+    d = tcp[:, 1] - 0.4 * tcp[:, 0] ** 2
+    k = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1]))
+    k0 = int(k[0]) if len(k) else len(A) // 2
+    # snapshots spread over the crest's rounded band (|d| < 2 crest widths)
+    band = np.flatnonzero(np.abs(d) < 0.12)
+    seg = band[(band >= k0 - 40) & (band <= k0 + 40)]
+    lo = seg[0] if len(seg) else max(0, k0 - 10)
+    hi = seg[-1] if len(seg) else min(len(A) - 1, k0 + 10)
+    # the stretch of contiguous samples around the crossing
+    while lo > 0 and abs(d[lo - 1]) < 0.06 and k0 - lo < 40:
+        lo -= 1
+    idx = np.unique(np.linspace(max(lo, k0 - 12), min(hi, k0 + 12), n_poses).astype(int))
+    fig = plt.figure(figsize=(13, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    V, F = mesh.vertices, mesh.faces[::2]
+    ax.add_collection3d(Poly3DCollection(V[F], facecolors=(0.7, 0.72, 0.75, 0.35), edgecolors="none"))
+    cmap = plt.cm.viridis(np.linspace(0, 1, len(idx)))
+    for c, i in zip(cmap, idx):
+        ax.plot(*A[i].T, "-o", color=c, lw=3, ms=3, label=f"t = {run.arm_t[i]:.2f} s")
+    ax.plot(*tcp[max(0, k0 - 60):k0 + 60].T, color="tab:blue", lw=1.0)
+    allp = np.vstack([V, A[idx].reshape(-1, 3)])
+    frame_cube(ax, 0.5 * (allp.min(0) + allp.max(0)), 0.5 * (allp.max(0) - allp.min(0)).max())
+    ax.set_title("the arm (base -> joints -> flange -> TCP)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax2 = fig.add_subplot(1, 2, 2)
+    x_mid = float(np.mean(tcp[idx, 0]))
+    y = np.linspace(-0.15, 0.15, 300)
+    ax2.plot(y, fender_function(np.full_like(y, x_mid), y), color="0.3", lw=1.5,
+             label=f"surface at x = {x_mid * 1e3:.0f} mm")
+    for c, i in zip(cmap, idx):
+        tool = A[i, -2:]  # flange, TCP
+        ax2.plot(tool[:, 1], tool[:, 2], "-", color=c, lw=3)
+        ax2.plot(tool[1, 1], tool[1, 2], "o", color=c, ms=5)
+    ax2.axvline(0.4 * x_mid ** 2, color="tab:purple", lw=0.8, ls=":", label="crest")
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("y (m, across the crest)")
+    ax2.set_ylabel("z (m)")
+    ax2.set_title("the tool (flange -> TCP) following the surface normal over the crest", fontsize=9)
+    ax2.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title, fontsize=10)
+    return save_png(fig, out)
+
+
+def plot_iiwa_tracking_and_limits(run, out: Path, label: str, *, tracking_title: str,
+                                  limits_title: str) -> list[Path]:
+    """The two figures of one iiwa14 run: ``out/<label>_tracking.png`` (commanded vs followed
+    pose over time, :func:`plot_tracking`) and
+    ``out/<label>_force_limits.png`` (:func:`plot_iiwa_run`)."""
+    h = run.history
+    return [plot_tracking(h["t"], h["commanded_position"], h["followed_position"],
+                          out / f"{label}_tracking.png",
+                          commanded_orientation=h["commanded_orientation"],
+                          followed_orientation=h["followed_orientation"], title=tracking_title),
+            plot_iiwa_run(run, out / f"{label}_force_limits.png", title=limits_title)]

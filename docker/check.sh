@@ -83,7 +83,7 @@ else
     say "real-time limits: this host refuses them (${RT:-see docker run --ulimit rtprio=95}):"\
 " without docker/compose.rt.yaml"
 fi
-MESHDMP_PORT=$("$PY" -c "from meshdmp.apps.demo import free_port; print(free_port())")
+MESHDMP_PORT=$("$PY" -c "from meshdmp.server.process import free_port; print(free_port())")
 export MESHDMP_PORT
 # the deployment: fresh passwords and certificates for this run (keys 0600), given to the
 # containers' user; the host's operator gets its own copy with host paths
@@ -226,7 +226,7 @@ timeout 120 docker run --rm -i --network none -v "$VOLUME:/data:ro" --entrypoint
     "$IMAGE" - "$DURATION" <<'EOF' || fail "the bridge's recording"
 import sys
 from pathlib import Path
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 from meshdmp.protocol.recording import read_recording
 
 duration = float(sys.argv[1])

@@ -97,7 +97,7 @@ DEFAULT_TOPICS = {
 # (Foxglove reads JSON messages by them). Written from the published definitions: same
 # field names, types and ``required`` lists; descriptions omitted. The tests check them,
 # and every message written, against Foxglove's official definitions
-# (meshdmp.apps.recording_check, ``meshdmp inspect --validate``).
+# (meshdmp.protocol.recording_check, ``meshdmp inspect --validate``).
 
 _NUM = {"type": "number"}
 _STR = {"type": "string"}

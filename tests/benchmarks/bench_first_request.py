@@ -22,7 +22,7 @@ import sys
 import time
 
 from benchutil import fmt_time, print_table, verdict
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 from meshdmp.client.client import Client
 

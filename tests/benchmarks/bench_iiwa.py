@@ -23,7 +23,7 @@ from benchutil import print_table
 from meshdmp import surfaces
 from meshdmp.client.robot import Iiwa14Robot, follow_plan
 from meshdmp.orientation import orientation_setpoints
-from meshdmp.apps.paper import (IIWA_CIRCLE, IIWA_MOVE, face_centre_near, plane_skill, start_at_distance,
+from meshdmp.experiment import (IIWA_CIRCLE, IIWA_MOVE, face_centre_near, plane_skill, start_at_distance,
                            tool_orientations)
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 

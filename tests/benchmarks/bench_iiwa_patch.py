@@ -24,7 +24,7 @@ import trimesh
 
 from benchutil import SHARED_MESHES, print_table
 from meshdmp import Mesh, load_mesh
-from meshdmp.apps.paper import fender_point, plane_skill, start_at_distance, tool_orientations
+from meshdmp.experiment import fender_point, plane_skill, start_at_distance, tool_orientations
 from meshdmp.client.robot import Iiwa14Robot, Pose, follow_plan
 
 #: where on the panel the ellipse runs (xy of its centre, seen from above) and its first axis

@@ -35,7 +35,7 @@ import numpy as np
 
 from benchutil import print_table
 from meshdmp.client.client import Client, new_stream_id
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 PHASE_S = float(os.environ.get("MESHDMP_LOAD_PHASE_S", "10"))

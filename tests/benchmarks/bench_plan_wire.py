@@ -23,7 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from benchutil import fmt_time, print_table, verdict
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 from meshdmp.client.client import Client
 from meshdmp.protocol import binary_parts as bp

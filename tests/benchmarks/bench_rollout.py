@@ -233,7 +233,7 @@ def test_taught_size_per_new_centre():
     centre against 22 ms; the baseline here is the 4.5 cm skill, measured in the same run."""
     from meshdmp import load_mesh
     from meshdmp.moving import CentreTrack
-    from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance
+    from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance
 
     path = SHARED_MESHES / "bench" / "noether_raw_mesh.ply"
     if not path.is_file():

@@ -19,7 +19,7 @@ from benchutil import fmt_time, print_table
 from meshdmp.client.client import Client
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 N_QUERIES = 300

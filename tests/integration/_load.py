@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from meshdmp.client.client import Client
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 #: the unit-scale paper surface runs its figure-8 at ~4.5 m/s: plan for a robot with room to

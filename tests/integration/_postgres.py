@@ -19,6 +19,8 @@ import time
 import uuid
 from pathlib import Path
 
+from meshdmp.server.process import free_port
+
 #: what a test says when the binaries are missing
 HOW_TO_GET = ("PostgreSQL server binaries not found (looked for initdb in "
               "/usr/lib/postgresql/*/bin and on PATH): `make postgresql` installs Debian's "
@@ -39,14 +41,6 @@ def find_bin() -> Path | None:
     return Path(initdb).parent if initdb else None
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class Cluster:
     """One running PostgreSQL cluster (``start()``/``stop()`` may be called again: the
     outage tests stop and restart it)."""
@@ -57,7 +51,7 @@ class Cluster:
         self.bindir = bindir
         self.dir = Path(tempfile.mkdtemp(prefix="meshdmp-pg-"))
         self.data = self.dir / "data"
-        self.port = _free_port()
+        self.port = free_port()
         self.password = uuid.uuid4().hex
         self.password_file = self.dir / "password"
         self.password_file.write_text(self.password + "\n")

@@ -4,22 +4,17 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from meshdmp.server.process import free_port
+
 __all__ = ["Publisher", "free_port", "session"]
 
 PUBLISHER = Path(__file__).with_name("_stream_publisher.py")
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Publisher:

@@ -42,7 +42,7 @@ from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints as sp
 from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server import acl
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -22,8 +22,8 @@ import pytest
 from meshdmp.client.client import Client
 from meshdmp.errors import NoServerError
 from meshdmp.protocol.recording import read_recording
-from meshdmp.apps.demo import free_port, stop_server_process, wait_for_server
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.server.process import free_port, stop_server_process, wait_for_server
+from meshdmp.protocol.recording_check import foxglove_errors
 
 yaml = pytest.importorskip("yaml", reason="PyYAML (a dev dependency) reads compose.yaml")
 

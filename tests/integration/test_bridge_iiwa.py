@@ -15,11 +15,11 @@ from meshdmp import surfaces
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.apps.bridge_cmd import make_robot, parse_part_pose
 from meshdmp.client.robot import IIWA14_LIMITS, Iiwa14Robot
-from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
+from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 from robot_checks import contact_force_within, margins_from_history
 
 

@@ -16,7 +16,7 @@ from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.limits import MotionLimits
 from meshdmp.protocol.recording import Recorder, read_recording, salvage_leftovers
 from meshdmp.client.robot import SimulatedImpedanceRobot
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 
 from _stream_helpers import Publisher, free_port as _free_port, session as _session
 
@@ -146,17 +146,17 @@ def _kill_real_server_mid_stream(tmp_path, mesh_name, cfg, *, mesh=None, extra=(
     import os
     import signal as sig
 
-    from meshdmp.apps import demo
+    from meshdmp.server import process
     from meshdmp.client.client import Client, new_stream_id
 
-    endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
+    endpoint = f"tcp/127.0.0.1:{process.free_port()}"
     server_id = f"bridge-e2e-{os.getpid()}"
     with open(tmp_path / "server.log", "w") as log:
-        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id,
-                                         [mesh_name], extra=list(extra), log=log)
+        proc = process.start_server_process(endpoint, tmp_path / "skills.sqlite", server_id,
+                                            [mesh_name], extra=list(extra), log=log)
     try:
         with Client([endpoint], timeout=60.0) as c:
-            demo.wait_for_server(c, server_id, proc)
+            process.wait_for_server(c, server_id, proc)
             skill = c.fit(mesh_name, name="figure-8", amplitude=amplitude)["skill"]["id"]
             robot = SimulatedImpedanceRobot()
             stream_id = new_stream_id()
@@ -422,16 +422,16 @@ def test_server_refuses_a_stream_over_its_bridges_announced_limits_and_cli_repor
     from meshdmp.client.client import Client
     from meshdmp.protocol.zconfig import make_config
     from meshdmp.errors import RequestRefusedError
-    from meshdmp.apps import demo
+    from meshdmp.server import process
 
-    endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
+    endpoint = f"tcp/127.0.0.1:{process.free_port()}"
     with open(tmp_path / "server.log", "w") as log:
-        proc = demo.start_server_process(endpoint, tmp_path / "skills.sqlite", "lim-srv",
-                                         ["plane"], log=log)
+        proc = process.start_server_process(endpoint, tmp_path / "skills.sqlite", "lim-srv",
+                                            ["plane"], log=log)
     bridge_session = None
     try:
         with Client([endpoint], timeout=60.0) as c:
-            demo.wait_for_server(c, "lim-srv", proc)
+            process.wait_for_server(c, "lim-srv", proc)
             # a zenoh client of the server, as `meshdmp bridge` is: the server forwards its state
             bridge_session = zenoh.open(make_config(mode="client", connect=[endpoint], listen=[],
                                                     multicast=False))

@@ -32,8 +32,8 @@ import pytest
 import trimesh
 
 from meshdmp import Mesh, load_mesh, surfaces
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, wait_for_server
-from meshdmp.apps.paper import fender_point
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, wait_for_server
+from meshdmp.experiment import fender_point
 from meshdmp.cell import load_cell
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.bridge.cell_check import CellCheck

@@ -13,7 +13,7 @@ from meshdmp.clearance import SurfaceDistance
 from meshdmp.rotations import quaternion_angle
 from meshdmp.protocol.recording import read_recording
 from meshdmp.apps import demo
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 
 
 def test_the_main_job_drives_the_simulated_robot_and_leaves_recordings_and_pictures(

@@ -27,9 +27,9 @@ from meshdmp.errors import MeshDMPError
 from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import SimulatedImpedanceRobot
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 
 MESH = "plane"
 #: the built-in figure-8 on the 4 m plane runs at ~3.7 m/s: the bridge's speed limit is raised

@@ -29,7 +29,7 @@ from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
 from meshdmp.server import workers
 from meshdmp.server.config import MeshSpec
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 N_CASES = 300

@@ -32,7 +32,7 @@ from meshdmp import surfaces
 from meshdmp.client.client import Client
 from meshdmp.picking import first_hit
 from meshdmp.protocol.recording import read_recording
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 CHROMIUM = Path("/usr/bin/chromium")

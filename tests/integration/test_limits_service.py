@@ -152,7 +152,7 @@ def test_bad_limits_in_a_request_say_what_is_wrong(limits, match):
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     from meshdmp.client.client import Client
-    from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+    from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
         wait_for_server
 
     tmp = tmp_path_factory.mktemp("limits-service")

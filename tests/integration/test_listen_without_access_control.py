@@ -23,7 +23,7 @@ from meshdmp.protocol.zconfig import make_config
 from meshdmp.errors import ConfigError
 from meshdmp.apps.serve import check_access_control
 from meshdmp.protocol.zconfig import check_link_security, is_loopback
-from meshdmp.apps.demo import free_port
+from meshdmp.server.process import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 STANDALONE = ROOT / "docker" / "zenoh" / "server-standalone.json5"

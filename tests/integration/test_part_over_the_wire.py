@@ -19,7 +19,7 @@ import threading
 import numpy as np
 
 from meshdmp import load_mesh, surfaces
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client

@@ -13,7 +13,7 @@ import pytest
 
 from meshdmp.client.client import Client
 from meshdmp.errors import NoServerError
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
 

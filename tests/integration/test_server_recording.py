@@ -22,9 +22,9 @@ from meshdmp.client.client import Client
 from meshdmp.errors import ConfigError, RequestRefusedError
 from meshdmp.protocol import messages as msg
 from meshdmp.protocol.recording import Recorder, read_recording
-from meshdmp.apps import demo
+from meshdmp.server import process
 from meshdmp.server.config import load_config
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 
 FOXGLOVE = {"/mesh": "foxglove.SceneUpdate", "/demo": "foxglove.SceneUpdate",
             "/demo/pose": "foxglove.PoseInFrame", "/plan": "foxglove.SceneUpdate",
@@ -78,18 +78,18 @@ def server(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("recording")
     rec_dir = tmp / "rec"
     seeded = _seed_leftover(rec_dir)
-    endpoint = f"tcp/127.0.0.1:{demo.free_port()}"
+    endpoint = f"tcp/127.0.0.1:{process.free_port()}"
     log_path = tmp / "server.log"
     with open(log_path, "w") as log:
-        proc = demo.start_server_process(endpoint, tmp / "skills.sqlite", "rec-test",
-                                         ["panel", "plane"],
-                                         extra=["--record-dir", str(rec_dir)], log=log)
+        proc = process.start_server_process(endpoint, tmp / "skills.sqlite", "rec-test",
+                                            ["panel", "plane"],
+                                            extra=["--record-dir", str(rec_dir)], log=log)
     try:
         with Client([endpoint], timeout=60.0) as c:
-            demo.wait_for_server(c, "rec-test", proc)
+            process.wait_for_server(c, "rec-test", proc)
             yield c, rec_dir, seeded
     finally:
-        code = demo.stop_server_process(proc)
+        code = process.stop_server_process(proc)
     assert code == 0, log_path.read_text()
 
 

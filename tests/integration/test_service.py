@@ -20,7 +20,7 @@ from meshdmp.errors import (
 )
 from meshdmp.protocol import keys
 from meshdmp.protocol import messages as msg
-from meshdmp.apps.demo import (
+from meshdmp.server.process import (
     free_port,
     start_server_process,
     stop_server_process,

@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 from meshdmp import surfaces
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, \
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client

@@ -24,7 +24,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from meshdmp import load_mesh
-from meshdmp.apps.paper import cycles, plane_skill, start_at_distance
+from meshdmp.experiment import cycles, plane_skill, start_at_distance
 
 MESHES = ("bench/c3d_stanford-bunny.obj", "small/c3d_spot.obj")
 N_CENTRES = 5

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from meshdmp import Mesh, MeshDMP, load_mesh, surfaces
-from meshdmp.apps.paper import (
+from meshdmp.experiment import (
     cycle_rms,
     cycles,
     face_centre_near,

@@ -18,10 +18,10 @@ from meshdmp.client.robot.iiwa import (IIWA14_LIMITS, Iiwa14Robot, UnreachableEr
                                       default_part_pose,
                                       follow_plan, impedance_torque, moving_mean)
 from meshdmp.rotations import quaternion_to_matrix
-from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
+from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 from robot_checks import contact_force_within, margins_from_history
 
 
@@ -260,10 +260,11 @@ def test_the_recording_carries_joint_states_links_and_the_arm(fender, ellipse_pl
 
 def test_the_paper_pictures_of_a_run(fender, ellipse_plan, fender_run, tmp_path):
     """``meshdmp paper --only iiwa_fender``'s figures and table row, on the short run."""
-    from meshdmp.apps.paper import _iiwa_row, plot_crest_poses, plot_iiwa_tracking_and_limits
+    from meshdmp.apps.paper_iiwa import iiwa_row
+    from meshdmp.apps.plots import plot_crest_poses, plot_iiwa_tracking_and_limits
 
     _, run = fender_run
-    row = _iiwa_row("ellipse", ellipse_plan, run, fender)
+    row = iiwa_row("ellipse", ellipse_plan, run, fender)
     assert row["limit violations"] == 0 and row["completed"]
     assert row["peak speed m/s"] == pytest.approx(0.126, abs=0.005)
     # the crest is crossed: the TCP changes sides of the crest line y = 0.4 x^2

@@ -8,8 +8,8 @@ check only, since they never run). The rules:
 - ``layer``: core (``meshdmp/*.py``) imports nothing above it; protocol imports only core;
   server imports neither client nor apps; client imports neither server nor apps;
 - ``library``: a heavy library stays in the layers it serves (pyproject says which: zenoh/mcap
-  not in the core, matplotlib and the Foxglove schema checks only in apps, pybullet and viser
-  only in the client and apps, python-fcl only in the core's clearance check);
+  not in the core, matplotlib only in apps, the Foxglove schema checks only in the protocol,
+  pybullet and viser only in the client and apps, python-fcl only in the core's clearance check);
 - ``cycle``: no import cycle among modules (function-level imports included);
 - ``private-name``: no ``from m import _x`` from another module, no ``m._x`` on an imported
   module, no ``obj._x`` on an object other than ``self``/``cls`` unless this module defines
@@ -18,7 +18,11 @@ check only, since they never run). The rules:
   (and the same layer);
 - ``all``: ``__all__`` is a literal list or tuple of strings;
 - ``one-module``: quaternion and point-triangle routines are defined only in
-  ``meshdmp/rotations.py`` and ``meshdmp/_bvh.py``.
+  ``meshdmp/rotations.py`` and ``meshdmp/_bvh.py``;
+- ``app-in-tests``: applications are not libraries: a test imports an application module
+  only if it is a test of that application (:data:`APP_TESTS`), and then only names the module
+  defines itself; helpers and fixtures come from the core, protocol, server or client layers
+  or the tests' own helpers.
 
 The checker runs on the real tree (the test that matters) and on a synthetic package holding
 one violation of each rule (so that a checker that sees nothing cannot pass).
@@ -70,9 +74,9 @@ LIBRARY_LAYERS = {
     "pybullet": {"client", "apps"},
     "pybullet_data": {"client", "apps"},
     "viser": {"client", "apps"},
-    "google": {"apps"},        # protobuf: recordings against Foxglove's schema definitions
-    "jsonschema": {"apps"},
-    "foxglove_schemas_protobuf": {"apps"},
+    "google": {"protocol"},    # protobuf: recordings against Foxglove's schema definitions
+    "jsonschema": {"protocol"},  # (protocol/recording_check.py)
+    "foxglove_schemas_protobuf": {"protocol"},
     "fcl": {"core", "apps"},   # the tool-body clearance check (meshdmp/clearance.py)
     "cryptography": {"protocol", "server", "apps"},  # certificates: made, and checked
     "rosbags": {"protocol"},   # ROS 2 CDR and type hashes (protocol/ros2.py)
@@ -424,6 +428,66 @@ def violations(root: Path, package_dirs: dict[str, str] = PACKAGE_DIRS) -> list[
     return sorted(found + list(check_cycles(mods)))
 
 
+#: the tests of an application: test file (under tests/) -> the application modules (of
+#: meshdmp.apps) it tests, the only ones it may import. Any other test takes its helpers and
+#: fixtures from a lower layer or the tests' own helpers (tests/integration/_*.py).
+APP_TESTS: dict[str, set[str]] = {
+    "integration/test_bridge_iiwa.py": {"bridge_cmd", "cli"},  # `meshdmp bridge`'s options
+    "integration/test_demo.py": {"demo"},                      # `meshdmp demo`
+    "integration/test_listen_without_access_control.py": {"serve"},
+    "integration/test_service.py": {"cli", "client_cmds"},     # the client commands
+    "integration/test_service_demo.py": {"demo"},
+    "unit/test_cell_config.py": {"cli", "serve"},              # `meshdmp serve --cell`
+    "unit/test_cli.py": {"cli", "demo"},
+    "unit/test_demonstration.py": {"cli"},                     # `meshdmp fit --demo FILE`
+    "unit/test_dmp.py": {"cli"},                               # `meshdmp fit`, `rollout`
+    "unit/test_dmp_generalisation.py": {"cli"},
+    "unit/test_iiwa.py": {"paper_iiwa", "plots"},              # `meshdmp paper`'s iiwa row, figures
+    "unit/test_plots.py": {"plots"},
+    "unit/test_recording.py": {"cli", "plots"},                # `meshdmp inspect`
+}
+
+
+def _defined_names(tree: ast.Module) -> set[str]:
+    """Names a module defines at its top level (functions, classes, assignments), not those it
+    imports."""
+    names: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+    return names
+
+
+def check_tests_import_apps(tests: Path, mods: dict[str, Module],
+                            app_tests: dict[str, set[str]] = APP_TESTS) -> list[Violation]:
+    """The ``app-in-tests`` rule over every ``.py`` file under ``tests``."""
+    found = []
+    for path in sorted(tests.rglob("*.py")):
+        rel = str(path.relative_to(tests))
+        test = Module(rel, path, f"{tests.name}/{rel}", "tests",
+                      ast.parse(path.read_text(), filename=str(path)))
+        for imp in _imports(test, mods):
+            app = mods.get(imp.target)
+            if app is None or app.layer != "apps" or app.name == "meshdmp.apps":
+                continue
+            short = app.name.removeprefix("meshdmp.apps.")
+            if short not in app_tests.get(rel, set()):
+                found.append(test.violation(imp.line, "app-in-tests", f"{rel} imports the "
+                             f"application module {app.name}: only its tests do (APP_TESTS); "
+                             "take helpers and fixtures from the core, protocol, server or client "
+                             "layers or the tests' own helpers"))
+                continue
+            foreign = sorted(set(imp.names) - _defined_names(app.tree))
+            if foreign:
+                found.append(test.violation(imp.line, "app-in-tests", f"{rel} takes "
+                             f"{', '.join(foreign)} from {app.name}, which does not define "
+                             "it: import it from where it is defined"))
+    return sorted(found)
+
+
 # ------------------------------------------------------------------------------------ tests
 def test_the_package_keeps_the_import_contract():
     found = violations(ROOT)
@@ -432,6 +496,37 @@ def test_the_package_keeps_the_import_contract():
     assert len(mods) > 40 and sum(len(m.imports) for m in mods.values()) > 400
     report = "\n".join(str(v) for v in found)
     assert not found, f"{len(found)} import-contract violations:\n{report}"
+
+
+def test_no_test_takes_helpers_or_fixtures_from_an_application():
+    found = check_tests_import_apps(ROOT / "tests", discover(ROOT))
+    assert not found, f"{len(found)} tests import an application:\n" + "\n".join(map(str, found))
+    assert all((ROOT / "tests" / rel).is_file() for rel in APP_TESTS), "APP_TESTS names a lost file"
+
+
+def test_the_checker_reports_tests_taking_helpers_from_an_application(tmp_path):
+    files = {
+        "meshdmp/__init__.py": "",
+        "meshdmp/experiment.py": "def cycles():\n    pass\n",
+        "apps/__init__.py": "",
+        "apps/paper.py": "from meshdmp.experiment import cycles\nEXPERIMENTS = {}\ndef run():\n    pass\n",
+        "apps/demo.py": "def main():\n    pass\n",
+        "tests/unit/test_scans.py": "from meshdmp.apps.paper import run\n",  # not a test of paper
+        "tests/unit/test_paper.py": ("from meshdmp.apps.paper import EXPERIMENTS, run, cycles\n"
+                                     "from meshdmp.apps import demo\n"
+                                     "from meshdmp.experiment import cycles\n"
+                                     "import meshdmp.apps\n"),
+        "tests/integration/_server.py": "import meshdmp.apps.demo\n",  # a fixture from the demo
+    }
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    found = check_tests_import_apps(tmp_path / "tests", discover(tmp_path),
+                                    {"unit/test_paper.py": {"paper"}})
+    assert [(v.path, v.line) for v in found] == [
+        ("tests/integration/_server.py", 1), ("tests/unit/test_paper.py", 1),
+        ("tests/unit/test_paper.py", 2), ("tests/unit/test_scans.py", 1)]
+    assert "takes cycles from meshdmp.apps.paper, which does not define it" in found[1].message
 
 
 BAD_TREE = {

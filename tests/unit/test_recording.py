@@ -24,7 +24,7 @@ from meshdmp.protocol.recording import (
     salvage_leftovers,
     summarize,
 )
-from meshdmp.apps.recording_check import foxglove_errors, message_errors, official, schema_errors
+from meshdmp.protocol.recording_check import foxglove_errors, message_errors, official, schema_errors
 
 def _small_mesh():
     # a 2x2 grid of quads (exact binary fractions are not needed: floats must round-trip)

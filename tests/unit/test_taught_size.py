@@ -16,7 +16,7 @@ import pytest
 
 from meshdmp import load_mesh, surfaces
 from meshdmp.moving import ANCHOR_SPACING, CentreTrack, pattern_radius
-from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance
+from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance
 
 RHO = 0.045  # the pattern radius as run (m)
 PATH = 0.0245  # length of the moving centre's path (m)

@@ -513,7 +513,7 @@ def test_filled_panel_keeps_the_ellipse_across_the_crest(shared_meshes, where):
     fill could not close (two copies of one edge 6e-8 apart, at the centre) made it a cusped
     0.0717/0.0406 loop.  With the holes filled and the slits zipped both keep ratio 4."""
     from meshdmp import load_mesh
-    from meshdmp.apps.paper import (FENDER_CLEAN, FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill,
+    from meshdmp.experiment import (FENDER_CLEAN, FENDER_FIXED, cycles, fender_point, orbit_extents, plane_skill,
                                     start_at_distance)
 
     mesh = load_mesh(shared_meshes / "bench" / "noether_raw_mesh.ply", repair=True)
