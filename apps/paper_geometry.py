@@ -11,7 +11,8 @@ import numpy as np
 
 from meshdmp.experiment import (cycle_rms, cycles, face_centre_near, logs_between, orbit_extents,
                                 orbit_radius, plane_skill, start_at_distance, surface_offset)
-from meshdmp.mesh import Mesh, SurfacePoint
+from meshdmp.mesh import Mesh
+from meshdmp.surface_point import SurfacePoint
 
 from .paper_result import ExperimentResult, default_shared, timed
 from .plots import DEMO_STYLE, ROLLOUT_STYLE, plot_error_growth, plot_paths_3d, plot_time_series

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from meshdmp.mesh import Mesh, SurfacePoint
+from meshdmp.mesh import Mesh
+from meshdmp.surface_point import SurfacePoint
 
 __all__ = [
     "FENDER_CLEAN",
