@@ -526,7 +526,8 @@ def plot_error_growth(series: dict, out, *, title: str) -> Path:
 def plot_iiwa_run(run, out, *, title: str) -> Path:
     """Contact force (20 ms mean, with the 10 N +- 30 % band) and the joint-limit ratios over
     time: |speed| / limit and |torque| / limit per joint, and the distance to the position limits."""
-    from meshdmp.client.robot.iiwa import IIWA14_LIMITS, moving_mean
+    from meshdmp.client.robot import IIWA14_LIMITS
+    from meshdmp.client.robot.iiwa_tracking import moving_mean
 
     plt = pyplot()
     h = run.history
