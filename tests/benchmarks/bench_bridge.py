@@ -121,7 +121,8 @@ def test_bench_surface_check():
 
 
 def test_bench_recorder(tmp_path):
-    from meshdmp.protocol.recording import Recorder, pose_in_frame
+    from meshdmp.protocol.recording import Recorder
+    from meshdmp.protocol.recording_messages import pose_in_frame
 
     n = 20000
     rec = Recorder(tmp_path / "r.mcap")
