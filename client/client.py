@@ -12,6 +12,10 @@ or its subclasses, so ``except MeshDMPError`` catches them):
 * :class:`~meshdmp.errors.ServiceTimeoutError` — a server took the request but did
   not finish answering within the timeout.
 
+A plan reply becomes a :class:`PlannedTrajectory` in :mod:`meshdmp.client.planned_trajectory`;
+a stream is received by :class:`StreamReceiver` (:mod:`meshdmp.client.stream_receiver`).
+Both are importable from here too.
+
 Example
 -------
 >>> with Client(["tcp/127.0.0.1:7447"]) as c:          # doctest: +SKIP
@@ -21,11 +25,8 @@ Example
 
 from __future__ import annotations
 
-import queue
 import time
-import uuid
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import msgspec
@@ -47,6 +48,14 @@ from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol import tls
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
+from .planned_trajectory import (
+    PLAN_REPORT_FIELDS,
+    PlannedTrajectory,
+    from_binary_parts,
+    from_json_parts,
+)
+from .stream_receiver import StreamReceiver, StreamReport, new_stream_id
+
 __all__ = [
     "DEFAULT_TIMEOUT",
     "PLAN_REPORT_FIELDS",
@@ -57,284 +66,8 @@ __all__ = [
     "new_stream_id",
 ]
 
-#: plan reply fields that describe the whole plan (PlannedTrajectory.report)
-PLAN_REPORT_FIELDS = ("peaks", "limits", "tool_orientation", "time_scaling", "cell")
-
 #: default time allowed for one request, s
 DEFAULT_TIMEOUT = 30.0
-
-
-@dataclass
-class PlannedTrajectory:
-    """A trajectory returned by :meth:`Client.plan` (arrays of length n).
-
-    Attributes
-    ----------
-    t : ndarray, shape (n,)  seconds
-    positions, velocities, normals, centres : ndarray, shape (n, 3)  m, m/s, unit, m
-    orientations : ndarray, shape (n, 4) or None  unit quaternions x, y, z, w
-    hit_boundary : ndarray of bool, shape (n,)
-    server, mesh, skill : str
-    dt : float
-    clearance : dict or None
-        Tool clearance summary when the request gave a ``tool`` (protocol/README.md, plan).
-    report : dict
-        ``peaks``, ``limits``, ``tool_orientation`` and ``time_scaling`` of the reply
-        (protocol/README.md, plan).
-    """
-
-    t: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    normals: np.ndarray
-    orientations: np.ndarray | None
-    hit_boundary: np.ndarray
-    centres: np.ndarray | None
-    server: str
-    mesh: str
-    skill: str
-    dt: float
-    clearance: dict[str, Any] | None = None
-    report: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-
-@dataclass
-class StreamReport:
-    """What a stream receiver saw.
-
-    ``gaps`` lists ``(expected_seq, received_first_seq)`` for every jump forward;
-    ``out_of_order`` counts chunks that arrived with a seq already passed (duplicates
-    or reordering); ``lateness_ms`` is the server's send lateness per chunk,
-    ``latency_ms`` the one-way delay (meaningful on one machine or synchronised clocks).
-    ``bridge`` is the last state the robot-side bridge of this stream published (None:
-    no bridge reported); when one did, the stream is complete only if the bridge's run
-    completed, and :attr:`failure` says what the robot did instead.
-    """
-
-    header: sp.StreamHeader | None = None
-    end: sp.StreamEnd | None = None
-    setpoints: int = 0
-    chunks: int = 0
-    gaps: list[tuple[int, int]] = field(default_factory=list)
-    out_of_order: int = 0
-    lateness_ms: list[float] = field(default_factory=list)
-    latency_ms: list[float] = field(default_factory=list)
-    server_gone: bool = False
-    bridge: sp.BridgeState | None = None
-
-    @property
-    def complete(self) -> bool:
-        """Every set-point arrived once, in order, the end said ``completed``, and the
-        bridge (if one reported) played it to the end."""
-        return (self.header is not None and self.end is not None
-                and self.end.reason == "completed" and not self.gaps
-                and self.out_of_order == 0 and self.setpoints == self.header.n_setpoints
-                and self.failure is None)
-
-    @property
-    def failure(self) -> str | None:
-        """What the robot-side bridge did instead of completing the stream (None: it
-        completed, or no bridge reported)."""
-        b = self.bridge
-        if b is None:
-            return None
-        if not b.final:
-            return (f"bridge of {b.stream_id} sent no final state (last: {b.state}, "
-                    f"{b.played} played)")
-        if b.outcome == "completed" and not b.rejected_total:
-            return None
-        reasons = ", ".join(f"{k} {n}" for k, n in sorted(b.rejected.items()))
-        return (f"the robot's bridge ended {b.outcome!r} ({b.message}): {b.accepted} of "
-                f"{b.received} set-points accepted, {b.rejected_total} rejected"
-                + (f" ({reasons})" if reasons else "") + f", {b.played} played")
-
-    def summary(self) -> dict[str, Any]:
-        """JSON-able digest with lateness/latency percentiles (ms)."""
-        def pct(x: list[float]) -> dict[str, float]:
-            a = np.asarray(x, float)
-            if not a.size:
-                return {}
-            return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-                    "max": float(a.max())}
-
-        return {"stream_id": self.header.stream_id if self.header else None,
-                "expected": self.header.n_setpoints if self.header else None,
-                "received": self.setpoints, "chunks": self.chunks, "gaps": len(self.gaps),
-                "out_of_order": self.out_of_order,
-                "end": self.end.reason if self.end else None, "complete": self.complete,
-                "server_gone": self.server_gone, "send_lateness_ms": pct(self.lateness_ms),
-                "latency_ms": pct(self.latency_ms),
-                "bridge": None if self.bridge is None else {
-                    k: v for k, v in self.bridge.to_dict().items() if k not in ("version", "type")},
-                "failure": self.failure}
-
-
-class StreamReceiver:
-    """Subscribe to one stream's keys (before it starts) and collect what arrives.
-
-    Use :meth:`chunks` to iterate the set-point chunks as they come, or :meth:`run` to
-    consume everything and get a :class:`StreamReport`. Server liveliness tokens are
-    watched from subscribe time (``meshdmp/v1/servers/*``, with history): iteration ends
-    with ``report.server_gone`` when the stream's server (named by the header) has
-    disappeared — also before the header arrived or was given by :meth:`use_header` —
-    or, while no header is known, when every server seen since subscribing is gone.
-    """
-
-    def __init__(self, session: Any, stream_id: str) -> None:
-        self.stream_id = keys.check_id(stream_id, what="stream id")
-        self.report = StreamReport()
-        self._q: queue.Queue = queue.Queue()
-        self._session = session
-        self._next_seq = 0
-        self._end_at = self._heard = 0.0
-        self._alive: set[str] = set()  # server ids seen alive since subscribing
-        self._gone: set[str] = set()   # ... and seen disappearing
-        put = self._q.put
-
-        def on_data(sample: Any) -> None:
-            put(("data", sample.payload.to_bytes(), time.time_ns()))
-
-        def on_control(sample: Any) -> None:
-            put(("control", sample.payload.to_bytes(), time.time_ns()))
-
-        def on_bridge(sample: Any) -> None:
-            put(("bridge", sample.payload.to_bytes(), time.time_ns()))
-
-        import zenoh
-
-        def on_live(sample: Any) -> None:
-            put(("live", (keys.last_chunk(sample.key_expr),
-                          sample.kind == zenoh.SampleKind.PUT), time.time_ns()))
-
-        self._subs = [session.declare_subscriber(keys.setpoints_key(stream_id), on_data),
-                      session.declare_subscriber(keys.control_key(stream_id), on_control),
-                      session.declare_subscriber(keys.bridge_state_key(stream_id), on_bridge),
-                      session.liveliness().declare_subscriber(keys.SERVERS_ALL, on_live,
-                                                              history=True)]
-
-    def use_header(self, header: sp.StreamHeader) -> None:
-        """Take the header from the stream-start reply if it was not received (yet)."""
-        if self.report.header is None:
-            self.report.header = header
-
-    def _live(self, server: str, alive: bool) -> None:
-        if alive:
-            self._alive.add(server)
-            self._gone.discard(server)
-        elif server in self._alive:
-            self._alive.discard(server)
-            self._gone.add(server)
-
-    def _server_gone(self) -> bool:
-        h = self.report.header
-        if h is not None and h.server:
-            return h.server in self._gone
-        return bool(self._gone) and not self._alive
-
-    #: after the end message, how long to wait for chunks still in flight, s
-    END_GRACE = 0.5
-    #: after the end message, how long to wait for a reporting bridge's final state, s
-    #: (it plays out behind the stream: lead, jitter buffer, stop ramp, hold)
-    BRIDGE_GRACE = 5.0
-
-    def _finished(self) -> bool:
-        r = self.report
-        if not r.server_gone and r.end is None and self._server_gone():
-            r.server_gone = True
-        if r.server_gone:
-            return True
-        if r.end is None or self._next_seq <= r.end.last_seq:
-            return False
-        return (r.bridge is None or r.bridge.final
-                or time.monotonic() > self._end_at + self.BRIDGE_GRACE)
-
-    def _wait(self, timeout: float) -> float:
-        """How long to wait for the next message."""
-        r = self.report
-        if r.end is None:  # silence of the server (a bridge's states do not count)
-            return max(0.0, self._heard + timeout - time.monotonic())
-        if self._next_seq <= r.end.last_seq:
-            return self.END_GRACE  # chunks in flight
-        return max(0.0, self._end_at + self.BRIDGE_GRACE - time.monotonic())  # the bridge
-
-    def chunks(self, timeout: float = 5.0) -> Iterator[sp.SetpointChunk]:
-        """Yield set-point chunks until the end message (or silence for ``timeout`` s).
-
-        Chunks published just before the end message may arrive just after it (they
-        take separate keys): after the end, chunks up to its ``last_seq`` are still
-        awaited for :attr:`END_GRACE` seconds.
-        """
-        r = self.report
-        self._heard = time.monotonic()
-        while not self._finished():
-            try:
-                kind, payload, recv_ns = self._q.get(timeout=self._wait(timeout))
-                if kind in ("data", "control"):
-                    self._heard = time.monotonic()
-                elif r.end is None and time.monotonic() - self._heard > timeout:
-                    raise queue.Empty
-            except queue.Empty:
-                if r.end is not None:
-                    break  # the rest is lost: the report shows it (setpoints < expected)
-                raise ServiceTimeoutError(
-                    f"stream {self.stream_id}: nothing received for {timeout:g} s after "
-                    f"{r.setpoints} set-points (server stalled, or network down)") from None
-            if kind == "live":
-                self._live(*payload)
-                continue
-            if kind == "bridge":
-                try:
-                    state = sp.decode_bridge_state(payload)
-                except ProtocolError:
-                    continue
-                if state.stream_id == self.stream_id and not (r.bridge and r.bridge.final):
-                    r.bridge = state
-                continue
-            if kind == "control":
-                m = sp.decode_control(payload)
-                if isinstance(m, sp.StreamHeader):
-                    r.header = m
-                else:
-                    r.end = m
-                    self._end_at = time.monotonic()
-                continue
-            chunk = sp.decode_chunk(payload)
-            if chunk.first_seq < self._next_seq:
-                r.out_of_order += 1
-                continue
-            if chunk.first_seq > self._next_seq:
-                r.gaps.append((self._next_seq, chunk.first_seq))
-            self._next_seq = chunk.first_seq + chunk.count
-            r.chunks += 1
-            r.setpoints += chunk.count
-            if r.header is not None:
-                h = r.header
-                sched = h.start_time_ns + int(chunk.t_ns[0]) - h.lead_ns
-                r.lateness_ms.append((chunk.send_time_ns - sched) / 1e6)
-            r.latency_ms.append((recv_ns - chunk.send_time_ns) / 1e6)
-            yield chunk
-
-    def run(self, timeout: float = 5.0,
-            on_chunk: Callable[[sp.SetpointChunk], None] | None = None) -> StreamReport:
-        """Consume the whole stream; returns the report."""
-        for chunk in self.chunks(timeout):
-            if on_chunk is not None:
-                on_chunk(chunk)
-        return self.report
-
-    def close(self) -> None:
-        for s in self._subs:
-            s.undeclare()
-        self._subs = []
-
-    def __enter__(self) -> StreamReceiver:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
 
 class Client:
@@ -503,6 +236,13 @@ class Client:
         raise cls(f"server {server} refused {key} ({code}): {text}", code=code,
                   server_message=text, details=err)
 
+    @classmethod
+    def _raise_on_error(cls, replies: list[dict[str, Any]], key: str) -> None:
+        """Raise the first error reply among ``replies`` (if any)."""
+        for rep in replies:
+            if not rep["ok"]:
+                cls._raise(rep, key)
+
     def _one(self, key: str, request: msg.Request, *, target: str = "best",
              timeout: float | None = None) -> dict[str, Any]:
         """The first successful reply; otherwise raise the first error."""
@@ -516,12 +256,10 @@ class Client:
     # -- API ----------------------------------------------------------------------------------
     def meshes(self, mesh: str = "*", timeout: float | None = None) -> list[dict[str, Any]]:
         """Every served mesh: its ``info()`` plus ``server`` (one entry per server and mesh)."""
-        out = []
-        for rep in self._get(keys.meshes_key(mesh), msg.MeshesRequest(), target="all",
-                             timeout=timeout):
-            if not rep["ok"]:
-                self._raise(rep, keys.meshes_key(mesh))
-            out.append({**rep["mesh"], "server": rep["server"]})
+        key = keys.meshes_key(mesh)
+        replies = self._get(key, msg.MeshesRequest(), target="all", timeout=timeout)
+        self._raise_on_error(replies, key)
+        out = [{**rep["mesh"], "server": rep["server"]} for rep in replies]
         return sorted(out, key=lambda m: (m["name"], m["server"]))
 
     def fit(self, mesh: str, t: Any = None, positions: Any = None, *, n_basis: int | None = None,
@@ -549,11 +287,11 @@ class Client:
 
     def skills(self, timeout: float | None = None) -> list[dict[str, Any]]:
         """Stored skills of every server (deduplicated by id; ``servers`` lists where)."""
+        replies = self._get(keys.SKILLS_LIST, msg.SkillsListRequest(), target="all",
+                            timeout=timeout)
+        self._raise_on_error(replies, keys.SKILLS_LIST)
         found: dict[str, dict[str, Any]] = {}
-        for rep in self._get(keys.SKILLS_LIST, msg.SkillsListRequest(), target="all",
-                             timeout=timeout):
-            if not rep["ok"]:
-                self._raise(rep, keys.SKILLS_LIST)
+        for rep in replies:
             for s in rep["skills"]:
                 entry = found.setdefault(s["id"], {**s, "servers": []})
                 entry["servers"].append(rep["server"])
@@ -606,68 +344,11 @@ class Client:
             # a server from before binary plan parts: ask it in JSON, the same numbers
             replies = self._get(key, msgspec.structs.replace(req, encoding="json"),
                                 timeout=timeout)
-            bad = [r for r in replies if not r["ok"]]
-        if bad:
-            self._raise(bad[0], key)
-        heads = [r for r in replies if "binary" not in r]
+        self._raise_on_error(replies, key)
+        heads, blobs = _split_binary(replies)
         if heads and heads[0].get("encoding") == "binary":
-            return self._binary_plan(key, heads, [r["binary"] for r in replies
-                                                  if "binary" in r])
-        parts = {r["part"]: r for r in replies}
-        n_parts = replies[0]["parts"]
-        if sorted(parts) != list(range(n_parts)) or len(replies) != n_parts:
-            raise ServiceError(f"{key}: incomplete plan reply ({len(parts)} of {n_parts} parts, "
-                               f"{len(replies)} replies); the server may have gone away — retry")
-        ordered = [parts[i] for i in range(n_parts)]
-
-        def cat(name: str, width: int | None) -> np.ndarray | None:
-            if any(p.get(name) is None for p in ordered):
-                return None
-            a = np.concatenate([np.asarray(p[name], float).reshape(-1, *(() if width is None
-                                                                        else (width,)))
-                                for p in ordered])
-            return a
-
-        def need(name: str, width: int | None) -> np.ndarray:
-            a = cat(name, width)
-            if a is None:
-                raise ProtocolError(f"a plan reply part without {name!r}")
-            return a
-
-        first = ordered[0]
-        traj = PlannedTrajectory(
-            t=need("t", None), positions=need("positions", 3), velocities=need("velocities", 3),
-            normals=need("normals", 3), orientations=cat("orientations", 4),
-            hit_boundary=np.concatenate([np.asarray(p["hit_boundary"], bool) for p in ordered]),
-            centres=cat("centres", 3), server=first["server"], mesh=first["mesh"],
-            skill=first["skill"], dt=float(first["dt"]), clearance=first.get("clearance"),
-            report={k: first.get(k) for k in PLAN_REPORT_FIELDS})
-        if len(traj) != first["n"]:
-            raise ServiceError(f"{key}: plan reply holds {len(traj)} samples, expected "
-                               f"{first['n']}")
-        return traj
-
-    @staticmethod
-    def _binary_plan(key: str, heads: list[dict[str, Any]],
-                     blobs: list[bytes]) -> PlannedTrajectory:
-        """A plan from its JSON reply and binary parts (protocol/README.md, plan)."""
-        head = heads[0]
-        if len(heads) != 1 or len(blobs) != head["parts"]:
-            raise ServiceError(f"{key}: incomplete plan reply ({len(blobs)} of {head['parts']} "
-                               f"binary parts, {len(heads)} JSON replies); the server may have "
-                               "gone away — retry")
-        try:
-            a = bp.assemble_plan([bp.decode_plan_part(b) for b in blobs])
-        except ProtocolError as exc:
-            raise ServiceError(f"{key}: unreadable plan reply: {exc}") from None
-        if len(a.t) != head["n"]:
-            raise ServiceError(f"{key}: plan reply holds {len(a.t)} samples, expected "
-                               f"{head['n']}")
-        return PlannedTrajectory(
-            t=a.t, positions=a.positions, velocities=a.velocities, normals=a.normals,
-            orientations=a.orientations, hit_boundary=a.hit_boundary, centres=a.centres,
-            server=head["server"], mesh=head["mesh"], skill=head["skill"], dt=float(head["dt"]),
-            clearance=head.get("clearance"), report={k: head.get(k) for k in PLAN_REPORT_FIELDS})
+            return from_binary_parts(key, heads, blobs)
+        return from_json_parts(key, replies)
 
     def geometry(self, mesh: str, timeout: float | None = None) -> dict[str, Any]:
         """A served mesh's geometry: ``vertices`` (n, 3) m, ``faces`` (m, 3), ``units``,
@@ -675,11 +356,8 @@ class Client:
         ``server``."""
         key = keys.geometry_key(mesh)
         replies = self._get(key, msg.GeometryRequest(), timeout=timeout)
-        bad = [r for r in replies if not r["ok"]]
-        if bad:
-            self._raise(bad[0], key)
-        heads = [r for r in replies if "binary" not in r]
-        blobs = [r["binary"] for r in replies if "binary" in r]
+        self._raise_on_error(replies, key)
+        heads, blobs = _split_binary(replies)
         if len(heads) != 1 or len(blobs) != 1:
             raise ServiceError(f"{key}: incomplete geometry reply ({len(heads)} JSON, "
                                f"{len(blobs)} binary replies); retry")
@@ -765,9 +443,7 @@ class Client:
             return False
 
         replies = self._get(key, req, target="all", timeout=timeout, on_reply=on_reply)
-        for rep in replies:
-            if not rep["ok"]:
-                self._raise(rep, key)
+        self._raise_on_error(replies, key)
         return replies
 
     def status(self, timeout: float | None = None) -> list[dict[str, Any]]:
@@ -776,17 +452,18 @@ class Client:
                                      timeout=timeout) if r["ok"]]
 
 
-def new_stream_id() -> str:
-    """A fresh stream id, ``s`` + 12 hex digits."""
-    return "s" + uuid.uuid4().hex[:12]
-
-
 def _refused_field(reply: dict[str, Any], name: str) -> bool:
     """Whether an error reply refuses a request for carrying the field ``name`` (a server
     older than that field)."""
     err = reply.get("error") or {}
     return err.get("code") == msg.BAD_REQUEST and f"unknown field `{name}`" in str(
         err.get("message", ""))
+
+
+def _split_binary(replies: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[bytes]]:
+    """The JSON replies and the binary parts (in arrival order) of a reply."""
+    return ([r for r in replies if "binary" not in r],
+            [r["binary"] for r in replies if "binary" in r])
 
 
 def _opt(p: Any) -> np.ndarray | None:
