@@ -2,20 +2,20 @@
 
 ``Mesh.log(y, g)`` with a warm structure is a few microseconds of work (the AABB
 descent to ``y``'s face, then the minimum over that face's windows,
-:func:`meshdmp._window_propagation.best_candidate`), so what a call costs from Python is mostly
+:func:`meshdmp._exact_log.best_candidate`), so what a call costs from Python is mostly
 the calls themselves: numba's dispatcher types every argument (~0.07 us per array, a
 named tuple of arrays ~2 us) and each Python-level step (projection, ``SurfacePoint``,
 cache lookup, the structure's kernel) adds its own.  This module is the one compiled
 entry per query, with the mesh in two flat buffers (:func:`mesh_buffers`) and a
-structure's windows in two more (:func:`meshdmp._window_propagation.windows_of`):
+structure's windows in two more (:func:`meshdmp._window_arrays.windows_of`):
 
 * :func:`log_at_position` / :func:`log_at_positions`: the projection of ``y`` (the
   mesh's tree, :func:`meshdmp._bvh.nearest`, the same descent as ``Mesh.project``) and
-  the log's vector (:func:`meshdmp._window_propagation.log_vector_into`, the same minimum as
+  the log's vector (:func:`meshdmp._exact_log.log_vector_into`, the same minimum as
   ``Mesh.log``'s general path), for one point or an array of them;
 * :func:`log_at_surface_point`: the same from a face and barycentric coordinates.
 
-The structure's :class:`~meshdmp._window_propagation.Windows` arrays are views of its buffers;
+The structure's :class:`~meshdmp._window_arrays.Windows` arrays are views of its buffers;
 the mesh's are copies (frames, 2-D corners, the packed tree: ~220 B per face).  A query the fast path does not answer
 (off the surface, a face the structure does not cover, no candidate within reach)
 returns a status instead, and ``Mesh.log`` takes its general path, which grows the
@@ -28,7 +28,8 @@ import numpy as np
 from numba import njit
 
 from ._bvh import nearest
-from ._window_propagation import HITS, blocks_view, is_covered, log_vector_into, rows_view, windows_of
+from ._exact_log import log_vector_into
+from ._window_arrays import HITS, blocks_view, is_covered, rows_view, windows_of
 
 #: statuses of the point queries
 OK = 0  #: answered
@@ -106,7 +107,7 @@ def log_at_position(mf, mi, fb, ib, centre, x, tolerance, v):
     """``Log_y(g)`` into ``v`` (3,) for the 3-D point ``x`` (3,), projected onto the mesh
     first (the mesh ``mf, mi`` of :func:`mesh_buffers`, its tree the one ``Mesh.project``
     descends; farther than ``tolerance`` from it is :data:`OFF_SURFACE`); the structure
-    in its buffers ``fb, ib`` (:func:`meshdmp._window_propagation.windows_of`), ``centre`` (4,) the centre's position
+    in its buffers ``fb, ib`` (:func:`meshdmp._window_arrays.windows_of`), ``centre`` (4,) the centre's position
     and face.  Returns a status (:data:`OK`, or why the general path must answer)."""
     if x.shape[0] != 3:
         return NOT_A_POINT

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from . import _exp_map as K
-from . import _window_propagation as Wn
+from . import _exact_log as Wn
 
 __all__ = [
     "BOUNDARY_MARGIN",

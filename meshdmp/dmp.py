@@ -88,7 +88,7 @@ from .moving import CentreTrack, into_face
 from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:
-    from ._window_propagation import Windows
+    from ._window_arrays import Windows
 
 __all__ = [
     "SETTLE_MAX_CYCLES",

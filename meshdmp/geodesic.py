@@ -32,7 +32,7 @@ from .errors import GeodesicError, OffSurfaceError
 from .surface_point import SurfacePoint
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ._window_propagation import Windows
+    from ._window_arrays import Windows
 
 #: barycentric coordinate under which a centre is treated as lying on an edge/vertex
 _ON_EDGE = 1e-9
@@ -123,12 +123,12 @@ class GeodesicStructure:
     vertex_distance : array, shape (n_vertices,)
         Exact geodesic distance from the centre, ``inf`` beyond the structure's reach.
     covered : array, shape (n_faces,) bool
-    windows : meshdmp._window_propagation.Windows
+    windows : meshdmp._window_arrays.Windows
         The wavefront's windows per face with their pseudo-sources and transports
-        (see :mod:`meshdmp._window_propagation`); exact answers up to ``windows.reach[0]``.
+        (see :mod:`meshdmp._window_arrays`); exact answers up to ``windows.reach[0]``.
     buffers : tuple of two arrays
         The windows' arrays in two flat buffers (floats, ints; ``windows`` are views of
-        them but for the pseudo-source frames ``source_frames``, :func:`meshdmp._window_propagation.windows_of`):
+        them but for the pseudo-source frames ``source_frames``, :func:`meshdmp._window_arrays.windows_of`):
         what the compiled point queries take (:mod:`meshdmp._log_query`).
     self_check : float
         Largest difference, over the pseudo-source vertices, between the windows' own
@@ -158,10 +158,10 @@ class GeodesicStructure:
 
 
 def pack(structures) -> "Windows":
-    """The windows of several structures in one :class:`~meshdmp._window_propagation.Windows`
+    """The windows of several structures in one :class:`~meshdmp._window_arrays.Windows`
     (structure ``i`` is index ``i`` of its per-structure rows), for compiled loops
     that switch between centres."""
-    from ._window_propagation import Windows
+    from ._window_arrays import Windows
 
     Ws = [s.windows for s in structures]
     nw = np.cumsum([0] + [len(W.geometry) for W in Ws])
@@ -221,7 +221,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     The windows and the exact vertex distances (:func:`meshdmp._window_propagation.propagate`),
     seeded at the centre, up to a reach of ``radius`` plus one of the mesh's longest
     edges (:data:`REACH_EDGES`: every point of a covered face is within reach), then
-    each pseudo-source vertex's own outgoing frame (:func:`meshdmp._window_propagation.vertex_frames`).
+    each pseudo-source vertex's own outgoing frame (:func:`meshdmp._exact_log.vertex_frames`).
 
     Parameters
     ----------
@@ -231,6 +231,8 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     radius : float
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
     """
+    from . import _exact_log
+    from . import _window_arrays
     from . import _window_propagation as Wn
 
     t0 = time.perf_counter()
@@ -248,11 +250,11 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
         gx, gy = b[1] * P2[h, 1] + b[2] * P2[h, 2]
         direct_f.append((gx, gy, 0.0, np.nan, np.nan, np.nan, np.nan))
         direct_r.append(T)
-        direct_i.append((h, -1, Wn.DIRECT, h, -1))
+        direct_i.append((h, -1, _window_arrays.DIRECT, h, -1))
         for k in range(3):
             if b[k] >= _ON_EDGE:
                 seed_rows_f.append((gx, gy, 0.0, 0, 0, 0, 0))
-                seed_rows_i.append((h, k, Wn.CENTRE, h, -1))
+                seed_rows_i.append((h, k, _window_arrays.CENTRE, h, -1))
         if (b >= _ON_EDGE).sum() == 1:
             centre_vertex = int(F[h, int(np.argmax(b))])
     ps = mesh.pseudo_source_vertices.copy()
@@ -270,8 +272,8 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
     fb, ib, complete = Wn.propagate(
-        Wn.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf, vl),
-        Wn.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
+        _window_arrays.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf, vl),
+        _window_arrays.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
                  np.array(direct_i, dtype=np.int64)),
         D, ps.copy(), reach, cap, max_windows,
     )
@@ -285,15 +287,15 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     psv = np.flatnonzero(ps)
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
-    W = Wn.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
+    W = _window_arrays.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (source_frames apart)
     W.frame_row[0] = vq
     W.distance[0] = D
     W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
-    check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
+    check = _exact_log.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
     covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
-    ib[len(ib) - len(covered):] = covered  # (Wn.is_covered reads it)
+    ib[len(ib) - len(covered):] = covered  # (_window_arrays.is_covered reads it)
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),
@@ -436,7 +438,7 @@ class GeodesicCache:
         last returned, if it was for this very ``centre`` object and no entry has changed
         since; else None (then ask :meth:`for_point`).  Counts no hit: the compiled query
         the structure answers counts it in the structure's buffer
-        (:data:`meshdmp._window_propagation.HITS`), which :meth:`stats` adds up."""
+        (:data:`meshdmp._window_arrays.HITS`), which :meth:`stats` adds up."""
         r = self.last_used
         if r is not None and r[0] is centre:
             return r
@@ -447,7 +449,7 @@ class GeodesicCache:
 
     def _retire(self, s: GeodesicStructure) -> None:
         """``s`` leaves the cache: its count of compiled queries joins the hits (lock held)."""
-        from ._window_propagation import HITS
+        from ._window_arrays import HITS
 
         self._stats.hits += int(s.buffers[1][HITS])
 
@@ -500,7 +502,7 @@ class GeodesicCache:
         return items[int(np.argmin(np.linalg.norm(C - point, axis=1)))]
 
     def stats(self) -> CacheStats:
-        from ._window_propagation import HITS
+        from ._window_arrays import HITS
 
         with self._lock:
             s = CacheStats(**self._stats.to_dict())

@@ -33,7 +33,7 @@ import numpy as np
 from . import _bvh as BVH
 from . import _exp_map as K
 from . import _log_query as LQ
-from . import _window_propagation as Wn
+from . import _exact_log as Wn
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
 from .surface_point import SurfacePoint
@@ -392,7 +392,7 @@ class Mesh:
         """``Log_p(q)`` (paper eq. 6): a vector in the tangent plane at ``p`` whose
         direction is the initial tangent of the shortest polyhedral geodesic to ``q``
         and whose length is its length, exact for every ``p`` in a face the structure
-        covers (:mod:`meshdmp._window_propagation`).  Served from ``self.cache`` keyed by ``q``.
+        covers (:mod:`meshdmp._exact_log`).  Served from ``self.cache`` keyed by ``q``.
 
         Where two shortest paths tie (``p`` on the cut locus of ``q``) the first
         candidate in a fixed order wins (windows of ``p``'s face in the structure's

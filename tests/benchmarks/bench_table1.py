@@ -64,13 +64,13 @@ def _query_near(mesh, g, dist, rng):
 
 
 def _kernel(mesh, s, g):
-    """``y -> _window_propagation.log(...)`` for structure ``s`` (the compiled query alone)."""
-    from meshdmp import _window_propagation
+    """``y -> _exact_log.log(...)`` for structure ``s`` (the compiled query alone)."""
+    from meshdmp import _exact_log
 
     args = (mesh.faces, mesh.face_normals, mesh.face_frames, mesh.face_coords, s.windows, 0)
 
     def call(y):
-        return _window_propagation.log(*args, y.face, y.bary)
+        return _exact_log.log(*args, y.face, y.bary)
 
     return call
 
@@ -157,7 +157,7 @@ def test_table_i():
          "rebuilds on 1st pass (pol / work)", "paper delta_query"],
         query_rows,
         notes=[
-            "kernel only: `_window_propagation.log` called directly (no cache look-up, no Python wrapper); "
+            "kernel only: `_exact_log.log` called directly (no cache look-up, no Python wrapper); "
             "rebuilds on 1st pass: structures rebuilt with a larger radius while the points (all inside the "
             "structure's radius) were first queried, 0 when the cache serves what it covers; the timed pass is "
             "always warm.",
