@@ -15,11 +15,11 @@ from meshdmp import surfaces
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.apps.bridge_cmd import make_robot, parse_part_pose
 from meshdmp.client.robot import IIWA14_LIMITS, Iiwa14Robot
-from meshdmp.apps.paper import face_centre_near, plane_skill, start_at_distance, tool_orientations
+from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance, tool_orientations
 from meshdmp.protocol import setpoints as sp
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
-from meshdmp.apps.recording_check import foxglove_errors
+from meshdmp.protocol.recording_check import foxglove_errors
 from robot_checks import contact_force_within, margins_from_history
 
 
@@ -66,7 +66,7 @@ def test_the_bridge_plays_a_stream_to_the_arm_and_records_it(fender, tmp_path):
     assert r.outcome == "completed", r.message
     assert r.accepted == 1501 and r.rejected_total == 0
     tr = r.tracking
-    assert tr["violations"] == 0 and tr["position_rms"] < 2e-3
+    assert tr["violations"] == 0 and tr["tangential_rms"] < 2e-3
     # the 20 ms mean force in 10 N +- 30 % over the contact time; the margins are the run's
     h = robot.history()
     assert contact_force_within(h) >= 0.95

@@ -13,7 +13,7 @@ server and bridge on real zenoh sessions, the pybullet iiwa14.
   message names the sample / link and the margin, and the arm never moves.
 
 Real time: simulated seconds per CPU second of the thread running the arm's physics and
-control (:attr:`~meshdmp.client.robot.iiwa.IiwaTracking.cpu_seconds`), printed beside the wall
+control (:attr:`~meshdmp.client.robot.iiwa_tracking.IiwaTracking.cpu_seconds`), printed beside the wall
 figure: the machine is shared, the wall time includes the waits for a core.
 """
 
@@ -32,8 +32,8 @@ import pytest
 import trimesh
 
 from meshdmp import Mesh, load_mesh, surfaces
-from meshdmp.apps.demo import free_port, start_server_process, stop_server_process, wait_for_server
-from meshdmp.apps.paper import fender_point
+from meshdmp.server.process import free_port, start_server_process, stop_server_process, wait_for_server
+from meshdmp.experiment import fender_point
 from meshdmp.cell import load_cell
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.bridge.cell_check import CellCheck
