@@ -187,7 +187,7 @@ def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
     vertex), each with the centre's barycentric coordinates in it and the transport
     (3, 3) from its plane to the centre's face plane: hinge rotations across the
     edges through the centre, fewest faces first (breadth-first)."""
-    from . import _exp_map as K
+    from . import _exp_map
 
     V, F, ADJ = mesh.vertices, mesh.faces, mesh.adjacency
     g = centre.position
@@ -205,7 +205,7 @@ def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
             P = V[F[nb]]
             bn = np.linalg.lstsq(np.vstack([P.T, np.ones(3)]), np.append(g, 1.0), rcond=None)[0]
             bn = np.where(np.abs(bn) < _ON_EDGE, 0.0, bn)
-            out[nb] = (bn, T @ K.hinge_rotation(V, F, mesh.face_normals, nb, _local_opposite(F, nb, f), f))
+            out[nb] = (bn, T @ _exp_map.hinge_rotation(V, F, mesh.face_normals, nb, _local_opposite(F, nb, f), f))
             queue.append(nb)
     return out
 
@@ -231,7 +231,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     radius : float
         Working radius in mesh units; ``inf`` propagates over the whole mesh.
     """
-    from . import _window_propagation as Wn
+    from . import _window_propagation
 
     t0 = time.perf_counter()
     F = mesh.faces
@@ -248,11 +248,11 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
         gx, gy = b[1] * P2[h, 1] + b[2] * P2[h, 2]
         direct_f.append((gx, gy, 0.0, np.nan, np.nan, np.nan, np.nan))
         direct_r.append(T)
-        direct_i.append((h, -1, Wn.DIRECT, h, -1))
+        direct_i.append((h, -1, _window_propagation.DIRECT, h, -1))
         for k in range(3):
             if b[k] >= _ON_EDGE:
                 seed_rows_f.append((gx, gy, 0.0, 0, 0, 0, 0))
-                seed_rows_i.append((h, k, Wn.CENTRE, h, -1))
+                seed_rows_i.append((h, k, _window_propagation.CENTRE, h, -1))
         if (b >= _ON_EDGE).sum() == 1:
             centre_vertex = int(F[h, int(np.argmax(b))])
     ps = mesh.pseudo_source_vertices.copy()
@@ -269,10 +269,11 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
         len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
-    fb, ib, complete = Wn.propagate(
-        Wn.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf, vl),
-        Wn.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
-                 np.array(direct_i, dtype=np.int64)),
+    fb, ib, complete = _window_propagation.propagate(
+        _window_propagation.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf,
+                                            vl),
+        _window_propagation.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float),
+                                  np.array(direct_r, dtype=float), np.array(direct_i, dtype=np.int64)),
         D, ps.copy(), reach, cap, max_windows,
     )
     if not complete:
@@ -285,15 +286,16 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     psv = np.flatnonzero(ps)
     vq = np.full(len(D), -1, dtype=np.int64)
     vq[psv] = np.arange(len(psv))
-    W = Wn.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
+    W = _window_propagation.windows_of(fb, ib, np.zeros((len(psv), 3, 3)))  # views of the buffers (q apart)
     W.frame_row[0] = vq
     W.distance[0] = D
     W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
-    check = Wn.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
-    covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
+    check = _window_propagation.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf,
+                                              vl)
+    covered = _window_propagation.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
-    ib[len(ib) - len(covered):] = covered  # (Wn.is_covered reads it)
+    ib[len(ib) - len(covered):] = covered  # (_window_propagation.is_covered reads it)
     return GeodesicStructure(
         centre=centre,
         radius=float(radius),

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _exp_map as K
+from . import _exp_map
 from .demonstration import Demonstration
 from .errors import SkillError
 from .forcing_term import basis, tangent_frame
@@ -83,7 +83,7 @@ def samples_on_mesh(mesh: Mesh, demo: Demonstration) -> MeshSamples:
     use = np.flatnonzero(demo.used)
     pts = [SurfacePoint(int(f), b, y) for f, b, y in zip(faces, bary, Y)]
     FN = mesh.face_normals
-    Yd = np.array([K.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, demo.velocities)])
+    Yd = np.array([_exp_map.project_to_face_plane(FN, p.face, v) for p, v in zip(pts, demo.velocities)])
     # covariant acceleration: transport neighbours' velocities to y_k along the short walk
     nxt = np.array([_transport_sample(mesh, pts[demo.next[k]], pts[k], Yd[demo.next[k]]) for k in use])
     prv = np.array([_transport_sample(mesh, pts[demo.prev[k]], pts[k], Yd[demo.prev[k]]) for k in use])
@@ -97,7 +97,7 @@ def _transport_sample(mesh: Mesh, p: SurfacePoint, q: SurfacePoint, v: np.ndarra
     if p.face == q.face:
         return v
     R = mesh.log_and_transport(p, q, path="chord")[1]
-    return K.project_to_face_plane(mesh.face_normals, q.face, R @ v)
+    return _exp_map.project_to_face_plane(mesh.face_normals, q.face, R @ v)
 
 
 def logs_to_centre(mesh: Mesh, samples: MeshSamples, g: SurfacePoint) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from . import _exp_map as K
+from . import _exp_map
 from . import _rollout_fast
 from .errors import GeodesicError, SkillError
 from .geodesic import pack
@@ -194,7 +194,7 @@ class CentreTrack:
         a = self.centres[i]
         L, R = self.mesh.log_and_transport(y, a)
         if self.offsets is not None:  # a moving centre: the step's offset from its anchor
-            L = L + K.mtv3(R, self.offsets[k])
+            L = L + _exp_map.mtv3(R, self.offsets[k])
         return L, R
 
     def frame(self, k: int, E0: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
-from . import _exp_map as K
+from . import _exp_map
 from . import _rollout_fast
 from .errors import SkillError
 from .forcing_term import angular_frequency, canonical_phase, tangent_frame
@@ -179,7 +179,7 @@ def initial_state(mesh: Mesh, track: CentreTrack, start, scale: float | None, *,
     if scale is not None:  # checked by MeshDMP.rollout()
         s = float(scale)
     r = s * reference_radius
-    z0 = K.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)
+    z0 = _exp_map.project_to_face_plane(mesh.face_normals, y0.face, R0.T @ (E @ zloc) * r)
     return DMPState(y0, z0, phase0, E, r)
 
 
@@ -228,7 +228,7 @@ def settled_state(integrate: Integrator, mesh: Mesh, track: CentreTrack, init: D
     w = np.clip(w, 0.0, 1.0)
     k = int(np.argmin(np.linalg.norm(P[:-1] + w[:, None] * d - y0.position, axis=1)))
     v = (1 - w[k]) * warm.velocities[lo + k] + w[k] * warm.velocities[lo + k + 1]
-    z = K.project_to_face_plane(mesh.face_normals, y0.face, v / omega)
+    z = _exp_map.project_to_face_plane(mesh.face_normals, y0.face, v / omega)
     nz = np.linalg.norm(z)
     if nz > 0:
         z *= np.linalg.norm(v / omega) / nz
@@ -242,7 +242,7 @@ def settled_state(integrate: Integrator, mesh: Mesh, track: CentreTrack, init: D
 def centre_frame_forcing(f2, E: np.ndarray, R: np.ndarray, r: float) -> np.ndarray:
     """The forcing ``r T f`` at ``y`` (3,) in the centre frame: ``f2`` (2,) in the frame
     ``E`` (3, 2) at the centre, carried to ``T_y`` by ``R^T`` (``R`` (3, 3): ``T_y -> T_g``)."""
-    return r * K.mtv3(R, E[:, 0] * f2[0] + E[:, 1] * f2[1])
+    return r * _exp_map.mtv3(R, E[:, 0] * f2[0] + E[:, 1] * f2[1])
 
 
 def transformation_step(mesh: Mesh, face: int, bary: np.ndarray, pos: np.ndarray, z: np.ndarray, hit: bool,
@@ -260,13 +260,13 @@ def transformation_step(mesh: Mesh, face: int, bary: np.ndarray, pos: np.ndarray
     """
     V, F, FN, ADJ = mesh.vertices, mesh.faces, mesh.face_normals, mesh.adjacency
     zt = z + dt * omega * (alpha * (beta * log_g - z) + fw)
-    zt = K.tangent_part(zt, FN[face])
+    zt = _exp_map.tangent_part(zt, FN[face])
     if hit:  # on the boundary: step along it or inwards, never out
-        zt = K.keep_inside(V, F, FN, ADJ, face, bary, zt, _rollout_fast.BOUNDARY_MARGIN)
-    face, bary, pos, hit, _, Rw, _, _ = K.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
-    z = K.tangent_part(K.mv3(Rw, zt), FN[face])
+        zt = _exp_map.keep_inside(V, F, FN, ADJ, face, bary, zt, _rollout_fast.BOUNDARY_MARGIN)
+    face, bary, pos, hit, _, Rw, _, _ = _exp_map.walk(V, F, FN, ADJ, face, bary, dt * omega * zt, path, False)
+    z = _exp_map.tangent_part(_exp_map.mv3(Rw, zt), FN[face])
     if hit:  # keep only the velocity along the boundary (or inwards)
-        z = K.keep_inside(V, F, FN, ADJ, face, bary, z, 0.0)
+        z = _exp_map.keep_inside(V, F, FN, ADJ, face, bary, z, 0.0)
     return face, bary, pos, z, hit
 
 
