@@ -2,20 +2,20 @@
 
 ``Mesh.log(y, g)`` with a warm structure is a few microseconds of work (the AABB
 descent to ``y``'s face, then the minimum over that face's windows,
-:func:`meshdmp._windows.best_candidate`), so what a call costs from Python is mostly
+:func:`meshdmp._window_propagation.best_candidate`), so what a call costs from Python is mostly
 the calls themselves: numba's dispatcher types every argument (~0.07 us per array, a
 named tuple of arrays ~2 us) and each Python-level step (projection, ``SurfacePoint``,
 cache lookup, the structure's kernel) adds its own.  This module is the one compiled
 entry per query, with the mesh in two flat buffers (:func:`mesh_buffers`) and a
-structure's windows in two more (:func:`meshdmp._windows.windows_of`):
+structure's windows in two more (:func:`meshdmp._window_propagation.windows_of`):
 
 * :func:`log_at_position` / :func:`log_at_positions`: the projection of ``y`` (the
   mesh's tree, :func:`meshdmp._bvh.nearest`, the same descent as ``Mesh.project``) and
-  the log's vector (:func:`meshdmp._windows.log_vector_into`, the same minimum as
+  the log's vector (:func:`meshdmp._window_propagation.log_vector_into`, the same minimum as
   ``Mesh.log``'s general path), for one point or an array of them;
 * :func:`log_at_surface_point`: the same from a face and barycentric coordinates.
 
-The structure's :class:`~meshdmp._windows.Windows` arrays are views of its buffers;
+The structure's :class:`~meshdmp._window_propagation.Windows` arrays are views of its buffers;
 the mesh's are copies (frames, 2-D corners, the packed tree: ~220 B per face).  A query the fast path does not answer
 (off the surface, a face the structure does not cover, no candidate within reach)
 returns a status instead, and ``Mesh.log`` takes its general path, which grows the
@@ -28,13 +28,14 @@ import numpy as np
 from numba import njit
 
 from ._bvh import nearest
-from ._windows import HITS, is_covered, log_vector_into, windows_of
+from ._window_propagation import HITS, blocks_view, is_covered, log_vector_into, rows_view, windows_of
 
 #: statuses of the point queries
 OK = 0  #: answered
 OFF_SURFACE = 1  #: farther than the offset tolerance from the surface, or not finite
 NOT_COVERED = 2  #: in a face the structure does not cover (the general path grows it)
 NO_CANDIDATE = 3  #: no candidate within reach (the general path raises GeodesicError)
+NOT_A_POINT = 4  #: ``x`` is not of shape (3,) (the general path raises the error)
 
 def mesh_buffers(F: np.ndarray, FX: np.ndarray, P2: np.ndarray, nodes: np.ndarray, tris: np.ndarray,
                  order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -53,14 +54,14 @@ def mesh_of(mf, mi):
     """``(F, FX, P2, nodes, tris, order)`` from :func:`mesh_buffers` (views, O(1))."""
     m = mi[0]
     k = mi[1]
-    FX = mf[0:6 * m].reshape((m, 2, 3))
+    FX = blocks_view(mf, 0, m, 2, 3)
     o = 6 * m
-    P2 = mf[o:o + 6 * m].reshape((m, 3, 2))
+    P2 = blocks_view(mf, o, m, 3, 2)
     o += 6 * m
-    nodes = mf[o:o + 8 * k].reshape((k, 8))
+    nodes = rows_view(mf, o, k, 8)
     o += 8 * k
-    tris = mf[o:o + 9 * m].reshape((m, 9))
-    F = mi[2:2 + 3 * m].reshape((m, 3))
+    tris = rows_view(mf, o, m, 9)
+    F = rows_view(mi, 2, m, 3)
     order = mi[2 + 3 * m:2 + 4 * m]
     return F, FX, P2, nodes, tris, order
 
@@ -68,7 +69,7 @@ def mesh_of(mf, mi):
 @njit(cache=True, inline="always")
 def _windows(fb, ib):
     """The structure's windows without the pseudo-source frames (the log needs no transport)."""
-    return windows_of(fb, ib, fb[0:0].reshape((0, 3, 3)))
+    return windows_of(fb, ib, blocks_view(fb, 0, 0, 3, 3))
 
 
 @njit(cache=True, inline="always")
@@ -105,8 +106,10 @@ def log_at_position(mf, mi, fb, ib, centre, x, tolerance, v):
     """``Log_y(g)`` into ``v`` (3,) for the 3-D point ``x`` (3,), projected onto the mesh
     first (the mesh ``mf, mi`` of :func:`mesh_buffers`, its tree the one ``Mesh.project``
     descends; farther than ``tolerance`` from it is :data:`OFF_SURFACE`); the structure
-    in its buffers ``fb, ib`` (:func:`meshdmp._windows.windows_of`), ``centre`` (4,) the centre's position
+    in its buffers ``fb, ib`` (:func:`meshdmp._window_propagation.windows_of`), ``centre`` (4,) the centre's position
     and face.  Returns a status (:data:`OK`, or why the general path must answer)."""
+    if x.shape[0] != 3:
+        return NOT_A_POINT
     F, FX, P2, nodes, tris, order = mesh_of(mf, mi)
     stack = np.empty((128, 2))
     return _log_at(F, FX, P2, nodes, tris, order, ib, _windows(fb, ib), x[0], x[1], x[2], tolerance, centre, v,
