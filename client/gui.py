@@ -7,6 +7,14 @@ of the planning service: every action is a query on the documented keys
 credentials (``--zenoh-config``), so the page can do exactly what its identity may do. The
 page's state is shared: every browser that opens it sees the same part, markers and path.
 
+The page's parts: this module is the page (:class:`OperatorPage`: layout, callbacks, the
+health thread, the stream follower); what it shows of a plan is
+:mod:`meshdmp.client.plan_preview` (colours, speeds, the bridge's verdict, the text), the part
+it draws :mod:`meshdmp.client.served_part` (:func:`load_part`). Both are importable from here.
+The page stays one module (about 640 lines): every method of :class:`OperatorPage` works on
+the same viser handles, state and lock, and split across files they would only be read
+together.
+
 What the operator does:
 
 * choose a served mesh (the meshes list) and a stored skill (the skills list), or fit a new
@@ -49,17 +57,24 @@ from typing import Any
 
 import numpy as np
 
-from meshdmp import Mesh, load_mesh, surfaces
 from meshdmp.demonstration import read_demo_csv
 from meshdmp.errors import MeshDMPError, NoServerError, RequestRefusedError
-from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.picking import first_hit
-from meshdmp.protocol import binary_parts as bp
 from meshdmp.protocol import setpoints as sp
-from meshdmp.rotations import angular_speed_many
 
 from .bridge import BridgeConfig
 from .client import Client
+from .plan_preview import (
+    MAX_SEGMENTS,
+    cell_summary,
+    gouging_samples,
+    path_colours,
+    path_segments,
+    plan_speeds,
+    preview_text,
+    step_limits,
+)
+from .served_part import load_part
 
 __all__ = [
     "HEALTH_PERIOD_S",
@@ -78,14 +93,6 @@ __all__ = [
 HEALTH_PERIOD_S = 1.0
 #: the commanded-pose marker moves at most this often (Hz)
 LIVE_RATE_HZ = 20.0
-#: a previewed path is drawn with at most this many segments
-MAX_SEGMENTS = 3000
-
-_GREEN = np.array([40, 170, 80])
-_YELLOW = np.array([235, 200, 40])
-_ORANGE = np.array([245, 120, 20])
-_RED = np.array([220, 30, 30])
-_MAGENTA = np.array([200, 40, 200])
 _NEXT_CLICK = ("centre", "start", "centre end")
 
 
@@ -112,107 +119,6 @@ class PageState:
     last_click: np.ndarray | None = None
     plan: Any = None
     skills: dict[str, str] = field(default_factory=dict)  # dropdown label -> skill id
-
-
-def cell_summary(cell: Mapping[str, Any]) -> str:
-    """One line of a plan's robot-cell margins (the plan reply's ``cell``, protocol/README.md
-    "Robot cells")."""
-    margins = ", ".join(f"{j} {m:.0f}" for j, m in zip(cell["joints"],
-                                                        cell["position_margin_deg"]))
-    t = cell.get("position_margin_t")
-    at = f" at t = {t:.2f} s" if t is not None else ""
-    return (f"robot {cell['robot']}: tool spin {cell['spin_deg']:.0f} deg"
-            f"{' (chosen)' if cell.get('spin_chosen') else ''}; smallest joint margin "
-            f"{cell['position_margin_min_deg']:.1f} deg ({cell['position_margin_joint']}{at}); "
-            f"margins {margins} deg; joint speed peak {cell['speed_fraction_peak']:.0%} of "
-            f"{cell['speed_joint']}'s limit; link clearance "
-            f"{'>= ' if cell.get('clearance_capped') else ''}{cell['clearance'] * 1e3:.0f} mm "
-            f"({cell['clearance_link']})")
-
-
-def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = None,
-              client: Any = None, units: str = "m") -> Any:
-    """The page's copy of a served mesh (see the module docstring): the server's geometry
-    through ``client`` (a :class:`~meshdmp.client.client.Client`), else a local file
-    (``mesh_files``, read in ``units``: ``--units mm`` as the server's) or the mesh's
-    ``source`` (read in the unit the server reports, ``file_units``).
-
-    Raises
-    ------
-    MeshDMPError
-        When the geometry cannot be had, or the copy differs from the server's (the message
-        names both content hashes).
-    """
-    name, source = info["name"], str(info.get("source", ""))
-    path = (mesh_files or {}).get(name)
-    served = info.get("hash")
-    if path is None and client is not None and served:
-        g = client.geometry(name)
-        if g["hash"] != served:
-            raise MeshDMPError(f"the server's mesh {name!r} changed while the page fetched it "
-                               f"(listed {served}, fetched {g['hash']}): refresh the lists")
-        return Mesh(g["vertices"], g["faces"], validate=False, name=name,
-                    offset_tolerance=info.get("offset_tolerance"))
-    if path is None and source.startswith("builtin:"):
-        mesh = surfaces.builtin(source[len("builtin:"):])
-    else:
-        if path is None:
-            units = str(info.get("file_units", "m"))
-        path = path or source
-        if not os.path.exists(path):
-            raise MeshDMPError(f"mesh {name!r} comes from {source!r}, which this page cannot "
-                               f"read; start the page with --mesh-file {name}=PATH")
-        mesh = load_mesh(path, units=units)
-        if len(mesh.vertices) != info["n_vertices"]:
-            mesh = load_mesh(path, repair=True, units=units)  # the server may serve it repaired
-    if (len(mesh.vertices), len(mesh.faces)) != (info["n_vertices"], info["n_faces"]):
-        raise MeshDMPError(
-            f"the page's copy of {name!r} ({len(mesh.vertices)} vertices, {len(mesh.faces)} "
-            f"faces) is not the server's ({info['n_vertices']} vertices, {info['n_faces']} "
-            "faces); give the page the server's file with --mesh-file NAME=PATH")
-    if served and bp.mesh_hash(mesh.vertices, mesh.faces) != served:
-        raise MeshDMPError(
-            f"the page's copy of {name!r} ({path or source}) hashes to "
-            f"{bp.mesh_hash(mesh.vertices, mesh.faces)}, the server's mesh to {served}: it is "
-            "not the part the server plans on; drop --mesh-file to draw the server's geometry")
-    return mesh
-
-
-def path_colours(speed: np.ndarray, angular_speed: np.ndarray, hit_boundary: np.ndarray,
-                 gouging: np.ndarray, max_speed: float, max_angular_speed: float) -> np.ndarray:
-    """RGB (uint8) per sample: the legend of the module docstring.
-
-    Parameters
-    ----------
-    speed, angular_speed : ndarray, shape (n,)
-        m/s and rad/s along the plan.
-    hit_boundary, gouging : ndarray of bool, shape (n,)
-    max_speed, max_angular_speed : float
-        The bridge's limits (m/s, rad/s).
-
-    Returns
-    -------
-    ndarray of uint8, shape (n, 3)
-    """
-    frac = np.maximum(speed / max_speed, angular_speed / max_angular_speed)
-    a = np.clip(frac, 0.0, 1.0)[:, None]
-    rgb = (1 - a) * _GREEN + a * _YELLOW
-    rgb[frac > 1.0] = _ORANGE
-    rgb[gouging] = _MAGENTA
-    rgb[hit_boundary] = _RED
-    return rgb.astype(np.uint8)
-
-
-def plan_speeds(traj: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Linear (m/s, from the velocities) and angular speed (rad/s, from the set-point
-    quaternions; zeros without them) per sample of a plan, shapes (n,)."""
-    speed = np.linalg.norm(traj.velocities, axis=1)
-    ang = np.zeros(len(speed))
-    if traj.orientations is not None and len(speed) > 1:
-        step = angular_speed_many(traj.orientations[:-1], traj.orientations[1:], traj.dt)
-        ang[1:] = step
-        ang[0] = step[0]
-    return speed, ang
 
 
 class OperatorPage:
@@ -587,9 +493,8 @@ class OperatorPage:
         m = self._motion()
         self.md_preview.content = "planning ..."
         dt = max(0.001, m["duration"] / 100_000)
-        d = MotionLimits()  # steps are limited per 1 kHz set-point; the preview may be coarser
-        m["limits"] = {**m["limits"], "max_jump": d.max_jump * dt / 0.001,
-                       "max_angle_jump": d.max_angle_jump * dt / 0.001}
+        # steps are limited per 1 kHz set-point; the preview may be coarser
+        m["limits"] = {**m["limits"], **step_limits(dt)}
         mesh, skill = m.pop("mesh"), m.pop("skill")
         try:
             traj = self.client.plan(mesh, skill, dt=dt, **m)
@@ -615,62 +520,12 @@ class OperatorPage:
 
     def _draw_plan(self, traj: Any, refused: Any) -> None:
         speed, ang = plan_speeds(traj)
-        n = len(traj)
-        gouging = np.zeros(n, bool)
-        clearance = traj.clearance or {}
-        every = int((clearance.get("tool") or {}).get("every", 10) or 10)
-        for i in list(clearance.get("first_gouging") or []) + list(
-                clearance.get("first_collisions") or []):
-            gouging[max(0, i - every):i + every] = True
         vmax, wmax = float(self.num_max_speed.value), float(self.num_max_ang.value)
-        rgb = path_colours(speed, ang, traj.hit_boundary, gouging, vmax, wmax)
-        idx = np.unique(np.linspace(0, n - 1, min(n, MAX_SEGMENTS + 1)).astype(int))
-        P = traj.positions[idx] + traj.normals[idx] * 0.15 * self.mesh.mean_edge_length
-        seg = np.stack([P[:-1], P[1:]], axis=1)
-        col = np.stack([rgb[idx[:-1]], rgb[idx[:-1]]], axis=1)
-        self.viser.scene.add_line_segments("/plan/path", seg.astype(np.float32), col,
-                                           thickness=4.0, thickness_units="screen")
-        lines = [f"{n} samples over {traj.t[-1]:.2f} s (dt {traj.dt:g} s) by {traj.server}",
-                 f"peak speed {speed.max():.3g} m/s (bridge limit {vmax:g})",
-                 f"peak angular speed {ang.max():.3g} rad/s (bridge limit {wmax:g})",
-                 f"boundary hits: {int(traj.hit_boundary.sum())} samples"]
-        if clearance:
-            lines.append(f"tool clearance: {clearance.get('n_gouging', 0)} gouging, "
-                         f"{clearance.get('n_collisions', 0)} colliding of "
-                         f"{clearance.get('n_checked', 0)} checked samples")
-        cell = (traj.report or {}).get("cell")
-        if cell:
-            lines.append(cell_summary(cell))
-        verdict = self._limits_verdict(traj, vmax, wmax)
-        scaled = (traj.report or {}).get("time_scaling")
-        if scaled:
-            lines.append(f"slowed down: {scaled.get('what') or scaled}")
-        if refused is not None:
-            lines.insert(0, f"**Refused** ({refused.code}): {refused.server_message} — drawn "
-                         "anyway: gouging magenta, over the limits orange")
-        elif verdict:
-            lines.insert(0, "**The bridge would refuse this** (orange): " + verdict)
-        else:
-            lines.insert(0, "**Plan OK** within the bridge's limits")
-        self.md_preview.content = "  \n".join(lines)
-
-    @staticmethod
-    def _limits_verdict(traj: Any, vmax: float, wmax: float) -> str:
-        """What the bridge's limits (:class:`meshdmp.limits.MotionLimits`, the bridge's own
-        check) say of a plan at 1 kHz: "" if it fits, else the limits it exceeds and the
-        slow-down that would fit."""
-        if traj.orientations is None or len(traj) < 2:
-            return ""
-        d = MotionLimits()
-        k = traj.dt / 0.001  # steps are judged per 1 kHz set-point; the preview may be coarser
-        limits = MotionLimits(max_speed=vmax, max_angular_speed=wmax,
-                              max_jump=d.max_jump * k, max_angle_jump=d.max_angle_jump * k)
-        peaks = motion_peaks(traj.t, traj.positions, traj.orientations, traj.velocities)
-        bad = limits.violations(peaks)
-        if not bad:
-            return ""
-        return ("; ".join(v.describe() for v in bad)
-                + f"; slowing down by x{limits.time_scale(peaks):.2f} (the cycle period) fits")
+        rgb = path_colours(speed, ang, traj.hit_boundary, gouging_samples(traj), vmax, wmax)
+        seg, col = path_segments(traj, rgb, 0.15 * self.mesh.mean_edge_length)
+        self.viser.scene.add_line_segments("/plan/path", seg, col, thickness=4.0,
+                                           thickness_units="screen")
+        self.md_preview.content = preview_text(traj, speed, ang, vmax, wmax, refused)
 
     def run(self) -> None:
         """Stream the motion to the robot id's bridge (returns once started; a thread
