@@ -4,7 +4,7 @@ Foxglove reads JSON-encoded messages by the JSON Schema their channel declares. 
 written from Foxglove's published definitions of its well-known messages (same field
 names, types and ``required`` lists; descriptions omitted), plus ``meshdmp.JointState``
 (sensor_msgs/JointState's fields). The tests check them, and every message written,
-against Foxglove's official definitions (meshdmp.apps.recording_check, ``meshdmp inspect
+against Foxglove's official definitions (meshdmp.protocol.recording_check, ``meshdmp inspect
 --validate``). The messages themselves are built by :mod:`meshdmp.protocol.recording_messages`.
 """
 
