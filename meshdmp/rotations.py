@@ -35,6 +35,10 @@ Conversions are named from the quaternion's side: ``quat_from_rotvec`` / ``quat_
 
 The tests (``tests/unit/test_rotations.py``) check every function against
 ``scipy.spatial.transform.Rotation``.
+
+One file (~600 lines) on purpose: it is *the* module of quaternion mathematics
+(``tests/unit/test_layers.py``'s one-module rule), and its three forms are the same few
+operations side by side, each array and in-place form a thin loop over its kernel.
 """
 
 from __future__ import annotations
