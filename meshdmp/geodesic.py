@@ -187,7 +187,7 @@ def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
     vertex), each with the centre's barycentric coordinates in it and the transport
     (3, 3) from its plane to the centre's face plane: hinge rotations across the
     edges through the centre, fewest faces first (breadth-first)."""
-    from . import _exp_map as K
+    from . import _exp_map
 
     V, F, ADJ = mesh.vertices, mesh.faces, mesh.adjacency
     g = centre.position
@@ -205,7 +205,7 @@ def _centre_faces(mesh: MeshGeometry, centre: SurfacePoint):
             P = V[F[nb]]
             bn = np.linalg.lstsq(np.vstack([P.T, np.ones(3)]), np.append(g, 1.0), rcond=None)[0]
             bn = np.where(np.abs(bn) < _ON_EDGE, 0.0, bn)
-            out[nb] = (bn, T @ K.hinge_rotation(V, F, mesh.face_normals, nb, _local_opposite(F, nb, f), f))
+            out[nb] = (bn, T @ _exp_map.hinge_rotation(V, F, mesh.face_normals, nb, _local_opposite(F, nb, f), f))
             queue.append(nb)
     return out
 
@@ -233,7 +233,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     """
     from . import _exact_log
     from . import _window_arrays
-    from . import _window_propagation as Wn
+    from . import _window_propagation
 
     t0 = time.perf_counter()
     F = mesh.faces
@@ -271,7 +271,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
         len(mesh.vertices), int(np.pi * reach**2 / float(mesh.face_areas.sum()) * len(mesh.vertices)) + 16)
     cap = min(max(1024, WINDOWS_PER_VERTEX * n_near), max_windows)
     D = np.full(len(mesh.vertices), np.inf)
-    fb, ib, complete = Wn.propagate(
+    fb, ib, complete = _window_propagation.propagate(
         _window_arrays.PropagationMesh(F, mesh.face_normals, mesh.face_frames, mesh.adjacency, P2, start, vf, vl),
         _window_arrays.Seeds(seeds_f, seeds_i, np.array(direct_f, dtype=float), np.array(direct_r, dtype=float),
                  np.array(direct_i, dtype=np.int64)),
@@ -293,7 +293,7 @@ def build_structure(mesh: MeshGeometry, centre: SurfacePoint, radius: float = np
     W.reach[0] = reach
     by_distance = psv[np.argsort(D[psv], kind="stable")]
     check = _exact_log.vertex_frames(F, mesh.face_normals, mesh.face_frames, P2, W, by_distance, start, vf, vl)
-    covered = Wn.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
+    covered = _window_propagation.covered_faces(F, D, float(radius))  # (inf: every vertex within reach)
     covered[list(holding)] = True
     ib[len(ib) - len(covered):] = covered  # (_window_arrays.is_covered reads it)
     return GeodesicStructure(

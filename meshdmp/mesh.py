@@ -31,9 +31,9 @@ from functools import cached_property
 import numpy as np
 
 from . import _bvh
-from . import _exp_map as K
-from . import _log_query as LQ
-from . import _exact_log as Wn
+from . import _exp_map
+from . import _log_query
+from . import _exact_log
 from .errors import GeodesicError, OffSurfaceError
 from .geodesic import GeodesicCache
 from .surface_point import SurfacePoint
@@ -281,7 +281,7 @@ class Mesh:
     @cached_property
     def _query_buffers(self) -> tuple[np.ndarray, np.ndarray]:
         """The mesh as the compiled point queries read it (:func:`meshdmp._log_query.mesh_buffers`)."""
-        return LQ.mesh_buffers(self.faces, self.face_frames, self.face_coords, *self._tree)
+        return _log_query.mesh_buffers(self.faces, self.face_frames, self.face_coords, *self._tree)
 
     def project_many(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Exact closest surface points of ``points`` (k, 3), by an AABB tree over
@@ -354,12 +354,13 @@ class Mesh:
     def to_tangent(self, p, v) -> np.ndarray:
         """Norm-preserving projection of ``v`` onto the tangent plane at ``p``."""
         p = self.surface_point(p)
-        return K.project_to_face_plane(self.face_normals, p.face, np.asarray(v, dtype=float))
+        return _exp_map.project_to_face_plane(self.face_normals, p.face, np.asarray(v, dtype=float))
 
     # -------------------------------------------------------------- operators
     def _walk(self, p: SurfacePoint, v: np.ndarray, record: bool = False, max_points: int = 0):
         path = np.empty((max(max_points, 2), 3))
-        out = K.walk(self.vertices, self.faces, self.face_normals, self.adjacency, p.face, p.bary, v, path, record)
+        out = _exp_map.walk(self.vertices, self.faces, self.face_normals, self.adjacency, p.face, p.bary, v, path,
+                            record)
         return out, path
 
     def exp(self, p, v) -> SurfacePoint:
@@ -412,14 +413,14 @@ class Mesh:
             v = np.empty(3)
             mf, mi = self._query_buffers
             if type(p) is np.ndarray and p.dtype is _FLOAT64 and p.ndim == 1:
-                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], p, self.offset_tolerance, v)
+                st = _log_query.log_at_position(mf, mi, r[3], r[4], r[2], p, self.offset_tolerance, v)
             elif isinstance(p, SurfacePoint):
-                st = LQ.log_at_surface_point(mf, mi, r[3], r[4], r[2], p.face, p.bary, p.position, v)
+                st = _log_query.log_at_surface_point(mf, mi, r[3], r[4], r[2], p.face, p.bary, p.position, v)
             else:
                 x = np.asarray(p, dtype=np.float64)
-                st = LQ.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v) \
-                    if x.ndim == 1 else LQ.NOT_A_POINT
-            if st == 0:  # LQ.OK
+                st = _log_query.log_at_position(mf, mi, r[3], r[4], r[2], x, self.offset_tolerance, v) \
+                    if x.ndim == 1 else _log_query.NOT_A_POINT
+            if st == 0:  # _log_query.OK
                 return v
         return self.log_and_transport(p, q if isinstance(q, SurfacePoint) else self._centre(q))[0]
 
@@ -452,12 +453,12 @@ class Mesh:
             fb, ib = r[3], r[4]
             Xr = X if len(rows) == len(X) else np.ascontiguousarray(X[rows])
             o = out if len(rows) == len(X) else np.empty_like(Xr)
-            bad = LQ.log_at_positions(mf, mi, fb, ib, r[2], Xr, self.offset_tolerance, o, status[: len(rows)])
+            bad = _log_query.log_at_positions(mf, mi, fb, ib, r[2], Xr, self.offset_tolerance, o, status[: len(rows)])
             if o is not out:
                 out[rows] = o
             if bad == 0:
                 break
-            rows = rows[np.flatnonzero(status[: len(rows)] != LQ.OK)]
+            rows = rows[np.flatnonzero(status[: len(rows)] != _log_query.OK)]
             out[rows[0]] = self.log_and_transport(X[rows[0]], c)[0]  # grows the structure, or raises
             rows = rows[1:]
         return out
@@ -500,7 +501,7 @@ class Mesh:
         if p.face == q.face:
             return q.position - p.position, np.eye(3)
         if path == "chord":
-            d = K.project_to_face_plane(self.face_normals, p.face, q.position - p.position)
+            d = _exp_map.project_to_face_plane(self.face_normals, p.face, q.position - p.position)
             return d, self._walk(p, d)[0][5]
         if path != "geodesic":
             raise ValueError(f"path must be 'geodesic' or 'chord', got {path!r}")
@@ -511,7 +512,7 @@ class Mesh:
         """``(Log_p(q), R, d)``: the log, the transport ``R`` (3, 3) from ``p``'s face
         plane to ``q``'s along the path, and the path's unit direction ``d`` on arrival."""
         s = self.cache.for_point(p, q)
-        v, R, d, ok = Wn.log(
+        v, R, d, ok = _exact_log.log(
             self.faces, self.face_normals, self.face_frames, self.face_coords, s.windows, 0, p.face, p.bary
         )
         if not ok:  # a covered face always has a candidate within reach: never silently wrong
@@ -543,7 +544,7 @@ class Mesh:
             return v
         w = self.log_and_transport(p, q)[1] @ v
         # the walk may end a hair short of q's face (round-off): land in q's plane
-        return K.project_to_face_plane(self.face_normals, q.face, w)
+        return _exp_map.project_to_face_plane(self.face_normals, q.face, w)
 
     def geodesic(self, p, q) -> np.ndarray:
         """The geodesic from ``p`` to ``q`` as a polyline (k, 3) (paper eq. 2).
