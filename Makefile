@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # nothing is resolved, so a fresh clone gets what CI tested), builds meshdmp with the locked
 # setuptools (--no-build-isolation), then `pip check` fails if the lock misses a dependency;
 # last, numba's on-disk cache is warmed (every fit, plan and stream kernel compiled once), so
-# the first request to a fresh installation's server costs what the second does.
+# the first request to a fresh installation's server costs what the second does ($(WARM) below).
 LOCK := requirements.lock
 
 $(STAMP): pyproject.toml $(LOCK)
@@ -18,8 +18,18 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps -r $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(VENV)/bin/python -m pip check
-	$(VENV)/bin/python -m meshdmp.server.warm
 	touch $(STAMP)
+
+# numba caches each compiled kernel beside its source, checked against that one file only: after a
+# pull that changed or renamed a kernel's callee, an old cache entry loads stale code (or fails,
+# e.g. ModuleNotFoundError for a renamed module). So when a file defining cached kernels (or the
+# warm-up's list) changes, the tree's caches are dropped and every kernel is compiled anew.
+KERNEL_SOURCES := $(shell grep -l 'cache=True' meshdmp/*.py client/robot/*.py) server/warm.py
+WARM := $(VENV)/.warm
+$(WARM): $(STAMP) $(KERNEL_SOURCES)
+	find meshdmp client -name '*.nbi' -delete -o -name '*.nbc' -delete
+	$(VENV)/bin/python -m meshdmp.server.warm
+	touch $(WARM)
 
 # The independent ROS 2-over-Zenoh peer of the ROS 2 tests (PyPI zenoh-ros2-sdk) in a venv of
 # its own: it installs top-level `messages` and `scripts` packages that do not belong in .venv.
@@ -33,8 +43,9 @@ $(ROS2_STAMP): requirements-ros2.lock
 	touch $(ROS2_STAMP)
 
 # Re-resolve pyproject.toml's ranges to today's newest versions in a scratch venv and write
-# them to requirements.lock. Then check the result: `git diff requirements.lock`, and
-# `make test` (the stamp depends on the lock, so it reinstalls from the new pins).
+# them to requirements.lock, and the ROS 2 test peer's to requirements-ros2.lock. Then check the
+# result: `git diff requirements*.lock`, and `make test` (the stamps depend on the locks, so it
+# reinstalls from the new pins).
 lock:
 	rm -rf .lock-venv && $(PYTHON) -m venv .lock-venv
 	.lock-venv/bin/python -m pip install --quiet --upgrade pip setuptools wheel
@@ -42,10 +53,17 @@ lock:
 	{ sed -n '/^#/p' $(LOCK); .lock-venv/bin/python -m pip freeze --all --exclude meshdmp \
 	  | LC_ALL=C sort -f; } > $(LOCK).new && mv $(LOCK).new $(LOCK)
 	rm -rf .lock-venv build
-	@echo "requirements.lock rewritten: review 'git diff requirements.lock', then 'make test'"
+	$(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/python -m pip install --quiet --upgrade pip
+	.lock-venv/bin/python -m pip install --quiet zenoh-ros2-sdk
+	{ sed -n '/^#/p' requirements-ros2.lock; .lock-venv/bin/python -m pip freeze --all \
+	  | grep -v '^setuptools==\|^wheel==' | LC_ALL=C sort -f; } > requirements-ros2.lock.new \
+	  && mv requirements-ros2.lock.new requirements-ros2.lock
+	rm -rf .lock-venv
+	@echo "requirements.lock and requirements-ros2.lock rewritten: review 'git diff requirements*.lock', then 'make test'"
 
 .PHONY: setup demo test bench measurements typecheck chromium postgresql debootstrap docker-check lock
-setup: $(STAMP) chromium postgresql
+setup: $(WARM) chromium postgresql
 
 # the browser GUI's test drives Debian's chromium headless (Playwright, no browser download)
 chromium:
@@ -72,11 +90,11 @@ debootstrap:
 	    apt-get -o DPkg::Lock::Timeout=300 install -y -qq debootstrap; \
 	else echo "make: debootstrap is missing (docker/base.sh needs it when python:3.11-slim cannot be pulled): sudo apt-get install debootstrap" >&2; fi
 
-demo: $(STAMP)
+demo: $(WARM)
 	$(VENV)/bin/meshdmp demo
 
 # the type check first (about 30 s), then the suite
-test: $(STAMP) $(ROS2_STAMP) chromium postgresql typecheck
+test: $(WARM) $(ROS2_STAMP) chromium postgresql typecheck
 	$(VENV)/bin/python -m pytest -q
 
 # mypy, default mode on the whole package, --strict on meshdmp.protocol and meshdmp.server
@@ -93,7 +111,7 @@ typecheck: $(STAMP)
 	  || { cat .typecheck/build.log; exit 1; }
 	MYPYPATH="$$(echo build/__editable__.meshdmp-*)" $(VENV)/bin/mypy
 
-bench: $(STAMP)
+bench: $(WARM)
 	$(VENV)/bin/python -m pytest -q -s tests/benchmarks
 
 # docs/measurements.md, the generated page of measured tables: these benchmarks print their tables
@@ -104,7 +122,7 @@ bench: $(STAMP)
 # first requests (long): MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_first_request.py
 MEASUREMENTS := table1 exact_log_accuracy log_query scaling moving_centre rollout fit_recording \
   preflight plan_wire service service_load bridge iiwa mesh_repair
-measurements: $(STAMP)
+measurements: $(WARM)
 	MESHDMP_MEASUREMENTS=1 $(VENV)/bin/python -m pytest -q -s $(MEASUREMENTS:%=tests/benchmarks/bench_%.py)
 	MESHDMP_MEASUREMENTS=1 MESHDMP_BENCH_PAPER_QUICK=1 $(VENV)/bin/python -m pytest -q -s tests/benchmarks/bench_paper.py
 

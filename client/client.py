@@ -41,10 +41,10 @@ from meshdmp.errors import (
     ServiceTimeoutError,
 )
 from meshdmp.limits import MotionLimits
-from meshdmp.protocol import binary_parts as bp
+from meshdmp.protocol import binary_parts
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 from meshdmp.protocol import tls
 from meshdmp.protocol.zconfig import DEFAULT_ENDPOINT, client_config, open_session
 
@@ -165,14 +165,14 @@ class Client:
         import zenoh
 
         try:
-            replies = self.session.get(keys.meshes_key(), payload=msg.MeshesRequest().encode(),
+            replies = self.session.get(keys.meshes_key(), payload=messages.MeshesRequest().encode(),
                                        target=zenoh.QueryTarget.ALL, timeout=timeout)
-            return sorted({msg.decode_reply(r.ok.payload.to_bytes())["mesh"]["name"]
+            return sorted({messages.decode_reply(r.ok.payload.to_bytes())["mesh"]["name"]
                            for r in replies if r.ok is not None})
         except Exception:
             return []
 
-    def _get(self, key: str, request: msg.Request, *, target: str = "best",
+    def _get(self, key: str, request: messages.Request, *, target: str = "best",
              timeout: float | None = None,
              on_reply: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
         """Send one query; decoded replies (ok or error). Retries while nobody answers.
@@ -195,11 +195,11 @@ class Client:
                                       timeout=timeout):
                 if r.ok is not None:
                     data = r.ok.payload.to_bytes()
-                    if bp.is_binary_part(data):  # a binary part of a plan or geometry reply
+                    if binary_parts.is_binary_part(data):  # a binary part of a plan or geometry reply
                         replies.append({"ok": True, "binary": data})
                         continue
                     try:
-                        rep = msg.decode_reply(data)
+                        rep = messages.decode_reply(data)
                     except ProtocolError as exc:
                         raise ServiceError(f"unreadable reply on {key}: {exc}") from None
                     if on_reply is not None and on_reply(rep):
@@ -208,7 +208,7 @@ class Client:
                 else:
                     err = r.err.payload.to_bytes()
                     try:
-                        replies.append(msg.decode_reply(err))
+                        replies.append(messages.decode_reply(err))
                     except ProtocolError:
                         text = err.decode("utf-8", "replace")
                         if text.lower() == "timeout":
@@ -232,7 +232,7 @@ class Client:
         err = rep["error"]
         code, text = err["code"], err["message"]
         server = rep.get("server", "?")
-        cls = BadRequestError if code in msg.CLIENT_FAULT_CODES else RequestRefusedError
+        cls = BadRequestError if code in messages.CLIENT_FAULT_CODES else RequestRefusedError
         raise cls(f"server {server} refused {key} ({code}): {text}", code=code,
                   server_message=text, details=err)
 
@@ -243,7 +243,7 @@ class Client:
             if not rep["ok"]:
                 cls._raise(rep, key)
 
-    def _one(self, key: str, request: msg.Request, *, target: str = "best",
+    def _one(self, key: str, request: messages.Request, *, target: str = "best",
              timeout: float | None = None) -> dict[str, Any]:
         """The first successful reply; otherwise raise the first error."""
         replies = self._get(key, request, target=target, timeout=timeout)
@@ -257,7 +257,7 @@ class Client:
     def meshes(self, mesh: str = "*", timeout: float | None = None) -> list[dict[str, Any]]:
         """Every served mesh: its ``info()`` plus ``server`` (one entry per server and mesh)."""
         key = keys.meshes_key(mesh)
-        replies = self._get(key, msg.MeshesRequest(), target="all", timeout=timeout)
+        replies = self._get(key, messages.MeshesRequest(), target="all", timeout=timeout)
         self._raise_on_error(replies, key)
         out = [{**rep["mesh"], "server": rep["server"]} for rep in replies]
         return sorted(out, key=lambda m: (m["name"], m["server"]))
@@ -276,18 +276,18 @@ class Client:
         ``frame``: the forcing term's frame, ``"centre"`` (default) or ``"velocity"``.
         """
         if t is None and positions is None:
-            demo = msg.Demonstration(builtin="figure8", period=period, dt=dt,
+            demo = messages.Demonstration(builtin="figure8", period=period, dt=dt,
                                      amplitude=amplitude)
         else:
-            demo = msg.Demonstration(t=np.asarray(t, float), positions=np.asarray(positions,
+            demo = messages.Demonstration(t=np.asarray(t, float), positions=np.asarray(positions,
                                                                                  float),
                                      period=period)
-        req = msg.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name, frame=frame)
+        req = messages.FitRequest(demo=demo, n_basis=n_basis, alpha=alpha, name=name, frame=frame)
         return self._one(keys.fit_key(mesh), req, timeout=timeout)
 
     def skills(self, timeout: float | None = None) -> list[dict[str, Any]]:
         """Stored skills of every server (deduplicated by id; ``servers`` lists where)."""
-        replies = self._get(keys.SKILLS_LIST, msg.SkillsListRequest(), target="all",
+        replies = self._get(keys.SKILLS_LIST, messages.SkillsListRequest(), target="all",
                             timeout=timeout)
         self._raise_on_error(replies, keys.SKILLS_LIST)
         found: dict[str, dict[str, Any]] = {}
@@ -299,18 +299,18 @@ class Client:
 
     def skill(self, skill_id: str, timeout: float | None = None) -> dict[str, Any]:
         """One skill: ``skill`` (summary) and ``params`` (``MeshDMP.to_dict()``)."""
-        return self._one(keys.SKILLS_GET, msg.SkillGetRequest(skill=skill_id), target="all",
+        return self._one(keys.SKILLS_GET, messages.SkillGetRequest(skill=skill_id), target="all",
                          timeout=timeout)
 
     def delete_skill(self, skill_id: str, timeout: float | None = None) -> dict[str, Any]:
         """Delete a skill on every server that has it (admin key)."""
-        return self._one(keys.SKILLS_DELETE, msg.SkillDeleteRequest(skill=skill_id),
+        return self._one(keys.SKILLS_DELETE, messages.SkillDeleteRequest(skill=skill_id),
                          target="all", timeout=timeout)
 
     def plan(self, mesh: str, skill: str, *, start: Any = None, centre: Any = None,
              centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
              dt: float = 0.001, orientation: bool = True, cutoff_hz: float = 5.0,
-             tool: msg.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
+             tool: messages.ToolSpec | dict[str, Any] | None = None, allow_gouge: bool = False,
              limits: Any = None, time_scaling: bool = False, period: float | None = None,
              encoding: Literal["json", "binary"] = "binary", robot: str | None = None,
              spin: float | None = None, timeout: float | None = None) -> PlannedTrajectory:
@@ -331,7 +331,7 @@ class Client:
         link and margin) and ``report["cell"]`` carries the chosen tool ``spin`` and the joint
         path's margins; ``spin`` (rad) fixes the spin about the tool axis instead.
         """
-        req = msg.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
+        req = messages.PlanRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                               centre_path=_path(centre_path), duration=duration, dt=dt,
                               orientation=orientation, cutoff_hz=cutoff_hz, tool=_tool(tool),
                               allow_gouge=allow_gouge, limits=_limits(limits),
@@ -355,14 +355,14 @@ class Client:
         ``hash`` (checked against the bytes received), ``n_vertices``, ``n_faces``,
         ``server``."""
         key = keys.geometry_key(mesh)
-        replies = self._get(key, msg.GeometryRequest(), timeout=timeout)
+        replies = self._get(key, messages.GeometryRequest(), timeout=timeout)
         self._raise_on_error(replies, key)
         heads, blobs = _split_binary(replies)
         if len(heads) != 1 or len(blobs) != 1:
             raise ServiceError(f"{key}: incomplete geometry reply ({len(heads)} JSON, "
                                f"{len(blobs)} binary replies); retry")
         try:
-            V, F, digest = bp.decode_geometry(blobs[0])
+            V, F, digest = binary_parts.decode_geometry(blobs[0])
         except ProtocolError as exc:
             raise ServiceError(f"{key}: unreadable geometry: {exc}") from None
         head = heads[0]
@@ -376,7 +376,7 @@ class Client:
                      centre_path: tuple[Any, Any] | None = None, duration: float = 15.0,
                      rate_hz: float | None = None, chunk_size: int | None = None,
                      lead_s: float | None = None, delay_s: float | None = None,
-                     cutoff_hz: float = 5.0, tool: msg.ToolSpec | dict[str, Any] | None = None,
+                     cutoff_hz: float = 5.0, tool: messages.ToolSpec | dict[str, Any] | None = None,
                      allow_gouge: bool = False, limits: Any = None, time_scaling: bool = False,
                      period: float | None = None, robot: str | None = None,
                      spin: float | None = None,
@@ -389,7 +389,7 @@ class Client:
         without ``robot``); ``limits`` / ``time_scaling``: its limit check (a refused plan is
         never streamed).
         """
-        req = msg.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
+        req = messages.StreamStartRequest(skill=skill, start=_opt(start), centre=_opt(centre),
                                      centre_path=_path(centre_path), duration=duration,
                                      cutoff_hz=cutoff_hz, stream_id=stream_id, rate_hz=rate_hz,
                                      chunk_size=chunk_size, lead_s=lead_s, delay_s=delay_s,
@@ -403,19 +403,19 @@ class Client:
         return StreamReceiver(self.session, stream_id or new_stream_id())
 
     def stream(self, mesh: str, skill: str, *, silence_timeout: float = 5.0,
-               on_chunk: Callable[[sp.SetpointChunk], None] | None = None,
+               on_chunk: Callable[[setpoints.SetpointChunk], None] | None = None,
                **kwargs: Any) -> StreamReport:
         """Subscribe, start a stream, receive all of it; returns the receiver's report."""
         with self.open_stream(kwargs.pop("stream_id", None)) as rx:
             rep = self.start_stream(mesh, skill, stream_id=rx.stream_id, **kwargs)
-            rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
+            rx.use_header(setpoints.StreamHeader.from_dict(rep["header"]))
             return rx.run(timeout=silence_timeout, on_chunk=on_chunk)
 
     def stop_stream(self, stream_id: str = "*", timeout: float | None = None) -> list[dict]:
         """Stop a stream (``"*"``: every stream of every server); what was stopped."""
         key = f"{keys.PREFIX}/stream/*/stop" if stream_id == "*" else \
             keys.stream_stop_key(stream_id)
-        replies = self._get(key, msg.StreamStopRequest(), target="all", timeout=timeout)
+        replies = self._get(key, messages.StreamStopRequest(), target="all", timeout=timeout)
         ok = [r for r in replies if r["ok"]]
         if not ok:
             self._raise(replies[0], key)
@@ -430,7 +430,7 @@ class Client:
         ``progress(reply)`` receives progress replies (``done``, ``total``). Returns one
         result per server (``stats``: the cache statistics, ``seconds``).
         """
-        req = msg.WarmupRequest(centres=None if centres is None else np.asarray(centres, float),
+        req = messages.WarmupRequest(centres=None if centres is None else np.asarray(centres, float),
                                 path=None if path is None else np.asarray(path, float),
                                 spacing=spacing, radius=radius)
         key = keys.warmup_key(mesh)
@@ -448,7 +448,7 @@ class Client:
 
     def status(self, timeout: float | None = None) -> list[dict[str, Any]]:
         """Status of every server (streams with lateness, workers, pending requests)."""
-        return [r for r in self._get(keys.STATUS_ALL, msg.Request(), target="all",
+        return [r for r in self._get(keys.STATUS_ALL, messages.Request(), target="all",
                                      timeout=timeout) if r["ok"]]
 
 
@@ -456,7 +456,7 @@ def _refused_field(reply: dict[str, Any], name: str) -> bool:
     """Whether an error reply refuses a request for carrying the field ``name`` (a server
     older than that field)."""
     err = reply.get("error") or {}
-    return err.get("code") == msg.BAD_REQUEST and f"unknown field `{name}`" in str(
+    return err.get("code") == messages.BAD_REQUEST and f"unknown field `{name}`" in str(
         err.get("message", ""))
 
 
@@ -470,10 +470,10 @@ def _opt(p: Any) -> np.ndarray | None:
     return None if p is None else np.asarray(p, float).reshape(3)
 
 
-def _tool(tool: msg.ToolSpec | dict[str, Any] | None) -> msg.ToolSpec | None:
-    if tool is None or isinstance(tool, msg.ToolSpec):
+def _tool(tool: messages.ToolSpec | dict[str, Any] | None) -> messages.ToolSpec | None:
+    if tool is None or isinstance(tool, messages.ToolSpec):
         return tool
-    return msg.ToolSpec.from_dict(dict(tool), "Client.plan")
+    return messages.ToolSpec.from_dict(dict(tool), "Client.plan")
 
 
 def _limits(limits: Any) -> Any:
@@ -483,9 +483,9 @@ def _limits(limits: Any) -> Any:
     return MotionLimits.from_dict(dict(limits))
 
 
-def _path(path: tuple[Any, Any] | None) -> msg.CentrePath | None:
+def _path(path: tuple[Any, Any] | None) -> messages.CentrePath | None:
     if path is None:
         return None
     t, points = path
-    return msg.CentrePath(t=np.asarray(t, float), points=np.asarray(points, float))
+    return messages.CentrePath(t=np.asarray(t, float), points=np.asarray(points, float))
 

@@ -60,7 +60,7 @@ import numpy as np
 from meshdmp.demonstration import read_demo_csv
 from meshdmp.errors import MeshDMPError, NoServerError, RequestRefusedError
 from meshdmp.picking import first_hit
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 
 from .bridge import BridgeConfig
 from .client import Client
@@ -538,7 +538,7 @@ class OperatorPage:
         rx = self.client.open_stream(robot)
         try:
             rep = self.client.start_stream(m.pop("mesh"), m.pop("skill"), stream_id=robot, **m)
-            rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
+            rx.use_header(setpoints.StreamHeader.from_dict(rep["header"]))
         except BaseException:
             rx.close()
             raise

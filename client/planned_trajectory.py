@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from meshdmp.errors import ProtocolError, ServiceError
-from meshdmp.protocol import binary_parts as bp
+from meshdmp.protocol import binary_parts
 
 __all__ = ["PLAN_REPORT_FIELDS", "PlannedTrajectory", "from_binary_parts", "from_json_parts"]
 
@@ -114,7 +114,7 @@ def from_binary_parts(key: str, heads: list[dict[str, Any]],
                            f"binary parts, {len(heads)} JSON replies); the server may have "
                            "gone away — retry")
     try:
-        a = bp.assemble_plan([bp.decode_plan_part(b) for b in blobs])
+        a = binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in blobs])
     except ProtocolError as exc:
         raise ServiceError(f"{key}: unreadable plan reply: {exc}") from None
     return _with_head(key, head, t=a.t, positions=a.positions, velocities=a.velocities,

@@ -10,7 +10,7 @@ from typing import Any
 
 from meshdmp import Mesh, load_mesh, surfaces
 from meshdmp.errors import MeshDMPError
-from meshdmp.protocol import binary_parts as bp
+from meshdmp.protocol import binary_parts
 
 __all__ = ["load_part"]
 
@@ -55,9 +55,9 @@ def load_part(info: Mapping[str, Any], mesh_files: Mapping[str, str] | None = No
             f"the page's copy of {name!r} ({len(mesh.vertices)} vertices, {len(mesh.faces)} "
             f"faces) is not the server's ({info['n_vertices']} vertices, {info['n_faces']} "
             "faces); give the page the server's file with --mesh-file NAME=PATH")
-    if served and bp.mesh_hash(mesh.vertices, mesh.faces) != served:
+    if served and binary_parts.mesh_hash(mesh.vertices, mesh.faces) != served:
         raise MeshDMPError(
             f"the page's copy of {name!r} ({path or source}) hashes to "
-            f"{bp.mesh_hash(mesh.vertices, mesh.faces)}, the server's mesh to {served}: it is "
+            f"{binary_parts.mesh_hash(mesh.vertices, mesh.faces)}, the server's mesh to {served}: it is "
             "not the part the server plans on; drop --mesh-file to draw the server's geometry")
     return mesh

@@ -20,7 +20,15 @@ import numpy as np
 
 from meshdmp.errors import ProtocolError, ServiceTimeoutError
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol.setpoints import (
+    BridgeState,
+    SetpointChunk,
+    StreamEnd,
+    StreamHeader,
+    decode_bridge_state,
+    decode_chunk,
+    decode_control,
+)
 
 __all__ = ["StreamReceiver", "StreamReport", "new_stream_id"]
 
@@ -38,8 +46,8 @@ class StreamReport:
     completed, and :attr:`failure` says what the robot did instead.
     """
 
-    header: sp.StreamHeader | None = None
-    end: sp.StreamEnd | None = None
+    header: StreamHeader | None = None
+    end: StreamEnd | None = None
     setpoints: int = 0
     chunks: int = 0
     gaps: list[tuple[int, int]] = field(default_factory=list)
@@ -47,7 +55,7 @@ class StreamReport:
     lateness_ms: list[float] = field(default_factory=list)
     latency_ms: list[float] = field(default_factory=list)
     server_gone: bool = False
-    bridge: sp.BridgeState | None = None
+    bridge: BridgeState | None = None
 
     @property
     def complete(self) -> bool:
@@ -139,7 +147,7 @@ class StreamReceiver:
                       session.liveliness().declare_subscriber(keys.SERVERS_ALL, on_live,
                                                               history=True)]
 
-    def use_header(self, header: sp.StreamHeader) -> None:
+    def use_header(self, header: StreamHeader) -> None:
         """Take the header from the stream-start reply if it was not received (yet)."""
         if self.report.header is None:
             self.report.header = header
@@ -184,7 +192,7 @@ class StreamReceiver:
             return self.END_GRACE  # chunks in flight
         return max(0.0, self._end_at + self.BRIDGE_GRACE - time.monotonic())  # the bridge
 
-    def chunks(self, timeout: float = 5.0) -> Iterator[sp.SetpointChunk]:
+    def chunks(self, timeout: float = 5.0) -> Iterator[SetpointChunk]:
         """Yield set-point chunks until the end message (or silence for ``timeout`` s).
 
         Chunks published just before the end message may arrive just after it (they
@@ -211,21 +219,21 @@ class StreamReceiver:
                 continue
             if kind == "bridge":
                 try:
-                    state = sp.decode_bridge_state(payload)
+                    state = decode_bridge_state(payload)
                 except ProtocolError:
                     continue
                 if state.stream_id == self.stream_id and not (r.bridge and r.bridge.final):
                     r.bridge = state
                 continue
             if kind == "control":
-                m = sp.decode_control(payload)
-                if isinstance(m, sp.StreamHeader):
+                m = decode_control(payload)
+                if isinstance(m, StreamHeader):
                     r.header = m
                 else:
                     r.end = m
                     self._end_at = time.monotonic()
                 continue
-            chunk = sp.decode_chunk(payload)
+            chunk = decode_chunk(payload)
             if chunk.first_seq < self._next_seq:
                 r.out_of_order += 1
                 continue
@@ -242,7 +250,7 @@ class StreamReceiver:
             yield chunk
 
     def run(self, timeout: float = 5.0,
-            on_chunk: Callable[[sp.SetpointChunk], None] | None = None) -> StreamReport:
+            on_chunk: Callable[[SetpointChunk], None] | None = None) -> StreamReport:
         """Consume the whole stream; returns the report."""
         for chunk in self.chunks(timeout):
             if on_chunk is not None:

@@ -17,8 +17,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from . import _exp_map as K
-from . import _exact_log as Wn
+from . import _exp_map
+from . import _exact_log
 
 __all__ = [
     "BOUNDARY_MARGIN",
@@ -60,7 +60,7 @@ def mesh_arrays(mesh) -> MeshArrays:
 class CentreArrays(NamedTuple):
     """The centre of a rollout: ``a`` anchors and their structures, for ``n`` steps."""
 
-    windows: Wn.Windows  # the anchors' structures packed (:func:`meshdmp.geodesic.pack`)
+    windows: _exact_log.Windows  # the anchors' structures packed (:func:`meshdmp.geodesic.pack`)
     covered: np.ndarray  # (a, m) bool: faces each structure covers
     anchor_face: np.ndarray  # (a,) int64
     anchor_pos: np.ndarray  # (a, 3)
@@ -191,7 +191,7 @@ def integrate(mesh, track, consts, state, out):
         else:
             if not covered[a, face]:
                 return LoopState(k, face, bary, pos, z, zdir, hit)
-            if not Wn.log_into(F, FN, FX, P2, windows, a, face, bary, L, R, d):
+            if not _exact_log.log_into(F, FN, FX, P2, windows, a, face, bary, L, R, d):
                 return LoopState(k, face, bary, pos, z, zdir, hit)
         o0 = offsets[k, 0]
         o1 = offsets[k, 1]
@@ -219,10 +219,10 @@ def integrate(mesh, track, consts, state, out):
         for c in range(3):
             zt[c] = zt[c] - dn * n[c]
         if hit:  # on the boundary: step along it or inwards, never out
-            K.keep_inside_into(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
+            _exp_map.keep_inside_into(V, F, FN, ADJ, face, bary, zt, BOUNDARY_MARGIN)
         for c in range(3):
             stepv[c] = dt * omega * zt[c]
-        face, hit, _t, _np = K.walk_into(V, F, FN, ADJ, face, bary, stepv, path, False, bary, Rw, dw, pos)
+        face, hit, _t, _np = _exp_map.walk_into(V, F, FN, ADJ, face, bary, stepv, path, False, bary, Rw, dw, pos)
         n = FN[face]
         for c in range(3):
             z[c] = Rw[c, 0] * zt[0] + Rw[c, 1] * zt[1] + Rw[c, 2] * zt[2]
@@ -230,7 +230,7 @@ def integrate(mesh, track, consts, state, out):
         for c in range(3):
             z[c] = z[c] - dn * n[c]
         if hit:
-            K.keep_inside_into(V, F, FN, ADJ, face, bary, z, 0.0)
+            _exp_map.keep_inside_into(V, F, FN, ADJ, face, bary, z, 0.0)
     return LoopState(n_steps, face, bary, pos, z, zdir, hit)
 
 
@@ -249,7 +249,7 @@ def centre_offsets(mesh, windows, anchor_face, anchor_pos, anchor_of_step, faces
             for c in range(3):
                 out[k, c] = points[k, c] - anchor_pos[a, c]
             continue
-        v, R, d, ok = Wn.log(F, FN, FX, P2, windows, a, faces[k], barys[k])
+        v, R, d, ok = _exact_log.log(F, FN, FX, P2, windows, a, faces[k], barys[k])
         missed += not ok
         nv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         for c in range(3):

@@ -21,9 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from meshdmp.errors import MessageTooLargeError, NotFoundError, SkillError, StoreUnavailableError
-from meshdmp.protocol import binary_parts as bp
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import binary_parts
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 
 from .store import SQLStore
 
@@ -62,7 +62,7 @@ class MeshEntry:
     def geometry(self) -> bytes:
         """The binary geometry reply (encoded once)."""
         if self._geometry is None:
-            self._geometry = bp.encode_geometry(self.mesh.vertices, self.mesh.faces)
+            self._geometry = binary_parts.encode_geometry(self.mesh.vertices, self.mesh.faces)
         return self._geometry
 
     @property
@@ -70,7 +70,7 @@ class MeshEntry:
         """The mesh's content hash (:func:`meshdmp.protocol.binary_parts.mesh_hash`: the
         SHA-256 of the geometry reply's body)."""
         if not self._hash:
-            body = memoryview(self.geometry)[bp.HEADER_SIZE:]
+            body = memoryview(self.geometry)[binary_parts.HEADER_SIZE:]
             self._hash = "sha256:" + hashlib.sha256(body).hexdigest()
         return self._hash
 
@@ -131,7 +131,7 @@ class Catalog:
                 f"{', '.join(sorted(self.cells)) or 'no robots'} (start the server with "
                 f"--cell {robot}=cell.toml)") from None
 
-    def robot_of(self, req: msg.PlanRequest | msg.StreamStartRequest) -> str | None:
+    def robot_of(self, req: messages.PlanRequest | messages.StreamStartRequest) -> str | None:
         """The robot a request is checked against: its ``robot``, else a stream's
         ``stream_id`` when that is a robot's id; None: no cell check."""
         if req.robot is not None:
@@ -172,48 +172,48 @@ class Catalog:
 
 # -- main-process handlers (cheap; no numerics) --------------------------------------------------
 
-def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: msg.MeshesRequest,
+def handle_meshes(infos: dict[str, dict[str, Any]], mesh: str, req: messages.MeshesRequest,
                   server: str) -> dict[str, Any]:
     """Info of one served mesh (the queryable of ``meshdmp/v1/meshes/{mesh}``)."""
     if mesh not in infos:
         raise NotFoundError(f"mesh {mesh!r} is not served by {server}")
-    return msg.ok_reply(server, mesh=infos[mesh])
+    return messages.ok_reply(server, mesh=infos[mesh])
 
 
-def handle_skills_list(store: SQLStore, req: msg.SkillsListRequest,
+def handle_skills_list(store: SQLStore, req: messages.SkillsListRequest,
                        server: str) -> dict[str, Any]:
     """Every stored skill (summaries, oldest first)."""
-    return msg.ok_reply(server, skills=[r.to_dict() for r in store.list()])
+    return messages.ok_reply(server, skills=[r.to_dict() for r in store.list()])
 
 
-def handle_skill_get(store: SQLStore, req: msg.SkillGetRequest, server: str) -> dict[str, Any]:
+def handle_skill_get(store: SQLStore, req: messages.SkillGetRequest, server: str) -> dict[str, Any]:
     """One skill: summary and parameters (``MeshDMP.to_dict()``)."""
     record, params = store.get(req.skill)
-    return msg.ok_reply(server, skill=record.to_dict(), params=params)
+    return messages.ok_reply(server, skill=record.to_dict(), params=params)
 
 
-def handle_skill_delete(store: SQLStore, req: msg.SkillDeleteRequest,
+def handle_skill_delete(store: SQLStore, req: messages.SkillDeleteRequest,
                         server: str) -> dict[str, Any]:
     """Delete one skill."""
     record = store.delete(req.skill)
-    return msg.ok_reply(server, deleted=record.to_dict())
+    return messages.ok_reply(server, deleted=record.to_dict())
 
 
 # -- worker-process handlers (numerics) ----------------------------------------------------------
 
-def handle_geometry(cat: Catalog, mesh: str, req: msg.GeometryRequest) -> list[Any]:
+def handle_geometry(cat: Catalog, mesh: str, req: messages.GeometryRequest) -> list[Any]:
     """A served mesh's geometry: a JSON reply (``units``, ``hash``, counts, ``bytes``) and
     the binary geometry (:func:`meshdmp.protocol.binary_parts.encode_geometry`)."""
     entry = cat.mesh(mesh)
     body = entry.geometry
-    return [msg.ok_reply(cat.server, mesh=mesh, units="m", hash=entry.hash,
+    return [messages.ok_reply(cat.server, mesh=mesh, units="m", hash=entry.hash,
                          n_vertices=int(len(entry.mesh.vertices)),
                          n_faces=int(len(entry.mesh.faces)), encoding="binary",
                          bytes=len(body)), body]
 
 
 def demonstration(entry: MeshEntry,
-                  demo: msg.Demonstration) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                  demo: messages.Demonstration) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(t (n,), positions (n, 3))`` of a demonstration (built-ins generated on the mesh)."""
     if demo.builtin is None:
         assert demo.t is not None and demo.positions is not None  # FitRequest.check
@@ -229,7 +229,7 @@ def demonstration(entry: MeshEntry,
     return surfaces.figure8_demo(entry.mesh, **kwargs)
 
 
-def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
+def handle_fit(cat: Catalog, mesh: str, req: messages.FitRequest) -> dict[str, Any]:
     """Fit a MeshDMP on ``mesh`` from the request's demonstration and store it.
 
     Reply: ``skill`` (summary with ``id``), ``rmse`` (m, reproduction error of the fit),
@@ -255,7 +255,7 @@ def handle_fit(cat: Catalog, mesh: str, req: msg.FitRequest) -> dict[str, Any]:
         cat.recordings.fit(entry, t, X, record.to_dict())
     report = skill.fit_report_
     assert report is not None  # set by fit
-    return msg.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
+    return messages.ok_reply(cat.server, skill=record.to_dict(), rmse=rmse, period=period,
                         seconds=seconds, demo=report.to_dict())
 
 
@@ -295,7 +295,7 @@ _SCALING_MARGIN = 1.01
 _SCALING_ROUNDS = 4
 
 
-def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest | msg.StreamStartRequest,
+def _roll(entry: MeshEntry, skill: Any, req: messages.PlanRequest | messages.StreamStartRequest,
           period: float) -> tuple[Any, Any, Any, Any]:
     """One rollout at ``period`` with its tool orientation and motion peaks."""
     from meshdmp.limits import motion_peaks
@@ -317,7 +317,7 @@ def _roll(entry: MeshEntry, skill: Any, req: msg.PlanRequest | msg.StreamStartRe
     return traj, normals, tool, peaks
 
 
-def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest) -> Plan:
+def plan(cat: Catalog, mesh: str, req: messages.PlanRequest | messages.StreamStartRequest) -> Plan:
     """Roll the skill out on ``mesh`` as the request says (shared by plan and stream).
 
     With ``req.tool``, the tool body is checked against the mesh along the plan
@@ -425,7 +425,7 @@ def plan(cat: Catalog, mesh: str, req: msg.PlanRequest | msg.StreamStartRequest)
 
 
 def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarray | None,
-               req: msg.PlanRequest | msg.StreamStartRequest) -> dict[str, Any]:
+               req: messages.PlanRequest | messages.StreamStartRequest) -> dict[str, Any]:
     """The request's tool checked along the plan: the report summary (raises if refused)."""
     from meshdmp.clearance import ToolBody, check_plan
 
@@ -440,7 +440,7 @@ def _clearance(entry: MeshEntry, traj: Any, normals: np.ndarray, quats: np.ndarr
     return {**report.to_dict(), "seconds": time.perf_counter() - t0}
 
 
-def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
+def handle_plan(cat: Catalog, mesh: str, req: messages.PlanRequest,
                 part_samples: int | None = None) -> list[Any]:
     """Plan a trajectory; the reply is split in parts of ``part_samples`` samples.
 
@@ -455,10 +455,10 @@ def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
     n = len(p.t)
     if req.encoding == "binary":
         moving = bool(np.isfinite(p.centres).all())
-        blobs = bp.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
+        blobs = binary_parts.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
                                      p.velocities, p.hit_boundary,
                                      p.centres if moving else None,
-                                     part_samples or bp.PLAN_PART_SAMPLES)
+                                     part_samples or binary_parts.PLAN_PART_SAMPLES)
         head: dict[str, Any] = dict(mesh=mesh, skill=p.skill, encoding="binary",
                                     parts=len(blobs), n=n, dt=p.dt, seconds=p.seconds)
         if p.clearance is not None:
@@ -466,8 +466,8 @@ def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
         head.update(p.report)
         if cat.recordings is not None:
             cat.recordings.plan(cat.mesh(mesh), p)
-        return [msg.ok_reply(cat.server, **head), *blobs]
-    part_samples = part_samples or msg.PLAN_PART_SAMPLES
+        return [messages.ok_reply(cat.server, **head), *blobs]
+    part_samples = part_samples or messages.PLAN_PART_SAMPLES
     parts = max(1, math.ceil(n / part_samples))
     replies = []
     for i in range(parts):
@@ -483,14 +483,14 @@ def handle_plan(cat: Catalog, mesh: str, req: msg.PlanRequest,
         if p.clearance is not None:
             body["clearance"] = p.clearance
         body.update(p.report)
-        replies.append(msg.ok_reply(cat.server, **body))
+        replies.append(messages.ok_reply(cat.server, **body))
     if cat.recordings is not None:
         cat.recordings.plan(cat.mesh(mesh), p)
     return replies
 
 
 def stream_records(cat: Catalog, mesh: str,
-                   req: msg.StreamStartRequest) -> tuple[np.ndarray, dict[str, Any]]:
+                   req: messages.StreamStartRequest) -> tuple[np.ndarray, dict[str, Any]]:
     """Plan a stream: all its set-point records, and what the stream header needs."""
     if req.rate_hz is None or req.chunk_size is None or req.lead_s is None:
         req = req.with_defaults()
@@ -498,7 +498,7 @@ def stream_records(cat: Catalog, mesh: str,
     p = plan(cat, mesh, req)
     n = len(p.t)
     t_ns = np.round(np.arange(n) * (1e9 / req.rate_hz)).astype(np.int64)
-    records = sp.setpoint_records(0, t_ns, p.positions, p.orientations, p.normals,
+    records = setpoints.setpoint_records(0, t_ns, p.positions, p.orientations, p.normals,
                                   p.velocities, hit_boundary=p.hit_boundary, last=True)
     meta = dict(stream_id=req.stream_id, mesh=mesh, mesh_hash=cat.mesh(mesh).hash,
                 skill=p.skill, rate_hz=req.rate_hz,
@@ -508,7 +508,7 @@ def stream_records(cat: Catalog, mesh: str,
     return records, meta
 
 
-def warm_centres(entry: MeshEntry, req: msg.WarmupRequest) -> list[Any]:
+def warm_centres(entry: MeshEntry, req: messages.WarmupRequest) -> list[Any]:
     """Surface points to warm: the request's centres, then its path every ``spacing``."""
     points: list[Any] = []
     if req.centres is not None:
@@ -519,17 +519,17 @@ def warm_centres(entry: MeshEntry, req: msg.WarmupRequest) -> list[Any]:
         seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
         count = max(int(np.ceil(s[-1] / spacing)) + 1, 2) if s[-1] > 0 else 1
-        if count > msg.MAX_WARM_CENTRES:
+        if count > messages.MAX_WARM_CENTRES:
             raise MessageTooLargeError(
                 f"warm-up request: the path needs {count} centres at spacing {spacing:g}, "
-                f"over the limit of {msg.MAX_WARM_CENTRES}; use a larger 'spacing'")
+                f"over the limit of {messages.MAX_WARM_CENTRES}; use a larger 'spacing'")
         u = np.linspace(0.0, s[-1], count)
         pts = np.column_stack([np.interp(u, s, P[:, k]) for k in range(3)])
         points.extend(entry.mesh.project(p) for p in pts)
     return points
 
 
-def handle_warmup(cat: Catalog, mesh: str, req: msg.WarmupRequest,
+def handle_warmup(cat: Catalog, mesh: str, req: messages.WarmupRequest,
                   progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Build the geodesic structures for the request's centres; reply with cache statistics.
 
@@ -543,6 +543,6 @@ def handle_warmup(cat: Catalog, mesh: str, req: msg.WarmupRequest,
         if progress is not None:
             progress(i + 1, len(centres))
     stats = entry.cache.stats()
-    return msg.ok_reply(cat.server, type="result", mesh=mesh, centres=len(centres),
+    return messages.ok_reply(cat.server, type="result", mesh=mesh, centres=len(centres),
                         seconds=time.perf_counter() - t0,
                         stats=stats.to_dict() if hasattr(stats, "to_dict") else dict(stats))

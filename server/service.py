@@ -34,10 +34,10 @@ from typing import Any
 from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import LimitExceededError, NotFoundError, ProtocolError
 from meshdmp.limits import MotionLimits, motion_peaks
-from meshdmp.protocol import binary_parts as bp
+from meshdmp.protocol import binary_parts
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 
 from . import handlers, workers
 from .config import ServerConfig
@@ -70,7 +70,7 @@ class _Reply:
                 return
             try:
                 for p in payloads:  # JSON replies, or binary parts (by their magic)
-                    binary = bp.is_binary_part(p)
+                    binary = binary_parts.is_binary_part(p)
                     self.query.reply(self.key, p, encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM
                                      if binary else zenoh.Encoding.APPLICATION_JSON)
             finally:
@@ -109,7 +109,7 @@ class Server:
         self.recordings: Any = None  # recorder.StreamRecordings when config.record_dir is set
         self.started_ns = 0
         #: stream id -> (monotonic arrival, BridgeState): the bridges waiting for streams
-        self._bridges: collections.OrderedDict[str, tuple[float, sp.BridgeState]] = \
+        self._bridges: collections.OrderedDict[str, tuple[float, setpoints.BridgeState]] = \
             collections.OrderedDict()
         self._bridges_lock = threading.Lock()
 
@@ -242,7 +242,7 @@ class Server:
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             if kind in LIGHT:
-                reply.send([msg.encode(self._light(kind, mesh, payload, query))])
+                reply.send([messages.encode(self._light(kind, mesh, payload, query))])
                 return
             with self._pending_lock:
                 if self._pending >= self.config.max_pending:
@@ -256,29 +256,29 @@ class Server:
                     self._pending -= 1
                 raise
         except _Busy as exc:
-            reply.send([msg.encode(msg.error_reply(self.id, msg.BUSY, str(exc)))])
+            reply.send([messages.encode(messages.error_reply(self.id, messages.BUSY, str(exc)))])
         except Exception as exc:
-            reply.send([msg.encode(msg.error_reply_for(self.id, exc))])
+            reply.send([messages.encode(messages.error_reply_for(self.id, exc))])
 
     def _light(self, kind: str, mesh: str | None, payload: bytes, query: Any) -> dict[str, Any]:
         assert self.store is not None
         if kind == "meshes":
             return handlers.handle_meshes(self.mesh_infos, mesh or "",
-                                          msg.MeshesRequest.decode(payload), self.id)
+                                          messages.MeshesRequest.decode(payload), self.id)
         if kind == "skills_list":
-            return handlers.handle_skills_list(self.store, msg.SkillsListRequest.decode(payload),
+            return handlers.handle_skills_list(self.store, messages.SkillsListRequest.decode(payload),
                                                self.id)
         if kind == "skill_get":
-            return handlers.handle_skill_get(self.store, msg.SkillGetRequest.decode(payload),
+            return handlers.handle_skill_get(self.store, messages.SkillGetRequest.decode(payload),
                                              self.id)
         if kind == "skill_delete":
-            req = msg.SkillDeleteRequest.decode(payload)
+            req = messages.SkillDeleteRequest.decode(payload)
             return handlers.handle_skill_delete(self.store, req, self.id)
         if kind == "stream_stop":
-            msg.StreamStopRequest.decode(payload)
+            messages.StreamStopRequest.decode(payload)
             return self._stop_streams(str(query.key_expr))
         if kind == "status":
-            msg.Request.decode(payload)
+            messages.Request.decode(payload)
             return self.status()
         raise AssertionError(kind)  # pragma: no cover
 
@@ -338,7 +338,7 @@ class Server:
             else:
                 payloads = result
         except Exception as exc:
-            payloads = [msg.encode(msg.error_reply_for(self.id, exc))]
+            payloads = [messages.encode(messages.error_reply_for(self.id, exc))]
         reply.send(payloads)
 
     def _finish_warmup(self, token: int, futures: list[Future[Any]], reply: _Reply) -> None:
@@ -346,17 +346,17 @@ class Server:
             self._pending -= 1
         self._warmups.pop(token, None)
         try:
-            results = [msg.decode_reply(self._result(f)[0]) for f in futures]
+            results = [messages.decode_reply(self._result(f)[0]) for f in futures]
             bad = [r for r in results if not r["ok"]]
             if bad:
-                payload = msg.encode(bad[0])
+                payload = messages.encode(bad[0])
             else:
                 final = dict(results[0])
                 final["workers"] = len(results)
                 final["seconds"] = max(r.get("seconds", 0.0) for r in results)
-                payload = msg.encode(final)
+                payload = messages.encode(final)
         except Exception as exc:
-            payload = msg.encode(msg.error_reply_for(self.id, exc))
+            payload = messages.encode(messages.error_reply_for(self.id, exc))
         reply.send([payload])
 
     def _relay_progress(self) -> None:
@@ -378,7 +378,7 @@ class Server:
             reply.last_progress = now
             d = sum(v[0] for v in reply.progress.values())
             t = sum(v[1] for v in reply.progress.values())
-            reply.send([msg.encode(msg.ok_reply(self.id, type="progress", done=d, total=t,
+            reply.send([messages.encode(messages.ok_reply(self.id, type="progress", done=d, total=t,
                                                 workers_reporting=len(reply.progress)))],
                        final=False)
 
@@ -390,7 +390,7 @@ class Server:
 
     def _on_bridge_state(self, sample: Any) -> None:
         try:
-            st = sp.decode_bridge_state(sample.payload.to_bytes())
+            st = setpoints.decode_bridge_state(sample.payload.to_bytes())
         except ProtocolError:
             return
         with self._bridges_lock:
@@ -423,7 +423,7 @@ class Server:
             limits.check(peaks, what=f"the plan for stream {sid!r} (the limits its bridge "
                                      "announced)")
         except LimitExceededError as exc:
-            return msg.encode(msg.error_reply_for(self.id, exc))
+            return messages.encode(messages.error_reply_for(self.id, exc))
         return None
 
     # -- streams ------------------------------------------------------------------------------
@@ -437,11 +437,11 @@ class Server:
             return refused
         with self._streams_lock:
             if sid in self.streams.running():
-                return msg.encode(msg.error_reply(
-                    self.id, msg.INVALID, f"stream {sid!r} is already running on {self.id}; "
+                return messages.encode(messages.error_reply(
+                    self.id, messages.INVALID, f"stream {sid!r} is already running on {self.id}; "
                     "stop it first or choose another stream_id"))
             if self._closing.is_set():
-                return msg.encode(msg.error_reply(self.id, msg.BUSY,
+                return messages.encode(messages.error_reply(self.id, messages.BUSY,
                                                   f"{self.id} is shutting down"))
             header = make_header(records, meta, sid, self.id)
             self.streams.start_stream(header, records)
@@ -449,7 +449,7 @@ class Server:
                 self.recordings.stream_started(header, records, meta)
         extra = {"clearance": meta["clearance"]} if meta.get("clearance") else {}
         extra.update(meta.get("report") or {})  # peaks, limits, tool_orientation, time_scaling
-        return msg.encode(msg.ok_reply(
+        return messages.encode(messages.ok_reply(
             self.id, stream_id=sid, setpoints_key=keys.setpoints_key(sid),
             control_key=keys.control_key(sid), header=header.to_dict(),
             plan_seconds=meta.get("plan_seconds"), **extra))
@@ -471,7 +471,7 @@ class Server:
             raise NotFoundError(
                 f"no stream {keys.stream_id_of(query_key)!r} is running on {self.id}")
         stopped = [self.streams.stop_stream(sid) for sid in hits]
-        return msg.ok_reply(self.id, stopped=[{"stream_id": s["stream_id"],
+        return messages.ok_reply(self.id, stopped=[{"stream_id": s["stream_id"],
                                                "last_seq": s.get("last_seq", -1)}
                                               for s in stopped])
 
@@ -485,7 +485,7 @@ class Server:
         running = self.streams.running() if self.streams is not None else []
         with self._streams_lock:
             finished = list(self._finished)
-        return msg.ok_reply(self.id, meshes=sorted(self.mesh_infos), workers=self.pool.n,
+        return messages.ok_reply(self.id, meshes=sorted(self.mesh_infos), workers=self.pool.n,
                             worker_restarts=self.pool.restarts, pending=self._pending,
                             streamer_restarts=self.streams.restarts if self.streams else 0,
                             started_ns=self.started_ns, streams=running, finished=finished,

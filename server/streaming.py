@@ -29,7 +29,7 @@ from typing import Any, cast
 import numpy as np
 
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.realtime import sched_fifo
 
 
@@ -57,11 +57,11 @@ class StreamStats:
 
 
 def make_header(records: np.ndarray, meta: dict[str, Any], stream_id: str,
-                server: str) -> sp.StreamHeader:
+                server: str) -> setpoints.StreamHeader:
     """The header of a planned stream (``meta`` from ``handlers.stream_records``), starting
     ``delay_s + lead`` from now on this machine's wall clock."""
     lead = int(meta["lead_ns"])
-    return sp.StreamHeader(
+    return setpoints.StreamHeader(
         stream_id=stream_id, rate_hz=float(meta["rate_hz"]), chunk_size=int(meta["chunk_size"]),
         n_setpoints=len(records), start_time_ns=time.time_ns() + int(meta["delay_s"] * 1e9) + lead,
         mesh=meta["mesh"], skill=meta["skill"], lead_ns=lead, server=server,
@@ -90,7 +90,7 @@ class Streamer:
         Called from the streamer thread when the stream has ended.
     """
 
-    def __init__(self, session: Any, header: sp.StreamHeader, records: np.ndarray, *,
+    def __init__(self, session: Any, header: setpoints.StreamHeader, records: np.ndarray, *,
                  perf_origin_ns: int, wall_origin_ns: int, spin_ns: int = 1_000_000,
                  realtime_priority: int = 0,
                  on_done: Callable[[Streamer], None] | None = None) -> None:
@@ -170,7 +170,7 @@ class Streamer:
                     if not self._wait_until(target):
                         break
                     now = time.perf_counter_ns()
-                    self._pub.put(sp.encode_chunk(rec[s:s + cs],
+                    self._pub.put(setpoints.encode_chunk(rec[s:s + cs],
                                                   send_time_ns=self._wall0 + now - self._perf0))
                     stats.lateness_ns.append(now - target)
                     stats.chunks_sent += 1
@@ -181,8 +181,8 @@ class Streamer:
             stats.reason, stats.message = "error", f"{type(exc).__name__}: {exc}"
         finally:
             try:
-                reason = cast(sp.EndReason, stats.reason)  # set just above: one of END_REASONS
-                self._ctl.put(sp.StreamEnd(stats.last_seq, reason, stats.message,
+                reason = cast(setpoints.EndReason, stats.reason)  # set just above: one of END_REASONS
+                self._ctl.put(setpoints.StreamEnd(stats.last_seq, reason, stats.message,
                                            stream_id=h.stream_id, server=h.server).encode())
             except Exception:
                 pass
@@ -255,8 +255,8 @@ def _host_main(conn: Any, zenoh_conf: dict[str, Any], switch_interval_s: float) 
                 break
             if msg[0] == "start":
                 _, header, body, spin_ns, rt = msg
-                h = sp.StreamHeader.from_dict(header)
-                records = np.frombuffer(body, sp.SETPOINT_DTYPE)
+                h = setpoints.StreamHeader.from_dict(header)
+                records = np.frombuffer(body, setpoints.SETPOINT_DTYPE)
                 try:
                     st = Streamer(session, h, records, perf_origin_ns=time.perf_counter_ns(),
                                   wall_origin_ns=time.time_ns(), spin_ns=spin_ns,
@@ -359,7 +359,7 @@ class StreamHost:
         if self._on_done is not None:
             self._on_done(summary)
 
-    def start_stream(self, header: sp.StreamHeader, records: np.ndarray) -> None:
+    def start_stream(self, header: setpoints.StreamHeader, records: np.ndarray) -> None:
         """Hand a planned stream to the streamer process (restarted if it had died)."""
         with self._lock:
             if self._proc is None or not self._proc.is_alive():

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 
 from . import handlers
 from .store import SkillStore
@@ -44,21 +44,21 @@ def warm_kernels(meshes: dict[str, handlers.MeshEntry] | None = None) -> float:
         entry = handlers.MeshEntry(name="warm", mesh=plane, cache=plane.cache,
                                    source="builtin:plane")
         cat = handlers.Catalog(meshes={"warm": entry}, store=store, server="warm-up")
-        fit = handlers.handle_fit(cat, "warm", msg.FitRequest(
-            demo=msg.Demonstration(builtin="figure8", period=0.5, dt=0.005)))
+        fit = handlers.handle_fit(cat, "warm", messages.FitRequest(
+            demo=messages.Demonstration(builtin="figure8", period=0.5, dt=0.005)))
         skill = fit["skill"]["id"]
         centre = [float(v) for v in plane.project(plane.vertices.mean(axis=0)).position]
         roomy: Any = {"max_speed": 1e3, "max_angular_speed": 1e3, "max_jump": 10.0,
                       "max_angle_jump": 3.0}
         for req in (
-            msg.PlanRequest.from_dict({"skill": skill, "duration": 0.2, "limits": roomy}),
-            msg.PlanRequest.from_dict({"skill": skill, "duration": 0.2, "limits": roomy,
+            messages.PlanRequest.from_dict({"skill": skill, "duration": 0.2, "limits": roomy}),
+            messages.PlanRequest.from_dict({"skill": skill, "duration": 0.2, "limits": roomy,
                                        "encoding": "binary", "tool": {"every": 50},
                                        "allow_gouge": True, "centre_path": {
                                            "t": [0.0, 0.2],
                                            "points": [centre, [centre[0] + 0.3, *centre[1:]]]}})):
             handlers.handle_plan(cat, "warm", req)
-        handlers.stream_records(cat, "warm", msg.StreamStartRequest.from_dict(
+        handlers.stream_records(cat, "warm", messages.StreamStartRequest.from_dict(
             {"skill": skill, "duration": 0.1, "limits": roomy}))
     _warm_log_queries(plane, np.array(centre))
     for served in (meshes or {}).values():

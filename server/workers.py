@@ -31,7 +31,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
@@ -120,16 +120,16 @@ def _catalog() -> handlers.Catalog:
 
 def _error(exc: BaseException) -> bytes:
     server = _CATALOG.server if _CATALOG is not None else "meshdmp"
-    if msg.error_code(exc) == msg.INTERNAL:
+    if messages.error_code(exc) == messages.INTERNAL:
         traceback.print_exc()
-    return msg.encode(msg.error_reply_for(server, exc))
+    return messages.encode(messages.error_reply_for(server, exc))
 
 
 def run_fit(mesh: str, payload: bytes) -> list[bytes]:
     """Decode a fit request, fit and store the skill; encoded reply."""
     try:
         cat = _catalog()
-        return [msg.encode(handlers.handle_fit(cat, mesh, msg.FitRequest.decode(payload)))]
+        return [messages.encode(handlers.handle_fit(cat, mesh, messages.FitRequest.decode(payload)))]
     except Exception as exc:
         return [_error(exc)]
 
@@ -138,8 +138,8 @@ def run_plan(mesh: str, payload: bytes) -> list[bytes]:
     """Decode a plan request and plan; encoded reply parts."""
     try:
         cat = _catalog()
-        parts = handlers.handle_plan(cat, mesh, msg.PlanRequest.decode(payload))
-        return [p if isinstance(p, bytes) else msg.encode(p) for p in parts]
+        parts = handlers.handle_plan(cat, mesh, messages.PlanRequest.decode(payload))
+        return [p if isinstance(p, bytes) else messages.encode(p) for p in parts]
     except Exception as exc:
         return [_error(exc)]
 
@@ -148,8 +148,8 @@ def run_geometry(mesh: str, payload: bytes) -> list[bytes]:
     """Decode a geometry request; the encoded JSON reply and the binary geometry."""
     try:
         cat = _catalog()
-        head, body = handlers.handle_geometry(cat, mesh, msg.GeometryRequest.decode(payload))
-        return [msg.encode(head), body]
+        head, body = handlers.handle_geometry(cat, mesh, messages.GeometryRequest.decode(payload))
+        return [messages.encode(head), body]
     except Exception as exc:
         return [_error(exc)]
 
@@ -158,7 +158,7 @@ def run_stream_plan(mesh: str, payload: bytes) -> tuple[Any, Any]:
     """Plan a stream: ``(records, meta)`` or ``(None, encoded error reply)``."""
     try:
         cat = _catalog()
-        req = msg.StreamStartRequest.decode(payload).with_defaults(_STREAM_DEFAULTS)
+        req = messages.StreamStartRequest.decode(payload).with_defaults(_STREAM_DEFAULTS)
         return handlers.stream_records(cat, mesh, req)
     except Exception as exc:
         return None, _error(exc)
@@ -170,14 +170,14 @@ def run_warmup(mesh: str, payload: bytes, token: int, n_workers: int) -> list[by
         if n_workers > 1:
             _BARRIER.wait(timeout=600)  # each worker takes exactly one of the broadcast tasks
         cat = _catalog()
-        req = msg.WarmupRequest.decode(payload)
+        req = messages.WarmupRequest.decode(payload)
         pid = os.getpid()
 
         def progress(done: int, total: int) -> None:
             if _PROGRESS is not None:
                 _PROGRESS.put((token, pid, done, total))
 
-        return [msg.encode(handlers.handle_warmup(cat, mesh, req, progress))]
+        return [messages.encode(handlers.handle_warmup(cat, mesh, req, progress))]
     except Exception as exc:
         return [_error(exc)]
 

@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from meshdmp.errors import OffSurfaceError
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.rotations import angular_speed, quat_angle
 
 from .config import BridgeConfig
@@ -90,7 +90,7 @@ class SetpointValidator:
     def rejected_total(self) -> int:
         return sum(self.rejected.values())
 
-    def use_header(self, header: sp.StreamHeader) -> None:
+    def use_header(self, header: setpoints.StreamHeader) -> None:
         """Take the rate and the length of the (accepted) stream header."""
         self.period = 1.0 / header.rate_hz
         self._header_period = True

@@ -37,7 +37,7 @@ import numpy as np
 
 from meshdmp.errors import ProtocolError
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 
 from .checks import SetpointValidator
 from .config import BridgeConfig
@@ -96,8 +96,8 @@ class Ingest:
         #: whether received payloads still wait for :meth:`chunk` (set by the bridge that
         #: feeds this ingest; data waiting is not a stall)
         self.backlog: Callable[[], bool] = lambda: False
-        self.header: sp.StreamHeader | None = None
-        self.end: sp.StreamEnd | None = None
+        self.header: setpoints.StreamHeader | None = None
+        self.end: setpoints.StreamEnd | None = None
         self._alive: set[str] = set()
         self._lost = False
 
@@ -108,18 +108,18 @@ class Ingest:
     # -- set-points ---------------------------------------------------------------------
     def _parse(self, payload: bytes) -> np.ndarray | None:
         try:
-            return sp.decode_chunk(payload).records
+            return setpoints.decode_chunk(payload).records
         except ProtocolError as exc:
             # keep a structurally sound chunk and judge its records one by one
             # (one NaN must not take its neighbours down); refuse anything else
             buf = bytes(payload)
-            if len(buf) >= sp.HEADER_SIZE:
-                magic, version, _f, _s, count, size, _t = sp.CHUNK_HEADER.unpack_from(buf, 0)
-                if (magic == sp.MAGIC and version == sp.CHUNK_VERSION and size == sp.RECORD_SIZE
-                        and 1 <= count <= sp.MAX_CHUNK_RECORDS
-                        and len(buf) == sp.HEADER_SIZE + count * size):
-                    return np.frombuffer(buf, sp.SETPOINT_DTYPE, count=count,
-                                         offset=sp.HEADER_SIZE)
+            if len(buf) >= setpoints.HEADER_SIZE:
+                magic, version, _f, _s, count, size, _t = setpoints.CHUNK_HEADER.unpack_from(buf, 0)
+                if (magic == setpoints.MAGIC and version == setpoints.CHUNK_VERSION and size == setpoints.RECORD_SIZE
+                        and 1 <= count <= setpoints.MAX_CHUNK_RECORDS
+                        and len(buf) == setpoints.HEADER_SIZE + count * size):
+                    return np.frombuffer(buf, setpoints.SETPOINT_DTYPE, count=count,
+                                         offset=setpoints.HEADER_SIZE)
             self.bad_chunks += 1
             log.warning("dropped an unreadable set-point chunk: %s", exc)
             return None
@@ -171,7 +171,7 @@ class Ingest:
     def control(self, payload: bytes, arrival: float) -> None:
         """Handle one payload from ``.../control`` (refusing what is not this stream's)."""
         try:
-            msg = sp.decode_control(payload)
+            msg = setpoints.decode_control(payload)
         except ProtocolError as exc:
             log.warning("ignored a bad stream control message: %s", exc)
             return
@@ -186,22 +186,22 @@ class Ingest:
             if self.on_refuse is not None:
                 self.on_refuse(why)
             return
-        if isinstance(msg, sp.StreamHeader):
+        if isinstance(msg, setpoints.StreamHeader):
             if self.header is not None:
                 return  # the same header again
             self.header = msg
             self.validator.use_header(msg)
         else:
             self.end = msg
-        self.outbox.append(("header" if isinstance(msg, sp.StreamHeader) else "end", msg))
+        self.outbox.append(("header" if isinstance(msg, setpoints.StreamHeader) else "end", msg))
 
     def server(self) -> str | None:
         """The stream's server, once known (configured, or named by the accepted header)."""
         return self.config.server_id or (getattr(self.header, "server", "") or None)
 
-    def _refusal(self, msg: sp.StreamHeader | sp.StreamEnd) -> str | None:
+    def _refusal(self, msg: setpoints.StreamHeader | setpoints.StreamEnd) -> str | None:
         """Why a control message is not this stream's (None: take it)."""
-        kind = "header" if isinstance(msg, sp.StreamHeader) else "end"
+        kind = "header" if isinstance(msg, setpoints.StreamHeader) else "end"
         sid = getattr(msg, "stream_id", "")
         if self.stream_id is not None and sid and sid != self.stream_id:
             return f"{kind} of stream {sid!r} on the control key of {self.stream_id!r}"
@@ -209,7 +209,7 @@ class Ingest:
         if mine and theirs and theirs != mine:
             return f"{kind} from server {theirs!r}, the stream's server is {mine!r}"
         h = self.header
-        if isinstance(msg, sp.StreamHeader):
+        if isinstance(msg, setpoints.StreamHeader):
             if h is not None and msg != h:
                 return (f"a second, different header ({msg.n_setpoints} set-points at "
                         f"{msg.rate_hz:g} Hz) after the accepted one ({h.n_setpoints} at "

@@ -34,8 +34,8 @@ import numpy as np
 
 from meshdmp.client.robot import Pose
 from meshdmp.errors import MeshDMPError
-from meshdmp.protocol import binary_parts as bp
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import binary_parts
+from meshdmp.protocol import setpoints
 from meshdmp.rotations import quat_angle, quat_slerp
 
 from .buffer import SetpointBuffer
@@ -79,7 +79,7 @@ class Playout(StopRamp):
                  robot_pose: Pose | None, report: BridgeReport, mesh=None):
         super().__init__(config, report, mesh)
         #: content hash of the bridge's own copy of the part ("": no copy, not checked)
-        self.mesh_hash = "" if mesh is None else bp.mesh_hash(mesh.vertices, mesh.faces)
+        self.mesh_hash = "" if mesh is None else binary_parts.mesh_hash(mesh.vertices, mesh.faces)
         self.inbox = inbox
         self.ingest = ingest
         self.robot_pose = robot_pose
@@ -87,7 +87,7 @@ class Playout(StopRamp):
         self.buf = SetpointBuffer(config.max_gap)
         self.first: tuple[float, np.ndarray, np.ndarray] | None = None
         self.first_seq: int | None = None
-        self.header: sp.StreamHeader | None = None
+        self.header: setpoints.StreamHeader | None = None
         self.end_seq: int | None = None
         self.end_reason: str | None = None
         self.end_at: float | None = None
@@ -123,7 +123,7 @@ class Playout(StopRamp):
                 if self.first is None:
                     self.first, self.first_seq = (t, p, q), seq
                     self.r.first_setpoint_at = T
-                if flags & sp.LAST_SETPOINT:
+                if flags & setpoints.LAST_SETPOINT:
                     self.end_seq = seq
             elif kind == "end":
                 msg = item[1]
@@ -144,7 +144,7 @@ class Playout(StopRamp):
                 else:
                     self.lost = item[1]
 
-    def _check_part(self, T: float, h: sp.StreamHeader) -> None:
+    def _check_part(self, T: float, h: setpoints.StreamHeader) -> None:
         """Refuse a stream planned on another part than the bridge's copy (``--mesh``): the
         header's ``mesh_hash`` against the copy's content hash, before anything moves."""
         if not (self.mesh_hash and h.mesh_hash) or h.mesh_hash == self.mesh_hash:

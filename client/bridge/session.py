@@ -27,7 +27,7 @@ from meshdmp.client.robot import Pose, RobotBackend, SimulatedImpedanceRobot
 from meshdmp.errors import MeshDMPError
 from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.protocol.zconfig import open_session
 from meshdmp.realtime import sched_fifo
 
@@ -250,12 +250,12 @@ class Bridge:
             self._done.set()
 
     # -- state publication --------------------------------------------------------------
-    def state(self, final: bool = False) -> sp.BridgeState:
+    def state(self, final: bool = False) -> setpoints.BridgeState:
         """What the bridge reports on its state key now (``final``: after :meth:`close`)."""
         ing, pl, r = self.ingest, self.playout, self.report
         done = final or pl.state == DONE
         f = self._followed
-        return sp.BridgeState(
+        return setpoints.BridgeState(
             stream_id=self.stream_id, state=pl.state, outcome=r.outcome if done else "",
             message=r.message if done else "", final=final, t=float(pl.T_prev or 0.0),
             received=ing.received, accepted=ing.validator.accepted, played=r.played,

@@ -25,7 +25,7 @@ from typing import Literal, cast
 import numpy as np
 
 from meshdmp.errors import OffSurfaceError
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.rotations import angular_velocity, quat_angle, quat_from_rotvec, quat_multiply, \
     quat_normalize, quat_slerp
 
@@ -40,7 +40,7 @@ log = logging.getLogger("meshdmp.bridge")
 #: a state of the play-out, one of :data:`meshdmp.protocol.setpoints.BRIDGE_STATES`
 State = Literal["wait", "approach", "play", "stop", "hold", "done"]
 WAIT, APPROACH, PLAY, STOP, HOLD, DONE = cast(tuple[State, State, State, State, State, State],
-                                              sp.BRIDGE_STATES)
+                                              setpoints.BRIDGE_STATES)
 
 
 class StopRamp:

@@ -42,20 +42,20 @@ def _bare_loop(n: int, spin: float = 0.0003) -> np.ndarray:
 
 
 def _circle(n):
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
 
     t = np.arange(n) * DT
     w = np.pi
     P = np.stack([0.05 * np.cos(w * t), 0.05 * np.sin(w * t), 0 * t], 1)
     V = np.stack([-0.05 * w * np.sin(w * t), 0.05 * w * np.cos(w * t), 0 * t], 1)
-    return sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P,
+    return setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P,
                                np.tile([1.0, 0, 0, 0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)), V,
                                last=True)
 
 
 def test_bench_loop_timing(tmp_path):
     from meshdmp.client.bridge import Bridge, BridgeConfig
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
     from meshdmp.protocol.recording import Recorder
     from meshdmp.client.robot import SimulatedImpedanceRobot
 
@@ -71,7 +71,7 @@ def test_bench_loop_timing(tmp_path):
         for s in range(0, n, 10):
             while time.perf_counter() < t0 + s * DT:
                 time.sleep(0.0005)
-            b.feed_chunk(sp.encode_chunk(rec[s:s + 10]))
+            b.feed_chunk(setpoints.encode_chunk(rec[s:s + 10]))
 
     th = threading.Thread(target=feed)
     th.start()

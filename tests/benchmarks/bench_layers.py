@@ -131,7 +131,7 @@ def loop_ab(base: Path, n_pairs: int = 20) -> tuple[float, float] | None:
     import importlib.util
 
     from meshdmp import MeshDMP, load_mesh, surfaces
-    from meshdmp import _rollout_fast as RF
+    from meshdmp import _rollout_fast
     from meshdmp import dmp as D
     from meshdmp.geodesic import pack
     from meshdmp.moving import CentreTrack
@@ -171,9 +171,9 @@ def loop_ab(base: Path, n_pairs: int = 20) -> tuple[float, float] | None:
                 np.zeros(n, dtype=bool))
 
     def this():
-        out = RF.RolloutBuffers(*buffers())
-        RF.integrate(RF.mesh_arrays(M), RF.CentreArrays(W, cov, af, ap, aos, off, frames), RF.LoopConstants(*consts),
-                     RF.LoopState(*state()), out)
+        out = _rollout_fast.RolloutBuffers(*buffers())
+        _rollout_fast.integrate(_rollout_fast.mesh_arrays(M), _rollout_fast.CentreArrays(W, cov, af, ap, aos, off, frames), _rollout_fast.LoopConstants(*consts),
+                     _rollout_fast.LoopState(*state()), out)
         return out.positions
 
     def before():

@@ -21,7 +21,7 @@ def test_bench_plan_orientation_and_peaks(tmp_path):
     from meshdmp import MeshDMP, surfaces
     from meshdmp.limits import MotionLimits, motion_peaks
     from meshdmp.orientation import tool_orientation
-    from meshdmp.protocol import messages as msg
+    from meshdmp.protocol import messages
     from meshdmp.server import handlers, workers
     from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -65,10 +65,10 @@ def test_bench_plan_orientation_and_peaks(tmp_path):
     db = tmp_path / "skills.sqlite"
     cat = workers.build_catalog(ServerConfig(server_id="b", meshes=[mesh_spec("panel")],
                                              skills_db=str(db), worker_nice=0))
-    sid = handlers.handle_fit(cat, "panel", msg.FitRequest())["skill"]["id"]  # 2 s: 0.48 m/s
+    sid = handlers.handle_fit(cat, "panel", messages.FitRequest())["skill"]["id"]  # 2 s: 0.48 m/s
     roomy = MotionLimits(max_angular_speed=100.0, max_angle_jump=1.0)
-    plain = msg.PlanRequest(skill=sid, duration=DURATION, limits=roomy)
-    scaled = msg.PlanRequest(skill=sid, duration=DURATION, time_scaling=True)
+    plain = messages.PlanRequest(skill=sid, duration=DURATION, limits=roomy)
+    scaled = messages.PlanRequest(skill=sid, duration=DURATION, time_scaling=True)
     handlers.handle_plan(cat, "panel", plain)
     t_plain = median_seconds(lambda: handlers.handle_plan(cat, "panel", plain))
     t_scaled = median_seconds(lambda: handlers.handle_plan(cat, "panel", scaled))

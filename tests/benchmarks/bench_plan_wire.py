@@ -26,8 +26,8 @@ from benchutil import fmt_time, print_table, verdict
 from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 from meshdmp.client.client import Client
-from meshdmp.protocol import binary_parts as bp
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import binary_parts
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -96,10 +96,10 @@ def _profile(tmp_path):
     cfg = ServerConfig(server_id="bench", meshes=[mesh_spec("fender")],
                        skills_db=str(tmp_path / "p.sqlite"), worker_nice=0)
     cat = workers.build_catalog(cfg)
-    sid = handlers.handle_fit(cat, "fender", msg.FitRequest())["skill"]["id"]
+    sid = handlers.handle_fit(cat, "fender", messages.FitRequest())["skill"]["id"]
     rows = {}
     for enc in ("json", "binary"):
-        req = msg.PlanRequest(skill=sid, duration=1.0, encoding=enc)
+        req = messages.PlanRequest(skill=sid, duration=1.0, encoding=enc)
         payload = req.encode()
         workers._CATALOG = cat
         try:
@@ -110,25 +110,25 @@ def _profile(tmp_path):
             workers._CATALOG = None
         if enc == "json":
             rows["client decode (json: parse, np.asarray)"] = _median(
-                lambda: [np.asarray(msg.decode_reply(p)["positions"]) for p in out])
+                lambda: [np.asarray(messages.decode_reply(p)["positions"]) for p in out])
             rows["  of it: JSON bytes"] = sum(map(len, out))
         else:
             rows["client decode (binary: frombuffer, copy)"] = _median(
-                lambda: bp.assemble_plan([bp.decode_plan_part(b) for b in out[1:]]))
+                lambda: binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in out[1:]]))
             rows["  of it: binary bytes"] = sum(map(len, out))
-    req = msg.PlanRequest(skill=sid, duration=1.0)
+    req = messages.PlanRequest(skill=sid, duration=1.0)
     rows["plan itself (handlers.plan: skill lookup, rollout, orientation, peaks)"] = _median(
         lambda: handlers.plan(cat, "fender", req))
     p = handlers.plan(cat, "fender", req)
     rows["  of it: reply 'seconds' (rollout, orientation, peaks; wall)"] = p.seconds
     rows["  of it: skill lookup (SQLite exists)"] = _median(lambda: cat.skill(sid))
     rows["JSON reply: tolist + encode"] = _median(
-        lambda: msg.encode({"t": p.t.tolist(), "positions": p.positions.tolist(),
+        lambda: messages.encode({"t": p.t.tolist(), "positions": p.positions.tolist(),
                             "velocities": p.velocities.tolist(), "normals": p.normals.tolist(),
                             "orientations": p.orientations.tolist(),
                             "hit_boundary": p.hit_boundary.tolist()}))
     rows["binary parts: encode"] = _median(
-        lambda: bp.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
+        lambda: binary_parts.encode_plan_parts(p.t, p.positions, p.orientations, p.normals,
                                      p.velocities, p.hit_boundary))
     return rows
 
@@ -180,13 +180,13 @@ def _server_seconds(c, sid, duration):
     from meshdmp.protocol import keys
 
     vals = []
-    req = msg.PlanRequest(skill=sid, duration=duration, encoding="binary").encode()
+    req = messages.PlanRequest(skill=sid, duration=duration, encoding="binary").encode()
     for _ in range(5):
         for r in c.session.get(keys.plan_key("fender"), payload=req, timeout=60.0,
                                consolidation=zenoh.ConsolidationMode.NONE):
             data = r.ok.payload.to_bytes()
-            if not bp.is_binary_part(data):
-                vals.append(msg.decode_reply(data)["seconds"])
+            if not binary_parts.is_binary_part(data):
+                vals.append(messages.decode_reply(data)["seconds"])
     return statistics.median(vals)
 
 

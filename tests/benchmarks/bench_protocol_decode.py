@@ -35,7 +35,7 @@ WORKER = r"""
 import json, statistics, sys, time
 from pathlib import Path
 import meshdmp
-from meshdmp.protocol import messages as msg, setpoints as sp
+from meshdmp.protocol import messages, setpoints
 
 fit = Path(sys.argv[1]).read_bytes()
 plan = Path(sys.argv[2]).read_bytes()
@@ -48,14 +48,14 @@ def med(fn, k=5):
         t0 = time.perf_counter(); fn(); out.append(time.perf_counter() - t0)
     return statistics.median(out)
 
-req = msg.FitRequest.decode(fit)
+req = messages.FitRequest.decode(fit)
 assert len(req.demo.t) == len(req.demo.positions) == %d
 print(json.dumps({
     "meshdmp": str(Path(meshdmp.__file__).parent),
-    "fit_decode": med(lambda: msg.FitRequest.decode(fit)),
+    "fit_decode": med(lambda: messages.FitRequest.decode(fit)),
     "fit_encode": med(lambda: req.encode()),
-    "plan_decode": med(lambda: msg.PlanRequest.decode(plan), 200),
-    "header_decode": med(lambda: sp.decode_control(header), 200),
+    "plan_decode": med(lambda: messages.PlanRequest.decode(plan), 200),
+    "header_decode": med(lambda: setpoints.decode_control(header), 200),
 }))
 """ % N_SAMPLES
 

@@ -18,7 +18,7 @@ import zenoh
 from benchutil import fmt_time, print_table
 from meshdmp.client.client import Client
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
     wait_for_server
 
@@ -87,7 +87,7 @@ def test_bench_service(tmp_path):
             fit = c.fit("paper_surface")
             fit_s = time.perf_counter() - fit_t0
             sid = fit["skill"]["id"]
-            req = msg.MeshesRequest().encode()
+            req = messages.MeshesRequest().encode()
 
             def echo_q():
                 list(c.session.get("bench/echo", payload=req, timeout=10.0))

@@ -44,7 +44,7 @@ def _measure(out_dir: Path) -> dict:
     from meshdmp import load_mesh, surfaces
     from meshdmp.clearance import SurfaceDistance
     from meshdmp.client.bridge import BridgeConfig, BridgeReport, Ingest, Playout
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
 
     res: dict = {"meshdmp": str(Path(sys.modules["meshdmp"].__file__).parent)}
     mesh = load_mesh(BUNNY) if BUNNY.is_file() else surfaces.builtin("sphere")
@@ -69,9 +69,9 @@ def _measure(out_dir: Path) -> dict:
     t = np.arange(n) * 1e-3
     P = np.stack([np.cos(w * t), np.sin(w * t), 0 * t], 1)
     V = np.stack([-w * np.sin(w * t), w * np.cos(w * t), 0 * t], 1)
-    rec = sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P,
+    rec = setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P,
                               np.tile([0.0, 0, 0, 1.0], (n, 1)), -P, V, last=True)
-    chunks = [sp.encode_chunk(rec[s:s + 10]) for s in range(0, n, 10)]
+    chunks = [setpoints.encode_chunk(rec[s:s + 10]) for s in range(0, n, 10)]
     for name, m in (("chunk_mesh_s", sphere), ("chunk_none_s", None)):
         best = []
         for _ in range(3):
@@ -84,13 +84,13 @@ def _measure(out_dir: Path) -> dict:
         res[name.replace("_s", "_accepted")] = ing.validator.accepted
 
     q = np.stack([0 * t, 0 * t, np.sin(w * t / 2), np.cos(w * t / 2)], 1)
-    rec = sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, q, -P, V, last=True)
+    rec = setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, q, -P, V, last=True)
     ticks = []
     for _ in range(3):
         box = __import__("collections").deque()
         ing = Ingest(BridgeConfig(), box, None)
         for s in range(0, n, 10):
-            ing.chunk(sp.encode_chunk(rec[s:s + 10]), 0.0)
+            ing.chunk(setpoints.encode_chunk(rec[s:s + 10]), 0.0)
         pl = Playout(BridgeConfig(), box, ing, None, BridgeReport("bench"))
         pl.t_start = 0.0
         k = 0

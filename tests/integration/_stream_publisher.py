@@ -48,7 +48,7 @@ def rogue_record(rec, seq: int, kind: str, rate: float):
 
 
 def records(n: int, rate: float, radius: float = 0.05, freq: float = 0.5):
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
 
     t = np.arange(n) / rate
     w = 2 * math.pi * freq
@@ -56,7 +56,7 @@ def records(n: int, rate: float, radius: float = 0.05, freq: float = 0.5):
     V = np.stack([-radius * w * np.sin(w * t), radius * w * np.cos(w * t), np.zeros(n)], 1)
     Q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     N = np.tile([0.0, 0.0, 1.0], (n, 1))
-    return sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, Q, N, V, last=True)
+    return setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, Q, N, V, last=True)
 
 
 def main(opts: dict) -> None:
@@ -64,7 +64,7 @@ def main(opts: dict) -> None:
 
     from meshdmp.protocol.zconfig import make_config
     from meshdmp.protocol import keys
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
     from meshdmp.protocol.recording import Recorder
 
     n, rate, chunk = opts["n"], opts.get("rate", 1000.0), opts.get("chunk", 10)
@@ -102,7 +102,7 @@ def main(opts: dict) -> None:
         hdr = dict(stream_id=opts["stream_id"], rate_hz=rate, chunk_size=chunk, n_setpoints=n,
                    start_time_ns=start_wall, mesh="plane", skill="test", lead_ns=int(lead * 1e9),
                    server=opts.get("server_id") or "")
-        ctl.put(sp.StreamHeader(**hdr).encode())
+        ctl.put(setpoints.StreamHeader(**hdr).encode())
         print("streaming", flush=True)
         t0 = time.perf_counter() + lead  # stream time 0
         for s in range(0, n, chunk):
@@ -116,16 +116,16 @@ def main(opts: dict) -> None:
             lo = s
             for slot in sorted(k for k in rogue if s <= k < s + chunk):
                 if slot > lo:
-                    pub.put(sp.encode_chunk(rec[lo:slot]))
-                rogue_pub.put(sp.encode_chunk(rogue_record(rec, slot, rogue[slot], rate)))
+                    pub.put(setpoints.encode_chunk(rec[lo:slot]))
+                rogue_pub.put(setpoints.encode_chunk(rogue_record(rec, slot, rogue[slot], rate)))
                 lo = slot + 1
             if lo < s + chunk and lo < n:
-                pub.put(sp.encode_chunk(rec[lo:s + chunk]))
+                pub.put(setpoints.encode_chunk(rec[lo:s + chunk]))
             if recorder is not None:
                 now = recorder.now()
                 recorder.record_setpoints(now + (part["t_ns"] - part["t_ns"][0]) / 1e9,
                                           part["position"], part["orientation"])
-        ctl.put(sp.StreamEnd(last_seq=n - 1, stream_id=opts["stream_id"],
+        ctl.put(setpoints.StreamEnd(last_seq=n - 1, stream_id=opts["stream_id"],
                              server=opts.get("server_id") or "").encode())
         print("done", flush=True)
         time.sleep(opts.get("linger", 0.3))  # (a node forwarding for others stays a while)

@@ -39,7 +39,7 @@ from meshdmp.client.client import Client
 from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.errors import MeshDMPError, NoServerError
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server import acl
 from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
@@ -349,11 +349,11 @@ def _forged(who: str, skill: str) -> tuple[bytes, bytes]:
     """A set-point chunk (first seq 1000 i) and a header (n_setpoints i) naming identity i."""
     i = IDENTITIES.index(who) + 1
     n = 5
-    chunk = sp.encode_chunk(sp.setpoint_records(
+    chunk = setpoints.encode_chunk(setpoints.setpoint_records(
         1000 * i, np.arange(n) * 1_000_000, np.full((n, 3), 0.05),
         np.tile([1.0, 0, 0, 0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)), np.zeros((n, 3)),
         last=True))
-    header = sp.StreamHeader(stream_id="robot1", rate_hz=1000.0, chunk_size=n, n_setpoints=i,
+    header = setpoints.StreamHeader(stream_id="robot1", rate_hz=1000.0, chunk_size=n, n_setpoints=i,
                              start_time_ns=time.time_ns(), mesh=MESH, skill=skill)
     return chunk, header.encode()
 
@@ -390,8 +390,8 @@ def test_matrix_publish_on_robot1s_stream(routed, sessions, skill):
         for s in subs:
             s.undeclare()
         bridge.close()
-    by_chunk = {IDENTITIES[sp.decode_chunk(c).first_seq // 1000 - 1] for c in chunks}
-    by_header = {IDENTITIES[sp.decode_control(h).n_setpoints - 1] for h in headers}
+    by_chunk = {IDENTITIES[setpoints.decode_chunk(c).first_seq // 1000 - 1] for c in chunks}
+    by_header = {IDENTITIES[setpoints.decode_control(h).n_setpoints - 1] for h in headers}
     assert by_chunk == by_header == EXPECTED_ALLOWED["publish"]
     assert len(chunks) == len(headers) == 2  # the planner's two of each, nothing else
 
@@ -408,7 +408,7 @@ def test_matrix_bridge_state_of_robot1(routed, sessions):
 
     def on_state(who):
         def cb(s):
-            got[who].add(IDENTITIES[int(sp.decode_bridge_state(s.payload.to_bytes()).t)])
+            got[who].add(IDENTITIES[int(setpoints.decode_bridge_state(s.payload.to_bytes()).t)])
         return cb
 
     publishers = {w: _client(dep, w, ep, mode="client") if w not in ("anonymous", "wrong_password")
@@ -419,7 +419,7 @@ def test_matrix_bridge_state_of_robot1(routed, sessions):
         time.sleep(0.5)
         for _ in range(2):  # twice: the first puts may race the subscriptions' routing
             for i, who in enumerate(IDENTITIES):
-                publishers[who].session.put(keys.bridge_state_key("robot1"), sp.BridgeState(
+                publishers[who].session.put(keys.bridge_state_key("robot1"), setpoints.BridgeState(
                     "robot1", "wait", t=float(i)).encode())
             time.sleep(0.3)
         assert _wait_until(lambda: "robot1" in got["operator"], 5.0), repr(got)

@@ -16,7 +16,7 @@ from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.apps.bridge_cmd import make_robot, parse_part_pose
 from meshdmp.client.robot import IIWA14_LIMITS, Iiwa14Robot
 from meshdmp.experiment import face_centre_near, plane_skill, start_at_distance, tool_orientations
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 from meshdmp.protocol.recording_check import foxglove_errors
@@ -37,9 +37,9 @@ def _stream(fender, robot, seconds=1.5, start_there=True):
     Q = tool_orientations(fender, traj, robot)
     if start_there:
         robot.start_at(Pose(traj.positions[0], Q[0]))
-    rec = sp.setpoint_records(0, np.round(traj.t * 1e9).astype(np.int64), traj.positions, Q,
+    rec = setpoints.setpoint_records(0, np.round(traj.t * 1e9).astype(np.int64), traj.positions, Q,
                               traj.normals, traj.velocities, last=True)
-    return [sp.encode_chunk(rec[i:i + 10]) for i in range(0, len(rec), 10)]
+    return [setpoints.encode_chunk(rec[i:i + 10]) for i in range(0, len(rec), 10)]
 
 
 def _run(robot, chunks, fender, recorder=None, pace=0.0):

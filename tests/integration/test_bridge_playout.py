@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.client.robot import Pose, SimulatedImpedanceRobot
 
 DT = 1e-3
@@ -27,7 +27,7 @@ def circle(n, rate=1000.0, radius=0.05, freq=0.5, z=0.0):
     w = 2 * math.pi * freq
     P = np.stack([radius * np.cos(w * t), radius * np.sin(w * t), np.full(n, z)], 1)
     V = np.stack([-radius * w * np.sin(w * t), radius * w * np.cos(w * t), np.zeros(n)], 1)
-    return sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, np.tile(DOWN, (n, 1)),
+    return setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, np.tile(DOWN, (n, 1)),
                                np.tile([0, 0, 1.0], (n, 1)), V, last=True)
 
 
@@ -49,8 +49,8 @@ def drive(records, *, chunk=10, lead=0.0, stop_after=None, robot=None, config=No
     robot = robot or SimulatedImpedanceRobot()
     b = Bridge(None, "test", robot, config=config or BridgeConfig(), mesh=mesh)
     chunks = raw_chunks if raw_chunks is not None else [
-        sp.encode_chunk(records[i:i + chunk]) for i in range(0, len(records), chunk)]
-    firsts = [sp.CHUNK_HEADER.unpack_from(c, 0)[3] for c in chunks]
+        setpoints.encode_chunk(records[i:i + chunk]) for i in range(0, len(records), chunk)]
+    firsts = [setpoints.CHUNK_HEADER.unpack_from(c, 0)[3] for c in chunks]
     t_first = [float(records["t_ns"][f]) / 1e9 for f in firsts]
     ci = 0
     P, Q, T_out = [], [], []
@@ -87,7 +87,7 @@ def speeds(P):
 
 
 def header(n, rate=1000.0, lead=0.0):
-    return sp.StreamHeader(stream_id="test", rate_hz=rate, chunk_size=10, n_setpoints=n,
+    return setpoints.StreamHeader(stream_id="test", rate_hz=rate, chunk_size=10, n_setpoints=n,
                            start_time_ns=0, mesh="plane", skill="s", lead_ns=int(lead * 1e9))
 
 
@@ -166,7 +166,7 @@ def test_a_server_gone_after_the_whole_stream_is_in_is_no_fault():
     # the publisher ends a complete stream and leaves at once (its token goes 1 ms after the
     # end record): everything is buffered, so the play-out finishes on its last set-point
     rec = circle(1500)
-    end = sp.StreamEnd(last_seq=1499, reason="completed").encode()
+    end = setpoints.StreamEnd(last_seq=1499, reason="completed").encode()
     tok = "meshdmp/v1/servers/s"
     b, _, P, _, T = drive(rec, lead=0.3, events=[
         (0.0, lambda b: b.ingest.liveliness(tok, True, 0.0)),
@@ -195,7 +195,7 @@ def test_lost_liveliness_stops_along_the_buffered_path():
 
 def test_unrelated_server_leaving_is_ignored_when_the_stream_names_its_server():
     rec = circle(600)
-    header = sp.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
+    header = setpoints.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
                              start_time_ns=0, mesh="plane", skill="s", server="mine")
     live = "meshdmp/v1/servers/"
     b, _, _, _, _ = drive(rec, events=[
@@ -250,7 +250,7 @@ def test_one_nan_record_does_not_take_its_chunk_down():
     rec = circle(400).copy()
     rec["position"][55] = [np.nan, np.nan, np.nan]
     with pytest.raises(Exception):
-        sp.decode_chunk(sp.encode_chunk(rec[50:60]))  # the strict decoder refuses the chunk
+        setpoints.decode_chunk(setpoints.encode_chunk(rec[50:60]))  # the strict decoder refuses the chunk
     b, _, _, _, _ = drive(rec)
     assert b.report.rejected == {"non_finite": 1}
     assert b.report.accepted == 399 and b.report.bad_chunks == 0
@@ -258,7 +258,7 @@ def test_one_nan_record_does_not_take_its_chunk_down():
 
 def test_garbage_chunks_are_counted_and_ignored():
     rec = circle(300)
-    good = [sp.encode_chunk(rec[i:i + 10]) for i in range(0, 300, 10)]
+    good = [setpoints.encode_chunk(rec[i:i + 10]) for i in range(0, 300, 10)]
     raw = good[:5] + [good[5][:40]] + good[6:]  # a truncated chunk: its 10 set-points are lost
     b, _, _, _, _ = drive(rec, raw_chunks=[c for c in raw])
     r = b.report
@@ -300,7 +300,7 @@ def test_approach_from_the_robot_pose_and_refusal_when_too_far():
 
 def test_server_stop_and_no_stream():
     rec = circle(2000)
-    end = sp.StreamEnd(last_seq=499, reason="stopped", message="stop request").encode()
+    end = setpoints.StreamEnd(last_seq=499, reason="stopped", message="stop request").encode()
     b, _, P, _, _ = drive(rec, lead=0.2, events=[(0.5, lambda b: b.ingest.control(end, 0.5))])
     assert b.report.outcome == "server_stopped"
     assert speeds(P)[-3:].max() < 1e-9
@@ -334,7 +334,7 @@ def test_stop_past_the_last_setpoint_walks_on_the_mesh():
     _, _, P, _ = mesh.project_many(np.stack([0.1 * np.cos(w * t), 0.1 * np.sin(w * t),
                                              np.zeros(n)], 1))
     V = np.stack([-0.3 * np.sin(w * t), 0.3 * np.cos(w * t), np.zeros(n)], 1)
-    rec = sp.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, np.tile(DOWN, (n, 1)),
+    rec = setpoints.setpoint_records(0, np.round(t * 1e9).astype(np.int64), P, np.tile(DOWN, (n, 1)),
                               P / np.linalg.norm(P, axis=1, keepdims=True), V, last=True)
     cfg = BridgeConfig(stop_time=0.3, max_extrapolation=0.05)
     b, _, C, _, _ = drive(rec, stop_after=1.0, config=cfg, mesh=mesh)
@@ -358,7 +358,7 @@ def test_rejections_change_no_stream_state_and_the_stream_resynchronises():
     ahead["seq"] = 450 + 150
     cfg = BridgeConfig(seq_window=100)
     b, _, P, _, _ = drive(rec, config=cfg, events=[
-        (0.3005, lambda b: b.ingest.chunk(sp.encode_chunk(ahead), 0.3005))])
+        (0.3005, lambda b: b.ingest.chunk(setpoints.encode_chunk(ahead), 0.3005))])
     r = b.report
     assert r.outcome == "completed", (r.message, r.events)
     assert r.rejected == {"non_finite": 15, "seq_window": 1}
@@ -378,8 +378,8 @@ def test_seq_and_time_must_agree_with_the_header():
     beyond["seq"] = 600           # the header says 600 set-points: seq 0 .. 599
     b, _, _, _, _ = drive(rec, events=[
         (0.0, lambda b: b.ingest.control(header(600).encode(), 0.0)),
-        (0.195, lambda b: b.ingest.chunk(sp.encode_chunk(late), 0.195)),
-        (0.3, lambda b: b.ingest.chunk(sp.encode_chunk(beyond), 0.3))])
+        (0.195, lambda b: b.ingest.chunk(setpoints.encode_chunk(late), 0.195)),
+        (0.3, lambda b: b.ingest.chunk(setpoints.encode_chunk(beyond), 0.3))])
     r = b.report
     assert r.rejected == {"time_order": 1, "seq_window": 1}
     assert r.outcome == "completed" and r.accepted == 600 and r.missing == 0
@@ -387,15 +387,15 @@ def test_seq_and_time_must_agree_with_the_header():
 
 def test_control_messages_that_do_not_match_the_stream_are_refused():
     rec = circle(600)
-    h = sp.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
+    h = setpoints.StreamHeader(stream_id="test", rate_hz=1000.0, chunk_size=10, n_setpoints=600,
                         start_time_ns=0, mesh="plane", skill="s", server="mine")
     bad = [msgspec.structs.replace(h, stream_id="intruder"),               # another stream
            msgspec.structs.replace(h, server="other"),                      # another server
            msgspec.structs.replace(h, n_setpoints=3600),                    # a second header
-           sp.StreamEnd(last_seq=100, reason="stopped", stream_id="test", server="other"),
-           sp.StreamEnd(last_seq=100, reason="stopped"),                    # names no server
-           sp.StreamEnd(last_seq=700, reason="completed", stream_id="test", server="mine"),
-           sp.StreamEnd(last_seq=300, reason="completed", stream_id="test", server="mine")]
+           setpoints.StreamEnd(last_seq=100, reason="stopped", stream_id="test", server="other"),
+           setpoints.StreamEnd(last_seq=100, reason="stopped"),                    # names no server
+           setpoints.StreamEnd(last_seq=700, reason="completed", stream_id="test", server="mine"),
+           setpoints.StreamEnd(last_seq=300, reason="completed", stream_id="test", server="mine")]
     ev = [(0.0, lambda b: b.ingest.control(h.encode(), 0.0)),
           (0.0, lambda b: b.ingest.control(h.encode(), 0.0))]  # the same header again: ignored
     ev += [(0.1 + 0.01 * i, lambda b, m=m: b.ingest.control(m.encode(), 0.1))

@@ -252,12 +252,12 @@ def test_control_messages_of_another_stream_or_server_are_refused_and_change_not
     token (its kill is noticed by liveliness, ahead of the buffer running dry) and is not
     stopped by the forged end."""
     from meshdmp.protocol import keys
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
 
     intruder_at = f"tcp/127.0.0.1:{_free_port()}"
     intruder = _session(listen=[intruder_at])
     ctl = intruder.declare_publisher(keys.control_key("s1"))
-    forged = sp.StreamHeader(stream_id="intruder", rate_hz=1000.0, chunk_size=10,
+    forged = setpoints.StreamHeader(stream_id="intruder", rate_hz=1000.0, chunk_size=10,
                              n_setpoints=3600, start_time_ns=time.time_ns(), mesh="plane",
                              skill="x", lead_ns=0, server="intruder-srv").encode()
     forged_end = json.dumps({"version": 1, "type": "end", "last_seq": 100, "reason": "stopped",
@@ -378,9 +378,9 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
     assert (b.outcome, b.received, b.accepted, b.played) == (report.outcome, 1500,
                                                              report.accepted, report.played)
     assert b.limits["max_speed"] == cfg.max_speed and b.limits["max_angular_speed"] == 6.0
-    from meshdmp.protocol import setpoints as sp
+    from meshdmp.protocol import setpoints
 
-    states = [(t, sp.decode_bridge_state(p)) for t, p in got["states"]]
+    states = [(t, setpoints.decode_bridge_state(p)) for t, p in got["states"]]
     playing = [s for _, s in states if s.state == "play"]
     span = states[-1][0] - states[0][0]
     assert len(states) / span > 15, (len(states), span)  # a few tens of Hz
@@ -400,7 +400,7 @@ def test_bridge_state_reaches_the_operator_and_a_refused_stream_is_reported_fail
         assert report.ticks < 2500  # ended right after the stream, not at start_timeout
     rb = read_recording(tmp_path / "bridge.mcap")
     logged = [m["message"] for _, m in rb.decoded("/log") if m["name"] == "bridge-state"]
-    final = sp.decode_bridge_state(logged[-1].split(" ", 2)[2])
+    final = setpoints.decode_bridge_state(logged[-1].split(" ", 2)[2])
     assert final.final and final.outcome == report.outcome and len(logged) >= 3
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from meshdmp import surfaces
 from meshdmp.limits import MotionLimits, motion_peaks
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -32,8 +32,8 @@ def test_builtin_demo_amplitude_caps_the_peak_speed():
 
 @pytest.mark.parametrize("mesh", surfaces.BUILTIN)
 def test_builtin_figure8_plans_within_the_default_limits(catalog, mesh):
-    fit = handlers.handle_fit(catalog, mesh, msg.FitRequest(name="figure-8"))
-    p = handlers.plan(catalog, mesh, msg.PlanRequest(skill=fit["skill"]["id"], duration=4.0))
+    fit = handlers.handle_fit(catalog, mesh, messages.FitRequest(name="figure-8"))
+    p = handlers.plan(catalog, mesh, messages.PlanRequest(skill=fit["skill"]["id"], duration=4.0))
     peaks = motion_peaks(p.t, p.positions, p.orientations, p.velocities)
     assert peaks.speed.value == pytest.approx(surfaces.BUILTIN_DEMO_SPEED, rel=0.05), peaks.speed
     assert peaks.speed.value <= MotionLimits().max_speed

@@ -163,9 +163,9 @@ def test_stream_to_a_robot_id_runs_with_the_chosen_spin(cell_server):
     with c.open_stream("robot1") as rx:
         rep = c.start_stream(FENDER, fender, stream_id="robot1", duration=2.0)
         assert rep["cell"]["robot"] == "robot1" and rep["cell"]["spin_chosen"]
-        from meshdmp.protocol import setpoints as sp
+        from meshdmp.protocol import setpoints
 
-        rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
+        rx.use_header(setpoints.StreamHeader.from_dict(rep["header"]))
         report = rx.run(timeout=10.0)
     assert report.complete
 

@@ -24,7 +24,7 @@ import pytest
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client, new_stream_id
 from meshdmp.errors import MeshDMPError
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
@@ -129,7 +129,7 @@ def test_server_killed_and_restarted_during_queries_and_a_stream(tmp_path):
             rx = c.open_stream(new_stream_id())
             rep = c.start_stream(MESH, skill, stream_id=rx.stream_id, duration=6.0,
                                  delay_s=0.05)
-            rx.use_header(sp.StreamHeader.from_dict(rep["header"]))  # watches the server
+            rx.use_header(setpoints.StreamHeader.from_dict(rep["header"]))  # watches the server
             time.sleep(1.5)
             killed_at = time.monotonic()
             os.kill(srv.pid, signal.SIGKILL)  # the main process only: children must follow
@@ -325,7 +325,7 @@ def test_server_dying_before_the_header_is_reported_as_gone_not_a_timeout(tmp_pa
                                      delay_s=5.0)
                 kill_group(srv)
                 time.sleep(0.5)  # the token is gone before the header is taken
-                given.use_header(sp.StreamHeader.from_dict(rep["header"]))
+                given.use_header(setpoints.StreamHeader.from_dict(rep["header"]))
                 t0 = time.monotonic()
                 r_given = given.run(timeout=4.0)
                 r_bare = bare.run(timeout=4.0)

@@ -26,7 +26,7 @@ from meshdmp.client.client import Client
 from meshdmp.protocol.zconfig import client_config, open_session
 from meshdmp.errors import InvalidMeshError, MeshDMPError
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server import workers
 from meshdmp.server.config import MeshSpec
 from meshdmp.server.process import free_port, start_server_process, stop_server_process, \
@@ -129,9 +129,9 @@ def test_hostile_queries_through_a_real_session(tmp_path):
                 assert replies, (key, payload[:100])  # every query is answered
                 for r in replies:
                     assert r.ok is not None, (key, payload[:100], r.err.payload.to_bytes())
-                    rep = msg.decode_reply(r.ok.payload.to_bytes())
+                    rep = messages.decode_reply(r.ok.payload.to_bytes())
                     code = "ok" if rep["ok"] else rep["error"]["code"]
-                    assert code != msg.INTERNAL, (key, payload[:200], rep)
+                    assert code != messages.INTERNAL, (key, payload[:200], rep)
                     codes[code] = codes.get(code, 0) + 1
             elapsed = time.monotonic() - t0
             rss1 = group_rss_mb(proc.pid)

@@ -12,7 +12,7 @@ import pytest
 from meshdmp.errors import LimitExceededError, RequestRefusedError
 from meshdmp.limits import MotionLimits, motion_peaks
 from meshdmp.rotations import quat_angle_many
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -31,8 +31,8 @@ def fast_skill(catalog):
     """The old demo's skill: the built-in figure-8 on the panel at the paper's size (0.1 m; the
     service's default is now smaller), 2 s period: 0.48 m/s peak, over the ridges of the panel
     (a fast tool turn)."""
-    return handlers.handle_fit(catalog, MESH, msg.FitRequest(
-        name="old demo", demo=msg.Demonstration(builtin="figure8", amplitude=0.1)))["skill"]["id"]
+    return handlers.handle_fit(catalog, MESH, messages.FitRequest(
+        name="old demo", demo=messages.Demonstration(builtin="figure8", amplitude=0.1)))["skill"]["id"]
 
 
 def _joined(parts, name):
@@ -41,7 +41,7 @@ def _joined(parts, name):
 
 def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample(catalog,
                                                                                  fast_skill):
-    req = msg.PlanRequest(skill=fast_skill, duration=2.0)
+    req = messages.PlanRequest(skill=fast_skill, duration=2.0)
     with pytest.raises(LimitExceededError) as ei:
         handlers.handle_plan(catalog, MESH, req)
     exc = ei.value
@@ -52,7 +52,7 @@ def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample
     assert "time_scaling" in str(exc)
     # the sample named is where the plan (planned with room to spare) really turns fastest
     roomy = MotionLimits(max_angular_speed=100.0, max_angle_jump=1.0)
-    parts = handlers.handle_plan(catalog, MESH, msg.PlanRequest(skill=fast_skill, duration=2.0,
+    parts = handlers.handle_plan(catalog, MESH, messages.PlanRequest(skill=fast_skill, duration=2.0,
                                                                 limits=roomy))
     q = _joined(parts, "orientations")
     rate = quat_angle_many(q[1:], q[:-1]) / 0.001
@@ -60,8 +60,8 @@ def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample
     assert rate.max() == pytest.approx(v.peak.value, rel=1e-6)
     assert 0.45 < parts[0]["peaks"]["speed"]["value"] < 0.5
     # on the wire: code "limits" with the details
-    reply = msg.error_reply_for("lim", exc)
-    err = json.loads(msg.encode(reply))["error"]
+    reply = messages.error_reply_for("lim", exc)
+    err = json.loads(messages.encode(reply))["error"]
     assert err["code"] == "limits"
     assert err["limits"]["violations"][0]["index"] == v.peak.index
     assert err["limits"]["limits"]["max_angular_speed"] == 6.0
@@ -69,10 +69,10 @@ def test_plan_over_the_default_limits_is_refused_naming_the_limit_and_the_sample
 
 
 def test_a_stream_over_the_limits_is_refused_before_any_setpoint_exists(catalog, fast_skill):
-    payload = msg.StreamStartRequest(skill=fast_skill, duration=2.0).encode()
+    payload = messages.StreamStartRequest(skill=fast_skill, duration=2.0).encode()
     records, err = _with_catalog(catalog, workers.run_stream_plan, MESH, payload)
     assert records is None
-    reply = msg.decode_reply(err)
+    reply = messages.decode_reply(err)
     assert reply["error"]["code"] == "limits"
     assert "max_angular_speed" in reply["error"]["message"]
 
@@ -89,7 +89,7 @@ def _with_catalog(catalog, fn, *args):
 
 def test_time_scaling_slows_the_phase_until_the_peaks_fit_and_says_so(catalog, fast_skill):
     # two slowed cycles (the peak of a cut-short plan may lie beyond its end)
-    req = msg.PlanRequest(skill=fast_skill, duration=20.0, time_scaling=True)
+    req = messages.PlanRequest(skill=fast_skill, duration=20.0, time_scaling=True)
     parts = handlers.handle_plan(catalog, MESH, req)
     first = parts[0]
     ts = first["time_scaling"]
@@ -119,7 +119,7 @@ def test_time_scaling_slows_the_phase_until_the_peaks_fit_and_says_so(catalog, f
 
 def test_named_limits_are_used_and_the_reply_reports_the_peaks(catalog, fast_skill):
     lim = MotionLimits(max_angular_speed=40.0, max_angle_jump=0.5, max_acceleration=None)
-    req = msg.PlanRequest.decode(msg.PlanRequest(skill=fast_skill, duration=1.0,
+    req = messages.PlanRequest.decode(messages.PlanRequest(skill=fast_skill, duration=1.0,
                                                  limits=lim).encode())
     assert req.limits == lim
     parts = handlers.handle_plan(catalog, MESH, req, part_samples=400)
@@ -127,7 +127,7 @@ def test_named_limits_are_used_and_the_reply_reports_the_peaks(catalog, fast_ski
     assert parts[0]["limits"]["max_angular_speed"] == 40.0 and parts[0]["time_scaling"] is None
     # a limit on acceleration refuses the same plan
     with pytest.raises(LimitExceededError, match="max_acceleration = 1 m/s\\^2"):
-        handlers.handle_plan(catalog, MESH, msg.PlanRequest(
+        handlers.handle_plan(catalog, MESH, messages.PlanRequest(
             skill=fast_skill, duration=1.0, limits=MotionLimits(max_angular_speed=40.0,
                                                                 max_angle_jump=0.5,
                                                                 max_acceleration=1.0)))
@@ -143,7 +143,7 @@ def test_bad_limits_in_a_request_say_what_is_wrong(limits, match):
     from meshdmp.errors import ProtocolError
 
     with pytest.raises(ProtocolError, match=match):
-        msg.PlanRequest.from_dict({"skill": "sk_1", "limits": limits})
+        messages.PlanRequest.from_dict({"skill": "sk_1", "limits": limits})
 
 
 # -- a real service and a real bridge ---------------------------------------------------------------
@@ -231,9 +231,9 @@ def test_service_time_scales_on_request_and_the_default_bridge_accepts_every_set
     bridge = _bridge(c, "lim-scaled", prebuffer=0.3, stall_timeout=1.5, max_lateness=1.5)
     with c.open_stream("lim-scaled") as rx:
         rep = c.start_stream(MESH, sid, stream_id="lim-scaled", duration=3.0, time_scaling=True)
-        from meshdmp.protocol import setpoints as sp
+        from meshdmp.protocol import setpoints
 
-        rx.use_header(sp.StreamHeader.from_dict(rep["header"]))
+        rx.use_header(setpoints.StreamHeader.from_dict(rep["header"]))
         received = rx.run(timeout=10.0)
         report = bridge.join(timeout=30.0)
     assert rep["time_scaling"]["factor"] == pytest.approx(traj.report["time_scaling"]["factor"])
@@ -266,7 +266,7 @@ def test_a_crease_is_turned_at_the_limited_rate_and_reported_in_the_plan(tmp_pat
     rec = cat.store.add(skill.to_dict(), mesh="roof", name="across the ridge", rmse=0.0,
                         period=8.0, n_basis=20)
     lim = MotionLimits(max_angular_speed=30.0, max_angle_jump=0.5)
-    parts = handlers.handle_plan(cat, "roof", msg.PlanRequest(skill=rec.id, duration=8.0,
+    parts = handlers.handle_plan(cat, "roof", messages.PlanRequest(skill=rec.id, duration=8.0,
                                                               limits=lim, cutoff_hz=1e4,
                                                               max_tool_curvature=30.0))
     rep = parts[0]["tool_orientation"]["turn_limiter"]

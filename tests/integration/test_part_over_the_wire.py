@@ -24,7 +24,7 @@ from meshdmp.server.process import free_port, start_server_process, stop_server_
 from meshdmp.client.bridge import BridgeConfig, run_bridge
 from meshdmp.client.client import Client
 from meshdmp.client.gui import OperatorPage
-from meshdmp.protocol import binary_parts as bp
+from meshdmp.protocol import binary_parts
 from meshdmp.protocol.zconfig import client_config
 
 
@@ -49,7 +49,7 @@ def test_a_part_served_from_a_file_reaches_the_page_and_guards_the_bridge(tmp_pa
             wait_for_server(client, "wire-part", server)
             info = client.meshes("part")[0]
             assert info["source"] == str(obj)
-            assert info["hash"] == bp.mesh_hash(served.vertices, served.faces)
+            assert info["hash"] == binary_parts.mesh_hash(served.vertices, served.faces)
             shutil.move(files, tmp_path / "moved-away")  # the page cannot read the source now
             assert not obj.exists()
 
@@ -92,7 +92,7 @@ def test_a_part_served_from_a_file_reaches_the_page_and_guards_the_bridge(tmp_pa
     finally:
         stop_server_process(server)
     report = out["report"]
-    mine = bp.mesh_hash(remeshed.vertices, remeshed.faces)
+    mine = binary_parts.mesh_hash(remeshed.vertices, remeshed.faces)
     assert report.outcome == "refused", (report.outcome, report.message)
     assert info["hash"] in report.message and mine in report.message
     assert report.commanded == 0  # refused before anything moved

@@ -25,7 +25,7 @@ from meshdmp.server.process import free_port, start_server_process, stop_server_
 from meshdmp.client.client import Client
 from meshdmp.errors import RequestRefusedError
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server.store import params_sha256, params_text
 
 MESHES = {"srv-a": ["plane", "pa=plane"], "srv-b": ["plane", "pb=plane"]}
@@ -126,7 +126,7 @@ def test_sigkill_either_server_the_other_plans_at_once_restart_serves_again(flee
                           fleet.plan_on(other, sid).positions)
 
 
-def _per_server(c: Client, key: str, request: msg.Request) -> dict[str, dict]:
+def _per_server(c: Client, key: str, request: messages.Request) -> dict[str, dict]:
     replies = c._get(key, request, target="all")
     return {r["server"]: r for r in replies}
 
@@ -143,13 +143,13 @@ def test_2x50_concurrent_fits_through_two_servers(fleet):
     made = {r["skill"]["id"]: r for r in results}
     assert len(made) == 100 and {r["server"] for r in results} == {"srv-a", "srv-b"}
     print(f"100 concurrent fits through two servers in {seconds:.1f} s")
-    lists = _per_server(c, keys.SKILLS_LIST, msg.SkillsListRequest())
+    lists = _per_server(c, keys.SKILLS_LIST, messages.SkillsListRequest())
     assert set(lists) == {"srv-a", "srv-b"}
     by_server = {s: {k["id"]: k for k in r["skills"]} for s, r in lists.items()}
     for s, skills in by_server.items():
         assert set(skills) - before == set(made), s
     for skill_id, fit in made.items():
-        got = _per_server(c, keys.SKILLS_GET, msg.SkillGetRequest(skill=skill_id))
+        got = _per_server(c, keys.SKILLS_GET, messages.SkillGetRequest(skill=skill_id))
         hashes = {s: params_sha256(params_text(r["params"])) for s, r in got.items()}
         assert set(hashes) == {"srv-a", "srv-b"}
         assert set(hashes.values()) == {fit["skill"]["sha256"]}  # identical, and as stored

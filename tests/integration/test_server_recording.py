@@ -20,7 +20,7 @@ import pytest
 from meshdmp import surfaces
 from meshdmp.client.client import Client
 from meshdmp.errors import ConfigError, RequestRefusedError
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.protocol.recording import Recorder, read_recording
 from meshdmp.server import process
 from meshdmp.server.config import load_config
@@ -202,7 +202,7 @@ def test_a_plan_whose_tool_gouges_is_refused_with_the_clearance_summary(server, 
     with pytest.raises(RequestRefusedError) as info:
         c.plan("panel", skill["id"], duration=1.0, tool=TOOL)
     e = info.value
-    assert e.code == msg.GOUGING == "gouging"
+    assert e.code == messages.GOUGING == "gouging"
     report = e.details["clearance"]
     assert report["n_samples"] == 1001 and report["n_checked"] == 101
     assert report["n_gouging"] > 0 and report["max_gouge_depth"] > TOOL["radius"] / 10

@@ -19,7 +19,7 @@ from meshdmp.errors import (
     ServiceTimeoutError,
 )
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server.process import (
     free_port,
     start_server_process,
@@ -148,7 +148,7 @@ def test_fit_query_learns_an_uneven_multi_cycle_recording(client, server, tmp_pa
 
 def test_long_plan_arrives_in_parts_and_reassembles(client, skill):
     traj = client.plan("paper_surface", skill["skill"]["id"], duration=3.0, limits=ROOMY)
-    assert len(traj) == 3001 > msg.PLAN_PART_SAMPLES  # so it came in several parts
+    assert len(traj) == 3001 > messages.PLAN_PART_SAMPLES  # so it came in several parts
     np.testing.assert_allclose(np.diff(traj.t), 0.001, atol=1e-9)
     assert np.isfinite(traj.positions).all() and traj.orientations.shape == (3001, 4)
     np.testing.assert_allclose(np.linalg.norm(traj.orientations, axis=1), 1, atol=1e-9)
@@ -197,7 +197,7 @@ def test_garbage_gets_a_structured_error_and_the_server_stays_up(client, server,
         replies = list(client.session.get(key, payload=payload, timeout=10.0,
                                           consolidation=zenoh.ConsolidationMode.NONE))
         assert len(replies) == 1, (key, payload)
-        rep = msg.decode_reply(replies[0].ok.payload.to_bytes())
+        rep = messages.decode_reply(replies[0].ok.payload.to_bytes())
         assert rep["ok"] is False and rep["server"] == server.id
         assert rep["error"]["code"] in ("bad_request", "unsupported_version"), rep
     assert len(client.meshes()) == 2  # still serving
@@ -212,7 +212,7 @@ def test_client_errors_say_what_went_wrong(client, skill):
     # a mesh nobody serves gets no reply at all (the mesh is in the key): the client says
     # which meshes are served
     replies = list(client.session.get(keys.plan_key("no_such_mesh"), timeout=5.0,
-                                      payload=msg.PlanRequest(skill="sk_x").encode()))
+                                      payload=messages.PlanRequest(skill="sk_x").encode()))
     assert replies == []
     with pytest.raises(NoServerError, match=r"no server serves mesh 'no_such_mesh'.*served: "
                                             r"paper_surface, plane.*Client\.meshes\(\)"):
@@ -223,7 +223,7 @@ def _raw(client, key, request: dict) -> list[dict]:
     """Replies to one raw JSON query (as a client written from protocol/README.md sends)."""
     import json
 
-    return [msg.decode_reply(r.ok.payload.to_bytes()) for r in client.session.get(
+    return [messages.decode_reply(r.ok.payload.to_bytes()) for r in client.session.get(
         key, payload=json.dumps({"version": 1, **request}).encode(), timeout=30.0,
         consolidation=zenoh.ConsolidationMode.NONE) if r.ok is not None]
 

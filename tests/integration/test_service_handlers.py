@@ -14,8 +14,8 @@ import pytest
 
 from meshdmp.errors import MessageTooLargeError, NotFoundError, OffSurfaceError
 from meshdmp.limits import MotionLimits
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ConfigError, ServerConfig, load_config, mesh_spec
 from meshdmp.server.store import SkillStore
@@ -31,7 +31,7 @@ def catalog(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fitted(catalog):
-    return handlers.handle_fit(catalog, "paper_surface", msg.FitRequest(name="figure-8"))
+    return handlers.handle_fit(catalog, "paper_surface", messages.FitRequest(name="figure-8"))
 
 
 def test_fit_stores_a_skill_that_a_new_store_sees(catalog, fitted):
@@ -51,7 +51,7 @@ def test_fit_from_recorded_samples(catalog):
     from meshdmp import surfaces
 
     t, X = surfaces.figure8_demo(catalog.mesh("paper_surface").mesh, dt=0.01)
-    req = msg.FitRequest.decode(msg.FitRequest(demo=msg.Demonstration(t=t, positions=X),
+    req = messages.FitRequest.decode(messages.FitRequest(demo=messages.Demonstration(t=t, positions=X),
                                                n_basis=12).encode())
     rep = handlers.handle_fit(catalog, "paper_surface", req)
     assert rep["skill"]["n_basis"] == 12 and rep["rmse"] < 0.05
@@ -63,7 +63,7 @@ FAST = MotionLimits(max_speed=10.0, max_angular_speed=30.0, max_jump=0.02, max_a
 
 
 def test_plan_is_chunked_and_reassembles(catalog, fitted):
-    req = msg.PlanRequest(skill=fitted["skill"]["id"], duration=1.0, dt=0.001, limits=FAST)
+    req = messages.PlanRequest(skill=fitted["skill"]["id"], duration=1.0, dt=0.001, limits=FAST)
     parts = handlers.handle_plan(catalog, "paper_surface", req, part_samples=300)
     assert [p["part"] for p in parts] == [0, 1, 2, 3] and {p["parts"] for p in parts} == {4}
     assert [p["offset"] for p in parts] == [0, 300, 600, 900]
@@ -94,17 +94,17 @@ def _z_axis(q):
 
 def test_plan_errors_name_what_is_missing(catalog, fitted):
     with pytest.raises(NotFoundError, match="no skill 'sk_missing'"):
-        handlers.handle_plan(catalog, "paper_surface", msg.PlanRequest(skill="sk_missing"))
+        handlers.handle_plan(catalog, "paper_surface", messages.PlanRequest(skill="sk_missing"))
     with pytest.raises(NotFoundError, match="serves paper_surface"):
-        handlers.handle_plan(catalog, "torus", msg.PlanRequest(skill=fitted["skill"]["id"]))
+        handlers.handle_plan(catalog, "torus", messages.PlanRequest(skill=fitted["skill"]["id"]))
     with pytest.raises(OffSurfaceError):
         handlers.handle_plan(catalog, "paper_surface",
-                             msg.PlanRequest(skill=fitted["skill"]["id"], duration=0.1,
+                             messages.PlanRequest(skill=fitted["skill"]["id"], duration=0.1,
                                              start=np.array([0.0, 0.0, 50.0])))
 
 
 def test_stream_records_follow_the_layout(catalog, fitted):
-    req = msg.StreamStartRequest(skill=fitted["skill"]["id"], duration=0.5,
+    req = messages.StreamStartRequest(skill=fitted["skill"]["id"], duration=0.5,
                                  limits=FAST).with_defaults(
         {"chunk_size": 20})
     records, meta = handlers.stream_records(catalog, "paper_surface", req)
@@ -112,8 +112,8 @@ def test_stream_records_follow_the_layout(catalog, fitted):
     assert meta["chunk_size"] == 20 and meta["rate_hz"] == 1000.0
     assert meta["lead_ns"] == 50_000_000
     np.testing.assert_array_equal(np.diff(records["t_ns"]), 1_000_000)
-    assert records["flags"][-1] & sp.LAST_SETPOINT and not records["flags"][:-1].any() & 2
-    last = sp.decode_chunk(sp.encode_chunk(records[500:]))
+    assert records["flags"][-1] & setpoints.LAST_SETPOINT and not records["flags"][:-1].any() & 2
+    last = setpoints.decode_chunk(setpoints.encode_chunk(records[500:]))
     assert last.end and last.first_seq == 500
 
 
@@ -121,30 +121,30 @@ def test_warmup_reports_progress_and_stats(catalog):
     mesh = catalog.mesh("paper_surface").mesh
     centres = mesh.vertices[[100, 400, 700]]
     seen = []
-    rep = handlers.handle_warmup(catalog, "paper_surface", msg.WarmupRequest(centres=centres),
+    rep = handlers.handle_warmup(catalog, "paper_surface", messages.WarmupRequest(centres=centres),
                                  progress=lambda d, t: seen.append((d, t)))
     assert seen == [(1, 3), (2, 3), (3, 3)]
     assert rep["type"] == "result" and rep["centres"] == 3
     assert rep["stats"]["entries"] >= 3
-    path = msg.WarmupRequest(path=mesh.vertices[[100, 120]], spacing=1e-9)
+    path = messages.WarmupRequest(path=mesh.vertices[[100, 120]], spacing=1e-9)
     with pytest.raises(MessageTooLargeError, match="larger 'spacing'"):
         handlers.handle_warmup(catalog, "paper_surface", path)
     with pytest.raises(OffSurfaceError):
         handlers.handle_warmup(catalog, "paper_surface",
-                               msg.WarmupRequest(centres=np.array([[0.0, 0, 99]])))
+                               messages.WarmupRequest(centres=np.array([[0.0, 0, 99]])))
 
 
 def test_skill_handlers(catalog, fitted, tmp_path):
     store = SkillStore(tmp_path / "s.sqlite")
     rec = store.add({"n_basis": 3}, mesh="plane", name="x", rmse=0.1, period=1.0, n_basis=3)
-    listed = handlers.handle_skills_list(store, msg.SkillsListRequest(), "srv")
+    listed = handlers.handle_skills_list(store, messages.SkillsListRequest(), "srv")
     assert [s["id"] for s in listed["skills"]] == [rec.id]
-    got = handlers.handle_skill_get(store, msg.SkillGetRequest(skill=rec.id), "srv")
+    got = handlers.handle_skill_get(store, messages.SkillGetRequest(skill=rec.id), "srv")
     assert got["params"] == {"n_basis": 3} and got["skill"]["mesh"] == "plane"
-    assert handlers.handle_skill_delete(store, msg.SkillDeleteRequest(skill=rec.id),
+    assert handlers.handle_skill_delete(store, messages.SkillDeleteRequest(skill=rec.id),
                                         "srv")["deleted"]["id"] == rec.id
     with pytest.raises(NotFoundError):
-        handlers.handle_skill_delete(store, msg.SkillDeleteRequest(skill=rec.id), "srv")
+        handlers.handle_skill_delete(store, messages.SkillDeleteRequest(skill=rec.id), "srv")
     assert len(store) == 0
 
 
@@ -175,11 +175,11 @@ def test_worker_tasks_answer_garbage_with_structured_errors(catalog, tmp_path):
         assert set(workers.hello()["meshes"]) == {"plane"}
         for fn in (workers.run_fit, workers.run_plan):
             for payload in (b"", b"\xff", b"[]", b'{"version": 9}', b'{"version": 1}'):
-                rep = msg.decode_reply(fn("plane", payload)[0])
-                assert rep["ok"] is False and rep["error"]["code"] in msg.CLIENT_FAULT_CODES
+                rep = messages.decode_reply(fn("plane", payload)[0])
+                assert rep["ok"] is False and rep["error"]["code"] in messages.CLIENT_FAULT_CODES
         records, err = workers.run_stream_plan("plane", b'{"version": 1, "skill": "sk_x"}')
-        assert records is None and msg.decode_reply(err)["error"]["code"] == "not_found"
-        rep = msg.decode_reply(workers.run_plan("nowhere", msg.PlanRequest(skill="sk_x")
+        assert records is None and messages.decode_reply(err)["error"]["code"] == "not_found"
+        rep = messages.decode_reply(workers.run_plan("nowhere", messages.PlanRequest(skill="sk_x")
                                                 .encode())[0])
         assert rep["error"]["code"] == "not_found"
     finally:
@@ -252,7 +252,7 @@ def test_the_shipped_example_config_is_valid(tmp_path):
 
 def test_a_cached_skill_deleted_by_another_server_is_gone(catalog):
     """The per-thread read connection of SkillStore.exists sees another process's delete."""
-    rep = handlers.handle_fit(catalog, "paper_surface", msg.FitRequest(name="doomed"))
+    rep = handlers.handle_fit(catalog, "paper_surface", messages.FitRequest(name="doomed"))
     sid = rep["skill"]["id"]
     catalog.skill(sid)  # cached now, and the store's read connection open
     assert catalog.store.exists(sid)

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -23,9 +23,9 @@ def _catalog(db: str, **database: str) -> handlers.Catalog:
 def test_store_copy_sqlite_to_postgres_keeps_every_skill_bit_for_bit(tmp_path, postgres):
     sqlite = _catalog(str(tmp_path / "skills.sqlite"))
     for i, (amplitude, period) in enumerate([(0.2, 2.0), (0.15, 1.5), (0.1, 3.0)]):
-        demo = msg.Demonstration(builtin="figure8", dt=0.01, amplitude=amplitude,
+        demo = messages.Demonstration(builtin="figure8", dt=0.01, amplitude=amplitude,
                                  period=period)
-        handlers.handle_fit(sqlite, "plane", msg.FitRequest(demo=demo, name=f"s{i}"))
+        handlers.handle_fit(sqlite, "plane", messages.FitRequest(demo=demo, name=f"s{i}"))
     url = postgres.url(postgres.create_database("mig"))
     opts = postgres.options()
     cmd = [sys.executable, "-m", "meshdmp.apps.cli", "store", "copy", str(sqlite.store.url),
@@ -51,7 +51,7 @@ def test_store_copy_sqlite_to_postgres_keeps_every_skill_bit_for_bit(tmp_path, p
         assert before == after  # ids, names, times, rmse, hashes
         for rec in before:
             assert pg.store.get_text(rec.id) == sqlite.store.get_text(rec.id)
-            req = msg.PlanRequest(skill=rec.id, duration=1.0)
+            req = messages.PlanRequest(skill=rec.id, duration=1.0)
             a, b = handlers.plan(sqlite, "plane", req), handlers.plan(pg, "plane", req)
             for field in ("t", "positions", "velocities", "normals", "orientations"):
                 assert np.array_equal(getattr(a, field), getattr(b, field)), field

@@ -39,7 +39,7 @@ from meshdmp.client.client import Client
 from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.errors import ConfigError, MeshDMPError, NoServerError
 from meshdmp.protocol import keys
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import setpoints
 from meshdmp.protocol import tls
 from meshdmp.protocol.zconfig import make_config, open_session
 from meshdmp.server import acl, certificates
@@ -47,7 +47,7 @@ from meshdmp.server import acl, certificates
 MESH = "plane"
 #: the flipped byte: bit 0 of byte 5 of the first record's position x (a 2^-12 relative
 #: change: micrometres, well inside every plausibility check of the bridge)
-FLIP_OFFSET = sp.HEADER_SIZE + 24 + 5
+FLIP_OFFSET = setpoints.HEADER_SIZE + 24 + 5
 
 
 class Proxy:
@@ -104,11 +104,11 @@ class Proxy:
             return len(buf)
         at = buf.find(b"MDSP")
         while at >= 0:
-            if len(buf) < at + sp.HEADER_SIZE + sp.RECORD_SIZE:
+            if len(buf) < at + setpoints.HEADER_SIZE + setpoints.RECORD_SIZE:
                 return at  # keep the incomplete chunk until the rest arrives
             first_seq = struct.unpack_from("<Q", buf, at + 8)[0]
             if first_seq >= self.min_seq:
-                rec = slice(at + sp.HEADER_SIZE, at + sp.HEADER_SIZE + sp.RECORD_SIZE)
+                rec = slice(at + setpoints.HEADER_SIZE, at + setpoints.HEADER_SIZE + setpoints.RECORD_SIZE)
                 before = bytes(buf[rec])
                 buf[at + FLIP_OFFSET] ^= 0x01
                 self.flipped = (first_seq, before, bytes(buf[rec]))
@@ -250,14 +250,14 @@ def _stream_through(proxy: Proxy, proto: str, deployment: Path, op: Client, skil
     return out["report"], robot
 
 
-def _chunks(capture: bytes) -> list[sp.SetpointChunk]:
+def _chunks(capture: bytes) -> list[setpoints.SetpointChunk]:
     """Every complete set-point chunk in a plain capture (the TCP run's own oracle)."""
     out, at = [], capture.find(b"MDSP")
     while at >= 0:
         count = struct.unpack_from("<I", capture, at + 16)[0]
-        end = at + sp.HEADER_SIZE + count * sp.RECORD_SIZE
+        end = at + setpoints.HEADER_SIZE + count * setpoints.RECORD_SIZE
         try:
-            out.append(sp.decode_chunk(capture[at:end]))
+            out.append(setpoints.decode_chunk(capture[at:end]))
         except Exception:
             pass  # a chunk split by zenoh's framing (fragments): the others suffice
         at = capture.find(b"MDSP", at + 4)
@@ -284,7 +284,7 @@ def test_capture_over_tcp_holds_the_stream_and_over_tls_nothing_of_it(deployment
         assert needle in plain, needle
     assert len(records) >= 400, len(records)  # of the 501 sent (fragments aside)
     # over TLS: none of it (the stream is the same plan: deterministic records)
-    assert len(secret) > 501 * sp.RECORD_SIZE  # the stream did cross this link
+    assert len(secret) > 501 * setpoints.RECORD_SIZE  # the stream did cross this link
     for needle in (b"meshdmp", b"robot1", b"MDSP", b"setpoints", b"stream"):
         assert needle not in secret, needle
     positions = {r[24:48] for r in records}
@@ -303,8 +303,8 @@ def test_one_flipped_byte_over_tcp_is_played_by_the_bridge(deployment, server):
         proxy.close()
     assert proxy.flipped is not None, "no set-point chunk crossed the proxy"
     seq, before, after = proxy.flipped
-    original = np.frombuffer(before, sp.SETPOINT_DTYPE)[0]["position"]
-    altered = np.frombuffer(after, sp.SETPOINT_DTYPE)[0]["position"]
+    original = np.frombuffer(before, setpoints.SETPOINT_DTYPE)[0]["position"]
+    altered = np.frombuffer(after, setpoints.SETPOINT_DTYPE)[0]["position"]
     assert 0 < np.linalg.norm(altered - original) < 1e-3  # plausible: micrometres to 1 mm
     assert report.outcome == "completed" and report.rejected_total == 0, report.message
     sent = _sent_path(proxy.capture())  # recorded before the flip: what the server sent

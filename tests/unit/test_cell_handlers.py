@@ -9,7 +9,7 @@ import pytest
 
 from meshdmp import surfaces
 from meshdmp.errors import UnreachableError
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -29,17 +29,17 @@ def catalog(tmp_path_factory):
 
 def test_joint_speeds_refused_or_time_scaled(catalog):
     # the built-in figure-8 at 2 s a cycle: up to 0.39 m/s on the fender, A4 over 75 deg/s
-    skill = handlers.handle_fit(catalog, "fender", msg.FitRequest(
-        demo=msg.Demonstration(builtin="figure8", period=2.0, amplitude=0.09)))["skill"]["id"]
+    skill = handlers.handle_fit(catalog, "fender", messages.FitRequest(
+        demo=messages.Demonstration(builtin="figure8", period=2.0, amplitude=0.09)))["skill"]["id"]
     roomy = {"max_speed": 10.0, "max_angular_speed": 50.0, "max_jump": 0.02,
              "max_angle_jump": 0.2}
-    req = msg.PlanRequest.from_dict({"skill": skill, "duration": 4.0, "robot": "robot1",
+    req = messages.PlanRequest.from_dict({"skill": skill, "duration": 4.0, "robot": "robot1",
                                      "limits": roomy})
     with pytest.raises(UnreachableError) as e:
         handlers.plan(catalog, "fender", req)
     refused = e.value.report["refused"]
     assert refused["what"] == "speed" and refused["speed_fraction"] > 1.0
-    p = handlers.plan(catalog, "fender", msg.PlanRequest.from_dict(
+    p = handlers.plan(catalog, "fender", messages.PlanRequest.from_dict(
         {"skill": skill, "duration": 4.0, "robot": "robot1", "limits": roomy,
          "time_scaling": True}))
     scaling, cell = p.report["time_scaling"], p.report["cell"]

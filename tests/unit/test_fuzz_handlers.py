@@ -37,8 +37,8 @@ from hypothesis import strategies as st
 
 from meshdmp.client.bridge import Bridge, BridgeConfig
 from meshdmp.errors import ProtocolError
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 from meshdmp.client.robot import SimulatedImpedanceRobot
 from meshdmp.server import workers
 from meshdmp.server.config import ServerConfig, mesh_spec
@@ -56,11 +56,11 @@ SCALE = float(os.environ.get("MESHDMP_FUZZ_SCALE", "1"))
 MESH = "plane"
 
 #: kind -> request class (the decoder the server applies to that key's payloads)
-KINDS = {"meshes": msg.MeshesRequest, "skills_list": msg.SkillsListRequest,
-         "skill_get": msg.SkillGetRequest, "skill_delete": msg.SkillDeleteRequest,
-         "status": msg.Request, "stream_stop": msg.StreamStopRequest, "fit": msg.FitRequest,
-         "plan": msg.PlanRequest, "stream_start": msg.StreamStartRequest,
-         "warmup": msg.WarmupRequest}
+KINDS = {"meshes": messages.MeshesRequest, "skills_list": messages.SkillsListRequest,
+         "skill_get": messages.SkillGetRequest, "skill_delete": messages.SkillDeleteRequest,
+         "status": messages.Request, "stream_stop": messages.StreamStopRequest, "fit": messages.FitRequest,
+         "plan": messages.PlanRequest, "stream_start": messages.StreamStartRequest,
+         "warmup": messages.WarmupRequest}
 LIGHT = ("meshes", "skills_list", "skill_get", "skill_delete", "status")
 
 CASES: collections.Counter = collections.Counter()
@@ -95,13 +95,13 @@ class Service:
         self.server = Server(self.config)  # not started: no session, no processes
         self.server.store = SkillStore(db)
         self.server.mesh_infos = {MESH: workers._catalog().mesh(MESH).info()}
-        fit = json.loads(workers.run_fit(MESH, msg.FitRequest(
-            demo=msg.Demonstration(builtin="figure8", period=1.0, dt=0.01),
+        fit = json.loads(workers.run_fit(MESH, messages.FitRequest(
+            demo=messages.Demonstration(builtin="figure8", period=1.0, dt=0.01),
             n_basis=5).encode())[0])
         assert fit["ok"], fit
         self.skill = fit["skill"]["id"]
-        self.keep = json.loads(workers.run_fit(MESH, msg.FitRequest(
-            demo=msg.Demonstration(builtin="figure8", period=1.0, dt=0.01)).encode())[0])
+        self.keep = json.loads(workers.run_fit(MESH, messages.FitRequest(
+            demo=messages.Demonstration(builtin="figure8", period=1.0, dt=0.01)).encode())[0])
 
     def close(self) -> None:
         workers._CATALOG, workers._INIT_ERROR, workers._STREAM_DEFAULTS = self.saved
@@ -114,15 +114,15 @@ class Service:
             try:
                 rep = self.server._light(kind, MESH, payload, None)
             except Exception as exc:  # what Server._handle does
-                rep = msg.error_reply_for(self.server.id, exc)
-            return [msg.encode(rep)]
+                rep = messages.error_reply_for(self.server.id, exc)
+            return [messages.encode(rep)]
         if kind == "stream_stop":  # the stop itself needs the streamer: decode only
             try:
-                msg.StreamStopRequest.decode(payload)
-                rep = msg.ok_reply(self.server.id, stopped=[])
+                messages.StreamStopRequest.decode(payload)
+                rep = messages.ok_reply(self.server.id, stopped=[])
             except Exception as exc:
-                rep = msg.error_reply_for(self.server.id, exc)
-            return [msg.encode(rep)]
+                rep = messages.error_reply_for(self.server.id, exc)
+            return [messages.encode(rep)]
         if kind == "fit":
             return workers.run_fit(MESH, payload)
         if kind == "plan":
@@ -136,10 +136,10 @@ class Service:
         from meshdmp.server.streaming import make_header
 
         header = make_header(records, meta, meta["stream_id"] or "fuzz", self.server.id)
-        sp.decode_control(header.encode())
+        setpoints.decode_control(header.encode())
         for s in range(0, len(records), header.chunk_size):
-            sp.decode_chunk(sp.encode_chunk(records[s:s + header.chunk_size]))
-        return [msg.encode(msg.ok_reply(self.server.id, n=len(records)))]
+            setpoints.decode_chunk(setpoints.encode_chunk(records[s:s + header.chunk_size]))
+        return [messages.encode(messages.ok_reply(self.server.id, n=len(records)))]
 
     def check(self, kind: str, payload: bytes | str) -> list[dict[str, Any]]:
         """Run one case under the deadline; assert every reply is structured."""
@@ -158,14 +158,14 @@ class Service:
         SPENT[kind] += elapsed
         CASES[kind] += 1
         assert raw, f"{kind}: no reply"
-        replies = [msg.decode_reply(r) for r in raw]  # structured: version 1, ok, error
+        replies = [messages.decode_reply(r) for r in raw]  # structured: version 1, ok, error
         for rep in replies:
             if rep["ok"]:
                 CODES["ok"] += 1
                 continue
             code = rep["error"]["code"]
             CODES[code] += 1
-            assert code in msg.ERROR_CODES and code != msg.INTERNAL, (kind, payload[:300], rep)
+            assert code in messages.ERROR_CODES and code != messages.INTERNAL, (kind, payload[:300], rep)
             assert rep["error"]["message"].strip(), rep
         return replies
 
@@ -203,7 +203,7 @@ def render(obj: Any) -> str:
 
 
 ROWS = {n: Raw("[" + ",".join(["[0.0,0.0,0.0]"] * n) + "]")
-        for n in (msg.MAX_PATH_POINTS + 1, msg.MAX_DEMO_SAMPLES + 1)}
+        for n in (messages.MAX_PATH_POINTS + 1, messages.MAX_DEMO_SAMPLES + 1)}
 TOKENS = [Raw("NaN"), Raw("-Infinity"), Raw("Infinity"), Raw("1e999"), Raw("-1e999"),
           Raw("1" + "0" * 400), Raw("-" + "9" * 400), Raw("1" * 5000), Raw("1e-400"),
           Raw("[" * 50_000), Raw("[" * 3000 + "]" * 3000), *ROWS.values(),
@@ -390,56 +390,56 @@ def test_mutated_valid_requests(service, kind, seed):
 
 
 def test_oversized_payloads_and_huge_arrays(service):
-    limits = {"fit": msg.MAX_FIT_REQUEST_BYTES, "plan": msg.MAX_PLAN_REQUEST_BYTES,
-              "stream_start": msg.MAX_PLAN_REQUEST_BYTES, "warmup": msg.MAX_PLAN_REQUEST_BYTES}
+    limits = {"fit": messages.MAX_FIT_REQUEST_BYTES, "plan": messages.MAX_PLAN_REQUEST_BYTES,
+              "stream_start": messages.MAX_PLAN_REQUEST_BYTES, "warmup": messages.MAX_PLAN_REQUEST_BYTES}
     goods = good_requests(service.skill)
     for kind in KINDS:
-        limit = limits.get(kind, msg.MAX_SMALL_REQUEST_BYTES)
+        limit = limits.get(kind, messages.MAX_SMALL_REQUEST_BYTES)
         good = render(goods[kind][0])
         over = good[:-1] + " " * (limit + 1 - len(good)) + "}"
         (rep,) = service.check(kind, over)
-        assert rep["error"]["code"] == msg.TOO_LARGE, rep
+        assert rep["error"]["code"] == messages.TOO_LARGE, rep
         service.check(kind, b"{" * (limit + 1))
         service.check(kind, good[:-1] + ',"junk":' + render(Raw("[" * 100_000)) + "}")
-    huge = ROWS[msg.MAX_DEMO_SAMPLES + 1]
-    t_huge = Raw("[" + ",".join(f"{i * 0.001:.3f}" for i in range(msg.MAX_DEMO_SAMPLES + 1))
+    huge = ROWS[messages.MAX_DEMO_SAMPLES + 1]
+    t_huge = Raw("[" + ",".join(f"{i * 0.001:.3f}" for i in range(messages.MAX_DEMO_SAMPLES + 1))
                  + "]")
     for payload, code in [
-        ({"version": 1, "demo": {"t": t_huge, "positions": huge}}, msg.TOO_LARGE),
-        ({"version": 1, "centres": ROWS[msg.MAX_PATH_POINTS + 1]}, msg.TOO_LARGE),
-        ({"version": 1, "path": ROWS[msg.MAX_PATH_POINTS + 1]}, msg.TOO_LARGE),
+        ({"version": 1, "demo": {"t": t_huge, "positions": huge}}, messages.TOO_LARGE),
+        ({"version": 1, "centres": ROWS[messages.MAX_PATH_POINTS + 1]}, messages.TOO_LARGE),
+        ({"version": 1, "path": ROWS[messages.MAX_PATH_POINTS + 1]}, messages.TOO_LARGE),
         ({"version": 1, "path": [[0.0, 0.0, 0.0], [1.9, 0.0, 0.0]], "spacing": 1e-9},
-         msg.TOO_LARGE),
+         messages.TOO_LARGE),
     ]:
         kind = "fit" if "demo" in payload else "warmup"
         (rep,) = service.check(kind, render(payload))
         assert rep["error"]["code"] == code, rep
     for kind in ("plan", "stream_start"):
         obj = dict(goods[kind][0], centre_path={"t": Raw("[" + ",".join(
-            str(i) for i in range(msg.MAX_PATH_POINTS + 1)) + "]"),
-            "points": ROWS[msg.MAX_PATH_POINTS + 1]})
+            str(i) for i in range(messages.MAX_PATH_POINTS + 1)) + "]"),
+            "points": ROWS[messages.MAX_PATH_POINTS + 1]})
         (rep,) = service.check(kind, render(obj))
-        assert rep["error"]["code"] == msg.TOO_LARGE, rep
+        assert rep["error"]["code"] == messages.TOO_LARGE, rep
         for duration, dt in ((599.0, 0.001), (1e308, 0.1), (600.0, 1e-4), (601.0, 0.1)):
             fields = {"duration": duration} if kind == "stream_start" else \
                 {"duration": duration, "dt": dt}
             if kind == "stream_start" and duration == 599.0:
                 fields["rate_hz"] = 1002.0  # 600,199 set-points
             (rep,) = service.check(kind, render({**goods[kind][1], **fields}))
-            assert rep["error"]["code"] in (msg.TOO_LARGE, msg.BAD_REQUEST), rep
+            assert rep["error"]["code"] in (messages.TOO_LARGE, messages.BAD_REQUEST), rep
 
 
 # -- stream decoders and the bridge's ingest --------------------------------------------------
 
 def _records(n: int, first: int = 0) -> np.ndarray:
-    return sp.setpoint_records(first, np.arange(n) * 1_000_000, np.zeros((n, 3)),
+    return setpoints.setpoint_records(first, np.arange(n) * 1_000_000, np.zeros((n, 3)),
                                np.tile([0, 0, 0, 1.0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)),
                                np.zeros((n, 3)), last=True)
 
 
-CHUNK = sp.encode_chunk(_records(4, 7))
-HEADER = sp.StreamHeader("fz", 1000.0, 4, 11, 1, MESH, "sk_1").encode()
-END = sp.StreamEnd(10, "completed", "").encode()
+CHUNK = setpoints.encode_chunk(_records(4, 7))
+HEADER = setpoints.StreamHeader("fz", 1000.0, 4, 11, 1, MESH, "sk_1").encode()
+END = setpoints.StreamEnd(10, "completed", "").encode()
 
 
 def _decode_or_refuse(fn, payload) -> bool:
@@ -467,11 +467,11 @@ def test_chunk_headers_and_records(magic, version, flags, first, count, size, cu
     rec[field][2] = value
     rec[int_field][1] = int_value
     body = rec.tobytes()
-    payload = sp.CHUNK_HEADER.pack(magic, version, flags, first, count, size, 123) + body
+    payload = setpoints.CHUNK_HEADER.pack(magic, version, flags, first, count, size, 123) + body
     payload = payload[:len(payload) + cut] if cut < 0 else payload + b"\x00" * cut
-    if _decode_or_refuse(sp.decode_chunk, payload):
-        chunk = sp.decode_chunk(payload)
-        assert np.isfinite(chunk.positions).all() and 1 <= chunk.count <= sp.MAX_CHUNK_RECORDS
+    if _decode_or_refuse(setpoints.decode_chunk, payload):
+        chunk = setpoints.decode_chunk(payload)
+        assert np.isfinite(chunk.positions).all() and 1 <= chunk.count <= setpoints.MAX_CHUNK_RECORDS
 
 
 @fuzz(800)
@@ -486,8 +486,8 @@ def test_control_messages(base, data):
     payload = render(obj).encode()
     if data.draw(st.booleans()):
         payload = payload[:data.draw(st.integers(0, len(payload)))]
-    _decode_or_refuse(sp.decode_control, payload)
-    _decode_or_refuse(msg.decode_reply, payload)
+    _decode_or_refuse(setpoints.decode_control, payload)
+    _decode_or_refuse(messages.decode_reply, payload)
 
 
 @fuzz(600)

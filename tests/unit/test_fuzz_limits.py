@@ -16,13 +16,13 @@ import pytest
 
 from meshdmp.errors import ProtocolError
 from meshdmp.protocol import codec
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 
 README = Path(__file__).resolve().parents[2] / "protocol" / "README.md"
-SMALL = (msg.MeshesRequest, msg.GeometryRequest, msg.SkillsListRequest, msg.SkillGetRequest,
-         msg.SkillDeleteRequest, msg.StreamStopRequest, msg.Request)
-PLAN_LIKE = (msg.PlanRequest, msg.StreamStartRequest, msg.WarmupRequest)
+SMALL = (messages.MeshesRequest, messages.GeometryRequest, messages.SkillsListRequest, messages.SkillGetRequest,
+         messages.SkillDeleteRequest, messages.StreamStopRequest, messages.Request)
+PLAN_LIKE = (messages.PlanRequest, messages.StreamStartRequest, messages.WarmupRequest)
 
 
 def readme_limits() -> dict[str, tuple[str, str]]:
@@ -42,7 +42,7 @@ def refused(decode, payload) -> str | None:
     try:
         decode(payload)
     except ProtocolError as exc:
-        return msg.error_code(exc)
+        return messages.error_code(exc)
     return None
 
 
@@ -58,37 +58,37 @@ def _demo(n: int) -> dict:
 
 
 def check_small_payloads(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_SMALL_REQUEST_BYTES // 1024} KiB"
+    assert limit == f"{messages.MAX_SMALL_REQUEST_BYTES // 1024} KiB"
     for cls in SMALL:
-        obj = {"version": 1, **({"skill": "sk_1"} if issubclass(cls, msg.SkillRequest) else {})}
-        assert refused(cls.decode, padded(obj, msg.MAX_SMALL_REQUEST_BYTES)) is None, cls
-        assert refused(cls.decode, padded(obj, msg.MAX_SMALL_REQUEST_BYTES + 1)) == code, cls
+        obj = {"version": 1, **({"skill": "sk_1"} if issubclass(cls, messages.SkillRequest) else {})}
+        assert refused(cls.decode, padded(obj, messages.MAX_SMALL_REQUEST_BYTES)) is None, cls
+        assert refused(cls.decode, padded(obj, messages.MAX_SMALL_REQUEST_BYTES + 1)) == code, cls
 
 
 def check_fit_payload(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_FIT_REQUEST_BYTES // 2**20} MiB"
+    assert limit == f"{messages.MAX_FIT_REQUEST_BYTES // 2**20} MiB"
     obj = {"version": 1, "demo": {"builtin": "figure8"}}
-    assert refused(msg.FitRequest.decode, padded(obj, msg.MAX_FIT_REQUEST_BYTES)) is None
-    assert refused(msg.FitRequest.decode, padded(obj, msg.MAX_FIT_REQUEST_BYTES + 1)) == code
+    assert refused(messages.FitRequest.decode, padded(obj, messages.MAX_FIT_REQUEST_BYTES)) is None
+    assert refused(messages.FitRequest.decode, padded(obj, messages.MAX_FIT_REQUEST_BYTES + 1)) == code
 
 
 def check_plan_payloads(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_PLAN_REQUEST_BYTES // 2**20} MiB"
+    assert limit == f"{messages.MAX_PLAN_REQUEST_BYTES // 2**20} MiB"
     for cls in PLAN_LIKE:
-        obj = {"version": 1, **({"centres": [[0.0, 0.0, 0.0]]} if cls is msg.WarmupRequest
+        obj = {"version": 1, **({"centres": [[0.0, 0.0, 0.0]]} if cls is messages.WarmupRequest
                                 else {"skill": "sk_1"})}
-        assert refused(cls.decode, padded(obj, msg.MAX_PLAN_REQUEST_BYTES)) is None, cls
-        assert refused(cls.decode, padded(obj, msg.MAX_PLAN_REQUEST_BYTES + 1)) == code, cls
+        assert refused(cls.decode, padded(obj, messages.MAX_PLAN_REQUEST_BYTES)) is None, cls
+        assert refused(cls.decode, padded(obj, messages.MAX_PLAN_REQUEST_BYTES + 1)) == code, cls
 
 
 def check_demo_samples(limit: str, code: str) -> None:
-    assert limit == f"{msg.MIN_DEMO_SAMPLES} .. {msg.MAX_DEMO_SAMPLES:,}"
+    assert limit == f"{messages.MIN_DEMO_SAMPLES} .. {messages.MAX_DEMO_SAMPLES:,}"
     low, high = code.split(" / ")
-    fit = msg.FitRequest.decode
-    assert refused(fit, json.dumps(_demo(msg.MIN_DEMO_SAMPLES - 1))) == low
-    assert refused(fit, json.dumps(_demo(msg.MIN_DEMO_SAMPLES))) is None
-    assert refused(fit, json.dumps(_demo(msg.MAX_DEMO_SAMPLES))) is None
-    assert refused(fit, json.dumps(_demo(msg.MAX_DEMO_SAMPLES + 1))) == high
+    fit = messages.FitRequest.decode
+    assert refused(fit, json.dumps(_demo(messages.MIN_DEMO_SAMPLES - 1))) == low
+    assert refused(fit, json.dumps(_demo(messages.MIN_DEMO_SAMPLES))) is None
+    assert refused(fit, json.dumps(_demo(messages.MAX_DEMO_SAMPLES))) is None
+    assert refused(fit, json.dumps(_demo(messages.MAX_DEMO_SAMPLES + 1))) == high
     builtin = {"version": 1, "demo": {"builtin": "figure8", "dt": 0.001}}
     for period, expected in ((0.009, low), (100.0, None), (100.002, high)):
         builtin["demo"]["period"] = period
@@ -96,77 +96,77 @@ def check_demo_samples(limit: str, code: str) -> None:
 
 
 def check_path_points(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_PATH_POINTS:,}" == f"{msg.MAX_WARM_CENTRES:,}"
-    for n, expected in ((msg.MAX_PATH_POINTS, None), (msg.MAX_PATH_POINTS + 1, code)):
+    assert limit == f"{messages.MAX_PATH_POINTS:,}" == f"{messages.MAX_WARM_CENTRES:,}"
+    for n, expected in ((messages.MAX_PATH_POINTS, None), (messages.MAX_PATH_POINTS + 1, code)):
         rows = [[0.0, 0.0, 0.0]] * n
         path = {"t": list(range(n)), "points": rows}
-        for cls in (msg.PlanRequest, msg.StreamStartRequest):
+        for cls in (messages.PlanRequest, messages.StreamStartRequest):
             obj = {"version": 1, "skill": "sk_1", "centre_path": path}
             assert refused(cls.decode, json.dumps(obj)) == expected, (cls, n)
         for field in ("centres", "path"):
             obj = {"version": 1, field: rows}
-            assert refused(msg.WarmupRequest.decode, json.dumps(obj)) == expected, (field, n)
+            assert refused(messages.WarmupRequest.decode, json.dumps(obj)) == expected, (field, n)
 
 
 def check_plan_samples(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_PLAN_SAMPLES:,}"
+    assert limit == f"{messages.MAX_PLAN_SAMPLES:,}"
     dt = 0.001
-    at = (msg.MAX_PLAN_SAMPLES - 1) * dt
+    at = (messages.MAX_PLAN_SAMPLES - 1) * dt
     for duration, expected in ((at, None), (at + dt, code)):
         obj = {"version": 1, "skill": "sk_1", "duration": duration, "dt": dt}
-        assert refused(msg.PlanRequest.decode, json.dumps(obj)) == expected, duration
+        assert refused(messages.PlanRequest.decode, json.dumps(obj)) == expected, duration
 
 
 def check_stream_setpoints(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_STREAM_SETPOINTS:,}"
+    assert limit == f"{messages.MAX_STREAM_SETPOINTS:,}"
     rate = 1001.0  # 600,000 set-points inside the 600 s duration limit
-    at = (msg.MAX_STREAM_SETPOINTS - 1) / rate
+    at = (messages.MAX_STREAM_SETPOINTS - 1) / rate
     for duration, expected in ((at, None), (at + 1.0 / rate, code)):
         obj = {"version": 1, "skill": "sk_1", "duration": duration, "rate_hz": rate}
-        assert refused(msg.StreamStartRequest.decode, json.dumps(obj)) == expected, duration
+        assert refused(messages.StreamStartRequest.decode, json.dumps(obj)) == expected, duration
 
 
 def check_duration(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_DURATION_S:g} s"
-    for duration, expected in ((msg.MAX_DURATION_S, None), (msg.MAX_DURATION_S + 1e-3, code)):
+    assert limit == f"{messages.MAX_DURATION_S:g} s"
+    for duration, expected in ((messages.MAX_DURATION_S, None), (messages.MAX_DURATION_S + 1e-3, code)):
         obj = {"version": 1, "skill": "sk_1", "duration": duration, "dt": 0.1}
-        assert refused(msg.PlanRequest.decode, json.dumps(obj)) == expected
+        assert refused(messages.PlanRequest.decode, json.dumps(obj)) == expected
         obj = {"version": 1, "skill": "sk_1", "duration": duration, "rate_hz": 10.0}
-        assert refused(msg.StreamStartRequest.decode, json.dumps(obj)) == expected
+        assert refused(messages.StreamStartRequest.decode, json.dumps(obj)) == expected
 
 
 def _chunk(n: int) -> bytes:
-    rec = sp.setpoint_records(0, np.arange(n) * 1000, np.zeros((n, 3)),
+    rec = setpoints.setpoint_records(0, np.arange(n) * 1000, np.zeros((n, 3)),
                               np.tile([0, 0, 0, 1.0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)),
                               np.zeros((n, 3)), last=True)
-    return sp.encode_chunk(rec)
+    return setpoints.encode_chunk(rec)
 
 
 def check_chunk_records(limit: str, code: str) -> None:
-    assert limit == f"1..{sp.MAX_CHUNK_RECORDS}" and code == "decoder refuses"
-    assert sp.decode_chunk(_chunk(sp.MAX_CHUNK_RECORDS)).count == sp.MAX_CHUNK_RECORDS
-    assert sp.decode_chunk(_chunk(1)).count == 1
+    assert limit == f"1..{setpoints.MAX_CHUNK_RECORDS}" and code == "decoder refuses"
+    assert setpoints.decode_chunk(_chunk(setpoints.MAX_CHUNK_RECORDS)).count == setpoints.MAX_CHUNK_RECORDS
+    assert setpoints.decode_chunk(_chunk(1)).count == 1
     over = bytearray(_chunk(1))
-    for count in (0, sp.MAX_CHUNK_RECORDS + 1):
-        struct_fields = list(sp.CHUNK_HEADER.unpack_from(over, 0))
+    for count in (0, setpoints.MAX_CHUNK_RECORDS + 1):
+        struct_fields = list(setpoints.CHUNK_HEADER.unpack_from(over, 0))
         struct_fields[4] = count
-        payload = sp.CHUNK_HEADER.pack(*struct_fields) + bytes(over[32:]) * max(count, 1)
+        payload = setpoints.CHUNK_HEADER.pack(*struct_fields) + bytes(over[32:]) * max(count, 1)
         with pytest.raises(ProtocolError, match="count"):
-            sp.decode_chunk(payload)
+            setpoints.decode_chunk(payload)
 
 
 def check_control_message(limit: str, code: str) -> None:
-    assert limit == f"{sp.MAX_CONTROL_BYTES // 1024} KiB" and code == "decoder refuses"
-    obj = json.loads(sp.StreamEnd(3, "completed", "").encode())
-    assert refused(sp.decode_control, padded(obj, sp.MAX_CONTROL_BYTES)) is None
-    assert refused(sp.decode_control, padded(obj, sp.MAX_CONTROL_BYTES + 1)) is not None
+    assert limit == f"{setpoints.MAX_CONTROL_BYTES // 1024} KiB" and code == "decoder refuses"
+    obj = json.loads(setpoints.StreamEnd(3, "completed", "").encode())
+    assert refused(setpoints.decode_control, padded(obj, setpoints.MAX_CONTROL_BYTES)) is None
+    assert refused(setpoints.decode_control, padded(obj, setpoints.MAX_CONTROL_BYTES + 1)) is not None
 
 
 def check_names(limit: str, code: str) -> None:
-    assert limit == f"{msg.MAX_NAME_LEN} characters"
-    for n, expected in ((msg.MAX_NAME_LEN, None), (msg.MAX_NAME_LEN + 1, code)):
+    assert limit == f"{messages.MAX_NAME_LEN} characters"
+    for n, expected in ((messages.MAX_NAME_LEN, None), (messages.MAX_NAME_LEN + 1, code)):
         obj = {"version": 1, "name": "n" * n, "demo": {"builtin": "figure8"}}
-        assert refused(msg.FitRequest.decode, json.dumps(obj)) == expected
+        assert refused(messages.FitRequest.decode, json.dumps(obj)) == expected
 
 
 def check_coordinates(limit: str, code: str) -> None:
@@ -174,13 +174,13 @@ def check_coordinates(limit: str, code: str) -> None:
     for x, expected in ((codec.MAX_ABS_VALUE, None), (codec.MAX_ABS_VALUE * 1.0001, code),
                         (-1e308, code), (10**400, code)):
         p = [0.0, x, 0.0]
-        for obj, cls in (({"skill": "sk_1", "start": p}, msg.PlanRequest),
-                         ({"skill": "sk_1", "centre": p}, msg.StreamStartRequest),
-                         ({"centres": [p]}, msg.WarmupRequest),
-                         ({"demo": {"builtin": "figure8", "centre": p}}, msg.FitRequest)):
+        for obj, cls in (({"skill": "sk_1", "start": p}, messages.PlanRequest),
+                         ({"skill": "sk_1", "centre": p}, messages.StreamStartRequest),
+                         ({"centres": [p]}, messages.WarmupRequest),
+                         ({"demo": {"builtin": "figure8", "centre": p}}, messages.FitRequest)):
             assert refused(cls.decode, json.dumps({"version": 1, **obj})) == expected, (cls, x)
     t = {"version": 1, "demo": {"t": [0.0] * 9 + [2e6], "positions": [[0.0, 0.0, 0.0]] * 10}}
-    assert refused(msg.FitRequest.decode, json.dumps(t)) == code
+    assert refused(messages.FitRequest.decode, json.dumps(t)) == code
 
 
 CHECKS = {

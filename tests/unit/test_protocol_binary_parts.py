@@ -11,8 +11,8 @@ import pytest
 
 from meshdmp import surfaces
 from meshdmp.errors import ProtocolError, UnsupportedVersionError
-from meshdmp.protocol import binary_parts as bp
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import binary_parts
+from meshdmp.protocol import messages
 from meshdmp.server import handlers, workers
 from meshdmp.server.config import ServerConfig, mesh_spec
 
@@ -31,9 +31,9 @@ def _samples(n, rng, *, orientations=True, centres=False):
 def test_plan_parts_round_trip_in_any_order(orientations, centres):
     rng = np.random.default_rng(2235)
     s = _samples(2501, rng, orientations=orientations, centres=centres)
-    blobs = bp.encode_plan_parts(**s, part_samples=1000)
+    blobs = binary_parts.encode_plan_parts(**s, part_samples=1000)
     assert [len(b) for b in blobs] == [32 + 144 * c for c in (1000, 1000, 501)]
-    a = bp.assemble_plan([bp.decode_plan_part(b) for b in reversed(blobs)])
+    a = binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in reversed(blobs)])
     for name in ("t", "positions", "normals", "velocities", "hit_boundary"):
         assert np.array_equal(getattr(a, name), s[name]), name
     assert (a.orientations is None) == (not orientations)
@@ -46,39 +46,39 @@ def test_plan_parts_round_trip_in_any_order(orientations, centres):
 
 def test_plan_parts_refuse_what_does_not_fit():
     rng = np.random.default_rng(1)
-    blobs = bp.encode_plan_parts(**_samples(30, rng), part_samples=10)
+    blobs = binary_parts.encode_plan_parts(**_samples(30, rng), part_samples=10)
     with pytest.raises(ProtocolError, match="magic"):
-        bp.decode_plan_part(b"MDSP" + blobs[0][4:])
+        binary_parts.decode_plan_part(b"MDSP" + blobs[0][4:])
     with pytest.raises(UnsupportedVersionError, match="version"):
-        bp.decode_plan_part(blobs[0][:4] + struct.pack("<H", 2) + blobs[0][6:])
+        binary_parts.decode_plan_part(blobs[0][:4] + struct.pack("<H", 2) + blobs[0][6:])
     with pytest.raises(ProtocolError, match="needs"):
-        bp.decode_plan_part(blobs[0][:-1])
+        binary_parts.decode_plan_part(blobs[0][:-1])
     with pytest.raises(ProtocolError, match="shorter"):
-        bp.decode_plan_part(blobs[0][:20])
+        binary_parts.decode_plan_part(blobs[0][:20])
     with pytest.raises(ProtocolError, match="join up"):
-        bp.assemble_plan([bp.decode_plan_part(b) for b in (blobs[0], blobs[2])])
+        binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in (blobs[0], blobs[2])])
     with pytest.raises(ProtocolError, match="join up"):
-        bp.assemble_plan([bp.decode_plan_part(b) for b in (blobs[0], blobs[0], blobs[1])])
+        binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in (blobs[0], blobs[0], blobs[1])])
     with pytest.raises(ProtocolError, match="shape"):
-        bp.encode_plan_parts(np.zeros(3), np.zeros((3, 2)), None, np.zeros((3, 3)),
+        binary_parts.encode_plan_parts(np.zeros(3), np.zeros((3, 2)), None, np.zeros((3, 3)),
                              np.zeros((3, 3)), np.zeros(3, bool))
 
 
 def test_geometry_round_trip_and_hash():
     mesh = surfaces.builtin("plane")
-    payload = bp.encode_geometry(mesh.vertices, mesh.faces)
-    V, F, digest = bp.decode_geometry(payload)
+    payload = binary_parts.encode_geometry(mesh.vertices, mesh.faces)
+    V, F, digest = binary_parts.decode_geometry(payload)
     assert np.array_equal(V, mesh.vertices) and np.array_equal(F, mesh.faces)
-    assert digest == bp.mesh_hash(mesh.vertices, mesh.faces)
+    assert digest == binary_parts.mesh_hash(mesh.vertices, mesh.faces)
     moved = mesh.vertices.copy()
     moved[0, 2] += 1e-12  # any change of the part changes its hash
-    assert bp.mesh_hash(moved, mesh.faces) != digest
+    assert binary_parts.mesh_hash(moved, mesh.faces) != digest
     with pytest.raises(ProtocolError, match="need"):
-        bp.decode_geometry(payload[:-4])
+        binary_parts.decode_geometry(payload[:-4])
     bad = bytearray(payload)
     bad[-4:] = struct.pack("<I", len(V))  # a face index past the vertices
     with pytest.raises(ProtocolError, match="face index"):
-        bp.decode_geometry(bytes(bad))
+        binary_parts.decode_geometry(bytes(bad))
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def catalog(tmp_path_factory):
 
 @pytest.mark.parametrize("moving", [False, True])
 def test_binary_plan_reply_equals_the_json_reply_bit_for_bit(catalog, moving):
-    skill = handlers.handle_fit(catalog, "plane", msg.FitRequest())["skill"]["id"]
+    skill = handlers.handle_fit(catalog, "plane", messages.FitRequest())["skill"]["id"]
     centre = catalog.mesh("plane").mesh.vertices.mean(axis=0)
     extra = {"centre_path": {"t": [0.0, 1.0], "points": [centre.tolist(),
                                                         (centre + [0.05, 0, 0]).tolist()]}} \
@@ -103,7 +103,7 @@ def test_binary_plan_reply_equals_the_json_reply_bit_for_bit(catalog, moving):
     assert head["encoding"] == "binary" and head["parts"] == len(blobs) == 1
     parts = [json.loads(p) for p in json_parts]
     assert len(parts) == 2 and head["n"] == parts[0]["n"] == 2501
-    a = bp.assemble_plan([bp.decode_plan_part(b) for b in blobs])
+    a = binary_parts.assemble_plan([binary_parts.decode_plan_part(b) for b in blobs])
     for name, attr in (("t", "t"), ("positions", "positions"), ("velocities", "velocities"),
                        ("normals", "normals"), ("orientations", "orientations"),
                        ("hit_boundary", "hit_boundary"), ("centres", "centres")):
@@ -127,8 +127,8 @@ def workers_plan(catalog, request):
 
 
 def test_geometry_handler_and_the_meshes_hash(catalog):
-    head, body = handlers.handle_geometry(catalog, "plane", msg.GeometryRequest())
-    V, F, digest = bp.decode_geometry(body)
+    head, body = handlers.handle_geometry(catalog, "plane", messages.GeometryRequest())
+    V, F, digest = binary_parts.decode_geometry(body)
     entry = catalog.mesh("plane")
     assert head["hash"] == digest == entry.info()["hash"]
     assert head["units"] == "m" and head["n_vertices"] == len(V) == len(entry.mesh.vertices)
@@ -141,9 +141,9 @@ def test_the_client_recognises_a_server_that_predates_the_encoding_field():
     from meshdmp.client.client import _refused_field
 
     with pytest.raises(ProtocolError) as refused:
-        msg.StreamStartRequest.decode(b'{"version": 1, "skill": "sk_a", "encoding": "binary"}')
-    reply = msg.error_reply_for("old-server", refused.value)
+        messages.StreamStartRequest.decode(b'{"version": 1, "skill": "sk_a", "encoding": "binary"}')
+    reply = messages.error_reply_for("old-server", refused.value)
     assert _refused_field(reply, "encoding")
     assert not _refused_field(reply, "duration")
-    assert not _refused_field(msg.error_reply("s", msg.INVALID, "unknown field `encoding`"),
+    assert not _refused_field(messages.error_reply("s", messages.INVALID, "unknown field `encoding`"),
                               "encoding")

@@ -10,21 +10,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from meshdmp.errors import ProtocolError
-from meshdmp.protocol import messages as msg
-from meshdmp.protocol import setpoints as sp
+from meshdmp.protocol import messages
+from meshdmp.protocol import setpoints
 
-REQUEST_TYPES = [msg.MeshesRequest, msg.SkillsListRequest, msg.SkillGetRequest,
-                 msg.SkillDeleteRequest, msg.StreamStopRequest, msg.FitRequest, msg.PlanRequest,
-                 msg.StreamStartRequest, msg.WarmupRequest]
+REQUEST_TYPES = [messages.MeshesRequest, messages.SkillsListRequest, messages.SkillGetRequest,
+                 messages.SkillDeleteRequest, messages.StreamStopRequest, messages.FitRequest, messages.PlanRequest,
+                 messages.StreamStartRequest, messages.WarmupRequest]
 
 GOOD = [
-    msg.FitRequest(demo=msg.Demonstration(t=np.arange(12) * 0.1,
+    messages.FitRequest(demo=messages.Demonstration(t=np.arange(12) * 0.1,
                                           positions=np.arange(36.0).reshape(12, 3))).encode(),
-    msg.PlanRequest(skill="sk_1", start=np.zeros(3), duration=2.0).encode(),
-    msg.StreamStartRequest(skill="sk_1", centre_path=msg.CentrePath(
+    messages.PlanRequest(skill="sk_1", start=np.zeros(3), duration=2.0).encode(),
+    messages.StreamStartRequest(skill="sk_1", centre_path=messages.CentrePath(
         t=np.array([0.0, 1.0]), points=np.zeros((2, 3)))).encode(),
-    msg.WarmupRequest(centres=np.ones((2, 3))).encode(),
-    sp.StreamHeader("s", 1000.0, 10, 5, 0, "m", "sk").encode(),
+    messages.WarmupRequest(centres=np.ones((2, 3))).encode(),
+    setpoints.StreamHeader("s", 1000.0, 10, 5, 0, "m", "sk").encode(),
 ]
 
 json_values = st.recursive(
@@ -51,9 +51,9 @@ def _decodes_or_refuses(fn, payload):
 @given(st.binary(max_size=300), st.sampled_from(REQUEST_TYPES))
 def test_random_bytes(payload, cls):
     _decodes_or_refuses(cls.decode, payload)
-    _decodes_or_refuses(sp.decode_control, payload)
-    _decodes_or_refuses(sp.decode_chunk, payload)
-    _decodes_or_refuses(msg.decode_reply, payload)
+    _decodes_or_refuses(setpoints.decode_control, payload)
+    _decodes_or_refuses(setpoints.decode_chunk, payload)
+    _decodes_or_refuses(messages.decode_reply, payload)
 
 
 @settings(max_examples=250, deadline=None)
@@ -79,10 +79,10 @@ def test_mutated_valid_payloads(good, data):
     payload = json.dumps(obj).encode()
     for cls in REQUEST_TYPES:
         _decodes_or_refuses(cls.decode, payload)
-    _decodes_or_refuses(sp.decode_control, payload)
+    _decodes_or_refuses(setpoints.decode_control, payload)
 
 
-CHUNK = sp.encode_chunk(sp.setpoint_records(
+CHUNK = setpoints.encode_chunk(setpoints.setpoint_records(
     5, np.arange(3) * 1_000_000, np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (3, 1)),
     np.tile([0, 0, 1.0], (3, 1)), np.zeros((3, 3)), last=True))
 
@@ -96,10 +96,10 @@ def test_mutated_chunks(flips, cut):
         buf[i] = b
     for payload in (bytes(buf), bytes(buf[:cut])):
         try:
-            chunk = sp.decode_chunk(payload)
+            chunk = setpoints.decode_chunk(payload)
         except ProtocolError:
             continue
         assert chunk.count >= 1 and np.isfinite(chunk.positions).all()
-        assert sp.decode_chunk(sp.encode_chunk(chunk.records.copy(),
+        assert setpoints.decode_chunk(setpoints.encode_chunk(chunk.records.copy(),
                                                send_time_ns=chunk.send_time_ns)).count \
             == chunk.count

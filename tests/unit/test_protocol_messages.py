@@ -15,34 +15,34 @@ from meshdmp.errors import (
     UnsupportedVersionError,
 )
 from meshdmp.protocol import keys
-from meshdmp.protocol import messages as msg
+from meshdmp.protocol import messages
 
 rng = np.random.default_rng(2235)
 T = np.arange(20) * 0.1
 X = rng.normal(size=(20, 3))
 
 REQUESTS = [
-    msg.MeshesRequest(),
-    msg.SkillsListRequest(),
-    msg.SkillGetRequest(skill="sk_0123abcd"),
-    msg.SkillDeleteRequest(skill="sk_0123abcd"),
-    msg.StreamStopRequest(),
-    msg.FitRequest(),
-    msg.FitRequest(demo=msg.Demonstration(t=T, positions=X), n_basis=15, alpha=10.0,
+    messages.MeshesRequest(),
+    messages.SkillsListRequest(),
+    messages.SkillGetRequest(skill="sk_0123abcd"),
+    messages.SkillDeleteRequest(skill="sk_0123abcd"),
+    messages.StreamStopRequest(),
+    messages.FitRequest(),
+    messages.FitRequest(demo=messages.Demonstration(t=T, positions=X), n_basis=15, alpha=10.0,
                    name="wipe", frame="velocity"),
-    msg.FitRequest(demo=msg.Demonstration(t=T, positions=X, period=0.7)),  # a recording, period given
-    msg.FitRequest(demo=msg.Demonstration(builtin="figure8", period=1.5, dt=0.002,
+    messages.FitRequest(demo=messages.Demonstration(t=T, positions=X, period=0.7)),  # a recording, period given
+    messages.FitRequest(demo=messages.Demonstration(builtin="figure8", period=1.5, dt=0.002,
                                           amplitude=0.3, centre=np.array([0.0, 0.1, 0.2]))),
-    msg.PlanRequest(skill="sk_1", duration=2.0, dt=0.002),
-    msg.PlanRequest(skill="sk_1", start=np.array([1.0, 0, 0.5]), centre=np.zeros(3),
+    messages.PlanRequest(skill="sk_1", duration=2.0, dt=0.002),
+    messages.PlanRequest(skill="sk_1", start=np.array([1.0, 0, 0.5]), centre=np.zeros(3),
                     orientation=False, cutoff_hz=2.0, period=1.25),
-    msg.PlanRequest(skill="sk_1", centre_path=msg.CentrePath(t=np.array([0.0, 1.0, 2.0]),
+    messages.PlanRequest(skill="sk_1", centre_path=messages.CentrePath(t=np.array([0.0, 1.0, 2.0]),
                                                              points=np.eye(3))),
-    msg.StreamStartRequest(skill="sk_1", stream_id="bridge-1", rate_hz=500.0, chunk_size=5,
+    messages.StreamStartRequest(skill="sk_1", stream_id="bridge-1", rate_hz=500.0, chunk_size=5,
                            lead_s=0.1, delay_s=0.0, duration=3.0),
-    msg.StreamStartRequest(skill="sk_1"),
-    msg.WarmupRequest(centres=np.zeros((2, 3))),
-    msg.WarmupRequest(path=np.eye(3), spacing=0.1, radius=0.5),
+    messages.StreamStartRequest(skill="sk_1"),
+    messages.WarmupRequest(centres=np.zeros((2, 3))),
+    messages.WarmupRequest(path=np.eye(3), spacing=0.1, radius=0.5),
 ]
 
 
@@ -117,7 +117,7 @@ def _plan(**fields):
 ])
 def test_plan_request_bad_fields_name_the_field(payload, error, match):
     with pytest.raises(error, match=match):
-        msg.PlanRequest.decode(payload)
+        messages.PlanRequest.decode(payload)
 
 
 def _fit(demo, **fields):
@@ -155,63 +155,63 @@ def _fit(demo, **fields):
 ])
 def test_fit_request_bad_fields(payload, error, match):
     with pytest.raises(error, match=match):
-        msg.FitRequest.decode(payload)
+        messages.FitRequest.decode(payload)
 
 
 def test_demo_sample_limit_is_enforced():
-    n = msg.MAX_DEMO_SAMPLES + 1
+    n = messages.MAX_DEMO_SAMPLES + 1
     payload = _fit({"t": [0.0] * n, "positions": [[0, 0, 0]] * n})
     with pytest.raises(MessageTooLargeError, match=r"100001 entries, over the limit of 100000 - at `\$.demo.t`"):
-        msg.FitRequest.decode(payload)
+        messages.FitRequest.decode(payload)
 
 
 def test_stream_request_defaults_and_limits():
-    req = msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "sk_1"}))
+    req = messages.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "sk_1"}))
     assert req.rate_hz is None and req.chunk_size is None  # the server's defaults apply
     full = req.with_defaults({"chunk_size": 20})
     assert (full.rate_hz, full.chunk_size, full.lead_s, full.delay_s) == (1000.0, 20, 0.05, 0.2)
     assert full.dt == pytest.approx(0.001) and full.n_samples == 15001
     with pytest.raises(ProtocolError, match="unknown field `dt`"):
-        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s", "dt": 0.01}))
+        messages.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s", "dt": 0.01}))
     with pytest.raises(MessageTooLargeError, match="set-points"):
-        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+        messages.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "duration": 600, "rate_hz": 5000}))
     with pytest.raises(ProtocolError, match=r"\(an id\) - at `\$.stream_id`"):
-        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+        messages.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "stream_id": "a*"}))
     with pytest.raises(ProtocolError, match=r"<= 1000 - at `\$.chunk_size`"):
-        msg.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
+        messages.StreamStartRequest.decode(json.dumps({"version": 1, "skill": "s",
                                                   "chunk_size": 1001}))
 
 
 def test_warmup_request_needs_centres_or_path():
     with pytest.raises(ProtocolError, match="give `centres`"):
-        msg.WarmupRequest.decode(json.dumps({"version": 1}))
+        messages.WarmupRequest.decode(json.dumps({"version": 1}))
     with pytest.raises(MessageTooLargeError):
-        msg.WarmupRequest.decode(json.dumps({"version": 1, "centres": [[0, 0, 0]] * 10_001}))
+        messages.WarmupRequest.decode(json.dumps({"version": 1, "centres": [[0, 0, 0]] * 10_001}))
 
 
 def test_centre_path_interpolates_and_holds_its_ends():
-    path = msg.CentrePath(t=np.array([0.0, 2.0]), points=np.array([[0, 0, 0], [2.0, 4, 0]]))
+    path = messages.CentrePath(t=np.array([0.0, 2.0]), points=np.array([[0, 0, 0], [2.0, 4, 0]]))
     np.testing.assert_allclose(path(1.0), [1, 2, 0])
     np.testing.assert_allclose(path(-1.0), [0, 0, 0])
     np.testing.assert_allclose(path(5.0), [2, 4, 0])
 
 
 def test_reply_envelopes():
-    ok = msg.ok_reply("srv", skills=[])
-    assert msg.decode_reply(msg.encode(ok)) == ok
-    err = msg.error_reply_for("srv", NotFoundError("no skill 'x'"))
+    ok = messages.ok_reply("srv", skills=[])
+    assert messages.decode_reply(messages.encode(ok)) == ok
+    err = messages.error_reply_for("srv", NotFoundError("no skill 'x'"))
     assert err["error"] == {"code": "not_found", "message": "no skill 'x'"}
-    assert msg.decode_reply(msg.encode(err))["ok"] is False
+    assert messages.decode_reply(messages.encode(err))["ok"] is False
     with pytest.raises(ProtocolError, match="missing required field `ok`"):
-        msg.decode_reply(b'{"version": 1}')
+        messages.decode_reply(b'{"version": 1}')
     with pytest.raises(ProtocolError, match="carries `error`"):
-        msg.decode_reply(b'{"version": 1, "ok": false}')
+        messages.decode_reply(b'{"version": 1, "ok": false}')
     with pytest.raises(UnsupportedVersionError):
-        msg.decode_reply(b'{"version": 3, "ok": true}')
+        messages.decode_reply(b'{"version": 3, "ok": true}')
     with pytest.raises(ProtocolError, match="not JSON compliant"):
-        msg.encode({"x": float("nan")})
+        messages.encode({"x": float("nan")})
 
 
 @pytest.mark.parametrize("exc, code", [
@@ -223,7 +223,7 @@ def test_reply_envelopes():
     (ZeroDivisionError("bug"), "internal"),
 ])
 def test_error_codes(exc, code):
-    rep = msg.error_reply_for("srv", exc)
+    rep = messages.error_reply_for("srv", exc)
     assert rep["error"]["code"] == code
     if code == "internal":
         assert "still up" in rep["error"]["message"]
@@ -247,45 +247,45 @@ def test_keys_are_versioned_and_refuse_unsafe_names():
 
 
 def test_a_fit_frame_is_centre_or_velocity():
-    good = json.loads(msg.FitRequest(frame="centre").encode())
-    assert msg.FitRequest.decode(json.dumps(good)).frame == "centre"
+    good = json.loads(messages.FitRequest(frame="centre").encode())
+    assert messages.FitRequest.decode(json.dumps(good)).frame == "centre"
     with pytest.raises(ProtocolError, match="expected one of: centre, velocity"):
-        msg.FitRequest.decode(json.dumps({**good, "frame": "world"}))
+        messages.FitRequest.decode(json.dumps({**good, "frame": "world"}))
 
 
 def test_another_version_is_refused_as_such_whatever_else_it_carries():
     # the version is checked before the fields: a version-2 request with fields this side
     # does not know (or of other types) is unsupported_version, not bad_request
-    for cls in (msg.PlanRequest, msg.FitRequest, msg.MeshesRequest):
+    for cls in (messages.PlanRequest, messages.FitRequest, messages.MeshesRequest):
         with pytest.raises(UnsupportedVersionError, match="version 2; this side speaks version 1"):
             cls.decode(json.dumps({"version": 2, "skill": 7, "demo": "x", "v2_field": [1]}))
     with pytest.raises(ProtocolError, match=r"Expected `int`, got `str` - at `\$.version`"):
-        msg.PlanRequest.decode(json.dumps({"version": "1", "skill": "sk_1"}))
+        messages.PlanRequest.decode(json.dumps({"version": "1", "skill": "sk_1"}))
 
 
 def test_arrays_are_held_as_float64_numpy_and_defaults_are_not_sent():
-    req = msg.FitRequest.decode(json.dumps({"version": 1, "demo": {
+    req = messages.FitRequest.decode(json.dumps({"version": 1, "demo": {
         "t": list(range(12)), "positions": [[i, 0, 1] for i in range(12)]}}))
     assert req.demo.t.dtype == np.float64 and req.demo.t.shape == (12,)
     assert req.demo.positions.shape == (12, 3) and req.demo.positions[3, 0] == 3.0
-    plan = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "start": [1, 2, 3],
+    plan = messages.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "start": [1, 2, 3],
                                               "limits": {"max_speed": 0.5}}))
     assert plan.start.tolist() == [1.0, 2.0, 3.0] and plan.limits.max_speed == 0.5
     assert plan.limits.max_jump == 0.005  # absent limits: MotionLimits' defaults
-    assert json.loads(msg.PlanRequest(skill="sk_1").encode()) == {"version": 1, "skill": "sk_1"}
+    assert json.loads(messages.PlanRequest(skill="sk_1").encode()) == {"version": 1, "skill": "sk_1"}
 
 
 def test_a_null_member_is_an_absent_one_as_version_1_always_read_it():
     # a client may send `null` for a field it leaves to the server; a null coordinate is refused
-    req = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "duration": None,
+    req = messages.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "duration": None,
                                              "cutoff_hz": None, "tool": None,
                                              "limits": {"max_speed": None}}))
-    plain = msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "limits": {}}))
+    plain = messages.PlanRequest.decode(json.dumps({"version": 1, "skill": "sk_1", "limits": {}}))
     assert req.encode() == plain.encode()
-    fit = msg.FitRequest.decode(_fit({"builtin": "figure8", "period": None, "amplitude": None},
+    fit = messages.FitRequest.decode(_fit({"builtin": "figure8", "period": None, "amplitude": None},
                                      n_basis=None))
-    assert fit.encode() == msg.FitRequest.decode(_fit({"builtin": "figure8"})).encode()
+    assert fit.encode() == messages.FitRequest.decode(_fit({"builtin": "figure8"})).encode()
     with pytest.raises(ProtocolError, match=r"missing required field `skill`"):
-        msg.PlanRequest.decode(json.dumps({"version": 1, "skill": None}))
+        messages.PlanRequest.decode(json.dumps({"version": 1, "skill": None}))
     with pytest.raises(ProtocolError, match=r"got `null` - at `\$.start\[1\]`"):
-        msg.PlanRequest.decode(json.dumps({"version": 1, "skill": "s", "start": [0, None, 0]}))
+        messages.PlanRequest.decode(json.dumps({"version": 1, "skill": "s", "start": [0, None, 0]}))

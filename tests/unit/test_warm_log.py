@@ -8,8 +8,8 @@ import sys
 
 #: run in a fresh process: a dispatcher has signatures only once called (compiled or loaded)
 _CHECK = """
-from meshdmp import _log_query as LQ
-entries = (LQ.log_at_position, LQ.log_at_positions, LQ.log_at_surface_point)
+from meshdmp import _log_query
+entries = (_log_query.log_at_position, _log_query.log_at_positions, _log_query.log_at_surface_point)
 assert not any(f.signatures for f in entries), "compiled before the warm-up"
 from meshdmp.server.warm import warm_kernels
 warm_kernels()
