@@ -38,7 +38,7 @@ def register(subparsers) -> None:
     p.add_argument("--repair", action="store_true",
                    help="repair the --mesh file as the server's --repair does")
     p.add_argument("--cell", metavar="CELL.toml",
-                   help="this robot's cell file (the README's 'Robot cells'): the part's pose "
+                   help="this robot's cell file (docs/robot.md, 'Robot cells'): the part's pose "
                         "(its [parts.NAME] for the --mesh), the tool; the bridge checks the "
                         "set-points it has buffered against it before the arm moves (reach as "
                         "one joint path, joint limits and speeds, links clear of the part) and "

@@ -53,7 +53,7 @@ def register(subparsers: Any) -> None:
                    help="length unit of the mesh files given with --mesh (default m); they "
                    "are converted to metres (everything inside is SI)")
     p.add_argument("--cell", action="append", metavar="ROBOT_ID=CELL_FILE",
-                   help="a robot cell (TOML: robot model, tool, part poses; README 'Robot "
+                   help="a robot cell (TOML: robot model, tool, part poses; docs/robot.md, 'Robot "
                    "cells'): plans naming that robot, and streams to that stream id, are "
                    "checked against its arm before they are accepted (repeatable)")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",

@@ -19,7 +19,7 @@ a 2-D vector expressed in a local frame ``T``:
     around the centre rotates the pattern with it.
 ``frame="velocity"``
     the paper's ``T(y, z) = [z/|z|, n x z/|z|]``.  Measured less stable (see
-    README §Skills and DESIGN-NOTES §4): kept for comparison.
+    docs/skills.md and DESIGN-NOTES §4): kept for comparison.
 
 Conventions the paper leaves open (DESIGN-NOTES §5-7), as implemented here:
 

@@ -78,7 +78,7 @@ def _case(tmp_path, name, *, warm_server, install):
 
 
 def test_bench_first_request_on_a_fresh_install(tmp_path):
-    cases = {"baseline: no warm-up (before issue 20)": _case(tmp_path, "cold",
+    cases = {"baseline: no warm-up (warm_kernels = false)": _case(tmp_path, "cold",
                                                              warm_server=False, install=False),
              "server warm-up, empty cache": _case(tmp_path, "server", warm_server=True,
                                                   install=False),

@@ -119,5 +119,5 @@ def test_iiwa14_fender_runs():
                  "x real time"], rows)
     print_table("simulation speed (1 ms steps; the machine is shared: compare the rows)",
                 ["what", "simulated s", "compute s", "x real time", "us per step"], speed_rows)
-    print("acceptance (issue 13, item 3/4):")
+    print("acceptance:")
     print("\n".join(verdicts))

@@ -65,16 +65,18 @@ def test_bench_plan_orientation_and_peaks(tmp_path):
     db = tmp_path / "skills.sqlite"
     cat = workers.build_catalog(ServerConfig(server_id="b", meshes=[mesh_spec("panel")],
                                              skills_db=str(db), worker_nice=0))
-    sid = handlers.handle_fit(cat, "panel", messages.FitRequest())["skill"]["id"]  # 2 s: 0.48 m/s
+    sid = handlers.handle_fit(cat, "panel", messages.FitRequest())["skill"]["id"]
     roomy = MotionLimits(max_angular_speed=100.0, max_angle_jump=1.0)
     plain = messages.PlanRequest(skill=sid, duration=DURATION, limits=roomy)
-    scaled = messages.PlanRequest(skill=sid, duration=DURATION, time_scaling=True)
+    # a third of the plan's peak speed (0.15 m/s), so it must be slowed down to fit
+    tight = MotionLimits(max_speed=0.05, max_angular_speed=100.0, max_angle_jump=1.0)
+    scaled = messages.PlanRequest(skill=sid, duration=DURATION, limits=tight, time_scaling=True)
     handlers.handle_plan(cat, "panel", plain)
     t_plain = median_seconds(lambda: handlers.handle_plan(cat, "panel", plain))
     t_scaled = median_seconds(lambda: handlers.handle_plan(cat, "panel", scaled))
     factor = handlers.handle_plan(cat, "panel", scaled)[0]["time_scaling"]["factor"]
     rows += [["handle_plan 15 s within roomy limits (baseline 2)", fmt_time(t_plain), "-"],
-             [f"handle_plan 15 s, time-scaled {factor:.2f}x to the default limits",
+             [f"handle_plan 15 s, time-scaled {factor:.2f}x to 0.05 m/s",
               fmt_time(t_scaled), fmt_ratio(t_scaled / t_plain) + " of baseline 2"]]
     print_table("plan: tool orientation and limits (15,001 samples, panel)",
                 ["step", "time", "vs the rollout"], rows,

@@ -204,7 +204,7 @@ def test_rollouts(torus, skill):
                "(Mesh.project_many), builds one structure per anchor and one offset per step; the rest is "
                "meshdmp.dmp.integrate_compiled."],
     )
-    print_table("Acceptance, rollouts (issue 4)", ["criterion", "measured", "bound", "verdict"], acc)
+    print_table("Acceptance, rollouts", ["criterion", "measured", "bound", "verdict"], acc)
 
 
 def _moving_breakdown(mesh, skill, centre, start, deg, cold_total):
@@ -276,6 +276,6 @@ def test_taught_size_per_new_centre():
         ["centre", "skill", "working radius (m)", "structures built", "per new centre", "rollout, cold",
          "1 m / 4.5 cm per centre"],
         rows,
-        notes=["acceptance (issue 12): per-new-centre time within 2x of each other; trajectories equal to 1e-3 rho "
+        notes=["acceptance: per-new-centre time within 2x of each other; trajectories equal to 1e-3 rho "
                "(tests/unit/test_taught_size.py checks the radius and the trajectories)."],
     )

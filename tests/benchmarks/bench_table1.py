@@ -166,7 +166,7 @@ def test_table_i():
     if torus is not None:
         r, mmp = torus
         print_table(
-            "Acceptance on the 24k torus (issue 4)",
+            "Acceptance on the 24k torus",
             ["criterion", "measured", "bound", "verdict"],
             [
                 ["first log map to a new centre (R_work) / one MMP field", fmt_ratio(r["first"] / mmp), "<= 0.05x",

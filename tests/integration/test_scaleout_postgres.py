@@ -210,7 +210,7 @@ def test_database_outage_plans_go_on_fits_unavailable_reconnect(fleet):
 
 def test_sqlite_files_on_two_machines_lose_the_skill(fleet, tmp_path):
     """The same fleet shape with an SQLite file per server (two folders, as on two machines):
-    the skill lives only where it was fitted (README "Scale-out" says so)."""
+    the skill lives only where it was fitted (docs/service.md says so)."""
     c = fleet.client
     for sid in OWN:
         fleet.kill(sid)

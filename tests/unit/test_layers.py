@@ -1,5 +1,5 @@
 """The import contract: dependencies flow one way, L3 apps -> L2 server | client -> L1 protocol
--> L0 core (README "Layout").
+-> L0 core (README.md, "Layout").
 
 Every module of the package is parsed (no import runs) and every import in it is counted: at
 module level, inside functions and under ``if TYPE_CHECKING`` (which never runs, yet says the
