@@ -1,6 +1,10 @@
 """The import contract: dependencies flow one way, L3 apps -> L2 server | client -> L1 protocol
 -> L0 core (README.md, "Layout").
 
+One file over ~600 lines on purpose: the contract is one walker over the tree, its rules, and
+the self-tests that show each rule failing on a made-up tree; split, a rule and its self-test
+would live apart.
+
 Every module of the package is parsed (no import runs) and every import in it is counted: at
 module level, inside functions and under ``if TYPE_CHECKING`` (which never runs, yet says the
 module needs the other to be read: two modules that name each other's types are one module in
@@ -16,7 +20,7 @@ two files, so those imports count for cycles too). The rules:
 - ``private-name``: no ``from m import _x`` from another module, no ``m._x`` on an imported
   module, no ``obj._x`` on an object other than ``self``/``cls`` unless this module defines
   ``_x`` itself (a few library idioms are allowed below, each with its reason);
-- ``private-module``: a private module (``_kernels.py``) is imported only from its own package
+- ``private-module``: a private module (``_exp_map.py``) is imported only from its own package
   (and the same layer);
 - ``all``: ``__all__`` is a literal list or tuple of strings;
 - ``one-module``: quaternion and point-triangle routines are defined only in
