@@ -123,7 +123,12 @@ def test_bench_service(tmp_path):
             report = rx.run(timeout=30.0,
                             on_chunk=lambda ch: arrivals.append(time.perf_counter()))
             rx.close()
-            status = c.status()[0]["finished"][-1]
+            # the streamer files the stream under "finished" just after sending its end
+            deadline = time.monotonic() + 5.0
+            while not (finished := c.status()[0]["finished"]) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert finished, "the server's status lists no finished stream 5 s after its end"
+            status = finished[-1]
     finally:
         stop_server_process(server)
         echo.stdin.close()
