@@ -117,11 +117,11 @@ bench: $(WARM)
 # docs/measurements.md, the generated page of measured tables: these benchmarks print their tables
 # and write each onto the page, stamped with the command, the commit and the machine
 # (tests/benchmarks/measurements.py); then `meshdmp paper --quick`'s tables (bench_paper.py).
-# About 9 minutes on 2 quiet cores (CPU time of each benchmark measured on a loaded machine); run
-# it on a quiet one. Any other benchmark adds its tables the same way, e.g. the fresh install's
-# first requests (long): MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_first_request.py
+# About 12 minutes on 2 quiet cores (first_request alone 3: three servers, two of them compiling
+# every kernel into an empty cache); run it on a quiet one. Any other benchmark adds its tables
+# the same way: MESHDMP_MEASUREMENTS=1 .venv/bin/python -m pytest -q -s tests/benchmarks/bench_NAME.py
 MEASUREMENTS := table1 exact_log_accuracy log_query scaling moving_centre rollout fit_recording \
-  preflight plan_wire service service_load bridge iiwa mesh_repair
+  preflight plan_wire service service_load bridge iiwa mesh_repair first_request
 measurements: $(WARM)
 	MESHDMP_MEASUREMENTS=1 $(VENV)/bin/python -m pytest -q -s $(MEASUREMENTS:%=tests/benchmarks/bench_%.py)
 	MESHDMP_MEASUREMENTS=1 MESHDMP_BENCH_PAPER_QUICK=1 $(VENV)/bin/python -m pytest -q -s tests/benchmarks/bench_paper.py

@@ -22,6 +22,7 @@ is the same bit for bit.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import os
 import threading
@@ -99,6 +100,13 @@ def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
             from .warm import warm_kernels
 
             _WARM_SECONDS = warm_kernels(_CATALOG.meshes)
+        # The start-up state (meshes, their derived arrays, numba's dispatchers, the
+        # modules) lives as long as the worker: moved out of the collector's reach, so a
+        # full collection during a request scans only what requests allocate. Without it
+        # the warm-up leaves the heap just under gen 2's threshold and a ~50 ms full
+        # collection of ~160k start-up objects lands on an early fit.
+        gc.collect()
+        gc.freeze()
     except Exception as exc:  # reported by hello(), so the server can say what failed
         _INIT_ERROR = f"{type(exc).__name__}: {exc}"
 
