@@ -61,7 +61,7 @@ class SurfaceDistance:
     faces : array, shape (m, 3)
     """
 
-    def __init__(self, vertices, faces):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         self.V = np.ascontiguousarray(vertices, dtype=np.float64)
         self.F = np.ascontiguousarray(faces, dtype=np.int64)
         #: the tree: (nodes, tris, order), see :func:`meshdmp._bvh.pack`

@@ -64,7 +64,10 @@ def _query_near(mesh, g, dist, rng):
 
 
 def _kernel(mesh, s, g):
-    """``y -> _exact_log.log(...)`` for structure ``s`` (the compiled query alone)."""
+    """``y -> _exact_log.log(...)`` for structure ``s``: the compiled query's own entry called
+    from Python, which types the structure's named tuple of window arrays on every call
+    (``mesh.log``'s compiled fast path, :mod:`meshdmp._log_query`, passes four flat buffers
+    instead, so it is the faster of the two)."""
     from meshdmp import _exact_log
 
     args = (mesh.faces, mesh.face_normals, mesh.face_frames, mesh.face_coords, s.windows, 0)
@@ -153,11 +156,14 @@ def test_table_i():
     )
     print_table(
         f"Table I: warm log-map query `mesh.log(y, g)` from Python, SurfacePoint inputs ({N_QUERIES} points each)",
-        ["mesh", "y within R_pol: median / p90", "kernel only", "y within R_work: median / p90", "kernel only",
+        ["mesh", "y within R_pol: median / p90", "kernel entry", "y within R_work: median / p90", "kernel entry",
          "rebuilds on 1st pass (pol / work)", "paper delta_query"],
         query_rows,
         notes=[
-            "kernel only: `_exact_log.log` called directly (no cache look-up, no Python wrapper); "
+            "kernel entry: `_exact_log.log` called from Python on its own (no cache look-up), slower than "
+            "`mesh.log` because numba types the structure's named tuple of window arrays on every such "
+            "call, which mesh.log's compiled fast path (meshdmp/_log_query.py) avoids by "
+            "passing the mesh and the structure as four flat buffers; "
             "rebuilds on 1st pass: structures rebuilt with a larger radius while the points (all inside the "
             "structure's radius) were first queried, 0 when the cache serves what it covers; the timed pass is "
             "always warm.",
