@@ -24,11 +24,13 @@ $(STAMP): pyproject.toml $(LOCK)
 # pull that changed or renamed a kernel's callee, an old cache entry loads stale code (or fails,
 # e.g. ModuleNotFoundError for a renamed module). So when a file defining cached kernels (or the
 # warm-up's list) changes, the tree's caches are dropped and every kernel is compiled anew.
-KERNEL_SOURCES := $(shell grep -l 'cache=True' meshdmp/*.py client/robot/*.py) server/warm.py
+KERNEL_SOURCES := $(shell grep -l 'cache=True' meshdmp/*.py client/robot/*.py) server/warm.py \
+  client/warm.py
 WARM := $(VENV)/.warm
 $(WARM): $(STAMP) $(KERNEL_SOURCES)
 	find meshdmp client -name '*.nbi' -delete -o -name '*.nbc' -delete
 	$(VENV)/bin/python -m meshdmp.server.warm
+	$(VENV)/bin/python -m meshdmp.client.warm
 	touch $(WARM)
 
 # The independent ROS 2-over-Zenoh peer of the ROS 2 tests (PyPI zenoh-ros2-sdk) in a venv of

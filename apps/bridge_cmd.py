@@ -243,6 +243,10 @@ def _main(args: argparse.Namespace) -> int:
                             metadata={"stream_id": args.stream_id, "role": "bridge"})
         for s in recorder.salvaged:
             print(f"salvaged a leftover recording: {s.part} -> {s.output} ({s.messages} messages)")
+    from meshdmp.client.warm import warm_bridge_kernels
+
+    print(f"bridge: the 1 kHz loop's kernels loaded (numba cache) in {warm_bridge_kernels():.1f} s, "
+          "before it starts", flush=True)
     print(f"bridge: waiting for stream {args.stream_id!r} (state on "
           f"{keys.bridge_state_key(args.stream_id)}) ...", flush=True)
     t0 = time.monotonic()

@@ -315,6 +315,10 @@ def main(args: argparse.Namespace | None = None) -> int:
             else:
                 robot = make_robot(robot_kind, mesh)
 
+            from meshdmp.client.warm import warm_bridge_kernels
+
+            print(f"      the bridge's 1 kHz loop kernels loaded (numba cache) in "
+                  f"{warm_bridge_kernels():.1f} s, before it starts", flush=True)
             print(f"[4/6] bridge + {robot_kind} subscribed; streaming {duration:g} "
                   "s of set-points at 1 kHz (10 per message, 100 Hz) ...", flush=True)
             stream_id = ROBOT_ID if sim else new_stream_id()

@@ -418,8 +418,10 @@ def _from_matrix_rows(M):
 def _rows(*args: tuple[object, tuple[int, ...]]) -> tuple[tuple[int, ...], list[np.ndarray]]:
     """Broadcast ``(array, trailing shape)`` pairs over their leading axes.
 
-    Returns the common leading shape and each array as contiguous float64 rows
-    ``(n, *trailing)``.
+    Returns the common leading shape and each array as contiguous, writable float64 rows
+    ``(n, *trailing)``: writable always (a read-only input, e.g. decoded from the wire, or a
+    broadcast view is copied), so each row kernel has one type and is compiled once, not
+    once more, mid-loop, the first time an input happens to be read-only.
     """
     arrays = []
     for a, trailing in args:
@@ -430,8 +432,10 @@ def _rows(*args: tuple[object, tuple[int, ...]]) -> tuple[tuple[int, ...], list[
                              f", got shape {x.shape}")
         arrays.append(x)
     lead = np.broadcast_shapes(*(x.shape[:x.ndim - len(t)] for x, (_, t) in zip(arrays, args)))
-    rows = [np.ascontiguousarray(np.broadcast_to(x, lead + t)).reshape((-1,) + t)
-            for x, (_, t) in zip(arrays, args)]
+    rows = []
+    for x, (_, t) in zip(arrays, args):
+        r = np.ascontiguousarray(x if x.shape == lead + t else np.broadcast_to(x, lead + t))
+        rows.append((r if r.flags.writeable else r.copy()).reshape((-1,) + t))
     return lead, rows
 
 

@@ -196,3 +196,31 @@ def test_any_quaternion_round_trips(components, vector):
     _same_rotation(rot.quat_from_matrix(R), q, atol=1e-12)
     _same_rotation(rot.quat_from_rotvec(rot.quat_to_rotvec(q)), q, atol=1e-12)
     assert rot.quat_angle(q, -q) == 0.0
+
+
+def test_array_forms_compile_one_kernel_whatever_the_inputs_flags(rng):
+    """A read-only input (a set-point decoded from the wire, a broadcast view) and a writable
+    one reach the same compiled row kernel: numba types read-only arrays apart, and a second
+    type compiles a second kernel, once, in whatever loop first passes one (the bridge's 1 kHz
+    loop, on a fresh installation)."""
+    # the writable inputs in Fortran order: not C-contiguous, so the array form copies them
+    R = np.asfortranarray(_random(rng, 5).as_matrix())
+    Q = np.asfortranarray(_random(rng, 5).as_quat())
+    P = np.asfortranarray(_random(rng, 5).as_quat())
+    frozen_R, frozen_Q, frozen_P = (np.ascontiguousarray(a) for a in (R, Q, P))
+    for a in (frozen_R, frozen_Q, frozen_P):
+        a.setflags(write=False)
+    cases = [(rot.quat_from_matrix_many, rot._from_matrix_rows, (R,), (frozen_R,)),
+             (rot.quat_to_matrix_many, rot._to_matrix_rows, (Q,), (frozen_Q,)),
+             (rot.quat_multiply_many, rot._multiply_rows, (Q, P), (frozen_Q, frozen_P)),
+             (rot.quat_multiply_many, rot._multiply_rows, (np.tile(Q[0], (5, 1)), P), (Q[0], P)),
+             (rot.quat_conjugate_many, rot._conjugate_rows, (Q,), (frozen_Q,)),
+             (rot.quat_angle_many, rot._angle_rows, (Q, P), (frozen_Q, frozen_P))]
+    for many, kernel, writable, read_only in cases:
+        np.testing.assert_array_equal(many(*read_only), many(*writable))
+        # every call in this process so far (this test's and the others') reached one type
+        assert len(kernel.signatures) == 1, (
+            f"{many.__name__} compiled {kernel.__name__} for {len(kernel.signatures)} types: "
+            f"{kernel.signatures}")
+        assert all(a.layout == "C" and a.mutable for a in kernel.signatures[0]
+                   if hasattr(a, "layout"))
