@@ -255,6 +255,16 @@ def _bridge_process(ep: str, sid: str, record: Path, log) -> subprocess.Popen:
         stdout=subprocess.PIPE, stderr=log, text=True, start_new_session=True)
 
 
+def _lines_until(proc: subprocess.Popen, word: str, most: int = 5) -> list[str]:
+    """The bridge's first lines of output, up to the one saying ``word`` (at most ``most``)."""
+    assert proc.stdout is not None
+    lines: list[str] = []
+    while not lines or word not in lines[-1]:
+        assert len(lines) < most, f"no {word!r} in the bridge's first lines: {lines}"
+        lines.append(proc.stdout.readline())
+    return lines
+
+
 def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path):
     ep = f"tcp/127.0.0.1:{free_port()}"
     log = open(tmp_path / "bridge.log", "a")
@@ -267,7 +277,7 @@ def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path)
             skill = c.fit(MESH, amplitude=0.2)["skill"]["id"]  # 0.9 m/s: within the limits
             first = new_stream_id()
             bridges.append(_bridge_process(ep, first, record, log))
-            assert "waiting" in bridges[0].stdout.readline()
+            _lines_until(bridges[0], "waiting")  # subscribed: the stream may start
             c.start_stream(MESH, skill, stream_id=first, duration=3.0, delay_s=1.0)
             time.sleep(2.0)  # 1 s delay + ~1 s of play-out
             os.killpg(bridges[0].pid, signal.SIGKILL)
@@ -284,9 +294,8 @@ def test_bridge_killed_mid_stream_recording_salvaged_server_unaffected(tmp_path)
             assert done["reason"] == "completed" and done["last_seq"] == 3000  # unaffected
             second = new_stream_id()  # a restarted bridge salvages the leftover first
             bridges.append(_bridge_process(ep, second, record, log))
-            line = bridges[1].stdout.readline()
-            assert "salvaged" in line, line
-            assert "waiting" in bridges[1].stdout.readline()
+            lines = _lines_until(bridges[1], "waiting")
+            assert any("salvaged" in line for line in lines), lines
             c.start_stream(MESH, skill, stream_id=second, duration=1.0, delay_s=1.0)
             out, _ = bridges[1].communicate(timeout=60)
     finally:
