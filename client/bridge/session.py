@@ -13,6 +13,7 @@ has ended (``rejected`` when no set-point was accepted: the robot did not move).
 from __future__ import annotations
 
 import collections
+import gc
 import logging
 import math
 import sys
@@ -310,6 +311,13 @@ class Bridge:
                 self._state_pub = self.session.declare_publisher(
                     keys.bridge_state_key(self.stream_id),
                     encoding=zenoh.Encoding.APPLICATION_JSON)
+        # what exists now (the mesh, the robot, the compiled kernels, the modules) lives as long
+        # as the run: moved out of the collector's reach, so a full collection during the run
+        # scans only what the run allocates (a full one of the start-up heap, held by whichever
+        # thread triggers it, paused the demo's 1 kHz loop for up to 46 ms; the server's workers
+        # do the same after their warm-up)
+        gc.collect()
+        gc.freeze()
         loops = [(self._ingest_loop, "bridge-ingest"), (self._control_loop, "bridge-1kHz")]
         if self.config.state_rate_hz > 0:
             loops.append((self._state_loop, "bridge-state"))
