@@ -1,5 +1,6 @@
 """Real-time priority (``SCHED_FIFO``) for a pacing thread: the server's streamer and the
 bridge's 1 kHz loop ask for it, run at normal priority when refused, and say which they got.
+And :func:`freeze_start_up_heap`, which keeps the garbage collector's full collections short.
 
 A non-root process gets ``SCHED_FIFO`` only up to its ``RLIMIT_RTPRIO`` (Docker: ``ulimits:
 rtprio``, docker/compose.rt.yaml) or with ``CAP_SYS_NICE``; under cgroup v1 the cgroup's
@@ -8,6 +9,7 @@ real-time budget (``cpu.rt_runtime_us``) must also be > 0.
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 
@@ -70,3 +72,15 @@ def _why(exc: Exception, priority: int) -> str:
     if soft != resource.RLIM_INFINITY and soft < priority:
         return f"{exc}; RLIMIT_RTPRIO is {soft} and no CAP_SYS_NICE"
     return f"{exc}; RLIMIT_RTPRIO allows it, so the cgroup's real-time budget is 0"
+
+
+def freeze_start_up_heap() -> None:
+    """Move every object alive now out of the garbage collector's reach (``gc.collect()``, then
+    ``gc.freeze()``), for a process whose start-up state (meshes and their derived arrays,
+    numba's dispatchers, the modules) lives as long as it does: a full collection later scans
+    only what was allocated since. Without it a full collection of the start-up heap holds the
+    interpreter for ~50 ms wherever it falls (a server worker's first fit after its warm-up; the
+    bridge's 1 kHz loop, 46 ms measured in the iiwa14 demo). Called by the server's workers after
+    their warm-up and by :meth:`meshdmp.client.bridge.Bridge.start` before its threads start."""
+    gc.collect()
+    gc.freeze()

@@ -22,7 +22,6 @@ is the same bit for bit.
 
 from __future__ import annotations
 
-import gc
 import multiprocessing as mp
 import os
 import threading
@@ -33,6 +32,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from meshdmp.protocol import messages
+from meshdmp.realtime import freeze_start_up_heap
 
 from . import handlers
 from .config import MeshSpec, ServerConfig
@@ -100,13 +100,9 @@ def _init(config: dict[str, Any], progress: Any, barrier: Any) -> None:
             from .warm import warm_kernels
 
             _WARM_SECONDS = warm_kernels(_CATALOG.meshes)
-        # The start-up state (meshes, their derived arrays, numba's dispatchers, the
-        # modules) lives as long as the worker: moved out of the collector's reach, so a
-        # full collection during a request scans only what requests allocate. Without it
-        # the warm-up leaves the heap just under gen 2's threshold and a ~50 ms full
-        # collection of ~160k start-up objects lands on an early fit.
-        gc.collect()
-        gc.freeze()
+        # the warm-up leaves the heap just under gen 2's threshold: without this a ~50 ms
+        # full collection of ~160k start-up objects lands on an early fit
+        freeze_start_up_heap()
     except Exception as exc:  # reported by hello(), so the server can say what failed
         _INIT_ERROR = f"{type(exc).__name__}: {exc}"
 

@@ -13,7 +13,6 @@ has ended (``rejected`` when no set-point was accepted: the robot did not move).
 from __future__ import annotations
 
 import collections
-import gc
 import logging
 import math
 import sys
@@ -30,7 +29,7 @@ from meshdmp.limits import MotionLimits
 from meshdmp.protocol import keys
 from meshdmp.protocol import setpoints
 from meshdmp.protocol.zconfig import open_session
-from meshdmp.realtime import sched_fifo
+from meshdmp.realtime import freeze_start_up_heap, sched_fifo
 
 from .config import BridgeConfig
 from .ingest import Ingest
@@ -311,13 +310,7 @@ class Bridge:
                 self._state_pub = self.session.declare_publisher(
                     keys.bridge_state_key(self.stream_id),
                     encoding=zenoh.Encoding.APPLICATION_JSON)
-        # what exists now (the mesh, the robot, the compiled kernels, the modules) lives as long
-        # as the run: moved out of the collector's reach, so a full collection during the run
-        # scans only what the run allocates (a full one of the start-up heap, held by whichever
-        # thread triggers it, paused the demo's 1 kHz loop for up to 46 ms; the server's workers
-        # do the same after their warm-up)
-        gc.collect()
-        gc.freeze()
+        freeze_start_up_heap()  # the mesh, the robot, the kernels live as long as the run
         loops = [(self._ingest_loop, "bridge-ingest"), (self._control_loop, "bridge-1kHz")]
         if self.config.state_rate_hz > 0:
             loops.append((self._state_loop, "bridge-state"))
