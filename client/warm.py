@@ -8,8 +8,9 @@ array type (a set-point decoded from the wire is read-only) is a kernel of its o
 :func:`warm_bridge_kernels` runs the real thing once on a scratch :class:`Bridge` without a
 session: 0.3 s of set-points on a small built-in plane, encoded and fed as chunks, played out
 by the real control loop to a simulated impedance robot with a recorder in a temporary
-folder. :func:`~meshdmp.client.bridge.run_bridge` calls it before it subscribes, and the
-installation runs this module once (``python -m meshdmp.client.warm``, after the server's
+folder. ``meshdmp bridge`` and the demo call it before their bridge subscribes (a library
+user calls it before :func:`~meshdmp.client.bridge.run_bridge`), and the installation runs this
+module once (``python -m meshdmp.client.warm``, after the server's
 warm-up) so even a first bridge finds the cache warm. A simulated arm's own kernels are
 loaded by its constructor (:class:`~meshdmp.client.robot.Iiwa14Robot`).
 """
@@ -33,10 +34,9 @@ def warm_bridge_kernels() -> float:
     """Play 0.3 s of set-points through a scratch bridge (module docstring); the seconds it
     took."""
     from meshdmp import surfaces
+    from meshdmp.errors import MeshDMPError
     from meshdmp.protocol import setpoints
     from meshdmp.protocol.recording import Recorder
-
-    from meshdmp.errors import MeshDMPError
 
     from .bridge import Bridge, BridgeConfig
     from .robot import SimulatedImpedanceRobot

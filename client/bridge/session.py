@@ -393,6 +393,9 @@ def run_bridge(session_or_config, stream_id: str, backend: RobotBackend | None =
                timeout: float | None = None, checks=(), ros2: Any = None) -> BridgeReport:
     """Run the bridge for one stream until it has ended; return the report.
 
+    Call :func:`meshdmp.client.warm.warm_bridge_kernels` once before, so that no numba kernel
+    is compiled or loaded inside the 1 kHz loop (``meshdmp bridge`` and the demo do).
+
     Parameters
     ----------
     session_or_config : zenoh.Session, zenoh.Config, or None
